@@ -1,0 +1,178 @@
+//! The periodic lattice and its fixed neighbour graph (MODEL.md section 2).
+//!
+//! Particle `(i_x, i_y[, i_z])` sits at `(i_x dl, i_y dl[, i_z dl])` in `[0, L)^D`, with
+//! index `i = i_x + n i_y (+ n^2 i_z)`. Distances are minimum-image. The graph holds the
+//! ordered pairs `i != j` with `r_ij < h`, in compressed rows, built once per run.
+
+use crate::kernel::Lucy;
+
+/// A regular periodic lattice of `n^D` particles in a box of side `L`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lattice {
+    /// Space dimension, 2 or 3.
+    pub dim: usize,
+    /// Particles per side `n`.
+    pub n: usize,
+    /// Box side `L`.
+    pub side: f64,
+}
+
+impl Lattice {
+    /// Number of particles `N_T = n^D`.
+    pub fn len(&self) -> usize {
+        self.n.pow(self.dim as u32)
+    }
+
+    /// Always false: a validated lattice has at least one particle.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Lattice spacing `dl = L / n`.
+    pub fn spacing(&self) -> f64 {
+        self.side / self.n as f64
+    }
+
+    /// Particle volume `V = L^D / N_T` (exact on the lattice).
+    pub fn volume(&self) -> f64 {
+        self.side.powi(self.dim as i32) / self.len() as f64
+    }
+
+    /// Integer coordinates of particle `i`.
+    pub fn coords(&self, i: usize) -> [usize; 3] {
+        let n = self.n;
+        match self.dim {
+            2 => [i % n, i / n, 0],
+            _ => [i % n, (i / n) % n, i / (n * n)],
+        }
+    }
+
+    /// Index of the particle at integer coordinates `c`, wrapped periodically.
+    pub fn index(&self, c: [i64; 3]) -> usize {
+        let n = self.n as i64;
+        let w = |k: i64| k.rem_euclid(n) as usize;
+        match self.dim {
+            2 => w(c[0]) + self.n * w(c[1]),
+            _ => w(c[0]) + self.n * (w(c[1]) + self.n * w(c[2])),
+        }
+    }
+
+    /// Position of particle `i` in the box.
+    pub fn position(&self, i: usize) -> [f64; 3] {
+        let c = self.coords(i);
+        let dl = self.spacing();
+        [c[0] as f64 * dl, c[1] as f64 * dl, c[2] as f64 * dl]
+    }
+
+    /// The lattice offsets `(dx, dy, dz)` (in units of `dl`) with `0 < r < h`, and their `r`.
+    ///
+    /// Requires `h < L/2` (validated), so every offset reaches a distinct particle.
+    pub fn offsets(&self, h: f64) -> Vec<([i64; 3], f64)> {
+        let dl = self.spacing();
+        let reach = (h / dl).ceil() as i64;
+        let zr = if self.dim == 3 { reach } else { 0 };
+        let mut out = Vec::new();
+        for dz in -zr..=zr {
+            for dy in -reach..=reach {
+                for dx in -reach..=reach {
+                    let r2 = (dx * dx + dy * dy + dz * dz) as f64;
+                    if r2 == 0.0 {
+                        continue;
+                    }
+                    let r = r2.sqrt() * dl;
+                    if r < h {
+                        out.push(([dx, dy, dz], r));
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The fixed neighbour graph in compressed rows, with the kernel values of each pair.
+///
+/// Invariants (established by [`Graph::new`], relied on everywhere): row `i` lists each
+/// neighbour `j != i` with `r_ij < h` exactly once, in the same offset order for every `i`;
+/// `j` in row `i` if and only if `i` in row `j`; `f`, `k` are symmetric in the pair.
+#[derive(Clone, Debug)]
+pub struct Graph {
+    /// Row starts: the neighbours of `i` are `cols[offsets[i]..offsets[i + 1]]`.
+    pub offsets: Vec<usize>,
+    /// Neighbour indices.
+    pub cols: Vec<u32>,
+    /// `F(r_ij)` per stored pair.
+    pub f: Vec<f64>,
+    /// `K_ij = F(r_ij) / (d_i d_j)` per stored pair.
+    pub k: Vec<f64>,
+    /// Density `d_i = sum_j W(r_ij)`, self term included.
+    pub density: Vec<f64>,
+}
+
+impl Graph {
+    /// Builds the graph of `lattice` for the kernel `kernel`.
+    pub fn new(lattice: &Lattice, kernel: &Lucy) -> Self {
+        let n_t = lattice.len();
+        let offs = lattice.offsets(kernel.h());
+        let per = offs.len();
+        let mut offsets = Vec::with_capacity(n_t + 1);
+        let mut cols = Vec::with_capacity(n_t * per);
+        let mut f = Vec::with_capacity(n_t * per);
+        let mut rs = Vec::with_capacity(n_t * per);
+        offsets.push(0);
+        for i in 0..n_t {
+            let c = lattice.coords(i);
+            for (o, r) in &offs {
+                let j = lattice.index([c[0] as i64 + o[0], c[1] as i64 + o[1], c[2] as i64 + o[2]]);
+                cols.push(j as u32);
+                f.push(kernel.f(*r));
+                rs.push(*r);
+            }
+            offsets.push(cols.len());
+        }
+        let w0 = kernel.w(0.0);
+        let density: Vec<f64> = (0..n_t)
+            .map(|i| {
+                let mut d = w0;
+                for r in &rs[offsets[i]..offsets[i + 1]] {
+                    d += kernel.w(*r);
+                }
+                d
+            })
+            .collect();
+        let mut k = Vec::with_capacity(f.len());
+        for i in 0..n_t {
+            for e in offsets[i]..offsets[i + 1] {
+                let j = cols[e] as usize;
+                k.push(f[e] / (density[i] * density[j]));
+            }
+        }
+        Graph {
+            offsets,
+            cols,
+            f,
+            k,
+            density,
+        }
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.offsets.len() - 1
+    }
+
+    /// True for a graph of no particles.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Neighbours of particle `i` (the regular lattice gives every particle the same count).
+    pub fn neighbours(&self, i: usize) -> &[u32] {
+        &self.cols[self.offsets[i]..self.offsets[i + 1]]
+    }
+
+    /// Number of ordered pairs stored.
+    pub fn pairs(&self) -> usize {
+        self.cols.len()
+    }
+}

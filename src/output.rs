@@ -1,0 +1,246 @@
+//! Output files: number formatting, atomic writes, the trace, snapshots and pictures.
+//!
+//! Every number is written in its shortest round-trip form, so it reads back bit-identical.
+//! Every file is written to a temporary name beside its target, synced, and renamed.
+
+use crate::error::Error;
+use crate::model::{Model, Observables};
+use std::io::Write;
+use std::path::Path;
+
+/// Shortest decimal that reads back to the same `f64` (Rust's float formatting is
+/// round-trip exact), in scientific form for very small or large magnitudes.
+pub fn fmt_f64(v: f64) -> String {
+    let a = v.abs();
+    if v == 0.0 || (1e-5..1e16).contains(&a) || !v.is_finite() {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// Writes `bytes` to `path` atomically: temporary file, fsync, rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
+    let tmp = path.with_extension(match path.extension() {
+        Some(e) => format!("{}.tmp", e.to_string_lossy()),
+        None => "tmp".into(),
+    });
+    let what = || format!("writing {}", path.display());
+    let mut f = std::fs::File::create(&tmp).map_err(|e| Error::io(what(), e))?;
+    f.write_all(bytes).map_err(|e| Error::io(what(), e))?;
+    f.sync_all().map_err(|e| Error::io(what(), e))?;
+    drop(f);
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(what(), e))
+}
+
+/// Columns of `trace.csv`, in order.
+pub const TRACE_COLUMNS: &[&str] = &[
+    "t",
+    "entropy",
+    "energy",
+    "mass_a",
+    "T_mean",
+    "T_min",
+    "T_max",
+    "x_min",
+    "x_max",
+    "mu_min",
+    "mu_max",
+    "entropy_production",
+    "steps",
+    "rhs_evals",
+    "cpu_s",
+    "surface_energy",
+    "mu_total_min",
+    "mu_total_max",
+    "wall_s",
+];
+
+/// The trace, kept in memory and rewritten atomically at every output so that the file on
+/// disk is always a whole CSV of the outputs so far.
+#[derive(Debug)]
+pub struct Trace {
+    text: String,
+}
+
+impl Default for Trace {
+    fn default() -> Self {
+        Trace {
+            text: TRACE_COLUMNS.join(",") + "\n",
+        }
+    }
+}
+
+/// Work and time counters of one trace row.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Counters {
+    /// Steps so far.
+    pub steps: u64,
+    /// RHS evaluations so far.
+    pub rhs_evals: u64,
+    /// Process CPU seconds since the run started.
+    pub cpu_s: f64,
+    /// Wall seconds since the run started.
+    pub wall_s: f64,
+}
+
+impl Trace {
+    /// Appends the row of time `t`.
+    pub fn push(&mut self, t: f64, o: &Observables, c: &Counters) {
+        let f = fmt_f64;
+        let row = [
+            f(t),
+            f(o.entropy),
+            f(o.energy),
+            f(o.mass_a),
+            f(o.t_mean),
+            f(o.t_min),
+            f(o.t_max),
+            f(o.x_min),
+            f(o.x_max),
+            f(o.mu_min),
+            f(o.mu_max),
+            f(o.entropy_production),
+            c.steps.to_string(),
+            c.rhs_evals.to_string(),
+            f(c.cpu_s),
+            f(o.surface_energy),
+            f(o.mu_total_min),
+            f(o.mu_total_max),
+            f(c.wall_s),
+        ];
+        self.text.push_str(&row.join(","));
+        self.text.push('\n');
+    }
+
+    /// Writes the whole trace to `path`.
+    pub fn write(&self, path: &Path) -> Result<(), Error> {
+        write_atomic(path, self.text.as_bytes())
+    }
+}
+
+/// Writes `snapshots/NNNN.csv`: `i,px,py[,pz],x,U,T,mu` (and `mu_hat` with surface tension).
+pub fn write_snapshot_csv(path: &Path, model: &Model, y: &[f64]) -> Result<(), Error> {
+    let lat = model.lattice();
+    let fl = model.fluid();
+    let mut s = model.scratch();
+    model
+        .thermo_pass(y, &mut s)
+        .map_err(|e| Error::Run(format!("snapshot of an unphysical state: {e}")))?;
+    let st = model.terms().surface_tension;
+    let mut text = String::from(if lat.dim == 3 {
+        "i,px,py,pz,x,U,T,mu"
+    } else {
+        "i,px,py,x,U,T,mu"
+    });
+    text.push_str(if st { ",mu_hat\n" } else { "\n" });
+    for (i, p) in s.points.iter().enumerate() {
+        let pos = lat.position(i);
+        let x = y[2 * i];
+        text.push_str(&i.to_string());
+        for c in pos.iter().take(lat.dim) {
+            text.push(',');
+            text.push_str(&fmt_f64(*c));
+        }
+        for v in [x, y[2 * i + 1], p.t, fl.mu(x, p.t)] {
+            text.push(',');
+            text.push_str(&fmt_f64(v));
+        }
+        if st {
+            text.push(',');
+            text.push_str(&fmt_f64(p.mu_hat));
+        }
+        text.push('\n');
+    }
+    write_atomic(path, text.as_bytes())
+}
+
+/// Reads a snapshot CSV back into an interleaved state `[x_0, U_0, ...]` of `particles`.
+pub fn read_snapshot(path: &Path, particles: usize) -> Result<Vec<f64>, Error> {
+    let what = format!("reading snapshot {}", path.display());
+    let mut rdr =
+        csv::Reader::from_path(path).map_err(|e| Error::Refused(format!("{what}: {e}")))?;
+    let headers = rdr
+        .headers()
+        .map_err(|e| Error::Refused(format!("{what}: {e}")))?
+        .clone();
+    let col = |name: &str| {
+        headers
+            .iter()
+            .position(|h| h == name)
+            .ok_or_else(|| Error::Refused(format!("{what}: no column `{name}`")))
+    };
+    let (ci, cx, cu) = (col("i")?, col("x")?, col("U")?);
+    let mut y = vec![f64::NAN; 2 * particles];
+    let mut seen = vec![false; particles];
+    for (line, rec) in rdr.records().enumerate() {
+        let rec = rec.map_err(|e| Error::Refused(format!("{what}: {e}")))?;
+        let bad = |c: &str| Error::Refused(format!("{what}: row {}: bad `{c}`", line + 2));
+        let i: usize = rec
+            .get(ci)
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| bad("i"))?;
+        let x: f64 = rec
+            .get(cx)
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| bad("x"))?;
+        let u: f64 = rec
+            .get(cu)
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| bad("U"))?;
+        if i >= particles || seen[i] {
+            return Err(Error::Refused(format!(
+                "{what}: row {}: particle index {i} is out of range or repeated (the scene has {particles} particles)",
+                line + 2
+            )));
+        }
+        seen[i] = true;
+        y[2 * i] = x;
+        y[2 * i + 1] = u;
+    }
+    if let Some(missing) = seen.iter().position(|s| !s) {
+        return Err(Error::Refused(format!(
+            "{what}: particle {missing} is missing (the scene has {particles} particles)"
+        )));
+    }
+    Ok(y)
+}
+
+/// Writes a grey-scale PNG of a field on the lattice (the mid-plane slice in 3D), mapping
+/// `lo` to black and `hi` to white, `y` pointing up, enlarged to at least 256 pixels.
+pub fn write_field_png(
+    path: &Path,
+    model: &Model,
+    field: &[f64],
+    lo: f64,
+    hi: f64,
+) -> Result<(), Error> {
+    let lat = model.lattice();
+    let n = lat.n;
+    let zoom = 256_usize.div_ceil(n).max(1);
+    let side = n * zoom;
+    let z = if lat.dim == 3 { n / 2 } else { 0 };
+    let mut pixels = vec![0u8; side * side];
+    let span = if hi > lo { hi - lo } else { 1.0 };
+    for row in 0..side {
+        let iy = n - 1 - row / zoom;
+        for colp in 0..side {
+            let ix = colp / zoom;
+            let i = lat.index([ix as i64, iy as i64, z as i64]);
+            let v = ((field[i] - lo) / span).clamp(0.0, 1.0);
+            pixels[row * side + colp] = (v * 255.0).round() as u8;
+        }
+    }
+    let mut bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut bytes, side as u32, side as u32);
+        enc.set_color(png::ColorType::Grayscale);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc
+            .write_header()
+            .map_err(|e| Error::Run(format!("encoding {}: {e}", path.display())))?;
+        w.write_image_data(&pixels)
+            .map_err(|e| Error::Run(format!("encoding {}: {e}", path.display())))?;
+    }
+    write_atomic(path, &bytes)
+}

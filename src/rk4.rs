@@ -1,0 +1,98 @@
+//! The classical fixed-step fourth-order Runge-Kutta method: the paper's integrator and the
+//! cross-check of the implicit ones.
+
+use crate::error::Unphysical;
+use crate::model::{Model, Scratch};
+
+/// Work counters of an integration.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Stats {
+    /// Steps taken.
+    pub steps: u64,
+    /// Right-hand side evaluations.
+    pub rhs_evals: u64,
+}
+
+/// RK4 with its stage buffers, allocated once.
+#[derive(Clone, Debug)]
+pub struct Rk4 {
+    dt: f64,
+    k1: Vec<f64>,
+    k2: Vec<f64>,
+    k3: Vec<f64>,
+    k4: Vec<f64>,
+    tmp: Vec<f64>,
+    scratch: Scratch,
+    /// Counters since construction.
+    pub stats: Stats,
+}
+
+impl Rk4 {
+    /// RK4 for `model` with a step of at most `dt`.
+    pub fn new(model: &Model, dt: f64) -> Self {
+        let n = model.len();
+        Rk4 {
+            dt,
+            k1: vec![0.0; n],
+            k2: vec![0.0; n],
+            k3: vec![0.0; n],
+            k4: vec![0.0; n],
+            tmp: vec![0.0; n],
+            scratch: model.scratch(),
+            stats: Stats::default(),
+        }
+    }
+
+    /// The largest step.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Advances `y` from `t0` to `t1` in `ceil((t1 - t0)/dt)` equal steps, so every output
+    /// time is hit exactly and no step exceeds `dt`. On an unphysical stage, returns the
+    /// time of the step that failed; `y` then holds the last good state.
+    pub fn advance(
+        &mut self,
+        model: &Model,
+        y: &mut [f64],
+        t0: f64,
+        t1: f64,
+    ) -> Result<(), (Unphysical, f64)> {
+        let span = t1 - t0;
+        if span <= 0.0 {
+            return Ok(());
+        }
+        let steps = ((span / self.dt) * (1.0 - 1e-12)).ceil().max(1.0) as u64;
+        let h = span / steps as f64;
+        for k in 0..steps {
+            let t = t0 + h * k as f64;
+            self.step(model, y, h).map_err(|e| (e, t))?;
+        }
+        Ok(())
+    }
+
+    /// One step of size `h`; `y` is unchanged when a stage is unphysical.
+    pub fn step(&mut self, model: &Model, y: &mut [f64], h: f64) -> Result<(), Unphysical> {
+        let s = &mut self.scratch;
+        model.rhs(y, &mut self.k1, s)?;
+        for ((t, &y), &k) in self.tmp.iter_mut().zip(y.iter()).zip(&self.k1) {
+            *t = y + 0.5 * h * k;
+        }
+        model.rhs(&self.tmp, &mut self.k2, s)?;
+        for ((t, &y), &k) in self.tmp.iter_mut().zip(y.iter()).zip(&self.k2) {
+            *t = y + 0.5 * h * k;
+        }
+        model.rhs(&self.tmp, &mut self.k3, s)?;
+        for ((t, &y), &k) in self.tmp.iter_mut().zip(y.iter()).zip(&self.k3) {
+            *t = y + h * k;
+        }
+        model.rhs(&self.tmp, &mut self.k4, s)?;
+        self.stats.rhs_evals += 4;
+        let h6 = h / 6.0;
+        for (i, yi) in y.iter_mut().enumerate() {
+            *yi += h6 * (self.k1[i] + 2.0 * (self.k2[i] + self.k3[i]) + self.k4[i]);
+        }
+        self.stats.steps += 1;
+        Ok(())
+    }
+}

@@ -1,0 +1,364 @@
+//! A run: from a validated scene to its output directory.
+
+use crate::error::{Error, SceneError};
+use crate::initial::initial_state;
+use crate::model::{Model, Observables};
+use crate::output::{self, fmt_f64, Counters, Trace};
+use crate::rk4::Rk4;
+use crate::scene::ValidScene;
+use crate::stability::{spectral_radius, Spectral};
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Power iterations allowed for the RK4 stability estimate.
+pub const POWER_ITERATIONS: usize = 2000;
+
+/// How `rk4_dt_max` is obtained (reported beside it).
+pub const DT_MAX_METHOD: &str = "estimate: 2.785 / spectral radius of the Jacobian at the \
+     initial state, by power iteration on central finite-difference J v (converged to 1e-4)";
+
+/// Fraction of `rk4_dt_max` used when a scene gives no `solver.dt`.
+pub const DEFAULT_DT_FRACTION: f64 = 0.8;
+
+/// Options of `demix run` that are not part of the scene.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Output directory.
+    pub out: PathBuf,
+    /// Replace the outputs of an earlier run in `out`, and allow `dt > rk4_dt_max`.
+    pub force: bool,
+    /// Start from this snapshot instead of the scene's initial state.
+    pub init: Option<PathBuf>,
+    /// No progress bar.
+    pub quiet: bool,
+}
+
+/// The derived parameters of a scene (what `demix check` prints), at state `y0`.
+pub fn derived(scene: &ValidScene, model: &Model, spectral: &Spectral) -> Value {
+    let lat = model.lattice();
+    let k = model.kernel();
+    let fl = model.fluid();
+    let s = scene.scene();
+    let g = model.graph();
+    let terms = model.terms();
+    let t0 = s.initial.temperature;
+    let vol = lat.volume();
+    let sum_vf: f64 = g.f[g.offsets[0]..g.offsets[1]].iter().sum::<f64>() * vol;
+    json!({
+        "name": s.name,
+        "dim": lat.dim,
+        "particles": lat.len(),
+        "molecules_per_particle": fl.n_mol,
+        "molecules": fl.n_mol * lat.len() as f64,
+        "spacing": lat.spacing(),
+        "h": k.h(),
+        "particle_volume": vol,
+        "neighbours": g.neighbours(0).len(),
+        "pairs": g.pairs(),
+        "unknowns": model.len(),
+        "terms": {
+            "surface_tension": terms.surface_tension,
+            "soret": terms.soret,
+            "bath": false,
+        },
+        "jacobian_reach": if terms.surface_tension { "2h" } else { "h" },
+        "a": fl.a,
+        "critical_temperature": fl.critical_temperature(),
+        "density_sum_times_volume": g.density[0] * vol,
+        "sum_v_f_over_integral_f": sum_vf / k.integral_f(),
+        "fickian_diffusivity_at_t_init": t0.map(|t| s.transport.diffusion * t / fl.n0),
+        "thermal_diffusivity": 2.0 * s.transport.conductivity / (lat.dim as f64 * fl.n0),
+        "coexistence_at_t_init": t0.and_then(|t| fl.coexistence(t)).map(|(a, b)| [a, b]),
+        "spinodal_at_t_init": t0.and_then(|t| fl.spinodal(t)).map(|(a, b)| [a, b]),
+        "spectral_radius": spectral.rho,
+        "rk4_dt_max": spectral.rk4_dt_max,
+        "rk4_dt_max_method": DT_MAX_METHOD,
+        "power_iterations": spectral.iterations,
+        "output_times": scene.output_times().len(),
+        "snapshots": scene.snapshot_indices(),
+    })
+}
+
+/// Initial state of a run: the scene's, or a snapshot's.
+pub fn start_state(
+    scene: &ValidScene,
+    model: &Model,
+    init: Option<&Path>,
+) -> Result<Vec<f64>, Error> {
+    let y = match init {
+        Some(p) => output::read_snapshot(p, model.particles())?,
+        None => initial_state(scene),
+    };
+    let mut s = model.scratch();
+    model
+        .thermo_pass(&y, &mut s)
+        .map_err(|e| Error::Refused(format!("the initial state is not physical: {e}")))?;
+    Ok(y)
+}
+
+/// Demix writes these into a run directory; `--force` removes only these.
+const OUTPUTS: &[&str] = &["scene.json", "trace.csv", "summary.json", "snapshots"];
+
+fn prepare_dir(out: &Path, force: bool) -> Result<(), Error> {
+    if out.exists() {
+        let non_empty = std::fs::read_dir(out)
+            .map_err(|e| Error::io(format!("reading {}", out.display()), e))?
+            .next()
+            .is_some();
+        if non_empty && !force {
+            return Err(Error::Refused(format!(
+                "output directory {} exists and is not empty; choose another with --out, or \
+                 pass --force to replace the outputs of the earlier run",
+                out.display()
+            )));
+        }
+        for name in OUTPUTS {
+            let p = out.join(name);
+            let r = if p.is_dir() {
+                std::fs::remove_dir_all(&p)
+            } else if p.exists() {
+                std::fs::remove_file(&p)
+            } else {
+                Ok(())
+            };
+            r.map_err(|e| Error::io(format!("removing {}", p.display()), e))?;
+        }
+    }
+    std::fs::create_dir_all(out.join("snapshots"))
+        .map_err(|e| Error::io(format!("creating {}", out.display()), e))
+}
+
+/// Runs a scene with RK4, writing every output into `opts.out`. Returns the summary.
+pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Value, Error> {
+    let model = Model::new(&scene);
+    let mut y = start_state(&scene, &model, opts.init.as_deref())?;
+    let spectral = spectral_radius(&model, &y, POWER_ITERATIONS)
+        .map_err(|e| Error::Refused(format!("stability estimate failed: {e}")))?;
+    let dt = match scene.scene().solver.dt {
+        Some(dt) => {
+            if dt > spectral.rk4_dt_max && !opts.force {
+                return Err(SceneError::new(
+                    "solver.dt",
+                    fmt_f64(dt),
+                    format!(
+                        "<= rk4_dt_max = {} (the estimated RK4 stability limit of this scene; \
+                         pass --force to run anyway)",
+                        fmt_f64(spectral.rk4_dt_max)
+                    ),
+                )
+                .into());
+            }
+            dt
+        }
+        None => DEFAULT_DT_FRACTION * spectral.rk4_dt_max,
+    };
+    if !dt.is_finite() {
+        return Err(SceneError::new("solver.dt", fmt_f64(dt), "a finite step").into());
+    }
+    scene.set_dt(dt);
+    let info = derived(&scene, &model, &spectral);
+    prepare_dir(&opts.out, opts.force)?;
+    let scene_json = serde_json::to_string_pretty(scene.scene()).expect("scene serialises");
+    output::write_atomic(&opts.out.join("scene.json"), (scene_json + "\n").as_bytes())?;
+
+    let snaps = scene.snapshot_indices();
+    let times = scene.output_times().to_vec();
+    let t_end = *times.last().expect("a valid scene has outputs");
+    let mut rk = Rk4::new(&model, dt);
+    let mut scratch = model.scratch();
+    let mut trace = Trace::default();
+    let cpu0 = cpu_time::ProcessTime::now();
+    let wall0 = Instant::now();
+    let bar = progress_bar(opts.quiet);
+    let trace_path = opts.out.join("trace.csv");
+
+    let mut history = History::default();
+    let mut t = 0.0;
+    let mut failure: Option<Error> = None;
+    for k in 0..=times.len() {
+        if k > 0 {
+            let t1 = times[k - 1];
+            if let Err((what, at)) = rk.advance(&model, &mut y, t, t1) {
+                failure = Some(Error::Unphysical { what, t: at });
+                break;
+            }
+            t = t1;
+        }
+        let obs = match model.observe(&y, &mut scratch) {
+            Ok(o) => o,
+            Err(what) => {
+                failure = Some(Error::Unphysical { what, t });
+                break;
+            }
+        };
+        let c = Counters {
+            steps: rk.stats.steps,
+            rhs_evals: rk.stats.rhs_evals,
+            cpu_s: cpu0.elapsed().as_secs_f64(),
+            wall_s: wall0.elapsed().as_secs_f64(),
+        };
+        trace.push(t, &obs, &c);
+        trace.write(&trace_path)?;
+        history.push(&obs);
+        if snaps.contains(&k) {
+            write_snapshot(&opts.out, k, &model, &y, &obs)?;
+        }
+        bar.set_position((t / t_end * 1000.0).round() as u64);
+        bar.set_message(format!("t = {} / {}", fmt_f64(t), fmt_f64(t_end)));
+    }
+    bar.finish_and_clear();
+    let summary = summarise(&info, &model, &y, &history, &rk, t, failure.as_ref());
+    let text = serde_json::to_string_pretty(&summary).expect("summary serialises") + "\n";
+    output::write_atomic(&opts.out.join("summary.json"), text.as_bytes())?;
+    match failure {
+        Some(e) => Err(e),
+        None => Ok(summary),
+    }
+}
+
+fn progress_bar(quiet: bool) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(1000);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {msg}  [{elapsed_precise}, ETA {eta}]")
+            .expect("valid progress template"),
+    );
+    bar
+}
+
+fn write_snapshot(
+    dir: &Path,
+    k: usize,
+    model: &Model,
+    y: &[f64],
+    obs: &Observables,
+) -> Result<(), Error> {
+    let base = dir.join("snapshots").join(format!("{k:04}"));
+    output::write_snapshot_csv(&base.with_extension("csv"), model, y)?;
+    let x: Vec<f64> = y.iter().step_by(2).copied().collect();
+    output::write_field_png(&base.with_extension("png"), model, &x, 0.0, 1.0)?;
+    // The temperature field is worth a picture when it is not uniform to the eye.
+    if obs.t_max - obs.t_min > 1e-3 * obs.t_mean {
+        let mut s = model.scratch();
+        model
+            .thermo_pass(y, &mut s)
+            .map_err(|e| Error::Run(e.to_string()))?;
+        let t: Vec<f64> = s.points.iter().map(|p| p.t).collect();
+        let path = dir.join("snapshots").join(format!("{k:04}_T.png"));
+        output::write_field_png(&path, model, &t, obs.t_min, obs.t_max)?;
+    }
+    Ok(())
+}
+
+/// What the outputs so far say about the invariants.
+#[derive(Debug, Default)]
+struct History {
+    first: Option<Observables>,
+    last: Option<Observables>,
+    largest_entropy_decrease: f64,
+    entropy_decreases: usize,
+}
+
+impl History {
+    fn push(&mut self, o: &Observables) {
+        if let Some(prev) = &self.last {
+            let d = prev.entropy - o.entropy;
+            if d > 0.0 {
+                self.entropy_decreases += 1;
+                self.largest_entropy_decrease = self.largest_entropy_decrease.max(d);
+            }
+        }
+        if self.first.is_none() {
+            self.first = Some(*o);
+        }
+        self.last = Some(*o);
+    }
+}
+
+fn summarise(
+    info: &Value,
+    model: &Model,
+    y: &[f64],
+    h: &History,
+    rk: &Rk4,
+    t: f64,
+    failure: Option<&Error>,
+) -> Value {
+    let (Some(first), Some(last)) = (&h.first, &h.last) else {
+        return json!({
+            "status": "failed",
+            "error": failure.map(|e| e.to_string()),
+            "derived": info,
+        });
+    };
+    let energy_drift = (last.energy - first.energy) / first.energy_scale;
+    let mass_drift = (last.mass_a - first.mass_a) / first.mass_a;
+    json!({
+        "status": if failure.is_some() { "failed" } else { "complete" },
+        "error": failure.map(|e| e.to_string()),
+        "t": t,
+        "derived": info,
+        "solver": {
+            "method": "rk4",
+            "dt": rk.dt(),
+            "steps": rk.stats.steps,
+            "rhs_evals": rk.stats.rhs_evals,
+        },
+        "invariants": {
+            "energy_initial": first.energy,
+            "energy_final": last.energy,
+            "energy_drift_relative": energy_drift,
+            "mass_a_initial": first.mass_a,
+            "mass_a_final": last.mass_a,
+            "mass_a_drift_relative": mass_drift,
+            "entropy_initial": first.entropy,
+            "entropy_final": last.entropy,
+            "entropy_decreases_between_outputs": h.entropy_decreases,
+            "largest_entropy_decrease": h.largest_entropy_decrease,
+        },
+        "equilibrium": equilibrium_check(model, y, last),
+    })
+}
+
+/// Uniformity of `T` and `mu + mu_hat`, and, below `T_c`, the two phases against the
+/// coexistence curve at the final mean temperature (MODEL.md section 7).
+pub fn equilibrium_check(model: &Model, y: &[f64], o: &Observables) -> Value {
+    let fl = model.fluid();
+    let mut v = json!({
+        "T_mean": o.t_mean,
+        "T_spread": o.t_max - o.t_min,
+        "mu_total_spread": o.mu_total_max - o.mu_total_min,
+        "mu_spread": o.mu_max - o.mu_min,
+    });
+    let Some((xd, xl)) = fl.coexistence(o.t_mean) else {
+        v["phase_separated"] = json!(false);
+        return v;
+    };
+    // The coexistence curve is symmetric about 1/2 (see Fluid::coexistence): split there.
+    let split = 0.5 * (xd + xl);
+    let (mut nl, mut sl, mut nd, mut sd) = (0usize, 0.0, 0usize, 0.0);
+    for xi in y.iter().step_by(2) {
+        if *xi > split {
+            nl += 1;
+            sl += xi;
+        } else {
+            nd += 1;
+            sd += xi;
+        }
+    }
+    let separated = nl > 0 && nd > 0 && (o.x_max - o.x_min) > 0.5 * (xl - xd);
+    v["phase_separated"] = json!(separated);
+    v["coexistence_predicted"] = json!({"x_d": xd, "x_l": xl, "width": xl - xd});
+    if separated {
+        let (ml, md) = (sl / nl as f64, sd / nd as f64);
+        v["a_rich"] = json!({"count": nl, "x_mean": ml});
+        v["b_rich"] = json!({"count": nd, "x_mean": md});
+        v["width"] = json!(ml - md);
+        v["width_relative_error"] = json!((ml - md) / (xl - xd) - 1.0);
+        v["mu_l_minus_mu_d"] = json!(fl.mu(ml, o.t_mean) - fl.mu(md, o.t_mean));
+    }
+    v
+}

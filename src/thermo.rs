@@ -1,0 +1,145 @@
+//! Equations of state of one fluid particle (MODEL.md section 3), the coexistence curve and
+//! the spinodal (section 7).
+//!
+//! Units are the paper's molecular units: `k_B = 1`, `m0 = 1`, `T_c = 1`.
+
+/// The van der Waals binary fluid of one particle holding `n_mol` molecules.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Fluid {
+    /// Space dimension `D`.
+    pub dim: usize,
+    /// Reduced number density `n0 = n0* b`, in (0, 1).
+    pub n0: f64,
+    /// `alpha = 1 - a_AB / a`, in (0, 2).
+    pub alpha: f64,
+    /// `delta = (a_BB - a_AA) / (a_AA + a_BB)`, in (-1, 1).
+    pub delta: f64,
+    /// Attraction `a = 1 / (alpha n0)`, so that `T_c = alpha a n0 = 1`.
+    pub a: f64,
+    /// Molecules per fluid particle `N0` (also its mass `m`, since `m0 = 1`).
+    pub n_mol: f64,
+    /// Thermal wavelength at `T = 1`; shifts the entropy by a constant only.
+    pub lambda_c: f64,
+}
+
+impl Fluid {
+    /// The fluid of MODEL.md section 1 with `a = 1/(alpha n0)`.
+    pub fn new(dim: usize, n0: f64, alpha: f64, delta: f64, n_mol: f64, lambda_c: f64) -> Self {
+        Fluid {
+            dim,
+            n0,
+            alpha,
+            delta,
+            a: 1.0 / (alpha * n0),
+            n_mol,
+            lambda_c,
+        }
+    }
+
+    /// `g(x) = 2 alpha x^2 - 2 (alpha + delta) x + 1 + delta`.
+    #[inline]
+    pub fn g(&self, x: f64) -> f64 {
+        2.0 * self.alpha * x * x - 2.0 * (self.alpha + self.delta) * x + 1.0 + self.delta
+    }
+
+    /// Temperature `T(x, U) = (2/D) (U/N0 + n0 a g(x))`.
+    #[inline]
+    pub fn temperature(&self, x: f64, u: f64) -> f64 {
+        (2.0 / self.dim as f64) * (u / self.n_mol + self.n0 * self.a * self.g(x))
+    }
+
+    /// Internal energy `U(x, T) = N0 ((D/2) T - n0 a g(x))`.
+    #[inline]
+    pub fn energy(&self, x: f64, t: f64) -> f64 {
+        self.n_mol * (0.5 * self.dim as f64 * t - self.n0 * self.a * self.g(x))
+    }
+
+    /// `eps(x) = n0 a (alpha + delta - 2 alpha x)`, the "epsilon-bar" `(e_A - e_B)/m0`.
+    #[inline]
+    pub fn eps(&self, x: f64) -> f64 {
+        self.n0 * self.a * (self.alpha + self.delta - 2.0 * self.alpha * x)
+    }
+
+    /// Chemical potential per unit mass `mu(x, T) = -T ln((1-x)/x) + 2 eps(x)`.
+    #[inline]
+    pub fn mu(&self, x: f64, t: f64) -> f64 {
+        -t * ((1.0 - x) / x).ln() + 2.0 * self.eps(x)
+    }
+
+    /// `(d mu / d x)_T = T / (x (1-x)) - 4 alpha n0 a`.
+    #[inline]
+    pub fn dmu_dx(&self, x: f64, t: f64) -> f64 {
+        t / (x * (1.0 - x)) - 4.0 * self.alpha * self.n0 * self.a
+    }
+
+    /// Entropy of one particle `S(x, U)`, with `Lambda = lambda_c T^(-1/2)`.
+    pub fn entropy(&self, x: f64, u: f64) -> f64 {
+        let t = self.temperature(x, u);
+        self.entropy_xt(x, t)
+    }
+
+    /// Entropy of one particle at `(x, T)`.
+    pub fn entropy_xt(&self, x: f64, t: f64) -> f64 {
+        let d = self.dim as f64;
+        // ln(n0 Lambda^D / (1 - n0)) with Lambda^D = lambda_c^D T^(-D/2).
+        let ln_arg = (self.n0 / (1.0 - self.n0)).ln() + d * self.lambda_c.ln() - 0.5 * d * t.ln();
+        self.n_mol * (0.5 * (d + 2.0) - ln_arg) - self.n_mol * mixing(x)
+    }
+
+    /// Critical temperature `T_c = alpha a n0` (equal to 1 by the choice of `a`).
+    pub fn critical_temperature(&self) -> f64 {
+        self.alpha * self.a * self.n0
+    }
+
+    /// Spinodal mass fractions at temperature `t`: the roots of `(d mu/d x)_T = 0`,
+    /// `T = 4 alpha a n0 x (1 - x)`. `None` above the critical temperature.
+    pub fn spinodal(&self, t: f64) -> Option<(f64, f64)> {
+        let tc = self.critical_temperature();
+        if !(t > 0.0 && t < tc) {
+            return None;
+        }
+        let r = (1.0 - t / tc).sqrt();
+        Some((0.5 * (1.0 - r), 0.5 * (1.0 + r)))
+    }
+
+    /// Coexisting mass fractions `(x_d, x_l)` at temperature `t`, `x_d < 1/2 < x_l`.
+    ///
+    /// The free energy per particle minus a linear function of `x` is symmetric about
+    /// `x = 1/2` for every `alpha` and `delta` (its non-linear part is
+    /// `T [x ln x + (1-x) ln(1-x)] + 2 x^2` once `a = 1/(alpha n0)`), so the common tangent
+    /// touches at `x_d = 1 - x_l`, and `x_l` is the root in (1/2, 1) of
+    /// `mu(x, T) = mu(1 - x, T)`, found by bisection to round-off. `None` at or above `T_c`.
+    pub fn coexistence(&self, t: f64) -> Option<(f64, f64)> {
+        if !(t > 0.0 && t < self.critical_temperature()) {
+            return None;
+        }
+        let phi = |x: f64| self.mu(x, t) - self.mu(1.0 - x, t);
+        // phi < 0 just above 1/2 (inside the spinodal), phi -> +inf as x -> 1.
+        let (_, spin_hi) = self.spinodal(t)?;
+        let mut lo = 0.5 * (0.5 + spin_hi);
+        let mut hi = 1.0;
+        if phi(lo) >= 0.0 {
+            lo = 0.5;
+        }
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if mid <= lo || mid >= hi {
+                break;
+            }
+            let p = phi(mid);
+            if p.is_nan() || p > 0.0 {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        let xl = 0.5 * (lo + hi);
+        Some((1.0 - xl, xl))
+    }
+}
+
+/// The ideal mixing term `x ln x + (1-x) ln(1-x)`.
+#[inline]
+pub fn mixing(x: f64) -> f64 {
+    x * x.ln() + (1.0 - x) * (1.0 - x).ln()
+}
