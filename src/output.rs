@@ -155,8 +155,17 @@ pub fn write_snapshot_csv(path: &Path, model: &Model, y: &[f64]) -> Result<(), E
     write_atomic(path, text.as_bytes())
 }
 
-/// Reads a snapshot CSV back into an interleaved state `[x_0, U_0, ...]` of `particles`.
-pub fn read_snapshot(path: &Path, particles: usize) -> Result<Vec<f64>, Error> {
+/// Reads a snapshot CSV back into an interleaved state `[x_0, U_0, ...]`, checking that it
+/// was written on the same lattice (particle count and positions).
+///
+/// The snapshot's `T` column must agree with `T(x, U)` of `fluid`, so a snapshot written
+/// with other fluid parameters (density, box, alpha, delta) is refused, not reinterpreted.
+pub fn read_snapshot(
+    path: &Path,
+    lattice: &crate::lattice::Lattice,
+    fluid: &crate::thermo::Fluid,
+) -> Result<Vec<f64>, Error> {
+    let particles = lattice.len();
     let what = format!("reading snapshot {}", path.display());
     let mut rdr =
         csv::Reader::from_path(path).map_err(|e| Error::Refused(format!("{what}: {e}")))?;
@@ -170,11 +179,32 @@ pub fn read_snapshot(path: &Path, particles: usize) -> Result<Vec<f64>, Error> {
             .position(|h| h == name)
             .ok_or_else(|| Error::Refused(format!("{what}: no column `{name}`")))
     };
-    let (ci, cx, cu) = (col("i")?, col("x")?, col("U")?);
+    let (ci, cx, cu, ct) = (col("i")?, col("x")?, col("U")?, col("T")?);
+    let axes = ["px", "py", "pz"];
+    let cp: Vec<usize> = axes[..lattice.dim]
+        .iter()
+        .map(|a| col(a))
+        .collect::<Result<_, _>>()?;
     let mut y = vec![f64::NAN; 2 * particles];
     let mut seen = vec![false; particles];
-    for (line, rec) in rdr.records().enumerate() {
-        let rec = rec.map_err(|e| Error::Refused(format!("{what}: {e}")))?;
+    let records: Vec<csv::StringRecord> = rdr
+        .records()
+        .collect::<Result<_, _>>()
+        .map_err(|e| Error::Refused(format!("{what}: {e}")))?;
+    if records.len() != particles {
+        return Err(Error::Refused(format!(
+            "{what}: it holds {} particles, but the scene has {particles} particles (particle {} \
+             is {})",
+            records.len(),
+            records.len().min(particles),
+            if records.len() < particles {
+                "missing"
+            } else {
+                "out of range"
+            }
+        )));
+    }
+    for (line, rec) in records.iter().enumerate() {
         let bad = |c: &str| Error::Refused(format!("{what}: row {}: bad `{c}`", line + 2));
         let i: usize = rec
             .get(ci)
@@ -192,6 +222,33 @@ pub fn read_snapshot(path: &Path, particles: usize) -> Result<Vec<f64>, Error> {
             return Err(Error::Refused(format!(
                 "{what}: row {}: particle index {i} is out of range or repeated (the scene has {particles} particles)",
                 line + 2
+            )));
+        }
+        let pos = lattice.position(i);
+        for (d, &c) in cp.iter().enumerate() {
+            let p: f64 = rec
+                .get(c)
+                .and_then(|v| v.parse().ok())
+                .ok_or_else(|| bad(axes[d]))?;
+            if (p - pos[d]).abs() > 1e-9 * lattice.side {
+                return Err(Error::Refused(format!(
+                    "{what}: particle {i} is at {} = {p}, but this scene puts it at {}; the \
+                     snapshot was written on another lattice (box or particles_per_side)",
+                    axes[d],
+                    fmt_f64(pos[d])
+                )));
+            }
+        }
+        let t: f64 = rec
+            .get(ct)
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| bad("T"))?;
+        let t_here = fluid.temperature(x, u);
+        if !((t_here - t).abs() <= 1e-9 * t.abs().max(1e-300)) {
+            return Err(Error::Refused(format!(
+                "{what}: particle {i} has T = {t} in the snapshot but T(x, U) = {} with this \
+                 scene's fluid; the snapshot was written with other fluid parameters",
+                fmt_f64(t_here)
             )));
         }
         seen[i] = true;

@@ -87,7 +87,7 @@ pub fn start_state(
     init: Option<&Path>,
 ) -> Result<Vec<f64>, Error> {
     let y = match init {
-        Some(p) => output::read_snapshot(p, model.particles())?,
+        Some(p) => output::read_snapshot(p, model.lattice(), model.fluid())?,
         None => initial_state(scene),
     };
     let mut s = model.scratch();
@@ -100,19 +100,27 @@ pub fn start_state(
 /// Demix writes these into a run directory; `--force` removes only these.
 const OUTPUTS: &[&str] = &["scene.json", "trace.csv", "summary.json", "snapshots"];
 
-fn prepare_dir(out: &Path, force: bool) -> Result<(), Error> {
-    if out.exists() {
+/// Refuses a non-empty output directory unless `force`.
+fn refuse_existing(out: &Path, force: bool) -> Result<(), Error> {
+    if out.exists() && !force {
         let non_empty = std::fs::read_dir(out)
             .map_err(|e| Error::io(format!("reading {}", out.display()), e))?
             .next()
             .is_some();
-        if non_empty && !force {
+        if non_empty {
             return Err(Error::Refused(format!(
                 "output directory {} exists and is not empty; choose another with --out, or \
                  pass --force to replace the outputs of the earlier run",
                 out.display()
             )));
         }
+    }
+    Ok(())
+}
+
+fn prepare_dir(out: &Path, force: bool) -> Result<(), Error> {
+    refuse_existing(out, force)?;
+    if out.exists() {
         for name in OUTPUTS {
             let p = out.join(name);
             let r = if p.is_dir() {
@@ -131,6 +139,7 @@ fn prepare_dir(out: &Path, force: bool) -> Result<(), Error> {
 
 /// Runs a scene with RK4, writing every output into `opts.out`. Returns the summary.
 pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Value, Error> {
+    refuse_existing(&opts.out, opts.force)?;
     let model = Model::new(&scene);
     let mut y = start_state(&scene, &model, opts.init.as_deref())?;
     let spectral = spectral_radius(&model, &y, POWER_ITERATIONS)
@@ -148,6 +157,13 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Value, Error> {
                     ),
                 )
                 .into());
+            }
+            if dt > spectral.rk4_dt_max && !opts.quiet {
+                eprintln!(
+                    "demix: warning: solver.dt = {} exceeds rk4_dt_max = {}; running anyway (--force)",
+                    fmt_f64(dt),
+                    fmt_f64(spectral.rk4_dt_max)
+                );
             }
             dt
         }

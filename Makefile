@@ -1,0 +1,33 @@
+# demix: the two set-up commands are `make run` and `make test`.
+CARGO ?= cargo
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+STAMP := $(shell date +%Y%m%d-%H%M%S)
+
+.PHONY: deps build run test lint bench clean
+
+# sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang.
+deps:
+	@if ! command -v cmake >/dev/null 2>&1 || ! { ldconfig -p 2>/dev/null | grep -q libclang || ls /usr/lib/llvm-*/lib/libclang*.so* >/dev/null 2>&1; }; then \
+		echo "installing cmake and libclang (needed to build SUNDIALS)"; \
+		$(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq cmake libclang-dev clang >/dev/null; \
+	fi
+
+build: deps
+	$(CARGO) build --release
+
+# The default scene, into a new directory each time (outputs are never overwritten).
+run: build
+	./target/release/demix run quickstart --out runs/quickstart-$(STAMP)
+
+lint: deps
+	$(CARGO) fmt --check
+	$(CARGO) clippy --release --all-targets -- -D warnings
+
+test: lint
+	$(CARGO) test --release
+
+bench: build
+	$(CARGO) bench
+
+clean:
+	$(CARGO) clean

@@ -1,0 +1,823 @@
+//! Bad input to the real `demix` binary: every class of invalid scene, unknown keys, bad
+//! `--set` overrides, an existing output directory, an RK4 step above its stability limit,
+//! bad `--init` snapshots, an unknown built-in scene and a bad `thermo` argument.
+//!
+//! Every invalid input must give a clean error (exit status 2 for input the user can fix,
+//! and never a panic) whose message names the key and the offending value.
+
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use tempfile::TempDir;
+
+/// What one run of the binary gave.
+struct Outcome {
+    code: Option<i32>,
+    stdout: String,
+    stderr: String,
+}
+
+/// Runs `demix args...` and checks that it did not panic, whatever else it did.
+fn demix<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Outcome {
+    let out = Command::new(env!("CARGO_BIN_EXE_demix"))
+        .args(args)
+        .output()
+        .expect("the demix binary starts");
+    let o = Outcome {
+        code: out.status.code(),
+        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+    };
+    assert!(
+        !o.stderr.contains("panicked"),
+        "demix panicked on {:?}:\n{}",
+        args.iter().map(|a| a.as_ref()).collect::<Vec<_>>(),
+        o.stderr
+    );
+    o
+}
+
+/// Asserts exit status 2 and that stderr contains every one of `needles`.
+#[track_caller]
+fn assert_exit2(o: &Outcome, needles: &[&str]) {
+    assert_eq!(
+        o.code,
+        Some(2),
+        "expected exit status 2; stdout:\n{}\nstderr:\n{}",
+        o.stdout,
+        o.stderr
+    );
+    assert!(
+        o.stderr.contains("demix: error:"),
+        "no error line in stderr:\n{}",
+        o.stderr
+    );
+    for n in needles {
+        assert!(o.stderr.contains(n), "stderr lacks {n:?}:\n{}", o.stderr);
+    }
+}
+
+#[track_caller]
+fn assert_success(o: &Outcome) {
+    assert_eq!(
+        o.code,
+        Some(0),
+        "expected success; stdout:\n{}\nstderr:\n{}",
+        o.stdout,
+        o.stderr
+    );
+}
+
+/// A small valid scene: 8x8 particles, T = 0.6, a run of t_end = 1 with two outputs.
+fn base_scene() -> Value {
+    json!({
+        "name": "tiny",
+        "description": "bad-input test scene",
+        "lattice": { "dim": 2, "particles_per_side": 8, "box": 40, "overlap": 2.5 },
+        "fluid": { "density": 0.3, "alpha": 1, "delta": 0 },
+        "transport": { "diffusion": 0.01, "soret": 0, "conductivity": 0.45 },
+        "surface_tension": 0,
+        "initial": { "mass_fraction": 0.5, "temperature": 0.6, "noise": 0.002, "seed": 1 },
+        "run": { "t_end": 1, "outputs": 2, "spacing": "linear", "snapshots": 1 },
+        "solver": { "method": "rk4" }
+    })
+}
+
+/// Sets the dotted key `path` of `scene` to `value`, creating sections as needed.
+fn set(scene: &mut Value, path: &str, value: Value) {
+    let mut node = scene;
+    let parts: Vec<&str> = path.split('.').collect();
+    for p in &parts[..parts.len() - 1] {
+        node = node
+            .as_object_mut()
+            .expect("a section")
+            .entry(p.to_string())
+            .or_insert_with(|| json!({}));
+    }
+    node.as_object_mut()
+        .expect("a section")
+        .insert(parts[parts.len() - 1].to_string(), value);
+}
+
+/// Removes the dotted key `path` of `scene`.
+fn remove(scene: &mut Value, path: &str) {
+    let (section, key) = path.rsplit_once('.').expect("a dotted key");
+    scene[section]
+        .as_object_mut()
+        .expect("a section")
+        .remove(key)
+        .expect("the key was there");
+}
+
+/// Writes `text` as `scene.json` in `dir`.
+fn write_text(dir: &Path, text: &str) -> PathBuf {
+    let p = dir.join("scene.json");
+    std::fs::write(&p, text).expect("write scene");
+    p
+}
+
+fn write_scene(dir: &Path, scene: &Value) -> PathBuf {
+    write_text(dir, &serde_json::to_string_pretty(scene).unwrap())
+}
+
+/// `demix check` on `scene`.
+fn check(scene: &Value, extra: &[&str]) -> Outcome {
+    let dir = TempDir::new().unwrap();
+    let p = write_scene(dir.path(), scene);
+    let mut args = vec!["check".to_string(), p.to_string_lossy().into_owned()];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    demix(&args)
+}
+
+/// The base scene with the given keys replaced must be refused by `demix check` with exit
+/// status 2 and a message containing every one of `needles`.
+#[track_caller]
+fn assert_refused(changes: &[(&str, Value)], needles: &[&str]) {
+    let mut s = base_scene();
+    for (k, v) in changes {
+        set(&mut s, k, v.clone());
+    }
+    let o = check(&s, &[]);
+    assert_exit2(&o, needles);
+    assert!(
+        o.stderr.contains("invalid scene"),
+        "not reported as an invalid scene:\n{}",
+        o.stderr
+    );
+}
+
+/// The base scene with the given keys replaced must pass `demix check`.
+#[track_caller]
+fn assert_accepted(changes: &[(&str, Value)]) -> Value {
+    let mut s = base_scene();
+    for (k, v) in changes {
+        set(&mut s, k, v.clone());
+    }
+    let o = check(&s, &[]);
+    assert_success(&o);
+    serde_json::from_str(&o.stdout).expect("check prints JSON")
+}
+
+/// Run arguments that keep quickstart tiny: t_end = 10, two outputs, one snapshot.
+const TINY_QUICKSTART: &[&str] = &[
+    "--quiet",
+    "--set",
+    "run.t_end=10",
+    "--set",
+    "run.outputs=2",
+    "--set",
+    "run.snapshots=1",
+    // quickstart's first_output is 100, beyond t_end = 10: use linear spacing instead.
+    "--set",
+    "run.spacing=linear",
+];
+
+fn run_quickstart(out: &Path, extra: &[&str]) -> Outcome {
+    let mut args = vec![
+        "run".to_string(),
+        "quickstart".into(),
+        "--out".into(),
+        out.to_string_lossy().into_owned(),
+    ];
+    args.extend(TINY_QUICKSTART.iter().map(|s| s.to_string()));
+    args.extend(extra.iter().map(|s| s.to_string()));
+    demix(&args)
+}
+
+// ---------------------------------------------------------------------------------------
+// The control: the base scene is valid, so every refusal below is due to its one change.
+
+#[test]
+fn base_scene_is_valid() {
+    let info = assert_accepted(&[]);
+    assert_eq!(info["particles"], json!(64));
+    assert_eq!(info["name"], json!("tiny"));
+}
+
+// ---------------------------------------------------------------------------------------
+// 1. Each class of invalid scene.
+
+#[test]
+fn density_outside_unit_interval() {
+    assert_refused(
+        &[("fluid.density", json!(0))],
+        &["`fluid.density` = 0;", "(0, 1)"],
+    );
+    assert_refused(
+        &[("fluid.density", json!(1.2))],
+        &["`fluid.density` = 1.2;", "(0, 1)"],
+    );
+    assert_refused(
+        &[("fluid.density", json!(-0.3))],
+        &["`fluid.density` = -0.3;"],
+    );
+    assert_refused(&[("fluid.density", json!(1))], &["`fluid.density` = 1;"]);
+}
+
+#[test]
+fn mass_fraction_outside_unit_interval() {
+    assert_refused(
+        &[("initial.mass_fraction", json!(0))],
+        &["`initial.mass_fraction` = 0;", "(0, 1)"],
+    );
+    assert_refused(
+        &[("initial.mass_fraction", json!(1))],
+        &["`initial.mass_fraction` = 1;"],
+    );
+    assert_refused(
+        &[("initial.mass_fraction", json!(1.5))],
+        &["`initial.mass_fraction` = 1.5;"],
+    );
+}
+
+#[test]
+fn temperature_not_positive() {
+    assert_refused(
+        &[("initial.temperature", json!(0))],
+        &["`initial.temperature` = 0;", "> 0"],
+    );
+    assert_refused(
+        &[("initial.temperature", json!(-0.5))],
+        &["`initial.temperature` = -0.5;"],
+    );
+}
+
+#[test]
+fn alpha_outside_0_2() {
+    assert_refused(
+        &[("fluid.alpha", json!(0))],
+        &["`fluid.alpha` = 0;", "(0, 2)"],
+    );
+    assert_refused(&[("fluid.alpha", json!(2))], &["`fluid.alpha` = 2;"]);
+    assert_refused(&[("fluid.alpha", json!(2.5))], &["`fluid.alpha` = 2.5;"]);
+}
+
+#[test]
+fn delta_outside_minus1_1() {
+    assert_refused(
+        &[("fluid.delta", json!(-1))],
+        &["`fluid.delta` = -1;", "(-1, 1)"],
+    );
+    assert_refused(&[("fluid.delta", json!(1))], &["`fluid.delta` = 1;"]);
+    assert_refused(&[("fluid.delta", json!(1.5))], &["`fluid.delta` = 1.5;"]);
+}
+
+#[test]
+fn negative_diffusion() {
+    assert_refused(
+        &[("transport.diffusion", json!(-0.01))],
+        &["`transport.diffusion` = -0.01;", ">= 0"],
+    );
+}
+
+#[test]
+fn negative_conductivity() {
+    assert_refused(
+        &[("transport.conductivity", json!(-0.45))],
+        &["`transport.conductivity` = -0.45;", ">= 0"],
+    );
+}
+
+#[test]
+fn negative_surface_tension() {
+    assert_refused(
+        &[("surface_tension", json!(-0.5))],
+        &["`surface_tension` = -0.5;", ">= 0"],
+    );
+}
+
+#[test]
+fn lattice_dim_4() {
+    assert_refused(
+        &[("lattice.dim", json!(4))],
+        &["`lattice.dim` = 4;", "2 or 3"],
+    );
+    assert_refused(&[("lattice.dim", json!(1))], &["`lattice.dim` = 1;"]);
+}
+
+#[test]
+fn overlap_not_above_one() {
+    assert_refused(
+        &[("lattice.overlap", json!(1))],
+        &["`lattice.overlap` = 1;", "> 1"],
+    );
+    assert_refused(
+        &[("lattice.overlap", json!(0.5))],
+        &["`lattice.overlap` = 0.5;"],
+    );
+}
+
+#[test]
+fn lattice_too_small_for_its_overlap() {
+    // 2 * overlap = 5: n = 5 puts a particle's periodic image inside its kernel range.
+    assert_refused(
+        &[("lattice.particles_per_side", json!(5))],
+        &["`lattice.particles_per_side` = 5;", "2 * overlap = 5"],
+    );
+    let info = assert_accepted(&[("lattice.particles_per_side", json!(6))]);
+    assert_eq!(info["particles"], json!(36));
+    // The same through --set on the built-in quickstart (overlap 2.5 too).
+    let o = demix(&[
+        "check",
+        "quickstart",
+        "--set",
+        "lattice.particles_per_side=5",
+    ]);
+    assert_exit2(&o, &["`lattice.particles_per_side` = 5;"]);
+    let o = demix(&[
+        "check",
+        "quickstart",
+        "--set",
+        "lattice.particles_per_side=6",
+    ]);
+    assert_success(&o);
+}
+
+#[test]
+fn soret_violating_entropy_bound() {
+    // 4 D0 kappa = 0.018 and T = 0.6: |S0| <= sqrt(0.03) = 0.173.
+    assert_refused(
+        &[("transport.soret", json!(0.5))],
+        &["`transport.soret` = 0.5;", "S0^2 T <= 4 D0 kappa"],
+    );
+    assert_refused(
+        &[("transport.soret", json!(-0.5))],
+        &["`transport.soret` = -0.5;"],
+    );
+    // With no conductivity, any non-zero Soret coefficient violates the bound.
+    assert_refused(
+        &[
+            ("transport.soret", json!(0.01)),
+            ("transport.conductivity", json!(0)),
+        ],
+        &["`transport.soret` = 0.01;"],
+    );
+    let info = assert_accepted(&[("transport.soret", json!(0.1))]);
+    assert_eq!(info["terms"]["soret"], json!(true));
+}
+
+#[test]
+fn noise_so_large_x_leaves_unit_interval() {
+    // x (1 + 2 * 0.6) = 1.1 > 1 for mass_fraction 0.5.
+    assert_refused(
+        &[("initial.noise", json!(0.6))],
+        &["`initial.noise` = 0.6;", "stays in (0, 1)"],
+    );
+    assert_refused(&[("initial.noise", json!(1))], &["`initial.noise` = 1;"]);
+    assert_refused(
+        &[("initial.noise", json!(-0.1))],
+        &["`initial.noise` = -0.1;"],
+    );
+    // Near the edge a noise that is fine at x = 0.5 is not.
+    assert_accepted(&[("initial.noise", json!(0.3))]);
+    assert_refused(
+        &[
+            ("initial.noise", json!(0.3)),
+            ("initial.mass_fraction", json!(0.9)),
+        ],
+        &["`initial.noise` = 0.3;"],
+    );
+}
+
+#[test]
+fn energy_per_molecule_too_low() {
+    // alpha = 1, delta = 0: T = e + g(x) with g(1/2) = 1/2, so e = -0.6 gives T = -0.1.
+    let mut s = base_scene();
+    remove(&mut s, "initial.temperature");
+    set(&mut s, "initial.energy_per_molecule", json!(-0.6));
+    let o = check(&s, &[]);
+    assert_exit2(&o, &["`initial.energy_per_molecule` = -0.6;", "T > 0"]);
+    // And e = 0.1 is fine (T = 0.6).
+    set(&mut s, "initial.energy_per_molecule", json!(0.1));
+    assert_success(&check(&s, &[]));
+}
+
+#[test]
+fn both_temperature_and_energy_given() {
+    assert_refused(
+        &[("initial.energy_per_molecule", json!(0.1))],
+        &[
+            "`initial` = both temperature and energy_per_molecule",
+            "exactly one",
+        ],
+    );
+}
+
+#[test]
+fn neither_temperature_nor_energy_given() {
+    let mut s = base_scene();
+    remove(&mut s, "initial.temperature");
+    let o = check(&s, &[]);
+    assert_exit2(
+        &o,
+        &[
+            "`initial` = neither temperature nor energy_per_molecule",
+            "exactly one",
+        ],
+    );
+}
+
+#[test]
+fn t_end_not_positive() {
+    assert_refused(&[("run.t_end", json!(0))], &["`run.t_end` = 0;", "> 0"]);
+    assert_refused(&[("run.t_end", json!(-5))], &["`run.t_end` = -5;"]);
+}
+
+#[test]
+fn output_times_not_increasing() {
+    assert_refused(
+        &[("run.outputs", json!([0.5, 0.5, 1]))],
+        &["`run.outputs[1]` = 0.5;", "strictly increasing"],
+    );
+    assert_refused(
+        &[("run.outputs", json!([0.8, 0.3, 1]))],
+        &["`run.outputs[1]` = 0.3;"],
+    );
+    // Beyond t_end = 1.
+    assert_refused(
+        &[("run.outputs", json!([0.5, 2]))],
+        &["`run.outputs[1]` = 2;"],
+    );
+    assert_refused(&[("run.outputs", json!([]))], &["`run.outputs`"]);
+    let info = assert_accepted(&[("run.outputs", json!([0.25, 0.5, 1]))]);
+    assert_eq!(info["output_times"], json!(3));
+}
+
+#[test]
+fn solver_dt_not_positive() {
+    assert_refused(&[("solver.dt", json!(0))], &["`solver.dt` = 0;", "> 0"]);
+    assert_refused(&[("solver.dt", json!(-0.1))], &["`solver.dt` = -0.1;"]);
+}
+
+#[test]
+fn rtol_out_of_range() {
+    assert_refused(
+        &[("solver.rtol", json!(0))],
+        &["`solver.rtol` = 0;", "(0, 1)"],
+    );
+    assert_refused(&[("solver.rtol", json!(1.5))], &["`solver.rtol` = 1.5;"]);
+}
+
+#[test]
+fn cvode_not_wired_in() {
+    assert_refused(
+        &[("solver.method", json!("cvode"))],
+        &["`solver.method` = cvode;", "rk4"],
+    );
+    assert_refused(
+        &[("solver.method", json!("ida"))],
+        &["`solver.method` = ida;"],
+    );
+    // A method that does not exist at all is a parse error naming the key.
+    assert_refused(
+        &[("solver.method", json!("euler"))],
+        &["`solver.method`", "euler"],
+    );
+}
+
+#[test]
+fn non_number_for_a_number_key() {
+    assert_refused(
+        &[("fluid.density", json!("thick"))],
+        &["`fluid.density`", "thick"],
+    );
+    assert_refused(
+        &[("lattice.particles_per_side", json!(8.5))],
+        &["`lattice.particles_per_side`"],
+    );
+    assert_refused(&[("run.t_end", json!(null))], &["`run.t_end`"]);
+    // And through --set: a value that is not JSON is read as a string.
+    let o = check(&base_scene(), &["--set", "run.t_end=soon"]);
+    assert_exit2(&o, &["`run.t_end`", "soon"]);
+}
+
+#[test]
+fn malformed_json() {
+    let dir = TempDir::new().unwrap();
+    let p = write_text(
+        dir.path(),
+        "{ \"name\": \"tiny\", \"lattice\": { \"dim\": 2 ",
+    );
+    let o = demix(&["check".as_ref(), p.as_os_str()]);
+    assert_exit2(&o, &["invalid scene", "valid JSON", "line 1"]);
+    let p = write_text(dir.path(), "{ name: tiny }");
+    let o = demix(&["check".as_ref(), p.as_os_str()]);
+    assert_exit2(&o, &["valid JSON"]);
+}
+
+#[test]
+fn invalid_scene_refused_by_run_before_any_output() {
+    let dir = TempDir::new().unwrap();
+    let mut s = base_scene();
+    set(&mut s, "fluid.density", json!(1.2));
+    let p = write_scene(dir.path(), &s);
+    let out = dir.path().join("out");
+    let o = demix(&[
+        "run".as_ref(),
+        p.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+    ]);
+    assert_exit2(&o, &["`fluid.density` = 1.2;"]);
+    assert!(!out.exists(), "an invalid scene created its output dir");
+}
+
+// ---------------------------------------------------------------------------------------
+// 2. Unknown keys.
+
+#[test]
+fn unknown_top_level_key() {
+    assert_refused(&[("colour", json!("red"))], &["`colour`", "unknown field"]);
+}
+
+#[test]
+fn unknown_key_in_a_section() {
+    assert_refused(
+        &[("lattice.foo", json!(1))],
+        &["`lattice.foo`", "unknown field `foo`"],
+    );
+    assert_refused(
+        &[("initial.temprature", json!(0.6))],
+        &["`initial.temprature`", "unknown field"],
+    );
+    // A section that does not exist.
+    assert_refused(&[("bath.temperature", json!(0.6))], &["`bath`"]);
+}
+
+#[test]
+fn unknown_key_by_set() {
+    let o = check(&base_scene(), &["--set", "lattice.foo=1"]);
+    assert_exit2(&o, &["`lattice.foo`", "unknown field"]);
+}
+
+// ---------------------------------------------------------------------------------------
+// 3. --set overrides.
+
+#[test]
+fn set_out_of_range_value() {
+    let o = demix(&["check", "quickstart", "--set", "fluid.density=2"]);
+    assert_exit2(&o, &["`fluid.density` = 2;", "(0, 1)"]);
+    // A file scene too.
+    let o = check(&base_scene(), &["--set", "fluid.density=2"]);
+    assert_exit2(&o, &["`fluid.density` = 2;"]);
+}
+
+#[test]
+fn set_without_equals() {
+    let o = demix(&["check", "quickstart", "--set", "bogus"]);
+    assert_exit2(&o, &["`--set` = bogus;", "KEY=VALUE"]);
+    let o = demix(&["check", "quickstart", "--set", "fluid..density=0.3"]);
+    assert_exit2(&o, &["`--set`", "dotted key"]);
+}
+
+#[test]
+fn set_temperature_replaces_energy_per_molecule() {
+    let mut s = base_scene();
+    remove(&mut s, "initial.temperature");
+    set(&mut s, "initial.energy_per_molecule", json!(0.1));
+    // Without the override the scene has no temperature, so no Fickian diffusivity at it.
+    let o = check(&s, &[]);
+    assert_success(&o);
+    let info: Value = serde_json::from_str(&o.stdout).unwrap();
+    assert_eq!(info["fickian_diffusivity_at_t_init"], Value::Null);
+    // With it, T = 0.9 replaces e (rather than clashing with it): D0 T / n0 = 0.03.
+    let o = check(&s, &["--set", "initial.temperature=0.9"]);
+    assert_success(&o);
+    let info: Value = serde_json::from_str(&o.stdout).unwrap();
+    let d = info["fickian_diffusivity_at_t_init"]
+        .as_f64()
+        .expect("a diffusivity at the given temperature");
+    assert!((d - 0.01 * 0.9 / 0.3).abs() < 1e-12, "D = {d}");
+    // The reverse replacement works too, on a scene that gives a temperature.
+    let o = check(&base_scene(), &["--set", "initial.energy_per_molecule=0.1"]);
+    assert_success(&o);
+    let info: Value = serde_json::from_str(&o.stdout).unwrap();
+    assert_eq!(info["fickian_diffusivity_at_t_init"], Value::Null);
+}
+
+// ---------------------------------------------------------------------------------------
+// 4. An existing non-empty output directory.
+
+#[test]
+fn existing_output_dir_is_not_overwritten() {
+    let dir = TempDir::new().unwrap();
+    let out = dir.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    let keep = out.join("keep.txt");
+    std::fs::write(&keep, "precious\n").unwrap();
+
+    let o = run_quickstart(&out, &[]);
+    assert_exit2(&o, &["--force", &out.display().to_string()]);
+    assert_eq!(std::fs::read_to_string(&keep).unwrap(), "precious\n");
+    assert!(!out.join("trace.csv").exists(), "trace.csv was written");
+    assert!(
+        !out.join("summary.json").exists(),
+        "summary.json was written"
+    );
+    assert!(!out.join("scene.json").exists(), "scene.json was written");
+    let names: Vec<_> = std::fs::read_dir(&out).unwrap().collect();
+    assert_eq!(names.len(), 1, "the refused run left files in {out:?}");
+}
+
+#[test]
+fn force_replaces_only_demix_outputs() {
+    let dir = TempDir::new().unwrap();
+    let out = dir.path().join("out");
+    std::fs::create_dir_all(out.join("snapshots")).unwrap();
+    let keep = out.join("keep.txt");
+    std::fs::write(&keep, "precious\n").unwrap();
+    // Outputs of an "earlier run", which --force replaces.
+    std::fs::write(out.join("trace.csv"), "stale\n").unwrap();
+    std::fs::write(out.join("snapshots").join("9999.csv"), "stale\n").unwrap();
+
+    let o = run_quickstart(&out, &["--force"]);
+    assert_success(&o);
+    assert_eq!(std::fs::read_to_string(&keep).unwrap(), "precious\n");
+    let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+    assert!(trace.starts_with("t,entropy,"), "trace.csv:\n{trace}");
+    // Header, t = 0 and two outputs.
+    assert_eq!(trace.lines().count(), 4, "trace.csv:\n{trace}");
+    assert!(
+        !out.join("snapshots").join("9999.csv").exists(),
+        "a stale snapshot of the earlier run survived --force"
+    );
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], json!("complete"));
+    assert_eq!(summary["t"], json!(10.0));
+}
+
+#[test]
+fn empty_existing_output_dir_is_used() {
+    let dir = TempDir::new().unwrap();
+    let out = dir.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    let o = run_quickstart(&out, &[]);
+    assert_success(&o);
+    assert!(out.join("trace.csv").is_file());
+}
+
+// ---------------------------------------------------------------------------------------
+// 5. RK4 step above its stability limit.
+
+#[test]
+fn rk4_dt_above_stability_limit() {
+    let dir = TempDir::new().unwrap();
+    let out = dir.path().join("out");
+    let o = run_quickstart(&out, &["--set", "solver.dt=1000"]);
+    assert_exit2(&o, &["`solver.dt` = 1000;", "rk4_dt_max", "--force"]);
+    assert!(!out.exists(), "the refused run created its output dir");
+    // A step below the limit runs.
+    let o = run_quickstart(&out, &["--set", "solver.dt=1"]);
+    assert_success(&o);
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["solver"]["dt"], json!(1.0));
+    assert_eq!(summary["solver"]["steps"], json!(10));
+}
+
+// ---------------------------------------------------------------------------------------
+// 6. `--init` snapshots.
+
+/// Runs the base scene with `n` particles per side into `dir/name` and returns the path of
+/// its final snapshot.
+fn snapshot_of(dir: &Path, n: usize) -> PathBuf {
+    let mut s = base_scene();
+    set(&mut s, "lattice.particles_per_side", json!(n));
+    let sub = dir.join(format!("scene{n}"));
+    std::fs::create_dir(&sub).unwrap();
+    let p = write_scene(&sub, &s);
+    let out = sub.join("out");
+    let o = demix(&[
+        "run".as_ref(),
+        p.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+    ]);
+    assert_success(&o);
+    let snap = out.join("snapshots").join("0002.csv");
+    assert!(snap.is_file(), "no final snapshot at {snap:?}");
+    snap
+}
+
+/// `demix run` of the base scene (n = 8) from `init`, into `dir/out`.
+fn run_from(dir: &Path, init: &Path) -> (Outcome, PathBuf) {
+    let p = write_scene(dir, &base_scene());
+    let out = dir.join("out");
+    let o = demix(&[
+        "run".as_ref(),
+        p.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+        "--init".as_ref(),
+        init.as_os_str(),
+    ]);
+    (o, out)
+}
+
+#[test]
+fn init_snapshot_of_the_right_size_runs() {
+    let dir = TempDir::new().unwrap();
+    let snap = snapshot_of(dir.path(), 8);
+    let (o, out) = run_from(dir.path(), &snap);
+    assert_success(&o);
+    assert!(out.join("trace.csv").is_file());
+}
+
+#[test]
+fn init_snapshot_with_too_few_particles() {
+    let dir = TempDir::new().unwrap();
+    let snap = snapshot_of(dir.path(), 6);
+    let (o, out) = run_from(dir.path(), &snap);
+    assert_ne!(
+        o.code,
+        Some(0),
+        "ran from a 36-particle snapshot:\n{}",
+        o.stderr
+    );
+    assert!(o.code.is_some(), "killed by a signal");
+    for n in ["reading snapshot", "missing", "64 particles"] {
+        assert!(o.stderr.contains(n), "stderr lacks {n:?}:\n{}", o.stderr);
+    }
+    assert!(!out.exists(), "the refused run created its output dir");
+}
+
+#[test]
+fn init_snapshot_with_too_many_particles() {
+    let dir = TempDir::new().unwrap();
+    let snap = snapshot_of(dir.path(), 10);
+    let (o, out) = run_from(dir.path(), &snap);
+    assert_ne!(
+        o.code,
+        Some(0),
+        "ran from a 100-particle snapshot:\n{}",
+        o.stderr
+    );
+    assert!(o.code.is_some(), "killed by a signal");
+    for n in ["reading snapshot", "out of range", "64 particles"] {
+        assert!(o.stderr.contains(n), "stderr lacks {n:?}:\n{}", o.stderr);
+    }
+    assert!(!out.exists(), "the refused run created its output dir");
+}
+
+#[test]
+fn init_snapshot_missing_file() {
+    let dir = TempDir::new().unwrap();
+    let missing = dir.path().join("no_such_snapshot.csv");
+    let (o, out) = run_from(dir.path(), &missing);
+    assert_ne!(o.code, Some(0), "ran from a missing snapshot");
+    assert!(o.code.is_some(), "killed by a signal");
+    assert!(
+        o.stderr.contains("no_such_snapshot.csv"),
+        "stderr does not name the file:\n{}",
+        o.stderr
+    );
+    assert!(!out.exists(), "the refused run created its output dir");
+}
+
+#[test]
+fn init_snapshot_without_columns() {
+    let dir = TempDir::new().unwrap();
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(&bad, "i,px,py\n0,0,0\n").unwrap();
+    let (o, _) = run_from(dir.path(), &bad);
+    assert_ne!(o.code, Some(0));
+    assert!(o.code.is_some(), "killed by a signal");
+    assert!(o.stderr.contains("no column `x`"), "stderr:\n{}", o.stderr);
+}
+
+// ---------------------------------------------------------------------------------------
+// 7. Unknown built-in scene.
+
+#[test]
+fn unknown_builtin_scene() {
+    let o = demix(&["check", "no_such_scene"]);
+    assert_exit2(&o, &["`scene` = no_such_scene;", "demix scenes"]);
+    let dir = TempDir::new().unwrap();
+    let out = dir.path().join("out");
+    let o = demix(&[
+        "run".as_ref(),
+        "no_such_scene".as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+    ]);
+    assert_exit2(&o, &["no_such_scene"]);
+    assert!(!out.exists());
+}
+
+// ---------------------------------------------------------------------------------------
+// 8. `demix thermo`.
+
+#[test]
+fn thermo_alpha_out_of_range() {
+    let o = demix(&["thermo", "--alpha", "3"]);
+    assert_exit2(&o, &["`--alpha` = 3;", "(0, 2)"]);
+    assert!(o.stdout.is_empty(), "printed a table:\n{}", o.stdout);
+    let o = demix(&["thermo", "--alpha", "1.5", "--points", "3"]);
+    assert_success(&o);
+    assert_eq!(o.stdout.lines().count(), 4, "stdout:\n{}", o.stdout);
+}

@@ -1,0 +1,233 @@
+//! What `demix run` writes: the files, their columns, and numbers that read back exactly.
+
+mod common;
+
+use demix::initial::{initial_state, SplitMix64};
+use demix::model::Model;
+use demix::output::{fmt_f64, read_snapshot, TRACE_COLUMNS};
+use demix::rk4::Rk4;
+use demix::scene;
+use std::path::Path;
+use std::process::Command;
+
+const SCENE: &str = r#"{
+    "name": "outputs",
+    "lattice": { "dim": 2, "particles_per_side": 16, "box": 90 },
+    "surface_tension": 1,
+    "initial": { "mass_fraction": 0.5, "temperature": 0.6, "noise": 0.2 },
+    "run": { "t_end": 2000, "outputs": 5, "spacing": "linear", "snapshots": 3 }
+}"#;
+
+fn demix(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_demix"))
+        .args(args)
+        .output()
+        .expect("demix runs")
+}
+
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    let head = r.headers().unwrap().iter().map(String::from).collect();
+    let rows = r
+        .records()
+        .map(|rec| {
+            rec.unwrap()
+                .iter()
+                .map(|v| v.parse::<f64>().unwrap())
+                .collect()
+        })
+        .collect();
+    (head, rows)
+}
+
+#[test]
+fn floats_are_written_in_round_trip_form() {
+    let mut rng = SplitMix64::new(3);
+    for _ in 0..100_000 {
+        let v = f64::from_bits(rng.next_u64());
+        if !v.is_finite() {
+            continue;
+        }
+        let s = fmt_f64(v);
+        assert_eq!(
+            s.parse::<f64>().unwrap().to_bits(),
+            v.to_bits(),
+            "{v:e} as {s}"
+        );
+    }
+    for v in [0.0, -0.0, 1.0, 0.1, 1e-300, 123456.789, 2.5e17] {
+        assert_eq!(fmt_f64(v).parse::<f64>().unwrap().to_bits(), v.to_bits());
+    }
+}
+
+#[test]
+fn run_writes_scene_trace_snapshots_and_summary() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let scene_path = dir.path().join("outputs.json");
+    std::fs::write(&scene_path, SCENE).unwrap();
+    let out = dir.path().join("run");
+    let o = demix(&[
+        "run",
+        scene_path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // scene.json: the resolved scene, which validates and carries the step used.
+    let resolved = std::fs::read_to_string(out.join("scene.json")).unwrap();
+    let sc = scene::parse(&resolved, &[]).unwrap().validate().unwrap();
+    let dt = sc.scene().solver.dt.expect("resolved dt");
+    assert_eq!(sc.scene().lattice.overlap, 2.5, "defaults are filled in");
+
+    // trace.csv: the required columns, one row per output time plus the initial one.
+    let (head, rows) = read_csv(&out.join("trace.csv"));
+    assert_eq!(head, TRACE_COLUMNS);
+    for required in [
+        "t",
+        "entropy",
+        "energy",
+        "mass_a",
+        "T_mean",
+        "T_min",
+        "T_max",
+        "x_min",
+        "x_max",
+        "mu_min",
+        "mu_max",
+        "entropy_production",
+        "steps",
+        "rhs_evals",
+        "cpu_s",
+    ] {
+        assert!(head.iter().any(|h| h == required), "no column {required}");
+    }
+    assert_eq!(rows.len(), 6);
+    let t: Vec<f64> = rows.iter().map(|r| r[0]).collect();
+    assert_eq!(t, vec![0.0, 400.0, 800.0, 1200.0, 1600.0, 2000.0]);
+    for w in rows.windows(2) {
+        assert!(w[1][1] >= w[0][1], "entropy decreased");
+        assert!(w[1][12] > w[0][12], "steps grow");
+        assert_eq!(
+            w[1][13],
+            4.0 * w[1][12],
+            "four RHS evaluations per RK4 step"
+        );
+    }
+
+    // Snapshots 0000 (initial), one in the middle, and the last; CSV and PNG each.
+    for k in ["0000", "0003", "0005"] {
+        let csv = out.join("snapshots").join(format!("{k}.csv"));
+        let (h, r) = read_csv(&csv);
+        assert_eq!(h, ["i", "px", "py", "x", "U", "T", "mu", "mu_hat"]);
+        assert_eq!(r.len(), 256);
+        let png = std::fs::read(out.join("snapshots").join(format!("{k}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+        // IHDR width and height: 16 particles enlarged 16 times.
+        assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 256);
+        assert_eq!(u32::from_be_bytes(png[20..24].try_into().unwrap()), 256);
+    }
+
+    // The snapshot reads back bit-identical to the state, which RK4 reproduces exactly.
+    let model = Model::new(&sc);
+    let y0 = read_snapshot(
+        &out.join("snapshots/0000.csv"),
+        model.lattice(),
+        model.fluid(),
+    )
+    .unwrap();
+    assert_eq!(y0, initial_state(&sc));
+    let mut y = y0.clone();
+    let mut rk = Rk4::new(&model, dt);
+    let mut t0 = 0.0;
+    for &t1 in sc.output_times() {
+        rk.advance(&model, &mut y, t0, t1).unwrap();
+        t0 = t1;
+    }
+    let y5 = read_snapshot(
+        &out.join("snapshots/0005.csv"),
+        model.lattice(),
+        model.fluid(),
+    )
+    .unwrap();
+    assert_eq!(y5, y, "the final snapshot is the final state, bit for bit");
+
+    // summary.json: complete, with invariants, solver statistics and the equilibrium check.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "complete");
+    assert_eq!(summary["solver"]["steps"].as_f64().unwrap(), rows[5][12]);
+    let e0 = summary["invariants"]["energy_initial"].as_f64().unwrap();
+    assert_eq!(e0, rows[0][2]);
+    assert!(
+        summary["invariants"]["energy_drift_relative"]
+            .as_f64()
+            .unwrap()
+            .abs()
+            < 1e-9
+    );
+    assert!(summary["equilibrium"]["T_spread"].as_f64().is_some());
+    assert_eq!(summary["derived"]["neighbours"], 20);
+    assert_eq!(summary["derived"]["jacobian_reach"], "2h");
+
+    // Running the resolved scene again gives the same trace, bit for bit, but for timings.
+    let again = dir.path().join("again");
+    let scene2 = out.join("scene.json");
+    let o = demix(&[
+        "run",
+        scene2.to_str().unwrap(),
+        "--out",
+        again.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success());
+    let (_, rows2) = read_csv(&again.join("trace.csv"));
+    for (a, b) in rows.iter().zip(&rows2) {
+        assert_eq!(a[..14], b[..14]);
+        assert_eq!(a[15..18], b[15..18]);
+    }
+}
+
+#[test]
+fn check_reports_derived_parameters() {
+    let o = demix(&["check", "e3"]);
+    assert!(o.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["particles"], 4096);
+    assert_eq!(v["neighbours"], 20);
+    assert_eq!(v["unknowns"], 8192);
+    assert_eq!(v["jacobian_reach"], "h");
+    assert_eq!(v["terms"]["surface_tension"], false);
+    // N0 = n0 L^2 / N_T = 0.3 * 360^2 / 4096; h = 2.5 * 360 / 64.
+    assert!((v["molecules_per_particle"].as_f64().unwrap() - 9.4921875).abs() < 1e-12);
+    assert!((v["h"].as_f64().unwrap() - 14.0625).abs() < 1e-12);
+    assert!(v["rk4_dt_max"].as_f64().unwrap() > 0.0);
+    assert!(v["rk4_dt_max_method"]
+        .as_str()
+        .unwrap()
+        .contains("power iteration"));
+}
+
+#[test]
+fn thermo_prints_the_phase_diagram() {
+    let o = demix(&["thermo", "--points", "11"]);
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "T,x_coex_low,x_coex_high,x_spin_low,x_spin_high"
+    );
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 11);
+    for r in &rows[..10] {
+        let (t, cl, ch, sl, sh) = (r[0], r[1], r[2], r[3], r[4]);
+        assert!(cl < sl && sl < 0.5 && 0.5 < sh && sh < ch);
+        assert!((2.0 * (2.0 * ch - 1.0) / (ch / (1.0 - ch)).ln() - t).abs() < 1e-10);
+        assert!((4.0 * sl * (1.0 - sl) - t).abs() < 1e-12);
+    }
+    assert_eq!(rows[10], vec![1.0, 0.5, 0.5, 0.5, 0.5]);
+}

@@ -1,0 +1,64 @@
+//! Every built-in scene is valid and starts a physical run with its invariants intact.
+
+use demix::initial::initial_state;
+use demix::model::Model;
+use demix::rk4::Rk4;
+use demix::scene::{self, BUILTIN_SCENES};
+use demix::stability::spectral_radius;
+
+#[test]
+fn catalogue_holds_the_paper_runs_and_quickstart() {
+    let names: Vec<&str> = BUILTIN_SCENES.iter().map(|(n, _)| *n).collect();
+    for want in [
+        "quickstart",
+        "e1",
+        "e2",
+        "e3",
+        "e4",
+        "e5",
+        "e6",
+        "e7",
+        "e8",
+        "e9",
+        "e10",
+        "e11",
+    ] {
+        assert!(names.contains(&want), "no built-in scene {want}");
+    }
+}
+
+#[test]
+fn every_builtin_scene_validates_and_steps_physically() {
+    for (name, text) in BUILTIN_SCENES {
+        let sc = scene::parse(text, &[])
+            .unwrap_or_else(|e| panic!("{name}: {e}"))
+            .validate()
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(
+            sc.scene().name,
+            name.rsplit('/').next().unwrap(),
+            "name matches file"
+        );
+        assert!(
+            !sc.scene().description.is_empty(),
+            "{name} has a description"
+        );
+        let model = Model::new(&sc);
+        let mut y = initial_state(&sc);
+        let mut s = model.scratch();
+        let o0 = model.observe(&y, &mut s).unwrap();
+        let dt = 0.8 * spectral_radius(&model, &y, 2000).unwrap().rk4_dt_max;
+        let mut rk = Rk4::new(&model, dt);
+        rk.advance(&model, &mut y, 0.0, 10.0 * dt).unwrap();
+        let o1 = model.observe(&y, &mut s).unwrap();
+        assert!(o1.entropy >= o0.entropy, "{name}: entropy decreased");
+        assert!(
+            (o1.mass_a - o0.mass_a).abs() <= 1e-12 * o0.mass_a,
+            "{name}: mass_a"
+        );
+        if !model.terms().surface_tension {
+            let de = (o1.energy - o0.energy).abs() / o0.energy_scale;
+            assert!(de <= 1e-12, "{name}: energy drift {de:e}");
+        }
+    }
+}
