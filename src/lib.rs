@@ -10,22 +10,35 @@
 //! - [`model`]: right-hand side and invariants (sections 4, 5);
 //! - [`initial`]: the initial state (section 6);
 //! - [`rk4`], [`stability`]: the explicit integrator and its step limit;
+//! - [`jacobian`], [`linsolve`], [`implicit`], [`sundials`]: the analytic sparse Jacobian,
+//!   faer's sparse LU, and CVODE (the only module with `unsafe`);
+//! - [`study`]: accuracy against cost;
 //! - [`output`], [`run`]: files and the run driver.
 
 #![warn(missing_docs)]
+// `unsafe` lives in the SUNDIALS wrapper alone.
+#![deny(unsafe_code)]
 // `!(v > 0.0)` is deliberate throughout: unlike `v <= 0.0` it also rejects NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
+// Index loops mirror the sums of MODEL.md over particles and pairs.
+#![allow(clippy::needless_range_loop)]
 
 pub mod error;
+pub mod implicit;
 pub mod initial;
+pub mod jacobian;
 pub mod kernel;
 pub mod lattice;
+pub mod linsolve;
 pub mod model;
 pub mod output;
 pub mod rk4;
 pub mod run;
 pub mod scene;
 pub mod stability;
+pub mod study;
+#[allow(unsafe_code)]
+pub mod sundials;
 pub mod thermo;
 
 pub use error::{Error, SceneError};

@@ -207,6 +207,16 @@ impl Model {
         &self.graph
     }
 
+    /// Transport constants `(D0, S0, kappa)`.
+    pub fn transport(&self) -> (f64, f64, f64) {
+        (self.diffusion, self.soret, self.conductivity)
+    }
+
+    /// `-(N0 / m0) c`: `mu_hat_i` is this times `sum_k F_ik (x_i - x_k)` (MODEL.md section 4).
+    pub fn mu_hat_coefficient(&self) -> f64 {
+        self.mu_hat_coef
+    }
+
     /// Fresh scratch memory for this model.
     pub fn scratch(&self) -> Scratch {
         Scratch {

@@ -54,6 +54,14 @@ pub const TRACE_COLUMNS: &[&str] = &[
     "mu_total_min",
     "mu_total_max",
     "wall_s",
+    "jac_evals",
+    "lin_setups",
+    "newton_iters",
+    "newton_conv_fails",
+    "err_test_fails",
+    "lin_iters",
+    "last_step",
+    "last_order",
 ];
 
 /// The trace, kept in memory and rewritten atomically at every output so that the file on
@@ -71,13 +79,30 @@ impl Default for Trace {
     }
 }
 
-/// Work and time counters of one trace row.
+/// Work and time counters of one trace row (the CVODE ones are 0 for RK4, whose
+/// `last_step` is its fixed step and `last_order` 4).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Counters {
     /// Steps so far.
     pub steps: u64,
     /// RHS evaluations so far.
     pub rhs_evals: u64,
+    /// Jacobian evaluations so far.
+    pub jac_evals: u64,
+    /// Linear-solver setups so far.
+    pub lin_setups: u64,
+    /// Newton iterations so far.
+    pub newton_iters: u64,
+    /// Newton convergence failures so far.
+    pub newton_conv_fails: u64,
+    /// Error-test failures so far.
+    pub err_test_fails: u64,
+    /// Krylov iterations so far.
+    pub lin_iters: u64,
+    /// Last step size.
+    pub last_step: f64,
+    /// Last method order.
+    pub last_order: u64,
     /// Process CPU seconds since the run started.
     pub cpu_s: f64,
     /// Wall seconds since the run started.
@@ -108,6 +133,14 @@ impl Trace {
             f(o.mu_total_min),
             f(o.mu_total_max),
             f(c.wall_s),
+            c.jac_evals.to_string(),
+            c.lin_setups.to_string(),
+            c.newton_iters.to_string(),
+            c.newton_conv_fails.to_string(),
+            c.err_test_fails.to_string(),
+            c.lin_iters.to_string(),
+            f(c.last_step),
+            c.last_order.to_string(),
         ];
         self.text.push_str(&row.join(","));
         self.text.push('\n');

@@ -1,12 +1,14 @@
 //! A run: from a validated scene to its output directory.
 
 use crate::error::{Error, SceneError};
+use crate::implicit::ModelProblem;
 use crate::initial::initial_state;
 use crate::model::{Model, Observables};
 use crate::output::{self, fmt_f64, Counters, Trace};
 use crate::rk4::Rk4;
-use crate::scene::ValidScene;
+use crate::scene::{LinearSpec, Method, ValidScene};
 use crate::stability::{spectral_radius, Spectral};
+use crate::sundials::{Cvode, Linear, Options};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -137,15 +139,160 @@ fn prepare_dir(out: &Path, force: bool) -> Result<(), Error> {
         .map_err(|e| Error::io(format!("creating {}", out.display()), e))
 }
 
-/// Runs a scene with RK4, writing every output into `opts.out`. Returns the summary.
+/// The integrator of a run: RK4 or CVODE, behind one interface.
+pub enum Stepper {
+    /// Fixed-step RK4.
+    Rk4(Rk4),
+    /// CVODE on the model problem.
+    Cvode(Box<Cvode<ModelProblem>>),
+}
+
+impl Stepper {
+    /// The integrator the scene asks for, starting from `(0, y0)`.
+    pub fn new(scene: &ValidScene, model: &Model, y0: &[f64], dt: f64) -> Result<Self, Error> {
+        let sv = &scene.scene().solver;
+        match sv.method {
+            Method::Rk4 => Ok(Stepper::Rk4(Rk4::new(model, dt))),
+            Method::Cvode | Method::Ida => {
+                let linear = match sv.linear {
+                    LinearSpec::Faer => Linear::Custom,
+                    LinearSpec::Dense => Linear::Dense,
+                    LinearSpec::Gmres => Linear::Gmres {
+                        max_krylov: sv.krylov_dim,
+                    },
+                };
+                let mut problem = ModelProblem::new(
+                    model.clone(),
+                    linear == Linear::Custom,
+                    matches!(linear, Linear::Gmres { .. }),
+                )
+                .map_err(Error::Run)?;
+                problem.prec_gamma_ratio = sv.prec_gamma_ratio;
+                let opts = Options {
+                    rtol: sv.rtol,
+                    atol: absolute_tolerances(model, y0, sv.atol),
+                    max_order: sv.max_order,
+                    max_steps: sv.max_steps,
+                    initial_step: sv.initial_step,
+                    stop_time: *scene.output_times().last().expect("outputs"),
+                    max_gamma_change: sv.max_gamma_change,
+                };
+                let pat = problem.pattern();
+                let (cp, ri) = (pat.col_ptr().to_vec(), pat.row_idx().to_vec());
+                let cv = Cvode::new(problem, 0.0, y0, &cp, &ri, linear, &opts)
+                    .map_err(|e| Error::Run(format!("setting up CVODE: {e}")))?;
+                Ok(Stepper::Cvode(Box::new(cv)))
+            }
+        }
+    }
+
+    /// Advances `y` from `t0` to `t1`; on failure `y` holds the last good state.
+    pub fn advance(&mut self, model: &Model, y: &mut [f64], t0: f64, t1: f64) -> Result<(), Error> {
+        match self {
+            Stepper::Rk4(rk) => rk
+                .advance(model, y, t0, t1)
+                .map_err(|(what, t)| Error::Unphysical { what, t }),
+            Stepper::Cvode(cv) => {
+                let r = cv.advance(t1);
+                if r.is_ok() {
+                    y.copy_from_slice(cv.y());
+                }
+                r.map_err(|f| Error::Run(f.to_string()))
+            }
+        }
+    }
+
+    /// Counters for the trace.
+    pub fn counters(&self) -> Counters {
+        match self {
+            Stepper::Rk4(rk) => Counters {
+                steps: rk.stats.steps,
+                rhs_evals: rk.stats.rhs_evals,
+                last_step: rk.dt(),
+                last_order: 4,
+                ..Default::default()
+            },
+            Stepper::Cvode(cv) => {
+                let s = cv.stats();
+                Counters {
+                    steps: s.steps,
+                    rhs_evals: s.rhs_evals + s.lin_rhs_evals,
+                    jac_evals: s.jac_evals + s.prec_evals,
+                    lin_setups: s.lin_setups,
+                    newton_iters: s.newton_iters,
+                    newton_conv_fails: s.newton_conv_fails,
+                    err_test_fails: s.err_test_fails,
+                    lin_iters: s.lin_iters,
+                    last_step: s.last_step,
+                    last_order: s.last_order,
+                    ..Default::default()
+                }
+            }
+        }
+    }
+
+    /// Solver settings and statistics for `summary.json`.
+    pub fn report(&self, scene: &ValidScene) -> Value {
+        let sv = &scene.scene().solver;
+        match self {
+            Stepper::Rk4(rk) => json!({
+                "method": "rk4",
+                "dt": rk.dt(),
+                "steps": rk.stats.steps,
+                "rhs_evals": rk.stats.rhs_evals,
+            }),
+            Stepper::Cvode(cv) => {
+                let p = cv.problem();
+                json!({
+                    "method": "cvode",
+                    "linear": sv.linear,
+                    "rtol": sv.rtol,
+                    "atol": sv.atol,
+                    "max_order": sv.max_order,
+                    "statistics": cv.stats(),
+                    "gmres_iterations_per_newton": if matches!(sv.linear, LinearSpec::Gmres) {
+                        let s = cv.stats();
+                        Some(s.lin_iters as f64 / s.newton_iters.max(1) as f64)
+                    } else { None },
+                    "timing": p.timing,
+                    "jacobian_nnz": p.pattern().nnz(),
+                    "jacobian_reach": if p.pattern().reaches_2h() { "2h" } else { "h" },
+                })
+            }
+        }
+    }
+}
+
+/// CVODE's absolute tolerances: `atol` for each x, `atol N0 T` for each U, with `T` the
+/// mean initial temperature, so a user gives one number for a state of mixed scales.
+pub fn absolute_tolerances(model: &Model, y0: &[f64], atol: f64) -> Vec<f64> {
+    let f = model.fluid();
+    let n = model.particles();
+    let t_mean = (0..n)
+        .map(|i| f.temperature(y0[2 * i], y0[2 * i + 1]))
+        .sum::<f64>()
+        / n as f64;
+    (0..2 * n)
+        .map(|k| {
+            if k % 2 == 0 {
+                atol
+            } else {
+                atol * f.n_mol * t_mean
+            }
+        })
+        .collect()
+}
+
+/// Runs a scene, writing every output into `opts.out`. Returns the summary.
 pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Value, Error> {
     refuse_existing(&opts.out, opts.force)?;
     let model = Model::new(&scene);
     let mut y = start_state(&scene, &model, opts.init.as_deref())?;
     let spectral = spectral_radius(&model, &y, POWER_ITERATIONS)
         .map_err(|e| Error::Refused(format!("stability estimate failed: {e}")))?;
+    let is_rk4 = scene.scene().solver.method == Method::Rk4;
     let dt = match scene.scene().solver.dt {
-        Some(dt) => {
+        Some(dt) if is_rk4 => {
             if dt > spectral.rk4_dt_max && !opts.force {
                 return Err(SceneError::new(
                     "solver.dt",
@@ -167,13 +314,17 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Value, Error> {
             }
             dt
         }
+        Some(dt) => dt,
         None => DEFAULT_DT_FRACTION * spectral.rk4_dt_max,
     };
-    if !dt.is_finite() {
-        return Err(SceneError::new("solver.dt", fmt_f64(dt), "a finite step").into());
+    if is_rk4 {
+        if !dt.is_finite() {
+            return Err(SceneError::new("solver.dt", fmt_f64(dt), "a finite step").into());
+        }
+        scene.set_dt(dt);
     }
-    scene.set_dt(dt);
     let info = derived(&scene, &model, &spectral);
+    let mut stepper = Stepper::new(&scene, &model, &y, dt)?;
     prepare_dir(&opts.out, opts.force)?;
     let scene_json = serde_json::to_string_pretty(scene.scene()).expect("scene serialises");
     output::write_atomic(&opts.out.join("scene.json"), (scene_json + "\n").as_bytes())?;
@@ -181,7 +332,6 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Value, Error> {
     let snaps = scene.snapshot_indices();
     let times = scene.output_times().to_vec();
     let t_end = *times.last().expect("a valid scene has outputs");
-    let mut rk = Rk4::new(&model, dt);
     let mut scratch = model.scratch();
     let mut trace = Trace::default();
     let cpu0 = cpu_time::ProcessTime::now();
@@ -195,8 +345,8 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Value, Error> {
     for k in 0..=times.len() {
         if k > 0 {
             let t1 = times[k - 1];
-            if let Err((what, at)) = rk.advance(&model, &mut y, t, t1) {
-                failure = Some(Error::Unphysical { what, t: at });
+            if let Err(e) = stepper.advance(&model, &mut y, t, t1) {
+                failure = Some(e);
                 break;
             }
             t = t1;
@@ -209,10 +359,9 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Value, Error> {
             }
         };
         let c = Counters {
-            steps: rk.stats.steps,
-            rhs_evals: rk.stats.rhs_evals,
             cpu_s: cpu0.elapsed().as_secs_f64(),
             wall_s: wall0.elapsed().as_secs_f64(),
+            ..stepper.counters()
         };
         trace.push(t, &obs, &c);
         trace.write(&trace_path)?;
@@ -224,7 +373,8 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Value, Error> {
         bar.set_message(format!("t = {} / {}", fmt_f64(t), fmt_f64(t_end)));
     }
     bar.finish_and_clear();
-    let summary = summarise(&info, &model, &y, &history, &rk, t, failure.as_ref());
+    let solver = stepper.report(&scene);
+    let summary = summarise(&info, &model, &y, &history, solver, t, failure.as_ref());
     let text = serde_json::to_string_pretty(&summary).expect("summary serialises") + "\n";
     output::write_atomic(&opts.out.join("summary.json"), text.as_bytes())?;
     match failure {
@@ -299,7 +449,7 @@ fn summarise(
     model: &Model,
     y: &[f64],
     h: &History,
-    rk: &Rk4,
+    solver: Value,
     t: f64,
     failure: Option<&Error>,
 ) -> Value {
@@ -317,12 +467,7 @@ fn summarise(
         "error": failure.map(|e| e.to_string()),
         "t": t,
         "derived": info,
-        "solver": {
-            "method": "rk4",
-            "dt": rk.dt(),
-            "steps": rk.stats.steps,
-            "rhs_evals": rk.stats.rhs_evals,
-        },
+        "solver": solver,
         "invariants": {
             "energy_initial": first.energy,
             "energy_final": last.energy,

@@ -178,6 +178,18 @@ pub enum Method {
     Ida,
 }
 
+/// Linear solver of CVODE's Newton systems.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum LinearSpec {
+    /// faer sparse LU on the Jacobian's pattern (symbolic analysis once, numeric per update).
+    Faer,
+    /// SUNDIALS dense LU (small cross-checks only).
+    Dense,
+    /// SUNDIALS SPGMR, preconditioned by the faer LU of the within-h part of I - gamma J.
+    Gmres,
+}
+
 /// Solver settings.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -189,17 +201,42 @@ pub struct SolverSpec {
     pub dt: Option<f64>,
     /// Relative tolerance of the adaptive integrators.
     pub rtol: f64,
-    /// Absolute tolerance, on the scaled state (x is O(1), U is O(N0 T)).
+    /// Absolute tolerance, on the scaled state: applied as is to x (O(1)) and times
+    /// `N0 T` to U (O(N0 T)).
     pub atol: f64,
+    /// CVODE: linear solver of the Newton systems.
+    pub linear: LinearSpec,
+    /// CVODE: largest BDF order, 1 to 5.
+    pub max_order: usize,
+    /// CVODE: most steps between two outputs.
+    pub max_steps: u64,
+    /// CVODE: first step; default CVODE's own estimate.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub initial_step: Option<f64>,
+    /// CVODE with GMRES: Krylov subspace dimension.
+    pub krylov_dim: usize,
+    /// CVODE: relative change of gamma = h beta_0 that triggers a new Newton matrix
+    /// (CVODE's default 0.3); larger reuses factorisations longer.
+    pub max_gamma_change: f64,
+    /// CVODE with GMRES: the preconditioner's factorisation is kept while gamma stays
+    /// within this factor of the gamma it was built with (and the Jacobian is current).
+    pub prec_gamma_ratio: f64,
 }
 
 impl Default for SolverSpec {
     fn default() -> Self {
         SolverSpec {
-            method: Method::Rk4,
+            method: Method::Cvode,
             dt: None,
             rtol: 1e-6,
             atol: 1e-9,
+            linear: LinearSpec::Faer,
+            max_order: 5,
+            max_steps: 500_000,
+            initial_step: None,
+            krylov_dim: 20,
+            max_gamma_change: 0.3,
+            prec_gamma_ratio: 4.0,
         }
     }
 }
@@ -593,11 +630,54 @@ impl Scene {
             "in (0, 1)",
         )?;
         check(sv.atol > 0.0, "solver.atol", sv.atol, "> 0")?;
-        if sv.method != Method::Rk4 {
+        if sv.method == Method::Ida {
             return Err(SceneError::new(
                 "solver.method",
-                format!("{:?}", sv.method).to_lowercase(),
-                "rk4 (CVODE and IDA are not wired in yet)",
+                "ida",
+                "rk4 or cvode (IDA comes with fixed-temperature baths)",
+            ));
+        }
+        if !(1..=5).contains(&sv.max_order) {
+            return Err(SceneError::new(
+                "solver.max_order",
+                sv.max_order.to_string(),
+                "1 to 5",
+            ));
+        }
+        if sv.max_steps == 0 {
+            return Err(SceneError::new("solver.max_steps", "0", ">= 1"));
+        }
+        if let Some(h0) = sv.initial_step {
+            check(h0 > 0.0, "solver.initial_step", h0, "> 0")?;
+        }
+        if !(1..=500).contains(&sv.krylov_dim) {
+            return Err(SceneError::new(
+                "solver.krylov_dim",
+                sv.krylov_dim.to_string(),
+                "1 to 500",
+            ));
+        }
+        check(
+            sv.max_gamma_change > 0.0,
+            "solver.max_gamma_change",
+            sv.max_gamma_change,
+            "> 0",
+        )?;
+        check(
+            sv.prec_gamma_ratio >= 1.0,
+            "solver.prec_gamma_ratio",
+            sv.prec_gamma_ratio,
+            ">= 1",
+        )?;
+        let unknowns = 2 * l.particles_per_side.pow(l.dim as u32);
+        if sv.method == Method::Cvode && sv.linear == LinearSpec::Dense && unknowns > 8192 {
+            return Err(SceneError::new(
+                "solver.linear",
+                "dense",
+                format!(
+                    "faer or gmres for {unknowns} unknowns (dense LU is for cross-checks up to 8192 \
+                     unknowns, i.e. 4096 particles)"
+                ),
             ));
         }
         Ok(ValidScene {
@@ -673,5 +753,35 @@ impl ValidScene {
     /// Replaces the RK4 step (after the stability estimate has been made).
     pub fn set_dt(&mut self, dt: f64) {
         self.scene.solver.dt = Some(dt);
+    }
+
+    /// Replaces solver settings that keep the scene valid: a method other than IDA, a
+    /// linear solver (dense only where validation allows it), positive tolerances and step.
+    pub fn set_solver(
+        &mut self,
+        method: Method,
+        linear: Option<LinearSpec>,
+        rtol: Option<f64>,
+        atol: Option<f64>,
+        dt: Option<f64>,
+    ) {
+        let sv = &mut self.scene.solver;
+        assert!(method != Method::Ida, "IDA needs a scene with a fixed bath");
+        sv.method = method;
+        if let Some(l) = linear {
+            sv.linear = l;
+        }
+        if let Some(r) = rtol {
+            assert!(r > 0.0 && r < 1.0);
+            sv.rtol = r;
+        }
+        if let Some(a) = atol {
+            assert!(a > 0.0);
+            sv.atol = a;
+        }
+        if let Some(d) = dt {
+            assert!(d > 0.0);
+            sv.dt = Some(d);
+        }
     }
 }

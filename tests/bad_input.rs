@@ -459,11 +459,8 @@ fn rtol_out_of_range() {
 }
 
 #[test]
-fn cvode_not_wired_in() {
-    assert_refused(
-        &[("solver.method", json!("cvode"))],
-        &["`solver.method` = cvode;", "rk4"],
-    );
+fn ida_not_wired_in() {
+    assert_accepted(&[("solver.method", json!("cvode"))]);
     assert_refused(
         &[("solver.method", json!("ida"))],
         &["`solver.method` = ida;"],
@@ -665,11 +662,17 @@ fn empty_existing_output_dir_is_used() {
 fn rk4_dt_above_stability_limit() {
     let dir = TempDir::new().unwrap();
     let out = dir.path().join("out");
-    let o = run_quickstart(&out, &["--set", "solver.dt=1000"]);
+    let o = run_quickstart(
+        &out,
+        &["--set", "solver.method=rk4", "--set", "solver.dt=1000"],
+    );
     assert_exit2(&o, &["`solver.dt` = 1000;", "rk4_dt_max", "--force"]);
     assert!(!out.exists(), "the refused run created its output dir");
     // A step below the limit runs.
-    let o = run_quickstart(&out, &["--set", "solver.dt=1"]);
+    let o = run_quickstart(
+        &out,
+        &["--set", "solver.method=rk4", "--set", "solver.dt=1"],
+    );
     assert_success(&o);
     let summary: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
@@ -820,4 +823,51 @@ fn thermo_alpha_out_of_range() {
     let o = demix(&["thermo", "--alpha", "1.5", "--points", "3"]);
     assert_success(&o);
     assert_eq!(o.stdout.lines().count(), 4, "stdout:\n{}", o.stdout);
+}
+
+#[test]
+fn cvode_settings_out_of_range() {
+    assert_refused(
+        &[("solver.max_order", json!(0))],
+        &["`solver.max_order` = 0;", "1 to 5"],
+    );
+    assert_refused(
+        &[("solver.max_order", json!(6))],
+        &["`solver.max_order` = 6;"],
+    );
+    assert_refused(
+        &[("solver.max_steps", json!(0))],
+        &["`solver.max_steps` = 0;"],
+    );
+    assert_refused(
+        &[("solver.initial_step", json!(-1))],
+        &["`solver.initial_step` = -1;"],
+    );
+    assert_refused(
+        &[("solver.krylov_dim", json!(0))],
+        &["`solver.krylov_dim` = 0;"],
+    );
+    assert_refused(
+        &[("solver.max_gamma_change", json!(0))],
+        &["`solver.max_gamma_change` = 0;"],
+    );
+    assert_refused(
+        &[("solver.prec_gamma_ratio", json!(0.5))],
+        &["`solver.prec_gamma_ratio` = 0.5;"],
+    );
+    assert_refused(
+        &[("solver.linear", json!("lapack"))],
+        &["`solver.linear`", "lapack"],
+    );
+    // Dense LU is for cross-checks: refused above 4096 particles.
+    assert_refused(
+        &[
+            ("solver.method", json!("cvode")),
+            ("solver.linear", json!("dense")),
+            ("lattice.particles_per_side", json!(65)),
+            ("lattice.box", json!(365)),
+        ],
+        &["`solver.linear` = dense;", "8192"],
+    );
+    assert_accepted(&[("solver.linear", json!("gmres"))]);
 }

@@ -15,7 +15,8 @@ const SCENE: &str = r#"{
     "lattice": { "dim": 2, "particles_per_side": 16, "box": 90 },
     "surface_tension": 1,
     "initial": { "mass_fraction": 0.5, "temperature": 0.6, "noise": 0.2 },
-    "run": { "t_end": 2000, "outputs": 5, "spacing": "linear", "snapshots": 3 }
+    "run": { "t_end": 2000, "outputs": 5, "spacing": "linear", "snapshots": 3 },
+    "solver": { "method": "rk4" }
 }"#;
 
 fn demix(args: &[&str]) -> std::process::Output {

@@ -62,3 +62,31 @@ fn every_builtin_scene_validates_and_steps_physically() {
         }
     }
 }
+
+#[test]
+fn every_builtin_scene_starts_with_cvode() {
+    // The first 1 % of each run (every scene runs fully with CVODE; see the README table).
+    for (name, text) in BUILTIN_SCENES {
+        let sc = scene::parse(text, &["solver.method=cvode".to_string()])
+            .unwrap()
+            .validate()
+            .unwrap();
+        if sc.lattice().len() > 4096 {
+            continue; // e4 (16384 particles) is covered by its 4096-particle siblings here.
+        }
+        let model = Model::new(&sc);
+        let mut y = initial_state(&sc);
+        let mut s = model.scratch();
+        let o0 = model.observe(&y, &mut s).unwrap();
+        let t1 = 0.01 * sc.output_times().last().unwrap();
+        let mut st = demix::run::Stepper::new(&sc, &model, &y, 0.0).unwrap();
+        st.advance(&model, &mut y, 0.0, t1)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        let o1 = model.observe(&y, &mut s).unwrap();
+        assert!(o1.entropy >= o0.entropy, "{name}: entropy decreased");
+        assert!(
+            (o1.mass_a - o0.mass_a).abs() <= 1e-12 * o0.mass_a,
+            "{name}: mass_a"
+        );
+    }
+}

@@ -1,0 +1,106 @@
+//! Solver comparison: CPU seconds, steps and final-state error against a tight reference,
+//! for CVODE with each linear solver and RK4 at its largest stable step.
+//!
+//! `cargo bench --bench solvers -- SCENE [--set KEY=VALUE]... [--rtols 1e-4,1e-6]
+//! [--linear faer,gmres,dense] [--no-rk4]`. Prints a markdown table. A benchmark, not a test:
+//! the numbers are this machine's, measured in one run.
+
+use demix::model::Model;
+use demix::scene::{self, LinearSpec};
+use demix::study::{rk4_dt_max, solve, state_error, Setting};
+
+fn main() {
+    let mut args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
+    let mut take = |flag: &str| -> Option<String> {
+        let k = args.iter().position(|a| a == flag)?;
+        let v = args.get(k + 1).cloned();
+        args.drain(k..(k + 2).min(args.len()));
+        v
+    };
+    let rtols: Vec<f64> = take("--rtols")
+        .unwrap_or_else(|| "1e-4,1e-5,1e-6,1e-7,1e-8".into())
+        .split(',')
+        .map(|v| v.parse().expect("rtol"))
+        .collect();
+    let linears: Vec<LinearSpec> = take("--linear")
+        .unwrap_or_else(|| "faer,gmres".into())
+        .split(',')
+        .map(|v| serde_json::from_value(serde_json::Value::String(v.into())).expect("linear"))
+        .collect();
+    let mut sets = Vec::new();
+    while let Some(s) = take("--set") {
+        sets.push(s);
+    }
+    let no_rk4 = args.iter().any(|a| a == "--no-rk4");
+    args.retain(|a| a != "--no-rk4");
+    let name = args.first().cloned().unwrap_or_else(|| "e3".into());
+    let sc = scene::parse(&scene::load_text(&name).expect("scene"), &sets)
+        .expect("scene parses")
+        .validate()
+        .expect("scene valid");
+    let model = Model::new(&sc);
+    let t_end = *sc.output_times().last().unwrap();
+    eprintln!("{name}: {} particles, t_end {t_end}", model.particles());
+    let reference = solve(
+        &sc,
+        &Setting::Cvode {
+            linear: LinearSpec::Faer,
+            rtol: 1e-11,
+        },
+    )
+    .expect("reference");
+    eprintln!("reference: {:.1} CPU s", reference.cpu_s);
+    let mut settings: Vec<Setting> = Vec::new();
+    for l in &linears {
+        for &r in &rtols {
+            settings.push(Setting::Cvode {
+                linear: *l,
+                rtol: r,
+            });
+        }
+    }
+    if !no_rk4 {
+        settings.push(Setting::Rk4 {
+            dt: 0.95 * rk4_dt_max(&sc).unwrap(),
+        });
+    }
+    println!("| {name} ({} particles, t = {t_end}) | CPU s | steps | RHS evals | factorisations | max err x | max err T | RHS / Jac / factor / solve s |", model.particles());
+    println!("|---|---|---|---|---|---|---|---|");
+    for s in settings {
+        match solve(&sc, &s) {
+            Ok(r) => {
+                let e = state_error(&model, &r.y, &reference.y);
+                let t = &r.report["timing"];
+                let split = if t.is_null() {
+                    "-".to_string()
+                } else {
+                    format!(
+                        "{:.2} / {:.2} / {:.2} / {:.2}",
+                        t["rhs_s"].as_f64().unwrap(),
+                        t["jacobian_s"].as_f64().unwrap(),
+                        t["factor_s"].as_f64().unwrap(),
+                        t["solve_s"].as_f64().unwrap() + t["jtimes_s"].as_f64().unwrap()
+                    )
+                };
+                println!(
+                    "| {} | {:.2} | {} | {} | {} | {:.1e} | {:.1e} | {} |",
+                    s.label(),
+                    r.cpu_s,
+                    r.steps,
+                    r.rhs_evals,
+                    t["factorisations"]
+                        .as_u64()
+                        .map(|v| v.to_string())
+                        .unwrap_or("-".into()),
+                    e[0],
+                    e[2],
+                    split
+                );
+            }
+            Err(e) => println!("| {} | failed: {e} | | | | | | |", s.label()),
+        }
+    }
+}

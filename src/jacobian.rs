@@ -1,0 +1,491 @@
+//! The analytic Jacobian of MODEL.md section 5 on a sparse pattern fixed by the neighbour
+//! graph.
+//!
+//! The pattern is built once per run ([`Pattern::new`]): row particle `i` couples to itself
+//! and its neighbours within `h` through both unknowns, and, with surface tension only, to
+//! the neighbours of its neighbours (within `2h`) through their mass fraction alone
+//! (`mu_hat` reads `x`, not `U`). Nothing else is stored. The values are assembled per
+//! Newton update ([`Model::jacobian`]) into compressed-column storage, allocating nothing.
+//!
+//! Unknowns are interleaved: `2 i` is `x_i`, `2 i + 1` is `U_i`.
+
+use crate::error::Unphysical;
+use crate::lattice::Lattice;
+use crate::model::{Model, Point, Scratch};
+
+/// Marks an entry the pattern does not hold (the `U` columns of particles beyond `h`).
+const ABSENT: u32 = u32::MAX;
+
+/// The compressed-column sparsity pattern of the Jacobian and the map from each particle's
+/// coupling slots to positions in the value array.
+///
+/// Invariants (established by [`Pattern::new`]): row indices are sorted and unique within
+/// each column; the diagonal is present; `position` holds, for every particle `i` and slot
+/// `s`, the positions of `(x_i, x_k)`, `(U_i, x_k)`, `(x_i, U_k)`, `(U_i, U_k)` with
+/// `k = i + offset(s)`, the last two `ABSENT` for slots beyond `h`.
+#[derive(Clone, Debug)]
+pub struct Pattern {
+    n: usize,
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    slots: usize,
+    /// Slot of the particle itself.
+    slot_self: usize,
+    /// Slot of neighbour `m` (in graph order) of any particle.
+    slot_nbr: Vec<usize>,
+    /// Slot of neighbour `l` of neighbour `m`: `slot_pair[m * per + l]` (surface tension).
+    slot_pair: Vec<usize>,
+    /// Whether a slot is within `h` (both unknowns coupled) or only reached through `mu_hat`.
+    full: Vec<bool>,
+    position: Vec<[u32; 4]>,
+    reach_2h: bool,
+}
+
+impl Pattern {
+    /// The pattern of `model`: within `h`, or within `2h` when it has surface tension.
+    pub fn new(model: &Model) -> Self {
+        Self::with_reach(model, model.terms().surface_tension)
+    }
+
+    /// The pattern within `h` only, whatever the model (the preconditioner's part).
+    pub fn within_h(model: &Model) -> Self {
+        Self::with_reach(model, false)
+    }
+
+    fn with_reach(model: &Model, reach_2h: bool) -> Self {
+        let lat = model.lattice();
+        let g = model.graph();
+        let n_t = lat.len();
+        let offs: Vec<[i64; 3]> = lat
+            .offsets(model.kernel().h())
+            .into_iter()
+            .map(|o| o.0)
+            .collect();
+        let per = offs.len();
+        // Slots keyed by the offset reduced modulo n, so that offsets meeting the same
+        // particle on a small periodic lattice share one slot.
+        let mut keys: Vec<[i64; 3]> = Vec::new();
+        let mut full: Vec<bool> = Vec::new();
+        let mut slot_of = |o: [i64; 3], is_full: bool, keys: &mut Vec<[i64; 3]>| -> usize {
+            let k = canonical(lat, o);
+            match keys.iter().position(|&q| q == k) {
+                Some(s) => {
+                    full[s] |= is_full;
+                    s
+                }
+                None => {
+                    keys.push(k);
+                    full.push(is_full);
+                    keys.len() - 1
+                }
+            }
+        };
+        let slot_self = slot_of([0, 0, 0], true, &mut keys);
+        let slot_nbr: Vec<usize> = offs.iter().map(|&o| slot_of(o, true, &mut keys)).collect();
+        let mut slot_pair = Vec::new();
+        if reach_2h {
+            for a in &offs {
+                for b in &offs {
+                    slot_pair.push(slot_of(
+                        [a[0] + b[0], a[1] + b[1], a[2] + b[2]],
+                        false,
+                        &mut keys,
+                    ));
+                }
+            }
+        }
+        let slots = keys.len();
+        // Column particle of slot s for row particle i.
+        let col_particle = |i: usize, s: usize| -> usize {
+            let c = lat.coords(i);
+            let k = keys[s];
+            lat.index([c[0] as i64 + k[0], c[1] as i64 + k[1], c[2] as i64 + k[2]])
+        };
+        debug_assert!(g.len() == n_t);
+        // Entries per column, then sorted rows.
+        let n = 2 * n_t;
+        let mut cols: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for i in 0..n_t {
+            for s in 0..slots {
+                let k = col_particle(i, s);
+                cols[2 * k].push(2 * i);
+                cols[2 * k].push(2 * i + 1);
+                if full[s] {
+                    cols[2 * k + 1].push(2 * i);
+                    cols[2 * k + 1].push(2 * i + 1);
+                }
+            }
+        }
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut row_idx = Vec::new();
+        col_ptr.push(0);
+        for c in cols.iter_mut() {
+            c.sort_unstable();
+            c.dedup();
+            row_idx.extend_from_slice(c);
+            col_ptr.push(row_idx.len());
+        }
+        let find = |r: usize, c: usize| -> u32 {
+            let rows = &row_idx[col_ptr[c]..col_ptr[c + 1]];
+            let k = rows.binary_search(&r).expect("entry in pattern");
+            (col_ptr[c] + k) as u32
+        };
+        let mut position = Vec::with_capacity(n_t * slots);
+        for i in 0..n_t {
+            for s in 0..slots {
+                let k = col_particle(i, s);
+                position.push(if full[s] {
+                    [
+                        find(2 * i, 2 * k),
+                        find(2 * i + 1, 2 * k),
+                        find(2 * i, 2 * k + 1),
+                        find(2 * i + 1, 2 * k + 1),
+                    ]
+                } else {
+                    [find(2 * i, 2 * k), find(2 * i + 1, 2 * k), ABSENT, ABSENT]
+                });
+            }
+        }
+        assert!(
+            row_idx.len() < ABSENT as usize,
+            "Jacobian too large for 32-bit positions"
+        );
+        let _ = per;
+        Pattern {
+            n,
+            col_ptr,
+            row_idx,
+            slots,
+            slot_self,
+            slot_nbr,
+            slot_pair,
+            full,
+            position,
+            reach_2h,
+        }
+    }
+
+    /// Order of the matrix, `2 N_T`.
+    pub fn dim(&self) -> usize {
+        self.n
+    }
+
+    /// Stored entries.
+    pub fn nnz(&self) -> usize {
+        self.row_idx.len()
+    }
+
+    /// Column starts.
+    pub fn col_ptr(&self) -> &[usize] {
+        &self.col_ptr
+    }
+
+    /// Row indices, sorted within each column.
+    pub fn row_idx(&self) -> &[usize] {
+        &self.row_idx
+    }
+
+    /// Whether the pattern reaches `2h` (surface tension).
+    pub fn reaches_2h(&self) -> bool {
+        self.reach_2h
+    }
+
+    /// Coupled particles per row particle (including itself).
+    pub fn slots(&self) -> usize {
+        self.slots
+    }
+
+    /// Slots within `h` (coupled through both unknowns).
+    pub fn full_slots(&self) -> usize {
+        self.full.iter().filter(|f| **f).count()
+    }
+
+    /// For each entry of `self`, its position in `sub`, or `None` where `sub` lacks it.
+    /// Used to extract the within-`h` part of a `2h` Jacobian.
+    pub fn restriction_to(&self, sub: &Pattern) -> Vec<Option<usize>> {
+        let mut map = vec![None; self.nnz()];
+        for c in 0..self.n {
+            let sub_rows = &sub.row_idx[sub.col_ptr[c]..sub.col_ptr[c + 1]];
+            for p in self.col_ptr[c]..self.col_ptr[c + 1] {
+                if let Ok(k) = sub_rows.binary_search(&self.row_idx[p]) {
+                    map[p] = Some(sub.col_ptr[c] + k);
+                }
+            }
+        }
+        map
+    }
+
+    /// `out = A v` for values `a` on this pattern.
+    pub fn mul_vec(&self, a: &[f64], v: &[f64], out: &mut [f64]) {
+        out.iter_mut().for_each(|o| *o = 0.0);
+        for (c, &vc) in v.iter().enumerate() {
+            if vc == 0.0 {
+                continue;
+            }
+            for p in self.col_ptr[c]..self.col_ptr[c + 1] {
+                out[self.row_idx[p]] += a[p] * vc;
+            }
+        }
+    }
+
+    /// Position of the diagonal entry of column `c`.
+    pub fn diagonal(&self, c: usize) -> usize {
+        let rows = &self.row_idx[self.col_ptr[c]..self.col_ptr[c + 1]];
+        self.col_ptr[c] + rows.binary_search(&c).expect("diagonal in pattern")
+    }
+}
+
+fn canonical(lat: &Lattice, o: [i64; 3]) -> [i64; 3] {
+    let n = lat.n as i64;
+    let z = if lat.dim == 3 { o[2].rem_euclid(n) } else { 0 };
+    [o[0].rem_euclid(n), o[1].rem_euclid(n), z]
+}
+
+/// Derivatives of one particle's pair-loop quantities with respect to `(x_i, U_i)`:
+/// rows `inv_t, mu_t, eps, a, b, c`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PointDerivs {
+    d: [[f64; 2]; 6],
+}
+
+/// Scratch memory of a Jacobian assembly.
+#[derive(Clone, Debug)]
+pub struct JacScratch {
+    /// The model's evaluation scratch.
+    pub eval: Scratch,
+    derivs: Vec<PointDerivs>,
+    blocks: Vec<[f64; 4]>,
+    f_sum: Vec<f64>,
+}
+
+impl JacScratch {
+    /// Scratch for `model` on `pattern`.
+    pub fn new(model: &Model, pattern: &Pattern) -> Self {
+        JacScratch {
+            eval: model.scratch(),
+            derivs: vec![PointDerivs::default(); model.particles()],
+            blocks: vec![[0.0; 4]; pattern.slots],
+            f_sum: (0..model.particles())
+                .map(|i| {
+                    model.graph().f[model.graph().offsets[i]..model.graph().offsets[i + 1]]
+                        .iter()
+                        .sum()
+                })
+                .collect(),
+        }
+    }
+}
+
+/// Partial derivatives of one pair's `(J, E)` (mass flux, energy-equation term) with respect
+/// to the six point quantities of each end and their `mu_hat`.
+struct PairPartials {
+    /// `d(J, E) / d q_i` for `q = inv_t, mu_t, eps, a, b, c`.
+    di: [[f64; 6]; 2],
+    /// `d(J, E) / d q_j`.
+    dj: [[f64; 6]; 2],
+    /// `d(J, E) / d mu_hat_i` (the negative of `d / d mu_hat_j`).
+    dmh_i: [f64; 2],
+}
+
+/// The partials of MODEL.md section 5's pair terms, differentiated by hand.
+#[inline(always)]
+fn pair_partials<const ST: bool, const SR: bool>(pi: &Point, pj: &Point, k: f64) -> PairPartials {
+    let xq = pi.inv_t - pj.inv_t;
+    let sig = pi.eps + pj.eps;
+    let sum_inv = pi.inv_t + pj.inv_t;
+    let dmh = if ST { pi.mu_hat - pj.mu_hat } else { 0.0 };
+    let xj = -(pi.mu_t - pj.mu_t) + 0.5 * sig * xq - 0.5 * dmh * sum_inv;
+    let carried = 0.5 * (sig - dmh);
+    let a = pi.a + pj.a;
+    let b = if SR { pi.b + pj.b } else { 0.0 };
+    let c = pi.c + pj.c;
+    let j = k * (a * xj + b * xq);
+    // dXJ / d(inv_t_i, inv_t_j), d(mu_t_i, mu_t_j), d eps (both), d mu_hat_i.
+    let dxj_ti = 0.5 * (sig - dmh);
+    let dxj_tj = -0.5 * (sig + dmh);
+    let dxj_eps = 0.5 * xq;
+    let dxj_mhi = -0.5 * sum_inv;
+    // J = K (A XJ + B XQ).
+    let j_ti = k * (a * dxj_ti + b);
+    let j_tj = k * (a * dxj_tj - b);
+    let j_mu = k * a; // d/d mu_t_j; d/d mu_t_i is its negative
+    let j_eps = k * a * dxj_eps;
+    let j_a = k * xj;
+    let j_b = if SR { k * xq } else { 0.0 };
+    // Q = K (B XJ + C XQ).
+    let q_ti = k * (b * dxj_ti + c);
+    let q_tj = k * (b * dxj_tj - c);
+    let q_mu = k * b;
+    let q_eps = k * b * dxj_eps;
+    let q_b = if SR { k * xj } else { 0.0 };
+    let q_c = k * xq;
+    // E = Q + carried J, carried = (sig - dmh)/2.
+    let e = |qv: f64, jv: f64| qv + carried * jv;
+    let di = [
+        [j_ti, -j_mu, j_eps, j_a, j_b, 0.0],
+        [
+            e(q_ti, j_ti),
+            e(-q_mu, -j_mu),
+            e(q_eps, j_eps) + 0.5 * j,
+            carried * j_a,
+            e(q_b, j_b),
+            q_c,
+        ],
+    ];
+    let dj = [
+        [j_tj, j_mu, j_eps, j_a, j_b, 0.0],
+        [
+            e(q_tj, j_tj),
+            e(q_mu, j_mu),
+            e(q_eps, j_eps) + 0.5 * j,
+            carried * j_a,
+            e(q_b, j_b),
+            q_c,
+        ],
+    ];
+    let dmh_i = if ST {
+        let j_mh = k * a * dxj_mhi;
+        let q_mh = k * b * dxj_mhi;
+        [j_mh, q_mh + carried * j_mh - 0.5 * j]
+    } else {
+        [0.0, 0.0]
+    };
+    PairPartials { di, dj, dmh_i }
+}
+
+impl Model {
+    /// Assembles the Jacobian `d(dy/dt)/dy` at `y` into `values` (on `pattern`, which must
+    /// be [`Pattern::new`] of this model). Allocates nothing.
+    pub fn jacobian(
+        &self,
+        y: &[f64],
+        pattern: &Pattern,
+        values: &mut [f64],
+        s: &mut JacScratch,
+    ) -> Result<(), Unphysical> {
+        match (self.terms().surface_tension, self.terms().soret) {
+            (false, false) => self.jacobian_impl::<false, false>(y, pattern, values, s),
+            (true, false) => self.jacobian_impl::<true, false>(y, pattern, values, s),
+            (false, true) => self.jacobian_impl::<false, true>(y, pattern, values, s),
+            (true, true) => self.jacobian_impl::<true, true>(y, pattern, values, s),
+        }
+    }
+
+    fn point_derivs(&self, y: &[f64], s: &mut JacScratch) {
+        let f = self.fluid();
+        let d = f.dim as f64;
+        let (d0, s0, kappa) = self.transport();
+        let t_u = 2.0 / (d * f.n_mol);
+        let eps_x = -2.0 * f.alpha * f.n0 * f.a;
+        for (i, (p, out)) in s.eval.points.iter().zip(s.derivs.iter_mut()).enumerate() {
+            let x = y[2 * i];
+            let t = p.t;
+            let t_x = (2.0 / d) * f.n0 * f.a * (4.0 * f.alpha * x - 2.0 * (f.alpha + f.delta));
+            let it2 = p.inv_t * p.inv_t;
+            let xx = x * (1.0 - x);
+            let dxx = 1.0 - 2.0 * x;
+            // T-derivatives, then the chain rule for x (through T and directly) and U.
+            let dq_dt = [
+                -it2,
+                -2.0 * p.eps * it2,
+                0.0,
+                d0 * xx,
+                2.0 * s0 * xx * t,
+                2.0 * kappa * t,
+            ];
+            let dq_dx_direct = [
+                0.0,
+                1.0 / xx + 2.0 * eps_x * p.inv_t,
+                eps_x,
+                d0 * dxx * t,
+                s0 * dxx * t * t,
+                0.0,
+            ];
+            for q in 0..6 {
+                out.d[q] = [dq_dx_direct[q] + dq_dt[q] * t_x, dq_dt[q] * t_u];
+            }
+        }
+    }
+
+    fn jacobian_impl<const ST: bool, const SR: bool>(
+        &self,
+        y: &[f64],
+        pat: &Pattern,
+        values: &mut [f64],
+        s: &mut JacScratch,
+    ) -> Result<(), Unphysical> {
+        self.thermo_pass(y, &mut s.eval)?;
+        self.point_derivs(y, s);
+        values.iter_mut().for_each(|v| *v = 0.0);
+        let g = self.graph();
+        let per = g.neighbours(0).len();
+        let inv_mass = 1.0 / self.fluid().n_mol;
+        let coef = self.mu_hat_coefficient();
+        for i in 0..g.len() {
+            s.blocks.iter_mut().for_each(|b| *b = [0.0; 4]);
+            let pi = &s.eval.points[i];
+            let di = &s.derivs[i];
+            let mut g_mh = [0.0; 2];
+            let row = g.offsets[i];
+            for m in 0..per {
+                let e = row + m;
+                let j = g.cols[e] as usize;
+                let pp = pair_partials::<ST, SR>(pi, &s.eval.points[j], g.k[e]);
+                let dj = &s.derivs[j];
+                let (bs, bn) = (pat.slot_self, pat.slot_nbr[m]);
+                for r in 0..2 {
+                    let (mut sx, mut su, mut nx, mut nu) = (0.0, 0.0, 0.0, 0.0);
+                    for q in 0..6 {
+                        sx += pp.di[r][q] * di.d[q][0];
+                        su += pp.di[r][q] * di.d[q][1];
+                        nx += pp.dj[r][q] * dj.d[q][0];
+                        nu += pp.dj[r][q] * dj.d[q][1];
+                    }
+                    s.blocks[bs][r] += sx;
+                    s.blocks[bs][2 + r] += su;
+                    s.blocks[bn][r] += nx;
+                    s.blocks[bn][2 + r] += nu;
+                }
+                if ST {
+                    // mu_hat_j = coef sum_l F_jl (x_j - x_l); d(J,E)/d mu_hat_j = -dmh_i.
+                    let h = [-pp.dmh_i[0] * coef, -pp.dmh_i[1] * coef];
+                    let fs = s.f_sum[j];
+                    s.blocks[bn][0] += h[0] * fs;
+                    s.blocks[bn][1] += h[1] * fs;
+                    let jrow = g.offsets[j];
+                    for l in 0..per {
+                        let sl = pat.slot_pair[m * per + l];
+                        let fl = g.f[jrow + l];
+                        s.blocks[sl][0] -= h[0] * fl;
+                        s.blocks[sl][1] -= h[1] * fl;
+                    }
+                    g_mh[0] += pp.dmh_i[0] * coef;
+                    g_mh[1] += pp.dmh_i[1] * coef;
+                }
+            }
+            if ST {
+                // mu_hat_i = coef sum_k F_ik (x_i - x_k).
+                let bs = pat.slot_self;
+                s.blocks[bs][0] += g_mh[0] * s.f_sum[i];
+                s.blocks[bs][1] += g_mh[1] * s.f_sum[i];
+                for m in 0..per {
+                    let bn = pat.slot_nbr[m];
+                    let fk = g.f[row + m];
+                    s.blocks[bn][0] -= g_mh[0] * fk;
+                    s.blocks[bn][1] -= g_mh[1] * fk;
+                }
+            }
+            let pos = &pat.position[i * pat.slots..(i + 1) * pat.slots];
+            for (b, p) in s.blocks.iter().zip(pos) {
+                // Row x_i is m dx_i/dt divided by m.
+                values[p[0] as usize] += b[0] * inv_mass;
+                values[p[1] as usize] += b[1];
+                if p[2] != ABSENT {
+                    values[p[2] as usize] += b[2] * inv_mass;
+                    values[p[3] as usize] += b[3];
+                }
+            }
+        }
+        Ok(())
+    }
+}

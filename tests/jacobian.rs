@@ -1,0 +1,175 @@
+//! The analytic Jacobian against central finite differences, for every term set.
+#![allow(clippy::needless_range_loop)]
+
+mod common;
+
+use common::scene;
+use demix::initial::SplitMix64;
+use demix::jacobian::{JacScratch, Pattern};
+use demix::model::Model;
+
+/// A random physical state: x in (0.05, 0.95), T in (0.4, 1.4).
+fn random_state(model: &Model, seed: u64) -> Vec<f64> {
+    let mut rng = SplitMix64::new(seed);
+    let f = model.fluid();
+    let mut y = Vec::with_capacity(model.len());
+    for _ in 0..model.particles() {
+        let x = 0.5 + 0.45 * rng.symmetric();
+        let t = 0.9 + 0.5 * rng.symmetric();
+        y.push(x);
+        y.push(f.energy(x, t));
+    }
+    y
+}
+
+fn dense(p: &Pattern, v: &[f64]) -> Vec<Vec<f64>> {
+    let n = p.dim();
+    let mut a = vec![vec![0.0; n]; n];
+    for c in 0..n {
+        for k in p.col_ptr()[c]..p.col_ptr()[c + 1] {
+            a[p.row_idx()[k]][c] = v[k];
+        }
+    }
+    a
+}
+
+fn check(overrides: &[&str], expect_2h: bool) {
+    let sc = scene(overrides);
+    let model = Model::new(&sc);
+    let pat = Pattern::new(&model);
+    assert_eq!(pat.reaches_2h(), expect_2h);
+    let mut s = JacScratch::new(&model, &pat);
+    let mut vals = vec![0.0; pat.nnz()];
+    for seed in 1..=3 {
+        let y = random_state(&model, seed);
+        model.jacobian(&y, &pat, &mut vals, &mut s).unwrap();
+        let an = dense(&pat, &vals);
+        let n = model.len();
+        let mut sc = model.scratch();
+        let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
+        let mut present = vec![vec![false; n]; n];
+        for c in 0..n {
+            for k in pat.col_ptr()[c]..pat.col_ptr()[c + 1] {
+                present[pat.row_idx()[k]][c] = true;
+            }
+        }
+        for c in 0..n {
+            let h = if c % 2 == 0 {
+                1e-6
+            } else {
+                1e-6 * model.fluid().n_mol
+            };
+            let (mut yp, mut ym) = (y.clone(), y.clone());
+            yp[c] += h;
+            ym[c] -= h;
+            model.rhs(&yp, &mut fp, &mut sc).unwrap();
+            model.rhs(&ym, &mut fm, &mut sc).unwrap();
+            let fd: Vec<f64> = (0..n).map(|r| (fp[r] - fm[r]) / (2.0 * h)).collect();
+            let scale = fd.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(scale > 0.0);
+            for r in 0..n {
+                let err = (an[r][c] - fd[r]).abs() / scale;
+                assert!(
+                    err < 1e-6,
+                    "{overrides:?} seed {seed}: J[{r}][{c}] = {} against {} (rel. {err:e})",
+                    an[r][c],
+                    fd[r]
+                );
+                if !present[r][c] {
+                    assert!(
+                        fd[r].abs() < 1e-9 * scale,
+                        "entry ({r}, {c}) outside the pattern"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn jacobian_plain() {
+    check(&["lattice.particles_per_side=8", "lattice.box=45"], false);
+}
+
+#[test]
+fn jacobian_with_soret() {
+    check(
+        &[
+            "lattice.particles_per_side=8",
+            "lattice.box=45",
+            "transport.soret=0.05",
+        ],
+        false,
+    );
+}
+
+#[test]
+fn jacobian_with_surface_tension_small_lattice() {
+    // On 8x8 the 2h reach wraps around the periodic box: offsets alias.
+    check(
+        &[
+            "lattice.particles_per_side=8",
+            "lattice.box=45",
+            "surface_tension=1",
+        ],
+        true,
+    );
+}
+
+#[test]
+fn jacobian_with_surface_tension_and_soret() {
+    check(
+        &[
+            "lattice.particles_per_side=12",
+            "lattice.box=67.5",
+            "surface_tension=0.6",
+            "transport.soret=0.05",
+        ],
+        true,
+    );
+}
+
+#[test]
+fn pattern_sizes() {
+    let m0 = Model::new(&scene(&[]));
+    let p0 = Pattern::new(&m0);
+    // Within h: the particle and its 20 neighbours, 2x2 blocks.
+    assert_eq!(p0.slots(), 21);
+    assert_eq!(p0.nnz(), 256 * 21 * 4);
+    let m1 = Model::new(&scene(&["surface_tension=1"]));
+    let p1 = Pattern::new(&m1);
+    assert!(p1.slots() > 21);
+    assert_eq!(p1.full_slots(), 21);
+    assert_eq!(p1.nnz(), 256 * (21 * 4 + (p1.slots() - 21) * 2));
+}
+
+#[test]
+fn sparse_lu_solves_the_newton_matrix() {
+    // The residual of (I - gamma J) x = b, for gamma across the stiff range.
+    for set in [&["surface_tension=0"][..], &["surface_tension=1"]] {
+        let sc = scene(set);
+        let model = Model::new(&sc);
+        let pat = Pattern::new(&model);
+        let mut s = JacScratch::new(&model, &pat);
+        let mut jac = vec![0.0; pat.nnz()];
+        let y = random_state(&model, 9);
+        model.jacobian(&y, &pat, &mut jac, &mut s).unwrap();
+        let mut lu = demix::linsolve::SparseLu::new(&pat).unwrap();
+        let mut rng = SplitMix64::new(4);
+        for gamma in [1e-2, 10.0, 1e4] {
+            let mut m: Vec<f64> = jac.iter().map(|v| -gamma * v).collect();
+            for c in 0..pat.dim() {
+                m[pat.diagonal(c)] += 1.0;
+            }
+            lu.factor(&m).unwrap();
+            let b: Vec<f64> = (0..pat.dim()).map(|_| rng.symmetric()).collect();
+            let mut x = b.clone();
+            lu.solve_in_place(&mut x).unwrap();
+            let mut ax = vec![0.0; pat.dim()];
+            pat.mul_vec(&m, &x, &mut ax);
+            let res = ax.iter().zip(&b).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let xmax = x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            assert!(res < 1e-10 * xmax.max(1.0), "{set:?} gamma {gamma}: residual {res:e}");
+        }
+    }
+}
