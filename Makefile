@@ -5,11 +5,13 @@ STAMP := $(shell date +%Y%m%d-%H%M%S)
 
 .PHONY: deps build run test lint bench clean
 
-# sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang.
+# sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
+# plotters draws text with fontconfig and a TrueType font.
 deps:
-	@if ! command -v cmake >/dev/null 2>&1 || ! { ldconfig -p 2>/dev/null | grep -q libclang || ls /usr/lib/llvm-*/lib/libclang*.so* >/dev/null 2>&1; }; then \
-		echo "installing cmake and libclang (needed to build SUNDIALS)"; \
-		$(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq cmake libclang-dev clang >/dev/null; \
+	@if ! command -v cmake >/dev/null 2>&1 || ! { ldconfig -p 2>/dev/null | grep -q libclang || ls /usr/lib/llvm-*/lib/libclang*.so* >/dev/null 2>&1; } \
+		|| ! pkg-config --exists fontconfig 2>/dev/null || ! ls /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf >/dev/null 2>&1; then \
+		echo "installing cmake, libclang, fontconfig and a font (needed to build SUNDIALS and draw plots)"; \
+		$(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq cmake libclang-dev clang pkg-config libfontconfig1-dev fonts-dejavu-core >/dev/null; \
 	fi
 
 build: deps

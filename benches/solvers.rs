@@ -48,7 +48,7 @@ fn main() {
         &sc,
         &Setting::Cvode {
             linear: LinearSpec::Faer,
-            rtol: 1e-11,
+            rtol: 1e-12,
         },
     )
     .expect("reference");
@@ -89,8 +89,8 @@ fn main() {
                     "| {} | {:.2} | {} | {} | {} | {:.1e} | {:.1e} | {} |",
                     s.label(),
                     r.cpu_s,
-                    r.steps,
-                    r.rhs_evals,
+                    r.counters.steps,
+                    r.counters.rhs_evals,
                     t["factorisations"]
                         .as_u64()
                         .map(|v| v.to_string())

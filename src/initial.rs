@@ -38,13 +38,27 @@ pub fn initial_state(scene: &ValidScene) -> Vec<f64> {
     let n_t = scene.lattice().len();
     let x = s.initial.mass_fraction;
     let mut rng = SplitMix64::new(s.initial.seed);
-    let mut xs: Vec<f64> = (0..n_t)
-        .map(|_| x * (1.0 + s.initial.noise * rng.symmetric()))
-        .collect();
-    let mut mean = Sum::default();
-    xs.iter().for_each(|&v| mean.add(v));
-    let shift = mean.value() / n_t as f64 - x;
-    xs.iter_mut().for_each(|v| *v -= shift);
+    let lat = scene.lattice();
+    let xs: Vec<f64> = match s.initial.stripes {
+        // Stripes: each half keeps its own value, perturbed multiplicatively (no mean shift,
+        // which could push a value near 0 or 1 out of range).
+        Some([lo, hi]) => (0..n_t)
+            .map(|i| {
+                let base = if lat.coords(i)[1] < lat.n / 2 { lo } else { hi };
+                base * (1.0 + s.initial.noise * rng.symmetric())
+            })
+            .collect(),
+        None => {
+            let mut xs: Vec<f64> = (0..n_t)
+                .map(|_| x * (1.0 + s.initial.noise * rng.symmetric()))
+                .collect();
+            let mut mean = Sum::default();
+            xs.iter().for_each(|&v| mean.add(v));
+            let shift = mean.value() / n_t as f64 - x;
+            xs.iter_mut().for_each(|v| *v -= shift);
+            xs
+        }
+    };
     let mut y = Vec::with_capacity(2 * n_t);
     for &xi in &xs {
         let u = match (s.initial.temperature, s.initial.energy_per_molecule) {

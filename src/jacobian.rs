@@ -39,6 +39,8 @@ pub struct Pattern {
     full: Vec<bool>,
     position: Vec<[u32; 4]>,
     reach_2h: bool,
+    /// Lattice offset of each slot, reduced modulo n.
+    keys: Vec<[i64; 3]>,
 }
 
 impl Pattern {
@@ -162,7 +164,19 @@ impl Pattern {
             full,
             position,
             reach_2h,
+            keys,
         }
+    }
+
+    /// Lattice offset (reduced modulo `n`) of slot `s`.
+    pub fn slot_offset(&self, s: usize) -> [i64; 3] {
+        self.keys[s]
+    }
+
+    /// Positions in the value array of the 2x2 block of row particle `i`, slot `s`:
+    /// `(x_i, x_k)`, `(U_i, x_k)`, `(x_i, U_k)`, `(U_i, U_k)`; `None` where not stored.
+    pub fn block_positions(&self, i: usize, s: usize) -> [Option<usize>; 4] {
+        self.position[i * self.slots + s].map(|p| (p != ABSENT).then_some(p as usize))
     }
 
     /// Order of the matrix, `2 N_T`.

@@ -7,7 +7,7 @@ use clap::{Parser, Subcommand};
 use demix::error::{Error, SceneError};
 use demix::output::fmt_f64;
 use demix::scene::{self, ValidScene};
-use demix::{model::Model, run, stability, thermo::Fluid};
+use demix::{model::Model, run, stability, study, thermo::Fluid};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -49,6 +49,36 @@ enum Command {
         /// Override a scene key by its dotted path.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+    },
+    /// Error against run time: a reference, then a sweep of CVODE tolerances and RK4 steps;
+    /// writes study.csv and study.png and prints a markdown table.
+    Study {
+        /// A scene file or a built-in scene name (default: quickstart).
+        scene: Option<String>,
+        /// Output directory (default: runs/<scene name>-study).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace an earlier study's outputs.
+        #[arg(long)]
+        force: bool,
+        /// Override a scene key by its dotted path.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// CVODE relative tolerances, comma-separated (default 1e-2 ... 1e-10).
+        #[arg(long, value_delimiter = ',')]
+        rtols: Vec<f64>,
+        /// RK4 steps, comma-separated (default: the stability limit, halved four times).
+        #[arg(long, value_delimiter = ',')]
+        dts: Vec<f64>,
+        /// Linear solvers, comma-separated: faer, dense, gmres (default: those that suit).
+        #[arg(long, value_delimiter = ',')]
+        linear: Vec<String>,
+        /// Runs per point; the median CPU time is kept.
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
+        /// No progress lines.
+        #[arg(long)]
+        quiet: bool,
     },
     /// List the built-in scenes.
     Scenes,
@@ -124,6 +154,100 @@ fn execute(cmd: Command) -> Result<(), Error> {
                 .map_err(|e| Error::Run(format!("stability estimate failed: {e}")))?;
             let info = run::derived(&sc, &model, &sp);
             println!("{}", serde_json::to_string_pretty(&info).expect("json"));
+            Ok(())
+        }
+        Command::Study {
+            scene,
+            out,
+            force,
+            set,
+            rtols,
+            dts,
+            linear,
+            repeat,
+            quiet,
+        } => {
+            let sc = load(scene.as_deref(), &set)?;
+            let out = out.unwrap_or_else(|| {
+                PathBuf::from("runs").join(format!("{}-study", sc.scene().name))
+            });
+            for (k, r) in rtols.iter().enumerate() {
+                if !(*r > 0.0 && *r < 1.0) {
+                    return Err(SceneError::new(
+                        &format!("--rtols[{k}]"),
+                        fmt_f64(*r),
+                        "in (0, 1)",
+                    )
+                    .into());
+                }
+            }
+            for (k, d) in dts.iter().enumerate() {
+                if !(*d > 0.0 && d.is_finite()) {
+                    return Err(SceneError::new(&format!("--dts[{k}]"), fmt_f64(*d), "> 0").into());
+                }
+            }
+            if repeat == 0 {
+                return Err(SceneError::new("--repeat", "0", ">= 1").into());
+            }
+            let linears = linear
+                .iter()
+                .map(|l| {
+                    serde_json::from_value(serde_json::Value::String(l.clone())).map_err(|_| {
+                        Error::from(SceneError::new(
+                            "--linear",
+                            l.clone(),
+                            "faer, dense or gmres",
+                        ))
+                    })
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            let mut opts = study::StudyOptions {
+                dts,
+                linears,
+                repeat,
+                ..Default::default()
+            };
+            if !rtols.is_empty() {
+                opts.rtols = rtols;
+            }
+            if out.exists()
+                && std::fs::read_dir(&out)
+                    .map(|mut d| d.next().is_some())
+                    .unwrap_or(false)
+                && !force
+            {
+                return Err(Error::Refused(format!(
+                    "output directory {} exists and is not empty; choose another with --out, or pass --force",
+                    out.display()
+                )));
+            }
+            let result = study::study(&sc, &opts, |what| {
+                if !quiet {
+                    eprintln!("demix study: {what}");
+                }
+            })?;
+            std::fs::create_dir_all(&out)
+                .map_err(|e| Error::io(format!("creating {}", out.display()), e))?;
+            demix::output::write_atomic(
+                &out.join("study.csv"),
+                study::csv_text(&result).as_bytes(),
+            )?;
+            let title = format!(
+                "{}: error at t = {} against CPU time",
+                sc.scene().name,
+                fmt_f64(*sc.output_times().last().unwrap())
+            );
+            study::plot(&result, &out.join("study.png"), &title)?;
+            let table = study::markdown(&result);
+            demix::output::write_atomic(&out.join("study.md"), table.as_bytes())?;
+            println!(
+                "reference: CVODE rtol 1e-12, {:.2} CPU s; agrees with RK4 at dt_max/4 to {:.1e} in x, {:.1e} in T; rk4_dt_max = {}\n",
+                result.reference_cpu_s,
+                result.reference_agreement[0],
+                result.reference_agreement[1],
+                fmt_f64(result.rk4_dt_max)
+            );
+            print!("{table}");
             Ok(())
         }
         Command::Scenes => {

@@ -38,6 +38,7 @@ pub struct RunOptions {
 
 /// The derived parameters of a scene (what `demix check` prints), at state `y0`.
 pub fn derived(scene: &ValidScene, model: &Model, spectral: &Spectral) -> Value {
+    let lattice_spec = initial_state_spectrum(scene, model);
     let lat = model.lattice();
     let k = model.kernel();
     let fl = model.fluid();
@@ -77,9 +78,20 @@ pub fn derived(scene: &ValidScene, model: &Model, spectral: &Spectral) -> Value 
         "rk4_dt_max": spectral.rk4_dt_max,
         "rk4_dt_max_method": DT_MAX_METHOD,
         "power_iterations": spectral.iterations,
+        "stiffness_ratio": lattice_spec.map(|l| l.stiffness_ratio),
+        "lattice_spectrum": lattice_spec,
+        "lattice_spectrum_method": "eigenvalues of the 2x2 Fourier symbols of the Jacobian at the \
+             initial state, its blocks averaged over particles per lattice offset",
         "output_times": scene.output_times().len(),
         "snapshots": scene.snapshot_indices(),
     })
+}
+
+fn initial_state_spectrum(
+    scene: &ValidScene,
+    model: &Model,
+) -> Option<crate::stability::LatticeSpectrum> {
+    crate::stability::lattice_spectrum(model, &initial_state(scene)).ok()
 }
 
 /// Initial state of a run: the scene's, or a snapshot's.

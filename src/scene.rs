@@ -103,6 +103,11 @@ pub struct InitialSpec {
     pub noise: f64,
     /// Seed of the perturbation.
     pub seed: u64,
+    /// Two mass fractions `[low, high]`: the lower half of the lattice (`i_y < n/2`) starts
+    /// at `low`, the upper half at `high`, each perturbed by `noise` (instead of the uniform
+    /// `mass_fraction`, which is then ignored). Flat interfaces, or states near x = 0 and 1.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stripes: Option<[f64; 2]>,
 }
 
 impl Default for InitialSpec {
@@ -113,6 +118,7 @@ impl Default for InitialSpec {
             energy_per_molecule: None,
             noise: 0.002,
             seed: 1,
+            stripes: None,
         }
     }
 }
@@ -473,7 +479,7 @@ impl Scene {
         )?;
         // The perturbed x_i = x (1 + noise u), shifted to mean x, stays within x (1 +- 2 noise).
         let (x_lo, x_hi) = (x * (1.0 - 2.0 * i.noise), x * (1.0 + 2.0 * i.noise));
-        if !(x_lo > 0.0 && x_hi < 1.0) {
+        if i.stripes.is_none() && !(x_lo > 0.0 && x_hi < 1.0) {
             return Err(SceneError::new(
                 "initial.noise",
                 crate::output::fmt_f64(i.noise),
@@ -483,6 +489,33 @@ impl Scene {
                 ),
             ));
         }
+        let (x_lo, x_hi) = match i.stripes {
+            None => (x_lo, x_hi),
+            Some([lo, hi]) => {
+                for (k, v) in [lo, hi].iter().enumerate() {
+                    check(
+                        *v > 0.0 && *v < 1.0,
+                        &format!("initial.stripes[{k}]"),
+                        *v,
+                        "in (0, 1)",
+                    )?;
+                }
+                let (a, b) = (lo.min(hi) * (1.0 - i.noise), lo.max(hi) * (1.0 + i.noise));
+                if !(a > 0.0 && b < 1.0) {
+                    return Err(SceneError::new(
+                        "initial.noise",
+                        crate::output::fmt_f64(i.noise),
+                        format!(
+                            "small enough that the stripes [{}, {}] stay in (0, 1) when \
+                             perturbed by x (1 +- noise)",
+                            crate::output::fmt_f64(lo),
+                            crate::output::fmt_f64(hi)
+                        ),
+                    ));
+                }
+                (a, b)
+            }
+        };
         let fluid = Fluid::new(
             l.dim,
             f.density,

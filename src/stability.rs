@@ -96,3 +96,110 @@ fn normalise(v: &mut [f64]) -> f64 {
     }
     norm
 }
+
+/// The decay rates of the lattice-averaged Jacobian at a state, by Fourier modes.
+///
+/// The 2x2 coupling blocks of the Jacobian are averaged over particles for each lattice
+/// offset (exact for a uniform state, the frozen-coefficient approximation otherwise); on
+/// the periodic lattice that averaged operator is block-circulant, so its eigenvalues are
+/// those of the 2x2 symbols `sum_o B_o exp(i k . o)` over the `n^D` wavevectors `k`. The
+/// two zero modes at `k = 0` are the conserved mass and energy.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct LatticeSpectrum {
+    /// Largest decay rate `max(-Re lambda)`.
+    pub fastest_decay: f64,
+    /// Smallest non-zero decay rate over decaying modes.
+    pub slowest_decay: f64,
+    /// `fastest_decay / slowest_decay`.
+    pub stiffness_ratio: f64,
+    /// Modes with `Re lambda > 0`: the spinodal instability of a quench.
+    pub growing_modes: usize,
+    /// Largest growth rate (0 when none grows).
+    pub fastest_growth: f64,
+}
+
+/// The lattice-averaged spectrum of the Jacobian at `y`.
+pub fn lattice_spectrum(model: &Model, y: &[f64]) -> Result<LatticeSpectrum, Unphysical> {
+    use crate::jacobian::{JacScratch, Pattern};
+    let pat = Pattern::new(model);
+    let mut s = JacScratch::new(model, &pat);
+    let mut v = vec![0.0; pat.nnz()];
+    model.jacobian(y, &pat, &mut v, &mut s)?;
+    let n_t = model.particles();
+    let slots = pat.slots();
+    let mut blocks = vec![[0.0f64; 4]; slots];
+    for i in 0..n_t {
+        for (sl, b) in blocks.iter_mut().enumerate() {
+            for (q, p) in pat.block_positions(i, sl).iter().enumerate() {
+                if let Some(p) = p {
+                    b[q] += v[*p] / n_t as f64;
+                }
+            }
+        }
+    }
+    let lat = model.lattice();
+    let n = lat.n;
+    let nz = if lat.dim == 3 { n } else { 1 };
+    let scale = blocks
+        .iter()
+        .flat_map(|b| b.iter())
+        .fold(0.0f64, |m, x| m.max(x.abs()));
+    let zero = 1e-12 * scale.max(f64::MIN_POSITIVE);
+    let (mut fast, mut slow, mut grow, mut growing) = (0.0f64, f64::INFINITY, 0.0f64, 0usize);
+    let two_pi = 2.0 * std::f64::consts::PI / n as f64;
+    for mz in 0..nz {
+        for my in 0..n {
+            for mx in 0..n {
+                // Symbol S = sum_o B_o e^{i k.o}, as real and imaginary 2x2 parts.
+                let (mut re, mut im) = ([0.0f64; 4], [0.0f64; 4]);
+                for (sl, b) in blocks.iter().enumerate() {
+                    let o = pat.slot_offset(sl);
+                    let ph = two_pi
+                        * (mx as f64 * o[0] as f64
+                            + my as f64 * o[1] as f64
+                            + mz as f64 * o[2] as f64);
+                    let (c, sn) = (ph.cos(), ph.sin());
+                    for q in 0..4 {
+                        re[q] += b[q] * c;
+                        im[q] += b[q] * sn;
+                    }
+                }
+                // Block layout [xx, Ux, xU, UU]: a = S_xx, b = S_xU, c = S_Ux, d = S_UU.
+                let (a, b, c, d) = (
+                    (re[0], im[0]),
+                    (re[2], im[2]),
+                    (re[1], im[1]),
+                    (re[3], im[3]),
+                );
+                let mul =
+                    |p: (f64, f64), q: (f64, f64)| (p.0 * q.0 - p.1 * q.1, p.0 * q.1 + p.1 * q.0);
+                let tr = (a.0 + d.0, a.1 + d.1);
+                let ad = mul(a, d);
+                let bc = mul(b, c);
+                let det = (ad.0 - bc.0, ad.1 - bc.1);
+                let t2 = mul(tr, tr);
+                let disc = (t2.0 - 4.0 * det.0, t2.1 - 4.0 * det.1);
+                // Principal complex square root.
+                let r = (disc.0 * disc.0 + disc.1 * disc.1).sqrt().sqrt();
+                let th = 0.5 * disc.1.atan2(disc.0);
+                let sq = (r * th.cos(), r * th.sin());
+                for lam_re in [0.5 * (tr.0 + sq.0), 0.5 * (tr.0 - sq.0)] {
+                    if lam_re < -zero {
+                        fast = fast.max(-lam_re);
+                        slow = slow.min(-lam_re);
+                    } else if lam_re > zero {
+                        growing += 1;
+                        grow = grow.max(lam_re);
+                    }
+                }
+            }
+        }
+    }
+    Ok(LatticeSpectrum {
+        fastest_decay: fast,
+        slowest_decay: slow,
+        stiffness_ratio: fast / slow,
+        growing_modes: growing,
+        fastest_growth: grow,
+    })
+}

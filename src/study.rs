@@ -49,14 +49,30 @@ pub struct Solve {
     pub setting: Setting,
     /// Final state at `t_end`.
     pub y: Vec<f64>,
-    /// Process CPU seconds of the integration (set-up included, outputs excluded).
+    /// Process CPU seconds of the integration (set-up included).
     pub cpu_s: f64,
     /// Solver report (statistics, timing split).
     pub report: Value,
-    /// Steps taken.
-    pub steps: u64,
-    /// RHS evaluations.
-    pub rhs_evals: u64,
+    /// Counters at the end.
+    pub counters: crate::output::Counters,
+    /// Total entropy at each output time (the initial one first).
+    pub entropy: Vec<f64>,
+    /// Energy at the start and the end.
+    pub energy: (f64, f64),
+    /// The energy scale `sum |U_i| + E_st` at the start.
+    pub energy_scale: f64,
+}
+
+impl Solve {
+    /// Whether the entropy decreased between any two outputs.
+    pub fn entropy_decreased(&self) -> bool {
+        self.entropy.windows(2).any(|w| w[1] < w[0])
+    }
+
+    /// `(E_end - E_0) / sum |U_i|`.
+    pub fn energy_drift(&self) -> f64 {
+        (self.energy.1 - self.energy.0) / self.energy_scale
+    }
 }
 
 /// The scene with `setting` applied.
@@ -75,29 +91,41 @@ pub fn configure(scene: &ValidScene, setting: &Setting) -> ValidScene {
     s
 }
 
-/// Solves `scene` from its initial state to `t_end` (straight through, no intermediate
-/// outputs) with `setting`.
+/// Solves `scene` from its initial state through its output times to `t_end` with
+/// `setting`, observing the invariants at each output.
 pub fn solve(scene: &ValidScene, setting: &Setting) -> Result<Solve, Error> {
     let sc = configure(scene, setting);
     let model = Model::new(&sc);
     let mut y = initial_state(&sc);
-    let t_end = *sc.output_times().last().expect("outputs");
     let dt = match setting {
         Setting::Rk4 { dt } => *dt,
         Setting::Cvode { .. } => 0.0,
     };
+    let mut s = model.scratch();
+    let unphysical = |what, t| Error::Unphysical { what, t };
+    let o0 = model.observe(&y, &mut s).map_err(|w| unphysical(w, 0.0))?;
+    let mut entropy = vec![o0.entropy];
+    let mut e_end = o0.energy;
     let cpu0 = cpu_time::ProcessTime::now();
     let mut st = Stepper::new(&sc, &model, &y, dt)?;
-    st.advance(&model, &mut y, 0.0, t_end)?;
+    let mut t = 0.0;
+    for &t1 in sc.output_times() {
+        st.advance(&model, &mut y, t, t1)?;
+        t = t1;
+        let o = model.observe(&y, &mut s).map_err(|w| unphysical(w, t))?;
+        entropy.push(o.entropy);
+        e_end = o.energy;
+    }
     let cpu_s = cpu0.elapsed().as_secs_f64();
-    let c = st.counters();
     Ok(Solve {
         setting: setting.clone(),
         y,
         cpu_s,
         report: st.report(&sc),
-        steps: c.steps,
-        rhs_evals: c.rhs_evals,
+        counters: st.counters(),
+        entropy,
+        energy: (o0.energy, e_end),
+        energy_scale: o0.energy_scale,
     })
 }
 
@@ -126,4 +154,382 @@ pub fn rk4_dt_max(scene: &ValidScene) -> Result<f64, Error> {
     spectral_radius(&model, &y, crate::run::POWER_ITERATIONS)
         .map(|s| s.rk4_dt_max)
         .map_err(|e| Error::Run(format!("stability estimate failed: {e}")))
+}
+
+/// Options of `demix study`.
+#[derive(Clone, Debug)]
+pub struct StudyOptions {
+    /// CVODE relative tolerances of the sweep.
+    pub rtols: Vec<f64>,
+    /// RK4 steps of the sweep; empty: from the stability limit down, halving four times.
+    pub dts: Vec<f64>,
+    /// Linear solvers of the sweep; empty: those that suit the scene's size.
+    pub linears: Vec<LinearSpec>,
+    /// Runs per point; the median CPU time is kept.
+    pub repeat: usize,
+    /// Tolerance of the reference cross-check (CVODE against RK4 at a small step).
+    pub reference_agreement: f64,
+}
+
+impl Default for StudyOptions {
+    fn default() -> Self {
+        StudyOptions {
+            rtols: (2..=10).map(|k| 10f64.powi(-k)).collect(),
+            dts: Vec::new(),
+            linears: Vec::new(),
+            repeat: 1,
+            reference_agreement: 1e-8,
+        }
+    }
+}
+
+/// One row of `study.csv`.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Row {
+    /// `rk4` or `cvode/<linear>`.
+    pub method: String,
+    /// The step (RK4) or rtol (CVODE).
+    pub setting: f64,
+    /// Median process CPU seconds.
+    pub cpu_s: f64,
+    /// Steps.
+    pub steps: u64,
+    /// RHS evaluations.
+    pub rhs_evals: u64,
+    /// Jacobian (or preconditioner Jacobian) evaluations.
+    pub jac_evals: u64,
+    /// Numeric factorisations.
+    pub factorisations: u64,
+    /// Max over particles of |x - x_ref| at t_end.
+    pub err_x_max: f64,
+    /// RMS over particles of x - x_ref.
+    pub err_x_rms: f64,
+    /// Max over particles of |T - T_ref|.
+    pub err_t_max: f64,
+    /// RMS over particles of T - T_ref.
+    pub err_t_rms: f64,
+    /// |S - S_ref| / |S_ref| at t_end.
+    pub entropy_rel_err: f64,
+    /// (E(t_end) - E(0)) / sum |U_i|.
+    pub energy_drift: f64,
+    /// Whether the entropy decreased between two outputs.
+    pub entropy_decreased: bool,
+    /// Empty, or why this point failed.
+    pub failure: String,
+}
+
+/// The outcome of a study.
+#[derive(Debug)]
+pub struct Study {
+    /// The sweep, one row per setting.
+    pub rows: Vec<Row>,
+    /// CPU seconds of the reference.
+    pub reference_cpu_s: f64,
+    /// Max |x| and |T| difference between the CVODE reference and the RK4 cross-check.
+    pub reference_agreement: [f64; 2],
+    /// The RK4 stability limit.
+    pub rk4_dt_max: f64,
+}
+
+/// Linear solvers that suit a model: dense up to 1024 particles, faer LU up to 16384,
+/// GMRES always.
+pub fn suitable_linears(model: &Model) -> Vec<LinearSpec> {
+    let n = model.particles();
+    let mut v = Vec::new();
+    if n <= 1024 {
+        v.push(LinearSpec::Dense);
+    }
+    if n <= 16384 {
+        v.push(LinearSpec::Faer);
+    }
+    v.push(LinearSpec::Gmres);
+    v
+}
+
+fn final_entropy(model: &Model, y: &[f64]) -> f64 {
+    model
+        .observe(y, &mut model.scratch())
+        .map(|o| o.entropy)
+        .unwrap_or(f64::NAN)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Runs a study of `scene`: the reference, its cross-check, then the sweep. `progress` is
+/// told each point as it starts.
+pub fn study(
+    scene: &ValidScene,
+    opts: &StudyOptions,
+    mut progress: impl FnMut(&str),
+) -> Result<Study, Error> {
+    let model = Model::new(scene);
+    let dt_max = rk4_dt_max(scene)?;
+    progress("reference: CVODE (faer or GMRES) at rtol 1e-12");
+    let ref_linear = if model.particles() <= 16384 && !model.terms().surface_tension {
+        LinearSpec::Faer
+    } else {
+        LinearSpec::Gmres
+    };
+    let reference = solve(
+        scene,
+        &Setting::Cvode {
+            linear: ref_linear,
+            rtol: 1e-12,
+        },
+    )?;
+    progress("cross-check: RK4 at a quarter of its stability limit");
+    let check = solve(scene, &Setting::Rk4 { dt: 0.25 * dt_max })?;
+    let e = state_error(&model, &check.y, &reference.y);
+    if e[0] > opts.reference_agreement || e[2] > opts.reference_agreement {
+        return Err(Error::Run(format!(
+            "the reference is not trustworthy: CVODE at rtol 1e-12 and RK4 at dt = {} differ by \
+             {:e} in x and {:e} in T at t_end (more than {:e}); shorten run.t_end or check the scene",
+            crate::output::fmt_f64(0.25 * dt_max),
+            e[0],
+            e[2],
+            opts.reference_agreement
+        )));
+    }
+    let s_ref = final_entropy(&model, &reference.y);
+    let mut settings = Vec::new();
+    let linears = if opts.linears.is_empty() {
+        suitable_linears(&model)
+    } else {
+        opts.linears.clone()
+    };
+    for l in &linears {
+        for &r in &opts.rtols {
+            settings.push(Setting::Cvode {
+                linear: *l,
+                rtol: r,
+            });
+        }
+    }
+    let dts = if opts.dts.is_empty() {
+        (0..5).map(|k| 0.95 * dt_max / f64::from(1 << k)).collect()
+    } else {
+        opts.dts.clone()
+    };
+    settings.extend(dts.iter().map(|&dt| Setting::Rk4 { dt }));
+    let mut rows = Vec::new();
+    for s in settings {
+        progress(&s.label());
+        let (method, value) = match &s {
+            Setting::Rk4 { dt } => ("rk4".to_string(), *dt),
+            Setting::Cvode { linear, rtol } => (
+                format!("cvode/{}", format!("{linear:?}").to_lowercase()),
+                *rtol,
+            ),
+        };
+        let mut times = Vec::new();
+        let mut last = None;
+        let mut failure = String::new();
+        for _ in 0..opts.repeat.max(1) {
+            match solve(scene, &s) {
+                Ok(r) => {
+                    times.push(r.cpu_s);
+                    last = Some(r);
+                }
+                Err(e) => {
+                    failure = e.to_string();
+                    break;
+                }
+            }
+        }
+        let row = match last {
+            Some(r) if failure.is_empty() => {
+                let e = state_error(&model, &r.y, &reference.y);
+                let t = &r.report["timing"];
+                Row {
+                    method,
+                    setting: value,
+                    cpu_s: median(times),
+                    steps: r.counters.steps,
+                    rhs_evals: r.counters.rhs_evals,
+                    jac_evals: r.counters.jac_evals,
+                    factorisations: t["factorisations"].as_u64().unwrap_or(0),
+                    err_x_max: e[0],
+                    err_x_rms: e[1],
+                    err_t_max: e[2],
+                    err_t_rms: e[3],
+                    entropy_rel_err: ((final_entropy(&model, &r.y) - s_ref) / s_ref).abs(),
+                    energy_drift: r.energy_drift(),
+                    entropy_decreased: r.entropy_decreased(),
+                    failure: String::new(),
+                }
+            }
+            _ => Row {
+                method,
+                setting: value,
+                cpu_s: f64::NAN,
+                steps: 0,
+                rhs_evals: 0,
+                jac_evals: 0,
+                factorisations: 0,
+                err_x_max: f64::NAN,
+                err_x_rms: f64::NAN,
+                err_t_max: f64::NAN,
+                err_t_rms: f64::NAN,
+                entropy_rel_err: f64::NAN,
+                energy_drift: f64::NAN,
+                entropy_decreased: false,
+                failure,
+            },
+        };
+        rows.push(row);
+    }
+    Ok(Study {
+        rows,
+        reference_cpu_s: reference.cpu_s,
+        reference_agreement: [e[0], e[2]],
+        rk4_dt_max: dt_max,
+    })
+}
+
+/// `study.csv`: one row per point, numbers in round-trip form, empty fields for a failed
+/// point's numbers.
+pub fn csv_text(study: &Study) -> String {
+    let f = |v: f64| {
+        if v.is_finite() {
+            crate::output::fmt_f64(v)
+        } else {
+            String::new()
+        }
+    };
+    let mut out = String::from(
+        "method,setting,cpu_s,steps,rhs_evals,jac_evals,factorisations,err_x_max,err_x_rms,\
+         err_T_max,err_T_rms,entropy_rel_err,energy_drift,entropy_decreased,failure\n",
+    );
+    for r in &study.rows {
+        out.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"\n",
+            r.method,
+            f(r.setting),
+            f(r.cpu_s),
+            r.steps,
+            r.rhs_evals,
+            r.jac_evals,
+            r.factorisations,
+            f(r.err_x_max),
+            f(r.err_x_rms),
+            f(r.err_t_max),
+            f(r.err_t_rms),
+            f(r.entropy_rel_err),
+            f(r.energy_drift),
+            r.entropy_decreased,
+            r.failure.replace('"', "'")
+        ));
+    }
+    out
+}
+
+/// The markdown table of a study.
+pub fn markdown(study: &Study) -> String {
+    let mut out = String::from(
+        "| method | rtol or dt | CPU s | steps | RHS evals | factorisations | max err x | max err T | entropy rel. err | energy drift | S decreased |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in &study.rows {
+        if r.failure.is_empty() {
+            out.push_str(&format!(
+                "| {} | {:.3e} | {:.3} | {} | {} | {} | {:.1e} | {:.1e} | {:.1e} | {:.1e} | {} |\n",
+                r.method,
+                r.setting,
+                r.cpu_s,
+                r.steps,
+                r.rhs_evals,
+                r.factorisations,
+                r.err_x_max,
+                r.err_t_max,
+                r.entropy_rel_err,
+                r.energy_drift,
+                if r.entropy_decreased { "yes" } else { "no" }
+            ));
+        } else {
+            out.push_str(&format!(
+                "| {} | {:.3e} | failed: {} |||||||||\n",
+                r.method, r.setting, r.failure
+            ));
+        }
+    }
+    out
+}
+
+/// `study.png`: log-log error (max over particles of |x - x_ref| and |T - T_ref|, the
+/// larger) against CPU seconds, one labelled line per method.
+pub fn plot(study: &Study, path: &std::path::Path, title: &str) -> Result<(), Error> {
+    use plotters::prelude::*;
+    let pts: Vec<(String, f64, f64)> = study
+        .rows
+        .iter()
+        .filter(|r| r.failure.is_empty() && r.cpu_s > 0.0)
+        .map(|r| {
+            (
+                r.method.clone(),
+                r.cpu_s,
+                r.err_x_max.max(r.err_t_max).max(1e-16),
+            )
+        })
+        .collect();
+    if pts.is_empty() {
+        return Err(Error::Run("no successful point to plot".into()));
+    }
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, 0.0f64, f64::INFINITY, 0.0f64);
+    for (_, c, e) in &pts {
+        x0 = x0.min(*c);
+        x1 = x1.max(*c);
+        y0 = y0.min(*e);
+        y1 = y1.max(*e);
+    }
+    let tmp = path.with_extension("tmp.png");
+    let draw = || -> Result<(), Box<dyn std::error::Error>> {
+        let root = BitMapBackend::new(&tmp, (900, 600)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 22))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d(
+                (x0 / 1.5..x1 * 1.5).log_scale(),
+                (y0 / 3.0..y1 * 3.0).log_scale(),
+            )?;
+        chart
+            .configure_mesh()
+            .x_desc("CPU seconds")
+            .y_desc("max error at t_end (x or T)")
+            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .draw()?;
+        let mut methods: Vec<String> = pts.iter().map(|p| p.0.clone()).collect();
+        methods.dedup();
+        methods.sort();
+        methods.dedup();
+        for (k, m) in methods.iter().enumerate() {
+            let color = Palette99::pick(k).to_rgba();
+            let mut line: Vec<(f64, f64)> = pts
+                .iter()
+                .filter(|p| &p.0 == m)
+                .map(|p| (p.1, p.2))
+                .collect();
+            line.sort_by(|a, b| a.0.total_cmp(&b.0));
+            chart
+                .draw_series(LineSeries::new(line.clone(), color.stroke_width(2)))?
+                .label(m.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+            chart.draw_series(line.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| Error::Run(format!("drawing {}: {e}", path.display())))?;
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(format!("writing {}", path.display()), e))
 }

@@ -167,9 +167,16 @@ fn sparse_lu_solves_the_newton_matrix() {
             lu.solve_in_place(&mut x).unwrap();
             let mut ax = vec![0.0; pat.dim()];
             pat.mul_vec(&m, &x, &mut ax);
-            let res = ax.iter().zip(&b).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let res = ax
+                .iter()
+                .zip(&b)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
             let xmax = x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            assert!(res < 1e-10 * xmax.max(1.0), "{set:?} gamma {gamma}: residual {res:e}");
+            assert!(
+                res < 1e-10 * xmax.max(1.0),
+                "{set:?} gamma {gamma}: residual {res:e}"
+            );
         }
     }
 }
