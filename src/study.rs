@@ -350,7 +350,18 @@ pub fn study(
                     steps: r.counters.steps,
                     rhs_evals: r.counters.rhs_evals,
                     jac_evals: r.counters.jac_evals,
-                    factorisations: t["factorisations"].as_u64().unwrap_or(0),
+                    // SUNDIALS' dense solver factors once per linear-solver setup.
+                    factorisations: if matches!(
+                        s,
+                        Setting::Cvode {
+                            linear: LinearSpec::Dense,
+                            ..
+                        }
+                    ) {
+                        r.counters.lin_setups
+                    } else {
+                        t["factorisations"].as_u64().unwrap_or(0)
+                    },
                     err_x_max: e[0],
                     err_x_rms: e[1],
                     err_t_max: e[2],
