@@ -52,7 +52,6 @@ pub struct ModelProblem {
 }
 
 struct Preconditioner {
-    pattern: Pattern,
     restrict: Vec<Option<usize>>,
     diag: Vec<usize>,
     values: Vec<f64>,
@@ -73,7 +72,6 @@ impl ModelProblem {
             (
                 Some(lu),
                 Some(Preconditioner {
-                    pattern: p,
                     restrict,
                     diag,
                     values,
@@ -215,7 +213,6 @@ impl Problem for ModelProblem {
         let r = lu.factor(&p.values);
         self.timing.factor_s += secs(t0.elapsed());
         self.timing.factorisations += 1;
-        let _ = &p.pattern;
         match r {
             Ok(()) => Ok(recomputed),
             Err(e) => Err(Flow::Recoverable(e.to_string())),

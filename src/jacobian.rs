@@ -63,7 +63,6 @@ impl Pattern {
             .into_iter()
             .map(|o| o.0)
             .collect();
-        let per = offs.len();
         // Slots keyed by the offset reduced modulo n, so that offsets meeting the same
         // particle on a small periodic lattice share one slot.
         let mut keys: Vec<[i64; 3]> = Vec::new();
@@ -152,7 +151,6 @@ impl Pattern {
             row_idx.len() < ABSENT as usize,
             "Jacobian too large for 32-bit positions"
         );
-        let _ = per;
         Pattern {
             n,
             col_ptr,
