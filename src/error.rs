@@ -86,6 +86,13 @@ pub enum Error {
     Io(String, std::io::Error),
     /// Anything else that went wrong during a run (exit status 1).
     Run(String),
+    /// Stopped by SIGINT or SIGTERM after writing a checkpoint (exit status 130).
+    Interrupted {
+        /// Time of the checkpoint.
+        t: f64,
+        /// The run's directory.
+        dir: std::path::PathBuf,
+    },
 }
 
 impl Error {
@@ -93,6 +100,7 @@ impl Error {
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Scene(_) | Error::Refused(_) => 2,
+            Error::Interrupted { .. } => 130,
             _ => 1,
         }
     }
@@ -111,6 +119,11 @@ impl fmt::Display for Error {
             Error::Unphysical { what, t } => write!(f, "{what} at t = {t}"),
             Error::Io(what, e) => write!(f, "{what}: {e}"),
             Error::Run(m) => write!(f, "{m}"),
+            Error::Interrupted { t, dir } => write!(
+                f,
+                "interrupted at t = {t}; a checkpoint is written: continue with `demix resume {}`",
+                dir.display()
+            ),
         }
     }
 }

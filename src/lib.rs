@@ -23,6 +23,7 @@
 // Index loops mirror the sums of MODEL.md over particles and pairs.
 #![allow(clippy::needless_range_loop)]
 
+pub mod checkpoint;
 pub mod error;
 pub mod implicit;
 pub mod initial;

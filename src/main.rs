@@ -10,6 +10,8 @@ use demix::scene::{self, ValidScene};
 use demix::{model::Model, run, stability, study, thermo::Fluid};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 /// Demixing of a van der Waals binary mixture by diffusion, in a thermodynamically
 /// consistent fluid-particle (SPH) model.
@@ -38,6 +40,14 @@ enum Command {
         /// Start from a snapshot CSV instead of the scene's initial state.
         #[arg(long, value_name = "SNAPSHOT.csv")]
         init: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Continue a run from its last checkpoint.
+    Resume {
+        /// The run's output directory.
+        dir: PathBuf,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
@@ -104,6 +114,16 @@ fn load(name: Option<&str>, set: &[String]) -> Result<ValidScene, Error> {
     Ok(scene::parse(&text, set)?.validate()?)
 }
 
+/// A flag that SIGINT and SIGTERM set: the run writes a checkpoint and stops.
+fn interrupt_flag() -> Result<Arc<AtomicBool>, Error> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&flag))
+            .map_err(|e| Error::io("installing the signal handler", e))?;
+    }
+    Ok(flag)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match execute(cli.command) {
@@ -132,6 +152,7 @@ fn execute(cmd: Command) -> Result<(), Error> {
                 force,
                 init,
                 quiet,
+                interrupt: Some(interrupt_flag()?),
             };
             let summary = run::run(sc, &opts)?;
             if !quiet {
@@ -142,6 +163,17 @@ fn execute(cmd: Command) -> Result<(), Error> {
                     inv["energy_drift_relative"],
                     inv["entropy_initial"],
                     inv["entropy_final"]
+                );
+            }
+            Ok(())
+        }
+        Command::Resume { dir, quiet } => {
+            let summary = run::resume(&dir, quiet, Some(interrupt_flag()?))?;
+            if !quiet {
+                eprintln!(
+                    "demix: done: {} (energy drift {})",
+                    dir.display(),
+                    summary["invariants"]["energy_drift_relative"]
                 );
             }
             Ok(())

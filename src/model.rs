@@ -392,7 +392,7 @@ fn rhs_impl<const ST: bool, const SR: bool>(
 }
 
 /// The invariants and extremes of one state (MODEL.md sections 3-5).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Observables {
     /// Total entropy `sum_i S(x_i, U_i)`.
     pub entropy: f64,

@@ -146,6 +146,40 @@ impl Trace {
         self.text.push('\n');
     }
 
+    /// Data rows so far.
+    pub fn rows(&self) -> usize {
+        self.text.lines().count() - 1
+    }
+
+    /// The header and the first `rows` data rows of the trace at `path` (rows written after
+    /// the checkpoint are dropped, so a resumed trace has no duplicate).
+    pub fn read(path: &Path, rows: usize) -> Result<Self, Error> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::Refused(format!("cannot resume: {} ({e})", path.display())))?;
+        let mut lines = text.lines();
+        let header = lines.next().unwrap_or_default();
+        if header != TRACE_COLUMNS.join(",") {
+            return Err(Error::Refused(format!(
+                "cannot resume: {} does not start with demix's header",
+                path.display()
+            )));
+        }
+        let kept: Vec<&str> = lines.take(rows).collect();
+        if kept.len() != rows {
+            return Err(Error::Refused(format!(
+                "cannot resume: {} holds {} rows, the checkpoint expects {rows}",
+                path.display(),
+                kept.len()
+            )));
+        }
+        let mut t = Trace::default();
+        for l in kept {
+            t.text.push_str(l);
+            t.text.push('\n');
+        }
+        Ok(t)
+    }
+
     /// Writes the whole trace to `path`.
     pub fn write(&self, path: &Path) -> Result<(), Error> {
         write_atomic(path, self.text.as_bytes())

@@ -58,17 +58,37 @@ impl Rk4 {
         t0: f64,
         t1: f64,
     ) -> Result<(), (Unphysical, f64)> {
+        self.advance_from(model, y, t0, t1, 0, &mut || false)
+            .map(|_| ())
+    }
+
+    /// As [`Rk4::advance`], starting at step `first` of the interval's equal steps, and
+    /// asking `pause` after each step whether to stop early. Returns `Some((t, k))` when
+    /// paused after step `k - 1` (resume with `first = k`), `None` at `t1`. The steps and
+    /// their times are those of an uninterrupted `advance`, so a resumed run is bit-identical.
+    pub fn advance_from(
+        &mut self,
+        model: &Model,
+        y: &mut [f64],
+        t0: f64,
+        t1: f64,
+        first: u64,
+        pause: &mut dyn FnMut() -> bool,
+    ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
         let span = t1 - t0;
         if span <= 0.0 {
-            return Ok(());
+            return Ok(None);
         }
         let steps = ((span / self.dt) * (1.0 - 1e-12)).ceil().max(1.0) as u64;
         let h = span / steps as f64;
-        for k in 0..steps {
+        for k in first..steps {
             let t = t0 + h * k as f64;
             self.step(model, y, h).map_err(|e| (e, t))?;
+            if k + 1 < steps && pause() {
+                return Ok(Some((t0 + h * (k + 1) as f64, k + 1)));
+            }
         }
-        Ok(())
+        Ok(None)
     }
 
     /// One step of size `h`; `y` is unchanged when a stage is unphysical.

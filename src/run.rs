@@ -1,5 +1,6 @@
 //! A run: from a validated scene to its output directory.
 
+use crate::checkpoint::{self, Checkpoint, History, Work};
 use crate::error::{Error, SceneError};
 use crate::implicit::ModelProblem;
 use crate::initial::initial_state;
@@ -34,6 +35,8 @@ pub struct RunOptions {
     pub init: Option<PathBuf>,
     /// No progress bar.
     pub quiet: bool,
+    /// Set by SIGINT or SIGTERM: checkpoint and stop.
+    pub interrupt: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 /// The derived parameters of a scene (what `demix check` prints), at state `y0`.
@@ -112,7 +115,14 @@ pub fn start_state(
 }
 
 /// Demix writes these into a run directory; `--force` removes only these.
-const OUTPUTS: &[&str] = &["scene.json", "trace.csv", "summary.json", "snapshots"];
+const OUTPUTS: &[&str] = &[
+    "scene.json",
+    "derived.json",
+    "trace.csv",
+    "summary.json",
+    "checkpoint.json",
+    "snapshots",
+];
 
 /// Refuses a non-empty output directory unless `force`.
 fn refuse_existing(out: &Path, force: bool) -> Result<(), Error> {
@@ -162,6 +172,17 @@ pub enum Stepper {
 impl Stepper {
     /// The integrator the scene asks for, starting from `(0, y0)`.
     pub fn new(scene: &ValidScene, model: &Model, y0: &[f64], dt: f64) -> Result<Self, Error> {
+        Self::new_at(scene, model, 0.0, y0, dt)
+    }
+
+    /// As [`Stepper::new`], starting from `(t0, y0)`.
+    pub fn new_at(
+        scene: &ValidScene,
+        model: &Model,
+        t0: f64,
+        y0: &[f64],
+        dt: f64,
+    ) -> Result<Self, Error> {
         let sv = &scene.scene().solver;
         match sv.method {
             Method::Rk4 => Ok(Stepper::Rk4(Rk4::new(model, dt))),
@@ -191,7 +212,7 @@ impl Stepper {
                 };
                 let pat = problem.pattern();
                 let (cp, ri) = (pat.col_ptr().to_vec(), pat.row_idx().to_vec());
-                let cv = Cvode::new(problem, 0.0, y0, &cp, &ri, linear, &opts)
+                let cv = Cvode::new(problem, t0, y0, &cp, &ri, linear, &opts)
                     .map_err(|e| Error::Run(format!("setting up CVODE: {e}")))?;
                 Ok(Stepper::Cvode(Box::new(cv)))
             }
@@ -210,6 +231,36 @@ impl Stepper {
                     y.copy_from_slice(cv.y());
                 }
                 r.map_err(|f| Error::Run(f.to_string()))
+            }
+        }
+    }
+
+    /// Advances `y` from `(t0, step first)` towards `t1`, asking `pause` after each step.
+    /// Returns `Some((t, next_step))` if paused before `t1` (`y` is then the state at `t`).
+    pub fn advance_pausable(
+        &mut self,
+        model: &Model,
+        y: &mut [f64],
+        t0: f64,
+        t1: f64,
+        first: u64,
+        pause: &mut dyn FnMut() -> bool,
+    ) -> Result<Option<(f64, u64)>, Error> {
+        match self {
+            Stepper::Rk4(rk) => rk
+                .advance_from(model, y, t0, t1, first, pause)
+                .map_err(|(what, t)| Error::Unphysical { what, t }),
+            Stepper::Cvode(cv) => {
+                let fail = |f: crate::sundials::Failure| Error::Run(f.to_string());
+                while cv.t() < t1 {
+                    let t = cv.step(t1).map_err(fail)?;
+                    if t < t1 && pause() {
+                        y.copy_from_slice(cv.y());
+                        return Ok(Some((t, 0)));
+                    }
+                }
+                cv.interpolate(t1, y).map_err(fail)?;
+                Ok(None)
             }
         }
     }
@@ -336,32 +387,185 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Value, Error> {
         scene.set_dt(dt);
     }
     let info = derived(&scene, &model, &spectral);
-    let mut stepper = Stepper::new(&scene, &model, &y, dt)?;
+    // Set up the integrator before touching the directory: a failure leaves it as it was.
+    let stepper = Stepper::new(&scene, &model, &y, dt)?;
     prepare_dir(&opts.out, opts.force)?;
-    let scene_json = serde_json::to_string_pretty(scene.scene()).expect("scene serialises");
-    output::write_atomic(&opts.out.join("scene.json"), (scene_json + "\n").as_bytes())?;
+    let scene_json = serde_json::to_string_pretty(scene.scene()).expect("scene serialises") + "\n";
+    output::write_atomic(&opts.out.join("scene.json"), scene_json.as_bytes())?;
+    output::write_atomic(
+        &opts.out.join("derived.json"),
+        (serde_json::to_string_pretty(&info).expect("json") + "\n").as_bytes(),
+    )?;
+    let state = Checkpoint {
+        format: 0,
+        scene_digest: checkpoint::digest(&scene_json),
+        next_output: 0,
+        t: 0.0,
+        interval_start: 0.0,
+        step_in_interval: 0,
+        y: std::mem::take(&mut y),
+        work: Work::default(),
+        history: History::default(),
+        trace_rows: 0,
+        checksum: String::new(),
+    };
+    drive(
+        &scene,
+        &model,
+        stepper,
+        state,
+        Trace::default(),
+        &info,
+        opts,
+    )
+}
 
+/// Continues the run in `dir` from its checkpoint.
+pub fn resume(
+    dir: &Path,
+    quiet: bool,
+    interrupt: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+) -> Result<Value, Error> {
+    let scene_path = dir.join("scene.json");
+    let scene_text = std::fs::read_to_string(&scene_path).map_err(|e| {
+        Error::Refused(format!(
+            "cannot resume {}: no readable scene.json ({e})",
+            dir.display()
+        ))
+    })?;
+    let scene = crate::scene::parse(&scene_text, &[])?.validate()?;
+    let model = Model::new(&scene);
+    let cp = Checkpoint::read(dir, &scene_text, model.len())?;
+    if cp.next_output > scene.output_times().len() {
+        return Err(Error::Refused(format!(
+            "the run in {} is complete; there is nothing to resume",
+            dir.display()
+        )));
+    }
+    let trace = Trace::read(&dir.join("trace.csv"), cp.trace_rows)?;
+    let info: Value = std::fs::read_to_string(dir.join("derived.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null);
+    // Everything is checked: from here on the directory may change.
+    let dt = scene.scene().solver.dt.unwrap_or(0.0);
+    let stepper = Stepper::new_at(&scene, &model, cp.t, &cp.y, dt)?;
+    let opts = RunOptions {
+        out: dir.to_path_buf(),
+        force: true,
+        init: None,
+        quiet,
+        interrupt,
+    };
+    drive(&scene, &model, stepper, cp, trace, &info, &opts)
+}
+
+/// The output loop shared by [`run`] and [`resume`]: from the state of `cp` to `t_end`,
+/// writing the trace, snapshots and checkpoints.
+fn drive(
+    scene: &ValidScene,
+    model: &Model,
+    mut stepper: Stepper,
+    cp: Checkpoint,
+    mut trace: Trace,
+    info: &Value,
+    opts: &RunOptions,
+) -> Result<Value, Error> {
     let snaps = scene.snapshot_indices();
     let times = scene.output_times().to_vec();
     let t_end = *times.last().expect("a valid scene has outputs");
+    let every = scene.scene().run.checkpoint_outputs;
+    let every_s = scene.scene().run.checkpoint_seconds;
     let mut scratch = model.scratch();
-    let mut trace = Trace::default();
     let cpu0 = cpu_time::ProcessTime::now();
     let wall0 = Instant::now();
     let bar = progress_bar(opts.quiet);
     let trace_path = opts.out.join("trace.csv");
-
-    let mut history = History::default();
-    let mut t = 0.0;
+    let base = cp.work;
+    let digest = cp.scene_digest.clone();
+    let mut history = cp.history;
+    let mut y = cp.y;
+    let mut t = cp.t;
+    let mut interval_start = cp.interval_start;
+    let mut step = cp.step_in_interval;
+    let mut last_checkpoint = Instant::now();
+    let interrupted = || {
+        opts.interrupt
+            .as_ref()
+            .is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed))
+    };
+    let counters = |st: &Stepper| {
+        base.add_to(&Counters {
+            cpu_s: cpu0.elapsed().as_secs_f64(),
+            wall_s: wall0.elapsed().as_secs_f64(),
+            ..st.counters()
+        })
+    };
+    let save = |next: usize,
+                t: f64,
+                t0: f64,
+                k: u64,
+                y: &[f64],
+                c: &Counters,
+                h: &History,
+                rows: usize| {
+        Checkpoint {
+            format: 0,
+            scene_digest: digest.clone(),
+            next_output: next,
+            t,
+            interval_start: t0,
+            step_in_interval: k,
+            y: y.to_vec(),
+            work: Work::of(c),
+            history: h.clone(),
+            trace_rows: rows,
+            checksum: String::new(),
+        }
+        .sealed()
+        .write(&opts.out)
+    };
     let mut failure: Option<Error> = None;
-    for k in 0..=times.len() {
+    let mut k = cp.next_output;
+    while k <= times.len() {
         if k > 0 {
             let t1 = times[k - 1];
-            if let Err(e) = stepper.advance(&model, &mut y, t, t1) {
-                failure = Some(e);
-                break;
+            let mut pause = || interrupted() || last_checkpoint.elapsed().as_secs_f64() > every_s;
+            match stepper.advance_pausable(model, &mut y, interval_start, t1, step, &mut pause) {
+                Err(e) => {
+                    failure = Some(e);
+                    break;
+                }
+                Ok(Some((tp, kp))) => {
+                    // Paused between outputs: checkpoint, then stop or go on.
+                    t = tp;
+                    step = kp;
+                    save(
+                        k,
+                        t,
+                        interval_start,
+                        step,
+                        &y,
+                        &counters(&stepper),
+                        &history,
+                        trace.rows(),
+                    )?;
+                    last_checkpoint = Instant::now();
+                    if interrupted() {
+                        failure = Some(Error::Interrupted {
+                            t,
+                            dir: opts.out.clone(),
+                        });
+                        break;
+                    }
+                    // A timed checkpoint: the integrator goes on from where it paused.
+                    continue;
+                }
+                Ok(None) => {}
             }
             t = t1;
+            interval_start = t1;
+            step = 0;
         }
         let obs = match model.observe(&y, &mut scratch) {
             Ok(o) => o,
@@ -370,25 +574,36 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Value, Error> {
                 break;
             }
         };
-        let c = Counters {
-            cpu_s: cpu0.elapsed().as_secs_f64(),
-            wall_s: wall0.elapsed().as_secs_f64(),
-            ..stepper.counters()
-        };
+        let c = counters(&stepper);
         trace.push(t, &obs, &c);
         trace.write(&trace_path)?;
         history.push(&obs);
         if snaps.contains(&k) {
-            write_snapshot(&opts.out, k, &model, &y, &obs)?;
+            write_snapshot(&opts.out, k, model, &y, &obs)?;
+        }
+        k += 1;
+        if k % every == 0 || k > times.len() || last_checkpoint.elapsed().as_secs_f64() > every_s {
+            save(k, t, t, 0, &y, &c, &history, trace.rows())?;
+            last_checkpoint = Instant::now();
         }
         bar.set_position((t / t_end * 1000.0).round() as u64);
         bar.set_message(format!("t = {} / {}", fmt_f64(t), fmt_f64(t_end)));
+        if interrupted() && k <= times.len() {
+            failure = Some(Error::Interrupted {
+                t,
+                dir: opts.out.clone(),
+            });
+            break;
+        }
     }
     bar.finish_and_clear();
-    let solver = stepper.report(&scene);
-    let summary = summarise(&info, &model, &y, &history, solver, t, failure.as_ref());
-    let text = serde_json::to_string_pretty(&summary).expect("summary serialises") + "\n";
-    output::write_atomic(&opts.out.join("summary.json"), text.as_bytes())?;
+    let solver = stepper.report(scene);
+    let interrupted_run = matches!(failure, Some(Error::Interrupted { .. }));
+    let summary = summarise(info, model, &y, &history, solver, t, failure.as_ref());
+    if !interrupted_run {
+        let text = serde_json::to_string_pretty(&summary).expect("summary serialises") + "\n";
+        output::write_atomic(&opts.out.join("summary.json"), text.as_bytes())?;
+    }
     match failure {
         Some(e) => Err(e),
         None => Ok(summary),
@@ -429,31 +644,6 @@ fn write_snapshot(
         output::write_field_png(&path, model, &t, obs.t_min, obs.t_max)?;
     }
     Ok(())
-}
-
-/// What the outputs so far say about the invariants.
-#[derive(Debug, Default)]
-struct History {
-    first: Option<Observables>,
-    last: Option<Observables>,
-    largest_entropy_decrease: f64,
-    entropy_decreases: usize,
-}
-
-impl History {
-    fn push(&mut self, o: &Observables) {
-        if let Some(prev) = &self.last {
-            let d = prev.entropy - o.entropy;
-            if d > 0.0 {
-                self.entropy_decreases += 1;
-                self.largest_entropy_decrease = self.largest_entropy_decrease.max(d);
-            }
-        }
-        if self.first.is_none() {
-            self.first = Some(*o);
-        }
-        self.last = Some(*o);
-    }
 }
 
 fn summarise(

@@ -158,6 +158,10 @@ pub struct RunSpec {
     pub first_output: Option<f64>,
     /// How many outputs (the initial one included) also write snapshots and images.
     pub snapshots: usize,
+    /// Write a checkpoint after every this many outputs.
+    pub checkpoint_outputs: usize,
+    /// Write a checkpoint after this many wall seconds, also between outputs.
+    pub checkpoint_seconds: f64,
 }
 
 impl Default for RunSpec {
@@ -168,6 +172,8 @@ impl Default for RunSpec {
             spacing: Spacing::Log,
             first_output: None,
             snapshots: 5,
+            checkpoint_outputs: 1,
+            checkpoint_seconds: 300.0,
         }
     }
 }
@@ -652,6 +658,15 @@ impl Scene {
                 ),
             ));
         }
+        if r.checkpoint_outputs == 0 {
+            return Err(SceneError::new("run.checkpoint_outputs", "0", ">= 1"));
+        }
+        check(
+            r.checkpoint_seconds > 0.0,
+            "run.checkpoint_seconds",
+            r.checkpoint_seconds,
+            "> 0",
+        )?;
         let sv = &s.solver;
         if let Some(dt) = sv.dt {
             check(dt > 0.0, "solver.dt", dt, "> 0")?;

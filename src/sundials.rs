@@ -658,20 +658,69 @@ impl<P: Problem> Cvode<P> {
         if flag >= 0 {
             return Ok(());
         }
+        Err(self.failure(flag, tret))
+    }
+
+    /// Takes one internal step towards `tout` (never past the stop time) and returns the
+    /// time reached; the state is then CVODE's at that time.
+    pub fn step(&mut self, tout: f64) -> Result<f64, Failure> {
+        self.shared.last_callback = None;
+        self.shared.messages.clear();
+        let mut tret = self.t;
+        // SAFETY: as in `advance`.
+        let flag = unsafe { sys::CVode(self.mem, tout, self.y, &mut tret, sys::CV_ONE_STEP) };
+        self.t = tret;
+        if flag >= 0 {
+            return Ok(tret);
+        }
+        Err(self.failure(flag, tret))
+    }
+
+    /// CVODE's interpolated state at `t` (within the last step) into `out`.
+    pub fn interpolate(&mut self, t: f64, out: &mut [f64]) -> Result<(), Failure> {
+        let n = self.shared.n;
+        assert_eq!(out.len(), n);
+        // SAFETY: `mem` is live; `tmp` is a serial vector of length n that we own.
+        unsafe {
+            let tmp = sys::N_VNew_Serial(n as sys::sunindextype, self.ctx);
+            if tmp.is_null() {
+                return Err(Failure {
+                    flag: "CV_MEM_FAIL",
+                    t,
+                    detail: "no memory for the interpolated state".into(),
+                });
+            }
+            let flag = sys::CVodeGetDky(self.mem, t, 0, tmp);
+            if flag >= 0 {
+                out.copy_from_slice(slice(tmp, n));
+            }
+            sys::N_VDestroy(tmp);
+            if flag < 0 {
+                return Err(Failure {
+                    flag: "CV_BAD_T",
+                    t,
+                    detail: format!("interpolation at t = {t} outside the last step"),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn failure(&mut self, flag: c_int, t: f64) -> Failure {
         let mut detail = Vec::new();
         if let Some(m) = self.shared.last_callback.take() {
             detail.push(m);
         }
         detail.append(&mut self.shared.messages);
-        Err(Failure {
+        Failure {
             flag: flag_name(flag),
-            t: tret,
+            t,
             detail: if detail.is_empty() {
                 "no further detail".into()
             } else {
                 detail.join("; ")
             },
-        })
+        }
     }
 
     /// The current time.

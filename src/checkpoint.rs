@@ -1,0 +1,200 @@
+//! Checkpoints: everything a run needs to continue where it stopped, written atomically.
+//!
+//! A checkpoint names the exact resolved scene it belongs to (a digest of `scene.json`) and
+//! carries a checksum of its own contents, so a truncated, edited or foreign checkpoint is
+//! refused before anything in the run's directory changes.
+
+use crate::error::Error;
+use crate::model::Observables;
+use crate::output::Counters;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// File name of the checkpoint in a run's directory.
+pub const FILE: &str = "checkpoint.json";
+const FORMAT: u32 = 1;
+
+/// What the outputs so far say about the invariants.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct History {
+    /// The first output's observables.
+    pub first: Option<Observables>,
+    /// The last output's observables.
+    pub last: Option<Observables>,
+    /// Largest entropy decrease between two outputs.
+    pub largest_entropy_decrease: f64,
+    /// Number of entropy decreases between outputs.
+    pub entropy_decreases: usize,
+}
+
+impl History {
+    /// Records an output.
+    pub fn push(&mut self, o: &Observables) {
+        if let Some(prev) = &self.last {
+            let d = prev.entropy - o.entropy;
+            if d > 0.0 {
+                self.entropy_decreases += 1;
+                self.largest_entropy_decrease = self.largest_entropy_decrease.max(d);
+            }
+        }
+        if self.first.is_none() {
+            self.first = Some(*o);
+        }
+        self.last = Some(*o);
+    }
+}
+
+/// Work counters as stored in a checkpoint.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Work {
+    /// Steps.
+    pub steps: u64,
+    /// RHS evaluations.
+    pub rhs_evals: u64,
+    /// Jacobian evaluations.
+    pub jac_evals: u64,
+    /// Linear-solver setups.
+    pub lin_setups: u64,
+    /// Newton iterations.
+    pub newton_iters: u64,
+    /// Newton convergence failures.
+    pub newton_conv_fails: u64,
+    /// Error-test failures.
+    pub err_test_fails: u64,
+    /// Krylov iterations.
+    pub lin_iters: u64,
+    /// CPU seconds.
+    pub cpu_s: f64,
+    /// Wall seconds.
+    pub wall_s: f64,
+}
+
+impl Work {
+    /// The cumulative counters of `c`.
+    pub fn of(c: &Counters) -> Self {
+        Work {
+            steps: c.steps,
+            rhs_evals: c.rhs_evals,
+            jac_evals: c.jac_evals,
+            lin_setups: c.lin_setups,
+            newton_iters: c.newton_iters,
+            newton_conv_fails: c.newton_conv_fails,
+            err_test_fails: c.err_test_fails,
+            lin_iters: c.lin_iters,
+            cpu_s: c.cpu_s,
+            wall_s: c.wall_s,
+        }
+    }
+
+    /// `c` plus this baseline (the last step and order are `c`'s).
+    pub fn add_to(&self, c: &Counters) -> Counters {
+        Counters {
+            steps: self.steps + c.steps,
+            rhs_evals: self.rhs_evals + c.rhs_evals,
+            jac_evals: self.jac_evals + c.jac_evals,
+            lin_setups: self.lin_setups + c.lin_setups,
+            newton_iters: self.newton_iters + c.newton_iters,
+            newton_conv_fails: self.newton_conv_fails + c.newton_conv_fails,
+            err_test_fails: self.err_test_fails + c.err_test_fails,
+            lin_iters: self.lin_iters + c.lin_iters,
+            cpu_s: self.cpu_s + c.cpu_s,
+            wall_s: self.wall_s + c.wall_s,
+            last_step: c.last_step,
+            last_order: c.last_order,
+        }
+    }
+}
+
+/// A run's state between two steps.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// Format version.
+    pub format: u32,
+    /// Digest of the run's `scene.json`.
+    pub scene_digest: String,
+    /// Outputs `0..next_output` are written.
+    pub next_output: usize,
+    /// Time of the state.
+    pub t: f64,
+    /// Start of the current output interval (the time of output `next_output - 1`).
+    pub interval_start: f64,
+    /// RK4 steps already taken in the current interval (0 at an output, and for CVODE).
+    pub step_in_interval: u64,
+    /// The state `[x_0, U_0, ...]`.
+    pub y: Vec<f64>,
+    /// Cumulative work so far.
+    pub work: Work,
+    /// Invariants so far.
+    pub history: History,
+    /// Rows of `trace.csv` that belong to this checkpoint.
+    pub trace_rows: usize,
+    /// Checksum of the fields above.
+    pub checksum: String,
+}
+
+/// FNV-1a, 64 bits: a small, fixed digest (integrity, not security).
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+impl Checkpoint {
+    fn compute_checksum(&self) -> String {
+        let mut c = self.clone();
+        c.checksum = String::new();
+        let text = serde_json::to_string(&c).expect("checkpoint serialises");
+        format!("{:016x}", fnv1a(text.as_bytes()))
+    }
+
+    /// Seals the checkpoint with its checksum.
+    pub fn sealed(mut self) -> Self {
+        self.format = FORMAT;
+        self.checksum = self.compute_checksum();
+        self
+    }
+
+    /// Writes the checkpoint into `dir` atomically.
+    pub fn write(&self, dir: &Path) -> Result<(), Error> {
+        let text = serde_json::to_string(self).expect("checkpoint serialises");
+        crate::output::write_atomic(&dir.join(FILE), text.as_bytes())
+    }
+
+    /// Reads and checks the checkpoint of `dir` against its `scene.json` text.
+    pub fn read(dir: &Path, scene_text: &str, unknowns: usize) -> Result<Self, Error> {
+        let path = dir.join(FILE);
+        let refuse =
+            |why: String| Error::Refused(format!("cannot resume from {}: {why}", path.display()));
+        let text = std::fs::read_to_string(&path).map_err(|e| refuse(format!("{e}")))?;
+        let c: Checkpoint = serde_json::from_str(&text)
+            .map_err(|e| refuse(format!("not a whole checkpoint ({e})")))?;
+        if c.format != FORMAT {
+            return Err(refuse(format!("format {} is not {FORMAT}", c.format)));
+        }
+        if c.checksum != c.compute_checksum() {
+            return Err(refuse(
+                "its checksum does not match its contents (corrupt or edited)".into(),
+            ));
+        }
+        if c.scene_digest != digest(scene_text) {
+            return Err(refuse(
+                "it belongs to another scene than this directory's scene.json".into(),
+            ));
+        }
+        if c.y.len() != unknowns {
+            return Err(refuse(format!(
+                "it holds {} unknowns, the scene has {unknowns}",
+                c.y.len()
+            )));
+        }
+        Ok(c)
+    }
+}
+
+/// Digest of a resolved scene's text.
+pub fn digest(scene_text: &str) -> String {
+    format!("{:016x}", fnv1a(scene_text.as_bytes()))
+}

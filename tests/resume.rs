@@ -1,0 +1,280 @@
+//! Long runs that lose nothing: checkpoints, `demix resume`, SIGINT/SIGTERM/SIGKILL.
+//! These tests start real `demix` processes and signal them.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const RK4: &[&str] = &[
+    "e3",
+    "--set",
+    "solver.method=rk4",
+    "--set",
+    "solver.dt=10",
+    "--set",
+    "run.t_end=40000",
+    "--set",
+    "run.outputs=40",
+    "--set",
+    "run.spacing=linear",
+    "--set",
+    "run.snapshots=5",
+    "--set",
+    "lattice.particles_per_side=48",
+    "--set",
+    "lattice.box=270",
+    "--quiet",
+];
+
+fn demix() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_demix"))
+}
+
+fn start(args: &[&str], out: &Path) -> Child {
+    demix()
+        .arg("run")
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn rows(out: &Path) -> usize {
+    std::fs::read_to_string(out.join("trace.csv"))
+        .map(|t| t.lines().count().saturating_sub(1))
+        .unwrap_or(0)
+}
+
+/// Waits until the trace has `n` rows.
+fn wait_rows(out: &Path, n: usize) {
+    let t0 = Instant::now();
+    while rows(out) < n {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "the run did not reach {n} outputs"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn signal(child: &Child, sig: &str) {
+    let ok = Command::new("kill")
+        .args([sig, &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(ok.success());
+}
+
+fn run_to_end(args: &[&str], out: &Path) {
+    let o = demix()
+        .arg("run")
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+fn resume(out: &Path) -> std::process::Output {
+    demix()
+        .arg("resume")
+        .arg(out)
+        .arg("--quiet")
+        .output()
+        .unwrap()
+}
+
+/// The trace without its timing columns.
+fn trace_without_timing(out: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let keep: Vec<usize> = (0..head.len())
+        .filter(|&k| head[k] != "cpu_s" && head[k] != "wall_s")
+        .collect();
+    text.lines()
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            keep.iter().map(|&k| f[k]).collect::<Vec<_>>().join(",")
+        })
+        .collect()
+}
+
+fn files(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    let mut m = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                m.insert(p.clone(), std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    m
+}
+
+#[test]
+fn rk4_interrupted_by_sigint_resumes_bit_identical() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    run_to_end(RK4, &a);
+    let child = start(RK4, &b);
+    wait_rows(&b, 8);
+    signal(&child, "-INT");
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(err.contains("demix resume"), "{err}");
+    assert!(rows(&b) < 41, "interrupted before the end");
+    let r = resume(&b);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(
+        trace_without_timing(&a),
+        trace_without_timing(&b),
+        "no duplicate, no missing row"
+    );
+    for s in ["0000", "0010", "0020", "0030", "0040"] {
+        let (fa, fb) = (
+            a.join(format!("snapshots/{s}.csv")),
+            b.join(format!("snapshots/{s}.csv")),
+        );
+        assert_eq!(
+            std::fs::read(fa).unwrap(),
+            std::fs::read(fb).unwrap(),
+            "snapshot {s}"
+        );
+    }
+}
+
+#[test]
+fn sigkill_loses_at_most_one_checkpoint_interval() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    run_to_end(RK4, &a);
+    let child = start(RK4, &b);
+    wait_rows(&b, 10);
+    let mut child = child;
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let seen = rows(&b);
+    let cp: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(b.join("checkpoint.json")).unwrap()).unwrap();
+    let kept = cp["trace_rows"].as_u64().unwrap() as usize;
+    assert!(
+        kept + 1 >= seen,
+        "checkpoint at {kept} rows, trace had {seen}: lost more than one interval"
+    );
+    let r = resume(&b);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(trace_without_timing(&a), trace_without_timing(&b));
+}
+
+#[test]
+fn cvode_resumed_by_sigterm_agrees_within_tolerance() {
+    let args: &[&str] = &[
+        "near_critical",
+        "--set",
+        "run.t_end=1e6",
+        "--set",
+        "run.outputs=60",
+        "--set",
+        "run.snapshots=2",
+        "--set",
+        "solver.rtol=1e-8",
+        "--set",
+        "solver.atol=1e-11",
+        "--quiet",
+    ];
+    let dir = tempfile::TempDir::new().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    run_to_end(args, &a);
+    let child = start(args, &b);
+    wait_rows(&b, 30);
+    signal(&child, "-TERM");
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let r = resume(&b);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let ta = trace_without_timing(&a);
+    let tb = trace_without_timing(&b);
+    assert_eq!(ta.len(), tb.len());
+    let read = |p: PathBuf| -> Vec<f64> {
+        let mut r = csv::Reader::from_path(p).unwrap();
+        r.records()
+            .map(|x| x.unwrap()[3].parse::<f64>().unwrap())
+            .collect()
+    };
+    let (xa, xb) = (
+        read(a.join("snapshots/0060.csv")),
+        read(b.join("snapshots/0060.csv")),
+    );
+    let d = xa
+        .iter()
+        .zip(&xb)
+        .map(|(p, q)| (p - q).abs())
+        .fold(0.0, f64::max);
+    assert!(d < 1e-5, "final x differs by {d:e} after a resume");
+}
+
+#[test]
+fn corrupt_or_foreign_checkpoints_are_refused_and_nothing_changes() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let b = dir.path().join("b");
+    let child = start(RK4, &b);
+    wait_rows(&b, 6);
+    signal(&child, "-INT");
+    child.wait_with_output().unwrap();
+    let before = files(&b);
+    // Truncated checkpoint.
+    let cp = b.join("checkpoint.json");
+    let good = std::fs::read(&cp).unwrap();
+    std::fs::write(&cp, &good[..good.len() / 2]).unwrap();
+    let mut expect = files(&b);
+    let r = resume(&b);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("not a whole checkpoint"));
+    assert_eq!(files(&b), expect, "a refused resume changed the directory");
+    // An edited value: the checksum catches it.
+    let edited = String::from_utf8(good.clone())
+        .unwrap()
+        .replacen("\"t\":", "\"t\":1", 1);
+    std::fs::write(&cp, edited).unwrap();
+    expect = files(&b);
+    let r = resume(&b);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&r.stderr).contains("checksum"),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    assert_eq!(files(&b), expect);
+    // A checkpoint of another scene.
+    std::fs::write(&cp, &good).unwrap();
+    let scene = b.join("scene.json");
+    let text = std::fs::read_to_string(&scene).unwrap();
+    std::fs::write(&scene, text.replace("40000", "50000")).unwrap();
+    expect = files(&b);
+    let r = resume(&b);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("another scene"));
+    assert_eq!(files(&b), expect);
+    // Restored, it resumes; afterwards there is nothing left to resume.
+    std::fs::write(&scene, text).unwrap();
+    assert_eq!(files(&b), before);
+    assert!(resume(&b).status.success());
+    let r = resume(&b);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("nothing to resume"));
+}
