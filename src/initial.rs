@@ -69,5 +69,7 @@ pub fn initial_state(scene: &ValidScene) -> Vec<f64> {
         y.push(xi);
         y.push(u);
     }
+    // The baths' heat so far: none.
+    y.extend(std::iter::repeat_n(0.0, s.baths.len()));
     y
 }

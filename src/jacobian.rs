@@ -41,6 +41,8 @@ pub struct Pattern {
     reach_2h: bool,
     /// Lattice offset of each slot, reduced modulo n.
     keys: Vec<[i64; 3]>,
+    /// Per bath, per member: positions of `(q_b, x_i)` and `(q_b, U_i)`.
+    aux: Vec<Vec<[u32; 2]>>,
 }
 
 impl Pattern {
@@ -103,9 +105,18 @@ impl Pattern {
             lat.index([c[0] as i64 + k[0], c[1] as i64 + k[1], c[2] as i64 + k[2]])
         };
         debug_assert!(g.len() == n_t);
-        // Entries per column, then sorted rows.
-        let n = 2 * n_t;
+        // Entries per column, then sorted rows. Each bath adds a row (its heat q_b reads
+        // x_i and U_i of its members) and a zero diagonal, so I - gamma J has all its diagonal.
+        let n2 = 2 * n_t;
+        let n = n2 + model.baths().len();
         let mut cols: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for (b, bath) in model.baths().iter().enumerate() {
+            for &i in &bath.members {
+                cols[2 * i as usize].push(n2 + b);
+                cols[2 * i as usize + 1].push(n2 + b);
+            }
+            cols[n2 + b].push(n2 + b);
+        }
         for i in 0..n_t {
             for s in 0..slots {
                 let k = col_particle(i, s);
@@ -151,6 +162,22 @@ impl Pattern {
             row_idx.len() < ABSENT as usize,
             "Jacobian too large for 32-bit positions"
         );
+        let aux = model
+            .baths()
+            .iter()
+            .enumerate()
+            .map(|(b, bath)| {
+                bath.members
+                    .iter()
+                    .map(|&i| {
+                        [
+                            find(n2 + b, 2 * i as usize),
+                            find(n2 + b, 2 * i as usize + 1),
+                        ]
+                    })
+                    .collect()
+            })
+            .collect();
         Pattern {
             n,
             col_ptr,
@@ -163,6 +190,7 @@ impl Pattern {
             position,
             reach_2h,
             keys,
+            aux,
         }
     }
 
@@ -496,6 +524,26 @@ impl Model {
                     values[p[2] as usize] += b[2] * inv_mass;
                     values[p[3] as usize] += b[3];
                 }
+            }
+        }
+        // Baths: d/d(x_i, U_i) of rate (T* - T_i), in U_i's row and in the bath's heat row.
+        let f = self.fluid();
+        let t_u = 2.0 / (f.dim as f64 * f.n_mol);
+        for (b, bath) in self.baths().iter().enumerate() {
+            for (k, &i) in bath.members.iter().enumerate() {
+                let i = i as usize;
+                let x = y[2 * i];
+                let t_x = (2.0 / f.dim as f64)
+                    * f.n0
+                    * f.a
+                    * (4.0 * f.alpha * x - 2.0 * (f.alpha + f.delta));
+                let (dx, du) = (-bath.rate * t_x, -bath.rate * t_u);
+                let own = pat.position[i * pat.slots + pat.slot_self];
+                values[own[1] as usize] += dx;
+                values[own[3] as usize] += du;
+                let [ax, au] = pat.aux[b][k];
+                values[ax as usize] += dx;
+                values[au as usize] += du;
             }
         }
         Ok(())

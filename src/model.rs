@@ -101,6 +101,20 @@ fn pair_flux<const ST: bool, const SR: bool>(pi: &Point, pj: &Point, k: f64) -> 
 
 type RhsFn = fn(&Model, &[f64], &mut [f64], &mut Scratch) -> Result<(), Unphysical>;
 
+/// A penalty bath: `bath_i = rate (target - T_i)` in `dU_i/dt` for its members (paper eq.
+/// 34), and an auxiliary unknown, the heat it has put in, with `dq/dt = sum_i bath_i`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HeldBath {
+    /// Label of its trace column.
+    pub name: String,
+    /// Held particles.
+    pub members: Vec<u32>,
+    /// `T*`.
+    pub target: f64,
+    /// `lambda_g`.
+    pub rate: f64,
+}
+
 /// The discrete system of one scene.
 #[derive(Clone, Debug)]
 pub struct Model {
@@ -115,6 +129,7 @@ pub struct Model {
     mu_hat_coef: f64,
     terms: Terms,
     rhs_fn: RhsFn,
+    baths: Vec<HeldBath>,
 }
 
 fn select(terms: Terms) -> RhsFn {
@@ -164,12 +179,41 @@ impl Model {
             mu_hat_coef: -fluid.n_mol * c,
             terms,
             rhs_fn: select(terms),
+            baths: s
+                .baths
+                .iter()
+                .enumerate()
+                .map(|(b, spec)| HeldBath {
+                    name: if spec.name.is_empty() {
+                        format!("bath{b}")
+                    } else {
+                        spec.name.clone()
+                    },
+                    members: crate::scene::bath_members(&lattice, &spec.shape)
+                        .expect("a valid scene's bath shapes are valid")
+                        .into_iter()
+                        .map(|i| i as u32)
+                        .collect(),
+                    target: spec.temperature,
+                    rate: spec.rate,
+                })
+                .collect(),
         }
     }
 
-    /// Number of unknowns, `2 N_T`.
-    pub fn len(&self) -> usize {
+    /// The baths (empty for a scene without them: then no bath code runs).
+    pub fn baths(&self) -> &[HeldBath] {
+        &self.baths
+    }
+
+    /// Unknowns before the baths' heat variables: `2 N_T`.
+    pub fn state_len(&self) -> usize {
         2 * self.graph.len()
+    }
+
+    /// Number of unknowns: `2 N_T`, plus one heat variable per bath.
+    pub fn len(&self) -> usize {
+        2 * self.graph.len() + self.baths.len()
     }
 
     /// Always false for a validated scene.
@@ -387,6 +431,16 @@ fn rhs_impl<const ST: bool, const SR: bool>(
         }
         dy[2 * i] = jsum * inv_mass;
         dy[2 * i + 1] = usum;
+    }
+    let n2 = 2 * g.len();
+    for (b, bath) in m.baths.iter().enumerate() {
+        let mut heat = 0.0;
+        for &i in &bath.members {
+            let p = bath.rate * (bath.target - pts[i as usize].t);
+            dy[2 * i as usize + 1] += p;
+            heat += p;
+        }
+        dy[n2 + b] = heat;
     }
     Ok(())
 }

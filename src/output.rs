@@ -73,10 +73,18 @@ pub struct Trace {
 
 impl Default for Trace {
     fn default() -> Self {
-        Trace {
-            text: TRACE_COLUMNS.join(",") + "\n",
-        }
+        Trace::new(&[])
     }
+}
+
+/// The trace header: [`TRACE_COLUMNS`], then `heat_<name>` for each bath.
+pub fn trace_header(baths: &[String]) -> String {
+    let mut h = TRACE_COLUMNS.join(",");
+    for b in baths {
+        h.push_str(",heat_");
+        h.push_str(b);
+    }
+    h
 }
 
 /// Work and time counters of one trace row (the CVODE ones are 0 for RK4, whose
@@ -110,8 +118,15 @@ pub struct Counters {
 }
 
 impl Trace {
-    /// Appends the row of time `t`.
-    pub fn push(&mut self, t: f64, o: &Observables, c: &Counters) {
+    /// An empty trace with a heat column for each bath.
+    pub fn new(baths: &[String]) -> Self {
+        Trace {
+            text: trace_header(baths) + "\n",
+        }
+    }
+
+    /// Appends the row of time `t`; `heats` are the baths' heat so far.
+    pub fn push(&mut self, t: f64, o: &Observables, c: &Counters, heats: &[f64]) {
         let f = fmt_f64;
         let row = [
             f(t),
@@ -143,6 +158,10 @@ impl Trace {
             c.last_order.to_string(),
         ];
         self.text.push_str(&row.join(","));
+        for q in heats {
+            self.text.push(',');
+            self.text.push_str(&f(*q));
+        }
         self.text.push('\n');
     }
 
@@ -153,12 +172,12 @@ impl Trace {
 
     /// The header and the first `rows` data rows of the trace at `path` (rows written after
     /// the checkpoint are dropped, so a resumed trace has no duplicate).
-    pub fn read(path: &Path, rows: usize) -> Result<Self, Error> {
+    pub fn read(path: &Path, rows: usize, baths: &[String]) -> Result<Self, Error> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| Error::Refused(format!("cannot resume: {} ({e})", path.display())))?;
         let mut lines = text.lines();
         let header = lines.next().unwrap_or_default();
-        if header != TRACE_COLUMNS.join(",") {
+        if header != trace_header(baths) {
             return Err(Error::Refused(format!(
                 "cannot resume: {} does not start with demix's header",
                 path.display()
@@ -172,7 +191,7 @@ impl Trace {
                 kept.len()
             )));
         }
-        let mut t = Trace::default();
+        let mut t = Trace::new(baths);
         for l in kept {
             t.text.push_str(l);
             t.text.push('\n');

@@ -66,8 +66,11 @@ pub fn derived(scene: &ValidScene, model: &Model, spectral: &Spectral) -> Value 
         "terms": {
             "surface_tension": terms.surface_tension,
             "soret": terms.soret,
-            "bath": false,
+            "bath": !model.baths().is_empty(),
         },
+        "baths": model.baths().iter().map(|b| json!({
+            "name": b.name, "particles": b.members.len(), "temperature": b.target, "rate": b.rate,
+        })).collect::<Vec<_>>(),
         "jacobian_reach": if terms.surface_tension { "2h" } else { "h" },
         "a": fl.a,
         "critical_temperature": fl.critical_temperature(),
@@ -104,7 +107,11 @@ pub fn start_state(
     init: Option<&Path>,
 ) -> Result<Vec<f64>, Error> {
     let y = match init {
-        Some(p) => output::read_snapshot(p, model.lattice(), model.fluid())?,
+        Some(p) => {
+            let mut y = output::read_snapshot(p, model.lattice(), model.fluid())?;
+            y.resize(model.len(), 0.0); // the baths' heat counts from this start
+            y
+        }
         None => initial_state(scene),
     };
     let mut s = model.scratch();
@@ -226,11 +233,15 @@ impl Stepper {
                 .advance(model, y, t0, t1)
                 .map_err(|(what, t)| Error::Unphysical { what, t }),
             Stepper::Cvode(cv) => {
-                let r = cv.advance(t1);
-                if r.is_ok() {
-                    y.copy_from_slice(cv.y());
+                cv.advance(t1).map_err(|f| Error::Run(f.to_string()))?;
+                if cv.t() < t1 {
+                    return Err(Error::Run(format!(
+                        "CVODE stopped at its stop time t = {} before t = {t1}",
+                        cv.t()
+                    )));
                 }
-                r.map_err(|f| Error::Run(f.to_string()))
+                y.copy_from_slice(cv.y());
+                Ok(())
             }
         }
     }
@@ -335,7 +346,7 @@ pub fn absolute_tolerances(model: &Model, y0: &[f64], atol: f64) -> Vec<f64> {
         .map(|i| f.temperature(y0[2 * i], y0[2 * i + 1]))
         .sum::<f64>()
         / n as f64;
-    (0..2 * n)
+    let mut v: Vec<f64> = (0..2 * n)
         .map(|k| {
             if k % 2 == 0 {
                 atol
@@ -343,7 +354,15 @@ pub fn absolute_tolerances(model: &Model, y0: &[f64], atol: f64) -> Vec<f64> {
                 atol * f.n_mol * t_mean
             }
         })
-        .collect()
+        .collect();
+    // A bath's heat is O(N0 T) per held particle.
+    v.extend(
+        model
+            .baths()
+            .iter()
+            .map(|b| atol * f.n_mol * t_mean * b.members.len() as f64),
+    );
+    v
 }
 
 /// Runs a scene, writing every output into `opts.out`. Returns the summary.
@@ -414,10 +433,14 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Value, Error> {
         &model,
         stepper,
         state,
-        Trace::default(),
+        Trace::new(&bath_names(&model)),
         &info,
         opts,
     )
+}
+
+fn bath_names(model: &Model) -> Vec<String> {
+    model.baths().iter().map(|b| b.name.clone()).collect()
 }
 
 /// Continues the run in `dir` from its checkpoint.
@@ -442,7 +465,7 @@ pub fn resume(
             dir.display()
         )));
     }
-    let trace = Trace::read(&dir.join("trace.csv"), cp.trace_rows)?;
+    let trace = Trace::read(&dir.join("trace.csv"), cp.trace_rows, &bath_names(&model))?;
     let info: Value = std::fs::read_to_string(dir.join("derived.json"))
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())
@@ -575,7 +598,7 @@ fn drive(
             }
         };
         let c = counters(&stepper);
-        trace.push(t, &obs, &c);
+        trace.push(t, &obs, &c, &y[model.state_len()..]);
         trace.write(&trace_path)?;
         history.push(&obs);
         if snaps.contains(&k) {
@@ -631,7 +654,7 @@ fn write_snapshot(
 ) -> Result<(), Error> {
     let base = dir.join("snapshots").join(format!("{k:04}"));
     output::write_snapshot_csv(&base.with_extension("csv"), model, y)?;
-    let x: Vec<f64> = y.iter().step_by(2).copied().collect();
+    let x: Vec<f64> = y[..model.state_len()].iter().step_by(2).copied().collect();
     output::write_field_png(&base.with_extension("png"), model, &x, 0.0, 1.0)?;
     // The temperature field is worth a picture when it is not uniform to the eye.
     if obs.t_max - obs.t_min > 1e-3 * obs.t_mean {
@@ -662,7 +685,10 @@ fn summarise(
             "derived": info,
         });
     };
-    let energy_drift = (last.energy - first.energy) / first.energy_scale;
+    // With baths the energy changes by the heat they put in: the drift is the balance error.
+    let heats = &y[model.state_len()..];
+    let heat: f64 = heats.iter().sum();
+    let energy_drift = (last.energy - first.energy - heat) / first.energy_scale;
     let mass_drift = (last.mass_a - first.mass_a) / first.mass_a;
     json!({
         "status": if failure.is_some() { "failed" } else { "complete" },
@@ -674,6 +700,12 @@ fn summarise(
             "energy_initial": first.energy,
             "energy_final": last.energy,
             "energy_drift_relative": energy_drift,
+            "bath_heat": model
+                .baths()
+                .iter()
+                .zip(heats)
+                .map(|(b, q)| (b.name.clone(), json!(q)))
+                .collect::<serde_json::Map<String, Value>>(),
             "mass_a_initial": first.mass_a,
             "mass_a_final": last.mass_a,
             "mass_a_drift_relative": mass_drift,
@@ -703,7 +735,7 @@ pub fn equilibrium_check(model: &Model, y: &[f64], o: &Observables) -> Value {
     // The coexistence curve is symmetric about 1/2 (see Fluid::coexistence): split there.
     let split = 0.5 * (xd + xl);
     let (mut nl, mut sl, mut nd, mut sd) = (0usize, 0.0, 0usize, 0.0);
-    for xi in y.iter().step_by(2) {
+    for xi in y[..model.state_len()].iter().step_by(2) {
         if *xi > split {
             nl += 1;
             sl += xi;

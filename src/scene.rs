@@ -253,6 +253,95 @@ impl Default for SolverSpec {
     }
 }
 
+/// The region a bath holds.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(rename_all = "lowercase", deny_unknown_fields)]
+pub enum BathShape {
+    /// Whole lattice rows (`horizontal`, at a y) or columns (`vertical`, at an x),
+    /// `width` particles wide, centred on the row or column nearest `at`.
+    Line {
+        /// `horizontal` or `vertical`.
+        orientation: Orientation,
+        /// The coordinate of the line, in box units.
+        at: f64,
+        /// Rows or columns held.
+        #[serde(default = "one")]
+        width: usize,
+    },
+    /// The particle nearest `position`.
+    Point {
+        /// A position in the box.
+        position: Vec<f64>,
+    },
+    /// The particles with `min <= position <= max` in every coordinate.
+    Box {
+        /// Lower corner.
+        min: Vec<f64>,
+        /// Upper corner.
+        max: Vec<f64>,
+    },
+    /// The particles within `radius` (minimum image) of `center`.
+    Disk {
+        /// Centre.
+        center: Vec<f64>,
+        /// Radius.
+        radius: f64,
+    },
+}
+
+fn one() -> usize {
+    1
+}
+
+/// Orientation of a line bath.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum Orientation {
+    /// A row: constant y.
+    Horizontal,
+    /// A column: constant x.
+    Vertical,
+}
+
+/// How a bath holds its temperature.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum BathMode {
+    /// The paper's eq. 34: `lambda_g (T* - T_i)` added to `dU_i/dt`.
+    Penalty,
+    /// `T_i = T*` exactly (a differential-algebraic system, solved by IDA).
+    Fixed,
+}
+
+/// A region held at a temperature.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BathSpec {
+    /// A label for the trace column `heat_<name>`; default `bath<k>`.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub name: String,
+    /// The region: `{"line": {"orientation": "horizontal", "at": 180, "width": 1}}`,
+    /// `{"point": {"position": [180, 180]}}`, `{"box": {"min": [..], "max": [..]}}` or
+    /// `{"disk": {"center": [..], "radius": r}}`.
+    pub shape: BathShape,
+    /// Target temperature `T*`.
+    pub temperature: f64,
+    /// `penalty` or `fixed`.
+    #[serde(default = "penalty")]
+    pub mode: BathMode,
+    /// `lambda_g` of a penalty bath, energy per time per temperature.
+    #[serde(default = "default_rate")]
+    pub rate: f64,
+}
+
+fn penalty() -> BathMode {
+    BathMode::Penalty
+}
+
+fn default_rate() -> f64 {
+    10.0
+}
+
 /// A scene as written in its file, with MODEL.md's defaults for what it leaves out.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -277,6 +366,9 @@ pub struct Scene {
     /// Initial state.
     #[serde(default)]
     pub initial: InitialSpec,
+    /// Regions held at a temperature (MODEL.md section 5, `bath_i`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub baths: Vec<BathSpec>,
     /// Horizon and outputs.
     #[serde(default)]
     pub run: RunSpec,
@@ -728,11 +820,146 @@ impl Scene {
                 ),
             ));
         }
+        let lat = Lattice {
+            dim: l.dim,
+            n: l.particles_per_side,
+            side: l.side,
+        };
+        let mut owner = vec![usize::MAX; lat.len()];
+        for (b, bath) in s.baths.iter().enumerate() {
+            let key = |k: &str| format!("baths[{b}].{k}");
+            check(
+                bath.temperature > 0.0,
+                &key("temperature"),
+                bath.temperature,
+                "> 0",
+            )?;
+            if bath.mode == BathMode::Fixed {
+                return Err(SceneError::new(
+                    &key("mode"),
+                    "fixed",
+                    "penalty (fixed-temperature baths need SUNDIALS IDA, which is not wired in yet)",
+                ));
+            }
+            check(bath.rate > 0.0, &key("rate"), bath.rate, "> 0")?;
+            let members = bath_members(&lat, &bath.shape)
+                .map_err(|(k, v, a)| SceneError::new(&key(&k), v, a))?;
+            if members.is_empty() {
+                return Err(SceneError::new(
+                    &key("shape"),
+                    format!("{:?}", bath.shape),
+                    "a region that holds at least one particle",
+                ));
+            }
+            for i in members {
+                if owner[i] != usize::MAX {
+                    return Err(SceneError::new(
+                        &key("shape"),
+                        format!("{:?}", bath.shape),
+                        format!(
+                            "a region that does not overlap baths[{}] (particle {i} is in both)",
+                            owner[i]
+                        ),
+                    ));
+                }
+                owner[i] = b;
+            }
+        }
         Ok(ValidScene {
             scene: self,
             output_times,
         })
     }
+}
+
+/// The particles a bath shape holds, or `(key, value, allowed)` if the shape is invalid.
+pub fn bath_members(
+    lat: &Lattice,
+    shape: &BathShape,
+) -> Result<Vec<usize>, (String, String, String)> {
+    let d = lat.dim;
+    let dl = lat.spacing();
+    let fmt = crate::output::fmt_f64;
+    let coords_ok = |k: &str, v: &[f64]| -> Result<(), (String, String, String)> {
+        if v.len() != d || v.iter().any(|c| !c.is_finite()) {
+            return Err((
+                k.into(),
+                format!("{v:?}"),
+                format!("{d} finite coordinates"),
+            ));
+        }
+        Ok(())
+    };
+    let n = lat.n;
+    let mut out = Vec::new();
+    match shape {
+        BathShape::Line {
+            orientation,
+            at,
+            width,
+        } => {
+            if !at.is_finite() {
+                return Err(("at".into(), fmt(*at), "a finite coordinate".into()));
+            }
+            if *width == 0 || *width > n {
+                return Err(("width".into(), width.to_string(), format!("1 to {n}")));
+            }
+            let centre = (at / dl).round() as i64;
+            let lo = centre - (*width as i64 - 1) / 2;
+            let rows: Vec<usize> = (0..*width as i64)
+                .map(|k| (lo + k).rem_euclid(n as i64) as usize)
+                .collect();
+            let axis = match orientation {
+                Orientation::Horizontal => 1,
+                Orientation::Vertical => 0,
+            };
+            for i in 0..lat.len() {
+                if rows.contains(&lat.coords(i)[axis]) {
+                    out.push(i);
+                }
+            }
+        }
+        BathShape::Point { position } => {
+            coords_ok("position", position)?;
+            let mut c = [0i64; 3];
+            for k in 0..d {
+                c[k] = (position[k] / dl).round() as i64;
+            }
+            out.push(lat.index(c));
+        }
+        BathShape::Box { min, max } => {
+            coords_ok("min", min)?;
+            coords_ok("max", max)?;
+            for i in 0..lat.len() {
+                let p = lat.position(i);
+                if (0..d).all(|k| p[k] >= min[k] && p[k] <= max[k]) {
+                    out.push(i);
+                }
+            }
+        }
+        BathShape::Disk { center, radius } => {
+            coords_ok("center", center)?;
+            if !(*radius >= 0.0 && radius.is_finite()) {
+                return Err(("radius".into(), fmt(*radius), ">= 0".into()));
+            }
+            for i in 0..lat.len() {
+                let p = lat.position(i);
+                let r2: f64 = (0..d)
+                    .map(|k| {
+                        let mut dx = (p[k] - center[k]).rem_euclid(lat.side);
+                        if dx > 0.5 * lat.side {
+                            dx -= lat.side;
+                        }
+                        dx * dx
+                    })
+                    .sum();
+                if r2 <= radius * radius {
+                    out.push(i);
+                }
+            }
+        }
+    }
+    Ok(out)
 }
 
 impl ValidScene {

@@ -36,8 +36,15 @@ pub fn spectral_radius(model: &Model, y: &[f64], max_iter: usize) -> Result<Spec
     let n = model.len();
     let mut s = model.scratch();
     // Scale of each unknown: x is O(1); U is O(N0 T) with T of order 1.
+    let n2 = model.state_len();
     let scale: Vec<f64> = (0..n)
-        .map(|k| if k % 2 == 0 { 1.0 } else { model.fluid().n_mol })
+        .map(|k| {
+            if k % 2 == 0 && k < n2 {
+                1.0
+            } else {
+                model.fluid().n_mol
+            }
+        })
         .collect();
     let mut rng = SplitMix64::new(0x5eed);
     let mut v: Vec<f64> = (0..n).map(|_| rng.symmetric()).collect();
@@ -48,7 +55,7 @@ pub fn spectral_radius(model: &Model, y: &[f64], max_iter: usize) -> Result<Spec
     let mut fm = vec![0.0; n];
     // Small enough for a clean derivative, large enough above round-off; keeps x in (0, 1)
     // unless a particle sits within 1e-7 of a bound, where the step is shrunk.
-    let x_margin = (0..n / 2)
+    let x_margin = (0..n2 / 2)
         .map(|i| y[2 * i].min(1.0 - y[2 * i]))
         .fold(f64::INFINITY, f64::min);
     let eps = 1e-7_f64.min(0.25 * x_margin);

@@ -19,6 +19,7 @@ fn random_state(model: &Model, seed: u64) -> Vec<f64> {
         y.push(x);
         y.push(f.energy(x, t));
     }
+    y.resize(model.len(), 0.0); // the baths' heat variables
     y
 }
 
@@ -66,6 +67,11 @@ fn check(overrides: &[&str], expect_2h: bool) {
             model.rhs(&ym, &mut fm, &mut sc).unwrap();
             let fd: Vec<f64> = (0..n).map(|r| (fp[r] - fm[r]) / (2.0 * h)).collect();
             let scale = fd.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            if c >= model.state_len() {
+                // Nothing depends on a bath's heat: its column is empty, analytic and FD.
+                assert!(scale == 0.0 && (0..n).all(|r| an[r][c] == 0.0));
+                continue;
+            }
             assert!(scale > 0.0);
             for r in 0..n {
                 let err = (an[r][c] - fd[r]).abs() / scale;
@@ -179,4 +185,26 @@ fn sparse_lu_solves_the_newton_matrix() {
             );
         }
     }
+}
+
+#[test]
+fn jacobian_with_penalty_baths() {
+    // A held row and a held particle: their d(bath)/d(x, U) in the U rows and the heat rows.
+    check(
+        &[
+            "lattice.particles_per_side=8",
+            "lattice.box=45",
+            r#"baths=[{"shape": {"line": {"orientation": "horizontal", "at": 22.5}}, "temperature": 0.5, "rate": 3}, {"shape": {"point": {"position": [0, 0]}}, "temperature": 1.3}]"#,
+        ],
+        false,
+    );
+    check(
+        &[
+            "lattice.particles_per_side=8",
+            "lattice.box=45",
+            "surface_tension=1",
+            r#"baths=[{"shape": {"disk": {"center": [20, 20], "radius": 8}}, "temperature": 0.7}]"#,
+        ],
+        true,
+    );
 }

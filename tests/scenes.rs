@@ -47,17 +47,25 @@ fn every_builtin_scene_validates_and_steps_physically() {
         let mut y = initial_state(&sc);
         let mut s = model.scratch();
         let o0 = model.observe(&y, &mut s).unwrap();
-        let dt = 0.8 * spectral_radius(&model, &y, 2000).unwrap().rk4_dt_max;
+        // A cold bath's first transient takes RK4's stages below T = 0 near the stability
+        // limit (stability is not positivity): a smaller step there.
+        let frac = if model.baths().is_empty() { 0.8 } else { 0.2 };
+        let dt = frac * spectral_radius(&model, &y, 2000).unwrap().rk4_dt_max;
         let mut rk = Rk4::new(&model, dt);
         rk.advance(&model, &mut y, 0.0, 10.0 * dt).unwrap();
         let o1 = model.observe(&y, &mut s).unwrap();
-        assert!(o1.entropy >= o0.entropy, "{name}: entropy decreased");
+        // Entropy of an isolated system never decreases; a bath may take entropy out.
+        assert!(
+            !model.baths().is_empty() || o1.entropy >= o0.entropy,
+            "{name}: entropy decreased"
+        );
         assert!(
             (o1.mass_a - o0.mass_a).abs() <= 1e-12 * o0.mass_a,
             "{name}: mass_a"
         );
         if !model.terms().surface_tension {
-            let de = (o1.energy - o0.energy).abs() / o0.energy_scale;
+            let heat: f64 = y[model.state_len()..].iter().sum();
+            let de = (o1.energy - o0.energy - heat).abs() / o0.energy_scale;
             assert!(de <= 1e-12, "{name}: energy drift {de:e}");
         }
     }
@@ -83,7 +91,10 @@ fn every_builtin_scene_starts_with_cvode() {
         st.advance(&model, &mut y, 0.0, t1)
             .unwrap_or_else(|e| panic!("{name}: {e}"));
         let o1 = model.observe(&y, &mut s).unwrap();
-        assert!(o1.entropy >= o0.entropy, "{name}: entropy decreased");
+        assert!(
+            !model.baths().is_empty() || o1.entropy >= o0.entropy,
+            "{name}: entropy decreased"
+        );
         assert!(
             (o1.mass_a - o0.mass_a).abs() <= 1e-12 * o0.mass_a,
             "{name}: mass_a"
