@@ -5,7 +5,7 @@
 use crate::jacobian::{JacScratch, Pattern};
 use crate::linsolve::SparseLu;
 use crate::model::{Model, Scratch};
-use crate::sundials::{Flow, Problem};
+use crate::sundials::{Flow, NewtonMatrix, Problem};
 use std::time::{Duration, Instant};
 
 /// Where the implicit integrator's time goes.
@@ -122,23 +122,7 @@ impl ModelProblem {
     }
 }
 
-impl Problem for ModelProblem {
-    fn rhs(&mut self, t: f64, y: &[f64], ydot: &mut [f64]) -> Flow {
-        let t0 = Instant::now();
-        let r = self.model.rhs(y, ydot, &mut self.scratch);
-        self.timing.rhs_s += secs(t0.elapsed());
-        match r {
-            Ok(()) => Flow::Ok,
-            Err(e) => Flow::Recoverable(format!("{e} at t = {t}")),
-        }
-    }
-
-    fn jacobian(&mut self, _t: f64, y: &[f64], values: &mut [f64]) -> Flow {
-        let f = self.assemble(y);
-        values.copy_from_slice(&self.jac);
-        f
-    }
-
+impl NewtonMatrix for ModelProblem {
     fn matrix_setup(&mut self, m: &[f64]) -> Flow {
         let Some(lu) = self.lu.as_mut() else {
             return Flow::Fatal("no sparse LU for this linear solver".into());
@@ -165,6 +149,24 @@ impl Problem for ModelProblem {
             Ok(()) => Flow::Ok,
             Err(e) => Flow::Recoverable(e.to_string()),
         }
+    }
+}
+
+impl Problem for ModelProblem {
+    fn rhs(&mut self, t: f64, y: &[f64], ydot: &mut [f64]) -> Flow {
+        let t0 = Instant::now();
+        let r = self.model.rhs(y, ydot, &mut self.scratch);
+        self.timing.rhs_s += secs(t0.elapsed());
+        match r {
+            Ok(()) => Flow::Ok,
+            Err(e) => Flow::Recoverable(format!("{e} at t = {t}")),
+        }
+    }
+
+    fn jacobian(&mut self, _t: f64, y: &[f64], values: &mut [f64]) -> Flow {
+        let f = self.assemble(y);
+        values.copy_from_slice(&self.jac);
+        f
     }
 
     fn jtimes_setup(&mut self, _t: f64, y: &[f64]) -> Flow {
@@ -222,5 +224,192 @@ impl Problem for ModelProblem {
     fn prec_solve(&mut self, r: &[f64], z: &mut [f64]) -> Flow {
         z.copy_from_slice(r);
         self.matrix_solve(z)
+    }
+}
+
+/// The model with fixed-temperature baths as a residual problem for IDA (paper's baths held
+/// exactly): `F = y' - f(y)`, except that a held particle's energy equation is replaced by
+/// `T(x_i, U_i) - T* = 0`, and a fixed bath's heat `q_b` obeys
+/// `q_b' = sum over its members of (U_i' - f_U(y)_i)`: the heat the constraint puts in.
+pub struct DaeModel {
+    inner: ModelProblem,
+    f: Vec<f64>,
+    /// Unknowns that are algebraic (held `U_i`).
+    held: Vec<bool>,
+    diag: Vec<usize>,
+}
+
+impl DaeModel {
+    /// The DAE of `model` (which must have a fixed bath), with a sparse LU of its pattern.
+    pub fn new(model: Model) -> Result<Self, String> {
+        let inner = ModelProblem::new(model, true, false)?;
+        let n = inner.model.len();
+        let mut held = vec![false; n];
+        for bath in inner.model.baths().iter().filter(|b| b.fixed) {
+            for &i in &bath.members {
+                held[2 * i as usize + 1] = true;
+            }
+        }
+        let diag = (0..n).map(|c| inner.pattern.diagonal(c)).collect();
+        Ok(DaeModel {
+            f: vec![0.0; n],
+            inner,
+            held,
+            diag,
+        })
+    }
+
+    /// Which unknowns are differential (IDA's id vector).
+    pub fn differential(&self) -> Vec<bool> {
+        self.held.iter().map(|h| !h).collect()
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Model {
+        &self.inner.model
+    }
+
+    /// The Jacobian pattern (with the heat rows of the fixed baths).
+    pub fn pattern(&self) -> &Pattern {
+        &self.inner.pattern
+    }
+
+    /// Time and counts.
+    pub fn timing(&self) -> Timing {
+        self.inner.timing
+    }
+
+    /// A consistent start from `y`: held `U_i` set so that `T_i = T*`, and `y'` from the
+    /// equations (IDA's initial-condition solver then refines it).
+    pub fn consistent_start(&mut self, y: &mut [f64]) -> Result<Vec<f64>, String> {
+        let m = &self.inner.model;
+        let fl = *m.fluid();
+        for bath in m.baths().iter().filter(|b| b.fixed) {
+            for &i in &bath.members {
+                let i = i as usize;
+                y[2 * i + 1] = fl.energy(y[2 * i], bath.target);
+            }
+        }
+        let mut yp = vec![0.0; y.len()];
+        m.rhs(y, &mut yp, &mut self.inner.scratch)
+            .map_err(|e| format!("the initial state is not physical: {e}"))?;
+        let n2 = m.state_len();
+        let t_u = 2.0 / (fl.dim as f64 * fl.n_mol);
+        for (b, bath) in m.baths().iter().enumerate().filter(|(_, b)| b.fixed) {
+            let mut heat = 0.0;
+            for &i in &bath.members {
+                let i = i as usize;
+                let x = y[2 * i];
+                let t_x = (2.0 / fl.dim as f64)
+                    * fl.n0
+                    * fl.a
+                    * (4.0 * fl.alpha * x - 2.0 * (fl.alpha + fl.delta));
+                // d/dt T(x, U) = 0 fixes U'.
+                let up = -t_x * yp[2 * i] / t_u;
+                heat += up - yp[2 * i + 1];
+                yp[2 * i + 1] = up;
+            }
+            yp[n2 + b] = heat;
+        }
+        Ok(yp)
+    }
+}
+
+impl NewtonMatrix for DaeModel {
+    fn matrix_setup(&mut self, m: &[f64]) -> Flow {
+        self.inner.matrix_setup(m)
+    }
+
+    fn matrix_solve(&mut self, x: &mut [f64]) -> Flow {
+        self.inner.matrix_solve(x)
+    }
+}
+
+impl crate::sundials::DaeProblem for DaeModel {
+    fn residual(&mut self, t: f64, y: &[f64], yp: &[f64], r: &mut [f64]) -> Flow {
+        let flow = self.inner.rhs(t, y, &mut self.f);
+        if flow != Flow::Ok {
+            return flow;
+        }
+        for k in 0..r.len() {
+            r[k] = yp[k] - self.f[k];
+        }
+        let m = &self.inner.model;
+        let fl = m.fluid();
+        let n2 = m.state_len();
+        for (b, bath) in m.baths().iter().enumerate().filter(|(_, b)| b.fixed) {
+            let mut heat = 0.0;
+            for &i in &bath.members {
+                let i = i as usize;
+                heat += yp[2 * i + 1] - self.f[2 * i + 1];
+                r[2 * i + 1] = fl.temperature(y[2 * i], y[2 * i + 1]) - bath.target;
+            }
+            r[n2 + b] = yp[n2 + b] - heat;
+        }
+        Flow::Ok
+    }
+
+    fn iteration_matrix(
+        &mut self,
+        _t: f64,
+        cj: f64,
+        y: &[f64],
+        _yp: &[f64],
+        values: &mut [f64],
+    ) -> Flow {
+        let flow = self.inner.assemble(y);
+        if flow != Flow::Ok {
+            return flow;
+        }
+        let jf = &self.inner.jac;
+        let pat = &self.inner.pattern;
+        let m = &self.inner.model;
+        // dF/dy = -J_f on the differential rows.
+        for (v, j) in values.iter_mut().zip(jf) {
+            *v = -j;
+        }
+        let fl = m.fluid();
+        let t_u = 2.0 / (fl.dim as f64 * fl.n_mol);
+        let own = pat.self_slot();
+        for (b, bath) in m.baths().iter().enumerate().filter(|(_, b)| b.fixed) {
+            for (k, &i) in bath.members.iter().enumerate() {
+                let i = i as usize;
+                // Heat row: +J_f of the member's energy row, and -c_j at its U'.
+                for s in 0..pat.slots() {
+                    let blk = pat.block_positions(i, s);
+                    let [hx, hu] = pat.heat_row_positions(b, k, s);
+                    if let (Some(h), Some(p)) = (hx, blk[1]) {
+                        values[h] += jf[p];
+                    }
+                    if let (Some(h), Some(p)) = (hu, blk[3]) {
+                        values[h] += jf[p];
+                    }
+                }
+                let [_, hu_own] = pat.heat_own_positions(b, k);
+                values[hu_own] -= cj;
+                // The held energy row is the constraint T(x_i, U_i) - T*.
+                for s in 0..pat.slots() {
+                    let blk = pat.block_positions(i, s);
+                    for p in [blk[1], blk[3]].into_iter().flatten() {
+                        values[p] = 0.0;
+                    }
+                }
+                let x = y[2 * i];
+                let t_x = (2.0 / fl.dim as f64)
+                    * fl.n0
+                    * fl.a
+                    * (4.0 * fl.alpha * x - 2.0 * (fl.alpha + fl.delta));
+                let blk = pat.block_positions(i, own);
+                values[blk[1].expect("own block")] = t_x;
+                values[blk[3].expect("own block")] = t_u;
+            }
+        }
+        // dF/dy' = c_j I on the differential unknowns.
+        for (c, &d) in self.diag.iter().enumerate() {
+            if !self.held[c] {
+                values[d] += cj;
+            }
+        }
+        Flow::Ok
     }
 }

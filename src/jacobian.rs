@@ -43,6 +43,9 @@ pub struct Pattern {
     keys: Vec<[i64; 3]>,
     /// Per bath, per member: positions of `(q_b, x_i)` and `(q_b, U_i)`.
     aux: Vec<Vec<[u32; 2]>>,
+    /// Fixed baths: per bath, per member, per slot: positions of `(q_b, x_k)`, `(q_b, U_k)`
+    /// (the heat row reads every unknown the member's energy equation reads).
+    aux_full: Vec<Vec<Vec<[u32; 2]>>>,
 }
 
 impl Pattern {
@@ -114,6 +117,15 @@ impl Pattern {
             for &i in &bath.members {
                 cols[2 * i as usize].push(n2 + b);
                 cols[2 * i as usize + 1].push(n2 + b);
+                if bath.fixed {
+                    for s in 0..slots {
+                        let k = col_particle(i as usize, s);
+                        cols[2 * k].push(n2 + b);
+                        if full[s] {
+                            cols[2 * k + 1].push(n2 + b);
+                        }
+                    }
+                }
             }
             cols[n2 + b].push(n2 + b);
         }
@@ -178,6 +190,32 @@ impl Pattern {
                     .collect()
             })
             .collect();
+        let aux_full = model
+            .baths()
+            .iter()
+            .enumerate()
+            .map(|(b, bath)| {
+                if !bath.fixed {
+                    return Vec::new();
+                }
+                bath.members
+                    .iter()
+                    .map(|&i| {
+                        (0..slots)
+                            .map(|s| {
+                                let k = col_particle(i as usize, s);
+                                let u = if full[s] {
+                                    find(n2 + b, 2 * k + 1)
+                                } else {
+                                    ABSENT
+                                };
+                                [find(n2 + b, 2 * k), u]
+                            })
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect();
         Pattern {
             n,
             col_ptr,
@@ -191,7 +229,24 @@ impl Pattern {
             reach_2h,
             keys,
             aux,
+            aux_full,
         }
+    }
+
+    /// Fixed bath `b`, member `k`, slot `s`: positions of `(q_b, x)` and `(q_b, U)` of the
+    /// slot's particle (`None` where not stored).
+    pub fn heat_row_positions(&self, b: usize, k: usize, s: usize) -> [Option<usize>; 2] {
+        self.aux_full[b][k][s].map(|p| (p != ABSENT).then_some(p as usize))
+    }
+
+    /// Bath `b`, member `k`: positions of `(q_b, x_i)` and `(q_b, U_i)`.
+    pub fn heat_own_positions(&self, b: usize, k: usize) -> [usize; 2] {
+        self.aux[b][k].map(|p| p as usize)
+    }
+
+    /// The slot of a particle itself.
+    pub fn self_slot(&self) -> usize {
+        self.slot_self
     }
 
     /// Lattice offset (reduced modulo `n`) of slot `s`.
@@ -530,6 +585,9 @@ impl Model {
         let f = self.fluid();
         let t_u = 2.0 / (f.dim as f64 * f.n_mol);
         for (b, bath) in self.baths().iter().enumerate() {
+            if bath.fixed {
+                continue;
+            }
             for (k, &i) in bath.members.iter().enumerate() {
                 let i = i as usize;
                 let x = y[2 * i];

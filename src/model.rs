@@ -111,8 +111,10 @@ pub struct HeldBath {
     pub members: Vec<u32>,
     /// `T*`.
     pub target: f64,
-    /// `lambda_g`.
+    /// `lambda_g` (penalty baths).
     pub rate: f64,
+    /// Held exactly (`T_i = T*`, an algebraic constraint for IDA) instead of by a penalty.
+    pub fixed: bool,
 }
 
 /// The discrete system of one scene.
@@ -196,6 +198,7 @@ impl Model {
                         .collect(),
                     target: spec.temperature,
                     rate: spec.rate,
+                    fixed: spec.mode == crate::scene::BathMode::Fixed,
                 })
                 .collect(),
         }
@@ -434,6 +437,11 @@ fn rhs_impl<const ST: bool, const SR: bool>(
     }
     let n2 = 2 * g.len();
     for (b, bath) in m.baths.iter().enumerate() {
+        if bath.fixed {
+            // Held exactly: no term here; the DAE residual holds T and books the heat.
+            dy[n2 + b] = 0.0;
+            continue;
+        }
         let mut heat = 0.0;
         for &i in &bath.members {
             let p = bath.rate * (bath.target - pts[i as usize].t);

@@ -2,14 +2,14 @@
 
 use crate::checkpoint::{self, Checkpoint, History, Work};
 use crate::error::{Error, SceneError};
-use crate::implicit::ModelProblem;
+use crate::implicit::{DaeModel, ModelProblem};
 use crate::initial::initial_state;
 use crate::model::{Model, Observables};
 use crate::output::{self, fmt_f64, Counters, Trace};
 use crate::rk4::Rk4;
 use crate::scene::{LinearSpec, Method, ValidScene};
 use crate::stability::{spectral_radius, Spectral};
-use crate::sundials::{Cvode, Linear, Options};
+use crate::sundials::{Cvode, Ida, Linear, Options};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -114,6 +114,15 @@ pub fn start_state(
         }
         None => initial_state(scene),
     };
+    let mut y = y;
+    // A fixed bath holds its particles at T* from the start.
+    let fl = *model.fluid();
+    for bath in model.baths().iter().filter(|b| b.fixed) {
+        for &i in &bath.members {
+            let i = i as usize;
+            y[2 * i + 1] = fl.energy(y[2 * i], bath.target);
+        }
+    }
     let mut s = model.scratch();
     model
         .thermo_pass(&y, &mut s)
@@ -174,6 +183,8 @@ pub enum Stepper {
     Rk4(Rk4),
     /// CVODE on the model problem.
     Cvode(Box<Cvode<ModelProblem>>),
+    /// IDA on the model with fixed-temperature baths.
+    Ida(Box<Ida<DaeModel>>),
 }
 
 impl Stepper {
@@ -193,7 +204,33 @@ impl Stepper {
         let sv = &scene.scene().solver;
         match sv.method {
             Method::Rk4 => Ok(Stepper::Rk4(Rk4::new(model, dt))),
-            Method::Cvode | Method::Ida => {
+            Method::Ida => {
+                let mut problem = DaeModel::new(model.clone()).map_err(Error::Run)?;
+                let mut y = y0.to_vec();
+                let yp = problem.consistent_start(&mut y).map_err(Error::Refused)?;
+                let opts = Options {
+                    rtol: sv.rtol,
+                    atol: absolute_tolerances(model, y0, sv.atol),
+                    max_order: sv.max_order,
+                    max_steps: sv.max_steps,
+                    initial_step: sv.initial_step,
+                    stop_time: *scene.output_times().last().expect("outputs"),
+                    max_gamma_change: sv.max_gamma_change,
+                };
+                let id = problem.differential();
+                let pat = problem.pattern();
+                let (cp, ri) = (pat.col_ptr().to_vec(), pat.row_idx().to_vec());
+                let t_first = scene
+                    .output_times()
+                    .iter()
+                    .copied()
+                    .find(|&t| t > t0)
+                    .unwrap_or(t0 + 1.0);
+                let ida = Ida::new(problem, t0, &y, &yp, &id, &cp, &ri, &opts, t_first)
+                    .map_err(|e| Error::Run(format!("setting up IDA: {e}")))?;
+                Ok(Stepper::Ida(Box::new(ida)))
+            }
+            Method::Cvode => {
                 let linear = match sv.linear {
                     LinearSpec::Faer => Linear::Custom,
                     LinearSpec::Dense => Linear::Dense,
@@ -232,6 +269,9 @@ impl Stepper {
             Stepper::Rk4(rk) => rk
                 .advance(model, y, t0, t1)
                 .map_err(|(what, t)| Error::Unphysical { what, t }),
+            Stepper::Ida(_) => self
+                .advance_pausable(model, y, t0, t1, 0, &mut || false)
+                .map(|_| ()),
             Stepper::Cvode(cv) => {
                 cv.advance(t1).map_err(|f| Error::Run(f.to_string()))?;
                 if cv.t() < t1 {
@@ -273,6 +313,19 @@ impl Stepper {
                 cv.interpolate(t1, y).map_err(fail)?;
                 Ok(None)
             }
+            Stepper::Ida(ida) => {
+                let fail =
+                    |f: crate::sundials::Failure| Error::Run(f.to_string().replace("CVODE", "IDA"));
+                while ida.t() < t1 {
+                    let t = ida.step(t1).map_err(fail)?;
+                    if t < t1 && pause() {
+                        y.copy_from_slice(ida.y());
+                        return Ok(Some((t, 0)));
+                    }
+                }
+                ida.interpolate(t1, y).map_err(fail)?;
+                Ok(None)
+            }
         }
     }
 
@@ -286,6 +339,21 @@ impl Stepper {
                 last_order: 4,
                 ..Default::default()
             },
+            Stepper::Ida(ida) => {
+                let s = ida.stats();
+                Counters {
+                    steps: s.steps,
+                    rhs_evals: s.rhs_evals,
+                    jac_evals: s.jac_evals,
+                    lin_setups: s.lin_setups,
+                    newton_iters: s.newton_iters,
+                    newton_conv_fails: s.newton_conv_fails,
+                    err_test_fails: s.err_test_fails,
+                    last_step: s.last_step,
+                    last_order: s.last_order,
+                    ..Default::default()
+                }
+            }
             Stepper::Cvode(cv) => {
                 let s = cv.stats();
                 Counters {
@@ -314,6 +382,16 @@ impl Stepper {
                 "dt": rk.dt(),
                 "steps": rk.stats.steps,
                 "rhs_evals": rk.stats.rhs_evals,
+            }),
+            Stepper::Ida(ida) => json!({
+                "method": "ida",
+                "linear": "faer",
+                "rtol": sv.rtol,
+                "atol": sv.atol,
+                "max_order": sv.max_order,
+                "statistics": ida.stats(),
+                "timing": ida.problem().timing(),
+                "jacobian_nnz": ida.problem().pattern().nnz(),
             }),
             Stepper::Cvode(cv) => {
                 let p = cv.problem();

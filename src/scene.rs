@@ -770,11 +770,12 @@ impl Scene {
             "in (0, 1)",
         )?;
         check(sv.atol > 0.0, "solver.atol", sv.atol, "> 0")?;
-        if sv.method == Method::Ida {
+        let has_fixed = s.baths.iter().any(|b| b.mode == BathMode::Fixed);
+        if sv.method == Method::Ida && !has_fixed {
             return Err(SceneError::new(
                 "solver.method",
                 "ida",
-                "rk4 or cvode (IDA comes with fixed-temperature baths)",
+                "rk4 or cvode (IDA is for scenes with a fixed-temperature bath)",
             ));
         }
         if !(1..=5).contains(&sv.max_order) {
@@ -834,11 +835,12 @@ impl Scene {
                 bath.temperature,
                 "> 0",
             )?;
-            if bath.mode == BathMode::Fixed {
+            if bath.mode == BathMode::Fixed && s.solver.method == Method::Rk4 {
                 return Err(SceneError::new(
                     &key("mode"),
                     "fixed",
-                    "penalty (fixed-temperature baths need SUNDIALS IDA, which is not wired in yet)",
+                    "penalty with solver.method = rk4 (a fixed temperature is an algebraic \
+                     constraint: it needs IDA, chosen automatically with method cvode or ida)",
                 ));
             }
             check(bath.rate > 0.0, &key("rate"), bath.rate, "> 0")?;
@@ -865,8 +867,14 @@ impl Scene {
                 owner[i] = b;
             }
         }
+        let mut scene = self;
+        if scene.baths.iter().any(|b| b.mode == BathMode::Fixed) {
+            // A fixed temperature makes the system a DAE: IDA, whatever method was asked.
+            scene.solver.method = Method::Ida;
+            scene.solver.linear = LinearSpec::Faer;
+        }
         Ok(ValidScene {
-            scene: self,
+            scene,
             output_times,
         })
     }

@@ -29,17 +29,22 @@ pub enum Flow {
     Fatal(String),
 }
 
+/// The Newton-system linear algebra on the problem's own pattern ([`Linear::Custom`]).
+pub trait NewtonMatrix {
+    /// Factors the Newton matrix, given by its values on the pattern (`I - gamma J` for
+    /// CVODE, `dF/dy + c_j dF/dy'` for IDA).
+    fn matrix_setup(&mut self, m: &[f64]) -> Flow;
+    /// Solves with the last factorisation, in place.
+    fn matrix_solve(&mut self, x: &mut [f64]) -> Flow;
+}
+
 /// The problem CVODE integrates, `dy/dt = f(t, y)`, with its Jacobian on a fixed
 /// compressed-column pattern and the linear algebra of the Newton systems.
-pub trait Problem {
+pub trait Problem: NewtonMatrix {
     /// `ydot = f(t, y)`.
     fn rhs(&mut self, t: f64, y: &[f64], ydot: &mut [f64]) -> Flow;
     /// The Jacobian `df/dy` at `(t, y)`, written into `values` on the pattern.
     fn jacobian(&mut self, t: f64, y: &[f64], values: &mut [f64]) -> Flow;
-    /// Factors `M = I - gamma J`, given by its values on the pattern ([`Linear::Custom`]).
-    fn matrix_setup(&mut self, m: &[f64]) -> Flow;
-    /// Solves `M x = b` in place with the last factorisation ([`Linear::Custom`]).
-    fn matrix_solve(&mut self, x: &mut [f64]) -> Flow;
     /// Prepares `J v` products at `(t, y)` ([`Linear::Gmres`]).
     fn jtimes_setup(&mut self, t: f64, y: &[f64]) -> Flow;
     /// `jv = J v` ([`Linear::Gmres`]).
@@ -224,6 +229,19 @@ unsafe extern "C" fn rhs_cb<P: Problem>(
     })
 }
 
+/// Writes the pattern and `values` into the sparse matrix `m`.
+///
+/// # Safety
+/// `m` must be a live CSC SUNSparseMatrix with room for the pattern of `s`.
+unsafe fn fill_sparse<P>(s: &Shared<P>, m: sys::SUNMatrix, values: &[f64]) {
+    let nnz = s.row_idx.len();
+    std::slice::from_raw_parts_mut(sys::SUNSparseMatrix_IndexPointers(m), s.n + 1)
+        .copy_from_slice(&s.col_ptr);
+    std::slice::from_raw_parts_mut(sys::SUNSparseMatrix_IndexValues(m), nnz)
+        .copy_from_slice(&s.row_idx);
+    std::slice::from_raw_parts_mut(sys::SUNSparseMatrix_Data(m), nnz).copy_from_slice(values);
+}
+
 #[allow(clippy::too_many_arguments)]
 unsafe extern "C" fn jac_cb<P: Problem>(
     t: f64,
@@ -246,18 +264,7 @@ unsafe extern "C" fn jac_cb<P: Problem>(
             // kind: sparse CSC with room for the pattern, or dense n x n.
             unsafe {
                 match s.linear {
-                    Linear::Custom => {
-                        let nnz = s.row_idx.len();
-                        std::slice::from_raw_parts_mut(
-                            sys::SUNSparseMatrix_IndexPointers(jac),
-                            s.n + 1,
-                        )
-                        .copy_from_slice(&s.col_ptr);
-                        std::slice::from_raw_parts_mut(sys::SUNSparseMatrix_IndexValues(jac), nnz)
-                            .copy_from_slice(&s.row_idx);
-                        std::slice::from_raw_parts_mut(sys::SUNSparseMatrix_Data(jac), nnz)
-                            .copy_from_slice(&values);
-                    }
+                    Linear::Custom => fill_sparse(s, jac, &values),
                     Linear::Dense => {
                         let d = std::slice::from_raw_parts_mut(
                             sys::SUNDenseMatrix_Data(jac),
@@ -393,7 +400,10 @@ unsafe extern "C" fn ls_init(_ls: sys::SUNLinearSolver) -> sys::SUNErrCode {
     0
 }
 
-unsafe extern "C" fn ls_setup<P: Problem>(ls: sys::SUNLinearSolver, a: sys::SUNMatrix) -> c_int {
+unsafe extern "C" fn ls_setup<P: NewtonMatrix>(
+    ls: sys::SUNLinearSolver,
+    a: sys::SUNMatrix,
+) -> c_int {
     // SAFETY: `ls` is the solver made in `Cvode::new`, whose content is our `Shared`.
     let data = unsafe { (*ls).content };
     guarded::<P>(data, |s| {
@@ -419,7 +429,7 @@ unsafe extern "C" fn ls_setup<P: Problem>(ls: sys::SUNLinearSolver, a: sys::SUNM
     })
 }
 
-unsafe extern "C" fn ls_solve<P: Problem>(
+unsafe extern "C" fn ls_solve<P: NewtonMatrix>(
     ls: sys::SUNLinearSolver,
     _a: sys::SUNMatrix,
     x: sys::N_Vector,
@@ -835,5 +845,384 @@ fn flag_name(flag: c_int) -> &'static str {
         -22 => "CV_ILL_INPUT",
         -27 => "CV_TOO_CLOSE: the output time is too close to the start",
         _ => "CVODE failure",
+    }
+}
+
+/// The residual problem IDA solves, `F(t, y, y') = 0`, with its iteration matrix
+/// `dF/dy + c_j dF/dy'` on a fixed compressed-column pattern.
+pub trait DaeProblem: NewtonMatrix {
+    /// `r = F(t, y, y')`.
+    fn residual(&mut self, t: f64, y: &[f64], yp: &[f64], r: &mut [f64]) -> Flow;
+    /// `dF/dy + c_j dF/dy'` at `(t, y, y')`, written into `values` on the pattern.
+    fn iteration_matrix(
+        &mut self,
+        t: f64,
+        cj: f64,
+        y: &[f64],
+        yp: &[f64],
+        values: &mut [f64],
+    ) -> Flow;
+}
+
+unsafe extern "C" fn res_cb<P: DaeProblem>(
+    t: f64,
+    y: sys::N_Vector,
+    yp: sys::N_Vector,
+    r: sys::N_Vector,
+    data: *mut c_void,
+) -> c_int {
+    guarded::<P>(data, |s| {
+        // SAFETY: IDA passes distinct live vectors of the problem's length.
+        let (y, yp, r) = unsafe { (slice(y, s.n), slice(yp, s.n), slice_mut(r, s.n)) };
+        let flow = s.problem.residual(t, y, yp, r);
+        s.note(flow)
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+unsafe extern "C" fn ida_jac_cb<P: DaeProblem>(
+    t: f64,
+    cj: f64,
+    y: sys::N_Vector,
+    yp: sys::N_Vector,
+    _r: sys::N_Vector,
+    jac: sys::SUNMatrix,
+    data: *mut c_void,
+    _t1: sys::N_Vector,
+    _t2: sys::N_Vector,
+    _t3: sys::N_Vector,
+) -> c_int {
+    guarded::<P>(data, |s| {
+        // SAFETY: live vectors of length n.
+        let (y, yp) = unsafe { (slice(y, s.n), slice(yp, s.n)) };
+        let mut values = std::mem::take(&mut s.values);
+        let flow = s.problem.iteration_matrix(t, cj, y, yp, &mut values);
+        let code = s.note(flow);
+        if code == 0 {
+            // SAFETY: `jac` is the sparse matrix created in `Ida::new` for this pattern.
+            unsafe { fill_sparse(s, jac, &values) };
+        }
+        s.values = values;
+        code
+    })
+}
+
+/// IDA (variable-order BDF for DAEs) with the problem's sparse direct solver, freed on drop.
+pub struct Ida<P: DaeProblem> {
+    ctx: sys::SUNContext,
+    mem: *mut c_void,
+    y: sys::N_Vector,
+    yp: sys::N_Vector,
+    atol: sys::N_Vector,
+    id: sys::N_Vector,
+    mat: sys::SUNMatrix,
+    ls: sys::SUNLinearSolver,
+    shared: Box<Shared<P>>,
+    t: f64,
+}
+
+impl<P: DaeProblem> Ida<P> {
+    /// IDA for `problem` from `(t0, y0, yp0)`; `differential[k]` says whether unknown `k`
+    /// is differential (else algebraic). Computes consistent initial values with IDA's
+    /// own solver (algebraic components and `y'` from the differential components) towards
+    /// `t_first`, the first output time.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        problem: P,
+        t0: f64,
+        y0: &[f64],
+        yp0: &[f64],
+        differential: &[bool],
+        col_ptr: &[usize],
+        row_idx: &[usize],
+        opts: &Options,
+        t_first: f64,
+    ) -> Result<Self, String> {
+        let n = y0.len();
+        if col_ptr.len() != n + 1
+            || opts.atol.len() != n
+            || yp0.len() != n
+            || differential.len() != n
+        {
+            return Err("pattern, tolerance or id length does not match the state".into());
+        }
+        let shared = Box::new(Shared {
+            problem,
+            col_ptr: col_ptr.iter().map(|&v| v as sys::sunindextype).collect(),
+            row_idx: row_idx.iter().map(|&v| v as sys::sunindextype).collect(),
+            values: vec![0.0; row_idx.len()],
+            linear: Linear::Custom,
+            n,
+            last_callback: None,
+            messages: Vec::new(),
+        });
+        let mut ida = Ida {
+            ctx: ptr::null_mut(),
+            mem: ptr::null_mut(),
+            y: ptr::null_mut(),
+            yp: ptr::null_mut(),
+            atol: ptr::null_mut(),
+            id: ptr::null_mut(),
+            mat: ptr::null_mut(),
+            ls: ptr::null_mut(),
+            shared,
+            t: t0,
+        };
+        let data = &mut *ida.shared as *mut Shared<P> as *mut c_void;
+        // SAFETY: as in `Cvode::new`: each object is stored in `ida` as soon as it exists,
+        // so `Drop` frees what was made if a later call fails; `data` points into the heap
+        // allocation of `ida.shared`, which outlives `ida.mem`.
+        unsafe {
+            check(
+                sys::SUNContext_Create(sys::SUN_COMM_NULL, &mut ida.ctx),
+                "SUNContext_Create",
+            )?;
+            check(
+                sys::SUNContext_ClearErrHandlers(ida.ctx),
+                "SUNContext_ClearErrHandlers",
+            )?;
+            check(
+                sys::SUNContext_PushErrHandler(ida.ctx, Some(err_handler::<P>), data),
+                "SUNContext_PushErrHandler",
+            )?;
+            let len = n as sys::sunindextype;
+            ida.y = sys::N_VNew_Serial(len, ida.ctx);
+            ida.yp = sys::N_VNew_Serial(len, ida.ctx);
+            ida.atol = sys::N_VNew_Serial(len, ida.ctx);
+            ida.id = sys::N_VNew_Serial(len, ida.ctx);
+            if ida.y.is_null() || ida.yp.is_null() || ida.atol.is_null() || ida.id.is_null() {
+                return Err("N_VNew_Serial failed".into());
+            }
+            slice_mut(ida.y, n).copy_from_slice(y0);
+            slice_mut(ida.yp, n).copy_from_slice(yp0);
+            slice_mut(ida.atol, n).copy_from_slice(&opts.atol);
+            for (v, d) in slice_mut(ida.id, n).iter_mut().zip(differential) {
+                *v = if *d { 1.0 } else { 0.0 };
+            }
+            ida.mem = sys::IDACreate(ida.ctx);
+            if ida.mem.is_null() {
+                return Err("IDACreate failed".into());
+            }
+            check(
+                sys::IDAInit(ida.mem, Some(res_cb::<P>), t0, ida.y, ida.yp),
+                "IDAInit",
+            )?;
+            check(sys::IDASetUserData(ida.mem, data), "IDASetUserData")?;
+            check(
+                sys::IDASVtolerances(ida.mem, opts.rtol, ida.atol),
+                "IDASVtolerances",
+            )?;
+            check(sys::IDASetId(ida.mem, ida.id), "IDASetId")?;
+            check(
+                sys::IDASetMaxOrd(ida.mem, opts.max_order as c_int),
+                "IDASetMaxOrd",
+            )?;
+            check(
+                sys::IDASetMaxNumSteps(ida.mem, opts.max_steps as c_long),
+                "IDASetMaxNumSteps",
+            )?;
+            check(
+                sys::IDASetStopTime(ida.mem, opts.stop_time),
+                "IDASetStopTime",
+            )?;
+            if let Some(h0) = opts.initial_step {
+                check(sys::IDASetInitStep(ida.mem, h0), "IDASetInitStep")?;
+            }
+            let nnz = row_idx.len() as sys::sunindextype;
+            ida.mat = sys::SUNSparseMatrix(len, len, nnz, sys::CSC_MAT as c_int, ida.ctx);
+            ida.ls = sys::SUNLinSolNewEmpty(ida.ctx);
+            if ida.mat.is_null() || ida.ls.is_null() {
+                return Err("creating the sparse matrix or linear solver failed".into());
+            }
+            (*ida.ls).content = data;
+            let ops = &mut *(*ida.ls).ops;
+            ops.gettype = Some(ls_type);
+            ops.getid = Some(ls_id);
+            ops.initialize = Some(ls_init);
+            ops.setup = Some(ls_setup::<P>);
+            ops.solve = Some(ls_solve::<P>);
+            ops.free = Some(ls_free);
+            check(
+                sys::IDASetLinearSolver(ida.mem, ida.ls, ida.mat),
+                "IDASetLinearSolver",
+            )?;
+            check(
+                sys::IDASetJacFn(ida.mem, Some(ida_jac_cb::<P>)),
+                "IDASetJacFn",
+            )?;
+            let flag = sys::IDACalcIC(ida.mem, sys::IDA_YA_YDP_INIT, t_first);
+            if flag < 0 {
+                let f = ida.failure(flag, t0);
+                return Err(format!("IDA's consistent initial values failed: {f}"));
+            }
+            check(
+                sys::IDAGetConsistentIC(ida.mem, ida.y, ida.yp),
+                "IDAGetConsistentIC",
+            )?;
+        }
+        Ok(ida)
+    }
+
+    fn failure(&mut self, flag: c_int, t: f64) -> Failure {
+        let mut detail = Vec::new();
+        if let Some(m) = self.shared.last_callback.take() {
+            detail.push(m);
+        }
+        detail.append(&mut self.shared.messages);
+        Failure {
+            flag: ida_flag_name(flag),
+            t,
+            detail: if detail.is_empty() {
+                "no further detail".into()
+            } else {
+                detail.join("; ")
+            },
+        }
+    }
+
+    /// One internal step towards `tout` (never past the stop time); returns the time reached.
+    pub fn step(&mut self, tout: f64) -> Result<f64, Failure> {
+        self.shared.last_callback = None;
+        self.shared.messages.clear();
+        let mut tret = self.t;
+        // SAFETY: `mem`, `y`, `yp` are live; no Rust reference to `shared` is held.
+        let flag = unsafe {
+            sys::IDASolve(
+                self.mem,
+                tout,
+                &mut tret,
+                self.y,
+                self.yp,
+                sys::IDA_ONE_STEP,
+            )
+        };
+        self.t = tret;
+        if flag >= 0 {
+            Ok(tret)
+        } else {
+            Err(self.failure(flag, tret))
+        }
+    }
+
+    /// IDA's interpolated state at `t` (within the last step) into `out`.
+    pub fn interpolate(&mut self, t: f64, out: &mut [f64]) -> Result<(), Failure> {
+        let n = self.shared.n;
+        // SAFETY: `mem` is live; `tmp` is a vector of length n that we own and free.
+        unsafe {
+            let tmp = sys::N_VNew_Serial(n as sys::sunindextype, self.ctx);
+            if tmp.is_null() {
+                return Err(Failure {
+                    flag: "IDA_MEM_FAIL",
+                    t,
+                    detail: "no memory".into(),
+                });
+            }
+            let flag = sys::IDAGetDky(self.mem, t, 0, tmp);
+            if flag >= 0 {
+                out.copy_from_slice(slice(tmp, n));
+            }
+            sys::N_VDestroy(tmp);
+            if flag < 0 {
+                return Err(Failure {
+                    flag: "IDA_BAD_T",
+                    t,
+                    detail: format!("interpolation at {t}"),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The current time.
+    pub fn t(&self) -> f64 {
+        self.t
+    }
+
+    /// The current state.
+    pub fn y(&self) -> &[f64] {
+        // SAFETY: `y` is live and of length n; IDA touches it only inside `IDASolve`.
+        unsafe { slice(self.y, self.shared.n) }
+    }
+
+    /// The problem.
+    pub fn problem(&self) -> &P {
+        &self.shared.problem
+    }
+
+    /// IDA's counters (in CVODE's terms: residual evaluations count as RHS evaluations).
+    pub fn stats(&self) -> Stats {
+        let m = self.mem;
+        let get = |f: unsafe extern "C" fn(*mut c_void, *mut c_long) -> c_int| -> u64 {
+            let mut v: c_long = 0;
+            // SAFETY: `m` is live; the getter writes one long.
+            if unsafe { f(m, &mut v) } < 0 {
+                0
+            } else {
+                v as u64
+            }
+        };
+        let mut h = 0.0;
+        let mut q: c_int = 0;
+        // SAFETY: as above.
+        unsafe {
+            sys::IDAGetLastStep(m, &mut h);
+            sys::IDAGetLastOrder(m, &mut q);
+        }
+        Stats {
+            steps: get(sys::IDAGetNumSteps),
+            rhs_evals: get(sys::IDAGetNumResEvals),
+            jac_evals: get(sys::IDAGetNumJacEvals),
+            lin_setups: get(sys::IDAGetNumLinSolvSetups),
+            newton_iters: get(sys::IDAGetNumNonlinSolvIters),
+            newton_conv_fails: get(sys::IDAGetNumNonlinSolvConvFails),
+            err_test_fails: get(sys::IDAGetNumErrTestFails),
+            last_step: h,
+            last_order: q.max(0) as u64,
+            ..Default::default()
+        }
+    }
+}
+
+impl<P: DaeProblem> Drop for Ida<P> {
+    fn drop(&mut self) {
+        // SAFETY: each pointer is null or a live object created in `new`, owned by `self`;
+        // the IDA memory goes first, as it refers to the others.
+        unsafe {
+            if !self.mem.is_null() {
+                sys::IDAFree(&mut self.mem);
+            }
+            if !self.ls.is_null() {
+                sys::SUNLinSolFree(self.ls);
+            }
+            if !self.mat.is_null() {
+                sys::SUNMatDestroy(self.mat);
+            }
+            for v in [self.y, self.yp, self.atol, self.id] {
+                if !v.is_null() {
+                    sys::N_VDestroy(v);
+                }
+            }
+            if !self.ctx.is_null() {
+                sys::SUNContext_Free(&mut self.ctx);
+            }
+        }
+    }
+}
+
+fn ida_flag_name(flag: c_int) -> &'static str {
+    match flag {
+        -1 => "IDA_TOO_MUCH_WORK: max_steps reached before the output time",
+        -2 => "IDA_TOO_MUCH_ACC: the tolerances are too tight",
+        -3 => "IDA_ERR_FAIL: repeated error-test failures",
+        -4 => "IDA_CONV_FAIL: repeated Newton convergence failures",
+        -6 => "IDA_LSETUP_FAIL",
+        -7 => "IDA_LSOLVE_FAIL",
+        -8 => "IDA_RES_FAIL: the residual failed unrecoverably",
+        -9 => "IDA_REP_RES_ERR: repeated recoverable residual failures",
+        -12 => "IDA_CONSTR_FAIL",
+        -13 => "IDA_FIRST_RES_FAIL: the residual failed at the first call",
+        -14 => "IDA_LINESEARCH_FAIL: the initial-condition line search failed",
+        -15 => "IDA_NO_RECOVERY: the initial-condition solver could not recover",
+        _ => "IDA failure",
     }
 }

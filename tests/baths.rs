@@ -116,10 +116,10 @@ fn bath_scenes_are_validated() {
         err(r#"[{"shape": {"point": {"position": [0, 0]}}, "temperature": 1, "rate": 0}]"#)
             .contains("`baths[0].rate` = 0")
     );
-    assert!(err(
+    assert!(parse(
         r#"[{"shape": {"point": {"position": [0, 0]}}, "temperature": 1, "mode": "fixed"}]"#
     )
-    .contains("IDA"));
+    .is_ok());
     assert!(
         err(r#"[{"shape": {"box": {"min": [1, 1], "max": [2, 2]}}, "temperature": 1}]"#)
             .contains("at least one particle")
@@ -141,4 +141,92 @@ fn bath_scenes_are_validated() {
     // No baths, no bath variables.
     let none = Model::new(&scene(&[]));
     assert!(none.baths().is_empty() && none.len() == none.state_len());
+}
+
+fn bath_scene(mode: &str, rate: f64) -> demix::scene::ValidScene {
+    let b = format!(
+        r#"baths=[{{"name": "cold", "shape": {{"line": {{"orientation": "horizontal", "at": 45}}}}, "temperature": 0.5, "mode": "{mode}", "rate": {rate}}},
+                  {{"name": "hot", "shape": {{"point": {{"position": [0, 0]}}}}, "temperature": 1.3, "mode": "{mode}", "rate": {rate}}}]"#
+    );
+    scene(&[
+        &b,
+        "initial.temperature=1.0",
+        "surface_tension=0",
+        "run.t_end=2000",
+        "solver.rtol=1e-8",
+        "solver.atol=1e-11",
+    ])
+}
+
+fn solve(sc: &demix::scene::ValidScene) -> (Model, Vec<f64>, Vec<f64>) {
+    let model = Model::new(sc);
+    let y0 = demix::run::start_state(sc, &model, None).unwrap();
+    let mut y = y0.clone();
+    let mut st = Stepper::new(sc, &model, &y, 0.0).unwrap();
+    st.advance(&model, &mut y, 0.0, 2000.0).unwrap();
+    (model, y0, y)
+}
+
+#[test]
+fn fixed_baths_hold_t_exactly_and_balance_the_energy_with_ida() {
+    let sc = bath_scene("fixed", 1.0);
+    assert_eq!(
+        sc.scene().solver.method,
+        demix::scene::Method::Ida,
+        "IDA is chosen automatically"
+    );
+    let (model, y0, y) = solve(&sc);
+    let f = model.fluid();
+    for bath in model.baths() {
+        for &i in &bath.members {
+            let i = i as usize;
+            let t = f.temperature(y[2 * i], y[2 * i + 1]);
+            assert!(
+                (t - bath.target).abs() < 1e-9,
+                "held T {t}, target {}",
+                bath.target
+            );
+        }
+    }
+    let (de, heats, err) = balance(&model, &y0, &y);
+    assert!(heats[0] < 0.0 && heats[1] > 0.0, "{heats:?}");
+    assert!(de.abs() > 1.0);
+    assert!(err < 1e-9, "energy balance error {err:e}");
+}
+
+#[test]
+fn penalty_converges_to_fixed_as_the_rate_grows() {
+    let (model, yf0, yf) = solve(&bath_scene("fixed", 1.0));
+    let f = model.fluid();
+    let mut dist = Vec::new();
+    for rate in [1.0, 10.0, 100.0] {
+        let (_, yp0, yp) = solve(&bath_scene("penalty", rate));
+        let d = (0..model.particles())
+            .map(|i| {
+                let tf = f.temperature(yf[2 * i], yf[2 * i + 1]);
+                let tp = f.temperature(yp[2 * i], yp[2 * i + 1]);
+                (tf - tp).abs()
+            })
+            .fold(0.0, f64::max);
+        // The fixed run starts with its held particles already at T*: the penalty's first
+        // transient takes out that energy as heat.
+        let jump: f64 = model.baths()[0]
+            .members
+            .iter()
+            .map(|&i| yf0[2 * i as usize + 1] - yp0[2 * i as usize + 1])
+            .sum();
+        let n2 = model.state_len();
+        let dq = (yp[n2] - (yf[n2] + jump)).abs() / (yf[n2] + jump).abs();
+        dist.push((d, dq));
+    }
+    eprintln!("max |T_penalty - T_fixed| and heat difference for rates 1, 10, 100: {dist:?}");
+    for w in dist.windows(2) {
+        let r = w[0].0 / w[1].0;
+        assert!(
+            (5.0..20.0).contains(&r),
+            "tenfold rate cut the distance by {r} ({dist:?})"
+        );
+        assert!(w[1].1 < w[0].1, "heat converges ({dist:?})");
+    }
+    assert!(dist[2].0 < 1e-2);
 }

@@ -278,3 +278,70 @@ fn corrupt_or_foreign_checkpoints_are_refused_and_nothing_changes() {
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("nothing to resume"));
 }
+
+#[test]
+fn ida_resumed_agrees_within_tolerance() {
+    let bath = r#"baths=[{"shape": {"line": {"orientation": "horizontal", "at": 0}}, "temperature": 0.5, "mode": "fixed"}]"#;
+    let args: &[&str] = &[
+        "e2",
+        "--set",
+        bath,
+        "--set",
+        "lattice.particles_per_side=32",
+        "--set",
+        "lattice.box=180",
+        "--set",
+        "initial.temperature=1.0",
+        "--set",
+        "run.t_end=1e5",
+        "--set",
+        "run.outputs=200",
+        "--set",
+        "run.spacing=linear",
+        "--set",
+        "run.snapshots=2",
+        "--set",
+        "solver.rtol=1e-8",
+        "--set",
+        "solver.atol=1e-11",
+        "--quiet",
+    ];
+    let dir = tempfile::TempDir::new().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    run_to_end(args, &a);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["solver"]["method"], "ida");
+    let child = start(args, &b);
+    wait_rows(&b, 40);
+    signal(&child, "-INT");
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let r = resume(&b);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(
+        trace_without_timing(&a).len(),
+        trace_without_timing(&b).len()
+    );
+    let read = |p: PathBuf| -> Vec<f64> {
+        let mut r = csv::Reader::from_path(p).unwrap();
+        r.records()
+            .map(|x| x.unwrap()[5].parse::<f64>().unwrap())
+            .collect()
+    };
+    let (ta, tb) = (
+        read(a.join("snapshots/0200.csv")),
+        read(b.join("snapshots/0200.csv")),
+    );
+    let d = ta
+        .iter()
+        .zip(&tb)
+        .map(|(p, q)| (p - q).abs())
+        .fold(0.0, f64::max);
+    assert!(d < 1e-5, "final T differs by {d:e} after a resume");
+}
