@@ -208,15 +208,7 @@ impl Stepper {
                 let mut problem = DaeModel::new(model.clone()).map_err(Error::Run)?;
                 let mut y = y0.to_vec();
                 let yp = problem.consistent_start(&mut y).map_err(Error::Refused)?;
-                let opts = Options {
-                    rtol: sv.rtol,
-                    atol: absolute_tolerances(model, y0, sv.atol),
-                    max_order: sv.max_order,
-                    max_steps: sv.max_steps,
-                    initial_step: sv.initial_step,
-                    stop_time: *scene.output_times().last().expect("outputs"),
-                    max_gamma_change: sv.max_gamma_change,
-                };
+                let opts = solver_options(scene, model, y0);
                 let id = problem.differential();
                 let pat = problem.pattern();
                 let (cp, ri) = (pat.col_ptr().to_vec(), pat.row_idx().to_vec());
@@ -245,15 +237,7 @@ impl Stepper {
                 )
                 .map_err(Error::Run)?;
                 problem.prec_gamma_ratio = sv.prec_gamma_ratio;
-                let opts = Options {
-                    rtol: sv.rtol,
-                    atol: absolute_tolerances(model, y0, sv.atol),
-                    max_order: sv.max_order,
-                    max_steps: sv.max_steps,
-                    initial_step: sv.initial_step,
-                    stop_time: *scene.output_times().last().expect("outputs"),
-                    max_gamma_change: sv.max_gamma_change,
-                };
+                let opts = solver_options(scene, model, y0);
                 let pat = problem.pattern();
                 let (cp, ri) = (pat.col_ptr().to_vec(), pat.row_idx().to_vec());
                 let cv = Cvode::new(problem, t0, y0, &cp, &ri, linear, &opts)
@@ -412,6 +396,20 @@ impl Stepper {
                 })
             }
         }
+    }
+}
+
+/// The settings CVODE and IDA share, from the scene.
+fn solver_options(scene: &ValidScene, model: &Model, y0: &[f64]) -> Options {
+    let sv = &scene.scene().solver;
+    Options {
+        rtol: sv.rtol,
+        atol: absolute_tolerances(model, y0, sv.atol),
+        max_order: sv.max_order,
+        max_steps: sv.max_steps,
+        initial_step: sv.initial_step,
+        stop_time: *scene.output_times().last().expect("outputs"),
+        max_gamma_change: sv.max_gamma_change,
     }
 }
 

@@ -162,6 +162,24 @@ struct Shared<P> {
 }
 
 impl<P> Shared<P> {
+    /// A failure with `flag`, carrying what the callbacks and SUNDIALS said.
+    fn failure(&mut self, flag: &'static str, t: f64) -> Failure {
+        let mut detail = Vec::new();
+        if let Some(m) = self.last_callback.take() {
+            detail.push(m);
+        }
+        detail.append(&mut self.messages);
+        Failure {
+            flag,
+            t,
+            detail: if detail.is_empty() {
+                "no further detail".into()
+            } else {
+                detail.join("; ")
+            },
+        }
+    }
+
     fn note(&mut self, flow: Flow) -> c_int {
         match flow {
             Flow::Ok => 0,
@@ -460,6 +478,44 @@ unsafe extern "C" fn ls_free(ls: sys::SUNLinearSolver) -> sys::SUNErrCode {
     0
 }
 
+type DkyFn = unsafe extern "C" fn(*mut c_void, f64, c_int, sys::N_Vector) -> c_int;
+
+/// The interpolated state at `t` by `get_dky` (CVODE's or IDA's) into `out`.
+///
+/// # Safety
+/// `ctx` and `mem` must be live objects of the integrator `get_dky` belongs to, and `out`
+/// must have the integrator's length.
+unsafe fn dky(
+    ctx: sys::SUNContext,
+    mem: *mut c_void,
+    get_dky: DkyFn,
+    t: f64,
+    out: &mut [f64],
+) -> Result<(), Failure> {
+    let n = out.len();
+    let tmp = sys::N_VNew_Serial(n as sys::sunindextype, ctx);
+    if tmp.is_null() {
+        return Err(Failure {
+            flag: "MEM_FAIL",
+            t,
+            detail: "no memory for the interpolated state".into(),
+        });
+    }
+    let flag = get_dky(mem, t, 0, tmp);
+    if flag >= 0 {
+        out.copy_from_slice(slice(tmp, n));
+    }
+    sys::N_VDestroy(tmp);
+    if flag < 0 {
+        return Err(Failure {
+            flag: "BAD_T",
+            t,
+            detail: format!("interpolation at t = {t} outside the last step"),
+        });
+    }
+    Ok(())
+}
+
 /// CVODE with its context, vectors, matrix and linear solver, all freed on drop.
 pub struct Cvode<P: Problem> {
     ctx: sys::SUNContext,
@@ -688,49 +744,17 @@ impl<P: Problem> Cvode<P> {
 
     /// CVODE's interpolated state at `t` (within the last step) into `out`.
     pub fn interpolate(&mut self, t: f64, out: &mut [f64]) -> Result<(), Failure> {
-        let n = self.shared.n;
-        assert_eq!(out.len(), n);
-        // SAFETY: `mem` is live; `tmp` is a serial vector of length n that we own.
-        unsafe {
-            let tmp = sys::N_VNew_Serial(n as sys::sunindextype, self.ctx);
-            if tmp.is_null() {
-                return Err(Failure {
-                    flag: "CV_MEM_FAIL",
-                    t,
-                    detail: "no memory for the interpolated state".into(),
-                });
-            }
-            let flag = sys::CVodeGetDky(self.mem, t, 0, tmp);
-            if flag >= 0 {
-                out.copy_from_slice(slice(tmp, n));
-            }
-            sys::N_VDestroy(tmp);
-            if flag < 0 {
-                return Err(Failure {
-                    flag: "CV_BAD_T",
-                    t,
-                    detail: format!("interpolation at t = {t} outside the last step"),
-                });
-            }
-        }
-        Ok(())
+        assert_eq!(
+            out.len(),
+            self.shared.n,
+            "interpolation into a vector of another length"
+        );
+        // SAFETY: `ctx` and `mem` are live CVODE objects of this solver; `out` has its length.
+        unsafe { dky(self.ctx, self.mem, sys::CVodeGetDky, t, out) }
     }
 
     fn failure(&mut self, flag: c_int, t: f64) -> Failure {
-        let mut detail = Vec::new();
-        if let Some(m) = self.shared.last_callback.take() {
-            detail.push(m);
-        }
-        detail.append(&mut self.shared.messages);
-        Failure {
-            flag: flag_name(flag),
-            t,
-            detail: if detail.is_empty() {
-                "no further detail".into()
-            } else {
-                detail.join("; ")
-            },
-        }
+        self.shared.failure(flag_name(flag), t)
     }
 
     /// The current time.
@@ -1064,20 +1088,7 @@ impl<P: DaeProblem> Ida<P> {
     }
 
     fn failure(&mut self, flag: c_int, t: f64) -> Failure {
-        let mut detail = Vec::new();
-        if let Some(m) = self.shared.last_callback.take() {
-            detail.push(m);
-        }
-        detail.append(&mut self.shared.messages);
-        Failure {
-            flag: ida_flag_name(flag),
-            t,
-            detail: if detail.is_empty() {
-                "no further detail".into()
-            } else {
-                detail.join("; ")
-            },
-        }
+        self.shared.failure(ida_flag_name(flag), t)
     }
 
     /// One internal step towards `tout` (never past the stop time); returns the time reached.
@@ -1106,31 +1117,13 @@ impl<P: DaeProblem> Ida<P> {
 
     /// IDA's interpolated state at `t` (within the last step) into `out`.
     pub fn interpolate(&mut self, t: f64, out: &mut [f64]) -> Result<(), Failure> {
-        let n = self.shared.n;
-        // SAFETY: `mem` is live; `tmp` is a vector of length n that we own and free.
-        unsafe {
-            let tmp = sys::N_VNew_Serial(n as sys::sunindextype, self.ctx);
-            if tmp.is_null() {
-                return Err(Failure {
-                    flag: "IDA_MEM_FAIL",
-                    t,
-                    detail: "no memory".into(),
-                });
-            }
-            let flag = sys::IDAGetDky(self.mem, t, 0, tmp);
-            if flag >= 0 {
-                out.copy_from_slice(slice(tmp, n));
-            }
-            sys::N_VDestroy(tmp);
-            if flag < 0 {
-                return Err(Failure {
-                    flag: "IDA_BAD_T",
-                    t,
-                    detail: format!("interpolation at {t}"),
-                });
-            }
-        }
-        Ok(())
+        assert_eq!(
+            out.len(),
+            self.shared.n,
+            "interpolation into a vector of another length"
+        );
+        // SAFETY: `ctx` and `mem` are live IDA objects of this solver; `out` has its length.
+        unsafe { dky(self.ctx, self.mem, sys::IDAGetDky, t, out) }
     }
 
     /// The current time.
