@@ -33,6 +33,7 @@ pub mod lattice;
 pub mod linsolve;
 pub mod model;
 pub mod output;
+pub mod reproduce;
 pub mod rk4;
 pub mod run;
 pub mod scene;

@@ -90,6 +90,21 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Reproduce the paper's figures: runs, PNG plots, CSV data and REPRODUCTION.md.
+    Reproduce {
+        /// Reduced versions (16x16 lattices, fewer sweep points): a few minutes.
+        #[arg(long)]
+        quick: bool,
+        /// Output directory (default: runs/reproduce or runs/reproduce-quick); an
+        /// interrupted reproduction resumes from it.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// No progress lines.
+        #[arg(long)]
+        quiet: bool,
+        /// Figures to make (default all): fig3 fig4 fig6 fig7 fig8-10 fig11-12.
+        figures: Vec<String>,
+    },
     /// List the built-in scenes.
     Scenes,
     /// Coexistence and spinodal curves as CSV on stdout.
@@ -280,6 +295,29 @@ fn execute(cmd: Command) -> Result<(), Error> {
                 fmt_f64(result.rk4_dt_max)
             );
             print!("{table}");
+            Ok(())
+        }
+        Command::Reproduce {
+            quick,
+            out,
+            quiet,
+            figures,
+        } => {
+            let out = out.unwrap_or_else(|| {
+                PathBuf::from("runs").join(if quick {
+                    "reproduce-quick"
+                } else {
+                    "reproduce"
+                })
+            });
+            let opts = demix::reproduce::Options {
+                out,
+                quick,
+                quiet,
+                interrupt: Some(interrupt_flag()?),
+            };
+            let path = demix::reproduce::reproduce(&opts, &figures)?;
+            println!("{}", path.display());
             Ok(())
         }
         Command::Scenes => {
