@@ -620,6 +620,53 @@ pub fn reproduce(opts: &Options, figures: &[String]) -> Result<PathBuf, Error> {
     if want("fig8-10") {
         let dir = opts.out.join("fig8-10");
         std::fs::create_dir_all(&dir).map_err(|e| Error::io("creating fig8-10", e))?;
+        // Fig. 8: E3 with and without surface tension, final histograms.
+        let mut series8 = Vec::new();
+        let mut rows8 = Vec::new();
+        writeln!(md, "## Fig. 8: E3 with and without surface tension\n\nPaper: with surface tension the final distribution of x changes: particles on the smooth interfaces take intermediate values.\n\n| q | final T | x_d | x_l | particles with 0.3 < x < 0.7 |\n|---|---|---|---|---|").unwrap();
+        for q in [0.0, 1.0] {
+            let mut sets = cx.lattice(64, 360.0);
+            sets.push(format!("surface_tension={q}"));
+            sets.push(format!("run.t_end={}", if opts.quick { 1e6 } else { 2e6 }));
+            sets.push("run.snapshots=2".into());
+            sets.push("solver.linear=gmres".into());
+            let c = cx.case(&format!("e3_q{q}"), "e3", &sets)?;
+            let k = c.trace.len() - 1;
+            let x = c.snapshot_x(k)?;
+            let h = histogram(&x, 50);
+            for (b, v) in &h {
+                rows8.push(vec![q, *b, *v]);
+            }
+            let eq = &c.summary["equilibrium"];
+            let mid = x.iter().filter(|v| **v > 0.3 && **v < 0.7).count();
+            writeln!(
+                md,
+                "| {q} | {:.4} | {:.4} | {:.4} | {mid} of {} |",
+                eq["T_mean"].as_f64().unwrap_or(f64::NAN),
+                eq["b_rich"]["x_mean"].as_f64().unwrap_or(f64::NAN),
+                eq["a_rich"]["x_mean"].as_f64().unwrap_or(f64::NAN),
+                x.len()
+            )
+            .unwrap();
+            series8.push(Series {
+                label: format!("E3, q = {q}"),
+                points: h,
+                markers: false,
+            });
+        }
+        write_atomic(
+            &dir.join("fig8.csv"),
+            csv_of("q,x,fraction", &rows8).as_bytes(),
+        )?;
+        plot(
+            &dir.join("fig8.png"),
+            "Fig. 8: final histograms of E3, q = 0 and 1",
+            "x",
+            "fraction of particles",
+            &series8,
+            false,
+        )?;
+        writeln!(md, "\n![fig8](fig8-10/fig8.png)\n").unwrap();
         let (n, l) = if opts.quick {
             (64, 360.0)
         } else {
@@ -627,7 +674,7 @@ pub fn reproduce(opts: &Options, figures: &[String]) -> Result<PathBuf, Error> {
         };
         let mut series = Vec::new();
         let mut rows = Vec::new();
-        writeln!(md, "## Figs. 8-10: surface tension\n\nPaper: {n0}x{n0} at T_init 0.6 to t = 300 for q = 0, 0.35, 0.5, 1; with q > 0 the domains are smooth and larger, and the histogram narrower around the coexistence values.\n\n| q | x_min at t = 300 | x_max at t = 300 | snapshot |\n|---|---|---|---|", n0 = 256).unwrap();
+        writeln!(md, "## Figs. 9-10: surface tension at t = 300\n\nPaper: {n0}x{n0} at T_init 0.6 to t = 300 for q = 0, 0.35, 0.5, 1; with q > 0 the domains are smooth and larger, and the histogram narrower around the coexistence values.\n\n| q | x_min at t = 300 | x_max at t = 300 | snapshot |\n|---|---|---|---|", n0 = 256).unwrap();
         for q in [0.0, 0.35, 0.5, 1.0] {
             let sets = vec![
                 format!("lattice.particles_per_side={n}"),
