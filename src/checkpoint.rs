@@ -44,67 +44,6 @@ impl History {
     }
 }
 
-/// Work counters as stored in a checkpoint.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
-pub struct Work {
-    /// Steps.
-    pub steps: u64,
-    /// RHS evaluations.
-    pub rhs_evals: u64,
-    /// Jacobian evaluations.
-    pub jac_evals: u64,
-    /// Linear-solver setups.
-    pub lin_setups: u64,
-    /// Newton iterations.
-    pub newton_iters: u64,
-    /// Newton convergence failures.
-    pub newton_conv_fails: u64,
-    /// Error-test failures.
-    pub err_test_fails: u64,
-    /// Krylov iterations.
-    pub lin_iters: u64,
-    /// CPU seconds.
-    pub cpu_s: f64,
-    /// Wall seconds.
-    pub wall_s: f64,
-}
-
-impl Work {
-    /// The cumulative counters of `c`.
-    pub fn of(c: &Counters) -> Self {
-        Work {
-            steps: c.steps,
-            rhs_evals: c.rhs_evals,
-            jac_evals: c.jac_evals,
-            lin_setups: c.lin_setups,
-            newton_iters: c.newton_iters,
-            newton_conv_fails: c.newton_conv_fails,
-            err_test_fails: c.err_test_fails,
-            lin_iters: c.lin_iters,
-            cpu_s: c.cpu_s,
-            wall_s: c.wall_s,
-        }
-    }
-
-    /// `c` plus this baseline (the last step and order are `c`'s).
-    pub fn add_to(&self, c: &Counters) -> Counters {
-        Counters {
-            steps: self.steps + c.steps,
-            rhs_evals: self.rhs_evals + c.rhs_evals,
-            jac_evals: self.jac_evals + c.jac_evals,
-            lin_setups: self.lin_setups + c.lin_setups,
-            newton_iters: self.newton_iters + c.newton_iters,
-            newton_conv_fails: self.newton_conv_fails + c.newton_conv_fails,
-            err_test_fails: self.err_test_fails + c.err_test_fails,
-            lin_iters: self.lin_iters + c.lin_iters,
-            cpu_s: self.cpu_s + c.cpu_s,
-            wall_s: self.wall_s + c.wall_s,
-            last_step: c.last_step,
-            last_order: c.last_order,
-        }
-    }
-}
-
 /// A run's state between two steps.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Checkpoint {
@@ -122,8 +61,8 @@ pub struct Checkpoint {
     pub step_in_interval: u64,
     /// The state `[x_0, U_0, ...]`.
     pub y: Vec<f64>,
-    /// Cumulative work so far.
-    pub work: Work,
+    /// Cumulative work and time so far.
+    pub work: Counters,
     /// Invariants so far.
     pub history: History,
     /// Rows of `trace.csv` that belong to this checkpoint.

@@ -89,7 +89,7 @@ pub fn trace_header(baths: &[String]) -> String {
 
 /// Work and time counters of one trace row (the CVODE ones are 0 for RK4, whose
 /// `last_step` is its fixed step and `last_order` 4).
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Counters {
     /// Steps so far.
     pub steps: u64,
@@ -115,6 +115,27 @@ pub struct Counters {
     pub cpu_s: f64,
     /// Wall seconds since the run started.
     pub wall_s: f64,
+}
+
+impl Counters {
+    /// These counters continued after `base` (a resumed run's earlier segments): the
+    /// cumulative counts and times add up, the last step and order are these.
+    pub fn after(&self, base: &Counters) -> Counters {
+        Counters {
+            steps: base.steps + self.steps,
+            rhs_evals: base.rhs_evals + self.rhs_evals,
+            jac_evals: base.jac_evals + self.jac_evals,
+            lin_setups: base.lin_setups + self.lin_setups,
+            newton_iters: base.newton_iters + self.newton_iters,
+            newton_conv_fails: base.newton_conv_fails + self.newton_conv_fails,
+            err_test_fails: base.err_test_fails + self.err_test_fails,
+            lin_iters: base.lin_iters + self.lin_iters,
+            cpu_s: base.cpu_s + self.cpu_s,
+            wall_s: base.wall_s + self.wall_s,
+            last_step: self.last_step,
+            last_order: self.last_order,
+        }
+    }
 }
 
 impl Trace {

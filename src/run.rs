@@ -1,6 +1,6 @@
 //! A run: from a validated scene to its output directory.
 
-use crate::checkpoint::{self, Checkpoint, History, Work};
+use crate::checkpoint::{self, Checkpoint, History};
 use crate::error::{Error, SceneError};
 use crate::implicit::{DaeModel, ModelProblem};
 use crate::initial::initial_state;
@@ -9,7 +9,7 @@ use crate::output::{self, fmt_f64, Counters, Trace};
 use crate::rk4::Rk4;
 use crate::scene::{LinearSpec, Method, ValidScene};
 use crate::stability::{spectral_radius, Spectral};
-use crate::sundials::{Cvode, Ida, Linear, Options};
+use crate::sundials::{Cvode, Ida, Linear, OneStep, Options};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -285,31 +285,8 @@ impl Stepper {
             Stepper::Rk4(rk) => rk
                 .advance_from(model, y, t0, t1, first, pause)
                 .map_err(|(what, t)| Error::Unphysical { what, t }),
-            Stepper::Cvode(cv) => {
-                let fail = |f: crate::sundials::Failure| Error::Run(f.to_string());
-                while cv.t() < t1 {
-                    let t = cv.step(t1).map_err(fail)?;
-                    if t < t1 && pause() {
-                        y.copy_from_slice(cv.y());
-                        return Ok(Some((t, 0)));
-                    }
-                }
-                cv.interpolate(t1, y).map_err(fail)?;
-                Ok(None)
-            }
-            Stepper::Ida(ida) => {
-                let fail =
-                    |f: crate::sundials::Failure| Error::Run(f.to_string().replace("CVODE", "IDA"));
-                while ida.t() < t1 {
-                    let t = ida.step(t1).map_err(fail)?;
-                    if t < t1 && pause() {
-                        y.copy_from_slice(ida.y());
-                        return Ok(Some((t, 0)));
-                    }
-                }
-                ida.interpolate(t1, y).map_err(fail)?;
-                Ok(None)
-            }
+            Stepper::Cvode(cv) => step_until(cv.as_mut(), y, t1, pause, "CVODE"),
+            Stepper::Ida(ida) => step_until(ida.as_mut(), y, t1, pause, "IDA"),
         }
     }
 
@@ -397,6 +374,27 @@ impl Stepper {
             }
         }
     }
+}
+
+/// Steps `it` one internal step at a time to `t1`, asking `pause` after each; the state at
+/// `t1` by interpolation, or `Some((t, 0))` with the state at a pause.
+fn step_until(
+    it: &mut dyn OneStep,
+    y: &mut [f64],
+    t1: f64,
+    pause: &mut dyn FnMut() -> bool,
+    name: &str,
+) -> Result<Option<(f64, u64)>, Error> {
+    let fail = |f: crate::sundials::Failure| Error::Run(f.to_string().replacen("CVODE", name, 1));
+    while it.time() < t1 {
+        let t = it.one_step(t1).map_err(fail)?;
+        if t < t1 && pause() {
+            y.copy_from_slice(it.state());
+            return Ok(Some((t, 0)));
+        }
+    }
+    it.state_at(t1, y).map_err(fail)?;
+    Ok(None)
 }
 
 /// The settings CVODE and IDA share, from the scene.
@@ -499,7 +497,7 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Value, Error> {
         interval_start: 0.0,
         step_in_interval: 0,
         y: std::mem::take(&mut y),
-        work: Work::default(),
+        work: Counters::default(),
         history: History::default(),
         trace_rows: 0,
         checksum: String::new(),
@@ -594,11 +592,12 @@ fn drive(
             .is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed))
     };
     let counters = |st: &Stepper| {
-        base.add_to(&Counters {
+        Counters {
             cpu_s: cpu0.elapsed().as_secs_f64(),
             wall_s: wall0.elapsed().as_secs_f64(),
             ..st.counters()
-        })
+        }
+        .after(&base)
     };
     let save = |next: usize,
                 t: f64,
@@ -616,7 +615,7 @@ fn drive(
             interval_start: t0,
             step_in_interval: k,
             y: y.to_vec(),
-            work: Work::of(c),
+            work: *c,
             history: h.clone(),
             trace_rows: rows,
             checksum: String::new(),

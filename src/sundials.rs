@@ -162,6 +162,19 @@ struct Shared<P> {
 }
 
 impl<P> Shared<P> {
+    fn new(problem: P, col_ptr: &[usize], row_idx: &[usize], linear: Linear, n: usize) -> Self {
+        Shared {
+            problem,
+            col_ptr: col_ptr.iter().map(|&v| v as sys::sunindextype).collect(),
+            row_idx: row_idx.iter().map(|&v| v as sys::sunindextype).collect(),
+            values: vec![0.0; row_idx.len()],
+            linear,
+            n,
+            last_callback: None,
+            messages: Vec::new(),
+        }
+    }
+
     /// A failure with `flag`, carrying what the callbacks and SUNDIALS said.
     fn failure(&mut self, flag: &'static str, t: f64) -> Failure {
         let mut detail = Vec::new();
@@ -516,6 +529,50 @@ unsafe fn dky(
     Ok(())
 }
 
+/// A SUNDIALS context whose error messages go to the `Shared` at `data` (not stderr).
+///
+/// # Safety
+/// `data` must point to a live `Shared<P>` that outlives the context.
+unsafe fn context<P>(data: *mut c_void) -> Result<sys::SUNContext, String> {
+    let mut ctx: sys::SUNContext = ptr::null_mut();
+    check(
+        sys::SUNContext_Create(sys::SUN_COMM_NULL, &mut ctx),
+        "SUNContext_Create",
+    )?;
+    let r = check(
+        sys::SUNContext_ClearErrHandlers(ctx),
+        "SUNContext_ClearErrHandlers",
+    )
+    .and_then(|_| {
+        check(
+            sys::SUNContext_PushErrHandler(ctx, Some(err_handler::<P>), data),
+            "SUNContext_PushErrHandler",
+        )
+    });
+    if let Err(e) = r {
+        sys::SUNContext_Free(&mut ctx);
+        return Err(e);
+    }
+    Ok(ctx)
+}
+
+/// Makes the empty solver `ls` the matrix-based solver of `P` (`ls_setup`, `ls_solve`),
+/// its content the `Shared` at `data`.
+///
+/// # Safety
+/// `ls` must come from `SUNLinSolNewEmpty`; `data` must point to a live `Shared<P>` that
+/// outlives `ls`.
+unsafe fn install_custom_solver<P: NewtonMatrix>(ls: sys::SUNLinearSolver, data: *mut c_void) {
+    (*ls).content = data;
+    let ops = &mut *(*ls).ops;
+    ops.gettype = Some(ls_type);
+    ops.getid = Some(ls_id);
+    ops.initialize = Some(ls_init);
+    ops.setup = Some(ls_setup::<P>);
+    ops.solve = Some(ls_solve::<P>);
+    ops.free = Some(ls_free);
+}
+
 /// CVODE with its context, vectors, matrix and linear solver, all freed on drop.
 pub struct Cvode<P: Problem> {
     ctx: sys::SUNContext,
@@ -552,16 +609,7 @@ impl<P: Problem> Cvode<P> {
         if col_ptr.len() != n + 1 || opts.atol.len() != n {
             return Err("pattern or tolerance length does not match the state".into());
         }
-        let shared = Box::new(Shared {
-            problem,
-            col_ptr: col_ptr.iter().map(|&v| v as sys::sunindextype).collect(),
-            row_idx: row_idx.iter().map(|&v| v as sys::sunindextype).collect(),
-            values: vec![0.0; row_idx.len()],
-            linear,
-            n,
-            last_callback: None,
-            messages: Vec::new(),
-        });
+        let shared = Box::new(Shared::new(problem, col_ptr, row_idx, linear, n));
         let mut cv = Cvode {
             ctx: ptr::null_mut(),
             mem: ptr::null_mut(),
@@ -578,18 +626,7 @@ impl<P: Problem> Cvode<P> {
         // `data` points into the heap allocation of `cv.shared`, which does not move and
         // outlives `cv.mem`.
         unsafe {
-            check(
-                sys::SUNContext_Create(sys::SUN_COMM_NULL, &mut cv.ctx),
-                "SUNContext_Create",
-            )?;
-            check(
-                sys::SUNContext_ClearErrHandlers(cv.ctx),
-                "SUNContext_ClearErrHandlers",
-            )?;
-            check(
-                sys::SUNContext_PushErrHandler(cv.ctx, Some(err_handler::<P>), data),
-                "SUNContext_PushErrHandler",
-            )?;
+            cv.ctx = context::<P>(data)?;
             cv.y = sys::N_VNew_Serial(n as sys::sunindextype, cv.ctx);
             cv.atol = sys::N_VNew_Serial(n as sys::sunindextype, cv.ctx);
             if cv.y.is_null() || cv.atol.is_null() {
@@ -643,14 +680,7 @@ impl<P: Problem> Cvode<P> {
                     if cv.mat.is_null() || cv.ls.is_null() {
                         return Err("creating the sparse matrix or linear solver failed".into());
                     }
-                    (*cv.ls).content = data;
-                    let ops = &mut *(*cv.ls).ops;
-                    ops.gettype = Some(ls_type);
-                    ops.getid = Some(ls_id);
-                    ops.initialize = Some(ls_init);
-                    ops.setup = Some(ls_setup::<P>);
-                    ops.solve = Some(ls_solve::<P>);
-                    ops.free = Some(ls_free);
+                    install_custom_solver::<P>(cv.ls, data);
                     check(
                         sys::CVodeSetLinearSolver(cv.mem, cv.ls, cv.mat),
                         "CVodeSetLinearSolver",
@@ -970,16 +1000,7 @@ impl<P: DaeProblem> Ida<P> {
         {
             return Err("pattern, tolerance or id length does not match the state".into());
         }
-        let shared = Box::new(Shared {
-            problem,
-            col_ptr: col_ptr.iter().map(|&v| v as sys::sunindextype).collect(),
-            row_idx: row_idx.iter().map(|&v| v as sys::sunindextype).collect(),
-            values: vec![0.0; row_idx.len()],
-            linear: Linear::Custom,
-            n,
-            last_callback: None,
-            messages: Vec::new(),
-        });
+        let shared = Box::new(Shared::new(problem, col_ptr, row_idx, Linear::Custom, n));
         let mut ida = Ida {
             ctx: ptr::null_mut(),
             mem: ptr::null_mut(),
@@ -997,18 +1018,7 @@ impl<P: DaeProblem> Ida<P> {
         // so `Drop` frees what was made if a later call fails; `data` points into the heap
         // allocation of `ida.shared`, which outlives `ida.mem`.
         unsafe {
-            check(
-                sys::SUNContext_Create(sys::SUN_COMM_NULL, &mut ida.ctx),
-                "SUNContext_Create",
-            )?;
-            check(
-                sys::SUNContext_ClearErrHandlers(ida.ctx),
-                "SUNContext_ClearErrHandlers",
-            )?;
-            check(
-                sys::SUNContext_PushErrHandler(ida.ctx, Some(err_handler::<P>), data),
-                "SUNContext_PushErrHandler",
-            )?;
+            ida.ctx = context::<P>(data)?;
             let len = n as sys::sunindextype;
             ida.y = sys::N_VNew_Serial(len, ida.ctx);
             ida.yp = sys::N_VNew_Serial(len, ida.ctx);
@@ -1058,14 +1068,7 @@ impl<P: DaeProblem> Ida<P> {
             if ida.mat.is_null() || ida.ls.is_null() {
                 return Err("creating the sparse matrix or linear solver failed".into());
             }
-            (*ida.ls).content = data;
-            let ops = &mut *(*ida.ls).ops;
-            ops.gettype = Some(ls_type);
-            ops.getid = Some(ls_id);
-            ops.initialize = Some(ls_init);
-            ops.setup = Some(ls_setup::<P>);
-            ops.solve = Some(ls_solve::<P>);
-            ops.free = Some(ls_free);
+            install_custom_solver::<P>(ida.ls, data);
             check(
                 sys::IDASetLinearSolver(ida.mem, ida.ls, ida.mat),
                 "IDASetLinearSolver",
@@ -1217,5 +1220,47 @@ fn ida_flag_name(flag: c_int) -> &'static str {
         -14 => "IDA_LINESEARCH_FAIL: the initial-condition line search failed",
         -15 => "IDA_NO_RECOVERY: the initial-condition solver could not recover",
         _ => "IDA failure",
+    }
+}
+
+/// An integrator that takes one internal step at a time and interpolates within the last.
+pub trait OneStep {
+    /// The current time.
+    fn time(&self) -> f64;
+    /// One internal step towards `tout`; the time reached.
+    fn one_step(&mut self, tout: f64) -> Result<f64, Failure>;
+    /// The current state.
+    fn state(&self) -> &[f64];
+    /// The state at `t` within the last step.
+    fn state_at(&mut self, t: f64, out: &mut [f64]) -> Result<(), Failure>;
+}
+
+impl<P: Problem> OneStep for Cvode<P> {
+    fn time(&self) -> f64 {
+        self.t()
+    }
+    fn one_step(&mut self, tout: f64) -> Result<f64, Failure> {
+        self.step(tout)
+    }
+    fn state(&self) -> &[f64] {
+        self.y()
+    }
+    fn state_at(&mut self, t: f64, out: &mut [f64]) -> Result<(), Failure> {
+        self.interpolate(t, out)
+    }
+}
+
+impl<P: DaeProblem> OneStep for Ida<P> {
+    fn time(&self) -> f64 {
+        self.t()
+    }
+    fn one_step(&mut self, tout: f64) -> Result<f64, Failure> {
+        self.step(tout)
+    }
+    fn state(&self) -> &[f64] {
+        self.y()
+    }
+    fn state_at(&mut self, t: f64, out: &mut [f64]) -> Result<(), Failure> {
+        self.interpolate(t, out)
     }
 }
