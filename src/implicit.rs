@@ -2,7 +2,8 @@
 //! Newton-system linear algebra (faer sparse LU, or a faer-factored preconditioner for
 //! GMRES), with the time each part takes.
 
-use crate::jacobian::{JacScratch, Pattern};
+use crate::circulant::Circulant;
+use crate::jacobian::{JacScratch, Pattern, Stencil};
 use crate::linsolve::SparseLu;
 use crate::model::{Model, Scratch};
 use crate::sundials::{Flow, NewtonMatrix, Problem};
@@ -31,21 +32,40 @@ fn secs(d: Duration) -> f64 {
     d.as_secs_f64()
 }
 
+/// How the Newton systems `(I - gamma J) d = r` are solved.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Algebra {
+    /// SUNDIALS' dense LU on the assembled Jacobian (small cross-checks).
+    Dense,
+    /// faer sparse LU of the whole Newton matrix (the custom SUNLinearSolver).
+    Direct,
+    /// GMRES with analytic `J v`, preconditioned by the faer LU of the within-`h` part.
+    GmresLu,
+    /// GMRES with difference-quotient `J v` (matrix-free), preconditioned by the FFT
+    /// inverse of the lattice-averaged Newton matrix: `O(N log N)` time, `O(N)` memory.
+    GmresFft,
+}
+
 /// The model with its Jacobian pattern and linear-algebra state.
 pub struct ModelProblem {
     model: Model,
     scratch: Scratch,
-    pattern: Pattern,
+    algebra: Algebra,
+    /// The Jacobian's pattern (not built for [`Algebra::GmresFft`]).
+    pattern: Option<Pattern>,
     jac_scratch: JacScratch,
-    /// Jacobian values on `pattern` (for `J v` and the preconditioner).
+    /// Jacobian values on `pattern`.
     jac: Vec<f64>,
     /// The LU of the Newton matrix (custom solver) or of the preconditioner (GMRES).
     lu: Option<SparseLu>,
-    /// GMRES: the within-`h` pattern, the restriction map to it, and its values.
+    /// GMRES/LU: the within-h pattern, the restriction map to it, and its values.
     prec: Option<Preconditioner>,
+    /// GMRES/FFT: the stencil, the averaged blocks and their FFT inverse.
+    fft: Option<FftPreconditioner>,
     /// Time and counts.
     pub timing: Timing,
-    /// GMRES: keep the preconditioner's factorisation while the Jacobian is current and
+    /// GMRES/LU: keep the preconditioner's factorisation while the Jacobian is current and
     /// gamma is within this factor of the one it was built with.
     pub prec_gamma_ratio: f64,
     prec_gamma: f64,
@@ -57,51 +77,73 @@ struct Preconditioner {
     values: Vec<f64>,
 }
 
+struct FftPreconditioner {
+    stencil: Stencil,
+    blocks: Vec<[f64; 4]>,
+    circulant: Circulant,
+}
+
 impl ModelProblem {
-    /// The problem of `model`; `direct` builds the sparse LU of the full pattern, `gmres`
-    /// the within-`h` preconditioner.
-    pub fn new(model: Model, direct: bool, gmres: bool) -> Result<Self, String> {
-        let pattern = Pattern::new(&model);
-        let jac_scratch = JacScratch::new(&model, &pattern);
-        let (lu, prec) = if gmres {
-            let p = Pattern::within_h(&model);
-            let restrict = pattern.restriction_to(&p);
-            let diag = (0..p.dim()).map(|c| p.diagonal(c)).collect();
-            let lu = SparseLu::new(&p).map_err(|e| e.to_string())?;
-            let values = vec![0.0; p.nnz()];
-            (
-                Some(lu),
-                Some(Preconditioner {
-                    restrict,
-                    diag,
-                    values,
-                }),
-            )
-        } else if direct {
-            (
-                Some(SparseLu::new(&pattern).map_err(|e| e.to_string())?),
-                None,
-            )
-        } else {
-            (None, None)
-        };
+    /// The problem of `model` with the linear algebra of `algebra`: the Jacobian pattern
+    /// (and its LU's symbolic analysis) for the matrix-based ones, only the stencil and
+    /// the FFT plans for [`Algebra::GmresFft`].
+    pub fn new(model: Model, algebra: Algebra) -> Result<Self, String> {
+        let (mut pattern, mut lu, mut prec, mut fft) = (None, None, None, None);
+        let jac_scratch;
+        let mut jac = Vec::new();
+        match algebra {
+            Algebra::GmresFft => {
+                let stencil = Stencil::new(&model);
+                jac_scratch = JacScratch::averaging(&model, &stencil);
+                let lat = model.lattice();
+                fft = Some(FftPreconditioner {
+                    blocks: vec![[0.0; 4]; stencil.slots()],
+                    stencil,
+                    circulant: Circulant::new(lat.n, lat.dim),
+                });
+            }
+            _ => {
+                let p = Pattern::new(&model);
+                jac_scratch = JacScratch::new(&model, &p);
+                jac = vec![0.0; p.nnz()];
+                if algebra == Algebra::GmresLu {
+                    let ph = Pattern::within_h(&model);
+                    lu = Some(SparseLu::new(&ph).map_err(|e| e.to_string())?);
+                    prec = Some(Preconditioner {
+                        restrict: p.restriction_to(&ph),
+                        diag: (0..ph.dim()).map(|c| ph.diagonal(c)).collect(),
+                        values: vec![0.0; ph.nnz()],
+                    });
+                } else if algebra == Algebra::Direct {
+                    lu = Some(SparseLu::new(&p).map_err(|e| e.to_string())?);
+                }
+                pattern = Some(p);
+            }
+        }
         Ok(ModelProblem {
             scratch: model.scratch(),
-            jac: vec![0.0; pattern.nnz()],
+            algebra,
+            jac,
             model,
             pattern,
             jac_scratch,
             lu,
             prec,
+            fft,
             timing: Timing::default(),
             prec_gamma_ratio: 1.0,
             prec_gamma: f64::NAN,
         })
     }
 
-    /// The Jacobian pattern.
-    pub fn pattern(&self) -> &Pattern {
-        &self.pattern
+    /// The linear algebra.
+    pub fn algebra(&self) -> Algebra {
+        self.algebra
+    }
+
+    /// The Jacobian pattern (`None` for the matrix-free [`Algebra::GmresFft`]).
+    pub fn pattern(&self) -> Option<&Pattern> {
+        self.pattern.as_ref()
     }
 
     /// The model.
@@ -110,15 +152,47 @@ impl ModelProblem {
     }
 
     fn assemble(&mut self, y: &[f64]) -> Flow {
+        let Some(pattern) = self.pattern.as_ref() else {
+            return Flow::Fatal("no Jacobian pattern for the matrix-free solver".into());
+        };
         let t0 = Instant::now();
         let r = self
             .model
-            .jacobian(y, &self.pattern, &mut self.jac, &mut self.jac_scratch);
+            .jacobian(y, pattern, &mut self.jac, &mut self.jac_scratch);
         self.timing.jacobian_s += secs(t0.elapsed());
         match r {
             Ok(()) => Flow::Ok,
             Err(e) => Flow::Recoverable(e.to_string()),
         }
+    }
+
+    fn fft_setup(&mut self, y: &[f64], jok: bool, gamma: f64) -> Result<bool, Flow> {
+        let Some(f) = self.fft.as_mut() else {
+            return Err(Flow::Fatal("no FFT preconditioner".into()));
+        };
+        let recompute = !jok || f.circulant.gamma().is_nan();
+        if recompute {
+            let t0 = Instant::now();
+            let r = self
+                .model
+                .averaged_blocks(y, &f.stencil, &mut self.jac_scratch, &mut f.blocks);
+            self.timing.jacobian_s += secs(t0.elapsed());
+            if let Err(e) = r {
+                return Err(Flow::Recoverable(e.to_string()));
+            }
+            let t0 = Instant::now();
+            let offsets: Vec<[i64; 3]> = (0..f.stencil.slots())
+                .map(|s| f.stencil.offset(s))
+                .collect();
+            f.circulant.set_blocks(&offsets, &f.blocks);
+            self.timing.factor_s += secs(t0.elapsed());
+        }
+        // Forming the inverse for a new gamma is O(N): always use the current gamma.
+        let t0 = Instant::now();
+        f.circulant.set_gamma(gamma);
+        self.timing.factor_s += secs(t0.elapsed());
+        self.timing.factorisations += 1;
+        Ok(recompute)
     }
 }
 
@@ -174,13 +248,19 @@ impl Problem for ModelProblem {
     }
 
     fn jtimes(&mut self, v: &[f64], jv: &mut [f64]) -> Flow {
+        let Some(pattern) = self.pattern.as_ref() else {
+            return Flow::Fatal("no assembled Jacobian for J v".into());
+        };
         let t0 = Instant::now();
-        self.pattern.mul_vec(&self.jac, v, jv);
+        pattern.mul_blocks(&self.model, &self.jac_scratch, v, jv);
         self.timing.jtimes_s += secs(t0.elapsed());
         Flow::Ok
     }
 
     fn prec_setup(&mut self, _t: f64, y: &[f64], jok: bool, gamma: f64) -> Result<bool, Flow> {
+        if self.algebra == Algebra::GmresFft {
+            return self.fft_setup(y, jok, gamma);
+        }
         let recomputed = if jok {
             false
         } else {
@@ -222,6 +302,13 @@ impl Problem for ModelProblem {
     }
 
     fn prec_solve(&mut self, r: &[f64], z: &mut [f64]) -> Flow {
+        if let Some(f) = self.fft.as_mut() {
+            let t0 = Instant::now();
+            f.circulant.solve(r, z);
+            self.timing.solve_s += secs(t0.elapsed());
+            self.timing.solves += 1;
+            return Flow::Ok;
+        }
         z.copy_from_slice(r);
         self.matrix_solve(z)
     }
@@ -242,7 +329,7 @@ pub struct DaeModel {
 impl DaeModel {
     /// The DAE of `model` (which must have a fixed bath), with a sparse LU of its pattern.
     pub fn new(model: Model) -> Result<Self, String> {
-        let inner = ModelProblem::new(model, true, false)?;
+        let inner = ModelProblem::new(model, Algebra::Direct)?;
         let n = inner.model.len();
         let mut held = vec![false; n];
         for bath in inner.model.baths().iter().filter(|b| b.fixed) {
@@ -250,7 +337,8 @@ impl DaeModel {
                 held[2 * i as usize + 1] = true;
             }
         }
-        let diag = (0..n).map(|c| inner.pattern.diagonal(c)).collect();
+        let pat = inner.pattern.as_ref().expect("direct solver has a pattern");
+        let diag = (0..n).map(|c| pat.diagonal(c)).collect();
         Ok(DaeModel {
             f: vec![0.0; n],
             inner,
@@ -271,7 +359,10 @@ impl DaeModel {
 
     /// The Jacobian pattern (with the heat rows of the fixed baths).
     pub fn pattern(&self) -> &Pattern {
-        &self.inner.pattern
+        self.inner
+            .pattern
+            .as_ref()
+            .expect("direct solver has a pattern")
     }
 
     /// Time and counts.
@@ -362,7 +453,11 @@ impl crate::sundials::DaeProblem for DaeModel {
             return flow;
         }
         let jf = &self.inner.jac;
-        let pat = &self.inner.pattern;
+        let pat = self
+            .inner
+            .pattern
+            .as_ref()
+            .expect("direct solver has a pattern");
         let m = &self.inner.model;
         // dF/dy = -J_f on the differential rows.
         for (v, j) in values.iter_mut().zip(jf) {

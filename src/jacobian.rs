@@ -11,7 +11,8 @@
 
 use crate::error::Unphysical;
 use crate::lattice::Lattice;
-use crate::model::{Model, Point, Scratch};
+use crate::model::{Model, Point, Scratch, CHUNK};
+use rayon::prelude::*;
 
 /// Marks an entry the pattern does not hold (the `U` columns of particles beyond `h`).
 const ABSENT: u32 = u32::MAX;
@@ -25,9 +26,28 @@ const ABSENT: u32 = u32::MAX;
 /// `k = i + offset(s)`, the last two `ABSENT` for slots beyond `h`.
 #[derive(Clone, Debug)]
 pub struct Pattern {
+    stencil: Stencil,
     n: usize,
     col_ptr: Vec<usize>,
     row_idx: Vec<usize>,
+    position: Vec<[u32; 4]>,
+    /// Column particle of row particle `i`, slot `s`: `cols[i * slots + s]`.
+    cols: Vec<u32>,
+    /// For each stored entry, its index in the flat block array `4 (i slots + s) + q`, or
+    /// `ABSENT` for the bath heat rows.
+    source: Vec<u32>,
+    /// Per bath, per member: positions of `(q_b, x_i)` and `(q_b, U_i)`.
+    aux: Vec<Vec<[u32; 2]>>,
+    /// Fixed baths: per bath, per member, per slot: positions of `(q_b, x_k)`, `(q_b, U_k)`
+    /// (the heat row reads every unknown the member's energy equation reads).
+    aux_full: Vec<Vec<Vec<[u32; 2]>>>,
+}
+
+/// The coupling slots of one row particle: the lattice offsets its two equations read,
+/// the same for every particle of the periodic lattice. Small (no per-particle storage):
+/// what the matrix-free paths need of the pattern.
+#[derive(Clone, Debug)]
+pub struct Stencil {
     slots: usize,
     /// Slot of the particle itself.
     slot_self: usize,
@@ -37,32 +57,19 @@ pub struct Pattern {
     slot_pair: Vec<usize>,
     /// Whether a slot is within `h` (both unknowns coupled) or only reached through `mu_hat`.
     full: Vec<bool>,
-    position: Vec<[u32; 4]>,
     reach_2h: bool,
     /// Lattice offset of each slot, reduced modulo n.
     keys: Vec<[i64; 3]>,
-    /// Per bath, per member: positions of `(q_b, x_i)` and `(q_b, U_i)`.
-    aux: Vec<Vec<[u32; 2]>>,
-    /// Fixed baths: per bath, per member, per slot: positions of `(q_b, x_k)`, `(q_b, U_k)`
-    /// (the heat row reads every unknown the member's energy equation reads).
-    aux_full: Vec<Vec<Vec<[u32; 2]>>>,
 }
 
-impl Pattern {
-    /// The pattern of `model`: within `h`, or within `2h` when it has surface tension.
+impl Stencil {
+    /// The stencil of `model`: within `h`, or within `2h` when it has surface tension.
     pub fn new(model: &Model) -> Self {
         Self::with_reach(model, model.terms().surface_tension)
     }
 
-    /// The pattern within `h` only, whatever the model (the preconditioner's part).
-    pub fn within_h(model: &Model) -> Self {
-        Self::with_reach(model, false)
-    }
-
     fn with_reach(model: &Model, reach_2h: bool) -> Self {
         let lat = model.lattice();
-        let g = model.graph();
-        let n_t = lat.len();
         let offs: Vec<[i64; 3]> = lat
             .offsets(model.kernel().h())
             .into_iter()
@@ -100,13 +107,73 @@ impl Pattern {
                 }
             }
         }
-        let slots = keys.len();
-        // Column particle of slot s for row particle i.
-        let col_particle = |i: usize, s: usize| -> usize {
-            let c = lat.coords(i);
-            let k = keys[s];
-            lat.index([c[0] as i64 + k[0], c[1] as i64 + k[1], c[2] as i64 + k[2]])
-        };
+        Stencil {
+            slots: keys.len(),
+            slot_self,
+            slot_nbr,
+            slot_pair,
+            full,
+            reach_2h,
+            keys,
+        }
+    }
+
+    /// Column particle of slot `s` for row particle `i`.
+    pub fn column(&self, lat: &Lattice, i: usize, s: usize) -> usize {
+        let c = lat.coords(i);
+        let k = self.keys[s];
+        lat.index([c[0] as i64 + k[0], c[1] as i64 + k[1], c[2] as i64 + k[2]])
+    }
+
+    /// Coupled particles per row particle (including itself).
+    pub fn slots(&self) -> usize {
+        self.slots
+    }
+
+    /// Slots within `h` (coupled through both unknowns).
+    pub fn full_slots(&self) -> usize {
+        self.full.iter().filter(|f| **f).count()
+    }
+
+    /// Whether slot `s` is within `h` (coupled through both unknowns).
+    pub fn is_full(&self, s: usize) -> bool {
+        self.full[s]
+    }
+
+    /// The slot of a particle itself.
+    pub fn self_slot(&self) -> usize {
+        self.slot_self
+    }
+
+    /// Lattice offset (reduced modulo `n`) of slot `s`.
+    pub fn offset(&self, s: usize) -> [i64; 3] {
+        self.keys[s]
+    }
+
+    /// Whether the stencil reaches `2h` (surface tension).
+    pub fn reaches_2h(&self) -> bool {
+        self.reach_2h
+    }
+}
+
+impl Pattern {
+    /// The pattern of `model`: within `h`, or within `2h` when it has surface tension.
+    pub fn new(model: &Model) -> Self {
+        Self::from_stencil(model, Stencil::new(model))
+    }
+
+    /// The pattern within `h` only, whatever the model (the preconditioner's part).
+    pub fn within_h(model: &Model) -> Self {
+        Self::from_stencil(model, Stencil::with_reach(model, false))
+    }
+
+    fn from_stencil(model: &Model, stencil: Stencil) -> Self {
+        let lat = model.lattice();
+        let g = model.graph();
+        let n_t = lat.len();
+        let slots = stencil.slots;
+        let full = &stencil.full;
+        let col_particle = |i: usize, s: usize| -> usize { stencil.column(lat, i, s) };
         debug_assert!(g.len() == n_t);
         // Entries per column, then sorted rows. Each bath adds a row (its heat q_b reads
         // x_i and U_i of its members) and a zero diagonal, so I - gamma J has all its diagonal.
@@ -216,21 +283,33 @@ impl Pattern {
                     .collect()
             })
             .collect();
+        let mut source = vec![ABSENT; row_idx.len()];
+        for (b, p) in position.iter().enumerate() {
+            for q in 0..4 {
+                if p[q] != ABSENT {
+                    source[p[q] as usize] = (4 * b + q) as u32;
+                }
+            }
+        }
+        let cols = (0..n_t * slots)
+            .map(|b| col_particle(b / slots, b % slots) as u32)
+            .collect();
         Pattern {
+            stencil,
             n,
             col_ptr,
             row_idx,
-            slots,
-            slot_self,
-            slot_nbr,
-            slot_pair,
-            full,
             position,
-            reach_2h,
-            keys,
+            cols,
+            source,
             aux,
             aux_full,
         }
+    }
+
+    /// The coupling slots.
+    pub fn stencil(&self) -> &Stencil {
+        &self.stencil
     }
 
     /// Fixed bath `b`, member `k`, slot `s`: positions of `(q_b, x)` and `(q_b, U)` of the
@@ -246,18 +325,18 @@ impl Pattern {
 
     /// The slot of a particle itself.
     pub fn self_slot(&self) -> usize {
-        self.slot_self
+        self.stencil.slot_self
     }
 
     /// Lattice offset (reduced modulo `n`) of slot `s`.
     pub fn slot_offset(&self, s: usize) -> [i64; 3] {
-        self.keys[s]
+        self.stencil.keys[s]
     }
 
     /// Positions in the value array of the 2x2 block of row particle `i`, slot `s`:
     /// `(x_i, x_k)`, `(U_i, x_k)`, `(x_i, U_k)`, `(U_i, U_k)`; `None` where not stored.
     pub fn block_positions(&self, i: usize, s: usize) -> [Option<usize>; 4] {
-        self.position[i * self.slots + s].map(|p| (p != ABSENT).then_some(p as usize))
+        self.position[i * self.stencil.slots + s].map(|p| (p != ABSENT).then_some(p as usize))
     }
 
     /// Order of the matrix, `2 N_T`.
@@ -282,17 +361,17 @@ impl Pattern {
 
     /// Whether the pattern reaches `2h` (surface tension).
     pub fn reaches_2h(&self) -> bool {
-        self.reach_2h
+        self.stencil.reach_2h
     }
 
     /// Coupled particles per row particle (including itself).
     pub fn slots(&self) -> usize {
-        self.slots
+        self.stencil.slots
     }
 
     /// Slots within `h` (coupled through both unknowns).
     pub fn full_slots(&self) -> usize {
-        self.full.iter().filter(|f| **f).count()
+        self.stencil.full_slots()
     }
 
     /// For each entry of `self`, its position in `sub`, or `None` where `sub` lacks it.
@@ -308,6 +387,43 @@ impl Pattern {
             }
         }
         map
+    }
+
+    /// `out = J v` from the blocks of the last [`Model::jacobian_blocks`] into `s`, in
+    /// parallel over fixed row chunks (each row summed in slot order: thread-count
+    /// independent). The bath heat rows are the sums of their members' bath derivatives.
+    pub fn mul_blocks(&self, model: &Model, s: &JacScratch, v: &[f64], out: &mut [f64]) {
+        let slots = self.stencil.slots;
+        let n2 = 2 * model.particles();
+        out[..n2]
+            .par_chunks_mut(2 * CHUNK)
+            .enumerate()
+            .for_each(|(c, o)| {
+                for (k, oi) in o.chunks_exact_mut(2).enumerate() {
+                    let i = c * CHUNK + k;
+                    let (mut rx, mut ru) = (0.0, 0.0);
+                    let base = i * slots;
+                    for (b, &col) in s.bsr[base..base + slots]
+                        .iter()
+                        .zip(&self.cols[base..base + slots])
+                    {
+                        let (vx, vu) = (v[2 * col as usize], v[2 * col as usize + 1]);
+                        rx += b[0] * vx + b[2] * vu;
+                        ru += b[1] * vx + b[3] * vu;
+                    }
+                    oi[0] = rx;
+                    oi[1] = ru;
+                }
+            });
+        for (b, bath) in model.baths().iter().enumerate() {
+            let mut h = 0.0;
+            if !bath.fixed {
+                for (&i, d) in bath.members.iter().zip(&s.bath[b]) {
+                    h += d[0] * v[2 * i as usize] + d[1] * v[2 * i as usize + 1];
+                }
+            }
+            out[n2 + b] = h;
+        }
     }
 
     /// `out = A v` for values `a` on this pattern.
@@ -349,24 +465,46 @@ pub struct JacScratch {
     /// The model's evaluation scratch.
     pub eval: Scratch,
     derivs: Vec<PointDerivs>,
-    blocks: Vec<[f64; 4]>,
     f_sum: Vec<f64>,
+    /// The Jacobian as 2x2 blocks `[xx, Ux, xU, UU]` per row particle and slot (assembly
+    /// scratch only: empty for averaging).
+    bsr: Vec<[f64; 4]>,
+    /// Per penalty bath, per member: `d bath_i / d(x_i, U_i)`.
+    bath: Vec<Vec<[f64; 2]>>,
+    /// Averaging: per particle chunk, per slot, the sum of the chunk's blocks.
+    partial: Vec<[f64; 4]>,
 }
 
 impl JacScratch {
-    /// Scratch for `model` on `pattern`.
+    /// Scratch for assembling the Jacobian of `model` on `pattern`.
     pub fn new(model: &Model, pattern: &Pattern) -> Self {
+        let mut s = Self::bare(model);
+        s.bsr = vec![[0.0; 4]; model.particles() * pattern.slots()];
+        s
+    }
+
+    /// Scratch for [`Model::averaged_blocks`] on `stencil` (no per-particle blocks).
+    pub fn averaging(model: &Model, stencil: &Stencil) -> Self {
+        let mut s = Self::bare(model);
+        s.partial = vec![[0.0; 4]; model.particles().div_ceil(CHUNK) * stencil.slots()];
+        s
+    }
+
+    fn bare(model: &Model) -> Self {
+        let g = model.graph();
         JacScratch {
             eval: model.scratch(),
             derivs: vec![PointDerivs::default(); model.particles()],
-            blocks: vec![[0.0; 4]; pattern.slots],
             f_sum: (0..model.particles())
-                .map(|i| {
-                    model.graph().f[model.graph().offsets[i]..model.graph().offsets[i + 1]]
-                        .iter()
-                        .sum()
-                })
+                .map(|i| g.f[g.offsets[i]..g.offsets[i + 1]].iter().sum())
                 .collect(),
+            bsr: Vec::new(),
+            bath: model
+                .baths()
+                .iter()
+                .map(|b| vec![[0.0; 2]; b.members.len()])
+                .collect(),
+            partial: Vec::new(),
         }
     }
 }
@@ -458,11 +596,145 @@ impl Model {
         values: &mut [f64],
         s: &mut JacScratch,
     ) -> Result<(), Unphysical> {
+        self.jacobian_blocks(y, pattern.stencil(), s)?;
+        let flat = s.bsr.as_flattened();
+        values
+            .par_iter_mut()
+            .zip(pattern.source.par_iter())
+            .for_each(|(v, &src)| {
+                *v = if src == ABSENT {
+                    0.0
+                } else {
+                    flat[src as usize]
+                };
+            });
+        for (b, bath) in self.baths().iter().enumerate() {
+            if bath.fixed {
+                continue;
+            }
+            for (k, d) in s.bath[b].iter().enumerate() {
+                let [ax, au] = pattern.aux[b][k];
+                values[ax as usize] += d[0];
+                values[au as usize] += d[1];
+            }
+        }
+        Ok(())
+    }
+
+    /// The Jacobian at `y` as 2x2 blocks per row particle and slot of `stencil`, into
+    /// `s` (sized by [`JacScratch::new`]), with the penalty baths' derivatives; in parallel
+    /// over fixed particle chunks, bit-identical for any thread count.
+    pub fn jacobian_blocks(
+        &self,
+        y: &[f64],
+        stencil: &Stencil,
+        s: &mut JacScratch,
+    ) -> Result<(), Unphysical> {
+        self.thermo_pass(y, &mut s.eval)?;
+        self.point_derivs(y, s);
+        let slots = stencil.slots;
+        assert_eq!(
+            s.bsr.len(),
+            slots * self.particles(),
+            "scratch of this stencil"
+        );
+        let f = self.blocks_fn();
+        let (pts, derivs, f_sum) = (&s.eval.points, &s.derivs, &s.f_sum);
+        let inv_mass = 1.0 / self.fluid().n_mol;
+        s.bsr
+            .par_chunks_mut(CHUNK * slots)
+            .enumerate()
+            .for_each(|(c, chunk)| {
+                for (k, blocks) in chunk.chunks_exact_mut(slots).enumerate() {
+                    blocks.iter_mut().for_each(|b| *b = [0.0; 4]);
+                    f(self, c * CHUNK + k, stencil, pts, derivs, f_sum, blocks);
+                    for b in blocks.iter_mut() {
+                        // Row x_i is m dx_i/dt divided by m.
+                        b[0] *= inv_mass;
+                        b[2] *= inv_mass;
+                    }
+                }
+            });
+        // Baths: d/d(x_i, U_i) of rate (T* - T_i), in U_i's row and in the bath's heat row.
+        let fl = self.fluid();
+        let t_u = 2.0 / (fl.dim as f64 * fl.n_mol);
+        for (b, bath) in self.baths().iter().enumerate() {
+            if bath.fixed {
+                continue;
+            }
+            for (k, &i) in bath.members.iter().enumerate() {
+                let i = i as usize;
+                let x = y[2 * i];
+                let t_x = (2.0 / fl.dim as f64)
+                    * fl.n0
+                    * fl.a
+                    * (4.0 * fl.alpha * x - 2.0 * (fl.alpha + fl.delta));
+                let (dx, du) = (-bath.rate * t_x, -bath.rate * t_u);
+                let own = &mut s.bsr[i * slots + stencil.slot_self];
+                own[1] += dx;
+                own[3] += du;
+                s.bath[b][k] = [dx, du];
+            }
+        }
+        Ok(())
+    }
+
+    /// The lattice average over row particles of the Jacobian's 2x2 blocks at `y`, per slot
+    /// of `stencil`, into `out` (the frozen-coefficient operator; baths left out). Needs no
+    /// per-particle storage: the scalable preconditioner's set-up. Thread-count independent
+    /// (chunk sums added in chunk order).
+    pub fn averaged_blocks(
+        &self,
+        y: &[f64],
+        stencil: &Stencil,
+        s: &mut JacScratch,
+        out: &mut [[f64; 4]],
+    ) -> Result<(), Unphysical> {
+        self.thermo_pass(y, &mut s.eval)?;
+        self.point_derivs(y, s);
+        let slots = stencil.slots;
+        let n_t = self.particles();
+        assert_eq!(
+            s.partial.len(),
+            slots * n_t.div_ceil(CHUNK),
+            "averaging scratch"
+        );
+        let f = self.blocks_fn();
+        let (pts, derivs, f_sum) = (&s.eval.points, &s.derivs, &s.f_sum);
+        s.partial
+            .par_chunks_mut(slots)
+            .enumerate()
+            .for_each(|(c, blocks)| {
+                blocks.iter_mut().for_each(|b| *b = [0.0; 4]);
+                for i in c * CHUNK..((c + 1) * CHUNK).min(n_t) {
+                    f(self, i, stencil, pts, derivs, f_sum, blocks);
+                }
+            });
+        out.iter_mut().for_each(|b| *b = [0.0; 4]);
+        for chunk in s.partial.chunks_exact(slots) {
+            for (o, b) in out.iter_mut().zip(chunk) {
+                for q in 0..4 {
+                    o[q] += b[q];
+                }
+            }
+        }
+        let inv_mass = 1.0 / self.fluid().n_mol;
+        let w = 1.0 / n_t as f64;
+        for o in out.iter_mut() {
+            o[0] *= inv_mass * w;
+            o[1] *= w;
+            o[2] *= inv_mass * w;
+            o[3] *= w;
+        }
+        Ok(())
+    }
+
+    fn blocks_fn(&self) -> BlocksFn {
         match (self.terms().surface_tension, self.terms().soret) {
-            (false, false) => self.jacobian_impl::<false, false>(y, pattern, values, s),
-            (true, false) => self.jacobian_impl::<true, false>(y, pattern, values, s),
-            (false, true) => self.jacobian_impl::<false, true>(y, pattern, values, s),
-            (true, true) => self.jacobian_impl::<true, true>(y, pattern, values, s),
+            (false, false) => particle_blocks::<false, false>,
+            (true, false) => particle_blocks::<true, false>,
+            (false, true) => particle_blocks::<false, true>,
+            (true, true) => particle_blocks::<true, true>,
         }
     }
 
@@ -472,138 +744,113 @@ impl Model {
         let (d0, s0, kappa) = self.transport();
         let t_u = 2.0 / (d * f.n_mol);
         let eps_x = -2.0 * f.alpha * f.n0 * f.a;
-        for (i, (p, out)) in s.eval.points.iter().zip(s.derivs.iter_mut()).enumerate() {
-            let x = y[2 * i];
-            let t = p.t;
-            let t_x = (2.0 / d) * f.n0 * f.a * (4.0 * f.alpha * x - 2.0 * (f.alpha + f.delta));
-            let it2 = p.inv_t * p.inv_t;
-            let xx = x * (1.0 - x);
-            let dxx = 1.0 - 2.0 * x;
-            // T-derivatives, then the chain rule for x (through T and directly) and U.
-            let dq_dt = [
-                -it2,
-                -2.0 * p.eps * it2,
-                0.0,
-                d0 * xx,
-                2.0 * s0 * xx * t,
-                2.0 * kappa * t,
-            ];
-            let dq_dx_direct = [
-                0.0,
-                1.0 / xx + 2.0 * eps_x * p.inv_t,
-                eps_x,
-                d0 * dxx * t,
-                s0 * dxx * t * t,
-                0.0,
-            ];
+        let pts = &s.eval.points;
+        s.derivs
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, chunk)| {
+                for (k, out) in chunk.iter_mut().enumerate() {
+                    let i = c * CHUNK + k;
+                    let p = &pts[i];
+                    let x = y[2 * i];
+                    let t = p.t;
+                    let t_x =
+                        (2.0 / d) * f.n0 * f.a * (4.0 * f.alpha * x - 2.0 * (f.alpha + f.delta));
+                    let it2 = p.inv_t * p.inv_t;
+                    let xx = x * (1.0 - x);
+                    let dxx = 1.0 - 2.0 * x;
+                    // T-derivatives, then the chain rule for x (through T and directly) and U.
+                    let dq_dt = [
+                        -it2,
+                        -2.0 * p.eps * it2,
+                        0.0,
+                        d0 * xx,
+                        2.0 * s0 * xx * t,
+                        2.0 * kappa * t,
+                    ];
+                    let dq_dx_direct = [
+                        0.0,
+                        1.0 / xx + 2.0 * eps_x * p.inv_t,
+                        eps_x,
+                        d0 * dxx * t,
+                        s0 * dxx * t * t,
+                        0.0,
+                    ];
+                    for q in 0..6 {
+                        out.d[q] = [dq_dx_direct[q] + dq_dt[q] * t_x, dq_dt[q] * t_u];
+                    }
+                }
+            });
+    }
+}
+
+type BlocksFn = fn(&Model, usize, &Stencil, &[Point], &[PointDerivs], &[f64], &mut [[f64; 4]]);
+
+/// Adds row particle `i`'s Jacobian blocks (unscaled: the x rows are `m dx/dt`) into
+/// `blocks`, indexed by slot.
+#[inline(always)]
+fn particle_blocks<const ST: bool, const SR: bool>(
+    m: &Model,
+    i: usize,
+    st: &Stencil,
+    pts: &[Point],
+    derivs: &[PointDerivs],
+    f_sum: &[f64],
+    blocks: &mut [[f64; 4]],
+) {
+    let g = m.graph();
+    let per = g.neighbours(0).len();
+    let coef = m.mu_hat_coefficient();
+    let pi = &pts[i];
+    let di = &derivs[i];
+    let mut g_mh = [0.0; 2];
+    let row = g.offsets[i];
+    for mm in 0..per {
+        let e = row + mm;
+        let j = g.cols[e] as usize;
+        let pp = pair_partials::<ST, SR>(pi, &pts[j], g.k[e]);
+        let dj = &derivs[j];
+        let (bs, bn) = (st.slot_self, st.slot_nbr[mm]);
+        for r in 0..2 {
+            let (mut sx, mut su, mut nx, mut nu) = (0.0, 0.0, 0.0, 0.0);
             for q in 0..6 {
-                out.d[q] = [dq_dx_direct[q] + dq_dt[q] * t_x, dq_dt[q] * t_u];
+                sx += pp.di[r][q] * di.d[q][0];
+                su += pp.di[r][q] * di.d[q][1];
+                nx += pp.dj[r][q] * dj.d[q][0];
+                nu += pp.dj[r][q] * dj.d[q][1];
             }
+            blocks[bs][r] += sx;
+            blocks[bs][2 + r] += su;
+            blocks[bn][r] += nx;
+            blocks[bn][2 + r] += nu;
+        }
+        if ST {
+            // mu_hat_j = coef sum_l F_jl (x_j - x_l); d(J,E)/d mu_hat_j = -dmh_i.
+            let h = [-pp.dmh_i[0] * coef, -pp.dmh_i[1] * coef];
+            let fs = f_sum[j];
+            blocks[bn][0] += h[0] * fs;
+            blocks[bn][1] += h[1] * fs;
+            let jrow = g.offsets[j];
+            for l in 0..per {
+                let sl = st.slot_pair[mm * per + l];
+                let fl = g.f[jrow + l];
+                blocks[sl][0] -= h[0] * fl;
+                blocks[sl][1] -= h[1] * fl;
+            }
+            g_mh[0] += pp.dmh_i[0] * coef;
+            g_mh[1] += pp.dmh_i[1] * coef;
         }
     }
-
-    fn jacobian_impl<const ST: bool, const SR: bool>(
-        &self,
-        y: &[f64],
-        pat: &Pattern,
-        values: &mut [f64],
-        s: &mut JacScratch,
-    ) -> Result<(), Unphysical> {
-        self.thermo_pass(y, &mut s.eval)?;
-        self.point_derivs(y, s);
-        values.iter_mut().for_each(|v| *v = 0.0);
-        let g = self.graph();
-        let per = g.neighbours(0).len();
-        let inv_mass = 1.0 / self.fluid().n_mol;
-        let coef = self.mu_hat_coefficient();
-        for i in 0..g.len() {
-            s.blocks.iter_mut().for_each(|b| *b = [0.0; 4]);
-            let pi = &s.eval.points[i];
-            let di = &s.derivs[i];
-            let mut g_mh = [0.0; 2];
-            let row = g.offsets[i];
-            for m in 0..per {
-                let e = row + m;
-                let j = g.cols[e] as usize;
-                let pp = pair_partials::<ST, SR>(pi, &s.eval.points[j], g.k[e]);
-                let dj = &s.derivs[j];
-                let (bs, bn) = (pat.slot_self, pat.slot_nbr[m]);
-                for r in 0..2 {
-                    let (mut sx, mut su, mut nx, mut nu) = (0.0, 0.0, 0.0, 0.0);
-                    for q in 0..6 {
-                        sx += pp.di[r][q] * di.d[q][0];
-                        su += pp.di[r][q] * di.d[q][1];
-                        nx += pp.dj[r][q] * dj.d[q][0];
-                        nu += pp.dj[r][q] * dj.d[q][1];
-                    }
-                    s.blocks[bs][r] += sx;
-                    s.blocks[bs][2 + r] += su;
-                    s.blocks[bn][r] += nx;
-                    s.blocks[bn][2 + r] += nu;
-                }
-                if ST {
-                    // mu_hat_j = coef sum_l F_jl (x_j - x_l); d(J,E)/d mu_hat_j = -dmh_i.
-                    let h = [-pp.dmh_i[0] * coef, -pp.dmh_i[1] * coef];
-                    let fs = s.f_sum[j];
-                    s.blocks[bn][0] += h[0] * fs;
-                    s.blocks[bn][1] += h[1] * fs;
-                    let jrow = g.offsets[j];
-                    for l in 0..per {
-                        let sl = pat.slot_pair[m * per + l];
-                        let fl = g.f[jrow + l];
-                        s.blocks[sl][0] -= h[0] * fl;
-                        s.blocks[sl][1] -= h[1] * fl;
-                    }
-                    g_mh[0] += pp.dmh_i[0] * coef;
-                    g_mh[1] += pp.dmh_i[1] * coef;
-                }
-            }
-            if ST {
-                // mu_hat_i = coef sum_k F_ik (x_i - x_k).
-                let bs = pat.slot_self;
-                s.blocks[bs][0] += g_mh[0] * s.f_sum[i];
-                s.blocks[bs][1] += g_mh[1] * s.f_sum[i];
-                for m in 0..per {
-                    let bn = pat.slot_nbr[m];
-                    let fk = g.f[row + m];
-                    s.blocks[bn][0] -= g_mh[0] * fk;
-                    s.blocks[bn][1] -= g_mh[1] * fk;
-                }
-            }
-            let pos = &pat.position[i * pat.slots..(i + 1) * pat.slots];
-            for (b, p) in s.blocks.iter().zip(pos) {
-                // Row x_i is m dx_i/dt divided by m.
-                values[p[0] as usize] += b[0] * inv_mass;
-                values[p[1] as usize] += b[1];
-                if p[2] != ABSENT {
-                    values[p[2] as usize] += b[2] * inv_mass;
-                    values[p[3] as usize] += b[3];
-                }
-            }
+    if ST {
+        // mu_hat_i = coef sum_k F_ik (x_i - x_k).
+        let bs = st.slot_self;
+        blocks[bs][0] += g_mh[0] * f_sum[i];
+        blocks[bs][1] += g_mh[1] * f_sum[i];
+        for mm in 0..per {
+            let bn = st.slot_nbr[mm];
+            let fk = g.f[row + mm];
+            blocks[bn][0] -= g_mh[0] * fk;
+            blocks[bn][1] -= g_mh[1] * fk;
         }
-        // Baths: d/d(x_i, U_i) of rate (T* - T_i), in U_i's row and in the bath's heat row.
-        let f = self.fluid();
-        let t_u = 2.0 / (f.dim as f64 * f.n_mol);
-        for (b, bath) in self.baths().iter().enumerate() {
-            if bath.fixed {
-                continue;
-            }
-            for (k, &i) in bath.members.iter().enumerate() {
-                let i = i as usize;
-                let x = y[2 * i];
-                let t_x = (2.0 / f.dim as f64)
-                    * f.n0
-                    * f.a
-                    * (4.0 * f.alpha * x - 2.0 * (f.alpha + f.delta));
-                let (dx, du) = (-bath.rate * t_x, -bath.rate * t_u);
-                let own = pat.position[i * pat.slots + pat.slot_self];
-                values[own[1] as usize] += dx;
-                values[own[3] as usize] += du;
-                let [ax, au] = pat.aux[b][k];
-                values[ax as usize] += dx;
-                values[au as usize] += du;
-            }
-        }
-        Ok(())
     }
 }

@@ -24,6 +24,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod checkpoint;
+pub mod circulant;
 pub mod error;
 pub mod implicit;
 pub mod initial;

@@ -13,6 +13,7 @@ use crate::kernel::Lucy;
 use crate::lattice::{Graph, Lattice};
 use crate::scene::ValidScene;
 use crate::thermo::Fluid;
+use rayon::prelude::*;
 
 /// Which optional terms a model carries.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -98,6 +99,11 @@ fn pair_flux<const ST: bool, const SR: bool>(pi: &Point, pj: &Point, k: f64) -> 
         carried,
     }
 }
+
+/// Particles per parallel work item. Chunks are fixed by particle index, never by the
+/// number of threads, and every output entry is computed by the same sequential code
+/// whichever thread runs its chunk: results are bit-identical for any thread count.
+pub const CHUNK: usize = 512;
 
 type RhsFn = fn(&Model, &[f64], &mut [f64], &mut Scratch) -> Result<(), Unphysical>;
 
@@ -277,43 +283,82 @@ impl Model {
     }
 
     /// Fills `s.points` from `y`: the per-particle pass, then `mu_hat` if surface tension.
+    /// Both run in parallel over fixed particle chunks.
     pub fn thermo_pass(&self, y: &[f64], s: &mut Scratch) -> Result<(), Unphysical> {
-        let f = &self.fluid;
-        for (i, p) in s.points.iter_mut().enumerate() {
-            let x = y[2 * i];
-            let t = f.temperature(x, y[2 * i + 1]);
-            if !(x > 0.0 && x < 1.0 && t > 0.0 && t.is_finite()) {
-                return Err(Unphysical {
-                    particle: i,
-                    x,
-                    temperature: t,
-                });
-            }
-            let inv_t = 1.0 / t;
-            let xx = x * (1.0 - x);
-            *p = Point {
-                inv_t,
-                mu_t: f.mu(x, t) * inv_t,
-                eps: f.eps(x),
-                a: self.diffusion * xx * t,
-                b: self.soret * xx * t * t,
-                c: self.conductivity * t * t,
-                mu_hat: 0.0,
-                t,
-            };
+        let physical = s.points.par_chunks_mut(CHUNK).enumerate().all(|(c, pts)| {
+            pts.iter_mut().enumerate().all(|(k, p)| {
+                let i = c * CHUNK + k;
+                match self.point(y[2 * i], y[2 * i + 1]) {
+                    Some(q) => {
+                        *p = q;
+                        true
+                    }
+                    None => false,
+                }
+            })
+        });
+        if !physical {
+            return Err(self.first_unphysical(y));
         }
         if self.terms.surface_tension {
             let g = &self.graph;
-            for i in 0..g.len() {
-                let xi = y[2 * i];
-                let mut acc = 0.0;
-                for e in g.offsets[i]..g.offsets[i + 1] {
-                    acc += g.f[e] * (xi - y[2 * g.cols[e] as usize]);
-                }
-                s.points[i].mu_hat = self.mu_hat_coef * acc;
-            }
+            let coef = self.mu_hat_coef;
+            s.points
+                .par_chunks_mut(CHUNK)
+                .enumerate()
+                .for_each(|(c, pts)| {
+                    for (k, p) in pts.iter_mut().enumerate() {
+                        let i = c * CHUNK + k;
+                        let xi = y[2 * i];
+                        let mut acc = 0.0;
+                        for e in g.offsets[i]..g.offsets[i + 1] {
+                            acc += g.f[e] * (xi - y[2 * g.cols[e] as usize]);
+                        }
+                        p.mu_hat = coef * acc;
+                    }
+                });
         }
         Ok(())
+    }
+
+    /// One particle's thermodynamics, or `None` outside `0 < x < 1`, `0 < T < inf`.
+    #[inline(always)]
+    fn point(&self, x: f64, u: f64) -> Option<Point> {
+        let f = &self.fluid;
+        let t = f.temperature(x, u);
+        if !(x > 0.0 && x < 1.0 && t > 0.0 && t.is_finite()) {
+            return None;
+        }
+        let inv_t = 1.0 / t;
+        let xx = x * (1.0 - x);
+        Some(Point {
+            inv_t,
+            mu_t: f.mu(x, t) * inv_t,
+            eps: f.eps(x),
+            a: self.diffusion * xx * t,
+            b: self.soret * xx * t * t,
+            c: self.conductivity * t * t,
+            mu_hat: 0.0,
+            t,
+        })
+    }
+
+    /// The lowest-index unphysical particle of `y` (the error the parallel pass reports,
+    /// whichever chunk found one first).
+    fn first_unphysical(&self, y: &[f64]) -> Unphysical {
+        (0..self.particles())
+            .find_map(|i| {
+                let (x, u) = (y[2 * i], y[2 * i + 1]);
+                match self.point(x, u) {
+                    Some(_) => None,
+                    None => Some(Unphysical {
+                        particle: i,
+                        x,
+                        temperature: self.fluid.temperature(x, u),
+                    }),
+                }
+            })
+            .expect("an unphysical particle exists when the pass failed")
     }
 
     /// Total entropy production `dS/dt = (1/2) sum over ordered pairs (J XJ + Q XQ)`
@@ -423,19 +468,25 @@ fn rhs_impl<const ST: bool, const SR: bool>(
     let g = &m.graph;
     let inv_mass = 1.0 / m.fluid.n_mol;
     let pts = &s.points;
-    for i in 0..g.len() {
-        let pi = &pts[i];
-        let (mut jsum, mut usum) = (0.0, 0.0);
-        for e in g.offsets[i]..g.offsets[i + 1] {
-            let pj = &pts[g.cols[e] as usize];
-            let pf = pair_flux::<ST, SR>(pi, pj, g.k[e]);
-            jsum += pf.j;
-            usum += pf.q + pf.carried * pf.j;
-        }
-        dy[2 * i] = jsum * inv_mass;
-        dy[2 * i + 1] = usum;
-    }
     let n2 = 2 * g.len();
+    dy[..n2]
+        .par_chunks_mut(2 * CHUNK)
+        .enumerate()
+        .for_each(|(c, out)| {
+            for (k, o) in out.chunks_exact_mut(2).enumerate() {
+                let i = c * CHUNK + k;
+                let pi = &pts[i];
+                let (mut jsum, mut usum) = (0.0, 0.0);
+                for e in g.offsets[i]..g.offsets[i + 1] {
+                    let pj = &pts[g.cols[e] as usize];
+                    let pf = pair_flux::<ST, SR>(pi, pj, g.k[e]);
+                    jsum += pf.j;
+                    usum += pf.q + pf.carried * pf.j;
+                }
+                o[0] = jsum * inv_mass;
+                o[1] = usum;
+            }
+        });
     for (b, bath) in m.baths.iter().enumerate() {
         if bath.fixed {
             // Held exactly: no term here; the DAE residual holds T and books the heat.

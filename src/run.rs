@@ -2,7 +2,7 @@
 
 use crate::checkpoint::{self, Checkpoint, History};
 use crate::error::{Error, SceneError};
-use crate::implicit::{DaeModel, ModelProblem};
+use crate::implicit::{Algebra, DaeModel, ModelProblem};
 use crate::initial::initial_state;
 use crate::model::{Model, Observables};
 use crate::output::{self, fmt_f64, Counters, Trace};
@@ -223,23 +223,32 @@ impl Stepper {
                 Ok(Stepper::Ida(Box::new(ida)))
             }
             Method::Cvode => {
-                let linear = match sv.linear {
-                    LinearSpec::Faer => Linear::Custom,
-                    LinearSpec::Dense => Linear::Dense,
-                    LinearSpec::Gmres => Linear::Gmres {
-                        max_krylov: sv.krylov_dim,
-                    },
+                let (linear, algebra) = match sv.linear {
+                    LinearSpec::Faer => (Linear::Custom, Algebra::Direct),
+                    LinearSpec::Dense => (Linear::Dense, Algebra::Dense),
+                    LinearSpec::Gmres => (
+                        Linear::Gmres {
+                            max_krylov: sv.krylov_dim,
+                            analytic_jv: true,
+                        },
+                        Algebra::GmresLu,
+                    ),
+                    LinearSpec::GmresFft => (
+                        Linear::Gmres {
+                            max_krylov: sv.krylov_dim,
+                            analytic_jv: false,
+                        },
+                        Algebra::GmresFft,
+                    ),
+                    LinearSpec::Auto => unreachable!("validation resolves solver.linear = auto"),
                 };
-                let mut problem = ModelProblem::new(
-                    model.clone(),
-                    linear == Linear::Custom,
-                    matches!(linear, Linear::Gmres { .. }),
-                )
-                .map_err(Error::Run)?;
+                let mut problem = ModelProblem::new(model.clone(), algebra).map_err(Error::Run)?;
                 problem.prec_gamma_ratio = sv.prec_gamma_ratio;
                 let opts = solver_options(scene, model, y0);
-                let pat = problem.pattern();
-                let (cp, ri) = (pat.col_ptr().to_vec(), pat.row_idx().to_vec());
+                let (cp, ri) = match problem.pattern() {
+                    Some(pat) => (pat.col_ptr().to_vec(), pat.row_idx().to_vec()),
+                    None => (Vec::new(), Vec::new()),
+                };
                 let cv = Cvode::new(problem, t0, y0, &cp, &ri, linear, &opts)
                     .map_err(|e| Error::Run(format!("setting up CVODE: {e}")))?;
                 Ok(Stepper::Cvode(Box::new(cv)))
@@ -363,13 +372,14 @@ impl Stepper {
                     "atol": sv.atol,
                     "max_order": sv.max_order,
                     "statistics": cv.stats(),
-                    "gmres_iterations_per_newton": if matches!(sv.linear, LinearSpec::Gmres) {
+                    "algebra": p.algebra(),
+                    "gmres_iterations_per_newton": if matches!(sv.linear, LinearSpec::Gmres | LinearSpec::GmresFft) {
                         let s = cv.stats();
                         Some(s.lin_iters as f64 / s.newton_iters.max(1) as f64)
                     } else { None },
                     "timing": p.timing,
-                    "jacobian_nnz": p.pattern().nnz(),
-                    "jacobian_reach": if p.pattern().reaches_2h() { "2h" } else { "h" },
+                    "jacobian_nnz": p.pattern().map(|q| q.nnz()),
+                    "jacobian_reach": if p.model().terms().surface_tension { "2h" } else { "h" },
                 })
             }
         }

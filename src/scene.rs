@@ -200,6 +200,38 @@ pub enum LinearSpec {
     Dense,
     /// SUNDIALS SPGMR, preconditioned by the faer LU of the within-h part of I - gamma J.
     Gmres,
+    /// SUNDIALS SPGMR, matrix-free, preconditioned by the FFT inverse of the
+    /// lattice-averaged I - gamma J: the solver that scales to large lattices.
+    #[serde(rename = "gmres_fft")]
+    GmresFft,
+    /// Chosen by lattice size and pattern at validation ([`LinearSpec::automatic`]).
+    Auto,
+}
+
+/// Particles up to which `auto` chooses faer's sparse LU without surface tension (the
+/// `h` pattern); beyond, GMRES with the FFT preconditioner. Measured crossover: README,
+/// "Scaling".
+pub const AUTO_DIRECT_MAX_PARTICLES: usize = 2048;
+
+/// As [`AUTO_DIRECT_MAX_PARTICLES`], with surface tension (the wider `2h` pattern).
+pub const AUTO_DIRECT_MAX_PARTICLES_2H: usize = 1024;
+
+impl LinearSpec {
+    /// The solver `auto` stands for on a lattice of `particles` with or without the `2h`
+    /// pattern of surface tension: faer's LU while its fill is affordable, the FFT-
+    /// preconditioned GMRES beyond.
+    pub fn automatic(particles: usize, reach_2h: bool) -> LinearSpec {
+        let max = if reach_2h {
+            AUTO_DIRECT_MAX_PARTICLES_2H
+        } else {
+            AUTO_DIRECT_MAX_PARTICLES
+        };
+        if particles <= max {
+            LinearSpec::Faer
+        } else {
+            LinearSpec::GmresFft
+        }
+    }
 }
 
 /// Solver settings.
@@ -242,7 +274,7 @@ impl Default for SolverSpec {
             dt: None,
             rtol: 1e-6,
             atol: 1e-9,
-            linear: LinearSpec::Faer,
+            linear: LinearSpec::Auto,
             max_order: 5,
             max_steps: 500_000,
             initial_step: None,
@@ -873,6 +905,9 @@ impl Scene {
             scene.solver.method = Method::Ida;
             scene.solver.linear = LinearSpec::Faer;
         }
+        if scene.solver.linear == LinearSpec::Auto {
+            scene.solver.linear = LinearSpec::automatic(lat.len(), scene.surface_tension > 0.0);
+        }
         Ok(ValidScene {
             scene,
             output_times,
@@ -1052,7 +1087,15 @@ impl ValidScene {
         assert!(method != Method::Ida, "IDA needs a scene with a fixed bath");
         sv.method = method;
         if let Some(l) = linear {
-            sv.linear = l;
+            sv.linear = if l == LinearSpec::Auto {
+                let lat = &self.scene.lattice;
+                LinearSpec::automatic(
+                    lat.particles_per_side.pow(lat.dim as u32),
+                    self.scene.surface_tension > 0.0,
+                )
+            } else {
+                l
+            };
         }
         if let Some(r) = rtol {
             assert!(r > 0.0 && r < 1.0);

@@ -127,23 +127,11 @@ pub struct LatticeSpectrum {
 
 /// The lattice-averaged spectrum of the Jacobian at `y`.
 pub fn lattice_spectrum(model: &Model, y: &[f64]) -> Result<LatticeSpectrum, Unphysical> {
-    use crate::jacobian::{JacScratch, Pattern};
-    let pat = Pattern::new(model);
-    let mut s = JacScratch::new(model, &pat);
-    let mut v = vec![0.0; pat.nnz()];
-    model.jacobian(y, &pat, &mut v, &mut s)?;
-    let n_t = model.particles();
-    let slots = pat.slots();
-    let mut blocks = vec![[0.0f64; 4]; slots];
-    for i in 0..n_t {
-        for (sl, b) in blocks.iter_mut().enumerate() {
-            for (q, p) in pat.block_positions(i, sl).iter().enumerate() {
-                if let Some(p) = p {
-                    b[q] += v[*p] / n_t as f64;
-                }
-            }
-        }
-    }
+    use crate::jacobian::{JacScratch, Stencil};
+    let pat = Stencil::new(model);
+    let mut s = JacScratch::averaging(model, &pat);
+    let mut blocks = vec![[0.0f64; 4]; pat.slots()];
+    model.averaged_blocks(y, &pat, &mut s, &mut blocks)?;
     let lat = model.lattice();
     let n = lat.n;
     let nz = if lat.dim == 3 { n } else { 1 };
@@ -160,7 +148,7 @@ pub fn lattice_spectrum(model: &Model, y: &[f64]) -> Result<LatticeSpectrum, Unp
                 // Symbol S = sum_o B_o e^{i k.o}, as real and imaginary 2x2 parts.
                 let (mut re, mut im) = ([0.0f64; 4], [0.0f64; 4]);
                 for (sl, b) in blocks.iter().enumerate() {
-                    let o = pat.slot_offset(sl);
+                    let o = pat.offset(sl);
                     let ph = two_pi
                         * (mx as f64 * o[0] as f64
                             + my as f64 * o[1] as f64

@@ -67,6 +67,9 @@ pub enum Linear {
     Gmres {
         /// Maximum Krylov subspace dimension.
         max_krylov: usize,
+        /// `J v` from the problem's [`Problem::jtimes`]; otherwise SUNDIALS' own
+        /// difference quotient of the right-hand side (one RHS per product, matrix-free).
+        analytic_jv: bool,
     },
 }
 
@@ -97,7 +100,7 @@ pub struct Stats {
     pub steps: u64,
     /// RHS evaluations by the integrator.
     pub rhs_evals: u64,
-    /// RHS evaluations by the linear solver interface (finite differences; 0 here).
+    /// RHS evaluations by the linear solver interface (difference-quotient `J v`).
     pub lin_rhs_evals: u64,
     /// Jacobian evaluations.
     pub jac_evals: u64,
@@ -606,7 +609,11 @@ impl<P: Problem> Cvode<P> {
         opts: &Options,
     ) -> Result<Self, String> {
         let n = y0.len();
-        if col_ptr.len() != n + 1 || opts.atol.len() != n {
+        let pattern_ok = match linear {
+            Linear::Custom => col_ptr.len() == n + 1,
+            _ => col_ptr.is_empty() || col_ptr.len() == n + 1,
+        };
+        if !pattern_ok || opts.atol.len() != n {
             return Err("pattern or tolerance length does not match the state".into());
         }
         let shared = Box::new(Shared::new(problem, col_ptr, row_idx, linear, n));
@@ -709,7 +716,10 @@ impl<P: Problem> Cvode<P> {
                         "CVodeSetJacFn",
                     )?;
                 }
-                Linear::Gmres { max_krylov } => {
+                Linear::Gmres {
+                    max_krylov,
+                    analytic_jv,
+                } => {
                     cv.ls = sys::SUNLinSol_SPGMR(
                         cv.y,
                         sys::SUN_PREC_LEFT as c_int,
@@ -723,10 +733,16 @@ impl<P: Problem> Cvode<P> {
                         sys::CVodeSetLinearSolver(cv.mem, cv.ls, ptr::null_mut()),
                         "CVodeSetLinearSolver",
                     )?;
-                    check(
-                        sys::CVodeSetJacTimes(cv.mem, Some(jtsetup_cb::<P>), Some(jtimes_cb::<P>)),
-                        "CVodeSetJacTimes",
-                    )?;
+                    if analytic_jv {
+                        check(
+                            sys::CVodeSetJacTimes(
+                                cv.mem,
+                                Some(jtsetup_cb::<P>),
+                                Some(jtimes_cb::<P>),
+                            ),
+                            "CVodeSetJacTimes",
+                        )?;
+                    }
                     check(
                         sys::CVodeSetPreconditioner(
                             cv.mem,

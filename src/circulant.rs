@@ -1,0 +1,195 @@
+//! The block-circulant preconditioner: the lattice-averaged Newton matrix inverted exactly
+//! by FFTs.
+//!
+//! On the periodic lattice, averaging the Jacobian's 2x2 blocks over row particles for
+//! each lattice offset `o` (the frozen-coefficient approximation,
+//! [`crate::model::Model::averaged_blocks`]) gives an operator that commutes with lattice
+//! translations. Its Fourier symbol is the 2x2 matrix `S(k) = sum_o B_o e^{i k.o}` per
+//! wavevector, so `P = I - gamma J_avg` is inverted by one forward FFT, one 2x2 solve per
+//! wavevector and one inverse FFT: `O(N log N)` work and `O(N)` memory, independent of the
+//! stencil's width (the `2h` reach of surface tension costs nothing extra here).
+//!
+//! The two real fields `(x, U)` travel as one complex field `x + i U`: the transform of a
+//! real field is Hermitian, so the two are separated at `k` and `-k` and recombined after
+//! the solve (the result is again Hermitian, so its inverse transform is `w_x + i w_U`).
+//! Bath heat unknowns are passed through unchanged (the identity block).
+
+use rustfft::num_complex::Complex64 as C;
+use rustfft::{Fft, FftPlanner};
+use std::sync::Arc;
+
+/// Columns gathered per batch when transforming along a strided axis.
+const BATCH: usize = 32;
+
+/// `P^-1` for `P = I - gamma J_avg` on an `n^D` periodic lattice.
+pub struct Circulant {
+    n: usize,
+    dim: usize,
+    len: usize,
+    fwd: Arc<dyn Fft<f64>>,
+    inv: Arc<dyn Fft<f64>>,
+    fft_scratch: Vec<C>,
+    line: Vec<C>,
+    /// The packed field and its transform.
+    z: Vec<C>,
+    w: Vec<C>,
+    /// `S(k)` per wavevector, `[xx, Ux, xU, UU]`.
+    symbol: Vec<[C; 4]>,
+    /// `(I - gamma S(k))^-1` per wavevector.
+    inverse: Vec<[C; 4]>,
+    gamma: f64,
+    /// Wavevectors where `I - gamma S(k)` was too close to singular and the identity was
+    /// used instead (reported; a growing mode with `gamma lambda` near 1).
+    pub singular_modes: usize,
+}
+
+impl Circulant {
+    /// Plans the FFTs of an `n^dim` lattice (`dim` 2 or 3). Allocates all memory once.
+    pub fn new(n: usize, dim: usize) -> Self {
+        let mut planner = FftPlanner::new();
+        let fwd = planner.plan_fft_forward(n);
+        let inv = planner.plan_fft_inverse(n);
+        let len = n.pow(dim as u32);
+        let scratch = fwd
+            .get_inplace_scratch_len()
+            .max(inv.get_inplace_scratch_len());
+        Circulant {
+            n,
+            dim,
+            len,
+            fwd,
+            inv,
+            fft_scratch: vec![C::default(); scratch],
+            line: vec![C::default(); n * BATCH],
+            z: vec![C::default(); len],
+            w: vec![C::default(); len],
+            symbol: vec![[C::default(); 4]; len],
+            inverse: vec![[C::default(); 4]; len],
+            gamma: f64::NAN,
+            singular_modes: 0,
+        }
+    }
+
+    /// Sets the symbol from averaged blocks `blocks[s]` at lattice offsets `offsets[s]`
+    /// (reduced modulo `n`): `S(k) = sum_s B_s e^{+i k.o_s}`, itself an unnormalised
+    /// inverse FFT of the blocks placed on the lattice.
+    pub fn set_blocks(&mut self, offsets: &[[i64; 3]], blocks: &[[f64; 4]]) {
+        let n = self.n as i64;
+        for q in 0..4 {
+            self.z.iter_mut().for_each(|c| *c = C::default());
+            for (o, b) in offsets.iter().zip(blocks) {
+                let w = |k: i64| k.rem_euclid(n) as usize;
+                let idx = w(o[0]) + self.n * (w(o[1]) + self.n * w(o[2]));
+                self.z[idx].re += b[q];
+            }
+            let mut z = std::mem::take(&mut self.z);
+            self.transform(&mut z, false);
+            for (s, v) in self.symbol.iter_mut().zip(&z) {
+                s[q] = *v;
+            }
+            self.z = z;
+        }
+        self.gamma = f64::NAN;
+    }
+
+    /// Forms `(I - gamma S(k))^-1` for every wavevector (`O(N)`, no FFT).
+    pub fn set_gamma(&mut self, gamma: f64) {
+        self.gamma = gamma;
+        let mut singular = 0;
+        let one = C::new(1.0, 0.0);
+        for (s, inv) in self.symbol.iter().zip(self.inverse.iter_mut()) {
+            // M = [[a, b], [c, d]] with a = 1 - g S_xx, b = -g S_xU, c = -g S_Ux, d = 1 - g S_UU.
+            let a = one - s[0] * gamma;
+            let c = -s[1] * gamma;
+            let b = -s[2] * gamma;
+            let d = one - s[3] * gamma;
+            let det = a * d - b * c;
+            let scale = a.norm().max(b.norm()).max(c.norm()).max(d.norm());
+            if det.norm() > 1e-12 * scale * scale {
+                let r = det.inv();
+                *inv = [d * r, -c * r, -b * r, a * r];
+            } else {
+                singular += 1;
+                *inv = [one, C::default(), C::default(), one];
+            }
+        }
+        self.singular_modes = singular;
+    }
+
+    /// The `gamma` of the current inverse (NaN before the first [`Circulant::set_gamma`]).
+    pub fn gamma(&self) -> f64 {
+        self.gamma
+    }
+
+    /// `out = P^-1 r` for the first `2 N` unknowns; the rest (bath heats) are copied.
+    pub fn solve(&mut self, r: &[f64], out: &mut [f64]) {
+        let len = self.len;
+        for (i, z) in self.z.iter_mut().enumerate() {
+            *z = C::new(r[2 * i], r[2 * i + 1]);
+        }
+        let mut z = std::mem::take(&mut self.z);
+        self.transform(&mut z, true);
+        let n = self.n;
+        let (nz, dim) = (if self.dim == 3 { n } else { 1 }, self.dim);
+        let half = C::new(0.5, 0.0);
+        let minus_half_i = C::new(0.0, -0.5);
+        let i_unit = C::new(0.0, 1.0);
+        for kz in 0..nz {
+            let mz = if dim == 3 { (n - kz) % n } else { 0 };
+            for ky in 0..n {
+                let my = (n - ky) % n;
+                for kx in 0..n {
+                    let mx = (n - kx) % n;
+                    let k = kx + n * (ky + n * kz);
+                    let mk = mx + n * (my + n * mz);
+                    let (zk, zm) = (z[k], z[mk].conj());
+                    let xh = (zk + zm) * half;
+                    let uh = (zk - zm) * minus_half_i;
+                    let m = &self.inverse[k];
+                    let wx = m[0] * xh + m[2] * uh;
+                    let wu = m[1] * xh + m[3] * uh;
+                    self.w[k] = wx + i_unit * wu;
+                }
+            }
+        }
+        self.z = z;
+        let mut w = std::mem::take(&mut self.w);
+        self.transform(&mut w, false);
+        let scale = 1.0 / len as f64;
+        for (i, v) in w.iter().enumerate() {
+            out[2 * i] = v.re * scale;
+            out[2 * i + 1] = v.im * scale;
+        }
+        self.w = w;
+        out[2 * len..].copy_from_slice(&r[2 * len..]);
+    }
+
+    /// In-place multidimensional FFT (unnormalised), forward (`e^{-i}`) or inverse.
+    fn transform(&mut self, data: &mut [C], forward: bool) {
+        let fft = if forward { &self.fwd } else { &self.inv };
+        let n = self.n;
+        // Axis 0 is contiguous: every run of n is one line.
+        fft.process_with_scratch(data, &mut self.fft_scratch);
+        for axis in 1..self.dim {
+            let stride = n.pow(axis as u32);
+            for block in data.chunks_exact_mut(n * stride) {
+                let mut start = 0;
+                while start < stride {
+                    let b = BATCH.min(stride - start);
+                    for q in 0..b {
+                        for m in 0..n {
+                            self.line[q * n + m] = block[m * stride + start + q];
+                        }
+                    }
+                    fft.process_with_scratch(&mut self.line[..b * n], &mut self.fft_scratch);
+                    for q in 0..b {
+                        for m in 0..n {
+                            block[m * stride + start + q] = self.line[q * n + m];
+                        }
+                    }
+                    start += b;
+                }
+            }
+        }
+    }
+}
