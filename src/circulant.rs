@@ -14,12 +14,17 @@
 //! the solve (the result is again Hermitian, so its inverse transform is `w_x + i w_U`).
 //! Bath heat unknowns are passed through unchanged (the identity block).
 
+use rayon::prelude::*;
 use rustfft::num_complex::Complex64 as C;
 use rustfft::{Fft, FftPlanner};
 use std::sync::Arc;
 
-/// Columns gathered per batch when transforming along a strided axis.
-const BATCH: usize = 32;
+/// Parallel work items of one transform pass (a fixed split: FFT lines are independent,
+/// so the result does not depend on the number of threads either way).
+const TASKS: usize = 16;
+
+/// Entries per parallel chunk of the element-wise passes.
+const ELEMS: usize = 4096;
 
 /// `P^-1` for `P = I - gamma J_avg` on an `n^D` periodic lattice.
 pub struct Circulant {
@@ -28,8 +33,10 @@ pub struct Circulant {
     len: usize,
     fwd: Arc<dyn Fft<f64>>,
     inv: Arc<dyn Fft<f64>>,
-    fft_scratch: Vec<C>,
-    line: Vec<C>,
+    /// Per task: rustfft's scratch.
+    fft_scratch: Vec<Vec<C>>,
+    /// The field with a strided axis gathered into contiguous lines.
+    lines: Vec<C>,
     /// The packed field and its transform.
     z: Vec<C>,
     w: Vec<C>,
@@ -59,8 +66,8 @@ impl Circulant {
             len,
             fwd,
             inv,
-            fft_scratch: vec![C::default(); scratch],
-            line: vec![C::default(); n * BATCH],
+            fft_scratch: vec![vec![C::default(); scratch]; TASKS],
+            lines: vec![C::default(); len],
             z: vec![C::default(); len],
             w: vec![C::default(); len],
             symbol: vec![[C::default(); 4]; len],
@@ -124,72 +131,90 @@ impl Circulant {
     /// `out = P^-1 r` for the first `2 N` unknowns; the rest (bath heats) are copied.
     pub fn solve(&mut self, r: &[f64], out: &mut [f64]) {
         let len = self.len;
-        for (i, z) in self.z.iter_mut().enumerate() {
-            *z = C::new(r[2 * i], r[2 * i + 1]);
-        }
+        self.z
+            .par_chunks_mut(ELEMS)
+            .zip(r[..2 * len].par_chunks(2 * ELEMS))
+            .for_each(|(z, r)| {
+                for (z, r) in z.iter_mut().zip(r.chunks_exact(2)) {
+                    *z = C::new(r[0], r[1]);
+                }
+            });
         let mut z = std::mem::take(&mut self.z);
         self.transform(&mut z, true);
         let n = self.n;
-        let (nz, dim) = (if self.dim == 3 { n } else { 1 }, self.dim);
-        let half = C::new(0.5, 0.0);
-        let minus_half_i = C::new(0.0, -0.5);
-        let i_unit = C::new(0.0, 1.0);
-        for kz in 0..nz {
-            let mz = if dim == 3 { (n - kz) % n } else { 0 };
-            for ky in 0..n {
-                let my = (n - ky) % n;
-                for kx in 0..n {
-                    let mx = (n - kx) % n;
-                    let k = kx + n * (ky + n * kz);
-                    let mk = mx + n * (my + n * mz);
-                    let (zk, zm) = (z[k], z[mk].conj());
-                    let xh = (zk + zm) * half;
-                    let uh = (zk - zm) * minus_half_i;
-                    let m = &self.inverse[k];
-                    let wx = m[0] * xh + m[2] * uh;
-                    let wu = m[1] * xh + m[3] * uh;
-                    self.w[k] = wx + i_unit * wu;
-                }
+        let three = self.dim == 3;
+        let inverse = &self.inverse;
+        let zr = &z;
+        self.w.par_chunks_mut(ELEMS).enumerate().for_each(|(c, w)| {
+            for (q, wk) in w.iter_mut().enumerate() {
+                let k = c * ELEMS + q;
+                let (kx, ky, kz) = (k % n, (k / n) % n, k / (n * n));
+                let mz = if three { (n - kz) % n } else { 0 };
+                let mk = (n - kx) % n + n * ((n - ky) % n + n * mz);
+                let (zk, zm) = (zr[k], zr[mk].conj());
+                // The transforms of the real fields x and U, separated.
+                let xh = (zk + zm) * 0.5;
+                let uh = (zk - zm) * C::new(0.0, -0.5);
+                let m = &inverse[k];
+                let wx = m[0] * xh + m[2] * uh;
+                let wu = m[1] * xh + m[3] * uh;
+                *wk = wx + C::new(0.0, 1.0) * wu;
             }
-        }
+        });
         self.z = z;
         let mut w = std::mem::take(&mut self.w);
         self.transform(&mut w, false);
         let scale = 1.0 / len as f64;
-        for (i, v) in w.iter().enumerate() {
-            out[2 * i] = v.re * scale;
-            out[2 * i + 1] = v.im * scale;
-        }
+        out[..2 * len]
+            .par_chunks_mut(2 * ELEMS)
+            .zip(w.par_chunks(ELEMS))
+            .for_each(|(o, w)| {
+                for (o, v) in o.chunks_exact_mut(2).zip(w) {
+                    o[0] = v.re * scale;
+                    o[1] = v.im * scale;
+                }
+            });
         self.w = w;
         out[2 * len..].copy_from_slice(&r[2 * len..]);
     }
 
-    /// In-place multidimensional FFT (unnormalised), forward (`e^{-i}`) or inverse.
+    /// In-place multidimensional FFT (unnormalised), forward (`e^{-i}`) or inverse: along
+    /// each axis, the lines are made contiguous (a parallel gather), transformed in
+    /// parallel, and gathered back.
     fn transform(&mut self, data: &mut [C], forward: bool) {
         let fft = if forward { &self.fwd } else { &self.inv };
         let n = self.n;
+        let per_task = (self.len / n).div_ceil(TASKS) * n;
+        let lines_fft = |buf: &mut [C], scratch: &mut [Vec<C>]| {
+            buf.par_chunks_mut(per_task)
+                .zip(scratch.par_iter_mut())
+                .for_each(|(b, s)| fft.process_with_scratch(b, s));
+        };
         // Axis 0 is contiguous: every run of n is one line.
-        fft.process_with_scratch(data, &mut self.fft_scratch);
+        lines_fft(data, &mut self.fft_scratch);
         for axis in 1..self.dim {
-            let stride = n.pow(axis as u32);
-            for block in data.chunks_exact_mut(n * stride) {
-                let mut start = 0;
-                while start < stride {
-                    let b = BATCH.min(stride - start);
-                    for q in 0..b {
-                        for m in 0..n {
-                            self.line[q * n + m] = block[m * stride + start + q];
-                        }
+            let st = n.pow(axis as u32);
+            // Element idx = outer (n st) + m st + inner lies on line outer st + inner at m.
+            let src: &[C] = data;
+            self.lines
+                .par_chunks_mut(ELEMS)
+                .enumerate()
+                .for_each(|(c, out)| {
+                    for (q, o) in out.iter_mut().enumerate() {
+                        let p = c * ELEMS + q;
+                        let (line, m) = (p / n, p % n);
+                        *o = src[(line / st) * st * n + m * st + line % st];
                     }
-                    fft.process_with_scratch(&mut self.line[..b * n], &mut self.fft_scratch);
-                    for q in 0..b {
-                        for m in 0..n {
-                            block[m * stride + start + q] = self.line[q * n + m];
-                        }
-                    }
-                    start += b;
+                });
+            lines_fft(&mut self.lines, &mut self.fft_scratch);
+            let lines = &self.lines;
+            data.par_chunks_mut(ELEMS).enumerate().for_each(|(c, out)| {
+                for (q, o) in out.iter_mut().enumerate() {
+                    let idx = c * ELEMS + q;
+                    let (outer, m, inner) = (idx / (st * n), (idx / st) % n, idx % st);
+                    *o = lines[(outer * st + inner) * n + m];
                 }
-            }
+            });
         }
     }
 }

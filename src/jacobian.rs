@@ -465,7 +465,6 @@ pub struct JacScratch {
     /// The model's evaluation scratch.
     pub eval: Scratch,
     derivs: Vec<PointDerivs>,
-    f_sum: Vec<f64>,
     /// The Jacobian as 2x2 blocks `[xx, Ux, xU, UU]` per row particle and slot (assembly
     /// scratch only: empty for averaging).
     bsr: Vec<[f64; 4]>,
@@ -491,13 +490,9 @@ impl JacScratch {
     }
 
     fn bare(model: &Model) -> Self {
-        let g = model.graph();
         JacScratch {
             eval: model.scratch(),
             derivs: vec![PointDerivs::default(); model.particles()],
-            f_sum: (0..model.particles())
-                .map(|i| g.f[g.offsets[i]..g.offsets[i + 1]].iter().sum())
-                .collect(),
             bsr: Vec::new(),
             bath: model
                 .baths()
@@ -639,7 +634,7 @@ impl Model {
             "scratch of this stencil"
         );
         let f = self.blocks_fn();
-        let (pts, derivs, f_sum) = (&s.eval.points, &s.derivs, &s.f_sum);
+        let (pts, derivs) = (&s.eval.points, &s.derivs);
         let inv_mass = 1.0 / self.fluid().n_mol;
         s.bsr
             .par_chunks_mut(CHUNK * slots)
@@ -647,7 +642,7 @@ impl Model {
             .for_each(|(c, chunk)| {
                 for (k, blocks) in chunk.chunks_exact_mut(slots).enumerate() {
                     blocks.iter_mut().for_each(|b| *b = [0.0; 4]);
-                    f(self, c * CHUNK + k, stencil, pts, derivs, f_sum, blocks);
+                    f(self, c * CHUNK + k, stencil, pts, derivs, blocks);
                     for b in blocks.iter_mut() {
                         // Row x_i is m dx_i/dt divided by m.
                         b[0] *= inv_mass;
@@ -700,14 +695,14 @@ impl Model {
             "averaging scratch"
         );
         let f = self.blocks_fn();
-        let (pts, derivs, f_sum) = (&s.eval.points, &s.derivs, &s.f_sum);
+        let (pts, derivs) = (&s.eval.points, &s.derivs);
         s.partial
             .par_chunks_mut(slots)
             .enumerate()
             .for_each(|(c, blocks)| {
                 blocks.iter_mut().for_each(|b| *b = [0.0; 4]);
                 for i in c * CHUNK..((c + 1) * CHUNK).min(n_t) {
-                    f(self, i, stencil, pts, derivs, f_sum, blocks);
+                    f(self, i, stencil, pts, derivs, blocks);
                 }
             });
         out.iter_mut().for_each(|b| *b = [0.0; 4]);
@@ -784,7 +779,7 @@ impl Model {
     }
 }
 
-type BlocksFn = fn(&Model, usize, &Stencil, &[Point], &[PointDerivs], &[f64], &mut [[f64; 4]]);
+type BlocksFn = fn(&Model, usize, &Stencil, &[Point], &[PointDerivs], &mut [[f64; 4]]);
 
 /// Adds row particle `i`'s Jacobian blocks (unscaled: the x rows are `m dx/dt`) into
 /// `blocks`, indexed by slot.
@@ -795,20 +790,19 @@ fn particle_blocks<const ST: bool, const SR: bool>(
     st: &Stencil,
     pts: &[Point],
     derivs: &[PointDerivs],
-    f_sum: &[f64],
     blocks: &mut [[f64; 4]],
 ) {
     let g = m.graph();
-    let per = g.neighbours(0).len();
+    let per = g.per;
+    let fs = g.f_sum;
     let coef = m.mu_hat_coefficient();
     let pi = &pts[i];
     let di = &derivs[i];
     let mut g_mh = [0.0; 2];
-    let row = g.offsets[i];
+    let row = &g.cols[i * per..(i + 1) * per];
     for mm in 0..per {
-        let e = row + mm;
-        let j = g.cols[e] as usize;
-        let pp = pair_partials::<ST, SR>(pi, &pts[j], g.k[e]);
+        let j = row[mm] as usize;
+        let pp = pair_partials::<ST, SR>(pi, &pts[j], g.k[mm]);
         let dj = &derivs[j];
         let (bs, bn) = (st.slot_self, st.slot_nbr[mm]);
         for r in 0..2 {
@@ -827,13 +821,11 @@ fn particle_blocks<const ST: bool, const SR: bool>(
         if ST {
             // mu_hat_j = coef sum_l F_jl (x_j - x_l); d(J,E)/d mu_hat_j = -dmh_i.
             let h = [-pp.dmh_i[0] * coef, -pp.dmh_i[1] * coef];
-            let fs = f_sum[j];
             blocks[bn][0] += h[0] * fs;
             blocks[bn][1] += h[1] * fs;
-            let jrow = g.offsets[j];
             for l in 0..per {
                 let sl = st.slot_pair[mm * per + l];
-                let fl = g.f[jrow + l];
+                let fl = g.f[l];
                 blocks[sl][0] -= h[0] * fl;
                 blocks[sl][1] -= h[1] * fl;
             }
@@ -844,11 +836,11 @@ fn particle_blocks<const ST: bool, const SR: bool>(
     if ST {
         // mu_hat_i = coef sum_k F_ik (x_i - x_k).
         let bs = st.slot_self;
-        blocks[bs][0] += g_mh[0] * f_sum[i];
-        blocks[bs][1] += g_mh[1] * f_sum[i];
+        blocks[bs][0] += g_mh[0] * fs;
+        blocks[bs][1] += g_mh[1] * fs;
         for mm in 0..per {
             let bn = st.slot_nbr[mm];
-            let fk = g.f[row + mm];
+            let fk = g.f[mm];
             blocks[bn][0] -= g_mh[0] * fk;
             blocks[bn][1] -= g_mh[1] * fk;
         }

@@ -90,23 +90,29 @@ impl Lattice {
     }
 }
 
-/// The fixed neighbour graph in compressed rows, with the kernel values of each pair.
+/// The fixed neighbour graph: every particle's neighbours in one offset order, and the
+/// kernel values per offset.
 ///
 /// Invariants (established by [`Graph::new`], relied on everywhere): row `i` lists each
-/// neighbour `j != i` with `r_ij < h` exactly once, in the same offset order for every `i`;
-/// `j` in row `i` if and only if `i` in row `j`; `f`, `k` are symmetric in the pair.
+/// neighbour `j != i` with `r_ij < h` exactly once, in the same offset order for every `i`
+/// (neighbour `m` of every particle sits at lattice offset `m`); `j` in row `i` if and only
+/// if `i` in row `j`. On the regular lattice every particle has the same density
+/// `d = sum_j W(r_ij)`, summed in the same order, so `F(r_ij)` and `K_ij = F / d^2` are
+/// per offset, stored once: the pair loops read one `u32` per pair from memory.
 #[derive(Clone, Debug)]
 pub struct Graph {
-    /// Row starts: the neighbours of `i` are `cols[offsets[i]..offsets[i + 1]]`.
-    pub offsets: Vec<usize>,
-    /// Neighbour indices.
+    /// Neighbours per particle.
+    pub per: usize,
+    /// Neighbour indices: those of `i` are `cols[i per..(i + 1) per]`.
     pub cols: Vec<u32>,
-    /// `F(r_ij)` per stored pair.
+    /// `F(r_m)` per neighbour offset `m`.
     pub f: Vec<f64>,
-    /// `K_ij = F(r_ij) / (d_i d_j)` per stored pair.
+    /// `K_m = F(r_m) / d^2` per neighbour offset `m`.
     pub k: Vec<f64>,
-    /// Density `d_i = sum_j W(r_ij)`, self term included.
-    pub density: Vec<f64>,
+    /// Density `d = sum_j W(r_ij)`, self term included (the same for every particle).
+    pub density: f64,
+    /// `sum_m F(r_m)`.
+    pub f_sum: f64,
 }
 
 impl Graph {
@@ -115,41 +121,24 @@ impl Graph {
         let n_t = lattice.len();
         let offs = lattice.offsets(kernel.h());
         let per = offs.len();
-        let mut offsets = Vec::with_capacity(n_t + 1);
         let mut cols = Vec::with_capacity(n_t * per);
-        let mut f = Vec::with_capacity(n_t * per);
-        let mut rs = Vec::with_capacity(n_t * per);
-        offsets.push(0);
         for i in 0..n_t {
             let c = lattice.coords(i);
-            for (o, r) in &offs {
+            for (o, _) in &offs {
                 let j = lattice.index([c[0] as i64 + o[0], c[1] as i64 + o[1], c[2] as i64 + o[2]]);
                 cols.push(j as u32);
-                f.push(kernel.f(*r));
-                rs.push(*r);
-            }
-            offsets.push(cols.len());
-        }
-        let w0 = kernel.w(0.0);
-        let density: Vec<f64> = (0..n_t)
-            .map(|i| {
-                let mut d = w0;
-                for r in &rs[offsets[i]..offsets[i + 1]] {
-                    d += kernel.w(*r);
-                }
-                d
-            })
-            .collect();
-        let mut k = Vec::with_capacity(f.len());
-        for i in 0..n_t {
-            for e in offsets[i]..offsets[i + 1] {
-                let j = cols[e] as usize;
-                k.push(f[e] / (density[i] * density[j]));
             }
         }
+        let mut density = kernel.w(0.0);
+        for (_, r) in &offs {
+            density += kernel.w(*r);
+        }
+        let f: Vec<f64> = offs.iter().map(|(_, r)| kernel.f(*r)).collect();
+        let k = f.iter().map(|f| f / (density * density)).collect();
         Graph {
-            offsets,
+            per,
             cols,
+            f_sum: f.iter().sum(),
             f,
             k,
             density,
@@ -158,7 +147,7 @@ impl Graph {
 
     /// Number of particles.
     pub fn len(&self) -> usize {
-        self.offsets.len() - 1
+        self.cols.len() / self.per.max(1)
     }
 
     /// True for a graph of no particles.
@@ -168,7 +157,7 @@ impl Graph {
 
     /// Neighbours of particle `i` (the regular lattice gives every particle the same count).
     pub fn neighbours(&self, i: usize) -> &[u32] {
-        &self.cols[self.offsets[i]..self.offsets[i + 1]]
+        &self.cols[i * self.per..(i + 1) * self.per]
     }
 
     /// Number of ordered pairs stored.

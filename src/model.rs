@@ -311,8 +311,8 @@ impl Model {
                         let i = c * CHUNK + k;
                         let xi = y[2 * i];
                         let mut acc = 0.0;
-                        for e in g.offsets[i]..g.offsets[i + 1] {
-                            acc += g.f[e] * (xi - y[2 * g.cols[e] as usize]);
+                        for (&j, &f) in g.neighbours(i).iter().zip(&g.f) {
+                            acc += f * (xi - y[2 * j as usize]);
                         }
                         p.mu_hat = coef * acc;
                     }
@@ -378,9 +378,9 @@ impl Model {
         for i in 0..g.len() {
             let pi = &s.points[i];
             let mut row = 0.0;
-            for e in g.offsets[i]..g.offsets[i + 1] {
-                let pj = &s.points[g.cols[e] as usize];
-                let pf = pair_flux::<ST, SR>(pi, pj, g.k[e]);
+            for (&j, &k) in g.neighbours(i).iter().zip(&g.k) {
+                let pj = &s.points[j as usize];
+                let pf = pair_flux::<ST, SR>(pi, pj, k);
                 row += pf.j * pf.xj + pf.q * pf.xq;
             }
             sum.add(row);
@@ -398,9 +398,9 @@ impl Model {
         for i in 0..g.len() {
             let xi = y[2 * i];
             let mut row = 0.0;
-            for e in g.offsets[i]..g.offsets[i + 1] {
-                let d = xi - y[2 * g.cols[e] as usize];
-                row += g.f[e] * d * d;
+            for (&j, &f) in g.neighbours(i).iter().zip(&g.f) {
+                let d = xi - y[2 * j as usize];
+                row += f * d * d;
             }
             sum.add(row);
         }
@@ -477,9 +477,9 @@ fn rhs_impl<const ST: bool, const SR: bool>(
                 let i = c * CHUNK + k;
                 let pi = &pts[i];
                 let (mut jsum, mut usum) = (0.0, 0.0);
-                for e in g.offsets[i]..g.offsets[i + 1] {
-                    let pj = &pts[g.cols[e] as usize];
-                    let pf = pair_flux::<ST, SR>(pi, pj, g.k[e]);
+                for (&j, &kk) in g.neighbours(i).iter().zip(&g.k) {
+                    let pj = &pts[j as usize];
+                    let pf = pair_flux::<ST, SR>(pi, pj, kk);
                     jsum += pf.j;
                     usum += pf.q + pf.carried * pf.j;
                 }

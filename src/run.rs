@@ -50,7 +50,7 @@ pub fn derived(scene: &ValidScene, model: &Model, spectral: &Spectral) -> Value 
     let terms = model.terms();
     let t0 = s.initial.temperature;
     let vol = lat.volume();
-    let sum_vf: f64 = g.f[g.offsets[0]..g.offsets[1]].iter().sum::<f64>() * vol;
+    let sum_vf: f64 = g.f_sum * vol;
     json!({
         "name": s.name,
         "dim": lat.dim,
@@ -74,7 +74,7 @@ pub fn derived(scene: &ValidScene, model: &Model, spectral: &Spectral) -> Value 
         "jacobian_reach": if terms.surface_tension { "2h" } else { "h" },
         "a": fl.a,
         "critical_temperature": fl.critical_temperature(),
-        "density_sum_times_volume": g.density[0] * vol,
+        "density_sum_times_volume": g.density * vol,
         "sum_v_f_over_integral_f": sum_vf / k.integral_f(),
         "fickian_diffusivity_at_t_init": t0.map(|t| s.transport.diffusion * t / fl.n0),
         "thermal_diffusivity": 2.0 * s.transport.conductivity / (lat.dim as f64 * fl.n0),

@@ -91,19 +91,27 @@ fn graph_is_symmetric_and_density_is_one_over_volume() {
     };
     let g = Graph::new(&lat, &Lucy::new(2, 2.5 * lat.spacing()));
     for i in 0..g.len() {
-        for e in g.offsets[i]..g.offsets[i + 1] {
-            let j = g.cols[e] as usize;
+        for (m, &j) in g.neighbours(i).iter().enumerate() {
+            let j = j as usize;
             assert_ne!(i, j);
-            let back = (g.offsets[j]..g.offsets[j + 1])
-                .find(|&b| g.cols[b] as usize == i)
+            // The pair seen from j sits at the opposite offset, with the same F and K.
+            let back = g
+                .neighbours(j)
+                .iter()
+                .position(|&b| b as usize == i)
                 .expect("j lists i");
-            assert_eq!(g.k[e], g.k[back]);
-            assert_eq!(g.f[e], g.f[back]);
+            assert_eq!(g.k[m], g.k[back]);
+            assert_eq!(g.f[m], g.f[back]);
+            // Each offset reaches a distinct particle.
+            assert_eq!(
+                g.neighbours(i).iter().filter(|&&b| b as usize == j).count(),
+                1
+            );
         }
-        // MODEL.md: the lattice sum of W agrees with 1/V to 0.03 % at s = 2.5.
-        let dv = g.density[i] * lat.volume();
-        assert!((dv - 1.0).abs() < 4e-4, "d_i V = {dv}");
     }
+    // MODEL.md: the lattice sum of W agrees with 1/V to 0.03 % at s = 2.5.
+    let dv = g.density * lat.volume();
+    assert!((dv - 1.0).abs() < 4e-4, "d V = {dv}");
 }
 
 #[test]

@@ -1,0 +1,246 @@
+//! Issue 7: the FFT block-circulant preconditioner, the automatic solver choice, and the
+//! parallel kernels' thread-count independence.
+
+mod common;
+
+use common::scene;
+use demix::circulant::Circulant;
+use demix::initial::initial_state;
+use demix::jacobian::{JacScratch, Pattern, Stencil};
+use demix::model::Model;
+use demix::run::Stepper;
+use demix::scene::LinearSpec;
+
+/// A deterministic pseudo-random vector in [-1, 1].
+fn random(n: usize, seed: u64) -> Vec<f64> {
+    let mut r = demix::initial::SplitMix64::new(seed);
+    (0..n).map(|_| r.symmetric()).collect()
+}
+
+/// `(I - gamma J) v` from the assembled Jacobian at `y`.
+fn newton_apply(model: &Model, y: &[f64], gamma: f64, v: &[f64]) -> Vec<f64> {
+    let pat = Pattern::new(model);
+    let mut s = JacScratch::new(model, &pat);
+    let mut vals = vec![0.0; pat.nnz()];
+    model.jacobian(y, &pat, &mut vals, &mut s).unwrap();
+    let mut jv = vec![0.0; v.len()];
+    pat.mul_blocks(model, &s, v, &mut jv);
+    v.iter().zip(&jv).map(|(a, b)| a - gamma * b).collect()
+}
+
+/// The FFT inverse of the averaged Newton matrix at `y`.
+fn fft_inverse(model: &Model, y: &[f64], gamma: f64) -> Circulant {
+    let st = Stencil::new(model);
+    let mut s = JacScratch::averaging(model, &st);
+    let mut blocks = vec![[0.0; 4]; st.slots()];
+    model.averaged_blocks(y, &st, &mut s, &mut blocks).unwrap();
+    let offs: Vec<[i64; 3]> = (0..st.slots()).map(|k| st.offset(k)).collect();
+    let lat = model.lattice();
+    let mut c = Circulant::new(lat.n, lat.dim);
+    c.set_blocks(&offs, &blocks);
+    c.set_gamma(gamma);
+    c
+}
+
+fn rel_err(a: &[f64], b: &[f64]) -> f64 {
+    let num = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt();
+    num / b.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// On a uniform state every particle has the same blocks: the averaged operator is the
+/// Jacobian itself, so the FFT solve must invert the assembled Newton matrix exactly. The
+/// assembled product and the FFT path share no code past the pair partials.
+#[test]
+fn fft_preconditioner_inverts_the_newton_matrix_of_a_uniform_state() {
+    let cases: [&[&str]; 4] = [
+        &["initial.noise=0"],
+        &["initial.noise=0", "surface_tension=1"],
+        &[
+            "initial.noise=0",
+            "surface_tension=1",
+            "transport.soret=0.002",
+        ],
+        &[
+            "initial.noise=0",
+            "surface_tension=0.5",
+            "lattice.dim=3",
+            "lattice.particles_per_side=8",
+            "lattice.box=45",
+        ],
+    ];
+    for over in cases {
+        let sc = scene(over);
+        let model = Model::new(&sc);
+        let y = initial_state(&sc);
+        // gamma large enough that I - gamma J is far from I (stiff regime).
+        for gamma in [10.0, 1e3] {
+            let mut c = fft_inverse(&model, &y, gamma);
+            let v = random(y.len(), 7);
+            let pv = newton_apply(&model, &y, gamma, &v);
+            let mut back = vec![0.0; v.len()];
+            c.solve(&pv, &mut back);
+            let e = rel_err(&back, &v);
+            assert!(
+                e < 1e-10,
+                "{over:?}, gamma {gamma}: |P^-1 M v - v| / |v| = {e}"
+            );
+            assert_eq!(c.singular_modes, 0);
+        }
+    }
+}
+
+/// On a phase-separated state the averaged operator is only an approximation (the
+/// coefficients differ between the phases and across interfaces): it must still remove
+/// most of the stiff part, i.e. `P^-1 M` is two orders of magnitude closer to the identity
+/// than `M` is on a random vector. (Measured: 768 -> 6.3; GMRES then needs ~2 iterations
+/// per Newton solve, `gmres_fft_agrees_with_the_direct_solver`.)
+#[test]
+fn fft_preconditioner_clusters_the_spectrum_of_a_separated_state() {
+    let sc = scene(&[
+        "surface_tension=1",
+        "lattice.particles_per_side=32",
+        "lattice.box=180",
+        "solver.linear=gmres_fft",
+        "run.t_end=40000",
+    ]);
+    let model = Model::new(&sc);
+    let mut y = initial_state(&sc);
+    let mut st = Stepper::new(&sc, &model, &y, 0.0).unwrap();
+    st.advance(&model, &mut y, 0.0, 4e4).unwrap();
+    let xs: Vec<f64> = y.iter().step_by(2).copied().collect();
+    let (lo, hi) = xs
+        .iter()
+        .fold((1.0f64, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
+    assert!(hi - lo > 0.4, "the state has separated: x in [{lo}, {hi}]");
+    let gamma = 1e3;
+    let mut c = fft_inverse(&model, &y, gamma);
+    let v = random(y.len(), 3);
+    let mv = newton_apply(&model, &y, gamma, &v);
+    let mut pmv = vec![0.0; v.len()];
+    c.solve(&mv, &mut pmv);
+    let (raw, pre) = (rel_err(&mv, &v), rel_err(&pmv, &v));
+    assert!(raw > 10.0, "M is far from I: |Mv - v|/|v| = {raw}");
+    assert!(pre < raw / 50.0, "preconditioned {pre} vs raw {raw}");
+}
+
+/// GMRES with the FFT preconditioner reaches the state the faer LU path reaches, with few
+/// Krylov iterations per Newton solve and mass conserved to round-off.
+#[test]
+fn gmres_fft_agrees_with_the_direct_solver() {
+    let base = [
+        "surface_tension=1",
+        "lattice.particles_per_side=24",
+        "lattice.box=135",
+        "solver.rtol=1e-9",
+        "solver.atol=1e-12",
+        "run.t_end=2000",
+    ];
+    let mut finals = Vec::new();
+    for lin in ["solver.linear=faer", "solver.linear=gmres_fft"] {
+        let mut o = base.to_vec();
+        o.push(lin);
+        let sc = scene(&o);
+        let model = Model::new(&sc);
+        let mut y = initial_state(&sc);
+        let m0: f64 = y.iter().step_by(2).sum();
+        let mut st = Stepper::new(&sc, &model, &y, 0.0).unwrap();
+        st.advance(&model, &mut y, 0.0, 2000.0).unwrap();
+        let m1: f64 = y.iter().step_by(2).sum();
+        assert!((m1 - m0).abs() < 1e-11 * m0, "{lin}: mass {m0} -> {m1}");
+        if let Stepper::Cvode(cv) = &st {
+            let s = cv.stats();
+            if lin.ends_with("gmres_fft") {
+                let per = s.lin_iters as f64 / s.newton_iters as f64;
+                assert!(per < 6.0, "GMRES iterations per Newton solve: {per}");
+                assert_eq!(s.lin_conv_fails, 0);
+            }
+        } else {
+            panic!("CVODE stepper expected");
+        }
+        finals.push(y);
+    }
+    let dx = finals[0]
+        .iter()
+        .zip(&finals[1])
+        .step_by(2)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(dx < 1e-6, "max |x_faer - x_fft| = {dx}");
+}
+
+#[test]
+fn auto_chooses_the_direct_solver_for_small_lattices_and_fft_for_large() {
+    let small = scene(&["solver.linear=auto"]);
+    assert_eq!(small.scene().solver.linear, LinearSpec::Faer);
+    let large = scene(&[
+        "solver.linear=auto",
+        "lattice.particles_per_side=128",
+        "lattice.box=720",
+    ]);
+    assert_eq!(large.scene().solver.linear, LinearSpec::GmresFft);
+    // The default is auto.
+    assert_eq!(
+        scene(&["lattice.particles_per_side=128", "lattice.box=720"])
+            .scene()
+            .solver
+            .linear,
+        LinearSpec::GmresFft
+    );
+}
+
+/// Every parallel kernel gives the same bits on 1, 2 and 3 threads, and so does a whole
+/// CVODE run on top of them.
+#[test]
+fn parallel_kernels_are_bit_identical_for_any_thread_count() {
+    let sc = scene(&[
+        "surface_tension=1",
+        "transport.soret=0.002",
+        "lattice.particles_per_side=40",
+        "lattice.box=225",
+        "solver.linear=gmres_fft",
+        "run.t_end=3000",
+    ]);
+    let model = Model::new(&sc);
+    let y0 = initial_state(&sc);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut s = model.scratch();
+            let mut dy = vec![0.0; y0.len()];
+            model.rhs(&y0, &mut dy, &mut s).unwrap();
+            let pat = Pattern::new(&model);
+            let mut js = JacScratch::new(&model, &pat);
+            let mut vals = vec![0.0; pat.nnz()];
+            model.jacobian(&y0, &pat, &mut vals, &mut js).unwrap();
+            let v = random(y0.len(), 11);
+            let mut jv = vec![0.0; v.len()];
+            pat.mul_blocks(&model, &js, &v, &mut jv);
+            let mut c = fft_inverse(&model, &y0, 50.0);
+            let mut pz = vec![0.0; v.len()];
+            c.solve(&v, &mut pz);
+            let mut y = y0.clone();
+            let mut st = Stepper::new(&sc, &model, &y, 0.0).unwrap();
+            st.advance(&model, &mut y, 0.0, 3000.0).unwrap();
+            let bits = |a: &[f64]| a.iter().map(|x| x.to_bits()).collect::<Vec<u64>>();
+            [bits(&dy), bits(&vals), bits(&jv), bits(&pz), bits(&y)]
+        })
+    };
+    let one = run(1);
+    for threads in [2, 3] {
+        let other = run(threads);
+        for (k, name) in ["rhs", "jacobian", "J v", "FFT solve", "CVODE run"]
+            .iter()
+            .enumerate()
+        {
+            assert!(one[k] == other[k], "{name} differs on {threads} threads");
+        }
+    }
+}
