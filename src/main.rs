@@ -18,6 +18,10 @@ use std::sync::Arc;
 #[derive(Parser)]
 #[command(name = "demix", version, about)]
 struct Cli {
+    /// Worker threads of the parallel kernels (default: one per core, or RAYON_NUM_THREADS).
+    /// Results are bit-identical for any number.
+    #[arg(long, global = true, value_name = "N")]
+    threads: Option<usize>,
     #[command(subcommand)]
     command: Command,
 }
@@ -141,6 +145,19 @@ fn interrupt_flag() -> Result<Arc<AtomicBool>, Error> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Some(n) = cli.threads {
+        if n == 0 {
+            eprintln!("demix: error: `--threads` = 0; allowed: a whole number >= 1");
+            return ExitCode::from(2);
+        }
+        if let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+        {
+            eprintln!("demix: error: starting {n} threads: {e}");
+            return ExitCode::from(1);
+        }
+    }
     match execute(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -209,12 +209,13 @@ pub enum LinearSpec {
 }
 
 /// Particles up to which `auto` chooses faer's sparse LU without surface tension (the
-/// `h` pattern); beyond, GMRES with the FFT preconditioner. Measured crossover: README,
-/// "Scaling".
-pub const AUTO_DIRECT_MAX_PARTICLES: usize = 2048;
+/// `h` pattern); beyond, GMRES with the FFT preconditioner. Measured crossover (wall time
+/// of a quench to t = 2e4, README "Scaling"): between 10x10 and 12x12.
+pub const AUTO_DIRECT_MAX_PARTICLES: usize = 121;
 
-/// As [`AUTO_DIRECT_MAX_PARTICLES`], with surface tension (the wider `2h` pattern).
-pub const AUTO_DIRECT_MAX_PARTICLES_2H: usize = 1024;
+/// As [`AUTO_DIRECT_MAX_PARTICLES`], with surface tension (the wider `2h` pattern, whose
+/// LU fills sooner): measured between 8x8 and 10x10.
+pub const AUTO_DIRECT_MAX_PARTICLES_2H: usize = 81;
 
 impl LinearSpec {
     /// The solver `auto` stands for on a lattice of `particles` with or without the `2h`

@@ -871,3 +871,9 @@ fn cvode_settings_out_of_range() {
     );
     assert_accepted(&[("solver.linear", json!("gmres"))]);
 }
+
+#[test]
+fn zero_threads_are_refused() {
+    let o = demix(&["--threads", "0", "check", "quickstart"]);
+    assert_exit2(&o, &["`--threads` = 0", ">= 1"]);
+}

@@ -175,22 +175,21 @@ fn gmres_fft_agrees_with_the_direct_solver() {
 
 #[test]
 fn auto_chooses_the_direct_solver_for_small_lattices_and_fft_for_large() {
-    let small = scene(&["solver.linear=auto"]);
-    assert_eq!(small.scene().solver.linear, LinearSpec::Faer);
-    let large = scene(&[
-        "solver.linear=auto",
-        "lattice.particles_per_side=128",
-        "lattice.box=720",
-    ]);
-    assert_eq!(large.scene().solver.linear, LinearSpec::GmresFft);
-    // The default is auto.
+    let linear = |o: &[&str]| scene(o).scene().solver.linear;
+    let small = ["lattice.particles_per_side=8", "lattice.box=45"];
+    assert_eq!(linear(&small), LinearSpec::Faer);
+    // The default is auto: 16x16 is past the crossover.
+    assert_eq!(linear(&[]), LinearSpec::GmresFft);
+    assert_eq!(linear(&["solver.linear=auto"]), LinearSpec::GmresFft);
+    // The 2h pattern's crossover is lower: 10x10 is direct without, GMRES with it.
+    let ten = ["lattice.particles_per_side=10", "lattice.box=56.25"];
+    assert_eq!(linear(&ten), LinearSpec::Faer);
     assert_eq!(
-        scene(&["lattice.particles_per_side=128", "lattice.box=720"])
-            .scene()
-            .solver
-            .linear,
+        linear(&[ten[0], ten[1], "surface_tension=1"]),
         LinearSpec::GmresFft
     );
+    // An explicit choice is kept.
+    assert_eq!(linear(&["solver.linear=faer"]), LinearSpec::Faer);
 }
 
 /// Every parallel kernel gives the same bits on 1, 2 and 3 threads, and so does a whole
