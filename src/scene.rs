@@ -218,6 +218,17 @@ pub const AUTO_DIRECT_MAX_PARTICLES: usize = 121;
 pub const AUTO_DIRECT_MAX_PARTICLES_2H: usize = 81;
 
 impl LinearSpec {
+    /// The name a scene spells it with.
+    pub fn name(&self) -> &'static str {
+        match self {
+            LinearSpec::Faer => "faer",
+            LinearSpec::Dense => "dense",
+            LinearSpec::Gmres => "gmres",
+            LinearSpec::GmresFft => "gmres_fft",
+            LinearSpec::Auto => "auto",
+        }
+    }
+
     /// The solver `auto` stands for on a lattice of `particles` with or without the `2h`
     /// pattern of surface tension: faer's LU while its fill is affordable, the FFT-
     /// preconditioned GMRES beyond.

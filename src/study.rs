@@ -32,11 +32,7 @@ impl Setting {
         match self {
             Setting::Rk4 { dt } => format!("rk4 dt={}", crate::output::fmt_f64(*dt)),
             Setting::Cvode { linear, rtol } => {
-                format!(
-                    "cvode/{} rtol={:e}",
-                    format!("{linear:?}").to_lowercase(),
-                    rtol
-                )
+                format!("cvode/{} rtol={:e}", linear.name(), rtol)
             }
         }
     }
@@ -231,8 +227,8 @@ pub struct Study {
     pub rk4_dt_max: f64,
 }
 
-/// Linear solvers that suit a model: dense up to 1024 particles, faer LU up to 16384,
-/// GMRES always.
+/// Linear solvers that suit a model: dense up to 1024 particles, faer LU and GMRES with
+/// its LU preconditioner up to 16384, GMRES with the FFT preconditioner always.
 pub fn suitable_linears(model: &Model) -> Vec<LinearSpec> {
     let n = model.particles();
     let mut v = Vec::new();
@@ -241,8 +237,9 @@ pub fn suitable_linears(model: &Model) -> Vec<LinearSpec> {
     }
     if n <= 16384 {
         v.push(LinearSpec::Faer);
+        v.push(LinearSpec::Gmres);
     }
-    v.push(LinearSpec::Gmres);
+    v.push(LinearSpec::GmresFft);
     v
 }
 
@@ -271,7 +268,7 @@ pub fn study(
     let ref_linear = if model.particles() <= 16384 && !model.terms().surface_tension {
         LinearSpec::Faer
     } else {
-        LinearSpec::Gmres
+        LinearSpec::GmresFft
     };
     let reference = solve(
         scene,
@@ -319,10 +316,7 @@ pub fn study(
         progress(&s.label());
         let (method, value) = match &s {
             Setting::Rk4 { dt } => ("rk4".to_string(), *dt),
-            Setting::Cvode { linear, rtol } => (
-                format!("cvode/{}", format!("{linear:?}").to_lowercase()),
-                *rtol,
-            ),
+            Setting::Cvode { linear, rtol } => (format!("cvode/{}", linear.name()), *rtol),
         };
         let mut times = Vec::new();
         let mut last = None;
