@@ -154,10 +154,6 @@ struct GmresOut {
 #[derive(Clone, Copy, Debug)]
 struct LuFacts {
     symbolic_s: f64,
-    rss_growth: Option<f64>,
-    /// Peak RSS during `new` + `factor` above the RSS before (VmHWM reset first; `None`
-    /// where the kernel refuses the reset).
-    peak_growth: Option<f64>,
     /// `||d_lu - d_gmres|| / ||d_lu||` (in the weighted norm).
     vs_gmres: f64,
 }
@@ -174,11 +170,155 @@ struct Facts {
     jac_peak_bytes: f64,
     /// Measured nnz of the assembled pattern (when built).
     nnz: Option<usize>,
-    /// Measured RSS growth across `Pattern::new`, `JacScratch::new`, the values and the
-    /// first assembly.
-    jac_rss: Option<f64>,
     gmres: Option<GmresOut>,
     lu: Option<LuFacts>,
+    probe: Option<Probe>,
+}
+
+/// Memory measured in a fresh child process (`DEMIX_BENCH_PROBE`): RSS growth, bytes, of
+/// each stage with the earlier stages still allocated; peaks are VmHWM (reset at the
+/// stage's start) minus the RSS before the stage.
+#[derive(Clone, Copy, Debug, Default)]
+struct Probe {
+    /// Scene, model (graph), y, f(y), the RHS scratch.
+    model: f64,
+    /// Stencil, averaging scratch and blocks, Circulant, ewt, GMRES vectors, one solve.
+    matrix_free: f64,
+    /// Pattern, JacScratch, Jacobian values, one assembly (cases within the budget).
+    assembled: Option<f64>,
+    assembled_peak: Option<f64>,
+    /// Newton-matrix values, `SparseLu::new` and the first `factor` (the LU cases).
+    lu: Option<f64>,
+    lu_peak: Option<f64>,
+}
+
+const PROBE_ENV: &str = "DEMIX_BENCH_PROBE";
+
+/// The scene, model and initial state of a lattice.
+fn build(lat: Lat) -> (Model, Vec<f64>) {
+    let sc = demix::scene::parse(&lat.scene_json(), &[])
+        .expect("bench scene parses")
+        .validate()
+        .expect("bench scene is valid");
+    let y = initial_state(&sc);
+    (Model::new(&sc), y)
+}
+
+fn weights(model: &Model, y: &[f64]) -> Vec<f64> {
+    demix::run::absolute_tolerances(model, y, ATOL)
+        .iter()
+        .zip(y)
+        .map(|(a, y)| 1.0 / (RTOL * y.abs() + a))
+        .collect()
+}
+
+fn mem_budget() -> f64 {
+    std::env::var("DEMIX_BENCH_MEM_GB")
+        .ok()
+        .and_then(|v| v.parse::<f64>().ok())
+        .unwrap_or(1.5)
+        * 1e9
+}
+
+/// The child: builds each stage of one lattice, prints the growth as one JSON line.
+fn probe_child(spec: &str) {
+    let v: Vec<usize> = spec
+        .split(',')
+        .map(|s| s.parse().expect("probe spec dim,n,q"))
+        .collect();
+    let lat = Lat {
+        dim: v[0],
+        n: v[1],
+        q: v[2] == 1,
+    };
+    let mem = || proc_memory().expect("/proc/self/status");
+    let r0 = mem().0;
+    let (model, y) = build(lat);
+    let mut fy = vec![0.0; model.len()];
+    let mut scratch = model.scratch();
+    model.rhs(&y, &mut fy, &mut scratch).expect("physical");
+    let r1 = mem().0;
+    let st = Stencil::new(&model);
+    let mut ajs = JacScratch::averaging(&model, &st);
+    let mut blocks = vec![[0.0; 4]; st.slots()];
+    model
+        .averaged_blocks(&y, &st, &mut ajs, &mut blocks)
+        .expect("averaged blocks");
+    let offsets: Vec<[i64; 3]> = (0..st.slots()).map(|k| st.offset(k)).collect();
+    let mut circ = Circulant::new(lat.n, lat.dim);
+    circ.set_blocks(&offsets, &blocks);
+    circ.set_gamma(GAMMA);
+    let ewt = weights(&model, &y);
+    let op = Newton {
+        model: &model,
+        y: &y,
+        fy: &fy,
+        ewt: &ewt,
+        gamma: GAMMA,
+    };
+    let mut gm = Gmres::new(&model, KRYLOV);
+    let mut d = vec![0.0; model.len()];
+    gm.solve(&op, &mut circ, &fy, &mut d);
+    let r2 = mem().0;
+    let mut out = serde_json::json!({ "model": r1 - r0, "matrix_free": r2 - r1 });
+    let (_, peak) = jacobian_bytes(model.particles(), st.slots(), st.full_slots());
+    if peak <= mem_budget() {
+        let reset = reset_peak();
+        let pat = Pattern::new(&model);
+        let mut js = JacScratch::new(&model, &pat);
+        let mut vals = vec![0.0; pat.nnz()];
+        model
+            .jacobian(&y, &pat, &mut vals, &mut js)
+            .expect("jacobian");
+        let (r3, h3) = mem();
+        out["assembled"] = (r3 - r2).into();
+        if reset {
+            out["assembled_peak"] = (h3 - r2).into();
+        }
+        if lat.lu_measured() {
+            let reset = reset_peak();
+            let mut m: Vec<f64> = vals.iter().map(|v| -GAMMA * v).collect();
+            for col in 0..pat.dim() {
+                m[pat.diagonal(col)] += 1.0;
+            }
+            let mut lu = SparseLu::new(&pat).expect("symbolic LU");
+            lu.factor(&m).expect("numeric LU");
+            let (r4, h4) = mem();
+            out["lu"] = (r4 - r3).into();
+            if reset {
+                out["lu_peak"] = (h4 - r3).into();
+            }
+            black_box(&lu);
+        }
+        black_box((&js, &vals));
+    }
+    black_box((&gm, &circ, &ajs, &scratch));
+    println!("{out}");
+}
+
+/// Runs the child for `lat` (this executable, `DEMIX_BENCH_PROBE=dim,n,q`).
+fn run_probe(lat: Lat) -> Option<Probe> {
+    let exe = std::env::current_exe().ok()?;
+    let out = std::process::Command::new(exe)
+        .env(PROBE_ENV, format!("{},{},{}", lat.dim, lat.n, lat.q as u8))
+        .stderr(std::process::Stdio::inherit())
+        .output()
+        .ok()?;
+    if !out.status.success() {
+        eprintln!("   memory probe failed: {}", out.status);
+        return None;
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let v: serde_json::Value = serde_json::from_str(text.lines().last()?).ok()?;
+    let f = |k: &str| v[k].as_f64();
+    Some(Probe {
+        model: f("model")?,
+        matrix_free: f("matrix_free")?,
+        assembled: f("assembled"),
+        assembled_peak: f("assembled_peak"),
+        lu: f("lu"),
+        lu_peak: f("lu_peak"),
+    })
 }
 
 impl Facts {
@@ -212,11 +352,7 @@ impl Settings {
             .map(|v| !v.is_empty() && v != "0")
             .unwrap_or(false);
         let quick = quick_env || !bench_mode;
-        let mem_budget = std::env::var("DEMIX_BENCH_MEM_GB")
-            .ok()
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(1.5)
-            * 1e9;
+        let mem_budget = mem_budget();
         let (warm_up, measure) = if quick {
             (Duration::from_millis(50), Duration::from_millis(100))
         } else {
@@ -566,12 +702,13 @@ fn run_lattice(
     if !set.wants_any(&all, &lat) {
         return;
     }
-    let sc = demix::scene::parse(&lat.scene_json(), &[])
-        .expect("bench scene parses")
-        .validate()
-        .expect("bench scene is valid");
-    let model = Model::new(&sc);
-    let y = initial_state(&sc);
+    // Memory first, in a fresh process, while this one holds nothing of the lattice.
+    let probe = if set.bench_mode && set.filter.is_none() {
+        run_probe(lat)
+    } else {
+        None
+    };
+    let (model, y) = build(lat);
     let np = model.particles();
     assert_eq!(np, lat.particles());
     let pairs = model.graph().pairs();
@@ -609,18 +746,14 @@ fn run_lattice(
         jac_bytes: 0.0,
         jac_peak_bytes: 0.0,
         nnz: None,
-        jac_rss: None,
         gmres: None,
         lu: None,
+        probe,
     };
     (fact.jac_bytes, fact.jac_peak_bytes) = jacobian_bytes(np, st.slots(), st.full_slots());
 
     // The matrix-free path: averaged blocks, the FFT preconditioner, GMRES.
-    let ewt: Vec<f64> = demix::run::absolute_tolerances(&model, &y, ATOL)
-        .iter()
-        .zip(&y)
-        .map(|(a, y)| 1.0 / (RTOL * y.abs() + a))
-        .collect();
+    let ewt = weights(&model, &y);
     let mut d_gmres = vec![0.0; model.len()];
     let mf = ["avg_blocks", "fft_setup", "fft_solve", "gmres_fft"];
     let needs_gmres = set.wants_any(&mf, &lat)
@@ -711,7 +844,6 @@ fn run_lattice(
         facts.push(fact);
         return;
     }
-    let before = proc_memory();
     let pat = Pattern::new(&model);
     fact.nnz = Some(pat.nnz());
     let mut js = JacScratch::new(&model, &pat);
@@ -719,7 +851,6 @@ fn run_lattice(
     model
         .jacobian(&y, &pat, &mut vals, &mut js)
         .expect("jacobian");
-    fact.jac_rss = before.zip(proc_memory()).map(|(b, a)| a.0 - b.0);
     if set.wanted(&pid("jac_assemble")) {
         bench(c, plan, "jac_assemble", lat, pairs, |b| {
             b.iter(|| {
@@ -742,13 +873,10 @@ fn run_lattice(
             m[pat.diagonal(col)] += 1.0;
         }
         drop(vals);
-        let reset = reset_peak();
-        let before = proc_memory();
         let t0 = Instant::now();
         let mut lu = SparseLu::new(&pat).expect("symbolic LU");
         let symbolic_s = t0.elapsed().as_secs_f64();
         lu.factor(&m).expect("numeric LU");
-        let after = proc_memory();
         let mut d_lu = fy.clone();
         lu.solve_in_place(&mut d_lu).expect("LU solve");
         let (num, den) = d_lu
@@ -760,15 +888,11 @@ fn run_lattice(
             });
         let lf = LuFacts {
             symbolic_s,
-            rss_growth: before.zip(after).map(|(b, a)| a.0 - b.0),
-            peak_growth: before.zip(after).filter(|_| reset).map(|(b, a)| a.1 - b.0),
             vs_gmres: (num / den).sqrt(),
         };
         eprintln!(
-            "   faer LU: symbolic {:.3} s (one measurement), RSS +{:.1} MB, |d_lu - d_gmres|/|d_lu| = {:.1e}",
-            symbolic_s,
-            lf.rss_growth.unwrap_or(f64::NAN) / 1e6,
-            lf.vs_gmres
+            "   faer LU: symbolic {:.3} s (one measurement), |d_lu - d_gmres|/|d_lu| = {:.1e}",
+            symbolic_s, lf.vs_gmres
         );
         fact.lu = Some(lf);
         if set.wanted(&pid("lu_factor")) {
@@ -1233,9 +1357,9 @@ fn report(
          one `gmres_fft` solve of the same system (r = f(y), from d = 0). \"With set-up\" adds \
          each side's per-matrix set-up: `jac_assemble` to the LU, `avg_blocks` + `fft_setup` \
          to GMRES. Symbolic analysis (`SparseLu::new`, once per run) is a single wall-clock \
-         measurement, not criterion's. RSS growth: VmRSS of this process after `SparseLu::new` \
-         + the first `factor` minus before; peak: VmHWM (reset just before) minus the RSS \
-         before (both measured). Break-even iterations: how many GMRES iterations one solve \
+         measurement, not criterion's. LU memory (measured in a fresh child process, after the \
+         assembled Jacobian): RSS growth across the Newton-matrix values, `SparseLu::new` and \
+         the first `factor`; peak: VmHWM (reset at the start) minus the RSS before. Break-even iterations: how many GMRES iterations one solve \
          could take before it costs as much as LU factor + solve, taking the GMRES time as \
          proportional to its iterations (the initial, nearly uniform state is the FFT \
          preconditioner's best case: the averaged operator is almost the true one; iteration \
@@ -1294,8 +1418,8 @@ fn report(
                     sum.zip(tg)
                         .map(|(a, b)| format!("{:.0}", iters as f64 * a / b))
                         .unwrap_or_else(|| "-".into()),
-                    mb(lu.rss_growth),
-                    mb(lu.peak_growth),
+                    mb(f.probe.and_then(|p| p.lu)),
+                    mb(f.probe.and_then(|p| p.lu_peak)),
                     lu.vs_gmres
                 );
             }
@@ -1342,7 +1466,10 @@ fn report(
     let _ = writeln!(
         w,
         "## Memory per particle\n\nComputed (size_of and lengths, from the element types in the \
-         source) unless marked measured; at each pattern's largest lattice run. With a \
+         source) unless marked measured; at each pattern's largest lattice run. Measured: RSS \
+         growth of each stage in a fresh child process, with the earlier stages still \
+         allocated (page granularity and allocator slack included; small lattices are noisy), \
+         at the largest lattice where the stage was built. With a \
          full-size lattice the per-particle counts do not depend on n (small lattices can fold \
          periodic offsets together).\n"
     );
@@ -1366,6 +1493,23 @@ fn report(
         let f64s = size_of::<f64>() as f64;
         let c64 = size_of::<Complex64>() as f64;
         type RowFn<'a> = Box<dyn Fn(&Facts) -> String + 'a>;
+        // A probe value per particle at the largest lattice of `f`'s pattern that has it.
+        let measured = |f: &Facts, sel: fn(&Probe) -> Option<f64>| -> String {
+            facts
+                .iter()
+                .filter(|g| g.lat.pattern() == f.lat.pattern())
+                .filter_map(|g| Some((g, g.probe.as_ref().and_then(sel)?)))
+                .max_by_key(|(g, _)| g.lat.n)
+                .map(|(g, b)| {
+                    let at = if g.lat.n == f.lat.n {
+                        String::new()
+                    } else {
+                        format!(" (n = {})", g.lat.n)
+                    };
+                    format!("{:.0}{at}", b / g.lat.particles() as f64)
+                })
+                .unwrap_or_else(|| "-".into())
+        };
         let num = |v: f64| format!("{v:.0}");
         let rows_mem: Vec<(&str, RowFn)> = vec![
             (
@@ -1442,31 +1586,32 @@ fn report(
                 Box::new(|f: &Facts| num(20.0 * f.nnz_per_particle())),
             ),
             (
-                "assembled, measured RSS growth (pattern + scratch + values + first assembly)",
-                Box::new(|f: &Facts| {
-                    f.jac_rss
-                        .map(|b| num(b / f.lat.particles() as f64))
-                        .unwrap_or_else(|| "not built".into())
-                }),
-            ),
-            (
                 "**assembled total** (estimate used for the budget)",
                 Box::new(|f: &Facts| num(f.jac_bytes / f.lat.particles() as f64)),
             ),
             (
-                "faer LU, measured RSS growth at the largest LU size",
-                Box::new(|f: &Facts| {
-                    facts
-                        .iter()
-                        .filter(|g| g.lat.pattern() == f.lat.pattern() && g.lu.is_some())
-                        .max_by_key(|g| g.lat.n)
-                        .and_then(|g| {
-                            g.lu.and_then(|l| l.rss_growth).map(|b| {
-                                format!("{:.0} (n = {})", b / g.lat.particles() as f64, g.lat.n)
-                            })
-                        })
-                        .unwrap_or_else(|| "-".into())
-                }),
+                "measured: scene + model + y + f(y) + RHS scratch",
+                Box::new(|f: &Facts| measured(f, |p| Some(p.model))),
+            ),
+            (
+                "measured: matrix-free set-up and one GMRES solve",
+                Box::new(|f: &Facts| measured(f, |p| Some(p.matrix_free))),
+            ),
+            (
+                "measured: assembled Jacobian (pattern, scratch, values)",
+                Box::new(|f: &Facts| measured(f, |p| p.assembled)),
+            ),
+            (
+                "measured: peak while assembling (Pattern::new's transient lists)",
+                Box::new(|f: &Facts| measured(f, |p| p.assembled_peak)),
+            ),
+            (
+                "measured: faer LU (Newton values + symbolic + numeric factor)",
+                Box::new(|f: &Facts| measured(f, |p| p.lu)),
+            ),
+            (
+                "measured: faer LU peak",
+                Box::new(|f: &Facts| measured(f, |p| p.lu_peak)),
             ),
         ];
         for (name, f) in &rows_mem {
@@ -1722,6 +1867,10 @@ fn plot(path: &Path, rows: &[Row], quick: bool) -> Result<(), Box<dyn std::error
 }
 
 fn main() {
+    if let Ok(spec) = std::env::var(PROBE_ENV) {
+        probe_child(&spec);
+        return;
+    }
     let start = SystemTime::now();
     let set = Settings::from_env();
     let mut c = Criterion::default()

@@ -49,7 +49,10 @@ fn check_run(name: &str, text: &str, sets: &[String]) -> String {
             let inv = &summary["invariants"];
             let de = inv["energy_drift_relative"].as_f64().unwrap().abs();
             let dm = inv["mass_a_drift_relative"].as_f64().unwrap().abs();
-            let gmres = matches!(linear, scene::LinearSpec::Gmres);
+            let gmres = matches!(
+                linear,
+                scene::LinearSpec::Gmres | scene::LinearSpec::GmresFft
+            );
             // With surface tension the energy is quadratic in x: kept to the integration
             // tolerance, not to round-off.
             let e_tol = if q > 0.0 {
@@ -125,6 +128,11 @@ fn every_stiff_scene_finishes_intact_or_names_its_cause() {
         ];
         let r = check_run(name, text, &sets);
         eprintln!("{name}: CVODE to {t_cv}: {r}");
+        // The same with the scalable solver: GMRES with the FFT preconditioner.
+        let mut fft = sets.clone();
+        fft.push("solver.linear=gmres_fft".into());
+        let r = check_run(name, text, &fft);
+        eprintln!("{name}: CVODE/GMRES-FFT to {t_cv}: {r}");
         // RK4 where its step limit allows: at most 5000 steps.
         let dt = rk4_dt_max(&sc).unwrap();
         let t_rk = t_end.min(5000.0 * 0.8 * dt);
