@@ -1785,7 +1785,7 @@ fn plot(path: &Path, rows: &[Row], quick: bool) -> Result<(), Box<dyn std::error
         let root = root.titled(title, ("sans-serif", 24))?;
         let panels = root.split_evenly((1, 2));
         for (panel, dim) in panels.iter().zip([2usize, 3]) {
-            let mine: Vec<(&(String, String), &Vec<(f64, f64)>)> = s
+            let mine: Vec<_> = s
                 .iter()
                 .filter(|(k, _)| k.1.starts_with(&format!("{dim}d")))
                 .collect();
