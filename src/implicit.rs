@@ -79,6 +79,7 @@ struct Preconditioner {
 
 struct FftPreconditioner {
     stencil: Stencil,
+    offsets: Vec<[i64; 3]>,
     blocks: Vec<[f64; 4]>,
     circulant: Circulant,
 }
@@ -98,6 +99,7 @@ impl ModelProblem {
                 let lat = model.lattice();
                 fft = Some(FftPreconditioner {
                     blocks: vec![[0.0; 4]; stencil.slots()],
+                    offsets: (0..stencil.slots()).map(|s| stencil.offset(s)).collect(),
                     stencil,
                     circulant: Circulant::new(lat.n, lat.dim),
                 });
@@ -181,10 +183,7 @@ impl ModelProblem {
                 return Err(Flow::Recoverable(e.to_string()));
             }
             let t0 = Instant::now();
-            let offsets: Vec<[i64; 3]> = (0..f.stencil.slots())
-                .map(|s| f.stencil.offset(s))
-                .collect();
-            f.circulant.set_blocks(&offsets, &f.blocks);
+            f.circulant.set_blocks(&f.offsets, &f.blocks);
             self.timing.factor_s += secs(t0.elapsed());
         }
         // Forming the inverse for a new gamma is O(N): always use the current gamma.
