@@ -12,6 +12,8 @@
 //! - [`rk4`], [`stability`]: the explicit integrator and its step limit;
 //! - [`jacobian`], [`linsolve`], [`implicit`], [`sundials`]: the analytic sparse Jacobian,
 //!   faer's sparse LU, and CVODE (the only module with `unsafe`);
+//! - [`circulant`]: the FFT inverse of the lattice-averaged Newton matrix (GMRES's
+//!   scalable preconditioner);
 //! - [`study`]: accuracy against cost;
 //! - [`output`], [`run`]: files and the run driver.
 
