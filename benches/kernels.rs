@@ -1693,9 +1693,10 @@ fn report(
         w,
         "- faer LU is measured only for 2D q = 0 up to 128^2, 2D q = 1 up to 64^2 and 3D q = 0 \
          at 16^3: its fill (and time) grows much faster than N (the fits above), so larger \
-         sizes would take minutes per factorisation; 3D q = 1 not at all: the 2h stencil \
-         couples ~{} particles to each one, so even at 16^3 the factor is close to dense \
-         (8192^2 entries).",
+         sizes would take minutes per factorisation (and gigabytes); 3D q = 1 not at all: \
+         its 2h stencil couples ~{} particles to each one, 6 times the 81 of 3D q = 0, whose \
+         16^3 factor is already of the order of a dense 8192^2 matrix (0.5 GB; see its \
+         measured memory above).",
         facts
             .iter()
             .find(|f| f.lat.pattern() == "3d_q1")
@@ -1722,7 +1723,7 @@ fn report(
 
 fn write_csv(path: &Path, rows: &[Row]) -> std::io::Result<()> {
     let mut s = String::from(
-        "kernel,pattern,dim,n,particles,pairs,mean_ns,ci_low_ns,ci_high_ns,ns_per_particle,pairs_per_s,gmres_iterations,gmres_rhs_evals,gmres_rel_residual\n",
+        "kernel,pattern,dim,n,particles,pairs,mean_ns,ci_low_ns,ci_high_ns,ns_per_particle,pairs_per_s,particles_per_s,gmres_iterations,gmres_rhs_evals,gmres_rel_residual\n",
     );
     for r in rows {
         let np = r.p.lat.particles() as f64;
@@ -1736,7 +1737,7 @@ fn write_csv(path: &Path, rows: &[Row]) -> std::io::Result<()> {
         };
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{:.1},{:.1},{:.1},{:.3},{:.4e},{gi},{ge},{gr}",
+            "{},{},{},{},{},{},{:.1},{:.1},{:.1},{:.3},{},{:.4e},{gi},{ge},{gr}",
             r.p.kernel,
             r.p.lat.pattern(),
             r.p.lat.dim,
@@ -1747,10 +1748,32 @@ fn write_csv(path: &Path, rows: &[Row]) -> std::io::Result<()> {
             r.e.lo_ns,
             r.e.hi_ns,
             r.e.mean_ns / np,
-            r.p.pairs as f64 / (r.e.mean_ns * 1e-9)
+            if pair_kernel(r.p.kernel) {
+                format!("{:.4e}", r.p.pairs as f64 / (r.e.mean_ns * 1e-9))
+            } else {
+                String::new()
+            },
+            np / (r.e.mean_ns * 1e-9)
         );
     }
     std::fs::write(path, s)
+}
+
+/// Legend names of the kernels.
+fn legend_name(kernel: &str) -> String {
+    match kernel {
+        "rhs" => "RHS",
+        "jac_assemble" => "Jacobian assembly",
+        "jv_assembled" => "J v, assembled",
+        "avg_blocks" => "averaged blocks",
+        "fft_setup" => "FFT set-up",
+        "fft_solve" => "FFT solve (P^-1 r)",
+        "gmres_fft" => "GMRES solve, FFT-preconditioned",
+        "lu_factor" => "faer LU factor",
+        "lu_solve" => "faer LU solve",
+        other => other,
+    }
+    .to_string()
 }
 
 /// Matplotlib's tab10 colours, one per kernel.
@@ -1838,9 +1861,7 @@ fn plot(path: &Path, rows: &[Row], quick: bool) -> Result<(), Box<dyn std::error
                     chart.draw_series(LineSeries::new(line.clone(), style))?
                 };
                 if labelled.insert(kernel.clone()) {
-                    // A leading space: plotters clips a first glyph that reaches left of
-                    // its origin ('j').
-                    anno.label(format!(" {kernel}")).legend(move |(x, y)| {
+                    anno.label(legend_name(kernel)).legend(move |(x, y)| {
                         PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
                     });
                 }
@@ -1855,7 +1876,9 @@ fn plot(path: &Path, rows: &[Row], quick: bool) -> Result<(), Box<dyn std::error
             }
             chart
                 .configure_series_labels()
-                .position(SeriesLabelPosition::UpperLeft)
+                .position(SeriesLabelPosition::LowerRight)
+                // At 12-13 px plotters' TrueType rendering loses the top of 'J' and 'j'.
+                .label_font(("sans-serif", 14))
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK)
                 .draw()?;
