@@ -9,7 +9,8 @@
 //! 64, 3D n = 16, minimum sampling). `DEMIX_BENCH_MEM_GB` (default 1.5) caps the estimated
 //! memory of an assembled-Jacobian case. A criterion filter (`-- rhs`) runs a subset (and
 //! skips the set-up of the rest); the report then covers only what ran in this process
-//! (estimates older than the process start are ignored). Under `cargo test --benches` (or
+//! (estimates older than the process start are ignored). Only a full unfiltered run writes
+//! `docs/scaling/`; quick and filtered runs write `target/criterion/demix-scaling/`. Under `cargo test --benches` (or
 //! `-- --test`) every kernel runs once at the quick sizes and nothing is written.
 //!
 //! Benchmark ids are `kernel/pattern/particles`, e.g. `rhs/2d_q1/65536`; the pattern
@@ -1968,8 +1969,15 @@ fn main() {
         copy_bw: bw("copy", 2.0 * STREAM_BYTES as f64),
     };
     let md = report(&set, &rows, &facts, &skips, &machine);
-    let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/scaling");
-    std::fs::create_dir_all(&out).expect("docs/scaling");
+    // Only a full, unfiltered run replaces the committed report; quick or filtered runs
+    // write theirs under target/ (never a partial report over the full one).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = if set.quick || set.filter.is_some() {
+        criterion_dir().join("demix-scaling")
+    } else {
+        root.join("docs/scaling")
+    };
+    std::fs::create_dir_all(&out).expect("report directory");
     write_csv(&out.join("scaling.csv"), &rows).expect("scaling.csv");
     if let Err(e) = plot(&out.join("scaling.png"), &rows, set.quick) {
         eprintln!("kernels: drawing scaling.png failed: {e}");

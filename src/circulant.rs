@@ -197,21 +197,20 @@ impl Circulant {
             // Element idx = outer (n st) + m st + inner lies on line outer st + inner at m.
             let src: &[C] = data;
             self.lines
-                .par_chunks_mut(ELEMS)
+                .par_chunks_mut(n)
                 .enumerate()
-                .for_each(|(c, out)| {
-                    for (q, o) in out.iter_mut().enumerate() {
-                        let p = c * ELEMS + q;
-                        let (line, m) = (p / n, p % n);
-                        *o = src[(line / st) * st * n + m * st + line % st];
+                .for_each(|(line, out)| {
+                    let base = (line / st) * st * n + line % st;
+                    for (m, o) in out.iter_mut().enumerate() {
+                        *o = src[base + m * st];
                     }
                 });
             lines_fft(&mut self.lines, &mut self.fft_scratch);
             let lines = &self.lines;
-            data.par_chunks_mut(ELEMS).enumerate().for_each(|(c, out)| {
-                for (q, o) in out.iter_mut().enumerate() {
-                    let idx = c * ELEMS + q;
-                    let (outer, m, inner) = (idx / (st * n), (idx / st) % n, idx % st);
+            // Row r = outer n + m of `data` holds entry m of the st lines outer st + inner.
+            data.par_chunks_mut(st).enumerate().for_each(|(r, row)| {
+                let (outer, m) = (r / n, r % n);
+                for (inner, o) in row.iter_mut().enumerate() {
                     *o = lines[(outer * st + inner) * n + m];
                 }
             });
