@@ -153,19 +153,28 @@ impl ModelProblem {
         &self.model
     }
 
-    fn assemble(&mut self, y: &[f64]) -> Flow {
+    /// The Jacobian at `y`: its blocks and, with `values`, its compressed-column values.
+    fn assemble_with(&mut self, y: &[f64], values: bool) -> Flow {
         let Some(pattern) = self.pattern.as_ref() else {
             return Flow::Fatal("no Jacobian pattern for the matrix-free solver".into());
         };
         let t0 = Instant::now();
-        let r = self
-            .model
-            .jacobian(y, pattern, &mut self.jac, &mut self.jac_scratch);
+        let r = if values {
+            self.model
+                .jacobian(y, pattern, &mut self.jac, &mut self.jac_scratch)
+        } else {
+            self.model
+                .jacobian_blocks(y, pattern.stencil(), &mut self.jac_scratch)
+        };
         self.timing.jacobian_s += secs(t0.elapsed());
         match r {
             Ok(()) => Flow::Ok,
             Err(e) => Flow::Recoverable(e.to_string()),
         }
+    }
+
+    fn assemble(&mut self, y: &[f64]) -> Flow {
+        self.assemble_with(y, true)
     }
 
     fn fft_setup(&mut self, y: &[f64], jok: bool, gamma: f64) -> Result<bool, Flow> {
@@ -243,7 +252,9 @@ impl Problem for ModelProblem {
     }
 
     fn jtimes_setup(&mut self, _t: f64, y: &[f64]) -> Flow {
-        self.assemble(y)
+        // J v reads the blocks only; the compressed-column values (the preconditioner's)
+        // stay those of the last preconditioner set-up, as CVODE's `jok` assumes.
+        self.assemble_with(y, false)
     }
 
     fn jtimes(&mut self, v: &[f64], jv: &mut [f64]) -> Flow {
