@@ -576,6 +576,28 @@ unsafe fn install_custom_solver<P: NewtonMatrix>(ls: sys::SUNLinearSolver, data:
     ops.free = Some(ls_free);
 }
 
+/// The `n x n` CSC matrix with `nnz` entries and the Rust-implemented solver of `P` on it
+/// (see [`install_custom_solver`]); either is null if SUNDIALS could not create it (the
+/// caller stores both at once, so that its `Drop` frees what was made, then checks).
+///
+/// # Safety
+/// `ctx` must be a live context; `data` must point to a live `Shared<P>` that outlives the
+/// solver.
+unsafe fn new_custom_solver<P: NewtonMatrix>(
+    n: usize,
+    nnz: usize,
+    ctx: sys::SUNContext,
+    data: *mut c_void,
+) -> (sys::SUNMatrix, sys::SUNLinearSolver) {
+    let n = n as sys::sunindextype;
+    let mat = sys::SUNSparseMatrix(n, n, nnz as sys::sunindextype, sys::CSC_MAT as c_int, ctx);
+    let ls = sys::SUNLinSolNewEmpty(ctx);
+    if !ls.is_null() {
+        install_custom_solver::<P>(ls, data);
+    }
+    (mat, ls)
+}
+
 /// CVODE with its context, vectors, matrix and linear solver, all freed on drop.
 pub struct Cvode<P: Problem> {
     ctx: sys::SUNContext,
@@ -675,19 +697,10 @@ impl<P: Problem> Cvode<P> {
             }
             match linear {
                 Linear::Custom => {
-                    let nnz = row_idx.len() as sys::sunindextype;
-                    cv.mat = sys::SUNSparseMatrix(
-                        n as sys::sunindextype,
-                        n as sys::sunindextype,
-                        nnz,
-                        sys::CSC_MAT as c_int,
-                        cv.ctx,
-                    );
-                    cv.ls = sys::SUNLinSolNewEmpty(cv.ctx);
+                    (cv.mat, cv.ls) = new_custom_solver::<P>(n, row_idx.len(), cv.ctx, data);
                     if cv.mat.is_null() || cv.ls.is_null() {
                         return Err("creating the sparse matrix or linear solver failed".into());
                     }
-                    install_custom_solver::<P>(cv.ls, data);
                     check(
                         sys::CVodeSetLinearSolver(cv.mem, cv.ls, cv.mat),
                         "CVodeSetLinearSolver",
@@ -1078,13 +1091,10 @@ impl<P: DaeProblem> Ida<P> {
             if let Some(h0) = opts.initial_step {
                 check(sys::IDASetInitStep(ida.mem, h0), "IDASetInitStep")?;
             }
-            let nnz = row_idx.len() as sys::sunindextype;
-            ida.mat = sys::SUNSparseMatrix(len, len, nnz, sys::CSC_MAT as c_int, ida.ctx);
-            ida.ls = sys::SUNLinSolNewEmpty(ida.ctx);
+            (ida.mat, ida.ls) = new_custom_solver::<P>(n, row_idx.len(), ida.ctx, data);
             if ida.mat.is_null() || ida.ls.is_null() {
                 return Err("creating the sparse matrix or linear solver failed".into());
             }
-            install_custom_solver::<P>(ida.ls, data);
             check(
                 sys::IDASetLinearSolver(ida.mem, ida.ls, ida.mat),
                 "IDASetLinearSolver",
