@@ -210,21 +210,7 @@ fn cvode_resumed_by_sigterm_agrees_within_tolerance() {
     let ta = trace_without_timing(&a);
     let tb = trace_without_timing(&b);
     assert_eq!(ta.len(), tb.len());
-    let read = |p: PathBuf| -> Vec<f64> {
-        let mut r = csv::Reader::from_path(p).unwrap();
-        r.records()
-            .map(|x| x.unwrap()[3].parse::<f64>().unwrap())
-            .collect()
-    };
-    let (xa, xb) = (
-        read(a.join("snapshots/0060.csv")),
-        read(b.join("snapshots/0060.csv")),
-    );
-    let d = xa
-        .iter()
-        .zip(&xb)
-        .map(|(p, q)| (p - q).abs())
-        .fold(0.0, f64::max);
+    let d = max_snapshot_difference(&a, &b, "0060", 3);
     assert!(d < 1e-5, "final x differs by {d:e} after a resume");
 }
 
@@ -328,20 +314,22 @@ fn ida_resumed_agrees_within_tolerance() {
         trace_without_timing(&a).len(),
         trace_without_timing(&b).len()
     );
-    let read = |p: PathBuf| -> Vec<f64> {
-        let mut r = csv::Reader::from_path(p).unwrap();
+    let d = max_snapshot_difference(&a, &b, "0200", 5);
+    assert!(d < 1e-5, "final T differs by {d:e} after a resume");
+}
+
+/// Largest difference in column `col` of snapshot `name` between runs `a` and `b`.
+fn max_snapshot_difference(a: &Path, b: &Path, name: &str, col: usize) -> f64 {
+    let read = |dir: &Path| -> Vec<f64> {
+        let mut r = csv::Reader::from_path(dir.join(format!("snapshots/{name}.csv"))).unwrap();
         r.records()
-            .map(|x| x.unwrap()[5].parse::<f64>().unwrap())
+            .map(|x| x.unwrap()[col].parse::<f64>().unwrap())
             .collect()
     };
-    let (ta, tb) = (
-        read(a.join("snapshots/0200.csv")),
-        read(b.join("snapshots/0200.csv")),
-    );
-    let d = ta
-        .iter()
-        .zip(&tb)
+    let (va, vb) = (read(a), read(b));
+    assert_eq!(va.len(), vb.len());
+    va.iter()
+        .zip(&vb)
         .map(|(p, q)| (p - q).abs())
-        .fold(0.0, f64::max);
-    assert!(d < 1e-5, "final T differs by {d:e} after a resume");
+        .fold(0.0, f64::max)
 }
