@@ -517,6 +517,19 @@ fn check(ok: bool, key: &str, value: f64, allowed: &str) -> Result<(), SceneErro
 }
 
 impl Scene {
+    /// `linear` with `auto` replaced by the solver it stands for on this scene's lattice
+    /// and pattern ([`LinearSpec::automatic`]).
+    pub fn resolve_linear(&self, linear: LinearSpec) -> LinearSpec {
+        if linear != LinearSpec::Auto {
+            return linear;
+        }
+        let l = &self.lattice;
+        LinearSpec::automatic(
+            l.particles_per_side.pow(l.dim as u32),
+            self.surface_tension > 0.0,
+        )
+    }
+
     /// Checks every parameter against MODEL.md, before any work is done.
     pub fn validate(self) -> Result<ValidScene, SceneError> {
         let s = &self;
@@ -917,9 +930,7 @@ impl Scene {
             scene.solver.method = Method::Ida;
             scene.solver.linear = LinearSpec::Faer;
         }
-        if scene.solver.linear == LinearSpec::Auto {
-            scene.solver.linear = LinearSpec::automatic(lat.len(), scene.surface_tension > 0.0);
-        }
+        scene.solver.linear = scene.resolve_linear(scene.solver.linear);
         Ok(ValidScene {
             scene,
             output_times,
@@ -1095,19 +1106,12 @@ impl ValidScene {
         atol: Option<f64>,
         dt: Option<f64>,
     ) {
+        let linear = linear.map(|l| self.scene.resolve_linear(l));
         let sv = &mut self.scene.solver;
         assert!(method != Method::Ida, "IDA needs a scene with a fixed bath");
         sv.method = method;
         if let Some(l) = linear {
-            sv.linear = if l == LinearSpec::Auto {
-                let lat = &self.scene.lattice;
-                LinearSpec::automatic(
-                    lat.particles_per_side.pow(lat.dim as u32),
-                    self.scene.surface_tension > 0.0,
-                )
-            } else {
-                l
-            };
+            sv.linear = l;
         }
         if let Some(r) = rtol {
             assert!(r > 0.0 && r < 1.0);
