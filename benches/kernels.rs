@@ -17,11 +17,10 @@
 //! `2d_q1` is a 2D lattice with surface tension (the `2h` stencil).
 
 use criterion::{BatchSize, Bencher, BenchmarkId, Criterion, SamplingMode, Throughput};
-use demix::circulant::Circulant;
-use demix::initial::initial_state;
-use demix::jacobian::{JacScratch, Pattern, PointDerivs, Stencil};
-use demix::linsolve::SparseLu;
-use demix::model::{Model, Point, Scratch, CHUNK};
+use demix::newton::circulant::Circulant;
+use demix::newton::jacobian::{JacScratch, Pattern, PointDerivs, Stencil};
+use demix::newton::linsolve::SparseLu;
+use demix::physics::model::{Model, Point, Scratch, CHUNK};
 use rayon::prelude::*;
 use rustfft::num_complex::Complex64;
 use std::collections::{BTreeMap, BTreeSet};
@@ -201,12 +200,12 @@ fn build(lat: Lat) -> (Model, Vec<f64>) {
         .expect("bench scene parses")
         .validate()
         .expect("bench scene is valid");
-    let y = initial_state(&sc);
-    (Model::new(&sc), y)
+    let y = sc.initial_state();
+    (sc.model(), y)
 }
 
 fn weights(model: &Model, y: &[f64]) -> Vec<f64> {
-    demix::run::absolute_tolerances(model, y, ATOL)
+    demix::app::run::absolute_tolerances(model, y, ATOL)
         .iter()
         .zip(y)
         .map(|(a, y)| 1.0 / (RTOL * y.abs() + a))

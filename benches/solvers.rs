@@ -5,9 +5,8 @@
 //! [--linear faer,gmres,dense] [--no-rk4]`. Prints a markdown table. A benchmark, not a test:
 //! the numbers are this machine's, measured in one run.
 
-use demix::model::Model;
+use demix::app::study::{rk4_dt_max, solve, state_error, Setting};
 use demix::scene::{self, LinearSpec};
-use demix::study::{rk4_dt_max, solve, state_error, Setting};
 
 fn main() {
     let mut args: Vec<String> = std::env::args()
@@ -41,7 +40,7 @@ fn main() {
         .expect("scene parses")
         .validate()
         .expect("scene valid");
-    let model = Model::new(&sc);
+    let model = sc.model();
     let t_end = *sc.output_times().last().unwrap();
     eprintln!("{name}: {} particles, t_end {t_end}", model.particles());
     let reference = solve(

@@ -3,19 +3,20 @@
 //! Phys. Rev. E 72, 016714 (2005). `../shared/MODEL.md` (mirrored in the README) is the
 //! specification; each module names the section it implements.
 //!
-//! - [`scene`]: input, defaults and validation;
-//! - [`thermo`]: equations of state, coexistence, spinodal (sections 3, 7);
-//! - [`kernel`]: the Lucy kernel (section 2);
-//! - [`lattice`]: the periodic lattice and its neighbour graph (section 2);
-//! - [`model`]: right-hand side and invariants (sections 4, 5);
-//! - [`initial`]: the initial state (section 6);
-//! - [`rk4`], [`stability`]: the explicit integrator and its step limit;
-//! - [`jacobian`], [`linsolve`], [`implicit`], [`sundials`]: the analytic sparse Jacobian,
-//!   faer's sparse LU, and CVODE (the only module with `unsafe`);
-//! - [`circulant`]: the FFT inverse of the lattice-averaged Newton matrix (GMRES's
-//!   scalable preconditioner);
-//! - [`study`]: accuracy against cost;
-//! - [`output`], [`run`]: files and the run driver.
+//! The layers, from the bottom up (each imports only from those below it):
+//!
+//! - [`error`], [`number`]: typed errors and numbers as text;
+//! - [`physics`]: MODEL.md sections 2-6 (kernel, lattice, thermodynamics, pair fluxes,
+//!   surface tension, baths, the model and its invariants, the initial state), built from
+//!   typed parameters;
+//! - [`sundials`]: the safe wrapper of CVODE and IDA, the only module with `unsafe`;
+//! - [`newton`]: the Jacobian's pattern and values, faer's sparse LU, the FFT
+//!   block-circulant preconditioner;
+//! - [`integrate`]: RK4 and its stability limit, the model packaged for CVODE and IDA;
+//! - [`scene`]: the scene file, its defaults, `--set` overrides and validation, producing
+//!   the physics' parameters;
+//! - [`io`]: atomic files, trace, snapshots, pictures, checkpoints;
+//! - [`app`]: a run, the accuracy study, the paper's reproduction.
 
 #![warn(missing_docs)]
 // `unsafe` lives in the SUNDIALS wrapper alone.
@@ -25,25 +26,15 @@
 // Index loops mirror the sums of MODEL.md over particles and pairs.
 #![allow(clippy::needless_range_loop)]
 
-pub mod checkpoint;
-pub mod circulant;
+pub mod app;
 pub mod error;
-pub mod implicit;
-pub mod initial;
-pub mod jacobian;
-pub mod kernel;
-pub mod lattice;
-pub mod linsolve;
-pub mod model;
-pub mod output;
-pub mod reproduce;
-pub mod rk4;
-pub mod run;
+pub mod integrate;
+pub mod io;
+pub mod newton;
+pub mod number;
+pub mod physics;
 pub mod scene;
-pub mod stability;
-pub mod study;
 #[allow(unsafe_code)]
 pub mod sundials;
-pub mod thermo;
 
 pub use error::{Error, SceneError};

@@ -4,10 +4,12 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use clap::{Parser, Subcommand};
+use demix::app::{run, study};
 use demix::error::{Error, SceneError};
-use demix::output::fmt_f64;
+use demix::integrate::stability;
+use demix::number::fmt_f64;
+use demix::physics::thermo::Fluid;
 use demix::scene::{self, ValidScene};
-use demix::{model::Model, run, stability, study, thermo::Fluid};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::AtomicBool;
@@ -212,7 +214,7 @@ fn execute(cmd: Command) -> Result<(), Error> {
         }
         Command::Check { scene, set } => {
             let sc = load(scene.as_deref(), &set)?;
-            let model = Model::new(&sc);
+            let model = sc.model();
             let y = run::start_state(&sc, &model, None)?;
             let sp = stability::spectral_radius(&model, &y, run::POWER_ITERATIONS)
                 .map_err(|e| Error::Run(format!("stability estimate failed: {e}")))?;
@@ -292,7 +294,7 @@ fn execute(cmd: Command) -> Result<(), Error> {
             })?;
             std::fs::create_dir_all(&out)
                 .map_err(|e| Error::io(format!("creating {}", out.display()), e))?;
-            demix::output::write_atomic(
+            demix::io::output::write_atomic(
                 &out.join("study.csv"),
                 study::csv_text(&result).as_bytes(),
             )?;
@@ -303,7 +305,7 @@ fn execute(cmd: Command) -> Result<(), Error> {
             );
             study::plot(&result, &out.join("study.png"), &title)?;
             let table = study::markdown(&result);
-            demix::output::write_atomic(&out.join("study.md"), table.as_bytes())?;
+            demix::io::output::write_atomic(&out.join("study.md"), table.as_bytes())?;
             println!(
                 "reference: CVODE rtol 1e-12, {:.2} CPU s; agrees with RK4 at dt_max/4 to {:.1e} in x, {:.1e} in T; rk4_dt_max = {}\n",
                 result.reference_cpu_s,
@@ -327,13 +329,13 @@ fn execute(cmd: Command) -> Result<(), Error> {
                     "reproduce"
                 })
             });
-            let opts = demix::reproduce::Options {
+            let opts = demix::app::reproduce::Options {
                 out,
                 quick,
                 quiet,
                 interrupt: Some(interrupt_flag()?),
             };
-            let path = demix::reproduce::reproduce(&opts, &figures)?;
+            let path = demix::app::reproduce::reproduce(&opts, &figures)?;
             println!("{}", path.display());
             Ok(())
         }

@@ -4,10 +4,9 @@
 mod common;
 
 use common::{integrate, scene};
-use demix::initial::initial_state;
-use demix::model::Model;
-use demix::run::Stepper;
-use demix::stability::spectral_radius;
+use demix::app::run::Stepper;
+use demix::integrate::stability::spectral_radius;
+use demix::physics::model::Model;
 
 const TWO_BATHS: &str = r#"baths=[
     {"name": "cold", "shape": {"line": {"orientation": "horizontal", "at": 45}}, "temperature": 0.5, "rate": 10},
@@ -29,10 +28,10 @@ fn energy_balance_holds_for_rk4_and_cvode() {
         let mut set = vec![TWO_BATHS, "initial.temperature=1.0", "run.t_end=2000"];
         set.extend_from_slice(extra);
         let sc = scene(&set);
-        let model = Model::new(&sc);
+        let model = sc.model();
         assert_eq!(model.baths().len(), 2);
         assert_eq!(model.len(), model.state_len() + 2);
-        let y0 = initial_state(&sc);
+        let y0 = sc.initial_state();
         // The bath's first transient (T 1.0 -> 0.5) would take RK4's intermediate stages
         // below T = 0 at 0.8 of the stability limit: stability is not positivity.
         let dt = 0.2 * spectral_radius(&model, &y0, 2000).unwrap().rk4_dt_max;
@@ -81,8 +80,8 @@ fn held_temperature_approaches_the_target_as_the_rate_grows() {
             r#"baths=[{{"shape": {{"point": {{"position": [45, 45]}}}}, "temperature": 0.5, "rate": {rate}}}]"#
         );
         let sc = scene(&[&b, "initial.temperature=1.0", "surface_tension=0"]);
-        let model = Model::new(&sc);
-        let mut y = initial_state(&sc);
+        let model = sc.model();
+        let mut y = sc.initial_state();
         let mut st = Stepper::new(&sc, &model, &y, 0.0).unwrap();
         st.advance(&model, &mut y, 0.0, 300.0).unwrap();
         let i = model.baths()[0].members[0] as usize;
@@ -135,11 +134,11 @@ fn bath_scenes_are_validated() {
     let sc = parse(r#"[{"shape": {"line": {"orientation": "vertical", "at": 30, "width": 2}}, "temperature": 1},
                       {"shape": {"disk": {"center": [56.25, 56.25], "radius": 6.2}}, "temperature": 1}]"#)
         .unwrap();
-    let m = Model::new(&sc);
+    let m = sc.model();
     assert_eq!(m.baths()[0].members.len(), 32);
     assert_eq!(m.baths()[1].members.len(), 5);
     // No baths, no bath variables.
-    let none = Model::new(&scene(&[]));
+    let none = scene(&[]).model();
     assert!(none.baths().is_empty() && none.len() == none.state_len());
 }
 
@@ -159,8 +158,8 @@ fn bath_scene(mode: &str, rate: f64) -> demix::scene::ValidScene {
 }
 
 fn solve(sc: &demix::scene::ValidScene) -> (Model, Vec<f64>, Vec<f64>) {
-    let model = Model::new(sc);
-    let y0 = demix::run::start_state(sc, &model, None).unwrap();
+    let model = sc.model();
+    let y0 = demix::app::run::start_state(sc, &model, None).unwrap();
     let mut y = y0.clone();
     let mut st = Stepper::new(sc, &model, &y, 0.0).unwrap();
     st.advance(&model, &mut y, 0.0, 2000.0).unwrap();

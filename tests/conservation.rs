@@ -3,9 +3,8 @@
 mod common;
 
 use common::{integrate, linspace, scene};
-use demix::initial::initial_state;
-use demix::model::Model;
-use demix::stability::spectral_radius;
+use demix::integrate::stability::spectral_radius;
+use demix::physics::model::Model;
 
 fn dt_max(model: &Model, y: &[f64]) -> f64 {
     spectral_radius(model, y, 2000).unwrap().rk4_dt_max
@@ -15,8 +14,8 @@ fn dt_max(model: &Model, y: &[f64]) -> f64 {
 fn energy_and_mass_conserved_without_surface_tension() {
     // A quench that phase separates during the run: the state changes by O(1).
     let sc = scene(&["lattice.particles_per_side=24", "lattice.box=135"]);
-    let model = Model::new(&sc);
-    let mut y = initial_state(&sc);
+    let model = sc.model();
+    let mut y = sc.initial_state();
     let dt = 0.8 * dt_max(&model, &y);
     let obs = integrate(&model, &mut y, dt, &linspace(30_000.0, 30));
     let (first, last) = (obs[0], obs[obs.len() - 1]);
@@ -39,7 +38,7 @@ fn energy_and_mass_conserved_without_surface_tension() {
     // (2/D) 2 alpha n0 a Var(x_i).
     let x: Vec<f64> = y.iter().step_by(2).copied().collect();
     let mean = x.iter().sum::<f64>() / x.len() as f64;
-    let x0: Vec<f64> = initial_state(&sc).iter().step_by(2).copied().collect();
+    let x0: Vec<f64> = sc.initial_state().iter().step_by(2).copied().collect();
     let var = |v: &[f64]| v.iter().map(|a| (a - mean) * (a - mean)).sum::<f64>() / v.len() as f64;
     let f = model.fluid();
     let rise = (2.0 / 2.0) * 2.0 * f.alpha * f.n0 * f.a * (var(&x) - var(&x0));
@@ -59,8 +58,8 @@ fn energy_drift_with_surface_tension_shrinks_like_dt4() {
         "initial.noise=0.4",
         "initial.temperature=0.8",
     ]);
-    let model = Model::new(&sc);
-    let y0 = initial_state(&sc);
+    let model = sc.model();
+    let y0 = sc.initial_state();
     let dt0 = 0.8 * dt_max(&model, &y0);
     let mut drifts = Vec::new();
     for k in 0..3 {
@@ -95,9 +94,9 @@ fn entropy_never_decreases_with_surface_tension_and_soret() {
         "initial.temperature=0.7",
         "initial.noise=0.1",
     ]);
-    let model = Model::new(&sc);
+    let model = sc.model();
     assert!(model.terms().soret && model.terms().surface_tension);
-    let mut y = initial_state(&sc);
+    let mut y = sc.initial_state();
     let dt = 0.5 * dt_max(&model, &y);
     let obs = integrate(&model, &mut y, dt, &linspace(20_000.0, 40));
     for w in obs.windows(2) {
@@ -113,15 +112,15 @@ fn entropy_never_decreases_with_surface_tension_and_soret() {
 fn entropy_production_matches_the_rate_of_entropy_change() {
     // dS/dt reported from the pair sum equals the time derivative of sum_i S_i.
     let sc = scene(&["surface_tension=1", "initial.noise=0.3"]);
-    let model = Model::new(&sc);
-    let y0 = initial_state(&sc);
+    let model = sc.model();
+    let y0 = sc.initial_state();
     let mut s = model.scratch();
     let o = model.observe(&y0, &mut s).unwrap();
     let h = 0.01;
     let (mut yp, mut ym) = (y0.clone(), y0.clone());
     let dt = 0.5 * dt_max(&model, &y0);
     let _ = dt;
-    let mut rk = demix::rk4::Rk4::new(&model, h);
+    let mut rk = demix::integrate::rk4::Rk4::new(&model, h);
     rk.step(&model, &mut yp, h).unwrap();
     rk.step(&model, &mut ym, -h).unwrap();
     let sp = model.observe(&yp, &mut s).unwrap().entropy;

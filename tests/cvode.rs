@@ -3,15 +3,14 @@
 mod common;
 
 use common::{integrate, scene};
-use demix::initial::initial_state;
-use demix::model::{Model, Observables};
-use demix::run::Stepper;
+use demix::app::run::Stepper;
+use demix::integrate::stability::spectral_radius;
+use demix::physics::model::Observables;
 use demix::scene::ValidScene;
-use demix::stability::spectral_radius;
 
 /// Integrates with the scene's CVODE settings through `times`, observing at each.
 fn cvode(sc: &ValidScene, y: &mut [f64], times: &[f64]) -> Vec<Observables> {
-    let model = Model::new(sc);
+    let model = sc.model();
     let mut st = Stepper::new(sc, &model, y, 0.0).expect("CVODE set up");
     let mut s = model.scratch();
     let mut obs = vec![model.observe(y, &mut s).unwrap()];
@@ -43,7 +42,7 @@ fn cvode_conserves_energy_and_mass_without_surface_tension() {
             "lattice.particles_per_side=12",
             "lattice.box=67.5",
         ]));
-        let mut y = initial_state(&sc);
+        let mut y = sc.initial_state();
         let times: Vec<f64> = (1..=20)
             .map(|k| 10f64.powf(1.0 + 0.25 * k as f64))
             .collect();
@@ -81,8 +80,8 @@ fn cvode_agrees_with_rk4_to_1e_8() {
         ]);
         set.extend_from_slice(extra);
         let sc = scene(&set);
-        let model = Model::new(&sc);
-        let y0 = initial_state(&sc);
+        let model = sc.model();
+        let y0 = sc.initial_state();
         let t_end = 10_000.0;
         let mut yc = y0.clone();
         cvode(&sc, &mut yc, &[t_end]);
@@ -112,8 +111,8 @@ fn cvode_agrees_with_rk4_to_1e_8() {
 #[test]
 fn cvode_equilibrium_on_the_coexistence_curve() {
     let sc = scene(&with_cvode(&["solver.rtol=1e-8", "solver.atol=1e-12"]));
-    let model = Model::new(&sc);
-    let mut y = initial_state(&sc);
+    let model = sc.model();
+    let mut y = sc.initial_state();
     let obs = cvode(&sc, &mut y, &[1e3, 1e4, 1e5, 1e6]);
     let last = obs[4];
     assert!(
@@ -146,7 +145,7 @@ fn cvode_supercritical_and_surface_tension_equilibria() {
         "initial.temperature=1.1",
         "initial.noise=0.05",
     ]));
-    let mut y = initial_state(&sc);
+    let mut y = sc.initial_state();
     let obs = cvode(&sc, &mut y, &[1e6]);
     assert!(obs[1].x_max - obs[1].x_min < 1e-3 * (obs[0].x_max - obs[0].x_min));
     assert!(obs[1].t_max - obs[1].t_min < 1e-8);
@@ -157,10 +156,10 @@ fn cvode_supercritical_and_surface_tension_equilibria() {
         "solver.rtol=1e-8",
         "solver.atol=1e-12",
     ]));
-    let model = Model::new(&sc);
+    let model = sc.model();
     let f = *model.fluid();
     let lat = *model.lattice();
-    let mut y = initial_state(&sc);
+    let mut y = sc.initial_state();
     for i in 0..lat.len() {
         let x = if lat.coords(i)[1] < 8 { 0.8 } else { 0.2 };
         y[2 * i] = x;
@@ -186,7 +185,7 @@ fn unphysical_start_of_a_cvode_step_is_retried_not_reported() {
         "initial.noise=0.3",
         "solver.initial_step=1e4",
     ]));
-    let mut y = initial_state(&sc);
+    let mut y = sc.initial_state();
     let obs = cvode(&sc, &mut y, &[1e5]);
     assert!(obs[1].x_min > 0.0 && obs[1].x_max < 1.0 && obs[1].t_min > 0.0);
 }

@@ -3,15 +3,13 @@
 mod common;
 
 use common::{integrate, scene};
-use demix::initial::initial_state;
-use demix::model::Model;
-use demix::stability::spectral_radius;
+use demix::integrate::stability::spectral_radius;
 
 #[test]
 fn subcritical_quench_ends_on_the_coexistence_curve() {
     let sc = scene(&["initial.temperature=0.6"]);
-    let model = Model::new(&sc);
-    let mut y = initial_state(&sc);
+    let model = sc.model();
+    let mut y = sc.initial_state();
     let dt = 0.8 * spectral_radius(&model, &y, 2000).unwrap().rk4_dt_max;
     let obs = integrate(&model, &mut y, dt, &[1.0e5, 1.0e6]);
     let last = obs[2];
@@ -62,8 +60,8 @@ fn supercritical_mixture_stays_mixed() {
     // E1's temperature. Near T_c diffusion is slow (the Fickian coefficient goes as
     // T - 4 x (1 - x)), so the box-scale mode needs about 6e4 time units per e-fold.
     let sc = scene(&["initial.temperature=1.1", "initial.noise=0.05"]);
-    let model = Model::new(&sc);
-    let mut y = initial_state(&sc);
+    let model = sc.model();
+    let mut y = sc.initial_state();
     let dt = 0.8 * spectral_radius(&model, &y, 2000).unwrap().rk4_dt_max;
     let obs = integrate(&model, &mut y, dt, &[1.0e6]);
     let (first, last) = (obs[0], obs[1]);
@@ -78,10 +76,10 @@ fn surface_tension_equilibrium_has_uniform_mu_plus_mu_hat() {
     // Two flat stripes, A-rich below i_y = 8 and B-rich above: the interfaces relax in 1D,
     // without the slow coarsening a random start would go through first.
     let sc = scene(&["initial.temperature=0.7", "surface_tension=1"]);
-    let model = Model::new(&sc);
+    let model = sc.model();
     let lat = *model.lattice();
     let f = *model.fluid();
-    let mut y = initial_state(&sc);
+    let mut y = sc.initial_state();
     for i in 0..lat.len() {
         let x = if lat.coords(i)[1] < 8 { 0.8 } else { 0.2 };
         y[2 * i] = x;

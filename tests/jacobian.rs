@@ -4,9 +4,9 @@
 mod common;
 
 use common::scene;
-use demix::initial::SplitMix64;
-use demix::jacobian::{JacScratch, Pattern};
-use demix::model::Model;
+use demix::newton::jacobian::{JacScratch, Pattern};
+use demix::physics::initial::SplitMix64;
+use demix::physics::model::Model;
 
 /// A random physical state: x in (0.05, 0.95), T in (0.4, 1.4).
 fn random_state(model: &Model, seed: u64) -> Vec<f64> {
@@ -36,7 +36,7 @@ fn dense(p: &Pattern, v: &[f64]) -> Vec<Vec<f64>> {
 
 fn check(overrides: &[&str], expect_2h: bool) {
     let sc = scene(overrides);
-    let model = Model::new(&sc);
+    let model = sc.model();
     let pat = Pattern::new(&model);
     assert_eq!(pat.reaches_2h(), expect_2h);
     let mut s = JacScratch::new(&model, &pat);
@@ -137,12 +137,12 @@ fn jacobian_with_surface_tension_and_soret() {
 
 #[test]
 fn pattern_sizes() {
-    let m0 = Model::new(&scene(&[]));
+    let m0 = scene(&[]).model();
     let p0 = Pattern::new(&m0);
     // Within h: the particle and its 20 neighbours, 2x2 blocks.
     assert_eq!(p0.slots(), 21);
     assert_eq!(p0.nnz(), 256 * 21 * 4);
-    let m1 = Model::new(&scene(&["surface_tension=1"]));
+    let m1 = scene(&["surface_tension=1"]).model();
     let p1 = Pattern::new(&m1);
     assert!(p1.slots() > 21);
     assert_eq!(p1.full_slots(), 21);
@@ -154,13 +154,13 @@ fn sparse_lu_solves_the_newton_matrix() {
     // The residual of (I - gamma J) x = b, for gamma across the stiff range.
     for set in [&["surface_tension=0"][..], &["surface_tension=1"]] {
         let sc = scene(set);
-        let model = Model::new(&sc);
+        let model = sc.model();
         let pat = Pattern::new(&model);
         let mut s = JacScratch::new(&model, &pat);
         let mut jac = vec![0.0; pat.nnz()];
         let y = random_state(&model, 9);
         model.jacobian(&y, &pat, &mut jac, &mut s).unwrap();
-        let mut lu = demix::linsolve::SparseLu::new(&pat).unwrap();
+        let mut lu = demix::newton::linsolve::SparseLu::new(&pat).unwrap();
         let mut rng = SplitMix64::new(4);
         for gamma in [1e-2, 10.0, 1e4] {
             let mut m: Vec<f64> = jac.iter().map(|v| -gamma * v).collect();

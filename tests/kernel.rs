@@ -2,8 +2,8 @@
 
 mod common;
 
-use demix::kernel::Lucy;
-use demix::lattice::{Graph, Lattice};
+use demix::physics::kernel::Lucy;
+use demix::physics::lattice::{Graph, Lattice};
 use std::f64::consts::PI;
 
 /// Composite Simpson rule on [0, h] with 2000 intervals.

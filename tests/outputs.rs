@@ -2,10 +2,10 @@
 
 mod common;
 
-use demix::initial::{initial_state, SplitMix64};
-use demix::model::Model;
-use demix::output::{fmt_f64, read_snapshot, TRACE_COLUMNS};
-use demix::rk4::Rk4;
+use demix::integrate::rk4::Rk4;
+use demix::io::output::{read_snapshot, TRACE_COLUMNS};
+use demix::number::fmt_f64;
+use demix::physics::initial::SplitMix64;
 use demix::scene;
 use std::path::Path;
 use std::process::Command;
@@ -131,14 +131,14 @@ fn run_writes_scene_trace_snapshots_and_summary() {
     }
 
     // The snapshot reads back bit-identical to the state, which RK4 reproduces exactly.
-    let model = Model::new(&sc);
+    let model = sc.model();
     let y0 = read_snapshot(
         &out.join("snapshots/0000.csv"),
         model.lattice(),
         model.fluid(),
     )
     .unwrap();
-    assert_eq!(y0, initial_state(&sc));
+    assert_eq!(y0, sc.initial_state());
     let mut y = y0.clone();
     let mut rk = Rk4::new(&model, dt);
     let mut t0 = 0.0;

@@ -5,8 +5,7 @@
 mod common;
 
 use common::scene;
-use demix::model::Model;
-use demix::run::{start_state, Stepper};
+use demix::app::run::{start_state, Stepper};
 
 #[test]
 fn e12_widths_on_16x16_match_the_coexistence_curve() {
@@ -17,7 +16,7 @@ fn e12_widths_on_16x16_match_the_coexistence_curve() {
             "solver.rtol=1e-8",
             "solver.atol=1e-11",
         ]);
-        let model = Model::new(&sc);
+        let model = sc.model();
         let mut y = start_state(&sc, &model, None).unwrap();
         let mut st = Stepper::new(&sc, &model, &y, 0.0).unwrap();
         st.advance(&model, &mut y, 0.0, 1e6).unwrap();

@@ -4,16 +4,15 @@
 mod common;
 
 use common::scene;
-use demix::circulant::Circulant;
-use demix::initial::initial_state;
-use demix::jacobian::{JacScratch, Pattern, Stencil};
-use demix::model::Model;
-use demix::run::Stepper;
+use demix::app::run::Stepper;
+use demix::newton::circulant::Circulant;
+use demix::newton::jacobian::{JacScratch, Pattern, Stencil};
+use demix::physics::model::Model;
 use demix::scene::LinearSpec;
 
 /// A deterministic pseudo-random vector in [-1, 1].
 fn random(n: usize, seed: u64) -> Vec<f64> {
-    let mut r = demix::initial::SplitMix64::new(seed);
+    let mut r = demix::physics::initial::SplitMix64::new(seed);
     (0..n).map(|_| r.symmetric()).collect()
 }
 
@@ -75,8 +74,8 @@ fn fft_preconditioner_inverts_the_newton_matrix_of_a_uniform_state() {
     ];
     for over in cases {
         let sc = scene(over);
-        let model = Model::new(&sc);
-        let y = initial_state(&sc);
+        let model = sc.model();
+        let y = sc.initial_state();
         // gamma large enough that I - gamma J is far from I (stiff regime).
         for gamma in [10.0, 1e3] {
             let mut c = fft_inverse(&model, &y, gamma);
@@ -108,8 +107,8 @@ fn fft_preconditioner_clusters_the_spectrum_of_a_separated_state() {
         "solver.linear=gmres_fft",
         "run.t_end=40000",
     ]);
-    let model = Model::new(&sc);
-    let mut y = initial_state(&sc);
+    let model = sc.model();
+    let mut y = sc.initial_state();
     let mut st = Stepper::new(&sc, &model, &y, 0.0).unwrap();
     st.advance(&model, &mut y, 0.0, 4e4).unwrap();
     let xs: Vec<f64> = y.iter().step_by(2).copied().collect();
@@ -145,8 +144,8 @@ fn gmres_fft_agrees_with_the_direct_solver() {
         let mut o = base.to_vec();
         o.push(lin);
         let sc = scene(&o);
-        let model = Model::new(&sc);
-        let mut y = initial_state(&sc);
+        let model = sc.model();
+        let mut y = sc.initial_state();
         let m0: f64 = y.iter().step_by(2).sum();
         let mut st = Stepper::new(&sc, &model, &y, 0.0).unwrap();
         st.advance(&model, &mut y, 0.0, 2000.0).unwrap();
@@ -204,8 +203,8 @@ fn parallel_kernels_are_bit_identical_for_any_thread_count() {
         "solver.linear=gmres_fft",
         "run.t_end=3000",
     ]);
-    let model = Model::new(&sc);
-    let y0 = initial_state(&sc);
+    let model = sc.model();
+    let y0 = sc.initial_state();
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)

@@ -1,10 +1,8 @@
 //! Every built-in scene is valid and starts a physical run with its invariants intact.
 
-use demix::initial::initial_state;
-use demix::model::Model;
-use demix::rk4::Rk4;
+use demix::integrate::rk4::Rk4;
+use demix::integrate::stability::spectral_radius;
 use demix::scene::{self, BUILTIN_SCENES};
-use demix::stability::spectral_radius;
 
 #[test]
 fn catalogue_holds_the_paper_runs_and_quickstart() {
@@ -43,8 +41,8 @@ fn every_builtin_scene_validates_and_steps_physically() {
             !sc.scene().description.is_empty(),
             "{name} has a description"
         );
-        let model = Model::new(&sc);
-        let mut y = initial_state(&sc);
+        let model = sc.model();
+        let mut y = sc.initial_state();
         let mut s = model.scratch();
         let o0 = model.observe(&y, &mut s).unwrap();
         // A cold bath's first transient takes RK4's stages below T = 0 near the stability
@@ -82,12 +80,12 @@ fn every_builtin_scene_starts_with_cvode() {
         if sc.lattice().len() > 4096 {
             continue; // e4 (16384 particles) is covered by its 4096-particle siblings here.
         }
-        let model = Model::new(&sc);
-        let mut y = initial_state(&sc);
+        let model = sc.model();
+        let mut y = sc.initial_state();
         let mut s = model.scratch();
         let o0 = model.observe(&y, &mut s).unwrap();
         let t1 = 0.01 * sc.output_times().last().unwrap();
-        let mut st = demix::run::Stepper::new(&sc, &model, &y, 0.0).unwrap();
+        let mut st = demix::app::run::Stepper::new(&sc, &model, &y, 0.0).unwrap();
         st.advance(&model, &mut y, 0.0, t1)
             .unwrap_or_else(|e| panic!("{name}: {e}"));
         let o1 = model.observe(&y, &mut s).unwrap();

@@ -3,10 +3,9 @@
 mod common;
 
 use common::scene;
-use demix::initial::initial_state;
-use demix::model::Model;
-use demix::rk4::Rk4;
-use demix::stability::spectral_radius;
+use demix::integrate::rk4::Rk4;
+use demix::integrate::stability::spectral_radius;
+use demix::physics::model::Model;
 
 /// Runs RK4 at `dt` for `t_end`; true if it stayed physical.
 fn survives(model: &Model, y0: &[f64], dt: f64, t_end: f64) -> bool {
@@ -24,8 +23,8 @@ fn rk4_is_stable_below_the_estimate_and_unstable_above_it() {
         &["initial.temperature=1.1"],
     ] {
         let sc = scene(set);
-        let model = Model::new(&sc);
-        let y0 = initial_state(&sc);
+        let model = sc.model();
+        let y0 = sc.initial_state();
         let sp = spectral_radius(&model, &y0, 2000).unwrap();
         assert!(sp.converged_to < 1e-4);
         assert!(
@@ -42,8 +41,8 @@ fn rk4_is_stable_below_the_estimate_and_unstable_above_it() {
 #[test]
 fn unphysical_state_is_reported_with_particle_and_time() {
     let sc = scene(&[]);
-    let model = Model::new(&sc);
-    let y0 = initial_state(&sc);
+    let model = sc.model();
+    let y0 = sc.initial_state();
     let dt = 2.0 * spectral_radius(&model, &y0, 2000).unwrap().rk4_dt_max;
     let mut y = y0.clone();
     let (what, t) = Rk4::new(&model, dt)

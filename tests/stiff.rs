@@ -1,9 +1,9 @@
 //! Stiff and extreme scenes (data/scenes/stiff/): each finishes with its invariants intact,
 //! or stops with an error that names the cause. Never a silent wrong result.
 
-use demix::run::{run, RunOptions};
+use demix::app::run::{run, RunOptions};
+use demix::app::study::rk4_dt_max;
 use demix::scene::{self, BUILTIN_SCENES};
-use demix::study::rk4_dt_max;
 use std::path::Path;
 
 /// Every number in a CSV file is finite.

@@ -3,7 +3,7 @@
 mod common;
 
 use common::scene;
-use demix::study::{study, StudyOptions};
+use demix::app::study::{study, StudyOptions};
 use std::process::Command;
 
 #[test]

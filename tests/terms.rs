@@ -4,8 +4,7 @@
 mod common;
 
 use common::scene;
-use demix::initial::initial_state;
-use demix::model::{Model, Terms};
+use demix::physics::model::{Model, Terms};
 
 fn rhs(model: &Model, y: &[f64]) -> Vec<f64> {
     let mut dy = vec![0.0; y.len()];
@@ -29,7 +28,7 @@ const GENERAL: Terms = Terms {
 #[test]
 fn plain_form_equals_general_form_at_zero_coefficients() {
     let sc = scene(&["initial.noise=0.3"]);
-    let plain = Model::new(&sc);
+    let plain = sc.model();
     assert_eq!(
         plain.terms(),
         Terms {
@@ -37,35 +36,44 @@ fn plain_form_equals_general_form_at_zero_coefficients() {
             soret: false
         }
     );
-    let y = initial_state(&sc);
-    assert_close(&rhs(&plain, &y), &rhs(&Model::with_terms(&sc, GENERAL), &y));
+    let y = sc.initial_state();
+    assert_close(
+        &rhs(&plain, &y),
+        &rhs(&Model::with_terms(&sc.physics(), GENERAL), &y),
+    );
 }
 
 #[test]
 fn surface_form_equals_general_form_at_zero_soret() {
     let sc = scene(&["initial.noise=0.3", "surface_tension=0.7"]);
-    let m = Model::new(&sc);
+    let m = sc.model();
     assert!(m.terms().surface_tension && !m.terms().soret);
-    let y = initial_state(&sc);
-    assert_close(&rhs(&m, &y), &rhs(&Model::with_terms(&sc, GENERAL), &y));
+    let y = sc.initial_state();
+    assert_close(
+        &rhs(&m, &y),
+        &rhs(&Model::with_terms(&sc.physics(), GENERAL), &y),
+    );
 }
 
 #[test]
 fn soret_form_equals_general_form_at_zero_surface_tension() {
     let sc = scene(&["initial.noise=0.3", "transport.soret=0.05"]);
-    let m = Model::new(&sc);
+    let m = sc.model();
     assert!(!m.terms().surface_tension && m.terms().soret);
-    let y = initial_state(&sc);
-    assert_close(&rhs(&m, &y), &rhs(&Model::with_terms(&sc, GENERAL), &y));
+    let y = sc.initial_state();
+    assert_close(
+        &rhs(&m, &y),
+        &rhs(&Model::with_terms(&sc.physics(), GENERAL), &y),
+    );
 }
 
 #[test]
 fn each_term_changes_the_right_hand_side() {
     // The terms are not silently dropped: switching a coefficient on changes dy/dt.
-    let y = initial_state(&scene(&["initial.noise=0.3"]));
-    let base = rhs(&Model::new(&scene(&["initial.noise=0.3"])), &y);
+    let y = scene(&["initial.noise=0.3"]).initial_state();
+    let base = rhs(&scene(&["initial.noise=0.3"]).model(), &y);
     for extra in ["surface_tension=0.7", "transport.soret=0.05"] {
-        let m = Model::new(&scene(&["initial.noise=0.3", extra]));
+        let m = scene(&["initial.noise=0.3", extra]).model();
         let d = rhs(&m, &y);
         let diff = base
             .iter()

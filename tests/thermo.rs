@@ -1,7 +1,7 @@
 //! Equations of state, coexistence and spinodal (MODEL.md sections 3 and 7).
 
-use demix::initial::SplitMix64;
-use demix::thermo::Fluid;
+use demix::physics::initial::SplitMix64;
+use demix::physics::thermo::Fluid;
 
 fn fluids() -> Vec<Fluid> {
     vec![

@@ -5,10 +5,8 @@
 mod common;
 
 use common::{integrate, linspace, scene};
-use demix::initial::initial_state;
-use demix::model::Model;
-use demix::output::read_snapshot;
-use demix::run::{run, RunOptions, Stepper};
+use demix::app::run::{run, RunOptions, Stepper};
+use demix::io::output::read_snapshot;
 use demix::scene::LinearSpec;
 
 /// 10^3 particles, spacing 5.625 as in the paper's lattices, q = 0.5, quenched to T = 0.6.
@@ -26,13 +24,13 @@ fn cvode_with_the_fft_preconditioner_agrees_with_rk4_in_3d() {
     o.extend(["solver.rtol=1e-9", "solver.atol=1e-12"]);
     let sc = scene(&o);
     assert_eq!(sc.scene().solver.linear, LinearSpec::GmresFft);
-    let model = Model::new(&sc);
+    let model = sc.model();
     assert_eq!(model.graph().per, 80);
-    let y0 = initial_state(&sc);
+    let y0 = sc.initial_state();
     let mut y_cv = y0.clone();
     let mut st = Stepper::new(&sc, &model, &y_cv, 0.0).unwrap();
     st.advance(&model, &mut y_cv, 0.0, 3000.0).unwrap();
-    let dt = 0.5 * demix::study::rk4_dt_max(&sc).unwrap();
+    let dt = 0.5 * demix::app::study::rk4_dt_max(&sc).unwrap();
     let mut y_rk = y0.clone();
     let obs = integrate(&model, &mut y_rk, dt, &linspace(3000.0, 10));
     let dx = y_cv
@@ -73,7 +71,7 @@ fn a_3d_run_writes_snapshots_and_mid_plane_pictures_and_restarts_from_them() {
         quiet: true,
         ..Default::default()
     };
-    let model = Model::new(&sc);
+    let model = sc.model();
     run(sc.clone(), &opts).unwrap();
     let snaps = out.join("snapshots");
     let last = std::fs::read_dir(&snaps)

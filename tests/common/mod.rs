@@ -1,8 +1,8 @@
 //! Shared helpers of the integration tests.
 #![allow(dead_code)]
 
-use demix::model::{Model, Observables};
-use demix::rk4::Rk4;
+use demix::integrate::rk4::Rk4;
+use demix::physics::model::{Model, Observables};
 use demix::scene::{self, ValidScene};
 
 /// A small 2D scene (16x16, L = 90, so N0 = 9.49 as in E1-E4) with `overrides` applied.

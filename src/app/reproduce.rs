@@ -4,11 +4,12 @@
 //! Each run lives in `OUT/runs/<case>`; a finished case is reused, an interrupted one is
 //! resumed from its checkpoint, so the full set survives interruption.
 
+use crate::app::run::{self, RunOptions};
 use crate::error::Error;
-use crate::output::{fmt_f64, write_atomic};
-use crate::run::{self, RunOptions};
+use crate::io::output::write_atomic;
+use crate::number::fmt_f64;
+use crate::physics::thermo::Fluid;
 use crate::scene;
-use crate::thermo::Fluid;
 use serde_json::Value;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -84,7 +85,7 @@ impl Ctx<'_> {
             .and_then(|t| serde_json::from_str::<Value>(&t).ok())
             .filter(|v| v["status"] == "complete");
         if done.is_none() {
-            if dir.join(crate::checkpoint::FILE).is_file() {
+            if dir.join(crate::io::checkpoint::FILE).is_file() {
                 self.say(&format!("{name}: resuming"));
                 run::resume(&dir, true, self.opts.interrupt.clone())?;
             } else {

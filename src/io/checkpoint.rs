@@ -5,8 +5,8 @@
 //! refused before anything in the run's directory changes.
 
 use crate::error::Error;
-use crate::model::Observables;
-use crate::output::Counters;
+use crate::io::output::Counters;
+use crate::physics::model::Observables;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -99,7 +99,7 @@ impl Checkpoint {
     /// Writes the checkpoint into `dir` atomically.
     pub fn write(&self, dir: &Path) -> Result<(), Error> {
         let text = serde_json::to_string(self).expect("checkpoint serialises");
-        crate::output::write_atomic(&dir.join(FILE), text.as_bytes())
+        crate::io::output::write_atomic(&dir.join(FILE), text.as_bytes())
     }
 
     /// Reads and checks the checkpoint of `dir` against its `scene.json` text.

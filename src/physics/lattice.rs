@@ -4,7 +4,7 @@
 //! index `i = i_x + n i_y (+ n^2 i_z)`. Distances are minimum-image. The graph holds the
 //! ordered pairs `i != j` with `r_ij < h`, in compressed rows, built once per run.
 
-use crate::kernel::Lucy;
+use crate::physics::kernel::Lucy;
 
 /// A regular periodic lattice of `n^D` particles in a box of side `L`.
 #[derive(Clone, Copy, Debug, PartialEq)]

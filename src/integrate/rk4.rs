@@ -2,7 +2,7 @@
 //! cross-check of the implicit ones.
 
 use crate::error::Unphysical;
-use crate::model::{Model, Scratch};
+use crate::physics::model::{Model, Scratch};
 
 /// Work counters of an integration.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]

@@ -1,14 +1,14 @@
 //! A run: from a validated scene to its output directory.
 
-use crate::checkpoint::{self, Checkpoint, History};
 use crate::error::{Error, SceneError};
-use crate::implicit::{Algebra, DaeModel, ModelProblem};
-use crate::initial::initial_state;
-use crate::model::{Model, Observables};
-use crate::output::{self, fmt_f64, Counters, Trace};
-use crate::rk4::Rk4;
+use crate::integrate::implicit::{Algebra, DaeModel, ModelProblem};
+use crate::integrate::rk4::Rk4;
+use crate::integrate::stability::{spectral_radius, Spectral};
+use crate::io::checkpoint::{self, Checkpoint, History};
+use crate::io::output::{self, Counters, Trace};
+use crate::number::fmt_f64;
+use crate::physics::model::{Model, Observables};
 use crate::scene::{LinearSpec, Method, ValidScene};
-use crate::stability::{spectral_radius, Spectral};
 use crate::sundials::{Cvode, Ida, Linear, OneStep, Options};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
@@ -96,8 +96,8 @@ pub fn derived(scene: &ValidScene, model: &Model, spectral: &Spectral) -> Value 
 fn initial_state_spectrum(
     scene: &ValidScene,
     model: &Model,
-) -> Option<crate::stability::LatticeSpectrum> {
-    crate::stability::lattice_spectrum(model, &initial_state(scene)).ok()
+) -> Option<crate::integrate::stability::LatticeSpectrum> {
+    crate::integrate::stability::lattice_spectrum(model, &scene.initial_state()).ok()
 }
 
 /// Initial state of a run: the scene's, or a snapshot's.
@@ -112,7 +112,7 @@ pub fn start_state(
             y.resize(model.len(), 0.0); // the baths' heat counts from this start
             y
         }
-        None => initial_state(scene),
+        None => scene.initial_state(),
     };
     let mut y = y;
     // A fixed bath holds its particles at T* from the start.
@@ -452,7 +452,7 @@ pub fn absolute_tolerances(model: &Model, y0: &[f64], atol: f64) -> Vec<f64> {
 /// Runs a scene, writing every output into `opts.out`. Returns the summary.
 pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Value, Error> {
     refuse_existing(&opts.out, opts.force)?;
-    let model = Model::new(&scene);
+    let model = scene.model();
     let mut y = start_state(&scene, &model, opts.init.as_deref())?;
     let spectral = spectral_radius(&model, &y, POWER_ITERATIONS)
         .map_err(|e| Error::Refused(format!("stability estimate failed: {e}")))?;
@@ -541,7 +541,7 @@ pub fn resume(
         ))
     })?;
     let scene = crate::scene::parse(&scene_text, &[])?.validate()?;
-    let model = Model::new(&scene);
+    let model = scene.model();
     let cp = Checkpoint::read(dir, &scene_text, model.len())?;
     if cp.next_output > scene.output_times().len() {
         return Err(Error::Refused(format!(

@@ -6,9 +6,12 @@
 //! given and checks nothing again.
 
 use crate::error::SceneError;
-use crate::kernel::Lucy;
-use crate::lattice::Lattice;
-use crate::thermo::Fluid;
+use crate::physics::initial::{self, Energy, Initial};
+use crate::physics::kernel::Lucy;
+use crate::physics::lattice::Lattice;
+use crate::physics::model::{HeldBath, Model};
+use crate::physics::thermo::Fluid;
+use crate::physics::{Params, Transport};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -512,7 +515,7 @@ fn check(ok: bool, key: &str, value: f64, allowed: &str) -> Result<(), SceneErro
     if ok && value.is_finite() {
         Ok(())
     } else {
-        Err(SceneError::new(key, crate::output::fmt_f64(value), allowed))
+        Err(SceneError::new(key, crate::number::fmt_f64(value), allowed))
     }
 }
 
@@ -568,7 +571,7 @@ impl Scene {
                     "> 2 * overlap = {}: the kernel range h = overlap * box / n must stay below \
                      half the periodic box, or a particle would meet its own periodic image \
                      among its neighbours",
-                    crate::output::fmt_f64(2.0 * l.overlap)
+                    crate::number::fmt_f64(2.0 * l.overlap)
                 ),
             ));
         }
@@ -637,10 +640,10 @@ impl Scene {
         if i.stripes.is_none() && !(x_lo > 0.0 && x_hi < 1.0) {
             return Err(SceneError::new(
                 "initial.noise",
-                crate::output::fmt_f64(i.noise),
+                crate::number::fmt_f64(i.noise),
                 format!(
                     "small enough that x (1 +- 2 noise) stays in (0, 1) for mass_fraction {}",
-                    crate::output::fmt_f64(x)
+                    crate::number::fmt_f64(x)
                 ),
             ));
         }
@@ -659,12 +662,12 @@ impl Scene {
                 if !(a > 0.0 && b < 1.0) {
                     return Err(SceneError::new(
                         "initial.noise",
-                        crate::output::fmt_f64(i.noise),
+                        crate::number::fmt_f64(i.noise),
                         format!(
                             "small enough that the stripes [{}, {}] stay in (0, 1) when \
                              perturbed by x (1 +- noise)",
-                            crate::output::fmt_f64(lo),
-                            crate::output::fmt_f64(hi)
+                            crate::number::fmt_f64(lo),
+                            crate::number::fmt_f64(hi)
                         ),
                     ));
                 }
@@ -701,12 +704,12 @@ impl Scene {
                 if !(t_min > 0.0) {
                     return Err(SceneError::new(
                         "initial.energy_per_molecule",
-                        crate::output::fmt_f64(e),
+                        crate::number::fmt_f64(e),
                         format!(
                             "large enough that every particle starts with T > 0 (here the \
                              coldest would start at T = {}); need e > {}",
-                            crate::output::fmt_f64(t_min),
-                            crate::output::fmt_f64(-f.density * fluid.a * g_min)
+                            crate::number::fmt_f64(t_min),
+                            crate::number::fmt_f64(-f.density * fluid.a * g_min)
                         ),
                     ));
                 }
@@ -730,13 +733,13 @@ impl Scene {
         if t.soret != 0.0 && !(t.soret * t.soret * t_max <= 4.0 * t.diffusion * t.conductivity) {
             return Err(SceneError::new(
                 "transport.soret",
-                crate::output::fmt_f64(t.soret),
+                crate::number::fmt_f64(t.soret),
                 format!(
                     "|soret| <= sqrt(4 diffusion conductivity / T_max) = {} so that entropy \
                      cannot decrease (MODEL.md section 5, S0^2 T <= 4 D0 kappa at the initial \
                      T_max = {})",
-                    crate::output::fmt_f64((4.0 * t.diffusion * t.conductivity / t_max).sqrt()),
-                    crate::output::fmt_f64(t_max)
+                    crate::number::fmt_f64((4.0 * t.diffusion * t.conductivity / t_max).sqrt()),
+                    crate::number::fmt_f64(t_max)
                 ),
             ));
         }
@@ -788,7 +791,7 @@ impl Scene {
                     if !(tk > prev && tk <= r.t_end && tk.is_finite()) {
                         return Err(SceneError::new(
                             &format!("run.outputs[{k}]"),
-                            crate::output::fmt_f64(tk),
+                            crate::number::fmt_f64(tk),
                             "strictly increasing times in (0, t_end]",
                         ));
                     }
@@ -945,7 +948,7 @@ pub fn bath_members(
 ) -> Result<Vec<usize>, (String, String, String)> {
     let d = lat.dim;
     let dl = lat.spacing();
-    let fmt = crate::output::fmt_f64;
+    let fmt = crate::number::fmt_f64;
     let coords_ok = |k: &str, v: &[f64]| -> Result<(), (String, String, String)> {
         if v.len() != d || v.iter().any(|c| !c.is_finite()) {
             return Err((
@@ -1065,6 +1068,74 @@ impl ValidScene {
             f.delta,
             self.molecules_per_particle(),
             f.thermal_wavelength,
+        )
+    }
+
+    /// The physics of this scene: what [`Model::new`] is built from.
+    pub fn physics(&self) -> Params {
+        let s = &self.scene;
+        let lattice = self.lattice();
+        Params {
+            lattice,
+            kernel: self.kernel(),
+            fluid: self.fluid(),
+            transport: Transport {
+                diffusion: s.transport.diffusion,
+                soret: s.transport.soret,
+                conductivity: s.transport.conductivity,
+            },
+            surface_tension: s.surface_tension,
+            baths: s
+                .baths
+                .iter()
+                .enumerate()
+                .map(|(b, spec)| HeldBath {
+                    name: if spec.name.is_empty() {
+                        format!("bath{b}")
+                    } else {
+                        spec.name.clone()
+                    },
+                    members: bath_members(&lattice, &spec.shape)
+                        .expect("a valid scene's bath shapes are valid")
+                        .into_iter()
+                        .map(|i| i as u32)
+                        .collect(),
+                    target: spec.temperature,
+                    rate: spec.rate,
+                    fixed: spec.mode == BathMode::Fixed,
+                })
+                .collect(),
+        }
+    }
+
+    /// The model of this scene, with exactly the terms it needs.
+    pub fn model(&self) -> Model {
+        Model::new(&self.physics())
+    }
+
+    /// The initial state's parameters.
+    pub fn initial(&self) -> Initial {
+        let i = &self.scene.initial;
+        Initial {
+            mass_fraction: i.mass_fraction,
+            energy: match (i.temperature, i.energy_per_molecule) {
+                (Some(t), _) => Energy::Temperature(t),
+                (None, Some(e)) => Energy::PerMolecule(e),
+                (None, None) => unreachable!("a valid scene gives one of temperature or energy"),
+            },
+            noise: i.noise,
+            seed: i.seed,
+            stripes: i.stripes,
+        }
+    }
+
+    /// The scene's initial state (MODEL.md section 6), with its baths' heat variables.
+    pub fn initial_state(&self) -> Vec<f64> {
+        initial::initial_state(
+            &self.lattice(),
+            &self.fluid(),
+            &self.initial(),
+            self.scene.baths.len(),
         )
     }
 

@@ -10,8 +10,8 @@
 //! Unknowns are interleaved: `2 i` is `x_i`, `2 i + 1` is `U_i`.
 
 use crate::error::Unphysical;
-use crate::lattice::Lattice;
-use crate::model::{Model, Point, Scratch, CHUNK};
+use crate::physics::lattice::Lattice;
+use crate::physics::model::{Model, Point, Scratch, CHUNK};
 use rayon::prelude::*;
 
 /// Marks an entry the pattern does not hold (the `U` columns of particles beyond `h`).

@@ -2,10 +2,10 @@
 //! Newton-system linear algebra (faer sparse LU, or a faer-factored preconditioner for
 //! GMRES), with the time each part takes.
 
-use crate::circulant::Circulant;
-use crate::jacobian::{JacScratch, Pattern, Stencil};
-use crate::linsolve::SparseLu;
-use crate::model::{Model, Scratch};
+use crate::newton::circulant::Circulant;
+use crate::newton::jacobian::{JacScratch, Pattern, Stencil};
+use crate::newton::linsolve::SparseLu;
+use crate::physics::model::{Model, Scratch};
 use crate::sundials::{Flow, NewtonMatrix, Problem};
 use std::time::{Duration, Instant};
 

@@ -9,10 +9,10 @@
 //! computes no `B` terms.
 
 use crate::error::Unphysical;
-use crate::kernel::Lucy;
-use crate::lattice::{Graph, Lattice};
-use crate::scene::ValidScene;
-use crate::thermo::Fluid;
+use crate::physics::kernel::Lucy;
+use crate::physics::lattice::{Graph, Lattice};
+use crate::physics::thermo::Fluid;
+use crate::physics::Params;
 use rayon::prelude::*;
 
 /// Which optional terms a model carries.
@@ -150,23 +150,19 @@ fn select(terms: Terms) -> RhsFn {
 }
 
 impl Model {
-    /// The model of a scene, with exactly the terms the scene needs.
-    pub fn new(scene: &ValidScene) -> Self {
-        let s = scene.scene();
+    /// The model of `p`, with exactly the terms it needs.
+    pub fn new(p: &Params) -> Self {
         let terms = Terms {
-            surface_tension: s.surface_tension > 0.0,
-            soret: s.transport.soret != 0.0,
+            surface_tension: p.surface_tension > 0.0,
+            soret: p.transport.soret != 0.0,
         };
-        Self::with_terms(scene, terms)
+        Self::with_terms(p, terms)
     }
 
     /// The model with the given terms compiled in, whatever the coefficients (a term whose
     /// coefficient is zero then contributes zeros: the general form, for cross-checks).
-    pub fn with_terms(scene: &ValidScene, terms: Terms) -> Self {
-        let s = scene.scene();
-        let lattice = scene.lattice();
-        let kernel = scene.kernel();
-        let fluid = scene.fluid();
+    pub fn with_terms(p: &Params, terms: Terms) -> Self {
+        let (lattice, kernel, fluid) = (p.lattice, p.kernel, p.fluid);
         let graph = Graph::new(&lattice, &kernel);
         // MODEL.md section 4: c_ab = -q a_ab / integral(F), c = c_AA - 2 c_AB + c_BB.
         let a = fluid.a;
@@ -175,38 +171,19 @@ impl Model {
             a * (1.0 + fluid.delta),
             a * (1.0 - fluid.alpha),
         );
-        let c = -s.surface_tension * (a_aa - 2.0 * a_ab + a_bb) / kernel.integral_f();
+        let c = -p.surface_tension * (a_aa - 2.0 * a_ab + a_bb) / kernel.integral_f();
         Model {
             fluid,
             lattice,
             kernel,
             graph,
-            diffusion: s.transport.diffusion,
-            soret: s.transport.soret,
-            conductivity: s.transport.conductivity,
+            diffusion: p.transport.diffusion,
+            soret: p.transport.soret,
+            conductivity: p.transport.conductivity,
             mu_hat_coef: -fluid.n_mol * c,
             terms,
             rhs_fn: select(terms),
-            baths: s
-                .baths
-                .iter()
-                .enumerate()
-                .map(|(b, spec)| HeldBath {
-                    name: if spec.name.is_empty() {
-                        format!("bath{b}")
-                    } else {
-                        spec.name.clone()
-                    },
-                    members: crate::scene::bath_members(&lattice, &spec.shape)
-                        .expect("a valid scene's bath shapes are valid")
-                        .into_iter()
-                        .map(|i| i as u32)
-                        .collect(),
-                    target: spec.temperature,
-                    rate: spec.rate,
-                    fixed: spec.mode == crate::scene::BathMode::Fixed,
-                })
-                .collect(),
+            baths: p.baths.clone(),
         }
     }
 

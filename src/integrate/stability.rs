@@ -11,8 +11,8 @@
 //! result is an estimate, not a bound.
 
 use crate::error::Unphysical;
-use crate::initial::SplitMix64;
-use crate::model::Model;
+use crate::physics::initial::SplitMix64;
+use crate::physics::model::Model;
 
 /// Real-axis extent of the RK4 stability region: the root of `1 + z + z^2/2 + z^3/6 + z^4/24 = 1`
 /// in magnitude, `|z| = 2.785293563...`.
@@ -127,7 +127,7 @@ pub struct LatticeSpectrum {
 
 /// The lattice-averaged spectrum of the Jacobian at `y`.
 pub fn lattice_spectrum(model: &Model, y: &[f64]) -> Result<LatticeSpectrum, Unphysical> {
-    use crate::jacobian::{JacScratch, Stencil};
+    use crate::newton::jacobian::{JacScratch, Stencil};
     let pat = Stencil::new(model);
     let mut s = JacScratch::averaging(model, &pat);
     let mut blocks = vec![[0.0f64; 4]; pat.slots()];

@@ -3,7 +3,7 @@
 //!
 //! On the periodic lattice, averaging the Jacobian's 2x2 blocks over row particles for
 //! each lattice offset `o` (the frozen-coefficient approximation,
-//! [`crate::model::Model::averaged_blocks`]) gives an operator that commutes with lattice
+//! [`crate::physics::model::Model::averaged_blocks`]) gives an operator that commutes with lattice
 //! translations. Its Fourier symbol is the 2x2 matrix `S(k) = sum_o B_o e^{i k.o}` per
 //! wavevector, so `P = I - gamma J_avg` is inverted by one forward FFT, one 2x2 solve per
 //! wavevector and one inverse FFT: `O(N log N)` work and `O(N)` memory, independent of the

@@ -1,23 +1,13 @@
-//! Output files: number formatting, atomic writes, the trace, snapshots and pictures.
+//! Output files: atomic writes, the trace, snapshots and pictures.
 //!
 //! Every number is written in its shortest round-trip form, so it reads back bit-identical.
 //! Every file is written to a temporary name beside its target, synced, and renamed.
 
 use crate::error::Error;
-use crate::model::{Model, Observables};
+use crate::number::fmt_f64;
+use crate::physics::model::{Model, Observables};
 use std::io::Write;
 use std::path::Path;
-
-/// Shortest decimal that reads back to the same `f64` (Rust's float formatting is
-/// round-trip exact), in scientific form for very small or large magnitudes.
-pub fn fmt_f64(v: f64) -> String {
-    let a = v.abs();
-    if v == 0.0 || (1e-5..1e16).contains(&a) || !v.is_finite() {
-        format!("{v}")
-    } else {
-        format!("{v:e}")
-    }
-}
 
 /// Writes `bytes` to `path` atomically: temporary file, fsync, rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
@@ -269,8 +259,8 @@ pub fn write_snapshot_csv(path: &Path, model: &Model, y: &[f64]) -> Result<(), E
 /// with other fluid parameters (density, box, alpha, delta) is refused, not reinterpreted.
 pub fn read_snapshot(
     path: &Path,
-    lattice: &crate::lattice::Lattice,
-    fluid: &crate::thermo::Fluid,
+    lattice: &crate::physics::lattice::Lattice,
+    fluid: &crate::physics::thermo::Fluid,
 ) -> Result<Vec<f64>, Error> {
     let particles = lattice.len();
     let what = format!("reading snapshot {}", path.display());

@@ -1,12 +1,11 @@
 //! Accuracy against cost: one scene solved to its `t_end` by different integrators, each
 //! timed in process CPU seconds and compared with a reference final state.
 
+use crate::app::run::Stepper;
 use crate::error::Error;
-use crate::initial::initial_state;
-use crate::model::Model;
-use crate::run::Stepper;
+use crate::integrate::stability::spectral_radius;
+use crate::physics::model::Model;
 use crate::scene::{LinearSpec, Method, ValidScene};
-use crate::stability::spectral_radius;
 use serde_json::Value;
 
 /// One integrator setting of a study.
@@ -30,7 +29,7 @@ impl Setting {
     /// A short label, e.g. `cvode/faer rtol=1e-6`.
     pub fn label(&self) -> String {
         match self {
-            Setting::Rk4 { dt } => format!("rk4 dt={}", crate::output::fmt_f64(*dt)),
+            Setting::Rk4 { dt } => format!("rk4 dt={}", crate::number::fmt_f64(*dt)),
             Setting::Cvode { linear, rtol } => {
                 format!("cvode/{} rtol={:e}", linear.name(), rtol)
             }
@@ -50,7 +49,7 @@ pub struct Solve {
     /// Solver report (statistics, timing split).
     pub report: Value,
     /// Counters at the end.
-    pub counters: crate::output::Counters,
+    pub counters: crate::io::output::Counters,
     /// Total entropy at each output time (the initial one first).
     pub entropy: Vec<f64>,
     /// Energy at the start and the end.
@@ -91,8 +90,8 @@ pub fn configure(scene: &ValidScene, setting: &Setting) -> ValidScene {
 /// `setting`, observing the invariants at each output.
 pub fn solve(scene: &ValidScene, setting: &Setting) -> Result<Solve, Error> {
     let sc = configure(scene, setting);
-    let model = Model::new(&sc);
-    let mut y = initial_state(&sc);
+    let model = sc.model();
+    let mut y = sc.initial_state();
     let dt = match setting {
         Setting::Rk4 { dt } => *dt,
         Setting::Cvode { .. } => 0.0,
@@ -145,9 +144,9 @@ pub fn state_error(model: &Model, y: &[f64], reference: &[f64]) -> [f64; 4] {
 
 /// The largest stable RK4 step of the scene at its initial state.
 pub fn rk4_dt_max(scene: &ValidScene) -> Result<f64, Error> {
-    let model = Model::new(scene);
-    let y = initial_state(scene);
-    spectral_radius(&model, &y, crate::run::POWER_ITERATIONS)
+    let model = scene.model();
+    let y = scene.initial_state();
+    spectral_radius(&model, &y, crate::app::run::POWER_ITERATIONS)
         .map(|s| s.rk4_dt_max)
         .map_err(|e| Error::Run(format!("stability estimate failed: {e}")))
 }
@@ -262,7 +261,7 @@ pub fn study(
     opts: &StudyOptions,
     mut progress: impl FnMut(&str),
 ) -> Result<Study, Error> {
-    let model = Model::new(scene);
+    let model = scene.model();
     let dt_max = rk4_dt_max(scene)?;
     progress("reference: CVODE (faer or GMRES) at rtol 1e-12");
     let ref_linear = if model.particles() <= 16384 && !model.terms().surface_tension {
@@ -284,7 +283,7 @@ pub fn study(
         return Err(Error::Run(format!(
             "the reference is not trustworthy: CVODE at rtol 1e-12 and RK4 at dt = {} differ by \
              {:e} in x and {:e} in T at t_end (more than {:e}); shorten run.t_end or check the scene",
-            crate::output::fmt_f64(0.25 * dt_max),
+            crate::number::fmt_f64(0.25 * dt_max),
             e[0],
             e[2],
             opts.reference_agreement
@@ -399,7 +398,7 @@ pub fn study(
 pub fn csv_text(study: &Study) -> String {
     let f = |v: f64| {
         if v.is_finite() {
-            crate::output::fmt_f64(v)
+            crate::number::fmt_f64(v)
         } else {
             String::new()
         }

@@ -1,0 +1,5 @@
+//! What the command line runs: a run, the accuracy study and the paper's reproduction.
+
+pub mod reproduce;
+pub mod run;
+pub mod study;

@@ -1,0 +1,4 @@
+//! Files: atomic writes, the trace, snapshots, pictures and checkpoints.
+
+pub mod checkpoint;
+pub mod output;

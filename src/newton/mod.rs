@@ -1,0 +1,6 @@
+//! The Newton systems of the implicit integrators: the Jacobian's fixed pattern and its
+//! analytic values, faer's sparse LU, and the FFT block-circulant preconditioner.
+
+pub mod circulant;
+pub mod jacobian;
+pub mod linsolve;

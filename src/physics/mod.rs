@@ -1,0 +1,44 @@
+//! The physics of MODEL.md sections 2-6 and nothing else: the Lucy kernel, the periodic
+//! lattice and its neighbour graph, the van der Waals equations of state, the pair fluxes,
+//! surface tension, baths, the model's right-hand side and invariants, the initial state.
+//!
+//! Built from typed parameters ([`Params`]); it knows nothing of JSON, files or C.
+
+pub mod initial;
+pub mod kernel;
+pub mod lattice;
+pub mod model;
+pub mod thermo;
+
+use kernel::Lucy;
+use lattice::Lattice;
+use model::HeldBath;
+use thermo::Fluid;
+
+/// The transport constants of MODEL.md section 5.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Transport {
+    /// `D0`: `D_i = D0 x_i (1 - x_i)`.
+    pub diffusion: f64,
+    /// `S0`: `S_i = S0 x_i (1 - x_i)`; 0 in every published run.
+    pub soret: f64,
+    /// `kappa`: `C_ij = kappa (T_i^2 + T_j^2)`.
+    pub conductivity: f64,
+}
+
+/// Everything the discrete system of one run is made of: what [`model::Model::new`] takes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Params {
+    /// The periodic lattice.
+    pub lattice: Lattice,
+    /// The kernel, `h = overlap * spacing`.
+    pub kernel: Lucy,
+    /// The particle fluid.
+    pub fluid: Fluid,
+    /// `D0`, `S0`, `kappa`.
+    pub transport: Transport,
+    /// The `q` of MODEL.md section 4 (0: no surface tension).
+    pub surface_tension: f64,
+    /// Regions held at a temperature (empty: no bath code runs).
+    pub baths: Vec<HeldBath>,
+}
