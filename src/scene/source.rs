@@ -1,0 +1,88 @@
+//! Where a scene's text comes from (a file or the built-in catalogue), and how it becomes a
+//! [`Scene`]: JSON, `--set KEY=VALUE` overrides by dotted key, then deserialisation.
+
+use super::spec::Scene;
+use crate::error::SceneError;
+use serde_json::Value;
+
+include!(concat!(env!("OUT_DIR"), "/scenes.rs"));
+
+/// Where a scene came from: a built-in name or a file.
+pub fn load_text(name_or_path: &str) -> Result<String, SceneError> {
+    let path = std::path::Path::new(name_or_path);
+    if path.is_file() {
+        return std::fs::read_to_string(path)
+            .map_err(|e| SceneError::new("scene", name_or_path, format!("a readable file ({e})")));
+    }
+    let key = name_or_path.trim_end_matches(".json");
+    if let Some((_, text)) = BUILTIN_SCENES.iter().find(|(n, _)| *n == key) {
+        return Ok((*text).to_string());
+    }
+    Err(SceneError::new(
+        "scene",
+        name_or_path,
+        "a scene file or a built-in scene (see `demix scenes`)",
+    ))
+}
+
+/// Parses scene text, applies `KEY=VALUE` overrides by dotted path, and deserialises.
+pub fn parse(text: &str, overrides: &[String]) -> Result<Scene, SceneError> {
+    let mut value: Value = serde_json::from_str(text)
+        .map_err(|e| SceneError::new("scene", "(file)", format!("valid JSON ({e})")))?;
+    for o in overrides {
+        apply_override(&mut value, o)?;
+    }
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let key = e.path().to_string();
+        SceneError::new(&key, "(as given)", e.inner().to_string())
+    })
+}
+
+/// Sets `key.path=value` in a JSON tree. The value is read as JSON, else as a string.
+pub fn apply_override(root: &mut Value, assignment: &str) -> Result<(), SceneError> {
+    let Some((key, raw)) = assignment.split_once('=') else {
+        return Err(SceneError::new(
+            "--set",
+            assignment,
+            "KEY=VALUE with a dotted key, e.g. initial.temperature=0.95",
+        ));
+    };
+    let key = key.trim();
+    let value: Value =
+        serde_json::from_str(raw.trim()).unwrap_or_else(|_| Value::String(raw.trim().into()));
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(SceneError::new(
+            "--set",
+            assignment,
+            "a dotted key such as run.t_end",
+        ));
+    }
+    let mut node = root;
+    for p in &parts[..parts.len() - 1] {
+        let Value::Object(map) = node else {
+            return Err(SceneError::new(key, raw, "a key inside a section"));
+        };
+        node = map
+            .entry(p.to_string())
+            .or_insert_with(|| Value::Object(Default::default()));
+    }
+    let Value::Object(map) = node else {
+        return Err(SceneError::new(key, raw, "a key inside a section"));
+    };
+    let last = parts[parts.len() - 1].to_string();
+    // Giving one of the two initial-energy keys replaces the other.
+    if parts.len() == 2 && parts[0] == "initial" {
+        match last.as_str() {
+            "temperature" => {
+                map.remove("energy_per_molecule");
+            }
+            "energy_per_molecule" => {
+                map.remove("temperature");
+            }
+            _ => {}
+        }
+    }
+    map.insert(last, value);
+    Ok(())
+}

@@ -1,0 +1,436 @@
+//! The scene file's sections as serde structs, with MODEL.md section 1's defaults for what a
+//! file leaves out, and the choice that `solver.linear = auto` stands for.
+
+use crate::physics::lattice::Lattice;
+use serde::{Deserialize, Serialize};
+
+/// The lattice: `dim`, `particles_per_side`, `box`, `overlap` (`h = overlap * spacing`).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct LatticeSpec {
+    /// Space dimension, 2 or 3.
+    pub dim: usize,
+    /// Lattice side `n`; `n^D` particles.
+    pub particles_per_side: usize,
+    /// Periodic box side `L`, in molecular lengths.
+    #[serde(rename = "box")]
+    pub side: f64,
+    /// `s = h / spacing`.
+    pub overlap: f64,
+}
+
+impl LatticeSpec {
+    /// The lattice this section describes.
+    pub fn lattice(&self) -> Lattice {
+        Lattice {
+            dim: self.dim,
+            n: self.particles_per_side,
+            side: self.side,
+        }
+    }
+}
+
+impl Default for LatticeSpec {
+    fn default() -> Self {
+        LatticeSpec {
+            dim: 2,
+            particles_per_side: 64,
+            side: 360.0,
+            overlap: 2.5,
+        }
+    }
+}
+
+/// The van der Waals fluid: `density` (`n0`), `alpha`, `delta`, `thermal_wavelength`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct FluidSpec {
+    /// Reduced density `n0 = n0* b`.
+    pub density: f64,
+    /// `alpha = 1 - a_AB / a`.
+    pub alpha: f64,
+    /// `delta = (a_BB - a_AA)/(a_AA + a_BB)`.
+    pub delta: f64,
+    /// `lambda_c`, the thermal wavelength at `T = 1`.
+    pub thermal_wavelength: f64,
+}
+
+impl Default for FluidSpec {
+    fn default() -> Self {
+        FluidSpec {
+            density: 0.3,
+            alpha: 1.0,
+            delta: 0.0,
+            thermal_wavelength: 0.06,
+        }
+    }
+}
+
+/// Transport constants: `diffusion` (`D0`), `soret` (`S0`), `conductivity` (`kappa`).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct TransportSpec {
+    /// `D0`; argon-like 0.01.
+    pub diffusion: f64,
+    /// `S0`; 0 in every published run.
+    pub soret: f64,
+    /// `kappa`; argon-like 0.45.
+    pub conductivity: f64,
+}
+
+impl Default for TransportSpec {
+    fn default() -> Self {
+        TransportSpec {
+            diffusion: 0.01,
+            soret: 0.0,
+            conductivity: 0.45,
+        }
+    }
+}
+
+/// The initial state (MODEL.md section 6).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct InitialSpec {
+    /// Mean mass fraction of A.
+    pub mass_fraction: f64,
+    /// Uniform initial temperature (give this or `energy_per_molecule`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub temperature: Option<f64>,
+    /// Uniform energy per molecule, `U_i = N0 e` (give this or `temperature`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub energy_per_molecule: Option<f64>,
+    /// Relative amplitude of the uniform perturbation of `x_i`.
+    pub noise: f64,
+    /// Seed of the perturbation.
+    pub seed: u64,
+    /// Two mass fractions `[low, high]`: the lower half of the lattice (`i_y < n/2`) starts
+    /// at `low`, the upper half at `high`, each perturbed by `noise` (instead of the uniform
+    /// `mass_fraction`, which is then ignored). Flat interfaces, or states near x = 0 and 1.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stripes: Option<[f64; 2]>,
+}
+
+impl Default for InitialSpec {
+    fn default() -> Self {
+        InitialSpec {
+            mass_fraction: 0.5,
+            temperature: None,
+            energy_per_molecule: None,
+            noise: 0.002,
+            seed: 1,
+            stripes: None,
+        }
+    }
+}
+
+/// How many outputs, or at which times.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum Outputs {
+    /// This many output times after `t = 0`, spaced by `run.spacing`.
+    Count(usize),
+    /// These output times, increasing, in `(0, t_end]`.
+    Times(Vec<f64>),
+}
+
+/// Spacing of a counted set of outputs.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum Spacing {
+    /// Geometric from `first_output` to `t_end`.
+    Log,
+    /// Equal steps from `t_end / count` to `t_end`.
+    Linear,
+}
+
+/// The run: horizon and outputs.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunSpec {
+    /// Final time.
+    pub t_end: f64,
+    /// Output times after the initial one (which is always written).
+    pub outputs: Outputs,
+    /// Spacing of a counted set of outputs.
+    pub spacing: Spacing,
+    /// First output time for log spacing; default `t_end / 1000`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_output: Option<f64>,
+    /// How many outputs (the initial one included) also write snapshots and images.
+    pub snapshots: usize,
+    /// Write a checkpoint after every this many outputs.
+    pub checkpoint_outputs: usize,
+    /// Write a checkpoint after this many wall seconds, also between outputs.
+    pub checkpoint_seconds: f64,
+}
+
+impl Default for RunSpec {
+    fn default() -> Self {
+        RunSpec {
+            t_end: 10_000.0,
+            outputs: Outputs::Count(60),
+            spacing: Spacing::Log,
+            first_output: None,
+            snapshots: 5,
+            checkpoint_outputs: 1,
+            checkpoint_seconds: 300.0,
+        }
+    }
+}
+
+/// Integration method.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Classical fixed-step fourth-order Runge-Kutta (the paper's integrator).
+    Rk4,
+    /// SUNDIALS CVODE, BDF with Newton (issue 3).
+    Cvode,
+    /// SUNDIALS IDA, for fixed-temperature baths (issue 5).
+    Ida,
+}
+
+/// Linear solver of CVODE's Newton systems.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum LinearSpec {
+    /// faer sparse LU on the Jacobian's pattern (symbolic analysis once, numeric per update).
+    Faer,
+    /// SUNDIALS dense LU (small cross-checks only).
+    Dense,
+    /// SUNDIALS SPGMR, preconditioned by the faer LU of the within-h part of I - gamma J.
+    Gmres,
+    /// SUNDIALS SPGMR, matrix-free, preconditioned by the FFT inverse of the
+    /// lattice-averaged I - gamma J: the solver that scales to large lattices.
+    #[serde(rename = "gmres_fft")]
+    GmresFft,
+    /// Chosen by lattice size and pattern at validation ([`LinearSpec::automatic`]).
+    Auto,
+}
+
+/// Particles up to which `auto` chooses faer's sparse LU without surface tension (the
+/// `h` pattern); beyond, GMRES with the FFT preconditioner. Measured crossover (wall time
+/// of a quench to t = 2e4, README "Scaling"): between 10x10 and 12x12.
+pub const AUTO_DIRECT_MAX_PARTICLES: usize = 121;
+
+/// As [`AUTO_DIRECT_MAX_PARTICLES`], with surface tension (the wider `2h` pattern, whose
+/// LU fills sooner): measured between 8x8 and 10x10.
+pub const AUTO_DIRECT_MAX_PARTICLES_2H: usize = 81;
+
+impl LinearSpec {
+    /// The name a scene spells it with.
+    pub fn name(&self) -> &'static str {
+        match self {
+            LinearSpec::Faer => "faer",
+            LinearSpec::Dense => "dense",
+            LinearSpec::Gmres => "gmres",
+            LinearSpec::GmresFft => "gmres_fft",
+            LinearSpec::Auto => "auto",
+        }
+    }
+
+    /// The solver `auto` stands for on a lattice of `particles` with or without the `2h`
+    /// pattern of surface tension: faer's LU while its fill is affordable, the FFT-
+    /// preconditioned GMRES beyond.
+    pub fn automatic(particles: usize, reach_2h: bool) -> LinearSpec {
+        let max = if reach_2h {
+            AUTO_DIRECT_MAX_PARTICLES_2H
+        } else {
+            AUTO_DIRECT_MAX_PARTICLES
+        };
+        if particles <= max {
+            LinearSpec::Faer
+        } else {
+            LinearSpec::GmresFft
+        }
+    }
+
+    /// This solver with `auto` replaced by the one it stands for on `scene`'s lattice and
+    /// pattern ([`LinearSpec::automatic`]); any other solver as it is.
+    pub(crate) fn resolved(self, scene: &Scene) -> LinearSpec {
+        if self != LinearSpec::Auto {
+            return self;
+        }
+        let l = &scene.lattice;
+        LinearSpec::automatic(
+            l.particles_per_side.pow(l.dim as u32),
+            scene.surface_tension > 0.0,
+        )
+    }
+}
+
+/// Solver settings.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct SolverSpec {
+    /// Integration method.
+    pub method: Method,
+    /// RK4 step; default 0.8 of the estimated stability limit.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dt: Option<f64>,
+    /// Relative tolerance of the adaptive integrators.
+    pub rtol: f64,
+    /// Absolute tolerance, on the scaled state: applied as is to x (O(1)) and times
+    /// `N0 T` to U (O(N0 T)).
+    pub atol: f64,
+    /// CVODE: linear solver of the Newton systems.
+    pub linear: LinearSpec,
+    /// CVODE: largest BDF order, 1 to 5.
+    pub max_order: usize,
+    /// CVODE: most steps between two outputs.
+    pub max_steps: u64,
+    /// CVODE: first step; default CVODE's own estimate.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub initial_step: Option<f64>,
+    /// CVODE with GMRES: Krylov subspace dimension.
+    pub krylov_dim: usize,
+    /// CVODE: relative change of gamma = h beta_0 that triggers a new Newton matrix
+    /// (CVODE's default 0.3); larger reuses factorisations longer.
+    pub max_gamma_change: f64,
+    /// CVODE with GMRES: the preconditioner's factorisation is kept while gamma stays
+    /// within this factor of the gamma it was built with (and the Jacobian is current).
+    pub prec_gamma_ratio: f64,
+}
+
+impl Default for SolverSpec {
+    fn default() -> Self {
+        SolverSpec {
+            method: Method::Cvode,
+            dt: None,
+            rtol: 1e-6,
+            atol: 1e-9,
+            linear: LinearSpec::Auto,
+            max_order: 5,
+            max_steps: 500_000,
+            initial_step: None,
+            krylov_dim: 20,
+            max_gamma_change: 0.3,
+            prec_gamma_ratio: 4.0,
+        }
+    }
+}
+
+/// The region a bath holds.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(rename_all = "lowercase", deny_unknown_fields)]
+pub enum BathShape {
+    /// Whole lattice rows (`horizontal`, at a y) or columns (`vertical`, at an x),
+    /// `width` particles wide, centred on the row or column nearest `at`.
+    Line {
+        /// `horizontal` or `vertical`.
+        orientation: Orientation,
+        /// The coordinate of the line, in box units.
+        at: f64,
+        /// Rows or columns held.
+        #[serde(default = "one")]
+        width: usize,
+    },
+    /// The particle nearest `position`.
+    Point {
+        /// A position in the box.
+        position: Vec<f64>,
+    },
+    /// The particles with `min <= position <= max` in every coordinate.
+    Box {
+        /// Lower corner.
+        min: Vec<f64>,
+        /// Upper corner.
+        max: Vec<f64>,
+    },
+    /// The particles within `radius` (minimum image) of `center`.
+    Disk {
+        /// Centre.
+        center: Vec<f64>,
+        /// Radius.
+        radius: f64,
+    },
+}
+
+fn one() -> usize {
+    1
+}
+
+/// Orientation of a line bath.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum Orientation {
+    /// A row: constant y.
+    Horizontal,
+    /// A column: constant x.
+    Vertical,
+}
+
+/// How a bath holds its temperature.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum BathMode {
+    /// The paper's eq. 34: `lambda_g (T* - T_i)` added to `dU_i/dt`.
+    Penalty,
+    /// `T_i = T*` exactly (a differential-algebraic system, solved by IDA).
+    Fixed,
+}
+
+/// A region held at a temperature.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BathSpec {
+    /// A label for the trace column `heat_<name>`; default `bath<k>`.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub name: String,
+    /// The region: `{"line": {"orientation": "horizontal", "at": 180, "width": 1}}`,
+    /// `{"point": {"position": [180, 180]}}`, `{"box": {"min": [..], "max": [..]}}` or
+    /// `{"disk": {"center": [..], "radius": r}}`.
+    pub shape: BathShape,
+    /// Target temperature `T*`.
+    pub temperature: f64,
+    /// `penalty` or `fixed`.
+    #[serde(default = "penalty")]
+    pub mode: BathMode,
+    /// `lambda_g` of a penalty bath, energy per time per temperature.
+    #[serde(default = "default_rate")]
+    pub rate: f64,
+}
+
+fn penalty() -> BathMode {
+    BathMode::Penalty
+}
+
+fn default_rate() -> f64 {
+    10.0
+}
+
+/// A scene as written in its file, with MODEL.md's defaults for what it leaves out.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Short name; the default output dir is `runs/<name>`.
+    pub name: String,
+    /// One line on what the scene shows.
+    #[serde(default)]
+    pub description: String,
+    /// Lattice section.
+    #[serde(default)]
+    pub lattice: LatticeSpec,
+    /// Fluid section.
+    #[serde(default)]
+    pub fluid: FluidSpec,
+    /// Transport section.
+    #[serde(default)]
+    pub transport: TransportSpec,
+    /// The `q` of MODEL.md section 4.
+    #[serde(default)]
+    pub surface_tension: f64,
+    /// Initial state.
+    #[serde(default)]
+    pub initial: InitialSpec,
+    /// Regions held at a temperature (MODEL.md section 5, `bath_i`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub baths: Vec<BathSpec>,
+    /// Horizon and outputs.
+    #[serde(default)]
+    pub run: RunSpec,
+    /// Solver settings.
+    #[serde(default)]
+    pub solver: SolverSpec,
+}
