@@ -487,7 +487,7 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Value, Error> {
         if !dt.is_finite() {
             return Err(SceneError::new("solver.dt", fmt_f64(dt), "a finite step").into());
         }
-        scene.set_dt(dt);
+        scene = scene.with_dt(dt)?;
     }
     let info = derived(&scene, &model, &spectral);
     // Set up the integrator before touching the directory: a failure leaves it as it was.

@@ -2,10 +2,10 @@
 //! timed in process CPU seconds and compared with a reference final state.
 
 use crate::app::run::Stepper;
-use crate::error::Error;
+use crate::error::{Error, SceneError};
 use crate::integrate::stability::spectral_radius;
 use crate::physics::model::Model;
-use crate::scene::{LinearSpec, Method, ValidScene};
+use crate::scene::{LinearSpec, Method, SolverChange, ValidScene};
 use serde_json::Value;
 
 /// One integrator setting of a study.
@@ -70,26 +70,31 @@ impl Solve {
     }
 }
 
-/// The scene with `setting` applied.
-pub fn configure(scene: &ValidScene, setting: &Setting) -> ValidScene {
-    let mut s = scene.clone();
-    match setting {
-        Setting::Rk4 { dt } => s.set_solver(Method::Rk4, None, None, None, Some(*dt)),
-        Setting::Cvode { linear, rtol } => s.set_solver(
-            Method::Cvode,
-            Some(*linear),
-            Some(*rtol),
-            Some(rtol * 1e-3),
-            None,
-        ),
-    }
-    s
+/// The scene with `setting` applied (validated again).
+pub fn configure(scene: &ValidScene, setting: &Setting) -> Result<ValidScene, SceneError> {
+    let change = match setting {
+        Setting::Rk4 { dt } => SolverChange {
+            method: Method::Rk4,
+            linear: None,
+            rtol: None,
+            atol: None,
+            dt: Some(*dt),
+        },
+        Setting::Cvode { linear, rtol } => SolverChange {
+            method: Method::Cvode,
+            linear: Some(*linear),
+            rtol: Some(*rtol),
+            atol: Some(rtol * 1e-3),
+            dt: None,
+        },
+    };
+    scene.with_solver(&change)
 }
 
 /// Solves `scene` from its initial state through its output times to `t_end` with
 /// `setting`, observing the invariants at each output.
 pub fn solve(scene: &ValidScene, setting: &Setting) -> Result<Solve, Error> {
-    let sc = configure(scene, setting);
+    let sc = configure(scene, setting)?;
     let model = sc.model();
     let mut y = sc.initial_state();
     let dt = match setting {

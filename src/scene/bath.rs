@@ -136,3 +136,49 @@ fn disk(lat: &Lattice, center: &[f64], radius: f64) -> Result<Vec<usize>, ShapeE
         })
         .collect())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lattice() -> Lattice {
+        Lattice {
+            dim: 2,
+            n: 8,
+            side: 8.0,
+        }
+    }
+
+    #[test]
+    fn a_line_holds_whole_rows_and_a_point_one_particle() {
+        let lat = lattice();
+        let line = BathShape::Line {
+            orientation: Orientation::Horizontal,
+            at: 3.0,
+            width: 2,
+        };
+        let rows = bath_members(&lat, &line).unwrap();
+        assert_eq!(rows.len(), 16);
+        assert!(rows.iter().all(|&i| [3, 4].contains(&lat.coords(i)[1])));
+        let point = BathShape::Point {
+            position: vec![2.0, 5.0],
+        };
+        let p = bath_members(&lat, &point).unwrap();
+        assert_eq!(p.len(), 1);
+        assert_eq!(&lat.coords(p[0])[..2], &[2, 5]);
+    }
+
+    #[test]
+    fn an_invalid_field_names_its_bath() {
+        let disk = BathShape::Disk {
+            center: vec![1.0, 1.0],
+            radius: -1.0,
+        };
+        let e = bath_members(&lattice(), &disk).unwrap_err();
+        assert_eq!(e.key, "radius");
+        assert_eq!(
+            e.in_bath(2).to_string(),
+            "invalid scene: `baths[2].radius` = -1; allowed: >= 0"
+        );
+    }
+}

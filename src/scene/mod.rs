@@ -23,4 +23,4 @@ pub use spec::{
     Orientation, Outputs, RunSpec, Scene, SolverSpec, Spacing, TransportSpec,
     AUTO_DIRECT_MAX_PARTICLES, AUTO_DIRECT_MAX_PARTICLES_2H,
 };
-pub use valid::ValidScene;
+pub use valid::{SolverChange, ValidScene};

@@ -3,6 +3,7 @@
 
 use super::bath::bath_members;
 use super::spec::{BathMode, LinearSpec, Method, Scene};
+use crate::error::SceneError;
 use crate::physics::initial::{self, Energy, Initial};
 use crate::physics::kernel::Lucy;
 use crate::physics::lattice::Lattice;
@@ -10,11 +11,29 @@ use crate::physics::model::{HeldBath, Model};
 use crate::physics::thermo::Fluid;
 use crate::physics::{Params, Transport};
 
-/// A scene whose every parameter lies in MODEL.md's ranges.
+/// A scene whose every parameter lies in MODEL.md's ranges. It cannot be changed: a
+/// different setting makes a new scene that is validated again ([`ValidScene::with_dt`],
+/// [`ValidScene::with_solver`]).
 #[derive(Clone, Debug)]
 pub struct ValidScene {
     pub(super) scene: Scene,
     pub(super) output_times: Vec<f64>,
+}
+
+/// Solver settings that replace a valid scene's ([`ValidScene::with_solver`]); `None` keeps
+/// the scene's own.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolverChange {
+    /// Integration method.
+    pub method: Method,
+    /// Linear solver (`auto` is resolved as in the scene file).
+    pub linear: Option<LinearSpec>,
+    /// Relative tolerance.
+    pub rtol: Option<f64>,
+    /// Absolute tolerance.
+    pub atol: Option<f64>,
+    /// RK4 step.
+    pub dt: Option<f64>,
 }
 
 impl ValidScene {
@@ -143,39 +162,94 @@ impl ValidScene {
         }
     }
 
-    /// Replaces the RK4 step (after the stability estimate has been made).
-    pub fn set_dt(&mut self, dt: f64) {
-        self.scene.solver.dt = Some(dt);
+    /// This scene with the RK4 step `dt` (e.g. once the stability estimate has been made),
+    /// validated again.
+    pub fn with_dt(&self, dt: f64) -> Result<ValidScene, SceneError> {
+        let mut scene = self.scene.clone();
+        scene.solver.dt = Some(dt);
+        scene.validate()
     }
 
-    /// Replaces solver settings that keep the scene valid: a method other than IDA, a
-    /// linear solver (dense only where validation allows it), positive tolerances and step.
-    pub fn set_solver(
-        &mut self,
-        method: Method,
-        linear: Option<LinearSpec>,
-        rtol: Option<f64>,
-        atol: Option<f64>,
-        dt: Option<f64>,
-    ) {
-        let linear = linear.map(|l| l.resolved(&self.scene));
-        let sv = &mut self.scene.solver;
-        assert!(method != Method::Ida, "IDA needs a scene with a fixed bath");
-        sv.method = method;
-        if let Some(l) = linear {
+    /// This scene with `change`'s solver settings, validated again: the same checks and
+    /// the same resolution of `auto` (and of fixed baths to IDA) as a scene file gets.
+    pub fn with_solver(&self, change: &SolverChange) -> Result<ValidScene, SceneError> {
+        let mut scene = self.scene.clone();
+        let sv = &mut scene.solver;
+        sv.method = change.method;
+        if let Some(l) = change.linear {
             sv.linear = l;
         }
-        if let Some(r) = rtol {
-            assert!(r > 0.0 && r < 1.0);
+        if let Some(r) = change.rtol {
             sv.rtol = r;
         }
-        if let Some(a) = atol {
-            assert!(a > 0.0);
+        if let Some(a) = change.atol {
             sv.atol = a;
         }
-        if let Some(d) = dt {
-            assert!(d > 0.0);
+        if let Some(d) = change.dt {
             sv.dt = Some(d);
         }
+        scene.validate()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{parse, BUILTIN_SCENES};
+
+    fn builtin(name: &str) -> ValidScene {
+        let text = BUILTIN_SCENES.iter().find(|(n, _)| *n == name).unwrap().1;
+        parse(text, &[]).unwrap().validate().unwrap()
+    }
+
+    /// `with_dt` and `with_solver` validate again; that changes nothing else only because
+    /// validating a valid scene gives it back as it was.
+    #[test]
+    fn validating_a_valid_scene_again_changes_nothing() {
+        for (name, _) in BUILTIN_SCENES {
+            let sc = builtin(name);
+            let again = sc.scene().clone().validate().unwrap();
+            assert_eq!(again.scene(), sc.scene(), "{name}");
+            assert_eq!(again.output_times(), sc.output_times(), "{name}");
+        }
+    }
+
+    #[test]
+    fn with_dt_sets_the_step_and_checks_it() {
+        let sc = builtin("quickstart");
+        let dt = sc.with_dt(0.5).unwrap();
+        assert_eq!(dt.scene().solver.dt, Some(0.5));
+        assert_eq!(sc.scene().solver.dt, None, "the original is unchanged");
+        let e = sc.with_dt(0.0).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "invalid scene: `solver.dt` = 0; allowed: > 0"
+        );
+    }
+
+    #[test]
+    fn with_solver_resolves_auto_and_refuses_what_a_file_may_not_say() {
+        let sc = builtin("quickstart");
+        let change = SolverChange {
+            method: Method::Cvode,
+            linear: Some(LinearSpec::Auto),
+            rtol: Some(1e-8),
+            atol: None,
+            dt: None,
+        };
+        let c = sc.with_solver(&change).unwrap();
+        assert_ne!(c.scene().solver.linear, LinearSpec::Auto);
+        assert_eq!(c.scene().solver.rtol, 1e-8);
+        let ida = SolverChange {
+            method: Method::Ida,
+            ..change
+        };
+        let e = sc.with_solver(&ida).unwrap_err();
+        assert_eq!(e.key, "solver.method");
+        let bad_rtol = SolverChange {
+            rtol: Some(1.0),
+            ..change
+        };
+        assert_eq!(sc.with_solver(&bad_rtol).unwrap_err().key, "solver.rtol");
     }
 }
