@@ -1,0 +1,331 @@
+//! What the figures share: a case run (or reused, or resumed) from a shipped scene, the quick
+//! mode's reductions as overrides, the Table I runs, and a figure's CSV and PNG.
+
+use super::plot::{plot, Axis, Frame, Series};
+use super::summary_read::{self, Summary};
+use super::Options;
+use crate::app::run::{self, RunOptions};
+use crate::error::Error;
+use crate::io::output::write_atomic;
+use crate::number::fmt_f64;
+use crate::scene::{self, BathShape, Scene};
+use std::path::{Path, PathBuf};
+
+/// The lattice side of the quick mode's reduced runs.
+pub const QUICK_SIDE: usize = 16;
+/// The box of the quick mode's reduced runs (the paper's `N0 = 9.49` on a 16x16 lattice).
+pub const QUICK_BOX: f64 = 90.0;
+
+/// The shipped scenes of the paper's Table I, E1 to E9.
+const TABLE_I: [&str; 9] = ["e1", "e2", "e3", "e4", "e5", "e6", "e7", "e8", "e9"];
+
+/// A finished run: its summary and trace.
+pub struct Case {
+    /// The run's directory.
+    pub dir: PathBuf,
+    /// What the reproduction reads of its `summary.json`.
+    pub summary: Summary,
+    trace: Vec<Vec<f64>>,
+    header: Vec<String>,
+}
+
+impl Case {
+    /// Reads the finished run in `dir`.
+    fn read(dir: PathBuf) -> Result<Case, Error> {
+        let summary = summary_read::read(&dir)?;
+        let mut r =
+            csv::Reader::from_path(dir.join("trace.csv")).map_err(|e| Error::Run(e.to_string()))?;
+        let header: Vec<String> = r
+            .headers()
+            .map_err(|e| Error::Run(e.to_string()))?
+            .iter()
+            .map(String::from)
+            .collect();
+        let trace = r
+            .records()
+            .map(|rec| {
+                rec.map(|rec| rec.iter().map(|v| v.parse().unwrap_or(f64::NAN)).collect())
+                    .map_err(|e| Error::Run(e.to_string()))
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(Case {
+            dir,
+            summary,
+            trace,
+            header,
+        })
+    }
+
+    /// The trace column `name`, one value per output.
+    pub fn col(&self, name: &str) -> Vec<f64> {
+        let k = self
+            .header
+            .iter()
+            .position(|h| h == name)
+            .expect("trace column");
+        self.trace.iter().map(|r| r[k]).collect()
+    }
+
+    /// The number of outputs in the trace.
+    pub fn outputs(&self) -> usize {
+        self.trace.len()
+    }
+
+    /// The `x` of every particle in snapshot `k`.
+    pub fn snapshot_x(&self, k: usize) -> Result<Vec<f64>, Error> {
+        let p = self.dir.join("snapshots").join(format!("{k:04}.csv"));
+        let mut r =
+            csv::Reader::from_path(&p).map_err(|e| Error::Run(format!("{}: {e}", p.display())))?;
+        let h = r.headers().map_err(|e| Error::Run(e.to_string()))?.clone();
+        let cx = h
+            .iter()
+            .position(|c| c == "x")
+            .ok_or_else(|| Error::Run("no x column".into()))?;
+        r.records()
+            .map(|rec| {
+                rec.map_err(|e| Error::Run(e.to_string()))
+                    .and_then(|r| r[cx].parse::<f64>().map_err(|e| Error::Run(e.to_string())))
+            })
+            .collect()
+    }
+}
+
+/// The reproduction's options, and the cases run under them.
+pub struct Ctx<'a> {
+    /// The options of `demix reproduce`.
+    pub opts: &'a Options,
+}
+
+impl Ctx<'_> {
+    /// A progress line, unless quiet.
+    pub fn say(&self, m: &str) {
+        if !self.opts.quiet {
+            eprintln!("demix reproduce: {m}");
+        }
+    }
+
+    /// Runs (or reuses, or resumes) the shipped scene `base` with `sets` as case `name`.
+    pub fn case(&self, name: &str, base: &str, sets: &[String]) -> Result<Case, Error> {
+        let dir = self.opts.out.join("runs").join(name);
+        if !summary_read::is_complete(&dir) {
+            if dir.join(crate::io::checkpoint::FILE).is_file() {
+                self.say(&format!("{name}: resuming"));
+                run::resume(&dir, true, self.opts.interrupt.clone())?;
+            } else {
+                self.say(&format!("{name}: running"));
+                let sc = scene::parse(&scene::load_text(base)?, sets)?.validate()?;
+                let o = RunOptions {
+                    out: dir.clone(),
+                    force: true,
+                    init: None,
+                    quiet: true,
+                    interrupt: self.opts.interrupt.clone(),
+                };
+                run::run(sc, &o)?;
+            }
+        }
+        Case::read(dir)
+    }
+
+    /// The quick mode's reduction of a shipped scene's lattice to `QUICK_SIDE` and
+    /// `QUICK_BOX`; none in full mode.
+    pub fn reduced_lattice(&self) -> Vec<String> {
+        self.quick_lattice(QUICK_SIDE, QUICK_BOX)
+    }
+
+    /// Overrides to an `n`x`n` lattice in box `l` in quick mode; none in full mode.
+    pub fn quick_lattice(&self, n: usize, l: f64) -> Vec<String> {
+        if self.opts.quick {
+            lattice(n, l)
+        } else {
+            vec![]
+        }
+    }
+
+    /// The horizon of the long runs: 10^6 in quick mode, 2 10^6 in full.
+    pub fn t_end(&self) -> f64 {
+        if self.opts.quick {
+            1e6
+        } else {
+            2e6
+        }
+    }
+}
+
+/// Overrides to an `n`x`n` lattice in box `l`.
+pub fn lattice(n: usize, l: f64) -> Vec<String> {
+    vec![
+        format!("lattice.particles_per_side={n}"),
+        format!("lattice.box={l}"),
+    ]
+}
+
+/// The shipped scene `name`, as its file says.
+pub fn shipped(name: &str) -> Result<Scene, Error> {
+    Ok(scene::parse(&scene::load_text(name)?, &[])?)
+}
+
+/// The override that puts the baths of `sc` where they lie in a box `factor` times its own.
+pub fn scaled_baths(sc: &Scene, factor: f64) -> String {
+    let mut baths = sc.baths.clone();
+    for b in &mut baths {
+        match &mut b.shape {
+            BathShape::Line { at, .. } => *at *= factor,
+            BathShape::Point { position } => position.iter_mut().for_each(|c| *c *= factor),
+            BathShape::Box { min, max } => min
+                .iter_mut()
+                .chain(max.iter_mut())
+                .for_each(|c| *c *= factor),
+            BathShape::Disk { center, radius } => {
+                center.iter_mut().for_each(|c| *c *= factor);
+                *radius *= factor;
+            }
+        }
+    }
+    format!(
+        "baths={}",
+        serde_json::to_string(&baths).expect("baths serialise")
+    )
+}
+
+/// One run of Table I.
+pub struct TableRun {
+    /// The scene's name, `e1` to `e9`.
+    pub name: String,
+    /// Its initial temperature.
+    pub t_init: f64,
+    /// Its mean mass fraction.
+    pub x: f64,
+    /// The finished run.
+    pub case: Case,
+}
+
+/// Runs E1-E9 from their shipped scenes, with tight tolerances (so that the plateau's
+/// entropy is not lost in the integration error) and the quick mode's reductions.
+pub fn table1(cx: &Ctx) -> Result<Vec<TableRun>, Error> {
+    let mut runs = Vec::new();
+    for name in TABLE_I {
+        let sc = shipped(name)?;
+        let mut sets = cx.reduced_lattice();
+        sets.push(format!("run.t_end={}", cx.t_end()));
+        sets.push("run.outputs=50".into());
+        sets.push("run.first_output=10".into());
+        sets.push("run.snapshots=2".into());
+        sets.push("solver.rtol=1e-9".into());
+        sets.push("solver.atol=1e-12".into());
+        runs.push(TableRun {
+            name: name.to_string(),
+            t_init: sc.initial.temperature.unwrap_or(f64::NAN),
+            x: sc.initial.mass_fraction,
+            case: cx.case(name, name, &sets)?,
+        });
+    }
+    Ok(runs)
+}
+
+/// Creates the figure directory `OUT/name`.
+pub fn figure_dir(out: &Path, name: &str) -> Result<PathBuf, Error> {
+    let dir = out.join(name);
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(format!("creating {name}"), e))?;
+    Ok(dir)
+}
+
+/// Writes a figure's data as `dir/stem.csv` (`header`, then `rows`) and its plot as
+/// `dir/stem.png`.
+pub fn write_figure(
+    dir: &Path,
+    stem: &str,
+    header: &str,
+    rows: &[Vec<f64>],
+    frame: &Frame,
+    series: &[Series],
+) -> Result<(), Error> {
+    let mut s = String::from(header);
+    s.push('\n');
+    for r in rows {
+        s.push_str(&r.iter().map(|v| fmt_f64(*v)).collect::<Vec<_>>().join(","));
+        s.push('\n');
+    }
+    write_atomic(&dir.join(format!("{stem}.csv")), s.as_bytes())?;
+    plot(&dir.join(format!("{stem}.png")), frame, series)
+}
+
+/// The frame of a histogram plot titled `title`.
+pub fn histogram_frame(title: &str) -> Frame<'_> {
+    Frame::new(
+        title,
+        Axis::linear("x"),
+        Axis::linear("fraction of particles"),
+    )
+}
+
+/// Histograms of `x` (50 bins on [0, 1]), as CSV rows `key, x, fraction` and plot series.
+#[derive(Default)]
+pub struct Histograms {
+    /// `key, bin centre, fraction of particles`.
+    pub rows: Vec<Vec<f64>>,
+    /// One line per histogram.
+    pub series: Vec<Series>,
+}
+
+impl Histograms {
+    /// Adds the histogram of `x` under `key` (the first CSV column) and `label`.
+    pub fn add(&mut self, key: f64, label: String, x: &[f64]) {
+        let h = histogram(x, 50);
+        for (b, v) in &h {
+            self.rows.push(vec![key, *b, *v]);
+        }
+        self.series.push(Series::line(label, h));
+    }
+}
+
+/// The fraction of `x` in each of `bins` equal bins on [0, 1], at the bin centres.
+fn histogram(x: &[f64], bins: usize) -> Vec<(f64, f64)> {
+    let mut h = vec![0.0; bins];
+    for &v in x {
+        let k = ((v * bins as f64) as usize).min(bins - 1);
+        h[k] += 1.0;
+    }
+    h.iter()
+        .enumerate()
+        .map(|(k, c)| ((k as f64 + 0.5) / bins as f64, c / x.len() as f64))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_i_scenes_give_temperature_and_mass_fraction() {
+        for name in TABLE_I {
+            let sc = shipped(name).unwrap();
+            assert!(sc.description.starts_with("Paper Table I"), "{name}");
+            assert!(sc.initial.temperature.is_some(), "{name}");
+        }
+    }
+
+    #[test]
+    fn scaled_baths_move_with_the_box() {
+        let sc = shipped("fig12").unwrap();
+        let text = scene::load_text("fig12").unwrap();
+        let half = scene::parse(&text, &[scaled_baths(&sc, 0.5)]).unwrap();
+        assert_eq!(
+            half.baths[0].shape,
+            BathShape::Point {
+                position: vec![90.0, 90.0]
+            }
+        );
+        assert_eq!(half.baths[0].temperature, sc.baths[0].temperature);
+        assert_eq!(half.baths[0].mode, sc.baths[0].mode);
+    }
+
+    #[test]
+    fn histogram_fractions_sum_to_one() {
+        let h = histogram(&[0.0, 0.01, 0.5, 0.999, 1.0], 50);
+        assert_eq!(h.len(), 50);
+        assert!((h.iter().map(|p| p.1).sum::<f64>() - 1.0).abs() < 1e-15);
+        assert_eq!(h[0], (0.01, 0.4));
+        assert_eq!(h[49].1, 0.4);
+    }
+}

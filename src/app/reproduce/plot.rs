@@ -1,0 +1,224 @@
+//! Line and marker plots as PNG (plotters), the one plotting helper of the reproduction.
+
+use crate::error::Error;
+use std::path::Path;
+
+/// How a series is drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Style {
+    /// A line through the points, in order.
+    Line,
+    /// A filled circle at each point.
+    Markers,
+    /// A line and a circle at each point (the legend shows the line).
+    LineAndMarkers,
+}
+
+/// One series of a plot.
+pub struct Series {
+    /// Legend label.
+    pub label: String,
+    /// Points `(x, y)`; non-finite ones, and non-positive ones on a log axis, are skipped.
+    pub points: Vec<(f64, f64)>,
+    /// How it is drawn.
+    pub style: Style,
+}
+
+impl Series {
+    /// A line through `points`.
+    pub fn line(label: impl Into<String>, points: Vec<(f64, f64)>) -> Series {
+        Series {
+            label: label.into(),
+            points,
+            style: Style::Line,
+        }
+    }
+
+    /// A circle at each of `points`.
+    pub fn markers(label: impl Into<String>, points: Vec<(f64, f64)>) -> Series {
+        Series {
+            label: label.into(),
+            points,
+            style: Style::Markers,
+        }
+    }
+}
+
+/// One axis of a plot.
+pub struct Axis<'a> {
+    /// The axis description.
+    pub label: &'a str,
+    /// Logarithmic scale.
+    pub log: bool,
+    /// The range shown; `None`: from the data (the y range padded by 5 % when linear).
+    pub range: Option<(f64, f64)>,
+}
+
+impl<'a> Axis<'a> {
+    /// A linear axis with its range from the data.
+    pub fn linear(label: &'a str) -> Axis<'a> {
+        Axis {
+            label,
+            log: false,
+            range: None,
+        }
+    }
+
+    /// A logarithmic axis with its range from the data.
+    pub fn log(label: &'a str) -> Axis<'a> {
+        Axis {
+            label,
+            log: true,
+            range: None,
+        }
+    }
+}
+
+/// What surrounds the series: title, axes, picture size and fonts.
+pub struct Frame<'a> {
+    /// Caption above the chart.
+    pub title: &'a str,
+    /// Horizontal axis.
+    pub x: Axis<'a>,
+    /// Vertical axis.
+    pub y: Axis<'a>,
+    /// Picture size in pixels.
+    pub size: (u32, u32),
+    /// Caption font size.
+    pub caption_size: u32,
+    /// Margin around the chart, in pixels.
+    pub margin: u32,
+    /// Heights of the x and y label areas, in pixels.
+    pub label_areas: (u32, u32),
+    /// Tick labels of the y axis; `None`: plotters' default.
+    pub y_ticks: Option<&'a dyn Fn(&f64) -> String>,
+}
+
+impl<'a> Frame<'a> {
+    /// An 800 x 520 frame with linear axes from the data.
+    pub fn new(title: &'a str, x: Axis<'a>, y: Axis<'a>) -> Frame<'a> {
+        Frame {
+            title,
+            x,
+            y,
+            size: (800, 520),
+            caption_size: 20,
+            margin: 12,
+            label_areas: (40, 70),
+            y_ticks: None,
+        }
+    }
+}
+
+/// Whether `p` can be drawn on the frame's axes.
+fn drawable(frame: &Frame, p: (f64, f64)) -> bool {
+    p.0.is_finite() && p.1.is_finite() && (!frame.x.log || p.0 > 0.0) && (!frame.y.log || p.1 > 0.0)
+}
+
+/// The ranges shown: the axes' own, or those of the drawable points.
+fn ranges(frame: &Frame, series: &[Series]) -> ((f64, f64), (f64, f64)) {
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for &p in series.iter().flat_map(|s| s.points.iter()) {
+        if !drawable(frame, p) {
+            continue;
+        }
+        x0 = x0.min(p.0);
+        x1 = x1.max(p.0);
+        y0 = y0.min(p.1);
+        y1 = y1.max(p.1);
+    }
+    if !(x1 > x0) {
+        x1 = x0 + 1.0;
+    }
+    if !(y1 > y0) {
+        y1 = y0 + 1.0;
+    }
+    let pad = if frame.y.log { 0.0 } else { 0.05 * (y1 - y0) };
+    (
+        frame.x.range.unwrap_or((x0, x1)),
+        frame.y.range.unwrap_or((y0 - pad, y1 + pad)),
+    )
+}
+
+/// Draws `series` in `frame` to the PNG `path` (written to a temporary file, then renamed).
+pub fn plot(path: &Path, frame: &Frame, series: &[Series]) -> Result<(), Error> {
+    use plotters::prelude::*;
+    let ((x0, x1), (y0, y1)) = ranges(frame, series);
+    let tmp = path.with_extension("tmp.png");
+    let draw = || -> Result<(), Box<dyn std::error::Error>> {
+        let root = BitMapBackend::new(&tmp, frame.size).into_drawing_area();
+        root.fill(&WHITE)?;
+        let mut b = ChartBuilder::on(&root);
+        b.caption(frame.title, ("sans-serif", frame.caption_size))
+            .margin(frame.margin)
+            .x_label_area_size(frame.label_areas.0)
+            .y_label_area_size(frame.label_areas.1);
+        macro_rules! body {
+            ($chart:ident) => {{
+                let mut mesh = $chart.configure_mesh();
+                mesh.x_desc(frame.x.label).y_desc(frame.y.label);
+                if let Some(f) = frame.y_ticks {
+                    mesh.y_label_formatter(f);
+                }
+                mesh.draw()?;
+                for (k, s) in series.iter().enumerate() {
+                    let color = Palette99::pick(k).to_rgba();
+                    let p: Vec<(f64, f64)> = s
+                        .points
+                        .iter()
+                        .copied()
+                        .filter(|&q| (!frame.x.log || q.0 > 0.0) && (!frame.y.log || q.1 > 0.0))
+                        .collect();
+                    if s.style == Style::Markers {
+                        $chart
+                            .draw_series(p.iter().map(|&q| Circle::new(q, 4, color.filled())))?
+                            .label(s.label.clone())
+                            .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+                        continue;
+                    }
+                    $chart
+                        .draw_series(LineSeries::new(p.clone(), color.stroke_width(2)))?
+                        .label(s.label.clone())
+                        .legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                        });
+                    if s.style == Style::LineAndMarkers {
+                        $chart.draw_series(p.iter().map(|&q| Circle::new(q, 4, color.filled())))?;
+                    }
+                }
+                $chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.8))
+                    .border_style(BLACK)
+                    .draw()?;
+            }};
+        }
+        match (frame.x.log, frame.y.log) {
+            (false, false) => {
+                let mut chart = b.build_cartesian_2d(x0..x1, y0..y1)?;
+                body!(chart);
+            }
+            (true, false) => {
+                let mut chart = b.build_cartesian_2d((x0..x1).log_scale(), y0..y1)?;
+                body!(chart);
+            }
+            (false, true) => {
+                let mut chart = b.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?;
+                body!(chart);
+            }
+            (true, true) => {
+                let mut chart = b.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())?;
+                body!(chart);
+            }
+        }
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| Error::Run(format!("drawing {}: {e}", path.display())))?;
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(format!("writing {}", path.display()), e))
+}
