@@ -294,8 +294,8 @@ impl Stepper {
             Stepper::Rk4(rk) => rk
                 .advance_from(model, y, t0, t1, first, pause)
                 .map_err(|(what, t)| Error::Unphysical { what, t }),
-            Stepper::Cvode(cv) => step_until(cv.as_mut(), y, t1, pause, "CVODE"),
-            Stepper::Ida(ida) => step_until(ida.as_mut(), y, t1, pause, "IDA"),
+            Stepper::Cvode(cv) => step_until(cv.as_mut(), y, t1, pause),
+            Stepper::Ida(ida) => step_until(ida.as_mut(), y, t1, pause),
         }
     }
 
@@ -393,9 +393,8 @@ fn step_until(
     y: &mut [f64],
     t1: f64,
     pause: &mut dyn FnMut() -> bool,
-    name: &str,
 ) -> Result<Option<(f64, u64)>, Error> {
-    let fail = |f: crate::sundials::Failure| Error::Run(f.to_string().replacen("CVODE", name, 1));
+    let fail = |f: crate::sundials::Failure| Error::Run(f.to_string());
     while it.time() < t1 {
         let t = it.one_step(t1).map_err(fail)?;
         if t < t1 && pause() {

@@ -1,0 +1,173 @@
+//! The SUNDIALS objects an integrator owns, each freeing itself on drop: the context, the
+//! serial vectors, the matrix and the linear solver. Whoever holds them must drop them
+//! before the context they were made in (the integrator's field order does so).
+
+use super::callbacks::err_handler;
+use super::flags::{check, created, SetupError};
+use std::ffi::c_void;
+use std::ptr;
+use sundials_sys as sys;
+
+/// A SUNDIALS context whose error messages go to the callbacks' shared state, not stderr.
+pub(super) struct Context(sys::SUNContext);
+
+impl Context {
+    /// A context reporting to the `Shared<P>` at `data`.
+    ///
+    /// # Safety
+    /// `data` must point to a live `Shared<P>` that outlives the context.
+    pub(super) unsafe fn new<P>(data: *mut c_void) -> Result<Self, SetupError> {
+        let mut raw: sys::SUNContext = ptr::null_mut();
+        // SAFETY: `raw` is a valid place for the new context.
+        check(
+            unsafe { sys::SUNContext_Create(sys::SUN_COMM_NULL, &mut raw) },
+            "SUNContext_Create",
+        )?;
+        // Owned from here on, so that an error below frees it.
+        let ctx = Context(raw);
+        // SAFETY: `ctx` is live; the handler's data outlives it (the caller's promise).
+        unsafe {
+            check(
+                sys::SUNContext_ClearErrHandlers(ctx.0),
+                "SUNContext_ClearErrHandlers",
+            )?;
+            check(
+                sys::SUNContext_PushErrHandler(ctx.0, Some(err_handler::<P>), data),
+                "SUNContext_PushErrHandler",
+            )?;
+        }
+        Ok(ctx)
+    }
+
+    /// The raw context, for SUNDIALS constructors.
+    pub(super) fn raw(&self) -> sys::SUNContext {
+        self.0
+    }
+}
+
+impl Drop for Context {
+    fn drop(&mut self) {
+        // SAFETY: the context is live and, by the owners' drop order, every object made in
+        // it is already freed.
+        unsafe { sys::SUNContext_Free(&mut self.0) };
+    }
+}
+
+/// A serial N_Vector of known length.
+pub(super) struct Vector {
+    raw: sys::N_Vector,
+    len: usize,
+}
+
+impl Vector {
+    /// A new vector holding a copy of `values`.
+    pub(super) fn from_slice(ctx: &Context, values: &[f64]) -> Result<Self, SetupError> {
+        let len = values.len();
+        // SAFETY: `ctx` is live; a non-null result is a fresh vector of length `len`.
+        let raw = created(
+            unsafe { sys::N_VNew_Serial(len as sys::sunindextype, ctx.raw()) },
+            "N_VNew_Serial",
+        )?;
+        let mut v = Vector { raw, len };
+        v.as_mut_slice().copy_from_slice(values);
+        Ok(v)
+    }
+
+    /// The raw vector, for SUNDIALS calls.
+    pub(super) fn raw(&self) -> sys::N_Vector {
+        self.raw
+    }
+
+    /// The values.
+    pub(super) fn as_slice(&self) -> &[f64] {
+        // SAFETY: the vector is live and of length `len`; SUNDIALS writes it only inside
+        // calls that take the owner mutably, so no write happens while this borrow lives.
+        unsafe { slice(self.raw, self.len) }
+    }
+
+    /// The values, mutably.
+    pub(super) fn as_mut_slice(&mut self) -> &mut [f64] {
+        // SAFETY: as in `as_slice`, and `&mut self` makes this the only borrow.
+        unsafe { slice_mut(self.raw, self.len) }
+    }
+}
+
+impl Drop for Vector {
+    fn drop(&mut self) {
+        // SAFETY: the vector is live and owned only by `self`.
+        unsafe { sys::N_VDestroy(self.raw) };
+    }
+}
+
+/// A SUNMatrix (dense or compressed-column sparse).
+pub(super) struct Matrix(sys::SUNMatrix);
+
+impl Matrix {
+    /// Takes ownership of a matrix SUNDIALS created; `Err` naming `what` if it is null.
+    ///
+    /// # Safety
+    /// `raw` must be null or a live matrix that nothing else frees.
+    pub(super) unsafe fn own(raw: sys::SUNMatrix, what: &'static str) -> Result<Self, SetupError> {
+        created(raw, what).map(Matrix)
+    }
+
+    /// The raw matrix, for SUNDIALS calls.
+    pub(super) fn raw(&self) -> sys::SUNMatrix {
+        self.0
+    }
+}
+
+impl Drop for Matrix {
+    fn drop(&mut self) {
+        // SAFETY: the matrix is live and owned only by `self`.
+        unsafe { sys::SUNMatDestroy(self.0) };
+    }
+}
+
+/// A SUNLinearSolver (SUNDIALS' own, or the Rust one of [`super::linear`]).
+pub(super) struct LinSolver(sys::SUNLinearSolver);
+
+impl LinSolver {
+    /// Takes ownership of a solver SUNDIALS created; `Err` naming `what` if it is null.
+    ///
+    /// # Safety
+    /// `raw` must be null or a live solver that nothing else frees.
+    pub(super) unsafe fn own(
+        raw: sys::SUNLinearSolver,
+        what: &'static str,
+    ) -> Result<Self, SetupError> {
+        created(raw, what).map(LinSolver)
+    }
+
+    /// The raw solver, for SUNDIALS calls.
+    pub(super) fn raw(&self) -> sys::SUNLinearSolver {
+        self.0
+    }
+}
+
+impl Drop for LinSolver {
+    fn drop(&mut self) {
+        // SAFETY: the solver is live and owned only by `self`; its `free` op (SUNDIALS' own,
+        // or `linear::ls_free`) releases what the solver itself owns.
+        unsafe { sys::SUNLinSolFree(self.0) };
+    }
+}
+
+/// A serial N_Vector's data as a slice.
+///
+/// # Safety
+/// `v` must be a live serial N_Vector of length `n` that nothing writes while the slice
+/// lives.
+pub(super) unsafe fn slice<'a>(v: sys::N_Vector, n: usize) -> &'a [f64] {
+    // SAFETY: the caller's promise; a serial vector's data is `n` contiguous reals.
+    unsafe { std::slice::from_raw_parts(sys::N_VGetArrayPointer(v), n) }
+}
+
+/// As [`slice`], mutable.
+///
+/// # Safety
+/// As for [`slice`], and nothing else may access the vector while the slice lives.
+pub(super) unsafe fn slice_mut<'a>(v: sys::N_Vector, n: usize) -> &'a mut [f64] {
+    // SAFETY: as in `slice`, exclusively.
+    unsafe { std::slice::from_raw_parts_mut(sys::N_VGetArrayPointer(v), n) }
+}

@@ -1,0 +1,338 @@
+//! What CVODE and IDA share: one integrator handle owning the SUNDIALS objects, the
+//! options both take, one step, interpolation and the failure report. The entry points
+//! that differ by name only are an [`Api`] table, one per [`Engine`].
+
+use super::callbacks::Shared;
+use super::context::{Context, LinSolver, Matrix, Vector};
+use super::flags::{check, created, Failure, Integrator, SetupError};
+use super::{Linear, OneStep, Options, Stats};
+use std::ffi::{c_int, c_long, c_void};
+use std::marker::PhantomData;
+use sundials_sys as sys;
+
+/// A SUNDIALS entry point and its name (for the set-up error).
+#[doc(hidden)]
+pub struct Call<F> {
+    pub(super) name: &'static str,
+    pub(super) f: F,
+}
+
+type Mem = *mut c_void;
+
+/// The entry points of one SUNDIALS integrator that CVODE and IDA both have.
+#[doc(hidden)]
+pub struct Api {
+    pub(super) integrator: Integrator,
+    pub(super) create: unsafe fn(sys::SUNContext) -> Mem,
+    pub(super) free: unsafe extern "C" fn(*mut Mem),
+    /// One internal step: `(mem, tout, tret, y, yp)`; CVODE has no `yp` (null).
+    pub(super) one_step: unsafe fn(Mem, f64, &mut f64, sys::N_Vector, sys::N_Vector) -> c_int,
+    pub(super) user_data: Call<unsafe extern "C" fn(Mem, *mut c_void) -> c_int>,
+    pub(super) tolerances: Call<unsafe extern "C" fn(Mem, f64, sys::N_Vector) -> c_int>,
+    pub(super) max_order: Call<unsafe extern "C" fn(Mem, c_int) -> c_int>,
+    pub(super) max_steps: Call<unsafe extern "C" fn(Mem, c_long) -> c_int>,
+    pub(super) stop_time: Call<unsafe extern "C" fn(Mem, f64) -> c_int>,
+    pub(super) initial_step: Call<unsafe extern "C" fn(Mem, f64) -> c_int>,
+    pub(super) linear_solver:
+        Call<unsafe extern "C" fn(Mem, sys::SUNLinearSolver, sys::SUNMatrix) -> c_int>,
+    pub(super) get_dky: unsafe extern "C" fn(Mem, f64, c_int, sys::N_Vector) -> c_int,
+    pub(super) last_step: unsafe extern "C" fn(Mem, *mut f64) -> c_int,
+    pub(super) last_order: unsafe extern "C" fn(Mem, *mut c_int) -> c_int,
+    pub(super) flag_name: fn(c_int) -> &'static str,
+    /// The flags `get_dky` returns for a failed allocation and a time outside the step.
+    pub(super) mem_fail: c_int,
+}
+
+/// A SUNDIALS integrator kind ([`CvodeEngine`](super::CvodeEngine) or
+/// [`IdaEngine`](super::IdaEngine)): the parameter that makes a [`Handle`] a CVODE or an IDA.
+pub trait Engine {
+    /// Its entry points.
+    #[doc(hidden)]
+    const API: &'static Api;
+}
+
+/// The integrator memory, freed by the integrator's own `free`.
+struct Memory {
+    raw: Mem,
+    free: unsafe extern "C" fn(*mut Mem),
+}
+
+impl Drop for Memory {
+    fn drop(&mut self) {
+        // SAFETY: `raw` is the live memory made by the matching `create`, owned only here.
+        unsafe { (self.free)(&mut self.raw) };
+    }
+}
+
+/// A SUNDIALS integrator ([`Cvode`](super::Cvode) or [`Ida`](super::Ida)) on the problem
+/// `P`, with its context, vectors, matrix and linear solver, all freed on drop.
+pub struct Handle<E: Engine, P> {
+    // The fields drop in this order: the integrator memory first (it refers to the solver,
+    // the matrix and the vectors), the context after every object made in it, and the
+    // callbacks' state last (the context's error handler and the solver point into it).
+    mem: Memory,
+    solver: Option<LinSolver>,
+    matrix: Option<Matrix>,
+    y: Vector,
+    /// IDA's `y'`.
+    yp: Option<Vector>,
+    /// Vectors SUNDIALS was given at set-up: the tolerances, IDA's differential id.
+    kept: Vec<Vector>,
+    ctx: Context,
+    shared: Box<Shared<P>>,
+    t: f64,
+    engine: PhantomData<E>,
+}
+
+impl<E: Engine, P> Handle<E, P> {
+    /// A new integrator memory for `problem` from `(t0, y0)`, with the pattern and linear
+    /// solver kind the callbacks need, before any SUNDIALS call but `create`. `yp0` is
+    /// IDA's `y'`; `kept` the set-up vectors' values.
+    pub(super) fn create(
+        problem: P,
+        (col_ptr, row_idx): (&[usize], &[usize]),
+        linear: Linear,
+        (t0, y0, yp0): (f64, &[f64], Option<&[f64]>),
+        kept: &[&[f64]],
+    ) -> Result<Self, SetupError> {
+        let api = E::API;
+        let n = y0.len();
+        let mut shared = Box::new(Shared::new(problem, col_ptr, row_idx, linear, n));
+        // SAFETY: the `Shared` lives in a heap allocation that does not move and is
+        // dropped after the context (field order of `Handle`).
+        let ctx = unsafe { Context::new::<P>(shared.as_user_data())? };
+        let y = Vector::from_slice(&ctx, y0)?;
+        let yp = yp0.map(|v| Vector::from_slice(&ctx, v)).transpose()?;
+        let kept = kept
+            .iter()
+            .map(|v| Vector::from_slice(&ctx, v))
+            .collect::<Result<Vec<_>, _>>()?;
+        let what = match api.integrator {
+            Integrator::Cvode => "CVodeCreate",
+            Integrator::Ida => "IDACreate",
+        };
+        // SAFETY: `ctx` is live; a non-null result is a fresh memory, owned at once.
+        let raw = created(unsafe { (api.create)(ctx.raw()) }, what)?;
+        Ok(Handle {
+            mem: Memory {
+                raw,
+                free: api.free,
+            },
+            solver: None,
+            matrix: None,
+            y,
+            yp,
+            kept,
+            ctx,
+            shared,
+            t: t0,
+            engine: PhantomData,
+        })
+    }
+
+    /// The raw memory, state `y` and IDA's `y'` (or null), for the engine's own calls.
+    pub(super) fn raw(&self) -> (Mem, sys::N_Vector, sys::N_Vector) {
+        let yp = self.yp.as_ref().map_or(std::ptr::null_mut(), Vector::raw);
+        (self.mem.raw, self.y.raw(), yp)
+    }
+
+    /// The raw `k`-th kept vector, for the engine's own set-up calls.
+    pub(super) fn kept(&self, k: usize) -> sys::N_Vector {
+        self.kept[k].raw()
+    }
+
+    /// The options both integrators take, after their `Init`: the callbacks' state as user
+    /// data, the tolerances (`atol` is the first kept vector), the order and step limits.
+    pub(super) fn configure(&mut self, opts: &Options) -> Result<(), SetupError> {
+        let api = E::API;
+        let mem = self.mem.raw;
+        let data = self.shared.as_user_data();
+        let atol = self.kept[0].raw();
+        // SAFETY: `mem` is live and initialised; `data` is the `Shared` that outlives it;
+        // `atol` is a live vector of the state's length.
+        unsafe {
+            let c = &api.user_data;
+            check((c.f)(mem, data), c.name)?;
+            let c = &api.tolerances;
+            check((c.f)(mem, opts.rtol, atol), c.name)?;
+            let c = &api.max_order;
+            check((c.f)(mem, opts.max_order as c_int), c.name)?;
+            let c = &api.max_steps;
+            check((c.f)(mem, opts.max_steps as c_long), c.name)?;
+            let c = &api.stop_time;
+            check((c.f)(mem, opts.stop_time), c.name)?;
+            if let Some(h0) = opts.initial_step {
+                let c = &api.initial_step;
+                check((c.f)(mem, h0), c.name)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Attaches `solver` (and its `matrix`, if matrix-based), owned from now on.
+    pub(super) fn attach(
+        &mut self,
+        matrix: Option<Matrix>,
+        solver: LinSolver,
+    ) -> Result<(), SetupError> {
+        let c = &E::API.linear_solver;
+        let m = matrix.as_ref().map_or(std::ptr::null_mut(), Matrix::raw);
+        let ls = solver.raw();
+        (self.matrix, self.solver) = (matrix, Some(solver));
+        // SAFETY: `mem`, `ls` and `m` (or null) are live and now owned by `self`, so they
+        // outlive the memory's use of them.
+        check(unsafe { (c.f)(self.mem.raw, ls, m) }, c.name)
+    }
+
+    /// The context, for the engine's linear solver.
+    pub(super) fn context(&self) -> &Context {
+        &self.ctx
+    }
+
+    /// The state vector, for the engine's linear solver.
+    pub(super) fn state_vector(&self) -> &Vector {
+        &self.y
+    }
+
+    /// The callbacks' state as user data.
+    pub(super) fn user_data(&mut self) -> *mut c_void {
+        self.shared.as_user_data()
+    }
+
+    /// Runs the integrator call `solve(mem, tret)` from the current time and records the
+    /// time it returns. A negative flag becomes the [`Failure`].
+    ///
+    /// # Safety
+    /// `solve` must be a call on `mem` of this engine with live vectors of this handle.
+    pub(super) unsafe fn solve(
+        &mut self,
+        solve: impl FnOnce(Mem, &mut f64) -> c_int,
+    ) -> Result<f64, Failure> {
+        self.shared.clear();
+        let mut tret = self.t;
+        // No Rust reference to `shared` is held across the call, so the callbacks may take one.
+        let flag = solve(self.mem.raw, &mut tret);
+        self.t = tret;
+        if flag >= 0 {
+            Ok(tret)
+        } else {
+            Err(self.failure(flag, tret))
+        }
+    }
+
+    /// The failure for `flag` at `t`.
+    pub(super) fn failure(&mut self, flag: c_int, t: f64) -> Failure {
+        let api = E::API;
+        self.shared
+            .failure(api.integrator, flag, (api.flag_name)(flag), t)
+    }
+
+    /// Takes one internal step towards `tout` (never past the stop time) and returns the
+    /// time reached; the state is then the integrator's at that time.
+    pub fn step(&mut self, tout: f64) -> Result<f64, Failure> {
+        let api = E::API;
+        let (_, y, yp) = self.raw();
+        // SAFETY: `one_step` is this engine's, on its live memory and vectors.
+        unsafe { self.solve(|mem, tret| (api.one_step)(mem, tout, tret, y, yp)) }
+    }
+
+    /// The interpolated state at `t` (within the last step) into `out`.
+    pub fn interpolate(&mut self, t: f64, out: &mut [f64]) -> Result<(), Failure> {
+        assert_eq!(
+            out.len(),
+            self.shared.n,
+            "interpolation into a vector of another length"
+        );
+        let api = E::API;
+        let fail = |code, flag, detail| Failure {
+            integrator: api.integrator,
+            code,
+            flag,
+            t,
+            detail,
+        };
+        let mut tmp = Vector::from_slice(&self.ctx, out).map_err(|_| {
+            fail(
+                api.mem_fail,
+                "MEM_FAIL",
+                "no memory for the interpolated state".into(),
+            )
+        })?;
+        // SAFETY: `mem` is live; `tmp` is a live vector of the state's length.
+        let flag = unsafe { (api.get_dky)(self.mem.raw, t, 0, tmp.raw()) };
+        if flag < 0 {
+            let detail = format!("interpolation at t = {t} outside the last step");
+            return Err(fail(flag, "BAD_T", detail));
+        }
+        out.copy_from_slice(tmp.as_mut_slice());
+        Ok(())
+    }
+
+    /// The current time.
+    pub fn t(&self) -> f64 {
+        self.t
+    }
+
+    /// The current state.
+    pub fn y(&self) -> &[f64] {
+        self.y.as_slice()
+    }
+
+    /// The problem.
+    pub fn problem(&self) -> &P {
+        &self.shared.problem
+    }
+
+    /// The problem, mutably.
+    pub fn problem_mut(&mut self) -> &mut P {
+        &mut self.shared.problem
+    }
+
+    /// The linear solver kind.
+    pub(super) fn linear(&self) -> Linear {
+        self.shared.linear
+    }
+
+    /// The counter that `get` reads, 0 if it fails.
+    pub(super) fn count(&self, get: unsafe extern "C" fn(Mem, *mut c_long) -> c_int) -> u64 {
+        let mut v: c_long = 0;
+        // SAFETY: `mem` is live; the getter writes one long.
+        if unsafe { get(self.mem.raw, &mut v) } < 0 {
+            0
+        } else {
+            v as u64
+        }
+    }
+
+    /// Statistics with the last step size and order filled in, the counters 0.
+    pub(super) fn last_step(&self) -> Stats {
+        let api = E::API;
+        let mut h = 0.0;
+        let mut q: c_int = 0;
+        // SAFETY: `mem` is live; each getter writes one value.
+        unsafe {
+            (api.last_step)(self.mem.raw, &mut h);
+            (api.last_order)(self.mem.raw, &mut q);
+        }
+        Stats {
+            last_step: h,
+            last_order: q.max(0) as u64,
+            ..Default::default()
+        }
+    }
+}
+
+impl<E: Engine, P> OneStep for Handle<E, P> {
+    fn time(&self) -> f64 {
+        self.t()
+    }
+    fn one_step(&mut self, tout: f64) -> Result<f64, Failure> {
+        self.step(tout)
+    }
+    fn state(&self) -> &[f64] {
+        self.y()
+    }
+    fn state_at(&mut self, t: f64, out: &mut [f64]) -> Result<(), Failure> {
+        self.interpolate(t, out)
+    }
+}
