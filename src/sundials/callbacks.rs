@@ -188,6 +188,40 @@ pub(super) unsafe fn guarded<P>(
     }
 }
 
+/// Runs `f` on the problem and the state's length inside [`guarded`]; SUNDIALS' code for
+/// the [`Flow`] it returns.
+///
+/// # Safety
+/// As for [`guarded`].
+unsafe fn call<P>(data: *mut c_void, f: impl FnOnce(&mut P, usize) -> Flow) -> c_int {
+    // SAFETY: the caller's promise.
+    unsafe {
+        guarded::<P>(data, |s| {
+            let flow = f(&mut s.problem, s.n);
+            s.note(flow)
+        })
+    }
+}
+
+/// Runs `f` on the problem, the state's length and the Newton matrix's values inside
+/// [`guarded`]; on success the values go into `jac` (see [`Shared::store_matrix`]).
+///
+/// # Safety
+/// As for [`guarded`] and [`Shared::store_matrix`].
+unsafe fn matrix<P>(
+    data: *mut c_void,
+    jac: sys::SUNMatrix,
+    f: impl FnOnce(&mut P, usize, &mut [f64]) -> Flow,
+) -> c_int {
+    // SAFETY: the caller's promise.
+    unsafe {
+        guarded::<P>(data, |s| {
+            let n = s.n;
+            s.store_matrix(jac, |p, values| f(p, n, values))
+        })
+    }
+}
+
 /// SUNDIALS' error handler: keeps the message in the `Shared` at `data`.
 pub(super) unsafe extern "C" fn err_handler<P>(
     _line: c_int,
@@ -218,8 +252,8 @@ pub(super) unsafe extern "C" fn err_handler<P>(
     };
 }
 
-// CVODE's callbacks. In each, SAFETY: CVODE passes its user data (our `Shared`, see
-// `guarded`) and distinct live vectors of the problem's length.
+// CVODE's callbacks. CVODE passes its user data (our `Shared`, registered as `guarded`
+// requires) and live vectors of the problem's length.
 
 pub(super) unsafe extern "C" fn rhs_cb<P: Problem>(
     t: f64,
@@ -227,14 +261,8 @@ pub(super) unsafe extern "C" fn rhs_cb<P: Problem>(
     ydot: sys::N_Vector,
     data: *mut c_void,
 ) -> c_int {
-    // SAFETY: see above.
-    unsafe {
-        guarded::<P>(data, |s| {
-            let (y, ydot) = (slice(y, s.n), slice_mut(ydot, s.n));
-            let flow = s.problem.rhs(t, y, ydot);
-            s.note(flow)
-        })
-    }
+    // SAFETY: `data` is our `Shared`; `y` and `ydot` are distinct live vectors of length n.
+    unsafe { call::<P>(data, |p, n| p.rhs(t, slice(y, n), slice_mut(ydot, n))) }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -248,13 +276,9 @@ pub(super) unsafe extern "C" fn jac_cb<P: Problem>(
     _t2: sys::N_Vector,
     _t3: sys::N_Vector,
 ) -> c_int {
-    // SAFETY: see above; `jac` is the matrix made in `Cvode::new` for this linear solver.
-    unsafe {
-        guarded::<P>(data, |s| {
-            let y = slice(y, s.n);
-            s.store_matrix(jac, |p, values| p.jacobian(t, y, values))
-        })
-    }
+    // SAFETY: `data` is our `Shared`; `y` is a live vector of length n; `jac` is the matrix
+    // made in `Cvode::new` for this linear solver.
+    unsafe { matrix::<P>(data, jac, |p, n, values| p.jacobian(t, slice(y, n), values)) }
 }
 
 pub(super) unsafe extern "C" fn jtsetup_cb<P: Problem>(
@@ -263,13 +287,8 @@ pub(super) unsafe extern "C" fn jtsetup_cb<P: Problem>(
     _fy: sys::N_Vector,
     data: *mut c_void,
 ) -> c_int {
-    // SAFETY: see above.
-    unsafe {
-        guarded::<P>(data, |s| {
-            let flow = s.problem.jtimes_setup(t, slice(y, s.n));
-            s.note(flow)
-        })
-    }
+    // SAFETY: `data` is our `Shared`; `y` is a live vector of length n.
+    unsafe { call::<P>(data, |p, n| p.jtimes_setup(t, slice(y, n))) }
 }
 
 pub(super) unsafe extern "C" fn jtimes_cb<P: Problem>(
@@ -281,14 +300,8 @@ pub(super) unsafe extern "C" fn jtimes_cb<P: Problem>(
     data: *mut c_void,
     _tmp: sys::N_Vector,
 ) -> c_int {
-    // SAFETY: see above.
-    unsafe {
-        guarded::<P>(data, |s| {
-            let (v, jv) = (slice(v, s.n), slice_mut(jv, s.n));
-            let flow = s.problem.jtimes(v, jv);
-            s.note(flow)
-        })
-    }
+    // SAFETY: `data` is our `Shared`; `v` and `jv` are distinct live vectors of length n.
+    unsafe { call::<P>(data, |p, n| p.jtimes(slice(v, n), slice_mut(jv, n))) }
 }
 
 pub(super) unsafe extern "C" fn psetup_cb<P: Problem>(
@@ -300,7 +313,8 @@ pub(super) unsafe extern "C" fn psetup_cb<P: Problem>(
     gamma: f64,
     data: *mut c_void,
 ) -> c_int {
-    // SAFETY: see above; `jcur` is a valid pointer for the flag.
+    // SAFETY: `data` is our `Shared`; `y` is a live vector of length n; `jcur` is a valid
+    // pointer for the flag.
     unsafe {
         guarded::<P>(data, |s| {
             match s.problem.prec_setup(t, slice(y, s.n), jok != 0, gamma) {
@@ -326,18 +340,12 @@ pub(super) unsafe extern "C" fn psolve_cb<P: Problem>(
     _lr: c_int,
     data: *mut c_void,
 ) -> c_int {
-    // SAFETY: see above.
-    unsafe {
-        guarded::<P>(data, |s| {
-            let (r, z) = (slice(r, s.n), slice_mut(z, s.n));
-            let flow = s.problem.prec_solve(r, z);
-            s.note(flow)
-        })
-    }
+    // SAFETY: `data` is our `Shared`; `r` and `z` are distinct live vectors of length n.
+    unsafe { call::<P>(data, |p, n| p.prec_solve(slice(r, n), slice_mut(z, n))) }
 }
 
-// IDA's callbacks. In each, SAFETY: IDA passes its user data (our `Shared`, see `guarded`)
-// and distinct live vectors of the problem's length.
+// IDA's callbacks. IDA passes its user data (our `Shared`, registered as `guarded`
+// requires) and live vectors of the problem's length.
 
 pub(super) unsafe extern "C" fn res_cb<P: DaeProblem>(
     t: f64,
@@ -346,12 +354,11 @@ pub(super) unsafe extern "C" fn res_cb<P: DaeProblem>(
     r: sys::N_Vector,
     data: *mut c_void,
 ) -> c_int {
-    // SAFETY: see above.
+    // SAFETY: `data` is our `Shared`; `y`, `yp` and `r` are distinct live vectors of
+    // length n.
     unsafe {
-        guarded::<P>(data, |s| {
-            let (y, yp, r) = (slice(y, s.n), slice(yp, s.n), slice_mut(r, s.n));
-            let flow = s.problem.residual(t, y, yp, r);
-            s.note(flow)
+        call::<P>(data, |p, n| {
+            p.residual(t, slice(y, n), slice(yp, n), slice_mut(r, n))
         })
     }
 }
@@ -365,15 +372,15 @@ pub(super) unsafe extern "C" fn ida_jac_cb<P: DaeProblem>(
     _r: sys::N_Vector,
     jac: sys::SUNMatrix,
     data: *mut c_void,
-    _t1: sys::N_Vector,
-    _t2: sys::N_Vector,
-    _t3: sys::N_Vector,
+    _: sys::N_Vector,
+    _: sys::N_Vector,
+    _: sys::N_Vector,
 ) -> c_int {
-    // SAFETY: see above; `jac` is the sparse matrix made in `Ida::new` for the pattern.
+    // SAFETY: `data` is our `Shared`; `y` and `yp` are live vectors of length n; `jac` is
+    // the sparse matrix made in `Ida::new` for the pattern.
     unsafe {
-        guarded::<P>(data, |s| {
-            let (y, yp) = (slice(y, s.n), slice(yp, s.n));
-            s.store_matrix(jac, |p, values| p.iteration_matrix(t, cj, y, yp, values))
+        matrix::<P>(data, jac, |p, n, values| {
+            p.iteration_matrix(t, cj, slice(y, n), slice(yp, n), values)
         })
     }
 }

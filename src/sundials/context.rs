@@ -99,57 +99,58 @@ impl Drop for Vector {
     }
 }
 
-/// A SUNMatrix (dense or compressed-column sparse).
-pub(super) struct Matrix(sys::SUNMatrix);
-
-impl Matrix {
-    /// Takes ownership of a matrix SUNDIALS created; `Err` naming `what` if it is null.
+/// A SUNDIALS object type that an [`Owned`] frees by its destructor.
+pub(super) trait Object {
+    /// Frees the object.
     ///
     /// # Safety
-    /// `raw` must be null or a live matrix that nothing else frees.
-    pub(super) unsafe fn own(raw: sys::SUNMatrix, what: &'static str) -> Result<Self, SetupError> {
-        created(raw, what).map(Matrix)
-    }
+    /// `raw` must be live and freed by no one else.
+    unsafe fn free(raw: *mut Self);
+}
 
-    /// The raw matrix, for SUNDIALS calls.
-    pub(super) fn raw(&self) -> sys::SUNMatrix {
-        self.0
+impl Object for sys::_generic_SUNMatrix {
+    unsafe fn free(raw: *mut Self) {
+        // SAFETY: the caller's promise.
+        unsafe { sys::SUNMatDestroy(raw) };
     }
 }
 
-impl Drop for Matrix {
-    fn drop(&mut self) {
-        // SAFETY: the matrix is live and owned only by `self`.
-        unsafe { sys::SUNMatDestroy(self.0) };
+impl Object for sys::_generic_SUNLinearSolver {
+    unsafe fn free(raw: *mut Self) {
+        // SAFETY: the caller's promise; the solver's `free` op (SUNDIALS' own, or
+        // `linear::ls_free`) releases what the solver itself owns.
+        unsafe { sys::SUNLinSolFree(raw) };
     }
 }
+
+/// A SUNDIALS object freed on drop.
+pub(super) struct Owned<T: Object>(*mut T);
+
+/// A SUNMatrix (dense or compressed-column sparse).
+pub(super) type Matrix = Owned<sys::_generic_SUNMatrix>;
 
 /// A SUNLinearSolver (SUNDIALS' own, or the Rust one of [`super::linear`]).
-pub(super) struct LinSolver(sys::SUNLinearSolver);
+pub(super) type LinSolver = Owned<sys::_generic_SUNLinearSolver>;
 
-impl LinSolver {
-    /// Takes ownership of a solver SUNDIALS created; `Err` naming `what` if it is null.
+impl<T: Object> Owned<T> {
+    /// Takes ownership of an object SUNDIALS created; `Err` naming `what` if it is null.
     ///
     /// # Safety
-    /// `raw` must be null or a live solver that nothing else frees.
-    pub(super) unsafe fn own(
-        raw: sys::SUNLinearSolver,
-        what: &'static str,
-    ) -> Result<Self, SetupError> {
-        created(raw, what).map(LinSolver)
+    /// `raw` must be null or a live object that nothing else frees.
+    pub(super) unsafe fn own(raw: *mut T, what: &'static str) -> Result<Self, SetupError> {
+        created(raw, what).map(Owned)
     }
 
-    /// The raw solver, for SUNDIALS calls.
-    pub(super) fn raw(&self) -> sys::SUNLinearSolver {
+    /// The raw object, for SUNDIALS calls.
+    pub(super) fn raw(&self) -> *mut T {
         self.0
     }
 }
 
-impl Drop for LinSolver {
+impl<T: Object> Drop for Owned<T> {
     fn drop(&mut self) {
-        // SAFETY: the solver is live and owned only by `self`; its `free` op (SUNDIALS' own,
-        // or `linear::ls_free`) releases what the solver itself owns.
-        unsafe { sys::SUNLinSolFree(self.0) };
+        // SAFETY: the object is live (`own` refused null) and owned only by `self`.
+        unsafe { T::free(self.0) };
     }
 }
 

@@ -31,7 +31,10 @@ unsafe fn one_step(
 impl Engine for CvodeEngine {
     const API: &'static Api = &Api {
         integrator: Integrator::Cvode,
-        create,
+        create: Call {
+            name: "CVodeCreate",
+            f: create,
+        },
         free: sys::CVodeFree,
         one_step,
         user_data: Call {

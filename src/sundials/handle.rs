@@ -23,7 +23,7 @@ type Mem = *mut c_void;
 #[doc(hidden)]
 pub struct Api {
     pub(super) integrator: Integrator,
-    pub(super) create: unsafe fn(sys::SUNContext) -> Mem,
+    pub(super) create: Call<unsafe fn(sys::SUNContext) -> Mem>,
     pub(super) free: unsafe extern "C" fn(*mut Mem),
     /// One internal step: `(mem, tout, tret, y, yp)`; CVODE has no `yp` (null).
     pub(super) one_step: unsafe fn(Mem, f64, &mut f64, sys::N_Vector, sys::N_Vector) -> c_int,
@@ -107,12 +107,9 @@ impl<E: Engine, P> Handle<E, P> {
             .iter()
             .map(|v| Vector::from_slice(&ctx, v))
             .collect::<Result<Vec<_>, _>>()?;
-        let what = match api.integrator {
-            Integrator::Cvode => "CVodeCreate",
-            Integrator::Ida => "IDACreate",
-        };
+        let c = &api.create;
         // SAFETY: `ctx` is live; a non-null result is a fresh memory, owned at once.
-        let raw = created(unsafe { (api.create)(ctx.raw()) }, what)?;
+        let raw = created(unsafe { (c.f)(ctx.raw()) }, c.name)?;
         Ok(Handle {
             mem: Memory {
                 raw,

@@ -31,7 +31,10 @@ unsafe fn one_step(
 impl Engine for IdaEngine {
     const API: &'static Api = &Api {
         integrator: Integrator::Ida,
-        create,
+        create: Call {
+            name: "IDACreate",
+            f: create,
+        },
         free: sys::IDAFree,
         one_step,
         user_data: Call {
