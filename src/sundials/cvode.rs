@@ -204,3 +204,98 @@ impl<P: Problem> Cvode<P> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::{Flow, NewtonMatrix};
+    use super::*;
+
+    /// `dy/dt = -y`, with a panic at `t > 1` if asked, to see it reported.
+    struct Decay {
+        panic_after_one: bool,
+    }
+
+    impl NewtonMatrix for Decay {
+        fn matrix_setup(&mut self, _m: &[f64]) -> Flow {
+            Flow::Ok
+        }
+        fn matrix_solve(&mut self, _x: &mut [f64]) -> Flow {
+            Flow::Ok
+        }
+    }
+
+    impl Problem for Decay {
+        fn rhs(&mut self, t: f64, y: &[f64], ydot: &mut [f64]) -> Flow {
+            assert!(!(self.panic_after_one && t > 1.0), "past one");
+            ydot[0] = -y[0];
+            Flow::Ok
+        }
+        fn jacobian(&mut self, _t: f64, _y: &[f64], values: &mut [f64]) -> Flow {
+            values[0] = -1.0;
+            Flow::Ok
+        }
+        fn jtimes_setup(&mut self, _t: f64, _y: &[f64]) -> Flow {
+            Flow::Ok
+        }
+        fn jtimes(&mut self, v: &[f64], jv: &mut [f64]) -> Flow {
+            jv[0] = -v[0];
+            Flow::Ok
+        }
+        fn prec_setup(&mut self, _t: f64, _y: &[f64], _jok: bool, _g: f64) -> Result<bool, Flow> {
+            Ok(true)
+        }
+        fn prec_solve(&mut self, r: &[f64], z: &mut [f64]) -> Flow {
+            z.copy_from_slice(r);
+            Flow::Ok
+        }
+    }
+
+    fn options() -> Options {
+        Options {
+            rtol: 1e-8,
+            atol: vec![1e-10],
+            max_order: 5,
+            max_steps: 10_000,
+            initial_step: None,
+            stop_time: 2.0,
+            max_gamma_change: 0.3,
+        }
+    }
+
+    fn decay(panic_after_one: bool) -> Cvode<Decay> {
+        let p = Decay { panic_after_one };
+        Cvode::new(p, 0.0, &[1.0], &[0, 1], &[0], Linear::Dense, &options()).expect("set up")
+    }
+
+    #[test]
+    fn integrates_and_reports_failures_as_cvode() {
+        let mut cv = decay(false);
+        cv.advance(1.0).expect("advance");
+        assert!((cv.y()[0] - (-1.0f64).exp()).abs() < 1e-6);
+        let mut out = [0.0];
+        let e = cv.interpolate(0.25, &mut out).unwrap_err();
+        assert_eq!((e.integrator, e.flag), (Integrator::Cvode, "BAD_T"));
+        assert!(e
+            .to_string()
+            .starts_with("CVODE stopped at t = 0.25 (BAD_T): "));
+    }
+
+    #[test]
+    fn a_panic_in_a_callback_stops_cvode() {
+        let mut cv = decay(true);
+        let e = cv.advance(2.0).unwrap_err();
+        assert!(e.detail.contains("panic in a callback: past one"), "{e}");
+    }
+
+    #[test]
+    fn lengths_are_checked() {
+        let p = Decay {
+            panic_after_one: false,
+        };
+        let e = Cvode::new(p, 0.0, &[1.0, 2.0], &[], &[], Linear::Dense, &options());
+        assert_eq!(
+            e.err().map(|e| e.to_string()).as_deref(),
+            Some("pattern or tolerance length does not match the state")
+        );
+    }
+}
