@@ -39,7 +39,7 @@ pub struct Api {
     pub(super) last_step: unsafe extern "C" fn(Mem, *mut f64) -> c_int,
     pub(super) last_order: unsafe extern "C" fn(Mem, *mut c_int) -> c_int,
     pub(super) flag_name: fn(c_int) -> &'static str,
-    /// The flags `get_dky` returns for a failed allocation and a time outside the step.
+    /// The integrator's flag for a failed allocation (of the interpolation's vector).
     pub(super) mem_fail: c_int,
 }
 
@@ -87,7 +87,7 @@ pub struct Handle<E: Engine, P> {
 impl<E: Engine, P> Handle<E, P> {
     /// A new integrator memory for `problem` from `(t0, y0)`, with the pattern and linear
     /// solver kind the callbacks need, before any SUNDIALS call but `create`. `yp0` is
-    /// IDA's `y'`; `kept` the set-up vectors' values.
+    /// IDA's `y'`; `kept` the values of the set-up vectors, the tolerances first.
     pub(super) fn create(
         problem: P,
         (col_ptr, row_idx): (&[usize], &[usize]),
