@@ -72,17 +72,16 @@ fn main() {
         match solve(&sc, &s) {
             Ok(r) => {
                 let e = state_error(&model, &r.y, &reference.y);
-                let t = &r.report["timing"];
-                let split = if t.is_null() {
-                    "-".to_string()
-                } else {
-                    format!(
+                let t = r.report.timing();
+                let split = match t {
+                    None => "-".to_string(),
+                    Some(t) => format!(
                         "{:.2} / {:.2} / {:.2} / {:.2}",
-                        t["rhs_s"].as_f64().unwrap(),
-                        t["jacobian_s"].as_f64().unwrap(),
-                        t["factor_s"].as_f64().unwrap(),
-                        t["solve_s"].as_f64().unwrap() + t["jtimes_s"].as_f64().unwrap()
-                    )
+                        t.rhs_s,
+                        t.jacobian_s,
+                        t.factor_s,
+                        t.solve_s + t.jtimes_s
+                    ),
                 };
                 println!(
                     "| {} | {:.2} | {} | {} | {} | {:.1e} | {:.1e} | {} |",
@@ -90,10 +89,7 @@ fn main() {
                     r.cpu_s,
                     r.counters.steps,
                     r.counters.rhs_evals,
-                    t["factorisations"]
-                        .as_u64()
-                        .map(|v| v.to_string())
-                        .unwrap_or("-".into()),
+                    t.map_or("-".into(), |t| t.factorisations.to_string()),
                     e[0],
                     e[2],
                     split

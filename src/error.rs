@@ -1,6 +1,7 @@
 //! Errors, each with the exit status the command line gives it.
 
 use std::fmt;
+use std::path::PathBuf;
 
 /// An invalid scene or command-line value: names the key, the value and what is allowed.
 #[derive(Clone, Debug, PartialEq)]
@@ -68,13 +69,383 @@ impl fmt::Display for Unphysical {
     }
 }
 
+/// Which SUNDIALS integrator an error comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Solver {
+    /// CVODE (BDF on the ODE system).
+    Cvode,
+    /// IDA (BDF on the DAE of fixed-temperature baths).
+    Ida,
+}
+
+impl fmt::Display for Solver {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Solver::Cvode => "CVODE",
+            Solver::Ida => "IDA",
+        })
+    }
+}
+
+/// A failure of CVODE or IDA during a run.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SolverError {
+    /// The model could not be packaged for the solver (pattern, factorisation, ...).
+    Problem(String),
+    /// The solver refused its set-up.
+    Setup {
+        /// Which solver.
+        solver: Solver,
+        /// What it said.
+        message: String,
+    },
+    /// The solver stopped with a failure flag.
+    Stopped {
+        /// Which solver.
+        solver: Solver,
+        /// The time reached.
+        t: f64,
+        /// SUNDIALS' return flag name, e.g. `CV_TOO_MUCH_WORK`.
+        flag: &'static str,
+        /// What the callbacks and SUNDIALS said.
+        detail: String,
+    },
+    /// CVODE reached its stop time before the requested output time.
+    StopTime {
+        /// Where CVODE stopped.
+        t: f64,
+        /// The output time asked for.
+        target: f64,
+    },
+}
+
+impl fmt::Display for SolverError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SolverError::Problem(m) => write!(f, "{m}"),
+            SolverError::Setup { solver, message } => write!(f, "setting up {solver}: {message}"),
+            SolverError::Stopped {
+                solver,
+                t,
+                flag,
+                detail,
+            } => write!(f, "{solver} stopped at t = {t} ({flag}): {detail}"),
+            SolverError::StopTime { t, target } => write!(
+                f,
+                "CVODE stopped at its stop time t = {t} before t = {target}"
+            ),
+        }
+    }
+}
+
+/// Why the checkpoint of a run directory cannot be used.
+#[derive(Debug)]
+pub enum CheckpointProblem {
+    /// It cannot be read.
+    Unreadable(std::io::Error),
+    /// It is not a whole checkpoint (truncated, or not demix's).
+    Malformed(String),
+    /// Written by another checkpoint format.
+    Format {
+        /// The file's format.
+        found: u32,
+        /// This demix's format.
+        expected: u32,
+    },
+    /// Its checksum does not match its contents.
+    Checksum,
+    /// It belongs to another scene than the directory's `scene.json`.
+    OtherScene,
+    /// Its state has the wrong length.
+    Unknowns {
+        /// Unknowns in the checkpoint.
+        found: usize,
+        /// Unknowns of the scene.
+        expected: usize,
+    },
+}
+
+impl fmt::Display for CheckpointProblem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            CheckpointProblem::Unreadable(e) => write!(f, "{e}"),
+            CheckpointProblem::Malformed(e) => write!(f, "not a whole checkpoint ({e})"),
+            CheckpointProblem::Format { found, expected } => {
+                write!(f, "format {found} is not {expected}")
+            }
+            CheckpointProblem::Checksum => {
+                f.write_str("its checksum does not match its contents (corrupt or edited)")
+            }
+            CheckpointProblem::OtherScene => {
+                f.write_str("it belongs to another scene than this directory's scene.json")
+            }
+            CheckpointProblem::Unknowns { found, expected } => {
+                write!(f, "it holds {found} unknowns, the scene has {expected}")
+            }
+        }
+    }
+}
+
+/// Why a run directory cannot be resumed.
+#[derive(Debug)]
+pub enum ResumeProblem {
+    /// No readable `scene.json` in the run directory `dir`.
+    NoScene {
+        /// The run directory.
+        dir: PathBuf,
+        /// Why it cannot be read.
+        error: std::io::Error,
+    },
+    /// The run in `dir` has written all its outputs.
+    Complete(PathBuf),
+    /// The checkpoint at `path` cannot be used.
+    Checkpoint {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// Why.
+        problem: CheckpointProblem,
+    },
+    /// The trace at `path` cannot be read.
+    TraceUnreadable {
+        /// The trace file.
+        path: PathBuf,
+        /// Why.
+        error: std::io::Error,
+    },
+    /// The trace at this path does not start with demix's header.
+    TraceHeader(PathBuf),
+    /// The trace holds fewer rows than the checkpoint expects.
+    TraceRows {
+        /// The trace file.
+        path: PathBuf,
+        /// Rows it holds.
+        found: usize,
+        /// Rows the checkpoint expects.
+        expected: usize,
+    },
+}
+
+impl fmt::Display for ResumeProblem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ResumeProblem::NoScene { dir, error } => write!(
+                f,
+                "cannot resume {}: no readable scene.json ({error})",
+                dir.display()
+            ),
+            ResumeProblem::Complete(dir) => write!(
+                f,
+                "the run in {} is complete; there is nothing to resume",
+                dir.display()
+            ),
+            ResumeProblem::Checkpoint { path, problem } => {
+                write!(f, "cannot resume from {}: {problem}", path.display())
+            }
+            ResumeProblem::TraceUnreadable { path, error } => {
+                write!(f, "cannot resume: {} ({error})", path.display())
+            }
+            ResumeProblem::TraceHeader(path) => write!(
+                f,
+                "cannot resume: {} does not start with demix's header",
+                path.display()
+            ),
+            ResumeProblem::TraceRows {
+                path,
+                found,
+                expected,
+            } => write!(
+                f,
+                "cannot resume: {} holds {found} rows, the checkpoint expects {expected}",
+                path.display()
+            ),
+        }
+    }
+}
+
+/// Why a snapshot CSV cannot be a run's initial state (each names the row or particle).
+#[derive(Debug)]
+pub enum SnapshotProblem {
+    /// The CSV reader failed.
+    Csv(String),
+    /// A column is missing.
+    NoColumn(&'static str),
+    /// It holds another number of particles than the scene.
+    Count {
+        /// Rows in the snapshot.
+        found: usize,
+        /// Particles of the scene.
+        expected: usize,
+    },
+    /// A field does not parse as a number.
+    Bad {
+        /// 1-based line of the file.
+        line: usize,
+        /// The column.
+        column: &'static str,
+    },
+    /// A particle index out of range or repeated.
+    Index {
+        /// 1-based line of the file.
+        line: usize,
+        /// The index given.
+        index: usize,
+        /// Particles of the scene.
+        particles: usize,
+    },
+    /// A particle sits elsewhere than on this scene's lattice.
+    Position {
+        /// The particle.
+        particle: usize,
+        /// The axis column (`px`, `py`, `pz`).
+        axis: &'static str,
+        /// Where the snapshot puts it.
+        found: f64,
+        /// Where the scene puts it.
+        expected: f64,
+    },
+    /// Its `T` column disagrees with `T(x, U)` of this scene's fluid.
+    Temperature {
+        /// The particle.
+        particle: usize,
+        /// `T` in the snapshot.
+        found: f64,
+        /// `T(x, U)` of the scene.
+        expected: f64,
+    },
+    /// A particle has no row.
+    Missing {
+        /// The particle.
+        particle: usize,
+        /// Particles of the scene.
+        particles: usize,
+    },
+}
+
+impl fmt::Display for SnapshotProblem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        use crate::number::fmt_f64;
+        match self {
+            SnapshotProblem::Csv(e) => write!(f, "{e}"),
+            SnapshotProblem::NoColumn(c) => write!(f, "no column `{c}`"),
+            SnapshotProblem::Count { found, expected } => write!(
+                f,
+                "it holds {found} particles, but the scene has {expected} particles (particle {} \
+                 is {})",
+                found.min(expected),
+                if found < expected {
+                    "missing"
+                } else {
+                    "out of range"
+                }
+            ),
+            SnapshotProblem::Bad { line, column } => write!(f, "row {line}: bad `{column}`"),
+            SnapshotProblem::Index {
+                line,
+                index,
+                particles,
+            } => write!(
+                f,
+                "row {line}: particle index {index} is out of range or repeated (the scene has \
+                 {particles} particles)"
+            ),
+            SnapshotProblem::Position {
+                particle,
+                axis,
+                found,
+                expected,
+            } => write!(
+                f,
+                "particle {particle} is at {axis} = {found}, but this scene puts it at {}; the \
+                 snapshot was written on another lattice (box or particles_per_side)",
+                fmt_f64(*expected)
+            ),
+            SnapshotProblem::Temperature {
+                particle,
+                found,
+                expected,
+            } => write!(
+                f,
+                "particle {particle} has T = {found} in the snapshot but T(x, U) = {} with this \
+                 scene's fluid; the snapshot was written with other fluid parameters",
+                fmt_f64(*expected)
+            ),
+            SnapshotProblem::Missing {
+                particle,
+                particles,
+            } => write!(
+                f,
+                "particle {particle} is missing (the scene has {particles} particles)"
+            ),
+        }
+    }
+}
+
+/// Which command refuses an existing output directory (the advice differs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OutputOf {
+    /// `demix run`.
+    Run,
+    /// `demix study`.
+    Study,
+}
+
+/// A request refused for a reason the user can change (exit status 2).
+#[derive(Debug)]
+pub enum Refusal {
+    /// The output directory holds something already.
+    OutputExists {
+        /// The directory.
+        dir: PathBuf,
+        /// The command that would write into it.
+        of: OutputOf,
+    },
+    /// The initial state leaves the physical domain.
+    InitialState(Unphysical),
+    /// IDA could not find a consistent start (its message).
+    ConsistentStart(String),
+    /// The RK4 stability estimate failed.
+    Stability(Unphysical),
+    /// The initial-state snapshot (`--init`) cannot be used.
+    Snapshot {
+        /// The snapshot file.
+        path: PathBuf,
+        /// Why.
+        problem: SnapshotProblem,
+    },
+    /// The run directory cannot be resumed.
+    Resume(ResumeProblem),
+}
+
+impl fmt::Display for Refusal {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Refusal::OutputExists { dir, of } => write!(
+                f,
+                "output directory {} exists and is not empty; choose another with --out, or {}",
+                dir.display(),
+                match of {
+                    OutputOf::Run => "pass --force to replace the outputs of the earlier run",
+                    OutputOf::Study => "pass --force",
+                }
+            ),
+            Refusal::InitialState(e) => write!(f, "the initial state is not physical: {e}"),
+            Refusal::ConsistentStart(m) => write!(f, "{m}"),
+            Refusal::Stability(e) => write!(f, "stability estimate failed: {e}"),
+            Refusal::Snapshot { path, problem } => {
+                write!(f, "reading snapshot {}: {problem}", path.display())
+            }
+            Refusal::Resume(problem) => write!(f, "{problem}"),
+        }
+    }
+}
+
 /// Any failure of a command.
 #[derive(Debug)]
 pub enum Error {
     /// Invalid input (exit status 2).
     Scene(SceneError),
     /// Refused for a reason the user can change, e.g. an existing output dir (exit status 2).
-    Refused(String),
+    Refused(Refusal),
     /// The integration left the physical domain (exit status 1).
     Unphysical {
         /// What happened.
@@ -82,6 +453,34 @@ pub enum Error {
         /// When.
         t: f64,
     },
+    /// CVODE or IDA failed (exit status 1).
+    Solver(SolverError),
+    /// The RK4 stability estimate failed (`demix check`, `demix study`; exit status 1).
+    Stability(Unphysical),
+    /// A snapshot was asked of an unphysical state (exit status 1).
+    SnapshotState(Unphysical),
+    /// The study's CVODE reference and its RK4 cross-check disagree (exit status 1).
+    UntrustedReference {
+        /// The RK4 step of the cross-check.
+        dt: f64,
+        /// Max difference in `x` at `t_end`.
+        x: f64,
+        /// Max difference in `T` at `t_end`.
+        temperature: f64,
+        /// The agreement asked for.
+        tolerance: f64,
+    },
+    /// A picture could not be drawn or encoded (exit status 1).
+    Picture {
+        /// The picture file.
+        path: PathBuf,
+        /// What the drawing or encoding library said.
+        message: String,
+        /// Whether encoding (a PNG) or drawing (a plot) failed.
+        encoding: bool,
+    },
+    /// A plot has no point to show (exit status 1).
+    NothingToPlot,
     /// File or system failure (exit status 1).
     Io(String, std::io::Error),
     /// Anything else that went wrong during a run (exit status 1).
@@ -91,7 +490,7 @@ pub enum Error {
         /// Time of the checkpoint.
         t: f64,
         /// The run's directory.
-        dir: std::path::PathBuf,
+        dir: PathBuf,
     },
 }
 
@@ -115,8 +514,32 @@ impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Error::Scene(e) => write!(f, "{e}"),
-            Error::Refused(m) => write!(f, "{m}"),
+            Error::Refused(r) => write!(f, "{r}"),
             Error::Unphysical { what, t } => write!(f, "{what} at t = {t}"),
+            Error::Solver(e) => write!(f, "{e}"),
+            Error::Stability(e) => write!(f, "stability estimate failed: {e}"),
+            Error::SnapshotState(e) => write!(f, "snapshot of an unphysical state: {e}"),
+            Error::UntrustedReference {
+                dt,
+                x,
+                temperature,
+                tolerance,
+            } => write!(
+                f,
+                "the reference is not trustworthy: CVODE at rtol 1e-12 and RK4 at dt = {} differ \
+                 by {x:e} in x and {temperature:e} in T at t_end (more than {tolerance:e}); \
+                 shorten run.t_end or check the scene",
+                crate::number::fmt_f64(*dt)
+            ),
+            Error::Picture {
+                path,
+                message,
+                encoding,
+            } => {
+                let verb = if *encoding { "encoding" } else { "drawing" };
+                write!(f, "{verb} {}: {message}", path.display())
+            }
+            Error::NothingToPlot => f.write_str("no successful point to plot"),
             Error::Io(what, e) => write!(f, "{what}: {e}"),
             Error::Run(m) => write!(f, "{m}"),
             Error::Interrupted { t, dir } => write!(
@@ -133,5 +556,17 @@ impl std::error::Error for Error {}
 impl From<SceneError> for Error {
     fn from(e: SceneError) -> Self {
         Error::Scene(e)
+    }
+}
+
+impl From<Refusal> for Error {
+    fn from(r: Refusal) -> Self {
+        Error::Refused(r)
+    }
+}
+
+impl From<SolverError> for Error {
+    fn from(e: SolverError) -> Self {
+        Error::Solver(e)
     }
 }

@@ -5,6 +5,7 @@
 //! Every invalid input must give a clean error (exit status 2 for input the user can fix,
 //! and never a panic) whose message names the key and the offending value.
 
+use demix::app::summary::{Derived, SolverReport, Status, Summary};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -147,8 +148,13 @@ fn assert_refused(changes: &[(&str, Value)], needles: &[&str]) {
 }
 
 /// The base scene with the given keys replaced must pass `demix check`.
+/// The `summary.json` of the run in `out`.
+fn read_summary(out: &Path) -> Summary {
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
 #[track_caller]
-fn assert_accepted(changes: &[(&str, Value)]) -> Value {
+fn assert_accepted(changes: &[(&str, Value)]) -> Derived {
     let mut s = base_scene();
     for (k, v) in changes {
         set(&mut s, k, v.clone());
@@ -190,8 +196,8 @@ fn run_quickstart(out: &Path, extra: &[&str]) -> Outcome {
 #[test]
 fn base_scene_is_valid() {
     let info = assert_accepted(&[]);
-    assert_eq!(info["particles"], json!(64));
-    assert_eq!(info["name"], json!("tiny"));
+    assert_eq!(info.particles, 64);
+    assert_eq!(info.name, "tiny");
 }
 
 // ---------------------------------------------------------------------------------------
@@ -315,7 +321,7 @@ fn lattice_too_small_for_its_overlap() {
         &["`lattice.particles_per_side` = 5;", "2 * overlap = 5"],
     );
     let info = assert_accepted(&[("lattice.particles_per_side", json!(6))]);
-    assert_eq!(info["particles"], json!(36));
+    assert_eq!(info.particles, 36);
     // The same through --set on the built-in quickstart (overlap 2.5 too).
     let o = demix(&[
         "check",
@@ -353,7 +359,7 @@ fn soret_violating_entropy_bound() {
         &["`transport.soret` = 0.01;"],
     );
     let info = assert_accepted(&[("transport.soret", json!(0.1))]);
-    assert_eq!(info["terms"]["soret"], json!(true));
+    assert!(info.terms.soret);
 }
 
 #[test]
@@ -440,7 +446,7 @@ fn output_times_not_increasing() {
     );
     assert_refused(&[("run.outputs", json!([]))], &["`run.outputs`"]);
     let info = assert_accepted(&[("run.outputs", json!([0.25, 0.5, 1]))]);
-    assert_eq!(info["output_times"], json!(3));
+    assert_eq!(info.output_times, 3);
 }
 
 #[test]
@@ -576,21 +582,21 @@ fn set_temperature_replaces_energy_per_molecule() {
     // Without the override the scene has no temperature, so no Fickian diffusivity at it.
     let o = check(&s, &[]);
     assert_success(&o);
-    let info: Value = serde_json::from_str(&o.stdout).unwrap();
-    assert_eq!(info["fickian_diffusivity_at_t_init"], Value::Null);
+    let info: Derived = serde_json::from_str(&o.stdout).unwrap();
+    assert_eq!(info.fickian_diffusivity_at_t_init, None);
     // With it, T = 0.9 replaces e (rather than clashing with it): D0 T / n0 = 0.03.
     let o = check(&s, &["--set", "initial.temperature=0.9"]);
     assert_success(&o);
-    let info: Value = serde_json::from_str(&o.stdout).unwrap();
-    let d = info["fickian_diffusivity_at_t_init"]
-        .as_f64()
+    let info: Derived = serde_json::from_str(&o.stdout).unwrap();
+    let d = info
+        .fickian_diffusivity_at_t_init
         .expect("a diffusivity at the given temperature");
     assert!((d - 0.01 * 0.9 / 0.3).abs() < 1e-12, "D = {d}");
     // The reverse replacement works too, on a scene that gives a temperature.
     let o = check(&base_scene(), &["--set", "initial.energy_per_molecule=0.1"]);
     assert_success(&o);
-    let info: Value = serde_json::from_str(&o.stdout).unwrap();
-    assert_eq!(info["fickian_diffusivity_at_t_init"], Value::Null);
+    let info: Derived = serde_json::from_str(&o.stdout).unwrap();
+    assert_eq!(info.fickian_diffusivity_at_t_init, None);
 }
 
 // ---------------------------------------------------------------------------------------
@@ -639,10 +645,9 @@ fn force_replaces_only_demix_outputs() {
         !out.join("snapshots").join("9999.csv").exists(),
         "a stale snapshot of the earlier run survived --force"
     );
-    let summary: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["status"], json!("complete"));
-    assert_eq!(summary["t"], json!(10.0));
+    let summary = read_summary(&out);
+    assert_eq!(summary.status, Status::Complete);
+    assert_eq!(summary.t, Some(10.0));
 }
 
 #[test]
@@ -674,10 +679,11 @@ fn rk4_dt_above_stability_limit() {
         &["--set", "solver.method=rk4", "--set", "solver.dt=1"],
     );
     assert_success(&o);
-    let summary: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["solver"]["dt"], json!(1.0));
-    assert_eq!(summary["solver"]["steps"], json!(10));
+    let summary = read_summary(&out);
+    let Some(SolverReport::Rk4 { dt, steps, .. }) = summary.solver else {
+        panic!("an RK4 run reports RK4: {:?}", summary.solver)
+    };
+    assert_eq!((dt, steps), (1.0, 10));
 }
 
 // ---------------------------------------------------------------------------------------

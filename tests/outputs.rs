@@ -2,8 +2,10 @@
 
 mod common;
 
+use demix::app::summary::{Derived, Reach, SolverReport, Status, Summary};
 use demix::integrate::rk4::Rk4;
-use demix::io::output::{read_snapshot, TRACE_COLUMNS};
+use demix::io::snapshot::read_snapshot;
+use demix::io::trace::TRACE_COLUMNS;
 use demix::number::fmt_f64;
 use demix::physics::initial::SplitMix64;
 use demix::scene;
@@ -155,22 +157,24 @@ fn run_writes_scene_trace_snapshots_and_summary() {
     assert_eq!(y5, y, "the final snapshot is the final state, bit for bit");
 
     // summary.json: complete, with invariants, solver statistics and the equilibrium check.
-    let summary: serde_json::Value =
+    let summary: Summary =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["status"], "complete");
-    assert_eq!(summary["solver"]["steps"].as_f64().unwrap(), rows[5][12]);
-    let e0 = summary["invariants"]["energy_initial"].as_f64().unwrap();
-    assert_eq!(e0, rows[0][2]);
-    assert!(
-        summary["invariants"]["energy_drift_relative"]
-            .as_f64()
-            .unwrap()
-            .abs()
-            < 1e-9
-    );
-    assert!(summary["equilibrium"]["T_spread"].as_f64().is_some());
-    assert_eq!(summary["derived"]["neighbours"], 20);
-    assert_eq!(summary["derived"]["jacobian_reach"], "2h");
+    assert_eq!(summary.status, Status::Complete);
+    let Some(SolverReport::Rk4 { steps, .. }) = summary.solver else {
+        panic!("an RK4 run reports RK4: {:?}", summary.solver)
+    };
+    assert_eq!(steps as f64, rows[5][12]);
+    let inv = summary.invariants.expect("invariants");
+    assert_eq!(inv.energy_initial, rows[0][2]);
+    assert!(inv.energy_drift_relative.abs() < 1e-9);
+    assert!(summary
+        .equilibrium
+        .expect("equilibrium")
+        .t_spread
+        .is_finite());
+    let derived = summary.derived.expect("derived");
+    assert_eq!(derived.neighbours, 20);
+    assert_eq!(derived.jacobian_reach, Reach::TwoH);
 
     // Running the resolved scene again gives the same trace, bit for bit, but for timings.
     let again = dir.path().join("again");
@@ -194,20 +198,17 @@ fn run_writes_scene_trace_snapshots_and_summary() {
 fn check_reports_derived_parameters() {
     let o = demix(&["check", "e3"]);
     assert!(o.status.success());
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!(v["particles"], 4096);
-    assert_eq!(v["neighbours"], 20);
-    assert_eq!(v["unknowns"], 8192);
-    assert_eq!(v["jacobian_reach"], "h");
-    assert_eq!(v["terms"]["surface_tension"], false);
+    let v: Derived = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v.particles, 4096);
+    assert_eq!(v.neighbours, 20);
+    assert_eq!(v.unknowns, 8192);
+    assert_eq!(v.jacobian_reach, Reach::H);
+    assert!(!v.terms.surface_tension);
     // N0 = n0 L^2 / N_T = 0.3 * 360^2 / 4096; h = 2.5 * 360 / 64.
-    assert!((v["molecules_per_particle"].as_f64().unwrap() - 9.4921875).abs() < 1e-12);
-    assert!((v["h"].as_f64().unwrap() - 14.0625).abs() < 1e-12);
-    assert!(v["rk4_dt_max"].as_f64().unwrap() > 0.0);
-    assert!(v["rk4_dt_max_method"]
-        .as_str()
-        .unwrap()
-        .contains("power iteration"));
+    assert!((v.molecules_per_particle - 9.4921875).abs() < 1e-12);
+    assert!((v.h - 14.0625).abs() < 1e-12);
+    assert!(v.rk4_dt_max > 0.0);
+    assert!(v.rk4_dt_max_method.contains("power iteration"));
 }
 
 #[test]

@@ -1,6 +1,8 @@
 //! Long runs that lose nothing: checkpoints, `demix resume`, SIGINT/SIGTERM/SIGKILL.
 //! These tests start real `demix` processes and signal them.
 
+use demix::app::summary::{SolverReport, Summary};
+use demix::io::checkpoint::Checkpoint;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -164,9 +166,9 @@ fn sigkill_loses_at_most_one_checkpoint_interval() {
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
     let seen = rows(&b);
-    let cp: serde_json::Value =
+    let cp: Checkpoint =
         serde_json::from_str(&std::fs::read_to_string(b.join("checkpoint.json")).unwrap()).unwrap();
-    let kept = cp["trace_rows"].as_u64().unwrap() as usize;
+    let kept = cp.trace_rows;
     assert!(
         kept + 1 >= seen,
         "checkpoint at {kept} rows, trace had {seen}: lost more than one interval"
@@ -295,9 +297,13 @@ fn ida_resumed_agrees_within_tolerance() {
     let dir = tempfile::TempDir::new().unwrap();
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     run_to_end(args, &a);
-    let summary: serde_json::Value =
+    let summary: Summary =
         serde_json::from_str(&std::fs::read_to_string(a.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["solver"]["method"], "ida");
+    assert!(
+        matches!(summary.solver, Some(SolverReport::Ida { .. })),
+        "{:?}",
+        summary.solver
+    );
     let child = start(args, &b);
     wait_rows(&b, 40);
     signal(&child, "-INT");

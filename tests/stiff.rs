@@ -3,6 +3,7 @@
 
 use demix::app::run::{run, RunOptions};
 use demix::app::study::rk4_dt_max;
+use demix::app::summary::{Status, Summary};
 use demix::scene::{self, BUILTIN_SCENES};
 use std::path::Path;
 
@@ -41,14 +42,14 @@ fn check_run(name: &str, text: &str, sets: &[String]) -> String {
             assert!(all_finite(&p), "{name}: non-finite number in {p:?}");
         }
     }
-    let summary: serde_json::Value =
+    let summary: Summary =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     match result {
         Ok(_) => {
-            assert_eq!(summary["status"], "complete");
-            let inv = &summary["invariants"];
-            let de = inv["energy_drift_relative"].as_f64().unwrap().abs();
-            let dm = inv["mass_a_drift_relative"].as_f64().unwrap().abs();
+            assert_eq!(summary.status, Status::Complete);
+            let inv = summary.invariants.expect("invariants");
+            let de = inv.energy_drift_relative.abs();
+            let dm = inv.mass_a_drift_relative.abs();
             let gmres = matches!(
                 linear,
                 scene::LinearSpec::Gmres | scene::LinearSpec::GmresFft
@@ -68,13 +69,11 @@ fn check_run(name: &str, text: &str, sets: &[String]) -> String {
             assert!(dm <= m_tol, "{name} {sets:?}: mass_a drift {dm:e}");
             // Entropy never decreases but by what the integration's energy error can account
             // for (|dE| / T; round-off when the energy is conserved exactly).
-            let s_final = inv["entropy_final"].as_f64().unwrap().abs();
-            let dec = inv["largest_entropy_decrease"].as_f64().unwrap();
-            let de_abs = (inv["energy_final"].as_f64().unwrap()
-                - inv["energy_initial"].as_f64().unwrap())
-            .abs();
-            let t_min = summary["equilibrium"]["T_mean"].as_f64().unwrap()
-                - summary["equilibrium"]["T_spread"].as_f64().unwrap();
+            let s_final = inv.entropy_final.abs();
+            let dec = inv.largest_entropy_decrease;
+            let de_abs = (inv.energy_final - inv.energy_initial).abs();
+            let eq = summary.equilibrium.expect("equilibrium");
+            let t_min = eq.t_mean - eq.t_spread;
             let allowed = 1e-12 * s_final + de_abs / t_min;
             assert!(
                 dec <= allowed,
@@ -95,7 +94,7 @@ fn check_run(name: &str, text: &str, sets: &[String]) -> String {
         }
         Err(e) => {
             let msg = e.to_string();
-            assert_eq!(summary["status"], "failed");
+            assert_eq!(summary.status, Status::Failed);
             assert!(
                 msg.contains("particle") || msg.contains("CVODE stopped"),
                 "{name} {sets:?}: an error that does not name its cause: {msg}"

@@ -3,7 +3,7 @@
 mod common;
 
 use common::scene;
-use demix::app::study::{study, StudyOptions};
+use demix::app::study::{read_csv, study, StudyOptions};
 use std::process::Command;
 
 #[test]
@@ -64,16 +64,16 @@ fn study_writes_csv_png_and_a_table() {
     ] {
         assert!(h.iter().any(|x| x == c), "no column {c}");
     }
-    let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
+    let rows = read_csv(&out.join("study.csv")).unwrap();
     assert_eq!(rows.len(), 3 * 2 + 2);
-    let col = |n: &str| h.iter().position(|x| x == n).unwrap();
-    let err = |k: usize| rows[k][col("err_x_max")].parse::<f64>().unwrap();
+    let err = |k: usize| rows[k].err_x_max;
     // Tighter tolerance, smaller error; the three linear solvers agree at rtol 1e-8.
     assert!(err(1) < err(0), "faer: {} then {}", err(0), err(1));
     assert!(err(1) < 1e-6 && err(3) < 1e-6 && err(5) < 1e-6);
-    for rec in &rows {
-        assert_eq!(&rec[col("entropy_decreased")], "false");
-        assert!(rec[col("cpu_s")].parse::<f64>().unwrap() > 0.0);
+    for row in &rows {
+        assert!(!row.entropy_decreased);
+        assert!(row.cpu_s > 0.0);
+        assert_eq!(row.failure, "");
     }
 }
 

@@ -6,7 +6,7 @@ mod common;
 
 use common::{integrate, linspace, scene};
 use demix::app::run::{run, RunOptions, Stepper};
-use demix::io::output::read_snapshot;
+use demix::io::snapshot::read_snapshot;
 use demix::scene::LinearSpec;
 
 /// 10^3 particles, spacing 5.625 as in the paper's lattices, q = 0.5, quenched to T = 0.6.

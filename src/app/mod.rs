@@ -2,4 +2,6 @@
 
 pub mod reproduce;
 pub mod run;
+pub mod stepper;
 pub mod study;
+pub mod summary;

@@ -6,7 +6,7 @@
 
 use crate::app::run::{self, RunOptions};
 use crate::error::Error;
-use crate::io::output::write_atomic;
+use crate::io::atomic::write_atomic;
 use crate::number::fmt_f64;
 use crate::physics::thermo::Fluid;
 use crate::scene;

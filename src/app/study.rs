@@ -2,11 +2,13 @@
 //! timed in process CPU seconds and compared with a reference final state.
 
 use crate::app::run::Stepper;
+use crate::app::summary::SolverReport;
 use crate::error::Error;
 use crate::integrate::stability::spectral_radius;
+use crate::io::trace::Counters;
 use crate::physics::model::Model;
 use crate::scene::{LinearSpec, Method, ValidScene};
-use serde_json::Value;
+use serde::{Deserialize, Deserializer, Serialize};
 
 /// One integrator setting of a study.
 #[derive(Clone, Debug, PartialEq)]
@@ -47,9 +49,9 @@ pub struct Solve {
     /// Process CPU seconds of the integration (set-up included).
     pub cpu_s: f64,
     /// Solver report (statistics, timing split).
-    pub report: Value,
+    pub report: SolverReport,
     /// Counters at the end.
-    pub counters: crate::io::output::Counters,
+    pub counters: Counters,
     /// Total entropy at each output time (the initial one first).
     pub entropy: Vec<f64>,
     /// Energy at the start and the end.
@@ -148,7 +150,7 @@ pub fn rk4_dt_max(scene: &ValidScene) -> Result<f64, Error> {
     let y = scene.initial_state();
     spectral_radius(&model, &y, crate::app::run::POWER_ITERATIONS)
         .map(|s| s.rk4_dt_max)
-        .map_err(|e| Error::Run(format!("stability estimate failed: {e}")))
+        .map_err(Error::Stability)
 }
 
 /// Options of `demix study`.
@@ -178,14 +180,16 @@ impl Default for StudyOptions {
     }
 }
 
-/// One row of `study.csv`.
-#[derive(Clone, Debug, serde::Serialize)]
+/// One row of `study.csv` (a failed point's numbers are NaN, written as empty fields).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Row {
     /// `rk4` or `cvode/<linear>`.
     pub method: String,
     /// The step (RK4) or rtol (CVODE).
     pub setting: f64,
     /// Median process CPU seconds.
+    #[serde(deserialize_with = "nan_if_blank")]
     pub cpu_s: f64,
     /// Steps.
     pub steps: u64,
@@ -196,21 +200,66 @@ pub struct Row {
     /// Numeric factorisations.
     pub factorisations: u64,
     /// Max over particles of |x - x_ref| at t_end.
+    #[serde(deserialize_with = "nan_if_blank")]
     pub err_x_max: f64,
     /// RMS over particles of x - x_ref.
+    #[serde(deserialize_with = "nan_if_blank")]
     pub err_x_rms: f64,
     /// Max over particles of |T - T_ref|.
+    #[serde(rename = "err_T_max", deserialize_with = "nan_if_blank")]
     pub err_t_max: f64,
     /// RMS over particles of T - T_ref.
+    #[serde(rename = "err_T_rms", deserialize_with = "nan_if_blank")]
     pub err_t_rms: f64,
     /// |S - S_ref| / |S_ref| at t_end.
+    #[serde(deserialize_with = "nan_if_blank")]
     pub entropy_rel_err: f64,
     /// (E(t_end) - E(0)) / sum |U_i|.
+    #[serde(deserialize_with = "nan_if_blank")]
     pub energy_drift: f64,
     /// Whether the entropy decreased between two outputs.
     pub entropy_decreased: bool,
     /// Empty, or why this point failed.
     pub failure: String,
+}
+
+/// `study.csv` writes a number that is not finite as an empty field: it reads back as NaN.
+fn nan_if_blank<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+impl Row {
+    /// The row of a point that failed with `failure`.
+    fn failed(method: String, setting: f64, failure: String) -> Self {
+        Row {
+            method,
+            setting,
+            cpu_s: f64::NAN,
+            steps: 0,
+            rhs_evals: 0,
+            jac_evals: 0,
+            factorisations: 0,
+            err_x_max: f64::NAN,
+            err_x_rms: f64::NAN,
+            err_t_max: f64::NAN,
+            err_t_rms: f64::NAN,
+            entropy_rel_err: f64::NAN,
+            energy_drift: f64::NAN,
+            entropy_decreased: false,
+            failure,
+        }
+    }
+}
+
+/// Reads `study.csv` back.
+pub fn read_csv(path: &std::path::Path) -> Result<Vec<Row>, Error> {
+    let what = || format!("reading {}", path.display());
+    let invalid = |e: csv::Error| Error::io(what(), std::io::Error::other(e));
+    csv::Reader::from_path(path)
+        .map_err(invalid)?
+        .deserialize()
+        .collect::<Result<_, _>>()
+        .map_err(invalid)
 }
 
 /// The outcome of a study.
@@ -254,15 +303,15 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// Runs a study of `scene`: the reference, its cross-check, then the sweep. `progress` is
-/// told each point as it starts.
-pub fn study(
+/// The reference solution of a study (CVODE at rtol 1e-12), checked against RK4 at a
+/// quarter of its stability limit; returns it and the max differences in `x` and `T`.
+fn reference(
     scene: &ValidScene,
-    opts: &StudyOptions,
-    mut progress: impl FnMut(&str),
-) -> Result<Study, Error> {
-    let model = scene.model();
-    let dt_max = rk4_dt_max(scene)?;
+    model: &Model,
+    dt_max: f64,
+    tolerance: f64,
+    progress: &mut impl FnMut(&str),
+) -> Result<(Solve, [f64; 2]), Error> {
     progress("reference: CVODE (faer or GMRES) at rtol 1e-12");
     let ref_linear = if model.particles() <= 16384 && !model.terms().surface_tension {
         LinearSpec::Faer
@@ -278,21 +327,23 @@ pub fn study(
     )?;
     progress("cross-check: RK4 at a quarter of its stability limit");
     let check = solve(scene, &Setting::Rk4 { dt: 0.25 * dt_max })?;
-    let e = state_error(&model, &check.y, &reference.y);
-    if e[0] > opts.reference_agreement || e[2] > opts.reference_agreement {
-        return Err(Error::Run(format!(
-            "the reference is not trustworthy: CVODE at rtol 1e-12 and RK4 at dt = {} differ by \
-             {:e} in x and {:e} in T at t_end (more than {:e}); shorten run.t_end or check the scene",
-            crate::number::fmt_f64(0.25 * dt_max),
-            e[0],
-            e[2],
-            opts.reference_agreement
-        )));
+    let e = state_error(model, &check.y, &reference.y);
+    if e[0] > tolerance || e[2] > tolerance {
+        return Err(Error::UntrustedReference {
+            dt: 0.25 * dt_max,
+            x: e[0],
+            temperature: e[2],
+            tolerance,
+        });
     }
-    let s_ref = final_entropy(&model, &reference.y);
+    Ok((reference, [e[0], e[2]]))
+}
+
+/// The sweep: CVODE at each rtol with each linear solver, then RK4 at each step.
+fn sweep(model: &Model, opts: &StudyOptions, dt_max: f64) -> Vec<Setting> {
     let mut settings = Vec::new();
     let linears = if opts.linears.is_empty() {
-        suitable_linears(&model)
+        suitable_linears(model)
     } else {
         opts.linears.clone()
     };
@@ -310,85 +361,92 @@ pub fn study(
         opts.dts.clone()
     };
     settings.extend(dts.iter().map(|&dt| Setting::Rk4 { dt }));
-    let mut rows = Vec::new();
-    for s in settings {
-        progress(&s.label());
-        let (method, value) = match &s {
-            Setting::Rk4 { dt } => ("rk4".to_string(), *dt),
-            Setting::Cvode { linear, rtol } => (format!("cvode/{}", linear.name()), *rtol),
-        };
-        let mut times = Vec::new();
-        let mut last = None;
-        let mut failure = String::new();
-        for _ in 0..opts.repeat.max(1) {
-            match solve(scene, &s) {
-                Ok(r) => {
-                    times.push(r.cpu_s);
-                    last = Some(r);
-                }
-                Err(e) => {
-                    failure = e.to_string();
-                    break;
-                }
+    settings
+}
+
+/// Solves one point `opts.repeat` times and measures it against `reference` (whose
+/// final entropy is `s_ref`).
+fn point(
+    scene: &ValidScene,
+    model: &Model,
+    s: &Setting,
+    repeat: usize,
+    reference: &Solve,
+    s_ref: f64,
+) -> Row {
+    let (method, value) = match s {
+        Setting::Rk4 { dt } => ("rk4".to_string(), *dt),
+        Setting::Cvode { linear, rtol } => (format!("cvode/{}", linear.name()), *rtol),
+    };
+    let mut times = Vec::new();
+    let mut last = None;
+    for _ in 0..repeat.max(1) {
+        match solve(scene, s) {
+            Ok(r) => {
+                times.push(r.cpu_s);
+                last = Some(r);
             }
+            Err(e) => return Row::failed(method, value, e.to_string()),
         }
-        let row = match last {
-            Some(r) if failure.is_empty() => {
-                let e = state_error(&model, &r.y, &reference.y);
-                let t = &r.report["timing"];
-                Row {
-                    method,
-                    setting: value,
-                    cpu_s: median(times),
-                    steps: r.counters.steps,
-                    rhs_evals: r.counters.rhs_evals,
-                    jac_evals: r.counters.jac_evals,
-                    // SUNDIALS' dense solver factors once per linear-solver setup.
-                    factorisations: if matches!(
-                        s,
-                        Setting::Cvode {
-                            linear: LinearSpec::Dense,
-                            ..
-                        }
-                    ) {
-                        r.counters.lin_setups
-                    } else {
-                        t["factorisations"].as_u64().unwrap_or(0)
-                    },
-                    err_x_max: e[0],
-                    err_x_rms: e[1],
-                    err_t_max: e[2],
-                    err_t_rms: e[3],
-                    entropy_rel_err: ((final_entropy(&model, &r.y) - s_ref) / s_ref).abs(),
-                    energy_drift: r.energy_drift(),
-                    entropy_decreased: r.entropy_decreased(),
-                    failure: String::new(),
-                }
+    }
+    let r = last.expect("at least one repeat");
+    let e = state_error(model, &r.y, &reference.y);
+    Row {
+        method,
+        setting: value,
+        cpu_s: median(times),
+        steps: r.counters.steps,
+        rhs_evals: r.counters.rhs_evals,
+        jac_evals: r.counters.jac_evals,
+        // SUNDIALS' dense solver factors once per linear-solver setup.
+        factorisations: if matches!(
+            s,
+            Setting::Cvode {
+                linear: LinearSpec::Dense,
+                ..
             }
-            _ => Row {
-                method,
-                setting: value,
-                cpu_s: f64::NAN,
-                steps: 0,
-                rhs_evals: 0,
-                jac_evals: 0,
-                factorisations: 0,
-                err_x_max: f64::NAN,
-                err_x_rms: f64::NAN,
-                err_t_max: f64::NAN,
-                err_t_rms: f64::NAN,
-                entropy_rel_err: f64::NAN,
-                energy_drift: f64::NAN,
-                entropy_decreased: false,
-                failure,
-            },
-        };
-        rows.push(row);
+        ) {
+            r.counters.lin_setups
+        } else {
+            r.report.timing().map_or(0, |t| t.factorisations)
+        },
+        err_x_max: e[0],
+        err_x_rms: e[1],
+        err_t_max: e[2],
+        err_t_rms: e[3],
+        entropy_rel_err: ((final_entropy(model, &r.y) - s_ref) / s_ref).abs(),
+        energy_drift: r.energy_drift(),
+        entropy_decreased: r.entropy_decreased(),
+        failure: String::new(),
+    }
+}
+
+/// Runs a study of `scene`: the reference, its cross-check, then the sweep. `progress` is
+/// told each point as it starts.
+pub fn study(
+    scene: &ValidScene,
+    opts: &StudyOptions,
+    mut progress: impl FnMut(&str),
+) -> Result<Study, Error> {
+    let model = scene.model();
+    let dt_max = rk4_dt_max(scene)?;
+    let (reference, agreement) = reference(
+        scene,
+        &model,
+        dt_max,
+        opts.reference_agreement,
+        &mut progress,
+    )?;
+    let s_ref = final_entropy(&model, &reference.y);
+    let mut rows = Vec::new();
+    for s in sweep(&model, opts, dt_max) {
+        progress(&s.label());
+        rows.push(point(scene, &model, &s, opts.repeat, &reference, s_ref));
     }
     Ok(Study {
         rows,
         reference_cpu_s: reference.cpu_s,
-        reference_agreement: [e[0], e[2]],
+        reference_agreement: agreement,
         rk4_dt_max: dt_max,
     })
 }
@@ -478,7 +536,7 @@ pub fn plot(study: &Study, path: &std::path::Path, title: &str) -> Result<(), Er
         })
         .collect();
     if pts.is_empty() {
-        return Err(Error::Run("no successful point to plot".into()));
+        return Err(Error::NothingToPlot);
     }
     let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, 0.0f64, f64::INFINITY, 0.0f64);
     for (_, c, e) in &pts {
@@ -534,6 +592,10 @@ pub fn plot(study: &Study, path: &std::path::Path, title: &str) -> Result<(), Er
         root.present()?;
         Ok(())
     };
-    draw().map_err(|e| Error::Run(format!("drawing {}: {e}", path.display())))?;
+    draw().map_err(|e| Error::Picture {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+        encoding: false,
+    })?;
     std::fs::rename(&tmp, path).map_err(|e| Error::io(format!("writing {}", path.display()), e))
 }

@@ -10,7 +10,7 @@ use crate::sundials::{Flow, NewtonMatrix, Problem};
 use std::time::{Duration, Instant};
 
 /// Where the implicit integrator's time goes.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Timing {
     /// Seconds in right-hand-side evaluations.
     pub rhs_s: f64,
@@ -33,7 +33,7 @@ fn secs(d: Duration) -> f64 {
 }
 
 /// How the Newton systems `(I - gamma J) d = r` are solved.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Algebra {
     /// SUNDIALS' dense LU on the assembled Jacobian (small cross-checks).

@@ -111,7 +111,7 @@ fn normalise(v: &mut [f64]) -> f64 {
 /// the periodic lattice that averaged operator is block-circulant, so its eigenvalues are
 /// those of the 2x2 symbols `sum_o B_o exp(i k . o)` over the `n^D` wavevectors `k`. The
 /// two zero modes at `k = 0` are the conserved mass and energy.
-#[derive(Clone, Copy, Debug, serde::Serialize)]
+#[derive(Clone, Copy, Debug, serde::Serialize, serde::Deserialize)]
 pub struct LatticeSpectrum {
     /// Largest decay rate `max(-Re lambda)`.
     pub fastest_decay: f64,

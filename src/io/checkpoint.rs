@@ -4,8 +4,9 @@
 //! carries a checksum of its own contents, so a truncated, edited or foreign checkpoint is
 //! refused before anything in the run's directory changes.
 
-use crate::error::Error;
-use crate::io::output::Counters;
+use crate::error::{CheckpointProblem, Error, Refusal, ResumeProblem};
+use crate::io::atomic::write_atomic;
+use crate::io::trace::Counters;
 use crate::physics::model::Observables;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -16,6 +17,7 @@ const FORMAT: u32 = 1;
 
 /// What the outputs so far say about the invariants.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct History {
     /// The first output's observables.
     pub first: Option<Observables>,
@@ -46,6 +48,7 @@ impl History {
 
 /// A run's state between two steps.
 #[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Checkpoint {
     /// Format version.
     pub format: u32,
@@ -99,35 +102,39 @@ impl Checkpoint {
     /// Writes the checkpoint into `dir` atomically.
     pub fn write(&self, dir: &Path) -> Result<(), Error> {
         let text = serde_json::to_string(self).expect("checkpoint serialises");
-        crate::io::output::write_atomic(&dir.join(FILE), text.as_bytes())
+        write_atomic(&dir.join(FILE), text.as_bytes())
     }
 
     /// Reads and checks the checkpoint of `dir` against its `scene.json` text.
     pub fn read(dir: &Path, scene_text: &str, unknowns: usize) -> Result<Self, Error> {
         let path = dir.join(FILE);
-        let refuse =
-            |why: String| Error::Refused(format!("cannot resume from {}: {why}", path.display()));
-        let text = std::fs::read_to_string(&path).map_err(|e| refuse(format!("{e}")))?;
+        let refuse = |problem| {
+            Error::Refused(Refusal::Resume(ResumeProblem::Checkpoint {
+                path: path.clone(),
+                problem,
+            }))
+        };
+        let text =
+            std::fs::read_to_string(&path).map_err(|e| refuse(CheckpointProblem::Unreadable(e)))?;
         let c: Checkpoint = serde_json::from_str(&text)
-            .map_err(|e| refuse(format!("not a whole checkpoint ({e})")))?;
+            .map_err(|e| refuse(CheckpointProblem::Malformed(e.to_string())))?;
         if c.format != FORMAT {
-            return Err(refuse(format!("format {} is not {FORMAT}", c.format)));
+            return Err(refuse(CheckpointProblem::Format {
+                found: c.format,
+                expected: FORMAT,
+            }));
         }
         if c.checksum != c.compute_checksum() {
-            return Err(refuse(
-                "its checksum does not match its contents (corrupt or edited)".into(),
-            ));
+            return Err(refuse(CheckpointProblem::Checksum));
         }
         if c.scene_digest != digest(scene_text) {
-            return Err(refuse(
-                "it belongs to another scene than this directory's scene.json".into(),
-            ));
+            return Err(refuse(CheckpointProblem::OtherScene));
         }
         if c.y.len() != unknowns {
-            return Err(refuse(format!(
-                "it holds {} unknowns, the scene has {unknowns}",
-                c.y.len()
-            )));
+            return Err(refuse(CheckpointProblem::Unknowns {
+                found: c.y.len(),
+                expected: unknowns,
+            }));
         }
         Ok(c)
     }

@@ -94,7 +94,7 @@ pub struct Options {
 }
 
 /// Integrator statistics (CVODE's counters).
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Stats {
     /// Steps taken.
     pub steps: u64,

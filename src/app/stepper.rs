@@ -1,0 +1,320 @@
+//! The integrator of a run: RK4, CVODE or IDA behind one interface.
+
+use crate::app::summary::{Reach, SolverReport};
+use crate::error::{Error, Refusal, Solver, SolverError};
+use crate::integrate::implicit::{Algebra, DaeModel, ModelProblem};
+use crate::integrate::rk4::Rk4;
+use crate::io::trace::Counters;
+use crate::physics::model::Model;
+use crate::scene::{LinearSpec, Method, ValidScene};
+use crate::sundials::{Cvode, Failure, Ida, Linear, OneStep, Options};
+
+/// The integrator of a run: RK4 or CVODE, behind one interface.
+pub enum Stepper {
+    /// Fixed-step RK4.
+    Rk4(Rk4),
+    /// CVODE on the model problem.
+    Cvode(Box<Cvode<ModelProblem>>),
+    /// IDA on the model with fixed-temperature baths.
+    Ida(Box<Ida<DaeModel>>),
+}
+
+/// An output interval `[t0, t1]` entered at step `first` (RK4's equal steps; 0 for CVODE
+/// and IDA, which go on from their own last step).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interval {
+    /// Start of the interval.
+    pub t0: f64,
+    /// End of the interval (the output time).
+    pub t1: f64,
+    /// The step to start from.
+    pub first: u64,
+}
+
+impl Stepper {
+    /// The integrator the scene asks for, starting from `(0, y0)`.
+    pub fn new(scene: &ValidScene, model: &Model, y0: &[f64], dt: f64) -> Result<Self, Error> {
+        Self::new_at(scene, model, 0.0, y0, dt)
+    }
+
+    /// As [`Stepper::new`], starting from `(t0, y0)`.
+    pub fn new_at(
+        scene: &ValidScene,
+        model: &Model,
+        t0: f64,
+        y0: &[f64],
+        dt: f64,
+    ) -> Result<Self, Error> {
+        match scene.scene().solver.method {
+            Method::Rk4 => Ok(Stepper::Rk4(Rk4::new(model, dt))),
+            Method::Ida => Self::ida(scene, model, t0, y0),
+            Method::Cvode => Self::cvode(scene, model, t0, y0),
+        }
+    }
+
+    fn ida(scene: &ValidScene, model: &Model, t0: f64, y0: &[f64]) -> Result<Self, Error> {
+        let mut problem = DaeModel::new(model.clone()).map_err(SolverError::Problem)?;
+        let mut y = y0.to_vec();
+        let yp = problem
+            .consistent_start(&mut y)
+            .map_err(Refusal::ConsistentStart)?;
+        let opts = solver_options(scene, model, y0);
+        let id = problem.differential();
+        let pat = problem.pattern();
+        let (cp, ri) = (pat.col_ptr().to_vec(), pat.row_idx().to_vec());
+        let t_first = scene
+            .output_times()
+            .iter()
+            .copied()
+            .find(|&t| t > t0)
+            .unwrap_or(t0 + 1.0);
+        let ida =
+            Ida::new(problem, t0, &y, &yp, &id, &cp, &ri, &opts, t_first).map_err(|message| {
+                SolverError::Setup {
+                    solver: Solver::Ida,
+                    message,
+                }
+            })?;
+        Ok(Stepper::Ida(Box::new(ida)))
+    }
+
+    fn cvode(scene: &ValidScene, model: &Model, t0: f64, y0: &[f64]) -> Result<Self, Error> {
+        let sv = &scene.scene().solver;
+        let (linear, algebra) = match sv.linear {
+            LinearSpec::Faer => (Linear::Custom, Algebra::Direct),
+            LinearSpec::Dense => (Linear::Dense, Algebra::Dense),
+            LinearSpec::Gmres => (
+                Linear::Gmres {
+                    max_krylov: sv.krylov_dim,
+                    analytic_jv: true,
+                },
+                Algebra::GmresLu,
+            ),
+            LinearSpec::GmresFft => (
+                Linear::Gmres {
+                    max_krylov: sv.krylov_dim,
+                    analytic_jv: false,
+                },
+                Algebra::GmresFft,
+            ),
+            LinearSpec::Auto => unreachable!("validation resolves solver.linear = auto"),
+        };
+        let mut problem =
+            ModelProblem::new(model.clone(), algebra).map_err(SolverError::Problem)?;
+        problem.prec_gamma_ratio = sv.prec_gamma_ratio;
+        let opts = solver_options(scene, model, y0);
+        let (cp, ri) = match problem.pattern() {
+            Some(pat) => (pat.col_ptr().to_vec(), pat.row_idx().to_vec()),
+            None => (Vec::new(), Vec::new()),
+        };
+        let cv = Cvode::new(problem, t0, y0, &cp, &ri, linear, &opts).map_err(|message| {
+            SolverError::Setup {
+                solver: Solver::Cvode,
+                message,
+            }
+        })?;
+        Ok(Stepper::Cvode(Box::new(cv)))
+    }
+
+    /// Advances `y` from `t0` to `t1`; on failure `y` holds the last good state.
+    pub fn advance(&mut self, model: &Model, y: &mut [f64], t0: f64, t1: f64) -> Result<(), Error> {
+        match self {
+            Stepper::Rk4(rk) => rk
+                .advance(model, y, t0, t1)
+                .map_err(|(what, t)| Error::Unphysical { what, t }),
+            Stepper::Ida(_) => {
+                let span = Interval { t0, t1, first: 0 };
+                self.advance_pausable(model, y, span, &mut || false)
+                    .map(|_| ())
+            }
+            Stepper::Cvode(cv) => {
+                cv.advance(t1).map_err(|f| stopped(Solver::Cvode, f))?;
+                if cv.t() < t1 {
+                    return Err(SolverError::StopTime {
+                        t: cv.t(),
+                        target: t1,
+                    }
+                    .into());
+                }
+                y.copy_from_slice(cv.y());
+                Ok(())
+            }
+        }
+    }
+
+    /// Advances `y` over `span`, asking `pause` after each step. Returns
+    /// `Some((t, next_step))` if paused before `span.t1` (`y` is then the state at `t`).
+    pub fn advance_pausable(
+        &mut self,
+        model: &Model,
+        y: &mut [f64],
+        span: Interval,
+        pause: &mut dyn FnMut() -> bool,
+    ) -> Result<Option<(f64, u64)>, Error> {
+        let Interval { t0, t1, first } = span;
+        match self {
+            Stepper::Rk4(rk) => rk
+                .advance_from(model, y, t0, t1, first, pause)
+                .map_err(|(what, t)| Error::Unphysical { what, t }),
+            Stepper::Cvode(cv) => step_until(cv.as_mut(), y, t1, pause, Solver::Cvode),
+            Stepper::Ida(ida) => step_until(ida.as_mut(), y, t1, pause, Solver::Ida),
+        }
+    }
+
+    /// Counters for the trace.
+    pub fn counters(&self) -> Counters {
+        match self {
+            Stepper::Rk4(rk) => Counters {
+                steps: rk.stats.steps,
+                rhs_evals: rk.stats.rhs_evals,
+                last_step: rk.dt(),
+                last_order: 4,
+                ..Default::default()
+            },
+            Stepper::Ida(ida) => {
+                let s = ida.stats();
+                Counters {
+                    steps: s.steps,
+                    rhs_evals: s.rhs_evals,
+                    jac_evals: s.jac_evals,
+                    lin_setups: s.lin_setups,
+                    newton_iters: s.newton_iters,
+                    newton_conv_fails: s.newton_conv_fails,
+                    err_test_fails: s.err_test_fails,
+                    last_step: s.last_step,
+                    last_order: s.last_order,
+                    ..Default::default()
+                }
+            }
+            Stepper::Cvode(cv) => {
+                let s = cv.stats();
+                Counters {
+                    steps: s.steps,
+                    rhs_evals: s.rhs_evals + s.lin_rhs_evals,
+                    jac_evals: s.jac_evals + s.prec_evals,
+                    lin_setups: s.lin_setups,
+                    newton_iters: s.newton_iters,
+                    newton_conv_fails: s.newton_conv_fails,
+                    err_test_fails: s.err_test_fails,
+                    lin_iters: s.lin_iters,
+                    last_step: s.last_step,
+                    last_order: s.last_order,
+                    ..Default::default()
+                }
+            }
+        }
+    }
+
+    /// Solver settings and statistics for `summary.json`.
+    pub fn report(&self, scene: &ValidScene) -> SolverReport {
+        let sv = &scene.scene().solver;
+        match self {
+            Stepper::Rk4(rk) => SolverReport::Rk4 {
+                dt: rk.dt(),
+                steps: rk.stats.steps,
+                rhs_evals: rk.stats.rhs_evals,
+            },
+            Stepper::Ida(ida) => SolverReport::Ida {
+                linear: LinearSpec::Faer,
+                rtol: sv.rtol,
+                atol: sv.atol,
+                max_order: sv.max_order,
+                statistics: ida.stats(),
+                timing: ida.problem().timing(),
+                jacobian_nnz: ida.problem().pattern().nnz(),
+            },
+            Stepper::Cvode(cv) => {
+                let p = cv.problem();
+                let s = cv.stats();
+                let gmres = matches!(sv.linear, LinearSpec::Gmres | LinearSpec::GmresFft);
+                SolverReport::Cvode {
+                    linear: sv.linear,
+                    rtol: sv.rtol,
+                    atol: sv.atol,
+                    max_order: sv.max_order,
+                    statistics: s,
+                    algebra: p.algebra(),
+                    gmres_iterations_per_newton: gmres
+                        .then(|| s.lin_iters as f64 / s.newton_iters.max(1) as f64),
+                    timing: p.timing,
+                    jacobian_nnz: p.pattern().map(|q| q.nnz()),
+                    jacobian_reach: Reach::of(p.model().terms().surface_tension),
+                }
+            }
+        }
+    }
+}
+
+/// A SUNDIALS failure as the run's error, naming the solver.
+fn stopped(solver: Solver, f: Failure) -> Error {
+    SolverError::Stopped {
+        solver,
+        t: f.t,
+        flag: f.flag,
+        detail: f.detail,
+    }
+    .into()
+}
+
+/// Steps `it` one internal step at a time to `t1`, asking `pause` after each; the state at
+/// `t1` by interpolation, or `Some((t, 0))` with the state at a pause.
+fn step_until(
+    it: &mut dyn OneStep,
+    y: &mut [f64],
+    t1: f64,
+    pause: &mut dyn FnMut() -> bool,
+    solver: Solver,
+) -> Result<Option<(f64, u64)>, Error> {
+    let fail = |f: Failure| stopped(solver, f);
+    while it.time() < t1 {
+        let t = it.one_step(t1).map_err(fail)?;
+        if t < t1 && pause() {
+            y.copy_from_slice(it.state());
+            return Ok(Some((t, 0)));
+        }
+    }
+    it.state_at(t1, y).map_err(fail)?;
+    Ok(None)
+}
+
+/// The settings CVODE and IDA share, from the scene.
+fn solver_options(scene: &ValidScene, model: &Model, y0: &[f64]) -> Options {
+    let sv = &scene.scene().solver;
+    Options {
+        rtol: sv.rtol,
+        atol: absolute_tolerances(model, y0, sv.atol),
+        max_order: sv.max_order,
+        max_steps: sv.max_steps,
+        initial_step: sv.initial_step,
+        stop_time: *scene.output_times().last().expect("outputs"),
+        max_gamma_change: sv.max_gamma_change,
+    }
+}
+
+/// CVODE's absolute tolerances: `atol` for each x, `atol N0 T` for each U, with `T` the
+/// mean initial temperature, so a user gives one number for a state of mixed scales.
+pub fn absolute_tolerances(model: &Model, y0: &[f64], atol: f64) -> Vec<f64> {
+    let f = model.fluid();
+    let n = model.particles();
+    let t_mean = (0..n)
+        .map(|i| f.temperature(y0[2 * i], y0[2 * i + 1]))
+        .sum::<f64>()
+        / n as f64;
+    let mut v: Vec<f64> = (0..2 * n)
+        .map(|k| {
+            if k % 2 == 0 {
+                atol
+            } else {
+                atol * f.n_mol * t_mean
+            }
+        })
+        .collect();
+    // A bath's heat is O(N0 T) per held particle.
+    v.extend(
+        model
+            .baths()
+            .iter()
+            .map(|b| atol * f.n_mol * t_mean * b.members.len() as f64),
+    );
+    v
+}

@@ -1,0 +1,26 @@
+//! Atomic writes: a file is written to a temporary name beside its target, synced, and
+//! renamed, so a reader never sees half of it.
+
+use crate::error::Error;
+use std::io::Write;
+use std::path::Path;
+
+/// Writes `bytes` to `path` atomically: temporary file, fsync, rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
+    let tmp = path.with_extension(match path.extension() {
+        Some(e) => format!("{}.tmp", e.to_string_lossy()),
+        None => "tmp".into(),
+    });
+    let what = || format!("writing {}", path.display());
+    let mut f = std::fs::File::create(&tmp).map_err(|e| Error::io(what(), e))?;
+    f.write_all(bytes).map_err(|e| Error::io(what(), e))?;
+    f.sync_all().map_err(|e| Error::io(what(), e))?;
+    drop(f);
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(what(), e))
+}
+
+/// Writes `value` as pretty JSON with a final newline to `path`, atomically.
+pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), Error> {
+    let text = serde_json::to_string_pretty(value).expect("demix's outputs serialise") + "\n";
+    write_atomic(path, text.as_bytes())
+}
