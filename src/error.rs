@@ -483,7 +483,8 @@ pub enum Error {
     NothingToPlot,
     /// File or system failure (exit status 1).
     Io(String, std::io::Error),
-    /// Anything else that went wrong during a run (exit status 1).
+    /// Anything else that went wrong (exit status 1); `demix reproduce` reading its own
+    /// runs' files.
     Run(String),
     /// Stopped by SIGINT or SIGTERM after writing a checkpoint (exit status 130).
     Interrupted {

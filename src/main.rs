@@ -48,17 +48,25 @@ impl SceneArgs {
     }
 }
 
+/// The scene and output directory of `demix run` and `demix study`.
+#[derive(Args)]
+struct OutputArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Output directory (default: runs/<scene name>, or runs/<scene name>-study for a study).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Replace the outputs of an earlier run or study; for a run, also allow an RK4 step
+    /// above its limit.
+    #[arg(long)]
+    force: bool,
+}
+
 /// `demix run`.
 #[derive(Args)]
 struct RunArgs {
     #[command(flatten)]
-    scene: SceneArgs,
-    /// Output directory (default: runs/<scene name>).
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Replace the outputs of an earlier run, and allow an RK4 step above its limit.
-    #[arg(long)]
-    force: bool,
+    output: OutputArgs,
     /// Start from a snapshot CSV instead of the scene's initial state.
     #[arg(long, value_name = "SNAPSHOT.csv")]
     init: Option<PathBuf>,
@@ -71,13 +79,7 @@ struct RunArgs {
 #[derive(Args)]
 struct StudyArgs {
     #[command(flatten)]
-    scene: SceneArgs,
-    /// Output directory (default: runs/<scene name>-study).
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Replace an earlier study's outputs.
-    #[arg(long)]
-    force: bool,
+    output: OutputArgs,
     /// CVODE relative tolerances, comma-separated (default 1e-2 ... 1e-10).
     #[arg(long, value_delimiter = ',')]
     rtols: Vec<f64>,
@@ -209,13 +211,14 @@ fn json_number(v: f64) -> String {
 }
 
 fn run_command(a: RunArgs) -> Result<(), Error> {
-    let sc = a.scene.load()?;
+    let sc = a.output.scene.load()?;
     let out = a
+        .output
         .out
         .unwrap_or_else(|| PathBuf::from("runs").join(&sc.scene().name));
     let opts = run::RunOptions {
         out: out.clone(),
-        force: a.force,
+        force: a.output.force,
         init: a.init,
         quiet: a.quiet,
         interrupt: Some(interrupt_flag()?),
@@ -297,8 +300,9 @@ fn study_options(a: &StudyArgs) -> Result<study::StudyOptions, Error> {
 }
 
 fn study_command(a: StudyArgs) -> Result<(), Error> {
-    let sc = a.scene.load()?;
+    let sc = a.output.scene.load()?;
     let out = a
+        .output
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-study", sc.scene().name)));
@@ -306,7 +310,7 @@ fn study_command(a: StudyArgs) -> Result<(), Error> {
     let non_empty = std::fs::read_dir(&out)
         .map(|mut d| d.next().is_some())
         .unwrap_or(false);
-    if out.exists() && non_empty && !a.force {
+    if out.exists() && non_empty && !a.output.force {
         return Err(Refusal::OutputExists {
             dir: out,
             of: OutputOf::Study,

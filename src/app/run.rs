@@ -1,5 +1,6 @@
 //! A run: from a validated scene to its output directory.
 
+use crate::app::stepper::Interval;
 use crate::app::summary::{Derived, Summary};
 use crate::error::{Error, OutputOf, Refusal, ResumeProblem, SceneError};
 use crate::integrate::stability::{spectral_radius, Spectral};
@@ -16,8 +17,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
-pub use crate::app::stepper::{absolute_tolerances, Interval, Stepper};
-pub use crate::app::summary::DT_MAX_METHOD;
+// Where the tests and benches have found them.
+pub use crate::app::stepper::{absolute_tolerances, Stepper};
 
 /// Power iterations allowed for the RK4 stability estimate.
 pub const POWER_ITERATIONS: usize = 2000;
@@ -38,11 +39,6 @@ pub struct RunOptions {
     pub quiet: bool,
     /// Set by SIGINT or SIGTERM: checkpoint and stop.
     pub interrupt: Option<Arc<AtomicBool>>,
-}
-
-/// The derived parameters of a scene (what `demix check` prints), at state `y0`.
-pub fn derived(scene: &ValidScene, model: &Model, spectral: &Spectral) -> Derived {
-    Derived::new(scene, model, spectral)
 }
 
 /// Initial state of a run: the scene's, or a snapshot's.
@@ -86,7 +82,7 @@ const OUTPUTS: &[&str] = &[
 ];
 
 /// Refuses a non-empty output directory unless `force`.
-pub fn refuse_existing(out: &Path, force: bool) -> Result<(), Error> {
+fn refuse_existing(out: &Path, force: bool) -> Result<(), Error> {
     if out.exists() && !force {
         let non_empty = std::fs::read_dir(out)
             .map_err(|e| Error::io(format!("reading {}", out.display()), e))?
