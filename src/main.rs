@@ -48,16 +48,16 @@ impl SceneArgs {
     }
 }
 
-/// The scene and output directory of `demix run` and `demix study`.
+/// The scene and output directory of `demix run` (and `demix study`, which words the help
+/// of `--out` and `--force` its own way).
 #[derive(Args)]
 struct OutputArgs {
     #[command(flatten)]
     scene: SceneArgs,
-    /// Output directory (default: runs/<scene name>, or runs/<scene name>-study for a study).
+    /// Output directory (default: runs/<scene name>).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Replace the outputs of an earlier run or study; for a run, also allow an RK4 step
-    /// above its limit.
+    /// Replace the outputs of an earlier run, and allow an RK4 step above its limit.
     #[arg(long)]
     force: bool,
 }
@@ -77,6 +77,8 @@ struct RunArgs {
 
 /// `demix study`.
 #[derive(Args)]
+#[command(mut_arg("out", |a| a.help("Output directory (default: runs/<scene name>-study)")))]
+#[command(mut_arg("force", |a| a.help("Replace an earlier study's outputs")))]
 struct StudyArgs {
     #[command(flatten)]
     output: OutputArgs,

@@ -22,7 +22,7 @@ pub enum Stepper {
 /// An output interval `[t0, t1]` entered at step `first` (RK4's equal steps; 0 for CVODE
 /// and IDA, which go on from their own last step).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Interval {
+pub(crate) struct Interval {
     /// Start of the interval.
     pub t0: f64,
     /// End of the interval (the output time).
@@ -144,7 +144,7 @@ impl Stepper {
 
     /// Advances `y` over `span`, asking `pause` after each step. Returns
     /// `Some((t, next_step))` if paused before `span.t1` (`y` is then the state at `t`).
-    pub fn advance_pausable(
+    pub(crate) fn advance_pausable(
         &mut self,
         model: &Model,
         y: &mut [f64],

@@ -341,22 +341,22 @@ pub struct Equilibrium {
     /// Whether two phases are present.
     pub phase_separated: bool,
     /// The coexistence curve at `T_mean` (below `T_c`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub coexistence_predicted: Option<Coexistence>,
     /// The A-rich phase.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub a_rich: Option<Phase>,
     /// The B-rich phase.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub b_rich: Option<Phase>,
     /// Difference of the phases' mean compositions.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub width: Option<f64>,
     /// `width / coexistence width - 1`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub width_relative_error: Option<f64>,
     /// `mu` of the A-rich minus that of the B-rich mean composition.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub mu_l_minus_mu_d: Option<f64>,
 }
 
@@ -428,25 +428,25 @@ pub struct Summary {
     /// Why it failed.
     pub error: Option<String>,
     /// The time reached.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub t: Option<f64>,
     /// The scene's derived parameters (none if a resumed run's `derived.json` is unreadable).
     pub derived: Option<Derived>,
     /// The integrator.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub solver: Option<SolverReport>,
     /// The invariants over the outputs.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub invariants: Option<Invariants>,
     /// The final state against equilibrium.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub equilibrium: Option<Equilibrium>,
 }
 
 impl Summary {
     /// The summary of a run that reached time `t` in state `y`, with the outputs' history
     /// `h`, stopped by `failure` if any.
-    pub fn new(
+    pub(crate) fn new(
         derived: Option<Derived>,
         model: &Model,
         y: &[f64],
