@@ -6,7 +6,7 @@ use super::summary_read::{self, Summary};
 use super::Options;
 use crate::app::run::{self, RunOptions};
 use crate::error::Error;
-use crate::io::output::write_atomic;
+use crate::io::atomic::write_atomic;
 use crate::number::fmt_f64;
 use crate::scene::{self, BathShape, Scene};
 use std::path::{Path, PathBuf};

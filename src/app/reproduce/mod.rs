@@ -18,7 +18,7 @@ pub mod plot;
 mod summary_read;
 
 use crate::error::Error;
-use crate::io::output::write_atomic;
+use crate::io::atomic::write_atomic;
 use common::{Ctx, QUICK_BOX, QUICK_SIDE};
 use std::fmt::Write as _;
 use std::path::PathBuf;
