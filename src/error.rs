@@ -247,7 +247,8 @@ impl fmt::Display for ResumeProblem {
     }
 }
 
-/// Why a snapshot CSV cannot be a run's initial state (each names the row or particle).
+/// Why a snapshot CSV cannot be a run's initial state (each names the row or particle), or
+/// a CSV file demix wrote cannot be read back.
 #[derive(Debug)]
 pub enum SnapshotProblem {
     /// The CSV reader failed.
@@ -468,9 +469,14 @@ pub enum Error {
     NothingToPlot,
     /// File or system failure (exit status 1).
     Io(String, std::io::Error),
-    /// Anything else that went wrong (exit status 1); `demix reproduce` reading its own
-    /// runs' files.
-    Run(String),
+    /// A CSV file demix wrote (a run's trace or snapshot, read back by `demix reproduce`)
+    /// cannot be read (exit status 1).
+    ReadBack {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        problem: SnapshotProblem,
+    },
     /// Stopped by SIGINT or SIGTERM after writing a checkpoint (exit status 130).
     Interrupted {
         /// Time of the checkpoint.
@@ -527,7 +533,7 @@ impl fmt::Display for Error {
             }
             Error::NothingToPlot => f.write_str("no successful point to plot"),
             Error::Io(what, e) => write!(f, "{what}: {e}"),
-            Error::Run(m) => write!(f, "{m}"),
+            Error::ReadBack { path, problem } => write!(f, "reading {}: {problem}", path.display()),
             Error::Interrupted { t, dir } => write!(
                 f,
                 "interrupted at t = {t}; a checkpoint is written: continue with `demix resume {}`",

@@ -527,14 +527,14 @@ pub fn markdown(study: &Study) -> String {
 /// `study.png`: log-log error (max over particles of |x - x_ref| and |T - T_ref|, the
 /// larger) against CPU seconds, one labelled line per method.
 pub fn plot(study: &Study, path: &std::path::Path, title: &str) -> Result<(), Error> {
-    use plotters::prelude::*;
-    let pts: Vec<(String, f64, f64)> = study
+    use crate::io::plot::{self, Axis, Frame, Series, Style};
+    let pts: Vec<(&str, f64, f64)> = study
         .rows
         .iter()
         .filter(|r| r.failure.is_empty() && r.cpu_s > 0.0)
         .map(|r| {
             (
-                r.method.clone(),
+                r.method.as_str(),
                 r.cpu_s,
                 r.err_x_max.max(r.err_t_max).max(1e-16),
             )
@@ -544,63 +544,47 @@ pub fn plot(study: &Study, path: &std::path::Path, title: &str) -> Result<(), Er
         return Err(Error::NothingToPlot);
     }
     let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, 0.0f64, f64::INFINITY, 0.0f64);
-    for (_, c, e) in &pts {
-        x0 = x0.min(*c);
-        x1 = x1.max(*c);
-        y0 = y0.min(*e);
-        y1 = y1.max(*e);
+    for &(_, c, e) in &pts {
+        x0 = x0.min(c);
+        x1 = x1.max(c);
+        y0 = y0.min(e);
+        y1 = y1.max(e);
     }
-    let tmp = path.with_extension("tmp.png");
-    let draw = || -> Result<(), Box<dyn std::error::Error>> {
-        let root = BitMapBackend::new(&tmp, (900, 600)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 22))
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(70)
-            .build_cartesian_2d(
-                (x0 / 1.5..x1 * 1.5).log_scale(),
-                (y0 / 3.0..y1 * 3.0).log_scale(),
-            )?;
-        chart
-            .configure_mesh()
-            .x_desc("CPU seconds")
-            .y_desc("max error at t_end (x or T)")
-            .y_label_formatter(&|v| format!("{v:.0e}"))
-            .draw()?;
-        let mut methods: Vec<String> = pts.iter().map(|p| p.0.clone()).collect();
-        methods.dedup();
-        methods.sort();
-        methods.dedup();
-        for (k, m) in methods.iter().enumerate() {
-            let color = Palette99::pick(k).to_rgba();
-            let mut line: Vec<(f64, f64)> = pts
+    let mut methods: Vec<&str> = pts.iter().map(|p| p.0).collect();
+    methods.sort();
+    methods.dedup();
+    let series: Vec<Series> = methods
+        .iter()
+        .map(|&m| {
+            let mut points: Vec<(f64, f64)> = pts
                 .iter()
-                .filter(|p| &p.0 == m)
+                .filter(|p| p.0 == m)
                 .map(|p| (p.1, p.2))
                 .collect();
-            line.sort_by(|a, b| a.0.total_cmp(&b.0));
-            chart
-                .draw_series(LineSeries::new(line.clone(), color.stroke_width(2)))?
-                .label(m.clone())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
-            chart.draw_series(line.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
-        }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
-        root.present()?;
-        Ok(())
+            points.sort_by(|a, b| a.0.total_cmp(&b.0));
+            Series {
+                label: m.to_string(),
+                points,
+                style: Style::LineAndMarkers,
+            }
+        })
+        .collect();
+    let ticks = |v: &f64| format!("{v:.0e}");
+    let frame = Frame {
+        title,
+        x: Axis {
+            range: Some((x0 / 1.5, x1 * 1.5)),
+            ..Axis::log("CPU seconds")
+        },
+        y: Axis {
+            range: Some((y0 / 3.0, y1 * 3.0)),
+            ..Axis::log("max error at t_end (x or T)")
+        },
+        size: (900, 600),
+        caption_size: 22,
+        margin: 15,
+        label_areas: (45, 70),
+        y_ticks: Some(&ticks),
     };
-    draw().map_err(|e| Error::Picture {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-        encoding: false,
-    })?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(format!("writing {}", path.display()), e))
+    plot::plot(path, &frame, &series)
 }

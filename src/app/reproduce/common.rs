@@ -1,12 +1,12 @@
 //! What the figures share: a case run (or reused, or resumed) from a shipped scene, the quick
 //! mode's reductions as overrides, the Table I runs, and a figure's CSV and PNG.
 
-use super::plot::{plot, Axis, Frame, Series};
 use super::summary_read::{self, Summary};
 use super::Options;
 use crate::app::run::{self, RunOptions};
-use crate::error::Error;
+use crate::error::{Error, SnapshotProblem};
 use crate::io::atomic::write_atomic;
+use crate::io::plot::{plot, Axis, Frame, Series};
 use crate::number::fmt_f64;
 use crate::scene::{self, BathShape, Scene};
 use std::path::{Path, PathBuf};
@@ -33,21 +33,9 @@ impl Case {
     /// Reads the finished run in `dir`.
     fn read(dir: PathBuf) -> Result<Case, Error> {
         let summary = summary_read::read(&dir)?;
-        let mut r =
-            csv::Reader::from_path(dir.join("trace.csv")).map_err(|e| Error::Run(e.to_string()))?;
-        let header: Vec<String> = r
-            .headers()
-            .map_err(|e| Error::Run(e.to_string()))?
-            .iter()
-            .map(String::from)
-            .collect();
-        let trace = r
-            .records()
-            .map(|rec| {
-                rec.map(|rec| rec.iter().map(|v| v.parse().unwrap_or(f64::NAN)).collect())
-                    .map_err(|e| Error::Run(e.to_string()))
-            })
-            .collect::<Result<_, _>>()?;
+        let path = dir.join("trace.csv");
+        let (header, trace) =
+            read_csv(&path).map_err(|problem| Error::ReadBack { path, problem })?;
         Ok(Case {
             dir,
             summary,
@@ -73,21 +61,53 @@ impl Case {
 
     /// The `x` of every particle in snapshot `k`.
     pub fn snapshot_x(&self, k: usize) -> Result<Vec<f64>, Error> {
-        let p = self.dir.join("snapshots").join(format!("{k:04}.csv"));
-        let mut r =
-            csv::Reader::from_path(&p).map_err(|e| Error::Run(format!("{}: {e}", p.display())))?;
-        let h = r.headers().map_err(|e| Error::Run(e.to_string()))?.clone();
-        let cx = h
-            .iter()
-            .position(|c| c == "x")
-            .ok_or_else(|| Error::Run("no x column".into()))?;
-        r.records()
-            .map(|rec| {
-                rec.map_err(|e| Error::Run(e.to_string()))
-                    .and_then(|r| r[cx].parse::<f64>().map_err(|e| Error::Run(e.to_string())))
-            })
-            .collect()
+        let path = self.dir.join("snapshots").join(format!("{k:04}.csv"));
+        snapshot_x(&path).map_err(|problem| Error::ReadBack { path, problem })
     }
+}
+
+/// The header and rows of the CSV file `path` (a field that is not a number reads as NaN).
+fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), SnapshotProblem> {
+    let csv_problem = |e: csv::Error| SnapshotProblem::Csv(e.to_string());
+    let mut r = csv::Reader::from_path(path).map_err(csv_problem)?;
+    let header = r
+        .headers()
+        .map_err(csv_problem)?
+        .iter()
+        .map(String::from)
+        .collect();
+    let rows = r
+        .records()
+        .map(|rec| {
+            rec.map(|rec| rec.iter().map(|v| v.parse().unwrap_or(f64::NAN)).collect())
+                .map_err(csv_problem)
+        })
+        .collect::<Result<_, _>>()?;
+    Ok((header, rows))
+}
+
+/// The `x` column of the snapshot `path`.
+fn snapshot_x(path: &Path) -> Result<Vec<f64>, SnapshotProblem> {
+    let csv_problem = |e: csv::Error| SnapshotProblem::Csv(e.to_string());
+    let mut r = csv::Reader::from_path(path).map_err(csv_problem)?;
+    let cx = r
+        .headers()
+        .map_err(csv_problem)?
+        .iter()
+        .position(|c| c == "x")
+        .ok_or(SnapshotProblem::NoColumn("x"))?;
+    r.records()
+        .enumerate()
+        .map(|(row, rec)| {
+            let rec = rec.map_err(csv_problem)?;
+            rec.get(cx)
+                .and_then(|v| v.parse::<f64>().ok())
+                .ok_or(SnapshotProblem::Bad {
+                    line: row + 2,
+                    column: "x",
+                })
+        })
+        .collect()
 }
 
 /// The reproduction's options, and the cases run under them.

@@ -1,8 +1,8 @@
 //! Fig. 3: the total entropy of the Table I runs against time.
 
 use super::common::{figure_dir, write_figure, Ctx, TableRun};
-use super::plot::{Axis, Frame, Series};
 use crate::error::Error;
+use crate::io::plot::{Axis, Frame, Series};
 use std::fmt::Write as _;
 
 /// The columns of `fig3.csv`: one row per output of each run, E1 first.

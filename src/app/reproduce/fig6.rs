@@ -2,8 +2,8 @@
 //! molecule against the one-particle entropy and its concave hull.
 
 use super::common::{figure_dir, shipped, write_figure, Ctx};
-use super::plot::{Axis, Frame, Series};
 use crate::error::Error;
+use crate::io::plot::{Axis, Frame, Series};
 use crate::physics::thermo::Fluid;
 use std::fmt::Write as _;
 

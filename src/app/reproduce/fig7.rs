@@ -2,8 +2,8 @@
 //! curve.
 
 use super::common::{figure_dir, shipped, write_figure, Case, Ctx, TableRun};
-use super::plot::{Axis, Frame, Series};
 use crate::error::Error;
+use crate::io::plot::{Axis, Frame, Series};
 use crate::physics::thermo::Fluid;
 use std::fmt::Write as _;
 

@@ -14,7 +14,6 @@ mod fig4;
 mod fig6;
 mod fig7;
 mod fig8_10;
-pub mod plot;
 mod summary_read;
 
 use crate::error::Error;

@@ -1,8 +1,9 @@
-//! What the reproduction reads from a run's `summary.json`: every string key in one place,
-//! so that reading a typed summary instead changes this file only.
+//! What the reproduction uses of a run's typed summary ([`crate::app::summary::Summary`]):
+//! the few numbers the figures print, a missing one (a run that did not get that far, or
+//! a final state without two phases) read as NaN.
 
+use crate::app::summary::{self, Status};
 use crate::error::Error;
-use serde_json::Value;
 use std::path::Path;
 
 /// The invariants of a finished run.
@@ -13,7 +14,7 @@ pub struct Invariants {
     pub energy_drift_relative: f64,
     /// The total entropy at `t_end`.
     pub entropy_final: f64,
-    /// The heat each bath gave, as the summary's JSON text.
+    /// The heat each bath gave, as JSON text.
     pub bath_heat: String,
 }
 
@@ -31,7 +32,7 @@ pub struct Equilibrium {
     pub coexistence: (f64, f64),
 }
 
-/// The parts of a run's summary the reproduction uses (missing numbers read as NaN).
+/// The parts of a run's summary the reproduction uses.
 pub struct Summary {
     /// Molecules in the whole system, `N_mic`.
     pub molecules: f64,
@@ -41,44 +42,45 @@ pub struct Summary {
     pub equilibrium: Equilibrium,
 }
 
-fn num(v: &Value) -> f64 {
-    v.as_f64().unwrap_or(f64::NAN)
+fn file(dir: &Path) -> std::path::PathBuf {
+    dir.join("summary.json")
 }
 
 /// Whether `dir` holds the summary of a run that reached its `t_end`.
 pub fn is_complete(dir: &Path) -> bool {
-    std::fs::read_to_string(dir.join("summary.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
-        .is_some_and(|v| v["status"] == "complete")
+    summary::Summary::read(&file(dir)).is_ok_and(|s| s.status == Status::Complete)
 }
 
 /// Reads the summary of the run in `dir`.
 pub fn read(dir: &Path) -> Result<Summary, Error> {
-    let v: Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.join("summary.json"))
-            .map_err(|e| Error::io("reading a summary", e))?,
-    )
-    .map_err(|e| Error::Run(e.to_string()))?;
-    let inv = &v["invariants"];
-    let eq = &v["equilibrium"];
-    Ok(Summary {
-        molecules: num(&v["derived"]["molecules"]),
-        invariants: Invariants {
-            largest_entropy_decrease: num(&inv["largest_entropy_decrease"]),
-            energy_drift_relative: num(&inv["energy_drift_relative"]),
-            entropy_final: num(&inv["entropy_final"]),
-            bath_heat: inv["bath_heat"].to_string(),
-        },
-        equilibrium: Equilibrium {
-            phase_separated: eq["phase_separated"] == true,
-            t_mean: num(&eq["T_mean"]),
-            x_d: num(&eq["b_rich"]["x_mean"]),
-            x_l: num(&eq["a_rich"]["x_mean"]),
-            coexistence: (
-                num(&eq["coexistence_predicted"]["x_d"]),
-                num(&eq["coexistence_predicted"]["x_l"]),
-            ),
-        },
-    })
+    Ok(Summary::of(&summary::Summary::read(&file(dir))?))
+}
+
+impl Summary {
+    fn of(s: &summary::Summary) -> Self {
+        let nan = f64::NAN;
+        let inv = s.invariants.as_ref();
+        let eq = s.equilibrium.as_ref();
+        let mean = |p: Option<&summary::Phase>| p.map_or(nan, |p| p.x_mean);
+        let coexistence = eq.and_then(|e| e.coexistence_predicted.as_ref());
+        Summary {
+            molecules: s.derived.as_ref().map_or(nan, |d| d.molecules),
+            invariants: Invariants {
+                largest_entropy_decrease: inv.map_or(nan, |i| i.largest_entropy_decrease),
+                energy_drift_relative: inv.map_or(nan, |i| i.energy_drift_relative),
+                entropy_final: inv.map_or(nan, |i| i.entropy_final),
+                bath_heat: inv.map_or_else(
+                    || "null".to_string(),
+                    |i| serde_json::to_string(&i.bath_heat).expect("a map of numbers"),
+                ),
+            },
+            equilibrium: Equilibrium {
+                phase_separated: eq.is_some_and(|e| e.phase_separated),
+                t_mean: eq.map_or(nan, |e| e.t_mean),
+                x_d: mean(eq.and_then(|e| e.b_rich.as_ref())),
+                x_l: mean(eq.and_then(|e| e.a_rich.as_ref())),
+                coexistence: coexistence.map_or((nan, nan), |c| (c.x_d, c.x_l)),
+            },
+        }
+    }
 }

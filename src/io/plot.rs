@@ -1,4 +1,5 @@
-//! Line and marker plots as PNG (plotters), the one plotting helper of the reproduction.
+//! Line and marker plots as PNG (plotters), the one plotting helper of the crate
+//! (`demix reproduce` and `demix study`).
 
 use crate::error::Error;
 use std::path::Path;
@@ -219,6 +220,10 @@ pub fn plot(path: &Path, frame: &Frame, series: &[Series]) -> Result<(), Error> 
         root.present()?;
         Ok(())
     };
-    draw().map_err(|e| Error::Run(format!("drawing {}: {e}", path.display())))?;
+    draw().map_err(|e| Error::Picture {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+        encoding: false,
+    })?;
     std::fs::rename(&tmp, path).map_err(|e| Error::io(format!("writing {}", path.display()), e))
 }
