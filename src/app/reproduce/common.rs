@@ -88,20 +88,16 @@ fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), SnapshotProblem
 
 /// The `x` column of the snapshot `path`.
 fn snapshot_x(path: &Path) -> Result<Vec<f64>, SnapshotProblem> {
-    let csv_problem = |e: csv::Error| SnapshotProblem::Csv(e.to_string());
-    let mut r = csv::Reader::from_path(path).map_err(csv_problem)?;
-    let cx = r
-        .headers()
-        .map_err(csv_problem)?
+    let (header, rows) = read_csv(path)?;
+    let cx = header
         .iter()
         .position(|c| c == "x")
         .ok_or(SnapshotProblem::NoColumn("x"))?;
-    r.records()
+    rows.iter()
         .enumerate()
-        .map(|(row, rec)| {
-            let rec = rec.map_err(csv_problem)?;
-            rec.get(cx)
-                .and_then(|v| v.parse::<f64>().ok())
+        .map(|(row, r)| {
+            Some(r[cx])
+                .filter(|x| x.is_finite())
                 .ok_or(SnapshotProblem::Bad {
                     line: row + 2,
                     column: "x",

@@ -20,16 +20,16 @@ pub fn write(cx: &Ctx, md: &mut String) -> Result<(), Error> {
         (0..18).map(|k| 0.075 + 0.05 * k as f64).collect()
     };
     writeln!(md, "## Fig. 6: the entropy test (E10, E11)\n\nPaper: the equilibrium total entropy per molecule equals the entropy of one fluid particle holding the whole system's N, x and E (E10, e = 0.6); below critical (E11, e = 0.1) it follows the straight line between the coexistence points.\n\n| run | x | s simulated | s theory (one particle, concave hull) | difference | s one particle, mixed | final state |\n|---|---|---|---|---|---|---|").unwrap();
-    let mut series = Vec::new();
-    let mut rows = Vec::new();
-    for name in ["e10", "e11"] {
-        sweep(cx, name, &xs, md, &mut rows, &mut series)?;
-    }
     let frame = Frame::new(
         "Fig. 6: equilibrium entropy per molecule",
         Axis::linear("x"),
         Axis::linear("s"),
     );
+    let mut series = Vec::new();
+    let mut rows = Vec::new();
+    for name in ["e10", "e11"] {
+        sweep(cx, name, &xs, md, &mut rows, &mut series)?;
+    }
     write_figure(&dir, "fig6", COLUMNS, &rows, &frame, &series)?;
     writeln!(md, "\ndemix: above critical (E10) the simulated entropy equals the one-particle value to round-off. Below critical (E11) the separated runs lie on the straight line (the concave hull) to ~1e-6; a run that stays mixed has the one-particle (mixed) entropy instead: its x lies between binodal and spinodal, where the mixture is metastable and the 0.2 % noise does not nucleate a phase. ![fig6](fig6/fig6.png)\n").unwrap();
     Ok(())
