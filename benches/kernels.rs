@@ -717,7 +717,7 @@ fn run_lattice(
         "== {} n = {} ({np} particles, {} neighbours each, {pairs} pairs)",
         lat.pattern(),
         lat.n,
-        model.graph().per
+        model.graph().per()
     );
 
     let mut fy = vec![0.0; model.len()];
@@ -740,7 +740,7 @@ fn run_lattice(
     let st = Stencil::new(&model);
     let mut fact = Facts {
         lat,
-        per: model.graph().per,
+        per: model.graph().per(),
         slots: st.slots(),
         full_slots: st.full_slots(),
         jac_bytes: 0.0,

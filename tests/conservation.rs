@@ -41,7 +41,7 @@ fn energy_and_mass_conserved_without_surface_tension() {
     let x0: Vec<f64> = sc.initial_state().iter().step_by(2).copied().collect();
     let var = |v: &[f64]| v.iter().map(|a| (a - mean) * (a - mean)).sum::<f64>() / v.len() as f64;
     let f = model.fluid();
-    let rise = (2.0 / 2.0) * 2.0 * f.alpha * f.n0 * f.a * (var(&x) - var(&x0));
+    let rise = (2.0 / 2.0) * 2.0 * f.alpha() * f.n0() * f.a() * (var(&x) - var(&x0));
     assert!(
         (last.t_mean - first.t_mean - rise).abs() < 1e-10,
         "T rise {} against (2/D) 2 alpha n0 a dVar = {rise}",

@@ -58,7 +58,7 @@ fn check(overrides: &[&str], expect_2h: bool) {
             let h = if c % 2 == 0 {
                 1e-6
             } else {
-                1e-6 * model.fluid().n_mol
+                1e-6 * model.fluid().n_mol()
             };
             let (mut yp, mut ym) = (y.clone(), y.clone());
             yp[c] += h;

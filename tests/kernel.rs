@@ -100,8 +100,8 @@ fn graph_is_symmetric_and_density_is_one_over_volume() {
                 .iter()
                 .position(|&b| b as usize == i)
                 .expect("j lists i");
-            assert_eq!(g.k[m], g.k[back]);
-            assert_eq!(g.f[m], g.f[back]);
+            assert_eq!(g.k()[m], g.k()[back]);
+            assert_eq!(g.f()[m], g.f()[back]);
             // Each offset reaches a distinct particle.
             assert_eq!(
                 g.neighbours(i).iter().filter(|&&b| b as usize == j).count(),
@@ -110,7 +110,7 @@ fn graph_is_symmetric_and_density_is_one_over_volume() {
         }
     }
     // MODEL.md: the lattice sum of W agrees with 1/V to 0.03 % at s = 2.5.
-    let dv = g.density * lat.volume();
+    let dv = g.density() * lat.volume();
     assert!((dv - 1.0).abs() < 4e-4, "d V = {dv}");
 }
 

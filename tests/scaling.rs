@@ -5,8 +5,8 @@ mod common;
 
 use common::scene;
 use demix::app::run::Stepper;
-use demix::newton::circulant::Circulant;
-use demix::newton::jacobian::{JacScratch, Pattern, Stencil};
+use demix::newton::circulant::FftPreconditioner;
+use demix::newton::jacobian::{JacScratch, Pattern};
 use demix::physics::model::Model;
 use demix::scene::LinearSpec;
 
@@ -28,16 +28,9 @@ fn newton_apply(model: &Model, y: &[f64], gamma: f64, v: &[f64]) -> Vec<f64> {
 }
 
 /// The FFT inverse of the averaged Newton matrix at `y`.
-fn fft_inverse(model: &Model, y: &[f64], gamma: f64) -> Circulant {
-    let st = Stencil::new(model);
-    let mut s = JacScratch::averaging(model, &st);
-    let mut blocks = vec![[0.0; 4]; st.slots()];
-    model.averaged_blocks(y, &st, &mut s, &mut blocks).unwrap();
-    let offs: Vec<[i64; 3]> = (0..st.slots()).map(|k| st.offset(k)).collect();
-    let lat = model.lattice();
-    let mut c = Circulant::new(lat.n, lat.dim);
-    c.set_blocks(&offs, &blocks);
-    c.set_gamma(gamma);
+fn fft_inverse(model: &Model, y: &[f64], gamma: f64) -> FftPreconditioner {
+    let mut c = FftPreconditioner::new(model);
+    c.set_up(model, y, gamma).unwrap();
     c
 }
 
@@ -88,7 +81,7 @@ fn fft_preconditioner_inverts_the_newton_matrix_of_a_uniform_state() {
                 e < 1e-10,
                 "{over:?}, gamma {gamma}: |P^-1 M v - v| / |v| = {e}"
             );
-            assert_eq!(c.singular_modes, 0);
+            assert_eq!(c.singular_modes(), 0);
         }
     }
 }

@@ -20,7 +20,7 @@ fn entropy_derivatives_by_finite_differences() {
             let t = 0.2 + 1.5 * (0.5 + 0.5 * rng.symmetric());
             let u = f.energy(x, t);
             assert!((f.temperature(x, u) - t).abs() < 1e-12 * t.max(1.0));
-            let hu = 1e-5 * f.n_mol;
+            let hu = 1e-5 * f.n_mol();
             let ds_du = (f.entropy(x, u + hu) - f.entropy(x, u - hu)) / (2.0 * hu);
             assert!(
                 (ds_du - 1.0 / t).abs() < 1e-6 / t,
@@ -29,7 +29,7 @@ fn entropy_derivatives_by_finite_differences() {
             );
             let hx = 1e-6;
             let ds_dx = (f.entropy(x + hx, u) - f.entropy(x - hx, u)) / (2.0 * hx);
-            let want = -f.n_mol * f.mu(x, t) / t;
+            let want = -f.n_mol() * f.mu(x, t) / t;
             assert!(
                 (ds_dx - want).abs() < 1e-5 * (1.0 + want.abs()),
                 "dS/dx = {ds_dx}, -m mu/T = {want} at x {x}, T {t}"
@@ -70,11 +70,11 @@ fn coexistence_solves_equal_mu_and_the_closed_form() {
                 );
             }
             // The coexisting mu is 2 n0 a delta.
-            let mu_c = 2.0 * f.n0 * f.a * f.delta;
+            let mu_c = 2.0 * f.n0() * f.a() * f.delta();
             assert!((ml - mu_c).abs() < 1e-9, "coexisting mu {ml}, want {mu_c}");
             // Common tangent: equal "grand potential" s - x ds/dx per molecule as well.
-            let s = |x: f64| f.entropy_xt(x, t) / f.n_mol + f.mu(x, t) * x / t;
-            let u = |x: f64| f.energy(x, t) / f.n_mol / t;
+            let s = |x: f64| f.entropy_xt(x, t) / f.n_mol() + f.mu(x, t) * x / t;
+            let u = |x: f64| f.energy(x, t) / f.n_mol() / t;
             assert!(
                 ((s(xl) - u(xl)) - (s(xd) - u(xd))).abs() < 1e-9,
                 "no common tangent at T {t}"

@@ -25,7 +25,7 @@ fn cvode_with_the_fft_preconditioner_agrees_with_rk4_in_3d() {
     let sc = scene(&o);
     assert_eq!(sc.scene().solver.linear, LinearSpec::GmresFft);
     let model = sc.model();
-    assert_eq!(model.graph().per, 80);
+    assert_eq!(model.graph().per(), 80);
     let y0 = sc.initial_state();
     let mut y_cv = y0.clone();
     let mut st = Stepper::new(&sc, &model, &y_cv, 0.0).unwrap();

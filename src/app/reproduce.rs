@@ -459,12 +459,12 @@ pub fn reproduce(opts: &Options, figures: &[String]) -> Result<PathBuf, Error> {
             let grid: Vec<(f64, f64)> = (1..400)
                 .map(|k| {
                     let x = k as f64 / 400.0;
-                    let u = f.n_mol * e;
+                    let u = f.n_mol() * e;
                     let t = f.temperature(x, u);
                     (
                         x,
                         if t > 0.0 {
-                            f.entropy(x, u) / f.n_mol
+                            f.entropy(x, u) / f.n_mol()
                         } else {
                             f64::NAN
                         },
@@ -476,7 +476,7 @@ pub fn reproduce(opts: &Options, figures: &[String]) -> Result<PathBuf, Error> {
             let theory = |x: f64| interp(&hull, x);
             for (&(x, s), sep) in sim.iter().zip(&separated) {
                 let th = theory(x);
-                let mixed = f.entropy(x, f.n_mol * e) / f.n_mol;
+                let mixed = f.entropy(x, f.n_mol() * e) / f.n_mol();
                 let state = if *sep { "separated" } else { "mixed" };
                 writeln!(
                     md,

@@ -50,13 +50,13 @@ pub fn derived(scene: &ValidScene, model: &Model, spectral: &Spectral) -> Value 
     let terms = model.terms();
     let t0 = s.initial.temperature;
     let vol = lat.volume();
-    let sum_vf: f64 = g.f_sum * vol;
+    let sum_vf: f64 = g.f_sum() * vol;
     json!({
         "name": s.name,
         "dim": lat.dim,
         "particles": lat.len(),
-        "molecules_per_particle": fl.n_mol,
-        "molecules": fl.n_mol * lat.len() as f64,
+        "molecules_per_particle": fl.n_mol(),
+        "molecules": fl.n_mol() * lat.len() as f64,
         "spacing": lat.spacing(),
         "h": k.h(),
         "particle_volume": vol,
@@ -72,12 +72,12 @@ pub fn derived(scene: &ValidScene, model: &Model, spectral: &Spectral) -> Value 
             "name": b.name, "particles": b.members.len(), "temperature": b.target, "rate": b.rate,
         })).collect::<Vec<_>>(),
         "jacobian_reach": if terms.surface_tension { "2h" } else { "h" },
-        "a": fl.a,
+        "a": fl.a(),
         "critical_temperature": fl.critical_temperature(),
-        "density_sum_times_volume": g.density * vol,
+        "density_sum_times_volume": g.density() * vol,
         "sum_v_f_over_integral_f": sum_vf / k.integral_f(),
-        "fickian_diffusivity_at_t_init": t0.map(|t| s.transport.diffusion * t / fl.n0),
-        "thermal_diffusivity": 2.0 * s.transport.conductivity / (lat.dim as f64 * fl.n0),
+        "fickian_diffusivity_at_t_init": t0.map(|t| s.transport.diffusion * t / fl.n0()),
+        "thermal_diffusivity": 2.0 * s.transport.conductivity / (lat.dim as f64 * fl.n0()),
         "coexistence_at_t_init": t0.and_then(|t| fl.coexistence(t)).map(|(a, b)| [a, b]),
         "spinodal_at_t_init": t0.and_then(|t| fl.spinodal(t)).map(|(a, b)| [a, b]),
         "spectral_radius": spectral.rho,
@@ -435,7 +435,7 @@ pub fn absolute_tolerances(model: &Model, y0: &[f64], atol: f64) -> Vec<f64> {
             if k % 2 == 0 {
                 atol
             } else {
-                atol * f.n_mol * t_mean
+                atol * f.n_mol() * t_mean
             }
         })
         .collect();
@@ -444,7 +444,7 @@ pub fn absolute_tolerances(model: &Model, y0: &[f64], atol: f64) -> Vec<f64> {
         model
             .baths()
             .iter()
-            .map(|b| atol * f.n_mol * t_mean * b.members.len() as f64),
+            .map(|b| atol * f.n_mol() * t_mean * b.members.len() as f64),
     );
     v
 }

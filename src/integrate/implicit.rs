@@ -2,9 +2,9 @@
 //! Newton-system linear algebra (faer sparse LU, or a faer-factored preconditioner for
 //! GMRES), with the time each part takes.
 
-use crate::newton::circulant::Circulant;
-use crate::newton::jacobian::{JacScratch, Pattern, Stencil};
-use crate::newton::linsolve::SparseLu;
+use crate::newton::circulant::FftPreconditioner;
+use crate::newton::jacobian::{JacScratch, Pattern};
+use crate::newton::linsolve::{LuFailure, SparseLu};
 use crate::physics::model::{Model, Scratch};
 use crate::sundials::{Flow, NewtonMatrix, Problem};
 use std::time::{Duration, Instant};
@@ -52,16 +52,13 @@ pub struct ModelProblem {
     model: Model,
     scratch: Scratch,
     algebra: Algebra,
-    /// The Jacobian's pattern (not built for [`Algebra::GmresFft`]).
-    pattern: Option<Pattern>,
-    jac_scratch: JacScratch,
-    /// Jacobian values on `pattern`.
-    jac: Vec<f64>,
+    /// The assembled Jacobian (not built for [`Algebra::GmresFft`]).
+    assembled: Option<Assembled>,
     /// The LU of the Newton matrix (custom solver) or of the preconditioner (GMRES).
     lu: Option<SparseLu>,
     /// GMRES/LU: the within-h pattern, the restriction map to it, and its values.
     prec: Option<Preconditioner>,
-    /// GMRES/FFT: the stencil, the averaged blocks and their FFT inverse.
+    /// GMRES/FFT: the averaged blocks and their FFT inverse.
     fft: Option<FftPreconditioner>,
     /// Time and counts.
     pub timing: Timing,
@@ -71,17 +68,17 @@ pub struct ModelProblem {
     prec_gamma: f64,
 }
 
+/// The Jacobian on its pattern: the blocks in `scratch`, the compressed-column `values`.
+struct Assembled {
+    pattern: Pattern,
+    scratch: JacScratch,
+    values: Vec<f64>,
+}
+
 struct Preconditioner {
     restrict: Vec<Option<usize>>,
     diag: Vec<usize>,
     values: Vec<f64>,
-}
-
-struct FftPreconditioner {
-    stencil: Stencil,
-    offsets: Vec<[i64; 3]>,
-    blocks: Vec<[f64; 4]>,
-    circulant: Circulant,
 }
 
 impl ModelProblem {
@@ -89,46 +86,34 @@ impl ModelProblem {
     /// (and its LU's symbolic analysis) for the matrix-based ones, only the stencil and
     /// the FFT plans for [`Algebra::GmresFft`].
     pub fn new(model: Model, algebra: Algebra) -> Result<Self, String> {
-        let (mut pattern, mut lu, mut prec, mut fft) = (None, None, None, None);
-        let jac_scratch;
-        let mut jac = Vec::new();
+        let (mut assembled, mut lu, mut prec, mut fft) = (None, None, None, None);
         match algebra {
-            Algebra::GmresFft => {
-                let stencil = Stencil::new(&model);
-                jac_scratch = JacScratch::averaging(&model, &stencil);
-                let lat = model.lattice();
-                fft = Some(FftPreconditioner {
-                    blocks: vec![[0.0; 4]; stencil.slots()],
-                    offsets: (0..stencil.slots()).map(|s| stencil.offset(s)).collect(),
-                    stencil,
-                    circulant: Circulant::new(lat.n, lat.dim),
-                });
-            }
+            Algebra::GmresFft => fft = Some(FftPreconditioner::new(&model)),
             _ => {
                 let p = Pattern::new(&model);
-                jac_scratch = JacScratch::new(&model, &p);
-                jac = vec![0.0; p.nnz()];
                 if algebra == Algebra::GmresLu {
                     let ph = Pattern::within_h(&model);
                     lu = Some(SparseLu::new(&ph).map_err(|e| e.to_string())?);
                     prec = Some(Preconditioner {
                         restrict: p.restriction_to(&ph),
-                        diag: (0..ph.dim()).map(|c| ph.diagonal(c)).collect(),
+                        diag: ph.diagonals(),
                         values: vec![0.0; ph.nnz()],
                     });
                 } else if algebra == Algebra::Direct {
                     lu = Some(SparseLu::new(&p).map_err(|e| e.to_string())?);
                 }
-                pattern = Some(p);
+                assembled = Some(Assembled {
+                    scratch: JacScratch::new(&model, &p),
+                    values: vec![0.0; p.nnz()],
+                    pattern: p,
+                });
             }
         }
         Ok(ModelProblem {
             scratch: model.scratch(),
             algebra,
-            jac,
             model,
-            pattern,
-            jac_scratch,
+            assembled,
             lu,
             prec,
             fft,
@@ -145,7 +130,7 @@ impl ModelProblem {
 
     /// The Jacobian pattern (`None` for the matrix-free [`Algebra::GmresFft`]).
     pub fn pattern(&self) -> Option<&Pattern> {
-        self.pattern.as_ref()
+        self.assembled.as_ref().map(|a| &a.pattern)
     }
 
     /// The model.
@@ -155,22 +140,29 @@ impl ModelProblem {
 
     /// The Jacobian at `y`: its blocks and, with `values`, its compressed-column values.
     fn assemble_with(&mut self, y: &[f64], values: bool) -> Flow {
-        let Some(pattern) = self.pattern.as_ref() else {
+        let Some(a) = self.assembled.as_mut() else {
             return Flow::Fatal("no Jacobian pattern for the matrix-free solver".into());
         };
         let t0 = Instant::now();
         let r = if values {
             self.model
-                .jacobian(y, pattern, &mut self.jac, &mut self.jac_scratch)
+                .jacobian(y, &a.pattern, &mut a.values, &mut a.scratch)
         } else {
             self.model
-                .jacobian_blocks(y, pattern.stencil(), &mut self.jac_scratch)
+                .jacobian_blocks(y, a.pattern.stencil(), &mut a.scratch)
         };
         self.timing.jacobian_s += secs(t0.elapsed());
         match r {
             Ok(()) => Flow::Ok,
             Err(e) => Flow::Recoverable(e.to_string()),
         }
+    }
+
+    /// The assembled Jacobian of a matrix-based solver (the DAE's is direct).
+    fn direct(&self) -> &Assembled {
+        self.assembled
+            .as_ref()
+            .expect("direct solver has a pattern")
     }
 
     fn assemble(&mut self, y: &[f64]) -> Flow {
@@ -181,27 +173,48 @@ impl ModelProblem {
         let Some(f) = self.fft.as_mut() else {
             return Err(Flow::Fatal("no FFT preconditioner".into()));
         };
-        let recompute = !jok || f.circulant.gamma().is_nan();
+        let recompute = !jok || f.gamma().is_nan();
         if recompute {
             let t0 = Instant::now();
-            let r = self
-                .model
-                .averaged_blocks(y, &f.stencil, &mut self.jac_scratch, &mut f.blocks);
+            let r = f.average(&self.model, y);
             self.timing.jacobian_s += secs(t0.elapsed());
             if let Err(e) = r {
                 return Err(Flow::Recoverable(e.to_string()));
             }
             let t0 = Instant::now();
-            f.circulant.set_blocks(&f.offsets, &f.blocks);
+            f.transform();
             self.timing.factor_s += secs(t0.elapsed());
         }
         // Forming the inverse for a new gamma is O(N): always use the current gamma.
         let t0 = Instant::now();
-        f.circulant.set_gamma(gamma);
+        f.set_gamma(gamma);
         self.timing.factor_s += secs(t0.elapsed());
         self.timing.factorisations += 1;
         Ok(recompute)
     }
+}
+
+/// Runs one LU operation, `factor` (a factorisation) or not (a solve), counting it and its
+/// time in `timing`; a failure is recoverable (CVODE retries with a smaller step).
+fn timed_lu(
+    timing: &mut Timing,
+    factor: bool,
+    op: impl FnOnce() -> Result<(), LuFailure>,
+) -> Result<(), Flow> {
+    let t0 = Instant::now();
+    let r = op();
+    if factor {
+        timing.factor_s += secs(t0.elapsed());
+        timing.factorisations += 1;
+    } else {
+        timing.solve_s += secs(t0.elapsed());
+        timing.solves += 1;
+    }
+    r.map_err(|e| Flow::Recoverable(e.to_string()))
+}
+
+fn flow(r: Result<(), Flow>) -> Flow {
+    r.err().unwrap_or(Flow::Ok)
 }
 
 impl NewtonMatrix for ModelProblem {
@@ -209,28 +222,14 @@ impl NewtonMatrix for ModelProblem {
         let Some(lu) = self.lu.as_mut() else {
             return Flow::Fatal("no sparse LU for this linear solver".into());
         };
-        let t0 = Instant::now();
-        let r = lu.factor(m);
-        self.timing.factor_s += secs(t0.elapsed());
-        self.timing.factorisations += 1;
-        match r {
-            Ok(()) => Flow::Ok,
-            Err(e) => Flow::Recoverable(e.to_string()),
-        }
+        flow(timed_lu(&mut self.timing, true, || lu.factor(m)))
     }
 
     fn matrix_solve(&mut self, x: &mut [f64]) -> Flow {
         let Some(lu) = self.lu.as_mut() else {
             return Flow::Fatal("no sparse LU for this linear solver".into());
         };
-        let t0 = Instant::now();
-        let r = lu.solve_in_place(x);
-        self.timing.solve_s += secs(t0.elapsed());
-        self.timing.solves += 1;
-        match r {
-            Ok(()) => Flow::Ok,
-            Err(e) => Flow::Recoverable(e.to_string()),
-        }
+        flow(timed_lu(&mut self.timing, false, || lu.solve_in_place(x)))
     }
 }
 
@@ -247,7 +246,9 @@ impl Problem for ModelProblem {
 
     fn jacobian(&mut self, _t: f64, y: &[f64], values: &mut [f64]) -> Flow {
         let f = self.assemble(y);
-        values.copy_from_slice(&self.jac);
+        if let Some(a) = self.assembled.as_ref() {
+            values.copy_from_slice(&a.values);
+        }
         f
     }
 
@@ -258,11 +259,11 @@ impl Problem for ModelProblem {
     }
 
     fn jtimes(&mut self, v: &[f64], jv: &mut [f64]) -> Flow {
-        let Some(pattern) = self.pattern.as_ref() else {
+        let Some(a) = self.assembled.as_ref() else {
             return Flow::Fatal("no assembled Jacobian for J v".into());
         };
         let t0 = Instant::now();
-        pattern.mul_blocks(&self.model, &self.jac_scratch, v, jv);
+        a.pattern.mul_blocks(&self.model, &a.scratch, v, jv);
         self.timing.jtimes_s += secs(t0.elapsed());
         Flow::Ok
     }
@@ -286,7 +287,11 @@ impl Problem for ModelProblem {
             return Ok(false);
         }
         self.prec_gamma = gamma;
-        let (Some(p), Some(lu)) = (self.prec.as_mut(), self.lu.as_mut()) else {
+        let (Some(p), Some(lu), Some(a)) = (
+            self.prec.as_mut(),
+            self.lu.as_mut(),
+            self.assembled.as_ref(),
+        ) else {
             return Err(Flow::Fatal(
                 "no preconditioner for this linear solver".into(),
             ));
@@ -295,26 +300,20 @@ impl Problem for ModelProblem {
         p.values.iter_mut().for_each(|v| *v = 0.0);
         for (k, target) in p.restrict.iter().enumerate() {
             if let Some(q) = target {
-                p.values[*q] = -gamma * self.jac[k];
+                p.values[*q] = -gamma * a.values[k];
             }
         }
         for &d in &p.diag {
             p.values[d] += 1.0;
         }
-        let t0 = Instant::now();
-        let r = lu.factor(&p.values);
-        self.timing.factor_s += secs(t0.elapsed());
-        self.timing.factorisations += 1;
-        match r {
-            Ok(()) => Ok(recomputed),
-            Err(e) => Err(Flow::Recoverable(e.to_string())),
-        }
+        timed_lu(&mut self.timing, true, || lu.factor(&p.values))?;
+        Ok(recomputed)
     }
 
     fn prec_solve(&mut self, r: &[f64], z: &mut [f64]) -> Flow {
         if let Some(f) = self.fft.as_mut() {
             let t0 = Instant::now();
-            f.circulant.solve(r, z);
+            f.solve(r, z);
             self.timing.solve_s += secs(t0.elapsed());
             self.timing.solves += 1;
             return Flow::Ok;
@@ -347,8 +346,7 @@ impl DaeModel {
                 held[2 * i as usize + 1] = true;
             }
         }
-        let pat = inner.pattern.as_ref().expect("direct solver has a pattern");
-        let diag = (0..n).map(|c| pat.diagonal(c)).collect();
+        let diag = inner.direct().pattern.diagonals();
         Ok(DaeModel {
             f: vec![0.0; n],
             inner,
@@ -369,10 +367,7 @@ impl DaeModel {
 
     /// The Jacobian pattern (with the heat rows of the fixed baths).
     pub fn pattern(&self) -> &Pattern {
-        self.inner
-            .pattern
-            .as_ref()
-            .expect("direct solver has a pattern")
+        &self.inner.direct().pattern
     }
 
     /// Time and counts.
@@ -395,16 +390,13 @@ impl DaeModel {
         m.rhs(y, &mut yp, &mut self.inner.scratch)
             .map_err(|e| format!("the initial state is not physical: {e}"))?;
         let n2 = m.state_len();
-        let t_u = 2.0 / (fl.dim as f64 * fl.n_mol);
+        let t_u = fl.dt_du();
         for (b, bath) in m.baths().iter().enumerate().filter(|(_, b)| b.fixed) {
             let mut heat = 0.0;
             for &i in &bath.members {
                 let i = i as usize;
                 let x = y[2 * i];
-                let t_x = (2.0 / fl.dim as f64)
-                    * fl.n0
-                    * fl.a
-                    * (4.0 * fl.alpha * x - 2.0 * (fl.alpha + fl.delta));
+                let t_x = fl.dt_dx(x);
                 // d/dt T(x, U) = 0 fixes U'.
                 let up = -t_x * yp[2 * i] / t_u;
                 heat += up - yp[2 * i + 1];
@@ -462,20 +454,19 @@ impl crate::sundials::DaeProblem for DaeModel {
         if flow != Flow::Ok {
             return flow;
         }
-        let jf = &self.inner.jac;
-        let pat = self
-            .inner
-            .pattern
-            .as_ref()
-            .expect("direct solver has a pattern");
+        let Assembled {
+            pattern: pat,
+            values: jf,
+            ..
+        } = self.inner.direct();
         let m = &self.inner.model;
         // dF/dy = -J_f on the differential rows.
         for (v, j) in values.iter_mut().zip(jf) {
             *v = -j;
         }
         let fl = m.fluid();
-        let t_u = 2.0 / (fl.dim as f64 * fl.n_mol);
-        let own = pat.self_slot();
+        let t_u = fl.dt_du();
+        let own = pat.stencil().self_slot();
         for (b, bath) in m.baths().iter().enumerate().filter(|(_, b)| b.fixed) {
             for (k, &i) in bath.members.iter().enumerate() {
                 let i = i as usize;
@@ -500,10 +491,7 @@ impl crate::sundials::DaeProblem for DaeModel {
                     }
                 }
                 let x = y[2 * i];
-                let t_x = (2.0 / fl.dim as f64)
-                    * fl.n0
-                    * fl.a
-                    * (4.0 * fl.alpha * x - 2.0 * (fl.alpha + fl.delta));
+                let t_x = fl.dt_dx(x);
                 let blk = pat.block_positions(i, own);
                 values[blk[1].expect("own block")] = t_x;
                 values[blk[3].expect("own block")] = t_u;

@@ -42,7 +42,7 @@ pub fn spectral_radius(model: &Model, y: &[f64], max_iter: usize) -> Result<Spec
             if k % 2 == 0 && k < n2 {
                 1.0
             } else {
-                model.fluid().n_mol
+                model.fluid().n_mol()
             }
         })
         .collect();

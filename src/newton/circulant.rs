@@ -14,6 +14,9 @@
 //! the solve (the result is again Hermitian, so its inverse transform is `w_x + i w_U`).
 //! Bath heat unknowns are passed through unchanged (the identity block).
 
+use crate::error::Unphysical;
+use crate::newton::jacobian::{JacScratch, Stencil};
+use crate::physics::model::Model;
 use rayon::prelude::*;
 use rustfft::num_complex::Complex64 as C;
 use rustfft::{Fft, FftPlanner};
@@ -215,5 +218,84 @@ impl Circulant {
                 }
             });
         }
+    }
+}
+
+/// The FFT preconditioner of a model, set up in one place: its stencil, the
+/// lattice-averaged Jacobian blocks at the set-up state
+/// ([`Model::averaged_blocks`]), and the [`Circulant`] inverse of `I - gamma J_avg`.
+///
+/// A set-up is [`FftPreconditioner::average`] (the blocks at `y`), then
+/// [`FftPreconditioner::transform`] (their symbol), then
+/// [`FftPreconditioner::set_gamma`]; [`FftPreconditioner::set_up`] does all three. The
+/// steps are separate so that a caller can time them, or keep the symbol for a new `gamma`.
+pub struct FftPreconditioner {
+    stencil: Stencil,
+    scratch: JacScratch,
+    blocks: Vec<[f64; 4]>,
+    circulant: Circulant,
+}
+
+impl FftPreconditioner {
+    /// The preconditioner of `model` (its stencil reaches `2h` with surface tension): all
+    /// memory allocated once, the FFTs planned.
+    pub fn new(model: &Model) -> Self {
+        let stencil = Stencil::new(model);
+        let lat = model.lattice();
+        FftPreconditioner {
+            scratch: JacScratch::averaging(model, &stencil),
+            blocks: vec![[0.0; 4]; stencil.slots()],
+            circulant: Circulant::new(lat.n, lat.dim),
+            stencil,
+        }
+    }
+
+    /// The set-up at `y` for `gamma`: average, transform, invert.
+    pub fn set_up(&mut self, model: &Model, y: &[f64], gamma: f64) -> Result<(), Unphysical> {
+        self.average(model, y)?;
+        self.transform();
+        self.set_gamma(gamma);
+        Ok(())
+    }
+
+    /// The lattice-averaged blocks of `model`'s Jacobian at `y` (set-up, part 1).
+    pub fn average(&mut self, model: &Model, y: &[f64]) -> Result<(), Unphysical> {
+        model.averaged_blocks(y, &self.stencil, &mut self.scratch, &mut self.blocks)
+    }
+
+    /// The symbol `S(k)` of the averaged blocks (set-up, part 2); needs a new `gamma`.
+    pub fn transform(&mut self) {
+        self.circulant
+            .set_blocks(self.stencil.offsets(), &self.blocks);
+    }
+
+    /// Forms `(I - gamma S(k))^-1` (`O(N)`, no FFT).
+    pub fn set_gamma(&mut self, gamma: f64) {
+        self.circulant.set_gamma(gamma);
+    }
+
+    /// The `gamma` of the current inverse (NaN before the first set-up).
+    pub fn gamma(&self) -> f64 {
+        self.circulant.gamma()
+    }
+
+    /// `out = P^-1 r` (bath heats copied).
+    pub fn solve(&mut self, r: &[f64], out: &mut [f64]) {
+        self.circulant.solve(r, out);
+    }
+
+    /// Wavevectors where the identity replaced a near-singular `I - gamma S(k)`.
+    pub fn singular_modes(&self) -> usize {
+        self.circulant.singular_modes
+    }
+
+    /// The stencil.
+    pub fn stencil(&self) -> &Stencil {
+        &self.stencil
+    }
+
+    /// The averaged blocks of the last [`FftPreconditioner::average`], per slot.
+    pub fn blocks(&self) -> &[[f64; 4]] {
+        &self.blocks
     }
 }

@@ -4,3 +4,4 @@
 pub mod circulant;
 pub mod jacobian;
 pub mod linsolve;
+pub mod pattern;

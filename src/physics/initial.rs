@@ -87,7 +87,7 @@ pub fn initial_state(lat: &Lattice, fluid: &Fluid, init: &Initial, baths: usize)
     for &xi in &xs {
         let u = match init.energy {
             Energy::Temperature(t) => fluid.energy(xi, t),
-            Energy::PerMolecule(e) => fluid.n_mol * e,
+            Energy::PerMolecule(e) => fluid.n_mol() * e,
         };
         y.push(xi);
         y.push(u);

@@ -101,18 +101,13 @@ impl Lattice {
 /// per offset, stored once: the pair loops read one `u32` per pair from memory.
 #[derive(Clone, Debug)]
 pub struct Graph {
-    /// Neighbours per particle.
-    pub per: usize,
+    per: usize,
     /// Neighbour indices: those of `i` are `cols[i per..(i + 1) per]`.
-    pub cols: Vec<u32>,
-    /// `F(r_m)` per neighbour offset `m`.
-    pub f: Vec<f64>,
-    /// `K_m = F(r_m) / d^2` per neighbour offset `m`.
-    pub k: Vec<f64>,
-    /// Density `d = sum_j W(r_ij)`, self term included (the same for every particle).
-    pub density: f64,
-    /// `sum_m F(r_m)`.
-    pub f_sum: f64,
+    cols: Vec<u32>,
+    f: Vec<f64>,
+    k: Vec<f64>,
+    density: f64,
+    f_sum: f64,
 }
 
 impl Graph {
@@ -158,6 +153,31 @@ impl Graph {
     /// Neighbours of particle `i` (the regular lattice gives every particle the same count).
     pub fn neighbours(&self, i: usize) -> &[u32] {
         &self.cols[i * self.per..(i + 1) * self.per]
+    }
+
+    /// Neighbours per particle (the same for every particle).
+    pub fn per(&self) -> usize {
+        self.per
+    }
+
+    /// `F(r_m)` per neighbour offset `m` (neighbour `m` of every particle).
+    pub fn f(&self) -> &[f64] {
+        &self.f
+    }
+
+    /// The pair weight `K_m = F(r_m) / d^2` per neighbour offset `m` (MODEL.md section 2).
+    pub fn k(&self) -> &[f64] {
+        &self.k
+    }
+
+    /// Density `d = sum_j W(r_ij)`, self term included (the same for every particle).
+    pub fn density(&self) -> f64 {
+        self.density
+    }
+
+    /// `sum_m F(r_m)`, summed in offset order.
+    pub fn f_sum(&self) -> f64 {
+        self.f_sum
     }
 
     /// Number of ordered pairs stored.

@@ -4,15 +4,19 @@
 //!
 //! Built from typed parameters ([`Params`]); it knows nothing of JSON, files or C.
 
+pub mod bath;
 pub mod initial;
 pub mod kernel;
 pub mod lattice;
 pub mod model;
+pub mod observe;
+pub mod pair;
+pub mod surface;
 pub mod thermo;
 
+use bath::HeldBath;
 use kernel::Lucy;
 use lattice::Lattice;
-use model::HeldBath;
 use thermo::Fluid;
 
 /// The transport constants of MODEL.md section 5.

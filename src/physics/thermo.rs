@@ -4,26 +4,24 @@
 //! Units are the paper's molecular units: `k_B = 1`, `m0 = 1`, `T_c = 1`.
 
 /// The van der Waals binary fluid of one particle holding `n_mol` molecules.
+///
+/// The fields are read through accessors: `a` must equal `1 / (alpha n0)` (MODEL.md
+/// section 1), which [`Fluid::new`] establishes and nothing can change afterwards.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Fluid {
-    /// Space dimension `D`.
-    pub dim: usize,
-    /// Reduced number density `n0 = n0* b`, in (0, 1).
-    pub n0: f64,
-    /// `alpha = 1 - a_AB / a`, in (0, 2).
-    pub alpha: f64,
-    /// `delta = (a_BB - a_AA) / (a_AA + a_BB)`, in (-1, 1).
-    pub delta: f64,
-    /// Attraction `a = 1 / (alpha n0)`, so that `T_c = alpha a n0 = 1`.
-    pub a: f64,
-    /// Molecules per fluid particle `N0` (also its mass `m`, since `m0 = 1`).
-    pub n_mol: f64,
-    /// Thermal wavelength at `T = 1`; shifts the entropy by a constant only.
-    pub lambda_c: f64,
+    dim: usize,
+    n0: f64,
+    alpha: f64,
+    delta: f64,
+    a: f64,
+    n_mol: f64,
+    lambda_c: f64,
 }
 
 impl Fluid {
-    /// The fluid of MODEL.md section 1 with `a = 1/(alpha n0)`.
+    /// The fluid of MODEL.md section 1 in `dim` dimensions, with reduced density `n0` in
+    /// (0, 1), `alpha` in (0, 2), `delta` in (-1, 1), `n_mol = N0` molecules per particle
+    /// and thermal wavelength `lambda_c`; the attraction is `a = 1/(alpha n0)`.
     pub fn new(dim: usize, n0: f64, alpha: f64, delta: f64, n_mol: f64, lambda_c: f64) -> Self {
         Fluid {
             dim,
@@ -34,6 +32,48 @@ impl Fluid {
             n_mol,
             lambda_c,
         }
+    }
+
+    /// Space dimension `D`.
+    #[inline]
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Reduced number density `n0 = n0* b`, in (0, 1).
+    #[inline]
+    pub fn n0(&self) -> f64 {
+        self.n0
+    }
+
+    /// `alpha = 1 - a_AB / a`, in (0, 2).
+    #[inline]
+    pub fn alpha(&self) -> f64 {
+        self.alpha
+    }
+
+    /// `delta = (a_BB - a_AA) / (a_AA + a_BB)`, in (-1, 1).
+    #[inline]
+    pub fn delta(&self) -> f64 {
+        self.delta
+    }
+
+    /// Attraction `a = 1 / (alpha n0)`, so that `T_c = alpha a n0 = 1`.
+    #[inline]
+    pub fn a(&self) -> f64 {
+        self.a
+    }
+
+    /// Molecules per fluid particle `N0` (also its mass `m`, since `m0 = 1`).
+    #[inline]
+    pub fn n_mol(&self) -> f64 {
+        self.n_mol
+    }
+
+    /// Thermal wavelength at `T = 1`; shifts the entropy by a constant only.
+    #[inline]
+    pub fn lambda_c(&self) -> f64 {
+        self.lambda_c
     }
 
     /// `g(x) = 2 alpha x^2 - 2 (alpha + delta) x + 1 + delta`.
@@ -48,6 +88,21 @@ impl Fluid {
         (2.0 / self.dim as f64) * (u / self.n_mol + self.n0 * self.a * self.g(x))
     }
 
+    /// `(dT/dx)_U = (2/D) n0 a g'(x)`, `g'(x) = 4 alpha x - 2 (alpha + delta)`.
+    #[inline]
+    pub fn dt_dx(&self, x: f64) -> f64 {
+        (2.0 / self.dim as f64)
+            * self.n0
+            * self.a
+            * (4.0 * self.alpha * x - 2.0 * (self.alpha + self.delta))
+    }
+
+    /// `(dT/dU)_x = 2 / (D N0)`, the same for every state.
+    #[inline]
+    pub fn dt_du(&self) -> f64 {
+        2.0 / (self.dim as f64 * self.n_mol)
+    }
+
     /// Internal energy `U(x, T) = N0 ((D/2) T - n0 a g(x))`.
     #[inline]
     pub fn energy(&self, x: f64, t: f64) -> f64 {
@@ -58,6 +113,12 @@ impl Fluid {
     #[inline]
     pub fn eps(&self, x: f64) -> f64 {
         self.n0 * self.a * (self.alpha + self.delta - 2.0 * self.alpha * x)
+    }
+
+    /// `d eps / d x = -2 alpha n0 a`, the same for every state.
+    #[inline]
+    pub fn deps_dx(&self) -> f64 {
+        -2.0 * self.alpha * self.n0 * self.a
     }
 
     /// Chemical potential per unit mass `mu(x, T) = -T ln((1-x)/x) + 2 eps(x)`.

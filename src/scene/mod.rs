@@ -709,11 +709,11 @@ impl Scene {
                             "large enough that every particle starts with T > 0 (here the \
                              coldest would start at T = {}); need e > {}",
                             crate::number::fmt_f64(t_min),
-                            crate::number::fmt_f64(-f.density * fluid.a * g_min)
+                            crate::number::fmt_f64(-f.density * fluid.a() * g_min)
                         ),
                     ));
                 }
-                (2.0 / l.dim as f64) * (e + f.density * fluid.a * g_max)
+                (2.0 / l.dim as f64) * (e + f.density * fluid.a() * g_max)
             }
             (Some(_), Some(_)) => {
                 return Err(SceneError::new(
