@@ -17,6 +17,66 @@
 //!   the physics' parameters;
 //! - [`io`]: atomic files, trace, snapshots, pictures, checkpoints;
 //! - [`app`]: a run, the accuracy study, the paper's reproduction.
+//!
+//! # Building a model and integrating it
+//!
+//! The physics needs no scene file: [`physics::Params`] is built from its parts
+//! (MODEL.md section 1), [`physics::model::Model`] from it, and [`integrate::rk4::Rk4`]
+//! steps the interleaved state `y = [x_0, U_0, x_1, U_1, ...]`. Without a bath or surface
+//! tension the total energy `sum_i U_i` is linear in the state, so RK4 keeps it to
+//! round-off (MODEL.md section 5), while the entropy grows.
+//!
+//! ```
+//! use demix::integrate::rk4::Rk4;
+//! use demix::integrate::stability::spectral_radius;
+//! use demix::physics::initial::{initial_state, Energy, Initial};
+//! use demix::physics::kernel::Lucy;
+//! use demix::physics::lattice::Lattice;
+//! use demix::physics::model::Model;
+//! use demix::physics::thermo::Fluid;
+//! use demix::physics::{Params, Transport};
+//!
+//! // A 16 x 16 periodic lattice in a box of side 90; the kernel reaches 2.5 spacings.
+//! let lattice = Lattice { dim: 2, n: 16, side: 90.0 };
+//! let kernel = Lucy::new(2, 2.5 * lattice.spacing());
+//! // n0 = 0.3, alpha = 1, delta = 0; N0 = n0 V molecules per particle.
+//! let n0 = 0.3;
+//! let fluid = Fluid::new(2, n0, 1.0, 0.0, n0 * lattice.volume(), 0.06);
+//! let transport = Transport { diffusion: 0.01, soret: 0.0, conductivity: 0.45 };
+//! let params = Params {
+//!     lattice,
+//!     kernel,
+//!     fluid,
+//!     transport,
+//!     surface_tension: 0.0,
+//!     baths: Vec::new(),
+//! };
+//! let model = Model::new(&params);
+//!
+//! // x = 0.5 perturbed by 0.2 %, quenched to T = 0.6 (below the critical T = 1).
+//! let init = Initial {
+//!     mass_fraction: 0.5,
+//!     energy: Energy::Temperature(0.6),
+//!     noise: 0.002,
+//!     seed: 1,
+//!     stripes: None,
+//! };
+//! let mut y = initial_state(&lattice, &fluid, &init, 0);
+//! let mut scratch = model.scratch();
+//! let before = model.observe(&y, &mut scratch).expect("a physical state");
+//!
+//! // Ten RK4 steps at half the estimated stability limit.
+//! let dt = 0.5 * spectral_radius(&model, &y, 200).expect("physical").rk4_dt_max;
+//! let mut rk4 = Rk4::new(&model, dt);
+//! rk4.advance(&model, &mut y, 0.0, 10.0 * dt).expect("no unphysical stage");
+//! assert_eq!(rk4.stats.steps, 10);
+//!
+//! let after = model.observe(&y, &mut scratch).expect("a physical state");
+//! let drift = (after.energy - before.energy).abs() / before.energy_scale;
+//! assert!(drift < 1e-12, "energy drift {drift:e}");
+//! assert!(after.entropy >= before.entropy);
+//! assert!(after.entropy_production >= 0.0);
+//! ```
 
 #![warn(missing_docs)]
 // `unsafe` lives in the SUNDIALS wrapper alone.

@@ -431,10 +431,12 @@ impl crate::sundials::DaeProblem for DaeModel {
         let fl = m.fluid();
         let n2 = m.state_len();
         for (b, bath) in m.baths().iter().enumerate().filter(|(_, b)| b.fixed) {
-            let mut heat = 0.0;
-            for &i in &bath.members {
-                let i = i as usize;
-                heat += yp[2 * i + 1] - self.f[2 * i + 1];
+            let members = bath.members.iter().map(|&i| i as usize);
+            let f = &self.f;
+            let heat = members
+                .clone()
+                .fold(0.0, |h, i| h + (yp[2 * i + 1] - f[2 * i + 1]));
+            for i in members {
                 r[2 * i + 1] = fl.temperature(y[2 * i], y[2 * i + 1]) - bath.target;
             }
             r[n2 + b] = yp[n2 + b] - heat;

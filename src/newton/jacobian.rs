@@ -11,7 +11,7 @@
 use crate::error::Unphysical;
 use crate::newton::pattern::ABSENT;
 pub use crate::newton::pattern::{Pattern, Stencil};
-use crate::physics::model::{by_terms, Model, Scratch, CHUNK};
+use crate::physics::model::{by_terms, par_particles, Model, Scratch, CHUNK};
 pub use crate::physics::pair::PointDerivs;
 use crate::physics::pair::{pair_partials, Point};
 use rayon::prelude::*;
@@ -23,26 +23,17 @@ impl Pattern {
     pub fn mul_blocks(&self, model: &Model, s: &JacScratch, v: &[f64], out: &mut [f64]) {
         let slots = self.slots();
         let n2 = 2 * model.particles();
-        out[..n2]
-            .par_chunks_mut(2 * CHUNK)
-            .enumerate()
-            .for_each(|(c, o)| {
-                for (k, oi) in o.chunks_exact_mut(2).enumerate() {
-                    let i = c * CHUNK + k;
-                    let (mut rx, mut ru) = (0.0, 0.0);
-                    let base = i * slots;
-                    for (b, &col) in s.bsr[base..base + slots]
-                        .iter()
-                        .zip(&self.cols[base..base + slots])
-                    {
-                        let (vx, vu) = (v[2 * col as usize], v[2 * col as usize + 1]);
-                        rx += b[0] * vx + b[2] * vu;
-                        ru += b[1] * vx + b[3] * vu;
-                    }
-                    oi[0] = rx;
-                    oi[1] = ru;
-                }
-            });
+        par_particles(&mut out[..n2], |i| {
+            let (mut rx, mut ru) = (0.0, 0.0);
+            let base = i * slots;
+            let blocks = s.bsr[base..base + slots].iter();
+            for (b, &col) in blocks.zip(&self.cols[base..base + slots]) {
+                let (vx, vu) = (v[2 * col as usize], v[2 * col as usize + 1]);
+                rx += b[0] * vx + b[2] * vu;
+                ru += b[1] * vx + b[3] * vu;
+            }
+            [rx, ru]
+        });
         for (b, bath) in model.baths().iter().enumerate() {
             let mut h = 0.0;
             if !bath.fixed {

@@ -57,6 +57,22 @@ pub struct Scratch {
 /// whichever thread runs its chunk: results are bit-identical for any thread count.
 pub const CHUNK: usize = 512;
 
+/// Sets the interleaved `out[2 i..2 i + 2] = row(i)` for every particle `i`, in parallel
+/// over fixed chunks of [`CHUNK`] particles (each row computed by the same sequential code
+/// whichever thread runs it).
+#[inline(always)]
+pub fn par_particles(out: &mut [f64], row: impl Fn(usize) -> [f64; 2] + Sync) {
+    out.par_chunks_mut(2 * CHUNK)
+        .enumerate()
+        .for_each(|(c, out)| {
+            for (k, o) in out.chunks_exact_mut(2).enumerate() {
+                let [a, b] = row(c * CHUNK + k);
+                o[0] = a;
+                o[1] = b;
+            }
+        });
+}
+
 type RhsFn = fn(&Model, &[f64], &mut [f64], &mut Scratch) -> Result<(), Unphysical>;
 
 /// The discrete system of one scene.
@@ -248,24 +264,17 @@ fn rhs_impl<const ST: bool, const SR: bool>(
     let inv_mass = 1.0 / m.fluid.n_mol();
     let pts = &s.points;
     let n2 = 2 * g.len();
-    dy[..n2]
-        .par_chunks_mut(2 * CHUNK)
-        .enumerate()
-        .for_each(|(c, out)| {
-            for (k, o) in out.chunks_exact_mut(2).enumerate() {
-                let i = c * CHUNK + k;
-                let pi = &pts[i];
-                let (mut jsum, mut usum) = (0.0, 0.0);
-                for (&j, &kk) in g.neighbours(i).iter().zip(g.k()) {
-                    let pj = &pts[j as usize];
-                    let pf = pair_flux::<ST, SR>(pi, pj, kk);
-                    jsum += pf.j;
-                    usum += pf.q + pf.carried * pf.j;
-                }
-                o[0] = jsum * inv_mass;
-                o[1] = usum;
-            }
-        });
+    par_particles(&mut dy[..n2], |i| {
+        let pi = &pts[i];
+        let (mut jsum, mut usum) = (0.0, 0.0);
+        for (&j, &kk) in g.neighbours(i).iter().zip(g.k()) {
+            let pj = &pts[j as usize];
+            let pf = pair_flux::<ST, SR>(pi, pj, kk);
+            jsum += pf.j;
+            usum += pf.q + pf.carried * pf.j;
+        }
+        [jsum * inv_mass, usum]
+    });
     add_bath_terms(&m.baths, pts, dy);
     Ok(())
 }
