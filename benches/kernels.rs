@@ -244,7 +244,7 @@ fn probe_child(spec: &str) {
     model
         .averaged_blocks(&y, &st, &mut ajs, &mut blocks)
         .expect("averaged blocks");
-    let offsets: Vec<[i64; 3]> = (0..st.slots()).map(|k| st.offset(k)).collect();
+    let offsets = st.offsets();
     let mut circ = Circulant::new(lat.n, lat.dim);
     circ.set_blocks(&offsets, &blocks);
     circ.set_gamma(GAMMA);
@@ -774,7 +774,7 @@ fn run_lattice(
             });
         }
         drop(ajs);
-        let offsets: Vec<[i64; 3]> = (0..st.slots()).map(|k| st.offset(k)).collect();
+        let offsets = st.offsets();
         let mut circ = Circulant::new(lat.n, lat.dim);
         circ.set_blocks(&offsets, &blocks);
         circ.set_gamma(GAMMA);

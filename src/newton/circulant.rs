@@ -16,7 +16,9 @@
 
 use crate::error::Unphysical;
 use crate::newton::jacobian::{JacScratch, Stencil};
+use crate::physics::lattice::Offset;
 use crate::physics::model::Model;
+use nalgebra::Matrix2;
 use rayon::prelude::*;
 use rustfft::num_complex::Complex64 as C;
 use rustfft::{Fft, FftPlanner};
@@ -43,10 +45,11 @@ pub struct Circulant {
     /// The packed field and its transform.
     z: Vec<C>,
     w: Vec<C>,
-    /// `S(k)` per wavevector, `[xx, Ux, xU, UU]`.
-    symbol: Vec<[C; 4]>,
+    /// `S(k)` per wavevector: rows `(x, U)` of the equations, columns `(x, U)` of the
+    /// unknowns (stored column-major, `[xx, Ux, xU, UU]` like the blocks).
+    symbol: Vec<Matrix2<C>>,
     /// `(I - gamma S(k))^-1` per wavevector.
-    inverse: Vec<[C; 4]>,
+    inverse: Vec<Matrix2<C>>,
     gamma: f64,
     /// Wavevectors where `I - gamma S(k)` was too close to singular and the identity was
     /// used instead (reported; a growing mode with `gamma lambda` near 1).
@@ -73,8 +76,8 @@ impl Circulant {
             lines: vec![C::default(); len],
             z: vec![C::default(); len],
             w: vec![C::default(); len],
-            symbol: vec![[C::default(); 4]; len],
-            inverse: vec![[C::default(); 4]; len],
+            symbol: vec![Matrix2::zeros(); len],
+            inverse: vec![Matrix2::zeros(); len],
             gamma: f64::NAN,
             singular_modes: 0,
         }
@@ -83,7 +86,7 @@ impl Circulant {
     /// Sets the symbol from averaged blocks `blocks[s]` at lattice offsets `offsets[s]`
     /// (reduced modulo `n`): `S(k) = sum_s B_s e^{+i k.o_s}`, itself an unnormalised
     /// inverse FFT of the blocks placed on the lattice.
-    pub fn set_blocks(&mut self, offsets: &[[i64; 3]], blocks: &[[f64; 4]]) {
+    pub fn set_blocks(&mut self, offsets: &[Offset], blocks: &[[f64; 4]]) {
         let n = self.n as i64;
         for q in 0..4 {
             self.z.iter_mut().for_each(|c| *c = C::default());
@@ -108,19 +111,21 @@ impl Circulant {
         let mut singular = 0;
         let one = C::new(1.0, 0.0);
         for (s, inv) in self.symbol.iter().zip(self.inverse.iter_mut()) {
-            // M = [[a, b], [c, d]] with a = 1 - g S_xx, b = -g S_xU, c = -g S_Ux, d = 1 - g S_UU.
-            let a = one - s[0] * gamma;
-            let c = -s[1] * gamma;
-            let b = -s[2] * gamma;
-            let d = one - s[3] * gamma;
-            let det = a * d - b * c;
-            let scale = a.norm().max(b.norm()).max(c.norm()).max(d.norm());
+            let m = Matrix2::new(
+                one - s.m11 * gamma,
+                -s.m12 * gamma,
+                -s.m21 * gamma,
+                one - s.m22 * gamma,
+            );
+            let det = m.determinant();
+            let scale = m.iter().fold(0.0f64, |a, z| a.max(z.norm()));
             if det.norm() > 1e-12 * scale * scale {
+                // The adjugate over the determinant.
                 let r = det.inv();
-                *inv = [d * r, -c * r, -b * r, a * r];
+                *inv = Matrix2::new(m.m22 * r, -m.m12 * r, -m.m21 * r, m.m11 * r);
             } else {
                 singular += 1;
-                *inv = [one, C::default(), C::default(), one];
+                *inv = Matrix2::identity();
             }
         }
         self.singular_modes = singular;
@@ -159,8 +164,8 @@ impl Circulant {
                 let xh = (zk + zm) * 0.5;
                 let uh = (zk - zm) * C::new(0.0, -0.5);
                 let m = &inverse[k];
-                let wx = m[0] * xh + m[2] * uh;
-                let wu = m[1] * xh + m[3] * uh;
+                let wx = m.m11 * xh + m.m12 * uh;
+                let wu = m.m21 * xh + m.m22 * uh;
                 *wk = wx + C::new(0.0, 1.0) * wu;
             }
         });

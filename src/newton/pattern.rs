@@ -6,7 +6,7 @@
 //!
 //! Unknowns are interleaved: `2 i` is `x_i`, `2 i + 1` is `U_i`; each bath adds its heat.
 
-use crate::physics::lattice::Lattice;
+use crate::physics::lattice::{Lattice, Offset};
 use crate::physics::model::Model;
 
 /// Marks an entry the pattern does not hold (the `U` columns of particles beyond `h`).
@@ -27,7 +27,7 @@ pub struct Stencil {
     full: Vec<bool>,
     reach_2h: bool,
     /// Lattice offset of each slot, reduced modulo n.
-    keys: Vec<[i64; 3]>,
+    keys: Vec<Offset>,
 }
 
 impl Stencil {
@@ -38,16 +38,16 @@ impl Stencil {
 
     fn with_reach(model: &Model, reach_2h: bool) -> Self {
         let lat = model.lattice();
-        let offs: Vec<[i64; 3]> = lat
+        let offs: Vec<Offset> = lat
             .offsets(model.kernel().h())
             .into_iter()
             .map(|o| o.0)
             .collect();
         // Slots keyed by the offset reduced modulo n, so that offsets meeting the same
         // particle on a small periodic lattice share one slot.
-        let mut keys: Vec<[i64; 3]> = Vec::new();
+        let mut keys: Vec<Offset> = Vec::new();
         let mut full: Vec<bool> = Vec::new();
-        let mut slot_of = |o: [i64; 3], is_full: bool| -> usize {
+        let mut slot_of = |o: Offset, is_full: bool| -> usize {
             let k = canonical(lat, o);
             match keys.iter().position(|&q| q == k) {
                 Some(s) => {
@@ -61,13 +61,13 @@ impl Stencil {
                 }
             }
         };
-        let slot_self = slot_of([0, 0, 0], true);
+        let slot_self = slot_of(Offset::zeros(), true);
         let slot_nbr: Vec<usize> = offs.iter().map(|&o| slot_of(o, true)).collect();
         let mut slot_pair = Vec::new();
         if reach_2h {
             for a in &offs {
                 for b in &offs {
-                    slot_pair.push(slot_of([a[0] + b[0], a[1] + b[1], a[2] + b[2]], false));
+                    slot_pair.push(slot_of(a + b, false));
                 }
             }
         }
@@ -83,9 +83,7 @@ impl Stencil {
 
     /// Column particle of slot `s` for row particle `i`.
     pub fn column(&self, lat: &Lattice, i: usize, s: usize) -> usize {
-        let c = lat.coords(i);
-        let k = self.keys[s];
-        lat.index([c[0] as i64 + k[0], c[1] as i64 + k[1], c[2] as i64 + k[2]])
+        lat.neighbour(i, &self.keys[s])
     }
 
     /// Coupled particles per row particle (including itself).
@@ -109,12 +107,12 @@ impl Stencil {
     }
 
     /// Lattice offset (reduced modulo `n`) of slot `s`.
-    pub fn offset(&self, s: usize) -> [i64; 3] {
+    pub fn offset(&self, s: usize) -> Offset {
         self.keys[s]
     }
 
     /// The lattice offsets (reduced modulo `n`) of all slots, in slot order.
-    pub fn offsets(&self) -> &[[i64; 3]] {
+    pub fn offsets(&self) -> &[Offset] {
         &self.keys
     }
 
@@ -124,10 +122,10 @@ impl Stencil {
     }
 }
 
-fn canonical(lat: &Lattice, o: [i64; 3]) -> [i64; 3] {
+fn canonical(lat: &Lattice, o: Offset) -> Offset {
     let n = lat.n as i64;
-    let z = if lat.dim == 3 { o[2].rem_euclid(n) } else { 0 };
-    [o[0].rem_euclid(n), o[1].rem_euclid(n), z]
+    let z = if lat.dim == 3 { o.z.rem_euclid(n) } else { 0 };
+    Offset::new(o.x.rem_euclid(n), o.y.rem_euclid(n), z)
 }
 
 /// The compressed-column sparsity pattern of the Jacobian and the map from each particle's

@@ -5,6 +5,10 @@
 //! ordered pairs `i != j` with `r_ij < h`, in compressed rows, built once per run.
 
 use crate::physics::kernel::Lucy;
+use nalgebra::Vector3;
+
+/// A lattice offset `(dx, dy, dz)` in units of the spacing (`dz = 0` in 2D).
+pub type Offset = Vector3<i64>;
 
 /// A regular periodic lattice of `n^D` particles in a box of side `L`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -57,6 +61,13 @@ impl Lattice {
         }
     }
 
+    /// Index of the particle at offset `o` from particle `i`, wrapped periodically.
+    pub fn neighbour(&self, i: usize, o: &Offset) -> usize {
+        let c = self.coords(i).map(|v| v as i64);
+        let at = Offset::from(c) + o;
+        self.index(at.into())
+    }
+
     /// Position of particle `i` in the box.
     pub fn position(&self, i: usize) -> [f64; 3] {
         let c = self.coords(i);
@@ -67,7 +78,7 @@ impl Lattice {
     /// The lattice offsets `(dx, dy, dz)` (in units of `dl`) with `0 < r < h`, and their `r`.
     ///
     /// Requires `h < L/2` (validated), so every offset reaches a distinct particle.
-    pub fn offsets(&self, h: f64) -> Vec<([i64; 3], f64)> {
+    pub fn offsets(&self, h: f64) -> Vec<(Offset, f64)> {
         let dl = self.spacing();
         let reach = (h / dl).ceil() as i64;
         let zr = if self.dim == 3 { reach } else { 0 };
@@ -81,7 +92,7 @@ impl Lattice {
                     }
                     let r = r2.sqrt() * dl;
                     if r < h {
-                        out.push(([dx, dy, dz], r));
+                        out.push((Offset::new(dx, dy, dz), r));
                     }
                 }
             }
@@ -118,10 +129,8 @@ impl Graph {
         let per = offs.len();
         let mut cols = Vec::with_capacity(n_t * per);
         for i in 0..n_t {
-            let c = lattice.coords(i);
             for (o, _) in &offs {
-                let j = lattice.index([c[0] as i64 + o[0], c[1] as i64 + o[1], c[2] as i64 + o[2]]);
-                cols.push(j as u32);
+                cols.push(lattice.neighbour(i, o) as u32);
             }
         }
         let mut density = kernel.w(0.0);
