@@ -246,7 +246,7 @@ fn probe_child(spec: &str) {
         .expect("averaged blocks");
     let offsets = st.offsets();
     let mut circ = Circulant::new(lat.n, lat.dim);
-    circ.set_blocks(&offsets, &blocks);
+    circ.set_blocks(offsets, &blocks);
     circ.set_gamma(GAMMA);
     let ewt = weights(&model, &y);
     let op = Newton {
@@ -776,12 +776,12 @@ fn run_lattice(
         drop(ajs);
         let offsets = st.offsets();
         let mut circ = Circulant::new(lat.n, lat.dim);
-        circ.set_blocks(&offsets, &blocks);
+        circ.set_blocks(offsets, &blocks);
         circ.set_gamma(GAMMA);
         if set.wanted(&pid("fft_setup")) {
             bench(c, plan, "fft_setup", lat, pairs, |b| {
                 b.iter(|| {
-                    circ.set_blocks(black_box(&offsets), black_box(&blocks));
+                    circ.set_blocks(black_box(offsets), black_box(&blocks));
                     circ.set_gamma(GAMMA);
                 })
             });

@@ -235,7 +235,7 @@ impl Model {
     /// The points' derivatives with respect to `(x_i, U_i)` at `y` (whose points
     /// `s.eval` holds), in parallel over fixed particle chunks.
     fn point_derivs(&self, y: &[f64], s: &mut JacScratch) {
-        let (f, tr) = (self.fluid(), self.transport_constants());
+        let (f, tr) = (self.fluid(), self.transport());
         let pts = &s.eval.points;
         s.derivs
             .par_chunks_mut(CHUNK)

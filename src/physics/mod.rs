@@ -3,6 +3,21 @@
 //! surface tension, baths, the model's right-hand side and invariants, the initial state.
 //!
 //! Built from typed parameters ([`Params`]); it knows nothing of JSON, files or C.
+//!
+//! Where each equation of MODEL.md is, under its symbols:
+//!
+//! | MODEL.md | symbols | module |
+//! |---|---|---|
+//! | 1 | `a = 1/(alpha n0)`, `N0` | [`thermo::Fluid::new`] |
+//! | 2 | `W`, `F` | [`kernel`] |
+//! | 2 | lattice, neighbours, `d_i`, `K_ij` | [`lattice`] |
+//! | 3 | `T(x, U)`, `U(x, T)`, `eps`, `mu`, `S`, `dT/dx`, `dT/dU` | [`thermo`] |
+//! | 4 | `mu_hat_i`, `E_st` | [`surface`] |
+//! | 5 | `XJ`, `XQ`, `D_i`, `S_i`, `C_ij`, `J`, `Q` and their partials | [`pair`] |
+//! | 5 | `bath_i` | [`bath`] |
+//! | 5 | `dx_i/dt`, `dU_i/dt` summed over pairs | [`model`] |
+//! | 3-5 | `E`, `S`, `dS/dt` | [`observe`] |
+//! | 6 | the initial state | [`initial`] |
 
 pub mod bath;
 pub mod initial;

@@ -1,12 +1,21 @@
-//! The discrete system of MODEL.md sections 4 and 5: right-hand side and invariants.
+//! The discrete system of MODEL.md section 5 assembled: `dy/dt` of the whole lattice.
+//!
+//! The equations themselves live one idea per module: the pair fluxes `J`, `Q` in
+//! [`crate::physics::pair`], `mu_hat` and `E_st` in [`crate::physics::surface`], `bath_i` in
+//! [`crate::physics::bath`], the invariants in [`crate::physics::observe`]. This module sums
+//! them over the neighbour graph:
+//!
+//! ```text
+//! m dx_i/dt = sum_j J_ij,     dU_i/dt = sum_j [Q_ij + ((sig - dmh)/2) J_ij] + bath_i
+//! ```
 //!
 //! The state is interleaved, `y = [x_0, U_0, x_1, U_1, ...]`, so that each particle's two
 //! unknowns sit together (the Jacobian has 2x2 blocks on the neighbour pattern).
 //!
 //! The model is assembled from the scene: the pair loop is monomorphised over which terms
-//! are present (surface tension, Soret), chosen once in [`Model::new`]. A scene with
-//! `q = 0` has no `mu_hat` pass and reads no `F` beyond the pair weight; one with `S0 = 0`
-//! computes no `B` terms.
+//! are present (surface tension, Soret), chosen once in [`Model::new`] (`by_terms!`). A
+//! scene with `q = 0` has no `mu_hat` pass and reads no `F` beyond the pair weight; one
+//! with `S0 = 0` computes no `B` terms.
 
 use crate::error::Unphysical;
 use crate::physics::bath::add_bath_terms;
@@ -168,14 +177,8 @@ impl Model {
         &self.graph
     }
 
-    /// Transport constants `(D0, S0, kappa)`.
-    pub fn transport(&self) -> (f64, f64, f64) {
-        let t = &self.transport;
-        (t.diffusion, t.soret, t.conductivity)
-    }
-
-    /// The transport constants.
-    pub fn transport_constants(&self) -> &Transport {
+    /// The transport constants `D0`, `S0`, `kappa`.
+    pub fn transport(&self) -> &Transport {
         &self.transport
     }
 
