@@ -67,3 +67,65 @@ impl Lucy {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    //! The Lucy kernel (MODEL.md section 2): normalisation, `F = -W'/r`, the integral of `F`.
+
+    use super::Lucy;
+    use std::f64::consts::PI;
+
+    /// Composite Simpson rule on [0, h] with 2000 intervals.
+    fn simpson(h: f64, f: impl Fn(f64) -> f64) -> f64 {
+        let n = 2000;
+        let dx = h / n as f64;
+        let mut s = f(0.0) + f(h);
+        for k in 1..n {
+            s += if k % 2 == 1 { 4.0 } else { 2.0 } * f(k as f64 * dx);
+        }
+        s * dx / 3.0
+    }
+
+    #[test]
+    fn w_integrates_to_one_in_2d_and_3d() {
+        for h in [0.7, 3.0, 14.0625] {
+            let k2 = Lucy::new(2, h);
+            let i2 = simpson(h, |r| k2.w(r) * 2.0 * PI * r);
+            assert!((i2 - 1.0).abs() < 1e-10, "2D integral of W = {i2}");
+            let k3 = Lucy::new(3, h);
+            let i3 = simpson(h, |r| k3.w(r) * 4.0 * PI * r * r);
+            assert!((i3 - 1.0).abs() < 1e-10, "3D integral of W = {i3}");
+        }
+    }
+
+    #[test]
+    fn f_is_minus_w_prime_over_r() {
+        for dim in [2, 3] {
+            let k = Lucy::new(dim, 2.0);
+            for r in [0.05, 0.3, 0.9, 1.5, 1.99] {
+                let e = 1e-6;
+                let wp = (k.w(r + e) - k.w(r - e)) / (2.0 * e);
+                let f = -wp / r;
+                assert!(
+                    (k.f(r) - f).abs() < 1e-7 * k.f(0.0),
+                    "dim {dim}, r {r}: F = {}, -W'/r = {f}",
+                    k.f(r)
+                );
+            }
+            assert_eq!(k.w(2.0), 0.0);
+            assert_eq!(k.f(2.5), 0.0);
+        }
+    }
+
+    #[test]
+    fn integral_of_f_matches_quadrature() {
+        let h = 5.0;
+        let k2 = Lucy::new(2, h);
+        let q2 = simpson(h, |r| k2.f(r) * 2.0 * PI * r);
+        assert!((k2.integral_f() - q2).abs() < 1e-10 * q2);
+        assert!((k2.integral_f() - 10.0 / (h * h)).abs() < 1e-14);
+        let k3 = Lucy::new(3, h);
+        let q3 = simpson(h, |r| k3.f(r) * 4.0 * PI * r * r);
+        assert!((k3.integral_f() - q3).abs() < 1e-10 * q3);
+    }
+}

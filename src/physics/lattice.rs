@@ -194,3 +194,79 @@ impl Graph {
         self.cols.len()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    //! The lattice and its neighbour graph (MODEL.md section 2).
+
+    use super::{Graph, Lattice};
+    use crate::physics::kernel::Lucy;
+
+    #[test]
+    fn neighbour_counts_at_overlap_2_5() {
+        let l2 = Lattice {
+            dim: 2,
+            n: 16,
+            side: 90.0,
+        };
+        let g2 = Graph::new(&l2, &Lucy::new(2, 2.5 * l2.spacing()));
+        let l3 = Lattice {
+            dim: 3,
+            n: 8,
+            side: 40.0,
+        };
+        let g3 = Graph::new(&l3, &Lucy::new(3, 2.5 * l3.spacing()));
+        for i in 0..l2.len() {
+            assert_eq!(g2.neighbours(i).len(), 20);
+        }
+        for i in 0..l3.len() {
+            assert_eq!(g3.neighbours(i).len(), 80);
+        }
+    }
+
+    #[test]
+    fn graph_is_symmetric_and_density_is_one_over_volume() {
+        let lat = Lattice {
+            dim: 2,
+            n: 12,
+            side: 60.0,
+        };
+        let g = Graph::new(&lat, &Lucy::new(2, 2.5 * lat.spacing()));
+        for i in 0..g.len() {
+            for (m, &j) in g.neighbours(i).iter().enumerate() {
+                let j = j as usize;
+                assert_ne!(i, j);
+                // The pair seen from j sits at the opposite offset, with the same F and K.
+                let back = g
+                    .neighbours(j)
+                    .iter()
+                    .position(|&b| b as usize == i)
+                    .expect("j lists i");
+                assert_eq!(g.k()[m], g.k()[back]);
+                assert_eq!(g.f()[m], g.f()[back]);
+                // Each offset reaches a distinct particle.
+                assert_eq!(
+                    g.neighbours(i).iter().filter(|&&b| b as usize == j).count(),
+                    1
+                );
+            }
+        }
+        // MODEL.md: the lattice sum of W agrees with 1/V to 0.03 % at s = 2.5.
+        let dv = g.density() * lat.volume();
+        assert!((dv - 1.0).abs() < 4e-4, "d V = {dv}");
+    }
+
+    #[test]
+    fn minimum_image_distances() {
+        let lat = Lattice {
+            dim: 2,
+            n: 8,
+            side: 16.0,
+        };
+        let i = lat.index([0, 0, 0]);
+        let j = lat.index([-1, 0, 0]);
+        assert_eq!(lat.coords(j), [7, 0, 0]);
+        let g = Graph::new(&lat, &Lucy::new(2, 2.5 * lat.spacing()));
+        assert!(g.neighbours(i).contains(&(j as u32)));
+    }
+}
