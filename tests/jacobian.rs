@@ -4,7 +4,8 @@
 mod common;
 
 use common::scene;
-use demix::newton::jacobian::{JacScratch, Pattern};
+use demix::newton::jacobian::JacScratch;
+use demix::newton::pattern::Pattern;
 use demix::physics::initial::SplitMix64;
 use demix::physics::model::Model;
 

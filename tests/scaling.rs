@@ -6,7 +6,8 @@ mod common;
 use common::scene;
 use demix::app::run::Stepper;
 use demix::newton::circulant::FftPreconditioner;
-use demix::newton::jacobian::{JacScratch, Pattern};
+use demix::newton::jacobian::JacScratch;
+use demix::newton::pattern::Pattern;
 use demix::physics::model::Model;
 use demix::scene::LinearSpec;
 

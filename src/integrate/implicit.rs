@@ -3,8 +3,9 @@
 //! GMRES), with the time each part takes.
 
 use crate::newton::circulant::FftPreconditioner;
-use crate::newton::jacobian::{JacScratch, Pattern};
+use crate::newton::jacobian::JacScratch;
 use crate::newton::linsolve::{LuFailure, SparseLu};
+use crate::newton::pattern::Pattern;
 use crate::physics::model::{Model, Scratch};
 use crate::sundials::{Flow, NewtonMatrix, Problem};
 use std::time::{Duration, Instant};

@@ -13,6 +13,8 @@
 use crate::error::Unphysical;
 use crate::physics::initial::SplitMix64;
 use crate::physics::model::Model;
+use nalgebra::Matrix2;
+use rustfft::num_complex::Complex64 as C;
 
 /// Real-axis extent of the RK4 stability region: the root of `1 + z + z^2/2 + z^3/6 + z^4/24 = 1`
 /// in magnitude, `|z| = 2.785293563...`.
@@ -127,7 +129,8 @@ pub struct LatticeSpectrum {
 
 /// The lattice-averaged spectrum of the Jacobian at `y`.
 pub fn lattice_spectrum(model: &Model, y: &[f64]) -> Result<LatticeSpectrum, Unphysical> {
-    use crate::newton::jacobian::{JacScratch, Stencil};
+    use crate::newton::jacobian::JacScratch;
+    use crate::newton::pattern::Stencil;
     let pat = Stencil::new(model);
     let mut s = JacScratch::averaging(model, &pat);
     let mut blocks = vec![[0.0f64; 4]; pat.slots()];
@@ -145,40 +148,27 @@ pub fn lattice_spectrum(model: &Model, y: &[f64]) -> Result<LatticeSpectrum, Unp
     for mz in 0..nz {
         for my in 0..n {
             for mx in 0..n {
-                // Symbol S = sum_o B_o e^{i k.o}, as real and imaginary 2x2 parts.
-                let (mut re, mut im) = ([0.0f64; 4], [0.0f64; 4]);
+                // Symbol S = sum_o B_o e^{i k.o}; the blocks are column-major like Matrix2.
+                let mut sym = Matrix2::<C>::zeros();
                 for (sl, b) in blocks.iter().enumerate() {
                     let o = pat.offset(sl);
                     let ph = two_pi
                         * (mx as f64 * o[0] as f64
                             + my as f64 * o[1] as f64
                             + mz as f64 * o[2] as f64);
-                    let (c, sn) = (ph.cos(), ph.sin());
+                    let e = C::new(ph.cos(), ph.sin());
                     for q in 0..4 {
-                        re[q] += b[q] * c;
-                        im[q] += b[q] * sn;
+                        sym[q] += e * b[q];
                     }
                 }
-                // Block layout [xx, Ux, xU, UU]: a = S_xx, b = S_xU, c = S_Ux, d = S_UU.
-                let (a, b, c, d) = (
-                    (re[0], im[0]),
-                    (re[2], im[2]),
-                    (re[1], im[1]),
-                    (re[3], im[3]),
-                );
-                let mul =
-                    |p: (f64, f64), q: (f64, f64)| (p.0 * q.0 - p.1 * q.1, p.0 * q.1 + p.1 * q.0);
-                let tr = (a.0 + d.0, a.1 + d.1);
-                let ad = mul(a, d);
-                let bc = mul(b, c);
-                let det = (ad.0 - bc.0, ad.1 - bc.1);
-                let t2 = mul(tr, tr);
-                let disc = (t2.0 - 4.0 * det.0, t2.1 - 4.0 * det.1);
+                // lambda = (tr +- sqrt(tr^2 - 4 det)) / 2.
+                let tr = sym.trace();
+                let disc = tr * tr - sym.determinant() * 4.0;
                 // Principal complex square root.
-                let r = (disc.0 * disc.0 + disc.1 * disc.1).sqrt().sqrt();
-                let th = 0.5 * disc.1.atan2(disc.0);
+                let r = (disc.re * disc.re + disc.im * disc.im).sqrt().sqrt();
+                let th = 0.5 * disc.im.atan2(disc.re);
                 let sq = (r * th.cos(), r * th.sin());
-                for lam_re in [0.5 * (tr.0 + sq.0), 0.5 * (tr.0 - sq.0)] {
+                for lam_re in [0.5 * (tr.re + sq.0), 0.5 * (tr.re - sq.0)] {
                     if lam_re < -zero {
                         fast = fast.max(-lam_re);
                         slow = slow.min(-lam_re);

@@ -15,7 +15,8 @@
 //! Bath heat unknowns are passed through unchanged (the identity block).
 
 use crate::error::Unphysical;
-use crate::newton::jacobian::{JacScratch, Stencil};
+use crate::newton::jacobian::JacScratch;
+use crate::newton::pattern::Stencil;
 use crate::physics::lattice::Offset;
 use crate::physics::model::Model;
 use nalgebra::Matrix2;

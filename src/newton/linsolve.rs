@@ -6,7 +6,7 @@
 //! [`SparseLu::factor`]; the solve per Newton iteration in [`SparseLu::solve_in_place`].
 //! Scratch memory is allocated once; the factor values are reused in place.
 
-use crate::newton::jacobian::Pattern;
+use crate::newton::pattern::Pattern;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::linalg::lu::{factorize_symbolic_lu, NumericLu, SymbolicLu};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};

@@ -19,16 +19,18 @@
 
 use crate::error::Unphysical;
 use crate::physics::bath::add_bath_terms;
-pub use crate::physics::bath::HeldBath;
 use crate::physics::kernel::Lucy;
 use crate::physics::lattice::{Graph, Lattice};
-pub use crate::physics::observe::{Observables, Sum};
 use crate::physics::pair::pair_flux;
-pub use crate::physics::pair::Point;
 use crate::physics::surface;
 use crate::physics::thermo::Fluid;
 use crate::physics::{Params, Transport};
 use rayon::prelude::*;
+
+// What a caller of the model reads beside it, defined in the modules of their equations.
+pub use crate::physics::bath::HeldBath;
+pub use crate::physics::observe::{Observables, Sum};
+pub use crate::physics::pair::Point;
 
 /// Which optional terms a model carries.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
