@@ -17,7 +17,7 @@
 //! `2d_q1` is a 2D lattice with surface tension (the `2h` stencil).
 
 use criterion::{BatchSize, Bencher, BenchmarkId, Criterion, SamplingMode, Throughput};
-use demix::newton::circulant::Circulant;
+use demix::newton::circulant::FftPreconditioner;
 use demix::newton::jacobian::{JacScratch, Pattern, PointDerivs, Stencil};
 use demix::newton::linsolve::SparseLu;
 use demix::physics::model::{Model, Point, Scratch, CHUNK};
@@ -47,9 +47,9 @@ const KERNELS: [(&str, &str); 9] = [
     ("rhs", "`Model::rhs`: thermo pass (+ `mu_hat` pass with q > 0) and the pair loop"),
     ("jac_assemble", "`Model::jacobian`: analytic blocks and their CSC values"),
     ("jv_assembled", "`Pattern::mul_blocks`: J v from the assembled blocks"),
-    ("avg_blocks", "`Model::averaged_blocks`: lattice-averaged blocks (FFT preconditioner set-up, part 1)"),
-    ("fft_setup", "`Circulant::set_blocks` + `set_gamma` (preconditioner set-up, part 2)"),
-    ("fft_solve", "`Circulant::solve`: one application of P^-1 (two multidimensional FFTs)"),
+    ("avg_blocks", "`FftPreconditioner::average`: lattice-averaged blocks (FFT preconditioner set-up, part 1)"),
+    ("fft_setup", "`FftPreconditioner::transform` + `set_gamma` (preconditioner set-up, part 2)"),
+    ("fft_solve", "`FftPreconditioner::solve`: one application of P^-1 (two multidimensional FFTs)"),
     ("gmres_fft", "one right-preconditioned GMRES(20) solve of (I - gamma J) d = f(y), DQ J v, P^-1 by the Circulant"),
     ("lu_factor", "`SparseLu::factor` of I - gamma J (numeric; symbolic done once in `new`)"),
     ("lu_solve", "`SparseLu::solve_in_place` with that factor"),
@@ -238,16 +238,8 @@ fn probe_child(spec: &str) {
     let mut scratch = model.scratch();
     model.rhs(&y, &mut fy, &mut scratch).expect("physical");
     let r1 = mem().0;
-    let st = Stencil::new(&model);
-    let mut ajs = JacScratch::averaging(&model, &st);
-    let mut blocks = vec![[0.0; 4]; st.slots()];
-    model
-        .averaged_blocks(&y, &st, &mut ajs, &mut blocks)
-        .expect("averaged blocks");
-    let offsets = st.offsets();
-    let mut circ = Circulant::new(lat.n, lat.dim);
-    circ.set_blocks(offsets, &blocks);
-    circ.set_gamma(GAMMA);
+    let mut circ = FftPreconditioner::new(&model);
+    circ.set_up(&model, &y, GAMMA).expect("averaged blocks");
     let ewt = weights(&model, &y);
     let op = Newton {
         model: &model,
@@ -261,6 +253,7 @@ fn probe_child(spec: &str) {
     gm.solve(&op, &mut circ, &fy, &mut d);
     let r2 = mem().0;
     let mut out = serde_json::json!({ "model": r1 - r0, "matrix_free": r2 - r1 });
+    let st = circ.stencil();
     let (_, peak) = jacobian_bytes(model.particles(), st.slots(), st.full_slots());
     if peak <= mem_budget() {
         let reset = reset_peak();
@@ -292,7 +285,7 @@ fn probe_child(spec: &str) {
         }
         black_box((&js, &vals));
     }
-    black_box((&gm, &circ, &ajs, &scratch));
+    black_box((&gm, &circ, &scratch));
     println!("{out}");
 }
 
@@ -467,7 +460,7 @@ impl OpWork {
     /// `out = W (I - gamma J) P^-1 W^-1 v` (W = diag(ewt)): the scaled, right-preconditioned
     /// operator, J z by CVODE's difference quotient `(f(y + sigma z) - f(y)) / sigma`,
     /// `sigma = 1 / ||z||_WRMS`.
-    fn apply(&mut self, op: &Newton, prec: &mut Circulant, v: &[f64], out: &mut [f64]) {
+    fn apply(&mut self, op: &Newton, prec: &mut FftPreconditioner, v: &[f64], out: &mut [f64]) {
         for ((t, v), w) in self.t.iter_mut().zip(v).zip(op.ewt) {
             *t = v / w;
         }
@@ -553,7 +546,13 @@ impl Gmres {
     }
 
     /// Solves `(I - gamma J) x = b` from `x = 0`.
-    fn solve(&mut self, op: &Newton, prec: &mut Circulant, b: &[f64], x: &mut [f64]) -> GmresOut {
+    fn solve(
+        &mut self,
+        op: &Newton,
+        prec: &mut FftPreconditioner,
+        b: &[f64],
+        x: &mut [f64],
+    ) -> GmresOut {
         let m = self.m;
         let hi = |i: usize, j: usize| i + (m + 1) * j;
         self.work.rhs_evals = 0;
@@ -759,35 +758,28 @@ fn run_lattice(
     let needs_gmres = set.wants_any(&mf, &lat)
         || (lat.lu_measured() && set.wants_any(&["lu_factor", "lu_solve"], &lat));
     if needs_gmres {
-        let mut ajs = JacScratch::averaging(&model, &st);
-        let mut blocks = vec![[0.0; 4]; st.slots()];
-        model
-            .averaged_blocks(&y, &st, &mut ajs, &mut blocks)
-            .expect("averaged blocks");
+        let mut circ = FftPreconditioner::new(&model);
+        circ.average(&model, &y).expect("averaged blocks");
         if set.wanted(&pid("avg_blocks")) {
             bench(c, plan, "avg_blocks", lat, pairs, |b| {
                 b.iter(|| {
-                    model
-                        .averaged_blocks(black_box(&y), &st, &mut ajs, &mut blocks)
+                    circ.average(&model, black_box(&y))
                         .expect("averaged blocks")
                 })
             });
         }
-        drop(ajs);
-        let offsets = st.offsets();
-        let mut circ = Circulant::new(lat.n, lat.dim);
-        circ.set_blocks(offsets, &blocks);
+        circ.transform();
         circ.set_gamma(GAMMA);
         if set.wanted(&pid("fft_setup")) {
             bench(c, plan, "fft_setup", lat, pairs, |b| {
                 b.iter(|| {
-                    circ.set_blocks(black_box(offsets), black_box(&blocks));
+                    circ.transform();
                     circ.set_gamma(GAMMA);
                 })
             });
         }
-        if circ.singular_modes > 0 {
-            eprintln!("   note: {} near-singular modes", circ.singular_modes);
+        if circ.singular_modes() > 0 {
+            eprintln!("   note: {} near-singular modes", circ.singular_modes());
         }
         if set.wanted(&pid("fft_solve")) {
             let mut z = vec![0.0; model.len()];
