@@ -202,19 +202,15 @@ mod tests {
     use super::{Graph, Lattice};
     use crate::physics::kernel::Lucy;
 
+    fn lattice(dim: usize, n: usize, side: f64) -> Lattice {
+        Lattice { dim, n, side }
+    }
+
     #[test]
     fn neighbour_counts_at_overlap_2_5() {
-        let l2 = Lattice {
-            dim: 2,
-            n: 16,
-            side: 90.0,
-        };
+        let l2 = lattice(2, 16, 90.0);
         let g2 = Graph::new(&l2, &Lucy::new(2, 2.5 * l2.spacing()));
-        let l3 = Lattice {
-            dim: 3,
-            n: 8,
-            side: 40.0,
-        };
+        let l3 = lattice(3, 8, 40.0);
         let g3 = Graph::new(&l3, &Lucy::new(3, 2.5 * l3.spacing()));
         for i in 0..l2.len() {
             assert_eq!(g2.neighbours(i).len(), 20);
@@ -226,11 +222,7 @@ mod tests {
 
     #[test]
     fn graph_is_symmetric_and_density_is_one_over_volume() {
-        let lat = Lattice {
-            dim: 2,
-            n: 12,
-            side: 60.0,
-        };
+        let lat = lattice(2, 12, 60.0);
         let g = Graph::new(&lat, &Lucy::new(2, 2.5 * lat.spacing()));
         for i in 0..g.len() {
             for (m, &j) in g.neighbours(i).iter().enumerate() {
@@ -258,11 +250,7 @@ mod tests {
 
     #[test]
     fn minimum_image_distances() {
-        let lat = Lattice {
-            dim: 2,
-            n: 8,
-            side: 16.0,
-        };
+        let lat = lattice(2, 8, 16.0);
         let i = lat.index([0, 0, 0]);
         let j = lat.index([-1, 0, 0]);
         assert_eq!(lat.coords(j), [7, 0, 0]);

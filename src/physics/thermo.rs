@@ -220,30 +220,39 @@ mod tests {
         ]
     }
 
-    #[test]
-    fn entropy_derivatives_by_finite_differences() {
-        let mut rng = SplitMix64::new(7);
+    /// `count` random states `(fluid, x, T, U)` per fluid, `x` in (0.02, 0.98) and `T` in
+    /// (0.2, 1.7).
+    fn states(seed: u64, count: usize) -> Vec<(Fluid, f64, f64, f64)> {
+        let mut rng = SplitMix64::new(seed);
+        let mut out = Vec::new();
         for f in fluids() {
-            for _ in 0..200 {
+            for _ in 0..count {
                 let x = 0.02 + 0.96 * (0.5 + 0.5 * rng.symmetric());
                 let t = 0.2 + 1.5 * (0.5 + 0.5 * rng.symmetric());
-                let u = f.energy(x, t);
-                assert!((f.temperature(x, u) - t).abs() < 1e-12 * t.max(1.0));
-                let hu = 1e-5 * f.n_mol();
-                let ds_du = (f.entropy(x, u + hu) - f.entropy(x, u - hu)) / (2.0 * hu);
-                assert!(
-                    (ds_du - 1.0 / t).abs() < 1e-6 / t,
-                    "dS/dU = {ds_du}, 1/T = {}",
-                    1.0 / t
-                );
-                let hx = 1e-6;
-                let ds_dx = (f.entropy(x + hx, u) - f.entropy(x - hx, u)) / (2.0 * hx);
-                let want = -f.n_mol() * f.mu(x, t) / t;
-                assert!(
-                    (ds_dx - want).abs() < 1e-5 * (1.0 + want.abs()),
-                    "dS/dx = {ds_dx}, -m mu/T = {want} at x {x}, T {t}"
-                );
+                out.push((f, x, t, f.energy(x, t)));
             }
+        }
+        out
+    }
+
+    #[test]
+    fn entropy_derivatives_by_finite_differences() {
+        for (f, x, t, u) in states(7, 200) {
+            assert!((f.temperature(x, u) - t).abs() < 1e-12 * t.max(1.0));
+            let hu = 1e-5 * f.n_mol();
+            let ds_du = (f.entropy(x, u + hu) - f.entropy(x, u - hu)) / (2.0 * hu);
+            assert!(
+                (ds_du - 1.0 / t).abs() < 1e-6 / t,
+                "dS/dU = {ds_du}, 1/T = {}",
+                1.0 / t
+            );
+            let hx = 1e-6;
+            let ds_dx = (f.entropy(x + hx, u) - f.entropy(x - hx, u)) / (2.0 * hx);
+            let want = -f.n_mol() * f.mu(x, t) / t;
+            assert!(
+                (ds_dx - want).abs() < 1e-5 * (1.0 + want.abs()),
+                "dS/dx = {ds_dx}, -m mu/T = {want} at x {x}, T {t}"
+            );
         }
     }
 
@@ -315,25 +324,20 @@ mod tests {
     /// differences of `T(x, U)` and `eps(x)`.
     #[test]
     fn temperature_derivatives_by_finite_differences() {
-        let mut rng = SplitMix64::new(11);
-        for f in fluids() {
-            for _ in 0..100 {
-                let x = 0.02 + 0.96 * (0.5 + 0.5 * rng.symmetric());
-                let u = f.energy(x, 0.2 + 1.5 * (0.5 + 0.5 * rng.symmetric()));
-                let (hx, hu) = (1e-6, 1e-5 * f.n_mol());
-                let t_x = (f.temperature(x + hx, u) - f.temperature(x - hx, u)) / (2.0 * hx);
-                let t_u = (f.temperature(x, u + hu) - f.temperature(x, u - hu)) / (2.0 * hu);
-                let e_x = (f.eps(x + hx) - f.eps(x - hx)) / (2.0 * hx);
-                assert!(
-                    (t_x - f.dt_dx(x)).abs() < 1e-6 * (1.0 + t_x.abs()),
-                    "dT/dx at {x}"
-                );
-                assert!((t_u - f.dt_du()).abs() < 1e-6 * t_u.abs(), "dT/dU at {x}");
-                assert!(
-                    (e_x - f.deps_dx()).abs() < 1e-6 * (1.0 + e_x.abs()),
-                    "deps/dx"
-                );
-            }
+        for (f, x, _, u) in states(11, 100) {
+            let (hx, hu) = (1e-6, 1e-5 * f.n_mol());
+            let t_x = (f.temperature(x + hx, u) - f.temperature(x - hx, u)) / (2.0 * hx);
+            let t_u = (f.temperature(x, u + hu) - f.temperature(x, u - hu)) / (2.0 * hu);
+            let e_x = (f.eps(x + hx) - f.eps(x - hx)) / (2.0 * hx);
+            assert!(
+                (t_x - f.dt_dx(x)).abs() < 1e-6 * (1.0 + t_x.abs()),
+                "dT/dx at {x}"
+            );
+            assert!((t_u - f.dt_du()).abs() < 1e-6 * t_u.abs(), "dT/dU at {x}");
+            assert!(
+                (e_x - f.deps_dx()).abs() < 1e-6 * (1.0 + e_x.abs()),
+                "deps/dx"
+            );
         }
     }
 }
