@@ -4,7 +4,8 @@
 mod common;
 
 use common::scene;
-use demix::newton::jacobian::{JacScratch, Pattern};
+use demix::newton::jacobian::JacScratch;
+use demix::newton::pattern::Pattern;
 use demix::physics::initial::SplitMix64;
 use demix::physics::model::Model;
 
@@ -58,7 +59,7 @@ fn check(overrides: &[&str], expect_2h: bool) {
             let h = if c % 2 == 0 {
                 1e-6
             } else {
-                1e-6 * model.fluid().n_mol
+                1e-6 * model.fluid().n_mol()
             };
             let (mut yp, mut ym) = (y.clone(), y.clone());
             yp[c] += h;

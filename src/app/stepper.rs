@@ -304,7 +304,7 @@ pub fn absolute_tolerances(model: &Model, y0: &[f64], atol: f64) -> Vec<f64> {
             if k % 2 == 0 {
                 atol
             } else {
-                atol * f.n_mol * t_mean
+                atol * f.n_mol() * t_mean
             }
         })
         .collect();
@@ -313,7 +313,7 @@ pub fn absolute_tolerances(model: &Model, y0: &[f64], atol: f64) -> Vec<f64> {
         model
             .baths()
             .iter()
-            .map(|b| atol * f.n_mol * t_mean * b.members.len() as f64),
+            .map(|b| atol * f.n_mol() * t_mean * b.members.len() as f64),
     );
     v
 }

@@ -148,13 +148,13 @@ impl Derived {
         let terms = model.terms();
         let t0 = s.initial.temperature;
         let vol = lat.volume();
-        let sum_vf: f64 = g.f_sum * vol;
+        let sum_vf: f64 = g.f_sum() * vol;
         Derived {
             name: s.name.clone(),
             dim: lat.dim,
             particles: lat.len(),
-            molecules_per_particle: fl.n_mol,
-            molecules: fl.n_mol * lat.len() as f64,
+            molecules_per_particle: fl.n_mol(),
+            molecules: fl.n_mol() * lat.len() as f64,
             spacing: lat.spacing(),
             h: k.h(),
             particle_volume: vol,
@@ -177,12 +177,12 @@ impl Derived {
                 })
                 .collect(),
             jacobian_reach: Reach::of(terms.surface_tension),
-            a: fl.a,
+            a: fl.a(),
             critical_temperature: fl.critical_temperature(),
-            density_sum_times_volume: g.density * vol,
+            density_sum_times_volume: g.density() * vol,
             sum_v_f_over_integral_f: sum_vf / k.integral_f(),
-            fickian_diffusivity_at_t_init: t0.map(|t| s.transport.diffusion * t / fl.n0),
-            thermal_diffusivity: 2.0 * s.transport.conductivity / (lat.dim as f64 * fl.n0),
+            fickian_diffusivity_at_t_init: t0.map(|t| s.transport.diffusion * t / fl.n0()),
+            thermal_diffusivity: 2.0 * s.transport.conductivity / (lat.dim as f64 * fl.n0()),
             coexistence_at_t_init: t0.and_then(|t| fl.coexistence(t)).map(|(a, b)| [a, b]),
             spinodal_at_t_init: t0.and_then(|t| fl.spinodal(t)).map(|(a, b)| [a, b]),
             spectral_radius: spectral.rho,

@@ -14,6 +14,12 @@
 //! the solve (the result is again Hermitian, so its inverse transform is `w_x + i w_U`).
 //! Bath heat unknowns are passed through unchanged (the identity block).
 
+use crate::error::Unphysical;
+use crate::newton::jacobian::JacScratch;
+use crate::newton::pattern::Stencil;
+use crate::physics::lattice::Offset;
+use crate::physics::model::Model;
+use nalgebra::Matrix2;
 use rayon::prelude::*;
 use rustfft::num_complex::Complex64 as C;
 use rustfft::{Fft, FftPlanner};
@@ -40,10 +46,11 @@ pub struct Circulant {
     /// The packed field and its transform.
     z: Vec<C>,
     w: Vec<C>,
-    /// `S(k)` per wavevector, `[xx, Ux, xU, UU]`.
-    symbol: Vec<[C; 4]>,
+    /// `S(k)` per wavevector: rows `(x, U)` of the equations, columns `(x, U)` of the
+    /// unknowns (stored column-major, `[xx, Ux, xU, UU]` like the blocks).
+    symbol: Vec<Matrix2<C>>,
     /// `(I - gamma S(k))^-1` per wavevector.
-    inverse: Vec<[C; 4]>,
+    inverse: Vec<Matrix2<C>>,
     gamma: f64,
     /// Wavevectors where `I - gamma S(k)` was too close to singular and the identity was
     /// used instead (reported; a growing mode with `gamma lambda` near 1).
@@ -70,8 +77,8 @@ impl Circulant {
             lines: vec![C::default(); len],
             z: vec![C::default(); len],
             w: vec![C::default(); len],
-            symbol: vec![[C::default(); 4]; len],
-            inverse: vec![[C::default(); 4]; len],
+            symbol: vec![Matrix2::zeros(); len],
+            inverse: vec![Matrix2::zeros(); len],
             gamma: f64::NAN,
             singular_modes: 0,
         }
@@ -80,7 +87,7 @@ impl Circulant {
     /// Sets the symbol from averaged blocks `blocks[s]` at lattice offsets `offsets[s]`
     /// (reduced modulo `n`): `S(k) = sum_s B_s e^{+i k.o_s}`, itself an unnormalised
     /// inverse FFT of the blocks placed on the lattice.
-    pub fn set_blocks(&mut self, offsets: &[[i64; 3]], blocks: &[[f64; 4]]) {
+    pub fn set_blocks(&mut self, offsets: &[Offset], blocks: &[[f64; 4]]) {
         let n = self.n as i64;
         for q in 0..4 {
             self.z.iter_mut().for_each(|c| *c = C::default());
@@ -105,19 +112,21 @@ impl Circulant {
         let mut singular = 0;
         let one = C::new(1.0, 0.0);
         for (s, inv) in self.symbol.iter().zip(self.inverse.iter_mut()) {
-            // M = [[a, b], [c, d]] with a = 1 - g S_xx, b = -g S_xU, c = -g S_Ux, d = 1 - g S_UU.
-            let a = one - s[0] * gamma;
-            let c = -s[1] * gamma;
-            let b = -s[2] * gamma;
-            let d = one - s[3] * gamma;
-            let det = a * d - b * c;
-            let scale = a.norm().max(b.norm()).max(c.norm()).max(d.norm());
+            let m = Matrix2::new(
+                one - s.m11 * gamma,
+                -s.m12 * gamma,
+                -s.m21 * gamma,
+                one - s.m22 * gamma,
+            );
+            let det = m.determinant();
+            let scale = m.iter().fold(0.0f64, |a, z| a.max(z.norm()));
             if det.norm() > 1e-12 * scale * scale {
+                // The adjugate over the determinant.
                 let r = det.inv();
-                *inv = [d * r, -c * r, -b * r, a * r];
+                *inv = Matrix2::new(m.m22 * r, -m.m12 * r, -m.m21 * r, m.m11 * r);
             } else {
                 singular += 1;
-                *inv = [one, C::default(), C::default(), one];
+                *inv = Matrix2::identity();
             }
         }
         self.singular_modes = singular;
@@ -156,8 +165,8 @@ impl Circulant {
                 let xh = (zk + zm) * 0.5;
                 let uh = (zk - zm) * C::new(0.0, -0.5);
                 let m = &inverse[k];
-                let wx = m[0] * xh + m[2] * uh;
-                let wu = m[1] * xh + m[3] * uh;
+                let wx = m.m11 * xh + m.m12 * uh;
+                let wu = m.m21 * xh + m.m22 * uh;
                 *wk = wx + C::new(0.0, 1.0) * wu;
             }
         });
@@ -215,5 +224,84 @@ impl Circulant {
                 }
             });
         }
+    }
+}
+
+/// The FFT preconditioner of a model, set up in one place: its stencil, the
+/// lattice-averaged Jacobian blocks at the set-up state
+/// ([`Model::averaged_blocks`]), and the [`Circulant`] inverse of `I - gamma J_avg`.
+///
+/// A set-up is [`FftPreconditioner::average`] (the blocks at `y`), then
+/// [`FftPreconditioner::transform`] (their symbol), then
+/// [`FftPreconditioner::set_gamma`]; [`FftPreconditioner::set_up`] does all three. The
+/// steps are separate so that a caller can time them, or keep the symbol for a new `gamma`.
+pub struct FftPreconditioner {
+    stencil: Stencil,
+    scratch: JacScratch,
+    blocks: Vec<[f64; 4]>,
+    circulant: Circulant,
+}
+
+impl FftPreconditioner {
+    /// The preconditioner of `model` (its stencil reaches `2h` with surface tension): all
+    /// memory allocated once, the FFTs planned.
+    pub fn new(model: &Model) -> Self {
+        let stencil = Stencil::new(model);
+        let lat = model.lattice();
+        FftPreconditioner {
+            scratch: JacScratch::averaging(model, &stencil),
+            blocks: vec![[0.0; 4]; stencil.slots()],
+            circulant: Circulant::new(lat.n, lat.dim),
+            stencil,
+        }
+    }
+
+    /// The set-up at `y` for `gamma`: average, transform, invert.
+    pub fn set_up(&mut self, model: &Model, y: &[f64], gamma: f64) -> Result<(), Unphysical> {
+        self.average(model, y)?;
+        self.transform();
+        self.set_gamma(gamma);
+        Ok(())
+    }
+
+    /// The lattice-averaged blocks of `model`'s Jacobian at `y` (set-up, part 1).
+    pub fn average(&mut self, model: &Model, y: &[f64]) -> Result<(), Unphysical> {
+        model.averaged_blocks(y, &self.stencil, &mut self.scratch, &mut self.blocks)
+    }
+
+    /// The symbol `S(k)` of the averaged blocks (set-up, part 2); needs a new `gamma`.
+    pub fn transform(&mut self) {
+        self.circulant
+            .set_blocks(self.stencil.offsets(), &self.blocks);
+    }
+
+    /// Forms `(I - gamma S(k))^-1` (`O(N)`, no FFT).
+    pub fn set_gamma(&mut self, gamma: f64) {
+        self.circulant.set_gamma(gamma);
+    }
+
+    /// The `gamma` of the current inverse (NaN before the first set-up).
+    pub fn gamma(&self) -> f64 {
+        self.circulant.gamma()
+    }
+
+    /// `out = P^-1 r` (bath heats copied).
+    pub fn solve(&mut self, r: &[f64], out: &mut [f64]) {
+        self.circulant.solve(r, out);
+    }
+
+    /// Wavevectors where the identity replaced a near-singular `I - gamma S(k)`.
+    pub fn singular_modes(&self) -> usize {
+        self.circulant.singular_modes
+    }
+
+    /// The stencil.
+    pub fn stencil(&self) -> &Stencil {
+        &self.stencil
+    }
+
+    /// The averaged blocks of the last [`FftPreconditioner::average`], per slot.
+    pub fn blocks(&self) -> &[[f64; 4]] {
+        &self.blocks
     }
 }

@@ -1,7 +1,7 @@
 //! The initial state of MODEL.md section 6.
 
 use crate::physics::lattice::Lattice;
-use crate::physics::model::Sum;
+use crate::physics::observe::Sum;
 use crate::physics::thermo::Fluid;
 
 /// SplitMix64: a small, fixed, well-mixed generator, so a seed gives the same state on
@@ -87,7 +87,7 @@ pub fn initial_state(lat: &Lattice, fluid: &Fluid, init: &Initial, baths: usize)
     for &xi in &xs {
         let u = match init.energy {
             Energy::Temperature(t) => fluid.energy(xi, t),
-            Energy::PerMolecule(e) => fluid.n_mol * e,
+            Energy::PerMolecule(e) => fluid.n_mol() * e,
         };
         y.push(xi);
         y.push(u);

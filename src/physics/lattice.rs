@@ -5,6 +5,10 @@
 //! ordered pairs `i != j` with `r_ij < h`, in compressed rows, built once per run.
 
 use crate::physics::kernel::Lucy;
+use nalgebra::Vector3;
+
+/// A lattice offset `(dx, dy, dz)` in units of the spacing (`dz = 0` in 2D).
+pub type Offset = Vector3<i64>;
 
 /// A regular periodic lattice of `n^D` particles in a box of side `L`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -57,6 +61,13 @@ impl Lattice {
         }
     }
 
+    /// Index of the particle at offset `o` from particle `i`, wrapped periodically.
+    pub fn neighbour(&self, i: usize, o: &Offset) -> usize {
+        let c = self.coords(i).map(|v| v as i64);
+        let at = Offset::from(c) + o;
+        self.index(at.into())
+    }
+
     /// Position of particle `i` in the box.
     pub fn position(&self, i: usize) -> [f64; 3] {
         let c = self.coords(i);
@@ -67,7 +78,7 @@ impl Lattice {
     /// The lattice offsets `(dx, dy, dz)` (in units of `dl`) with `0 < r < h`, and their `r`.
     ///
     /// Requires `h < L/2` (validated), so every offset reaches a distinct particle.
-    pub fn offsets(&self, h: f64) -> Vec<([i64; 3], f64)> {
+    pub fn offsets(&self, h: f64) -> Vec<(Offset, f64)> {
         let dl = self.spacing();
         let reach = (h / dl).ceil() as i64;
         let zr = if self.dim == 3 { reach } else { 0 };
@@ -81,7 +92,7 @@ impl Lattice {
                     }
                     let r = r2.sqrt() * dl;
                     if r < h {
-                        out.push(([dx, dy, dz], r));
+                        out.push((Offset::new(dx, dy, dz), r));
                     }
                 }
             }
@@ -101,18 +112,13 @@ impl Lattice {
 /// per offset, stored once: the pair loops read one `u32` per pair from memory.
 #[derive(Clone, Debug)]
 pub struct Graph {
-    /// Neighbours per particle.
-    pub per: usize,
+    per: usize,
     /// Neighbour indices: those of `i` are `cols[i per..(i + 1) per]`.
-    pub cols: Vec<u32>,
-    /// `F(r_m)` per neighbour offset `m`.
-    pub f: Vec<f64>,
-    /// `K_m = F(r_m) / d^2` per neighbour offset `m`.
-    pub k: Vec<f64>,
-    /// Density `d = sum_j W(r_ij)`, self term included (the same for every particle).
-    pub density: f64,
-    /// `sum_m F(r_m)`.
-    pub f_sum: f64,
+    cols: Vec<u32>,
+    f: Vec<f64>,
+    k: Vec<f64>,
+    density: f64,
+    f_sum: f64,
 }
 
 impl Graph {
@@ -123,10 +129,8 @@ impl Graph {
         let per = offs.len();
         let mut cols = Vec::with_capacity(n_t * per);
         for i in 0..n_t {
-            let c = lattice.coords(i);
             for (o, _) in &offs {
-                let j = lattice.index([c[0] as i64 + o[0], c[1] as i64 + o[1], c[2] as i64 + o[2]]);
-                cols.push(j as u32);
+                cols.push(lattice.neighbour(i, o) as u32);
             }
         }
         let mut density = kernel.w(0.0);
@@ -160,8 +164,97 @@ impl Graph {
         &self.cols[i * self.per..(i + 1) * self.per]
     }
 
+    /// Neighbours per particle (the same for every particle).
+    pub fn per(&self) -> usize {
+        self.per
+    }
+
+    /// `F(r_m)` per neighbour offset `m` (neighbour `m` of every particle).
+    pub fn f(&self) -> &[f64] {
+        &self.f
+    }
+
+    /// The pair weight `K_m = F(r_m) / d^2` per neighbour offset `m` (MODEL.md section 2).
+    pub fn k(&self) -> &[f64] {
+        &self.k
+    }
+
+    /// Density `d = sum_j W(r_ij)`, self term included (the same for every particle).
+    pub fn density(&self) -> f64 {
+        self.density
+    }
+
+    /// `sum_m F(r_m)`, summed in offset order.
+    pub fn f_sum(&self) -> f64 {
+        self.f_sum
+    }
+
     /// Number of ordered pairs stored.
     pub fn pairs(&self) -> usize {
         self.cols.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The lattice and its neighbour graph (MODEL.md section 2).
+
+    use super::{Graph, Lattice};
+    use crate::physics::kernel::Lucy;
+
+    fn lattice(dim: usize, n: usize, side: f64) -> Lattice {
+        Lattice { dim, n, side }
+    }
+
+    #[test]
+    fn neighbour_counts_at_overlap_2_5() {
+        let l2 = lattice(2, 16, 90.0);
+        let g2 = Graph::new(&l2, &Lucy::new(2, 2.5 * l2.spacing()));
+        let l3 = lattice(3, 8, 40.0);
+        let g3 = Graph::new(&l3, &Lucy::new(3, 2.5 * l3.spacing()));
+        for i in 0..l2.len() {
+            assert_eq!(g2.neighbours(i).len(), 20);
+        }
+        for i in 0..l3.len() {
+            assert_eq!(g3.neighbours(i).len(), 80);
+        }
+    }
+
+    #[test]
+    fn graph_is_symmetric_and_density_is_one_over_volume() {
+        let lat = lattice(2, 12, 60.0);
+        let g = Graph::new(&lat, &Lucy::new(2, 2.5 * lat.spacing()));
+        for i in 0..g.len() {
+            for (m, &j) in g.neighbours(i).iter().enumerate() {
+                let j = j as usize;
+                assert_ne!(i, j);
+                // The pair seen from j sits at the opposite offset, with the same F and K.
+                let back = g
+                    .neighbours(j)
+                    .iter()
+                    .position(|&b| b as usize == i)
+                    .expect("j lists i");
+                assert_eq!(g.k()[m], g.k()[back]);
+                assert_eq!(g.f()[m], g.f()[back]);
+                // Each offset reaches a distinct particle.
+                assert_eq!(
+                    g.neighbours(i).iter().filter(|&&b| b as usize == j).count(),
+                    1
+                );
+            }
+        }
+        // MODEL.md: the lattice sum of W agrees with 1/V to 0.03 % at s = 2.5.
+        let dv = g.density() * lat.volume();
+        assert!((dv - 1.0).abs() < 4e-4, "d V = {dv}");
+    }
+
+    #[test]
+    fn minimum_image_distances() {
+        let lat = lattice(2, 8, 16.0);
+        let i = lat.index([0, 0, 0]);
+        let j = lat.index([-1, 0, 0]);
+        assert_eq!(lat.coords(j), [7, 0, 0]);
+        let g = Graph::new(&lat, &Lucy::new(2, 2.5 * lat.spacing()));
+        assert!(g.neighbours(i).contains(&(j as u32)));
     }
 }

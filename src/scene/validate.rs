@@ -265,11 +265,11 @@ fn initial_energy(
                 "large enough that every particle starts with T > 0 (here the coldest would \
                  start at T = {}); need e > {}",
                 fmt_f64(t_min),
-                fmt_f64(-f.density * fluid.a * g_min)
+                fmt_f64(-f.density * fluid.a() * g_min)
             ),
         ));
     }
-    Ok((2.0 / l.dim as f64) * (e + f.density * fluid.a * g_max))
+    Ok((2.0 / l.dim as f64) * (e + f.density * fluid.a() * g_max))
 }
 
 /// A Soret coefficient small enough that entropy cannot decrease at the initial `t_max`.

@@ -75,7 +75,7 @@ fn sweep(
     let hull = concave_hull(&one_particle_entropy(&f, e));
     for (&(x, s), sep) in sim.iter().zip(&separated) {
         let th = interp(&hull, x);
-        let mixed = f.entropy(x, f.n_mol * e) / f.n_mol;
+        let mixed = f.entropy(x, f.n_mol() * e) / f.n_mol();
         let state = if *sep { "separated" } else { "mixed" };
         writeln!(
             md,
@@ -96,12 +96,12 @@ fn one_particle_entropy(f: &Fluid, e: f64) -> Vec<(f64, f64)> {
     (1..400)
         .map(|k| {
             let x = k as f64 / 400.0;
-            let u = f.n_mol * e;
+            let u = f.n_mol() * e;
             let t = f.temperature(x, u);
             (
                 x,
                 if t > 0.0 {
-                    f.entropy(x, u) / f.n_mol
+                    f.entropy(x, u) / f.n_mol()
                 } else {
                     f64::NAN
                 },
