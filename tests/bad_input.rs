@@ -459,6 +459,50 @@ fn rtol_out_of_range() {
 }
 
 #[test]
+fn atol_above_rtol_refused() {
+    // The pair that cannot deliver its rtol: the absolute tolerance would decide.
+    assert_refused(
+        &[("solver.rtol", json!(1e-11)), ("solver.atol", json!(1e-9))],
+        &[
+            "demix: error: invalid scene: `solver.atol` = 1e-9; allowed: <= solver.rtol = \
+           1e-11: a larger absolute tolerance decides the error test on x (which is O(1)) \
+           and the run is no more accurate than at rtol = atol; leave solver.atol out to \
+           get 0.001 * rtol\n",
+        ],
+    );
+    assert_refused(
+        &[("solver.atol", json!(0))],
+        &["demix: error: invalid scene: `solver.atol` = 0; allowed: > 0\n"],
+    );
+    assert_accepted(&[("solver.rtol", json!(1e-9)), ("solver.atol", json!(1e-9))]);
+}
+
+#[test]
+fn atol_left_out_follows_rtol_and_is_recorded() {
+    let dir = TempDir::new().unwrap();
+    let p = write_scene(dir.path(), &base_scene());
+    let out = dir.path().join("out");
+    let o = demix(&[
+        "run".as_ref(),
+        p.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+        "--set".as_ref(),
+        "solver.rtol=1e-11".as_ref(),
+    ]);
+    assert_success(&o);
+    let written: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("scene.json")).unwrap()).unwrap();
+    assert_eq!(written["solver"]["rtol"], json!(1e-11));
+    assert_eq!(
+        written["solver"]["atol"],
+        json!(1e-14),
+        "atol = 1e-3 rtol, recorded"
+    );
+}
+
+#[test]
 fn ida_not_wired_in() {
     assert_accepted(&[("solver.method", json!("cvode"))]);
     assert_refused(

@@ -412,7 +412,7 @@ fn solver_options(scene: &ValidScene, model: &Model, y0: &[f64]) -> Options {
     let sv = &scene.scene().solver;
     Options {
         rtol: sv.rtol,
-        atol: absolute_tolerances(model, y0, sv.atol),
+        atol: absolute_tolerances(model, y0, sv.absolute_tolerance()),
         max_order: sv.max_order,
         max_steps: sv.max_steps,
         initial_step: sv.initial_step,

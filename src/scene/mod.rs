@@ -20,7 +20,7 @@ mod validate;
 pub use source::{apply_override, load_text, parse, BUILTIN_SCENES};
 pub use spec::{
     BathMode, BathShape, BathSpec, FluidSpec, InitialSpec, LatticeSpec, LinearSpec, Method,
-    Orientation, Outputs, RunSpec, Scene, SolverSpec, Spacing, TransportSpec,
+    Orientation, Outputs, RunSpec, Scene, SolverSpec, Spacing, TransportSpec, ATOL_PER_RTOL,
     AUTO_DIRECT_MAX_PARTICLES, AUTO_DIRECT_MAX_PARTICLES_2H,
 };
 pub use valid::{SolverChange, ValidScene};

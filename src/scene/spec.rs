@@ -272,8 +272,11 @@ pub struct SolverSpec {
     /// Relative tolerance of the adaptive integrators.
     pub rtol: f64,
     /// Absolute tolerance, on the scaled state: applied as is to x (O(1)) and times
-    /// `N0 T` to U (O(N0 T)).
-    pub atol: f64,
+    /// `N0 T` to U (O(N0 T)). A scene that leaves it out gets
+    /// [`ATOL_PER_RTOL`]` * rtol`, filled in at validation (so a run's `scene.json`
+    /// records the value used); a given value must not exceed `rtol`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub atol: Option<f64>,
     /// CVODE: linear solver of the Newton systems.
     pub linear: LinearSpec,
     /// CVODE: largest BDF order, 1 to 5.
@@ -293,13 +296,25 @@ pub struct SolverSpec {
     pub prec_gamma_ratio: f64,
 }
 
+/// The default `solver.atol` per unit of `solver.rtol`: `atol = 1e-3 * rtol` (1e-9 at the
+/// default rtol 1e-6). The absolute tolerance on x then stays below the relative one for
+/// every mass fraction above 1e-3, so a tighter `rtol` alone tightens the whole error test.
+pub const ATOL_PER_RTOL: f64 = 1e-3;
+
+impl SolverSpec {
+    /// The absolute tolerance: `atol` as given, else [`ATOL_PER_RTOL`]` * rtol`.
+    pub fn absolute_tolerance(&self) -> f64 {
+        self.atol.unwrap_or(ATOL_PER_RTOL * self.rtol)
+    }
+}
+
 impl Default for SolverSpec {
     fn default() -> Self {
         SolverSpec {
             method: Method::Cvode,
             dt: None,
             rtol: 1e-6,
-            atol: 1e-9,
+            atol: None,
             linear: LinearSpec::Auto,
             max_order: 5,
             max_steps: 500_000,

@@ -18,6 +18,9 @@ use crate::physics::{Params, Transport};
 pub struct ValidScene {
     pub(super) scene: Scene,
     pub(super) output_times: Vec<f64>,
+    /// Whether the scene gave `solver.atol`; if not, it follows `rtol` through
+    /// [`ValidScene::with_solver`] as it did at validation.
+    pub(super) atol_given: bool,
 }
 
 /// Solver settings that replace a valid scene's ([`ValidScene::with_solver`]); `None` keeps
@@ -30,7 +33,8 @@ pub struct SolverChange {
     pub linear: Option<LinearSpec>,
     /// Relative tolerance.
     pub rtol: Option<f64>,
-    /// Absolute tolerance.
+    /// Absolute tolerance; `None` keeps the scene's own, or, if the scene left it out,
+    /// follows the new `rtol` (`ATOL_PER_RTOL * rtol`).
     pub atol: Option<f64>,
     /// RK4 step.
     pub dt: Option<f64>,
@@ -165,7 +169,7 @@ impl ValidScene {
     /// This scene with the RK4 step `dt` (e.g. once the stability estimate has been made),
     /// validated again.
     pub fn with_dt(&self, dt: f64) -> Result<ValidScene, SceneError> {
-        let mut scene = self.scene.clone();
+        let mut scene = self.source();
         scene.solver.dt = Some(dt);
         scene.validate()
     }
@@ -173,7 +177,7 @@ impl ValidScene {
     /// This scene with `change`'s solver settings, validated again: the same checks and
     /// the same resolution of `auto` (and of fixed baths to IDA) as a scene file gets.
     pub fn with_solver(&self, change: &SolverChange) -> Result<ValidScene, SceneError> {
-        let mut scene = self.scene.clone();
+        let mut scene = self.source();
         let sv = &mut scene.solver;
         sv.method = change.method;
         if let Some(l) = change.linear {
@@ -183,12 +187,22 @@ impl ValidScene {
             sv.rtol = r;
         }
         if let Some(a) = change.atol {
-            sv.atol = a;
+            sv.atol = Some(a);
         }
         if let Some(d) = change.dt {
             sv.dt = Some(d);
         }
         scene.validate()
+    }
+
+    /// The validated scene with `solver.atol` left out again if the file left it out, so
+    /// that validating it again derives `atol` from the (possibly changed) `rtol`.
+    fn source(&self) -> Scene {
+        let mut scene = self.scene.clone();
+        if !self.atol_given {
+            scene.solver.atol = None;
+        }
+        scene
     }
 }
 
@@ -197,9 +211,12 @@ mod tests {
     use super::*;
     use crate::scene::{parse, BUILTIN_SCENES};
 
+    fn text(name: &str) -> &'static str {
+        BUILTIN_SCENES.iter().find(|(n, _)| *n == name).unwrap().1
+    }
+
     fn builtin(name: &str) -> ValidScene {
-        let text = BUILTIN_SCENES.iter().find(|(n, _)| *n == name).unwrap().1;
-        parse(text, &[]).unwrap().validate().unwrap()
+        parse(text(name), &[]).unwrap().validate().unwrap()
     }
 
     /// `with_dt` and `with_solver` validate again; that changes nothing else only because
@@ -251,5 +268,52 @@ mod tests {
             ..change
         };
         assert_eq!(sc.with_solver(&bad_rtol).unwrap_err().key, "solver.rtol");
+    }
+
+    /// Left out, `atol` follows `rtol` (`1e-3 rtol`), exactly 1e-9 at the default 1e-6; it
+    /// is written into the validated scene, and follows a new `rtol` again in
+    /// `with_solver` and `with_dt`. Given, it is kept.
+    #[test]
+    fn atol_follows_rtol_unless_given() {
+        let sc = builtin("quickstart");
+        assert_eq!(sc.scene().solver.rtol, 1e-6);
+        assert_eq!(sc.scene().solver.atol, Some(1e-9));
+        let text = text("quickstart");
+        let tight = parse(text, &["solver.rtol=1e-11".into()]).unwrap();
+        assert_eq!(tight.validate().unwrap().scene().solver.atol, Some(1e-14));
+        let change = SolverChange {
+            method: Method::Cvode,
+            linear: None,
+            rtol: Some(1e-7),
+            atol: None,
+            dt: None,
+        };
+        let c = sc.with_solver(&change).unwrap();
+        assert_eq!(c.scene().solver.atol, Some(1e-10));
+        let c = c.with_dt(0.5).unwrap().with_solver(&change).unwrap();
+        assert_eq!(
+            c.scene().solver.atol,
+            Some(1e-10),
+            "still derived after with_dt"
+        );
+        let given = parse(text, &["solver.atol=1e-12".into()]).unwrap();
+        let given = given.validate().unwrap();
+        let c = given.with_solver(&change).unwrap();
+        assert_eq!(c.scene().solver.atol, Some(1e-12));
+    }
+
+    #[test]
+    fn an_atol_above_rtol_is_refused() {
+        let text = text("quickstart");
+        let sets = ["solver.rtol=1e-11".into(), "solver.atol=1e-9".into()];
+        let e = parse(text, &sets).unwrap().validate().unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "invalid scene: `solver.atol` = 1e-9; allowed: <= solver.rtol = 1e-11: a larger \
+             absolute tolerance decides the error test on x (which is O(1)) and the run is no \
+             more accurate than at rtol = atol; leave solver.atol out to get 0.001 * rtol"
+        );
+        let equal = ["solver.rtol=1e-9".into(), "solver.atol=1e-9".into()];
+        assert!(parse(text, &equal).unwrap().validate().is_ok());
     }
 }

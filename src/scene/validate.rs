@@ -6,7 +6,7 @@
 use super::bath::bath_members;
 use super::spec::{
     BathMode, FluidSpec, InitialSpec, LatticeSpec, LinearSpec, Method, Outputs, RunSpec, Scene,
-    SolverSpec, Spacing, TransportSpec,
+    SolverSpec, Spacing, TransportSpec, ATOL_PER_RTOL,
 };
 use super::valid::ValidScene;
 use crate::error::SceneError;
@@ -49,9 +49,12 @@ impl Scene {
             scene.solver.linear = LinearSpec::Faer;
         }
         scene.solver.linear = scene.solver.linear.resolved(&scene);
+        let atol_given = scene.solver.atol.is_some();
+        scene.solver.atol = Some(scene.solver.absolute_tolerance());
         Ok(ValidScene {
             scene,
             output_times,
+            atol_given,
         })
     }
 }
@@ -386,7 +389,9 @@ fn solver(sv: &SolverSpec, l: &LatticeSpec, has_fixed: bool) -> Result<(), Scene
         sv.rtol,
         "in (0, 1)",
     )?;
-    check(sv.atol > 0.0, "solver.atol", sv.atol, "> 0")?;
+    if let Some(atol) = sv.atol {
+        tolerance_pair(sv.rtol, atol)?;
+    }
     if sv.method == Method::Ida && !has_fixed {
         return Err(SceneError::new(
             "solver.method",
@@ -438,6 +443,25 @@ fn solver(sv: &SolverSpec, l: &LatticeSpec, has_fixed: bool) -> Result<(), Scene
         ));
     }
     Ok(())
+}
+
+/// A given `atol` that lets `rtol` decide: positive and at most `rtol`. Beyond, the absolute
+/// tolerance on x (which is O(1)) would dominate the error test, and the run would be no
+/// more accurate than at `rtol = atol`.
+fn tolerance_pair(rtol: f64, atol: f64) -> Result<(), SceneError> {
+    check(atol > 0.0, "solver.atol", atol, "> 0")?;
+    check(
+        atol <= rtol,
+        "solver.atol",
+        atol,
+        &format!(
+            "<= solver.rtol = {}: a larger absolute tolerance decides the error test on x \
+             (which is O(1)) and the run is no more accurate than at rtol = atol; leave \
+             solver.atol out to get {} * rtol",
+            fmt_f64(rtol),
+            fmt_f64(ATOL_PER_RTOL)
+        ),
+    )
 }
 
 /// Each bath: a positive target and rate, a mode its method can hold, and a region of at
