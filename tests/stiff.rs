@@ -1,5 +1,8 @@
-//! Stiff and extreme scenes (data/scenes/stiff/): each finishes with its invariants intact,
-//! or stops with an error that names the cause. Never a silent wrong result.
+//! Stiff and extreme scenes (data/scenes/stiff/), each with its documented outcome
+//! (docs/performance.md, "Stiff and extreme cases") asserted exactly: every one finishes
+//! with its invariants intact under CVODE (faer and GMRES/FFT) and RK4, except
+//! `stiff/cold`, which stops under all three when the mass fraction of particle 912 leaves
+//! (0, 1) at t = 2158. Never a silent wrong result.
 
 use demix::app::run::{run, RunOptions};
 use demix::app::study::rk4_dt_max;
@@ -16,7 +19,14 @@ fn all_finite(path: &Path) -> bool {
     })
 }
 
-fn check_run(name: &str, text: &str, sets: &[String]) -> String {
+/// How a run ended: complete with its invariants intact, or stopped with this message.
+#[derive(Debug)]
+enum Outcome {
+    Complete,
+    Stopped(String),
+}
+
+fn check_run(name: &str, text: &str, sets: &[String]) -> Outcome {
     let sc = scene::parse(text, sets).unwrap().validate().unwrap();
     let dir = tempfile::TempDir::new().unwrap();
     let out = dir.path().join("run");
@@ -91,28 +101,117 @@ fn check_run(name: &str, text: &str, sets: &[String]) -> String {
                     "{name}: left the domain"
                 );
             }
-            "complete".into()
+            Outcome::Complete
         }
         Err(e) => {
-            let msg = e.to_string();
-            assert_eq!(summary["status"], "failed");
-            assert!(
-                msg.contains("particle") || msg.contains("CVODE stopped"),
-                "{name} {sets:?}: an error that does not name its cause: {msg}"
-            );
-            format!("stopped: {msg}")
+            assert_eq!(summary["status"], "failed", "{name} {sets:?}");
+            Outcome::Stopped(e.to_string())
         }
     }
 }
 
+/// Which integrator ran: CVODE's messages wrap the cause in CVODE's own report.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Integrator {
+    Cvode,
+    Rk4,
+}
+
+/// Where `stiff/cold` stops: particle 912, at t = 2158 to 0.5 % (measured: CVODE/faer
+/// 2158.18, CVODE/GMRES-FFT 2158.06, RK4 2152.93), with x just above 1 (measured: 1 +
+/// 3.4e-6, 1 + 2.7e-8, 1 + 9.7e-4). At T ~ 0.02 the coexisting mass fraction lies within
+/// 1e-40 of 1, which double precision cannot hold next to 1.
+const COLD_PARTICLE: usize = 912;
+const COLD_T: f64 = 2158.0;
+
+/// Asserts that `msg` is exactly the documented stop of `stiff/cold`: for RK4,
+/// `mass fraction of particle 912 left (0, 1): x = X at t = T`; for CVODE the same wrapped
+/// as `CVODE stopped at t = T0 (CV_REPTD_RHSFUNC_ERR: repeated recoverable right-hand-side
+/// failures): ...; cvHandleFailure: At t = T0 repeated recoverable right-hand side function
+/// errors.`
+fn assert_cold_stop(msg: &str, integrator: Integrator, what: &str) {
+    let head = "mass fraction of particle ";
+    let start = msg
+        .find(head)
+        .unwrap_or_else(|| panic!("{what}: not the documented stop: {msg}"));
+    let (prefix, rest) = msg.split_at(start);
+    let rest = &rest[head.len()..];
+    let (particle, rest) = rest.split_once(" left (0, 1): x = ").expect(msg);
+    let (x, rest) = rest.split_once(" at t = ").expect(msg);
+    let (t, suffix) = rest.split_once(';').unwrap_or((rest, ""));
+    assert_eq!(particle, COLD_PARTICLE.to_string(), "{what}: {msg}");
+    let (xv, tv): (f64, f64) = (x.parse().expect(msg), t.parse().expect(msg));
+    assert!(xv > 1.0 && xv < 1.001, "{what}: x = {x}: {msg}");
+    assert!(
+        (tv - COLD_T).abs() <= 5e-3 * COLD_T,
+        "{what}: t = {t}, not 2158 to 0.5 %: {msg}"
+    );
+    match integrator {
+        Integrator::Rk4 => assert_eq!((prefix, suffix), ("", ""), "{what}: {msg}"),
+        Integrator::Cvode => {
+            let t0: f64 = prefix
+                .strip_prefix("CVODE stopped at t = ")
+                .and_then(|p| {
+                    p.strip_suffix(
+                        " (CV_REPTD_RHSFUNC_ERR: repeated recoverable right-hand-side \
+                         failures): ",
+                    )
+                })
+                .unwrap_or_else(|| panic!("{what}: not CVODE's report: {msg}"))
+                .parse()
+                .expect(msg);
+            assert!((t0 - tv).abs() <= 1e-6 * tv, "{what}: {msg}");
+            assert_eq!(
+                suffix,
+                format!(
+                    " cvHandleFailure: At t = {t0:.2} repeated recoverable right-hand side \
+                     function errors."
+                ),
+                "{what}: {msg}"
+            );
+        }
+    }
+}
+
+/// The documented outcome of scene `name` under `integrator`.
+fn assert_documented(name: &str, integrator: Integrator, what: &str, got: Outcome) {
+    match (name, got) {
+        ("stiff/cold", Outcome::Stopped(msg)) => assert_cold_stop(&msg, integrator, what),
+        ("stiff/cold", Outcome::Complete) => panic!("{what}: completed, documented to stop"),
+        (_, Outcome::Complete) => {}
+        (_, Outcome::Stopped(msg)) => panic!("{what}: stopped, documented to complete: {msg}"),
+    }
+}
+
+/// Every stiff scene shipped, each with an outcome above: a new one must be added here.
+const STIFF_SCENES: [&str; 11] = [
+    "stiff/cold",
+    "stiff/deep_quench",
+    "stiff/fast_heat",
+    "stiff/fine_lattice",
+    "stiff/long_horizon",
+    "stiff/near_bounds",
+    "stiff/near_critical_0999",
+    "stiff/off_critical_high",
+    "stiff/off_critical_low",
+    "stiff/smallest_lattice",
+    "stiff/strong_surface",
+];
+
 #[test]
-fn every_stiff_scene_finishes_intact_or_names_its_cause() {
-    let mut n = 0;
-    for (name, text) in BUILTIN_SCENES
+fn every_stiff_scene_gives_its_documented_outcome() {
+    let mut shipped: Vec<&str> = BUILTIN_SCENES
         .iter()
-        .filter(|(n, _)| n.starts_with("stiff/"))
-    {
-        n += 1;
+        .map(|(n, _)| *n)
+        .filter(|n| n.starts_with("stiff/"))
+        .collect();
+    shipped.sort_unstable();
+    assert_eq!(
+        shipped, STIFF_SCENES,
+        "a stiff scene without a documented outcome"
+    );
+    for name in STIFF_SCENES {
+        let text = BUILTIN_SCENES.iter().find(|(n, _)| *n == name).unwrap().1;
         let sc = scene::parse(text, &[]).unwrap().validate().unwrap();
         let t_end = *sc.output_times().last().unwrap();
         // CVODE: the whole horizon (at most 1e5 for 4096 particles and more).
@@ -126,13 +225,17 @@ fn every_stiff_scene_finishes_intact_or_names_its_cause() {
             "run.first_output=1".into(),
             "run.outputs=12".into(),
         ];
+        let what = format!("{name}: CVODE to {t_cv}");
         let r = check_run(name, text, &sets);
-        eprintln!("{name}: CVODE to {t_cv}: {r}");
+        eprintln!("{what}: {r:?}");
+        assert_documented(name, Integrator::Cvode, &what, r);
         // The same with the scalable solver: GMRES with the FFT preconditioner.
         let mut fft = sets.clone();
         fft.push("solver.linear=gmres_fft".into());
+        let what = format!("{name}: CVODE/GMRES-FFT to {t_cv}");
         let r = check_run(name, text, &fft);
-        eprintln!("{name}: CVODE/GMRES-FFT to {t_cv}: {r}");
+        eprintln!("{what}: {r:?}");
+        assert_documented(name, Integrator::Cvode, &what, r);
         // RK4 where its step limit allows: at most 5000 steps.
         let dt = rk4_dt_max(&sc).unwrap();
         let t_rk = t_end.min(5000.0 * 0.8 * dt);
@@ -142,10 +245,11 @@ fn every_stiff_scene_finishes_intact_or_names_its_cause() {
             "run.outputs=6".into(),
             "solver.method=rk4".into(),
         ];
+        let what = format!("{name}: RK4 to {t_rk}");
         let r = check_run(name, text, &sets);
-        eprintln!("{name}: RK4 to {t_rk}: {r}");
+        eprintln!("{what}: {r:?}");
+        assert_documented(name, Integrator::Rk4, &what, r);
     }
-    assert!(n >= 11, "only {n} stiff scenes");
 }
 
 #[test]
