@@ -480,18 +480,8 @@ fn atol_above_rtol_refused() {
 #[test]
 fn atol_left_out_follows_rtol_and_is_recorded() {
     let dir = TempDir::new().unwrap();
-    let p = write_scene(dir.path(), &base_scene());
     let out = dir.path().join("out");
-    let o = demix(&[
-        "run".as_ref(),
-        p.as_os_str(),
-        "--out".as_ref(),
-        out.as_os_str(),
-        "--quiet".as_ref(),
-        "--set".as_ref(),
-        "solver.rtol=1e-11".as_ref(),
-    ]);
-    assert_success(&o);
+    assert_success(&run_quickstart(&out, &["--set", "solver.rtol=1e-11"]));
     let written: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("scene.json")).unwrap()).unwrap();
     assert_eq!(written["solver"]["rtol"], json!(1e-11));

@@ -271,6 +271,16 @@ fn reference(sc: &ValidScene, model: &Model, y: &[f64]) -> Reference {
     r
 }
 
+/// A case's scene, model, state, the model's `dy/dt` there, and MODEL.md's reference.
+fn evaluate(c: &Case) -> (ValidScene, Model, Vec<f64>, Vec<f64>, Reference) {
+    let sc = c.scene();
+    let model = sc.model();
+    let y = c.state(&sc);
+    let dy = rhs(&model, &y);
+    let r = reference(&sc, &model, &y);
+    (sc, model, y, dy, r)
+}
+
 fn rhs(model: &Model, y: &[f64]) -> Vec<f64> {
     let mut dy = vec![0.0; y.len()];
     model
@@ -290,11 +300,7 @@ proptest! {
     /// The model's RHS is MODEL.md section 5, and it conserves energy and `mass_a`.
     #[test]
     fn rhs_is_model_md_and_conserves_energy_and_mass(c in case()) {
-        let sc = c.scene();
-        let model = sc.model();
-        let y = c.state(&sc);
-        let dy = rhs(&model, &y);
-        let r = reference(&sc, &model, &y);
+        let (sc, model, _, dy, r) = evaluate(&c);
         let m = sc.fluid().n_mol;
         let coef = mu_hat_coefficient(&sc);
         prop_assert!((coef - model.mu_hat_coefficient()).abs() <= 1e-13 * coef.abs());
@@ -326,11 +332,7 @@ proptest! {
     /// pairs and the chain rule through `dS/dx = -m mu / T`, `dS/dU = 1 / T`.
     #[test]
     fn entropy_production_is_nonnegative_pair_by_pair(c in case()) {
-        let sc = c.scene();
-        let model = sc.model();
-        let y = c.state(&sc);
-        let dy = rhs(&model, &y);
-        let r = reference(&sc, &model, &y);
+        let (sc, model, y, dy, r) = evaluate(&c);
         let f = sc.fluid();
         let m = f.n_mol;
         let (mut pairs, mut pairs_abs) = (0.0, 0.0);
