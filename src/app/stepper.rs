@@ -217,7 +217,7 @@ impl Stepper {
             Stepper::Ida(ida) => SolverReport::Ida {
                 linear: LinearSpec::Faer,
                 rtol: sv.rtol,
-                atol: sv.atol,
+                atol: sv.absolute_tolerance(),
                 max_order: sv.max_order,
                 statistics: ida.stats(),
                 timing: ida.problem().timing(),
@@ -230,7 +230,7 @@ impl Stepper {
                 SolverReport::Cvode {
                     linear: sv.linear,
                     rtol: sv.rtol,
-                    atol: sv.atol,
+                    atol: sv.absolute_tolerance(),
                     max_order: sv.max_order,
                     statistics: s,
                     algebra: p.algebra(),
@@ -281,7 +281,7 @@ fn solver_options(scene: &ValidScene, model: &Model, y0: &[f64]) -> Options {
     let sv = &scene.scene().solver;
     Options {
         rtol: sv.rtol,
-        atol: absolute_tolerances(model, y0, sv.atol),
+        atol: absolute_tolerances(model, y0, sv.absolute_tolerance()),
         max_order: sv.max_order,
         max_steps: sv.max_steps,
         initial_step: sv.initial_step,
