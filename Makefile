@@ -3,7 +3,7 @@ CARGO ?= cargo
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 STAMP := $(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: deps build run test lint bench clean
+.PHONY: deps build run test lint bench scaling-report clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font.
@@ -30,6 +30,13 @@ test: lint
 
 bench: build
 	$(CARGO) bench
+
+# docs/scaling/ (scaling.md, .csv, .png) from the estimates `make bench` (or
+# `cargo bench --bench kernels`) left in target/criterion, with memory per particle
+# measured by child runs. After DEMIX_BENCH_QUICK=1, use
+# `demix scaling-report --quick --out target/scaling-quick` instead.
+scaling-report: build
+	./target/release/demix scaling-report --criterion-dir target/criterion --out docs/scaling
 
 clean:
 	$(CARGO) clean

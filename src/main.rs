@@ -111,6 +111,22 @@ enum Command {
         /// Figures to make (default all): fig3 fig4 fig6 fig7 fig8-10 fig11-12.
         figures: Vec<String>,
     },
+    /// Write the kernel-scaling report (scaling.md, scaling.csv, scaling.png) from the
+    /// estimates `cargo bench --bench kernels` left; memory per particle from child runs.
+    ScalingReport {
+        /// Where criterion wrote the bench's estimates.
+        #[arg(long, default_value = "target/criterion")]
+        criterion_dir: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "docs/scaling")]
+        out: PathBuf,
+        /// Only the quick lattices (after DEMIX_BENCH_QUICK=1 cargo bench --bench kernels).
+        #[arg(long)]
+        quick: bool,
+        /// No memory measurement (it runs demix on several lattices, a few minutes).
+        #[arg(long)]
+        no_memory: bool,
+    },
     /// List the built-in scenes.
     Scenes,
     /// Coexistence and spinodal curves as CSV on stdout.
@@ -337,6 +353,22 @@ fn execute(cmd: Command) -> Result<(), Error> {
             };
             let path = demix::app::reproduce::reproduce(&opts, &figures)?;
             println!("{}", path.display());
+            Ok(())
+        }
+        Command::ScalingReport {
+            criterion_dir,
+            out,
+            quick,
+            no_memory,
+        } => {
+            let exe = std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?;
+            let opts = demix::app::scaling::ReportOptions {
+                criterion_dir,
+                out,
+                demix: (!no_memory).then_some(exe),
+                quick,
+            };
+            println!("{}", demix::app::scaling::report(&opts)?);
             Ok(())
         }
         Command::Scenes => {

@@ -2,4 +2,5 @@
 
 pub mod reproduce;
 pub mod run;
+pub mod scaling;
 pub mod study;

@@ -1,0 +1,118 @@
+//! Memory per particle, measured from production runs: a child `demix run` of a bench
+//! lattice, its peak resident set (`VmHWM` of `/proc/<pid>/status`, read until it exits),
+//! at two sizes; the difference over the difference in particles is the memory per
+//! particle, free of the executable's fixed overhead.
+
+use super::Lat;
+use crate::error::Error;
+use crate::scene::LinearSpec;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+/// One measured pair of runs.
+#[derive(Clone, Debug)]
+pub(super) struct MemPoint {
+    /// The linear solver of the runs.
+    pub linear: LinearSpec,
+    /// The smaller and the larger lattice.
+    pub small: Lat,
+    pub large: Lat,
+    /// Their peak resident sets, bytes.
+    pub peak_small: f64,
+    pub peak_large: f64,
+}
+
+impl MemPoint {
+    /// Bytes per particle: the peak's growth over the growth in particles.
+    pub fn per_particle(&self) -> f64 {
+        (self.peak_large - self.peak_small)
+            / (self.large.particles() as f64 - self.small.particles() as f64)
+    }
+}
+
+/// The pairs of lattices measured: the matrix-free solver at sizes where the fixed
+/// overhead is small against the lattice, faer at sizes its LU reaches in seconds.
+fn cases(quick: bool) -> Vec<(LinearSpec, Lat, Lat)> {
+    let lat = |dim, q, n| Lat { dim, q, n };
+    let mf = LinearSpec::GmresFft;
+    if quick {
+        return vec![
+            (mf, lat(2, true, 32), lat(2, true, 64)),
+            (LinearSpec::Faer, lat(2, true, 16), lat(2, true, 32)),
+        ];
+    }
+    let mut v = Vec::new();
+    for q in [false, true] {
+        v.push((mf, lat(2, q, 128), lat(2, q, 256)));
+        v.push((mf, lat(3, q, 16), lat(3, q, 32)));
+        v.push((LinearSpec::Faer, lat(2, q, 32), lat(2, q, 64)));
+    }
+    v
+}
+
+/// `VmHWM` of process `pid`, bytes, while it runs.
+fn peak_of(pid: u32) -> Option<f64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024.0)
+}
+
+/// Runs `demix run` on `lat` with `linear` into `scratch`; its peak resident set, bytes.
+fn peak_rss(demix: &Path, lat: Lat, linear: LinearSpec, scratch: &Path) -> Result<f64, Error> {
+    let dir = scratch.join(format!("{}-{}-{}", lat.pattern(), lat.n, linear.name()));
+    let mut cmd = Command::new(demix);
+    cmd.args(["run", super::BASE_SCENE, "--quiet", "--force", "--out"])
+        .arg(&dir);
+    for o in lat.overrides(linear, 10.0) {
+        cmd.args(["--set", &o]);
+    }
+    let what = format!("running {} for {}", demix.display(), lat.id(linear.name()));
+    let mut child = cmd
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .map_err(|e| Error::io(what.clone(), e))?;
+    let mut peak = 0.0f64;
+    let status = loop {
+        if let Some(status) = child.try_wait().map_err(|e| Error::io(what.clone(), e))? {
+            break status;
+        }
+        peak = peak.max(peak_of(child.id()).unwrap_or(0.0));
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    if !status.success() || peak == 0.0 {
+        return Err(Error::Run(format!(
+            "{what}: {status}, peak memory {peak} B"
+        )));
+    }
+    Ok(peak)
+}
+
+/// Measures every case; the child runs' outputs go to a temporary directory, removed after.
+pub(super) fn measure(demix: &Path, quick: bool) -> Result<Vec<MemPoint>, Error> {
+    let scratch = std::env::temp_dir().join(format!("demix-scaling-{}", std::process::id()));
+    let mut v = Vec::new();
+    for (linear, small, large) in cases(quick) {
+        eprintln!(
+            "scaling-report: peak memory of demix run, {} n = {} and {} ({})",
+            small.pattern(),
+            small.n,
+            large.n,
+            linear.name()
+        );
+        let peak_small = peak_rss(demix, small, linear, &scratch)?;
+        let peak_large = peak_rss(demix, large, linear, &scratch)?;
+        v.push(MemPoint {
+            linear,
+            small,
+            large,
+            peak_small,
+            peak_large,
+        });
+    }
+    std::fs::remove_dir_all(&scratch)
+        .map_err(|e| Error::io(format!("removing {}", scratch.display()), e))?;
+    Ok(v)
+}
