@@ -16,17 +16,19 @@ use criterion::{BatchSize, Bencher, BenchmarkId, Criterion, SamplingMode, Throug
 use demix::app::run::Stepper;
 use demix::app::scaling::{
     assembled_bytes, lattices, mem_budget, pair_kernel, stencil_slots, Lat, GAMMA, STREAM_BYTES,
-    WARM_STEPS,
+    WARM_STEPS, WINDOW_STEPS,
 };
+use demix::integrate::implicit::ModelProblem;
 use demix::newton::circulant::Circulant;
 use demix::newton::jacobian::{JacScratch, Pattern, Stencil};
 use demix::newton::linsolve::SparseLu;
 use demix::physics::model::Model;
-use demix::scene::LinearSpec;
+use demix::scene::{LinearSpec, ValidScene};
+use demix::sundials::{Cvode, Stats};
 use rayon::prelude::*;
 use std::hint::black_box;
 use std::mem::size_of;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// The bench scenes' end time: far beyond any step taken here.
 const T_FAR: f64 = 1e12;
@@ -169,35 +171,76 @@ fn bench_assembled(c: &mut Criterion, k: &Case) {
     });
 }
 
-/// One step of a running CVODE with `solver.linear = linear`, set up as `demix run` sets
-/// it up (`Stepper::new`): after `WARM_STEPS` untimed steps from the initial state,
-/// criterion times consecutive steps, each with its share of the linear-solver set-ups.
+/// A CVODE set up as `demix run` sets it up (`Stepper::new`), `WARM_STEPS` steps past
+/// its start, and the steps it has taken since.
+struct Window<'a> {
+    cv: Box<Cvode<ModelProblem>>,
+    since: usize,
+    start: (Stats, f64),
+    k: &'a Case,
+    scene: &'a ValidScene,
+}
+
+impl<'a> Window<'a> {
+    fn new(k: &'a Case, scene: &'a ValidScene) -> Self {
+        let mut cv = match Stepper::new(scene, &k.model, &k.y, 0.0).expect("CVODE set-up") {
+            Stepper::Cvode(cv) => cv,
+            _ => unreachable!("the bench scenes run CVODE"),
+        };
+        for _ in 0..WARM_STEPS {
+            cv.step(T_FAR).expect("a CVODE step");
+        }
+        let start = (cv.stats(), cv.t());
+        Window {
+            cv,
+            since: 0,
+            start,
+            k,
+            scene,
+        }
+    }
+
+    /// One timed step; first a fresh window (untimed) once this one is `WINDOW` long.
+    fn step(&mut self) -> Duration {
+        if self.since == WINDOW_STEPS {
+            *self = Window::new(self.k, self.scene);
+        }
+        let t0 = Instant::now();
+        self.cv.step(T_FAR).expect("a CVODE step");
+        self.since += 1;
+        t0.elapsed()
+    }
+
+    /// What the steps of this window did.
+    fn describe(&self) -> String {
+        let (s0, t0) = &self.start;
+        let s = self.cv.stats();
+        let steps = (s.steps - s0.steps).max(1) as f64;
+        let per = |a: u64, b: u64| (a - b) as f64 / steps;
+        format!(
+            "steps {}..{} covered t = {t0:.3e}..{:.3e} (order {}); per step: {:.2} Newton \
+             iterations, {:.2} linear iterations, {:.3} linear set-ups",
+            WARM_STEPS,
+            WARM_STEPS + self.since,
+            self.cv.t(),
+            s.last_order,
+            per(s.newton_iters, s0.newton_iters),
+            per(s.lin_iters, s0.lin_iters),
+            per(s.lin_setups, s0.lin_setups)
+        )
+    }
+}
+
+/// One CVODE step with `solver.linear = linear`: criterion times steps `WARM_STEPS` to
+/// `WARM_STEPS + WINDOW_STEPS` of a run from the initial state, restarting it (untimed)
+/// as often as it needs steps, so every lattice is timed over the same stretch of its run.
 fn bench_cvode_step(c: &mut Criterion, k: &Case, kernel: &str, linear: LinearSpec) {
     let sc = k.lat.scene(linear, T_FAR).expect("bench scene is valid");
-    let mut cv = match Stepper::new(&sc, &k.model, &k.y, 0.0).expect("CVODE set-up") {
-        Stepper::Cvode(cv) => cv,
-        _ => unreachable!("the bench scenes run CVODE"),
-    };
-    for _ in 0..WARM_STEPS {
-        cv.step(T_FAR).expect("a CVODE step");
-    }
-    let (s0, t0) = (cv.stats(), cv.t());
+    let mut w = Window::new(k, &sc);
     k.bench(c, kernel, |b| {
-        b.iter(|| cv.step(T_FAR).expect("a CVODE step"))
+        b.iter_custom(|iters| (0..iters).map(|_| w.step()).sum())
     });
-    let s = cv.stats();
-    let steps = (s.steps - s0.steps).max(1) as f64;
-    let per = |a: u64, b: u64| (a - b) as f64 / steps;
-    eprintln!(
-        "   {kernel}: {steps} steps from t = {t0:.3e} to {:.3e} (last h {:.2e}, order {}); per \
-         step: {:.2} Newton iterations, {:.2} linear iterations, {:.3} linear set-ups",
-        cv.t(),
-        s.last_step,
-        s.last_order,
-        per(s.newton_iters, s0.newton_iters),
-        per(s.lin_iters, s0.lin_iters),
-        per(s.lin_setups, s0.lin_setups)
-    );
+    eprintln!("   {kernel}: last window: {}", w.describe());
 }
 
 fn run_lattice(c: &mut Criterion, lat: Lat) {

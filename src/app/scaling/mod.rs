@@ -24,8 +24,10 @@ use std::path::PathBuf;
 pub const GAMMA: f64 = 100.0;
 /// The STREAM-like arrays of the bandwidth benchmarks: 512 MiB of f64.
 pub const STREAM_BYTES: usize = 512 << 20;
-/// The untimed CVODE steps from the initial state before a step is timed.
+/// The untimed CVODE steps from the initial state before steps are timed.
 pub const WARM_STEPS: usize = 30;
+/// The CVODE steps timed from one start, after the warm steps; then the run restarts.
+pub const WINDOW_STEPS: usize = 60;
 /// The scene every lattice starts from (its density, fluid and initial state).
 const BASE_SCENE: &str = "quickstart";
 

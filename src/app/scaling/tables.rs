@@ -168,12 +168,15 @@ fn header(rows: &[Row], m: &Machine) -> String {
         md,
         "\nThe RHS, J v, Jacobian, averaging and FFT kernels run on rayon's pool; faer's LU \
            runs sequentially (`Par::Seq`, as in the solver). A CVODE step is one step of a \
-           running integrator, set up as `demix run` sets it up (`Stepper::new`): after {} \
-           untimed steps from the initial state, criterion times consecutive steps (the \
-           integration goes on across its samples), so a step's mean includes its share of \
-           CVODE's linear-solver set-ups (the Jacobian and LU, or the FFT preconditioner, \
-           redone every few steps) besides its Newton and Krylov iterations.\n\n",
-        super::WARM_STEPS
+           run from the initial state, set up as `demix run` sets it up (`Stepper::new`): \
+           criterion times steps {} to {} (the run restarts, untimed, as often as criterion \
+           needs steps), so every lattice is timed over the same stretch of its run and a \
+           step's mean includes its share of CVODE's linear-solver set-ups (the Jacobian \
+           and LU, or the FFT preconditioner, redone every few steps) besides its Newton \
+           and Krylov iterations; the bench prints, per lattice, the span of t its steps covered and their Newton and linear \
+           iterations and set-ups per step.\n\n",
+        super::WARM_STEPS,
+        super::WARM_STEPS + super::WINDOW_STEPS
     );
     md
 }
