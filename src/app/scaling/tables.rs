@@ -546,3 +546,36 @@ fn skipped_section(rows: &[Row], facts: &[Facts]) -> String {
     }
     md
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fit_recovers_a_power_law() {
+        let pts: Vec<(f64, f64)> = [1e3, 4e3, 1.6e4]
+            .iter()
+            .map(|&n| (n, 3.0 * n * n))
+            .collect();
+        let (p, a, se) = fit(&pts).unwrap();
+        assert!((p - 2.0).abs() < 1e-12 && (a - 3f64.ln()).abs() < 1e-9);
+        assert!(se.unwrap() < 1e-9);
+        assert!(fit(&pts[..1]).is_none());
+    }
+
+    #[test]
+    fn crossover_is_interpolated_between_the_bracketing_sizes() {
+        // faer ~ N^2 / 1e3, gmres ~ N: equal at N = 1000.
+        let faer: Vec<(f64, f64)> = [100.0, 10000.0].iter().map(|&n| (n, n * n / 1e3)).collect();
+        let gm: Vec<(f64, f64)> = [100.0, 10000.0].iter().map(|&n| (n, n)).collect();
+        assert!(crossover(&faer, &gm).starts_with("**N ≈ 1000**"));
+        assert!(crossover(&faer[1..], &gm[1..]).starts_with("faer already slower"));
+    }
+
+    #[test]
+    fn fmt_time_keeps_three_digits() {
+        assert_eq!(fmt_time(61200.6), "61.2 µs");
+        assert_eq!(fmt_time(4.01e9), "4.01 s");
+        assert_eq!(fmt_time(f64::NAN), "-");
+    }
+}
