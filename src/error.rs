@@ -471,6 +471,8 @@ pub enum Error {
     /// Anything else that went wrong (exit status 1); `demix reproduce` reading its own
     /// runs' files.
     Run(String),
+    /// The scaling report cannot be made from the bench's measurements.
+    Report(ReportProblem),
     /// Stopped by SIGINT or SIGTERM after writing a checkpoint (exit status 130).
     Interrupted {
         /// Time of the checkpoint.
@@ -500,6 +502,7 @@ impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Error::Scene(e) => write!(f, "{e}"),
+            Error::Report(r) => write!(f, "{r}"),
             Error::Refused(r) => write!(f, "{r}"),
             Error::Unphysical { what, t } => write!(f, "{what} at t = {t}"),
             Error::Integrator(e) => write!(f, "{e}"),
@@ -554,5 +557,46 @@ impl From<Refusal> for Error {
 impl From<SolverError> for Error {
     fn from(e: SolverError) -> Self {
         Error::Integrator(e)
+    }
+}
+
+/// Why `demix scaling-report` cannot make its report.
+#[derive(Debug)]
+pub enum ReportProblem {
+    /// No bench estimates under the criterion directory.
+    NoEstimates(PathBuf),
+    /// An estimates file is not in criterion's format.
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What the parser said.
+        message: String,
+    },
+    /// A memory-probe run of demix failed.
+    Probe {
+        /// The run.
+        what: String,
+        /// Its exit status.
+        status: String,
+        /// The peak memory seen, in bytes.
+        peak: f64,
+    },
+}
+
+impl fmt::Display for ReportProblem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ReportProblem::NoEstimates(dir) => write!(
+                f,
+                "no benchmark estimates under {}: run `cargo bench --bench kernels` first",
+                dir.display()
+            ),
+            ReportProblem::Format { path, message } => {
+                write!(f, "{}: not criterion's format: {message}", path.display())
+            }
+            ReportProblem::Probe { what, status, peak } => {
+                write!(f, "{what}: {status}, peak memory {peak} B")
+            }
+        }
     }
 }

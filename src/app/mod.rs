@@ -2,6 +2,7 @@
 
 pub mod reproduce;
 pub mod run;
+pub mod scaling;
 pub mod stepper;
 pub mod study;
 pub mod summary;
