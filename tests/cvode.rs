@@ -5,7 +5,7 @@ mod common;
 use common::{integrate, scene};
 use demix::app::run::Stepper;
 use demix::integrate::stability::spectral_radius;
-use demix::physics::model::Observables;
+use demix::physics::observe::Observables;
 use demix::scene::ValidScene;
 
 /// Integrates with the scene's CVODE settings through `times`, observing at each.

@@ -5,7 +5,8 @@
 use crate::integrate::implicit::{Algebra, Timing};
 use crate::integrate::stability::{LatticeSpectrum, Spectral};
 use crate::io::checkpoint::History;
-use crate::physics::model::{Model, Observables};
+use crate::physics::model::Model;
+use crate::physics::observe::Observables;
 use crate::scene::{LinearSpec, ValidScene};
 use crate::sundials::Stats;
 use serde::{Deserialize, Serialize};

@@ -7,7 +7,7 @@
 use crate::error::{CheckpointProblem, Error, Refusal, ResumeProblem};
 use crate::io::atomic::write_atomic;
 use crate::io::trace::Counters;
-use crate::physics::model::Observables;
+use crate::physics::observe::Observables;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 

@@ -5,7 +5,7 @@
 use crate::error::{Error, Refusal, ResumeProblem};
 use crate::io::atomic::write_atomic;
 use crate::number::fmt_f64;
-use crate::physics::model::Observables;
+use crate::physics::observe::Observables;
 use std::path::Path;
 
 /// Columns of `trace.csv`, in order.

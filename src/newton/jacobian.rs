@@ -11,9 +11,10 @@
 use crate::error::Unphysical;
 use crate::newton::pattern::ABSENT;
 pub use crate::newton::pattern::{Pattern, Stencil};
-use crate::physics::model::{by_terms, par_particles, Model, Scratch, CHUNK};
+use crate::physics::model::{by_terms, par_particles, Model, Scratch};
 pub use crate::physics::pair::PointDerivs;
 use crate::physics::pair::{pair_partials, Point};
+use crate::physics::reduce::CHUNK;
 use rayon::prelude::*;
 
 impl Pattern {

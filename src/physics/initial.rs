@@ -1,7 +1,7 @@
 //! The initial state of MODEL.md section 6.
 
 use crate::physics::lattice::Lattice;
-use crate::physics::observe::Sum;
+use crate::physics::reduce::Sum;
 use crate::physics::thermo::Fluid;
 
 /// SplitMix64: a small, fixed, well-mixed generator, so a seed gives the same state on

@@ -26,6 +26,7 @@ pub mod lattice;
 pub mod model;
 pub mod observe;
 pub mod pair;
+pub mod reduce;
 pub mod surface;
 pub mod thermo;
 

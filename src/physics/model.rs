@@ -22,6 +22,7 @@ use crate::physics::bath::add_bath_terms;
 use crate::physics::kernel::Lucy;
 use crate::physics::lattice::{Graph, Lattice};
 use crate::physics::pair::pair_flux;
+use crate::physics::reduce::CHUNK;
 use crate::physics::surface;
 use crate::physics::thermo::Fluid;
 use crate::physics::{Params, Transport};
@@ -29,7 +30,6 @@ use rayon::prelude::*;
 
 // What a caller of the model reads beside it, defined in the modules of their equations.
 pub use crate::physics::bath::HeldBath;
-pub use crate::physics::observe::{Observables, Sum};
 pub use crate::physics::pair::Point;
 
 /// Which optional terms a model carries.
@@ -62,11 +62,6 @@ pub struct Scratch {
     /// Per-particle thermodynamics of the last evaluated state.
     pub points: Vec<Point>,
 }
-
-/// Particles per parallel work item. Chunks are fixed by particle index, never by the
-/// number of threads, and every output entry is computed by the same sequential code
-/// whichever thread runs its chunk: results are bit-identical for any thread count.
-pub const CHUNK: usize = 512;
 
 /// Sets the interleaved `out[2 i..2 i + 2] = row(i)` for every particle `i`, in parallel
 /// over fixed chunks of [`CHUNK`] particles (each row computed by the same sequential code

@@ -7,6 +7,7 @@ use crate::error::Unphysical;
 use crate::physics::lattice::Graph;
 use crate::physics::model::{by_terms, Model, Scratch};
 use crate::physics::pair::{pair_flux, Point};
+use crate::physics::reduce::Sum;
 
 /// The invariants and extremes of one state (MODEL.md sections 3-5).
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -43,32 +44,6 @@ pub struct Observables {
     pub mu_total_max: f64,
     /// `dS/dt`.
     pub entropy_production: f64,
-}
-
-/// Neumaier's compensated sum: invariants are reported to better than their drift.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct Sum {
-    s: f64,
-    c: f64,
-}
-
-impl Sum {
-    /// Adds `v`.
-    #[inline]
-    pub fn add(&mut self, v: f64) {
-        let t = self.s + v;
-        if self.s.abs() >= v.abs() {
-            self.c += (self.s - t) + v;
-        } else {
-            self.c += (v - t) + self.s;
-        }
-        self.s = t;
-    }
-
-    /// The sum.
-    pub fn value(&self) -> f64 {
-        self.s + self.c
-    }
 }
 
 /// `dS/dt = (1/2) sum over ordered pairs (J XJ + Q XQ)` of the points, each row summed in

@@ -12,9 +12,8 @@
 
 use crate::physics::kernel::Lucy;
 use crate::physics::lattice::Graph;
-use crate::physics::model::CHUNK;
-use crate::physics::observe::Sum;
 use crate::physics::pair::Point;
+use crate::physics::reduce::{Sum, CHUNK};
 use crate::physics::thermo::Fluid;
 use rayon::prelude::*;
 

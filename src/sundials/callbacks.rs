@@ -2,8 +2,8 @@
 //! its `user_data`, runs it inside [`guarded`] (so no panic unwinds into C) and turns the
 //! problem's [`Flow`] into SUNDIALS' return code.
 
-use super::context::{slice, slice_mut};
 use super::flags::{Failure, Integrator};
+use super::slices::{slice, slice_mut};
 use super::{DaeProblem, Flow, Linear, Problem};
 use std::ffi::{c_char, c_int, c_void, CStr};
 use std::panic::{catch_unwind, AssertUnwindSafe};

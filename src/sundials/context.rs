@@ -4,6 +4,7 @@
 
 use super::callbacks::err_handler;
 use super::flags::{check, created, SetupError};
+use super::slices::{slice, slice_mut};
 use std::ffi::c_void;
 use std::ptr;
 use sundials_sys as sys;
@@ -152,23 +153,4 @@ impl<T: Object> Drop for Owned<T> {
         // SAFETY: the object is live (`own` refused null) and owned only by `self`.
         unsafe { T::free(self.0) };
     }
-}
-
-/// A serial N_Vector's data as a slice.
-///
-/// # Safety
-/// `v` must be a live serial N_Vector of length `n` that nothing writes while the slice
-/// lives.
-pub(super) unsafe fn slice<'a>(v: sys::N_Vector, n: usize) -> &'a [f64] {
-    // SAFETY: the caller's promise; a serial vector's data is `n` contiguous reals.
-    unsafe { std::slice::from_raw_parts(sys::N_VGetArrayPointer(v), n) }
-}
-
-/// As [`slice`], mutable.
-///
-/// # Safety
-/// As for [`slice`], and nothing else may access the vector while the slice lives.
-pub(super) unsafe fn slice_mut<'a>(v: sys::N_Vector, n: usize) -> &'a mut [f64] {
-    // SAFETY: as in `slice`, exclusively.
-    unsafe { std::slice::from_raw_parts_mut(sys::N_VGetArrayPointer(v), n) }
 }

@@ -4,8 +4,9 @@
 //! the problem's [`NewtonMatrix`].
 
 use super::callbacks::guarded;
-use super::context::{slice, slice_mut, Context, LinSolver, Matrix, Vector};
+use super::context::{Context, LinSolver, Matrix, Vector};
 use super::flags::SetupError;
+use super::slices::{slice, slice_mut};
 use super::NewtonMatrix;
 use std::ffi::{c_int, c_void};
 use std::ptr;

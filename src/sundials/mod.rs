@@ -29,6 +29,7 @@ mod flags;
 mod handle;
 mod ida;
 mod linear;
+mod slices;
 
 pub use cvode::{Cvode, CvodeEngine};
 pub use flags::{Failure, Integrator, SetupError};

@@ -2,7 +2,8 @@
 #![allow(dead_code)]
 
 use demix::integrate::rk4::Rk4;
-use demix::physics::model::{Model, Observables};
+use demix::physics::model::Model;
+use demix::physics::observe::Observables;
 use demix::scene::{self, ValidScene};
 
 /// A small 2D scene (16x16, L = 90, so N0 = 9.49 as in E1-E4) with `overrides` applied.

@@ -1,0 +1,22 @@
+//! A serial N_Vector's data seen as a Rust slice, for the callbacks and the vectors.
+
+use sundials_sys as sys;
+
+/// A serial N_Vector's data as a slice.
+///
+/// # Safety
+/// `v` must be a live serial N_Vector of length `n` that nothing writes while the slice
+/// lives.
+pub(super) unsafe fn slice<'a>(v: sys::N_Vector, n: usize) -> &'a [f64] {
+    // SAFETY: the caller's promise; a serial vector's data is `n` contiguous reals.
+    unsafe { std::slice::from_raw_parts(sys::N_VGetArrayPointer(v), n) }
+}
+
+/// As [`slice`], mutable.
+///
+/// # Safety
+/// As for [`slice`], and nothing else may access the vector while the slice lives.
+pub(super) unsafe fn slice_mut<'a>(v: sys::N_Vector, n: usize) -> &'a mut [f64] {
+    // SAFETY: as in `slice`, exclusively.
+    unsafe { std::slice::from_raw_parts_mut(sys::N_VGetArrayPointer(v), n) }
+}
