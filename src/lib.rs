@@ -3,20 +3,22 @@
 //! Phys. Rev. E 72, 016714 (2005). `../shared/MODEL.md` (mirrored in the README) is the
 //! specification; each module names the section it implements.
 //!
-//! The layers, from the bottom up (each imports only from those below it):
+//! The layers, from the bottom up (each imports only from those above it in this list):
 //!
-//! - [`error`], [`number`]: typed errors and numbers as text;
+//! - [`number`]: numbers as text, in shortest round-trip form;
+//! - [`sundials`]: the safe wrapper of CVODE and IDA, the only module with `unsafe`;
+//! - [`error`]: typed errors, each with the exit status the command line gives it;
 //! - [`physics`]: MODEL.md sections 2-6 (kernel, lattice, thermodynamics, pair fluxes,
 //!   surface tension, baths, the model and its invariants, the initial state), built from
 //!   typed parameters;
-//! - [`sundials`]: the safe wrapper of CVODE and IDA, the only module with `unsafe`;
 //! - [`newton`]: the Jacobian's pattern and values, faer's sparse LU, the FFT
 //!   block-circulant preconditioner;
-//! - [`integrate`]: RK4 and its stability limit, the model packaged for CVODE and IDA;
 //! - [`scene`]: the scene file, its defaults, `--set` overrides and validation, producing
 //!   the physics' parameters;
 //! - [`io`]: atomic files, trace, snapshots, pictures, checkpoints;
-//! - [`app`]: a run, the accuracy study, the paper's reproduction.
+//! - [`integrate`]: RK4 and its stability limit, the model packaged for CVODE and IDA;
+//! - [`app`]: a run and its typed summaries, the accuracy study, the paper's reproduction,
+//!   the scaling report.
 //!
 //! # Building a model and integrating it
 //!

@@ -18,6 +18,7 @@
 //! | 5 | `dx_i/dt`, `dU_i/dt` summed over pairs | [`model`] |
 //! | 3-5 | `E`, `S`, `dS/dt` | [`observe`] |
 //! | 6 | the initial state | [`initial`] |
+//! | | fixed-order parallel chunks, compensated sums | [`reduce`] |
 
 pub mod bath;
 pub mod initial;
