@@ -152,6 +152,9 @@ enum Command {
     Study(StudyArgs),
     /// Reproduce the paper's figures: runs, PNG plots, CSV data and REPRODUCTION.md.
     Reproduce(ReproduceArgs),
+    /// Write the kernel-scaling report (scaling.md, scaling.csv, scaling.png) from the
+    /// estimates `cargo bench --bench kernels` left; memory per particle from child runs.
+    ScalingReport(ScalingReportArgs),
     /// List the built-in scenes.
     Scenes,
     /// Coexistence and spinodal curves as CSV on stdout.
@@ -199,6 +202,7 @@ fn execute(cmd: Command) -> Result<(), Error> {
         Command::Check(a) => check_command(&a),
         Command::Study(a) => study_command(a),
         Command::Reproduce(a) => reproduce_command(a),
+        Command::ScalingReport(a) => scaling_report_command(a),
         Command::Scenes => {
             scenes_command();
             Ok(())
@@ -409,5 +413,35 @@ fn thermo_command(a: &ThermoArgs) -> Result<(), Error> {
             fmt_f64(sh)
         );
     }
+    Ok(())
+}
+
+/// The options of `demix scaling-report`.
+#[derive(Args)]
+struct ScalingReportArgs {
+    /// Where criterion wrote the bench's estimates.
+    #[arg(long, default_value = "target/criterion")]
+    criterion_dir: PathBuf,
+    /// Output directory.
+    #[arg(long, default_value = "docs/scaling")]
+    out: PathBuf,
+    /// Only the quick lattices (after DEMIX_BENCH_QUICK=1 cargo bench --bench kernels).
+    #[arg(long)]
+    quick: bool,
+    /// No memory measurement (it runs demix on several lattices, a few minutes).
+    #[arg(long)]
+    no_memory: bool,
+}
+
+/// `demix scaling-report`: the kernel-scaling report from the bench's measurements.
+fn scaling_report_command(a: ScalingReportArgs) -> Result<(), Error> {
+    let exe = std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?;
+    let opts = demix::app::scaling::ReportOptions {
+        criterion_dir: a.criterion_dir,
+        out: a.out,
+        demix: (!a.no_memory).then_some(exe),
+        quick: a.quick,
+    };
+    println!("{}", demix::app::scaling::report(&opts)?);
     Ok(())
 }
