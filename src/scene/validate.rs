@@ -257,7 +257,6 @@ fn initial_energy(
     // [x_lo, x_hi] are at the ends or at its vertex.
     let vertex = (f.alpha + f.delta) / (2.0 * f.alpha);
     let g_min = fluid.g(vertex.clamp(x_lo, x_hi));
-    let g_max = fluid.g(x_lo).max(fluid.g(x_hi));
     // With N0 = 1 the particle fluid reads U as the energy per molecule.
     let t_min = fluid.temperature(vertex.clamp(x_lo, x_hi), e);
     if !(t_min > 0.0) {
@@ -272,7 +271,7 @@ fn initial_energy(
             ),
         ));
     }
-    Ok((2.0 / l.dim as f64) * (e + f.density * fluid.a() * g_max))
+    Ok(fluid.temperature(x_lo, e).max(fluid.temperature(x_hi, e)))
 }
 
 /// A Soret coefficient small enough that entropy cannot decrease at the initial `t_max`.
