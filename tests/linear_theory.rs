@@ -497,3 +497,68 @@ fn long_wavelength_rates_are_the_continuum_coefficients() {
         );
     }
 }
+
+/// The FFT preconditioner at a uniform state is `(I - gamma M(k))^-1` mode by mode, with
+/// `M(k)` the symbol above (computed here from MODEL.md, not from the Jacobian code), also
+/// where the x-U coupling blocks do not vanish: off `x = 1/2`, with `alpha != 1`,
+/// `delta != 0`, Soret on, with surface tension, and in 3D.
+#[test]
+fn the_fft_preconditioner_inverts_the_symbol_of_linear_theory() {
+    use demix::newton::circulant::FftPreconditioner;
+    for (name, th) in cases() {
+        let model = th.scene().model();
+        let y0 = th.seeded([1, 0, 0], [0.0, 0.0], 0.0);
+        for gamma in [10.0, 1e3] {
+            let mut p = FftPreconditioner::new(&model);
+            p.set_up(&model, &y0, gamma).expect("uniform state");
+            for m in [[1, 0, 0], [2, 1, 0], [1, 1, 1]] {
+                if th.dim == 2 && m[2] != 0 {
+                    continue;
+                }
+                let mm = th.matrix(m);
+                // (I - gamma M)^-1 by the adjugate.
+                let a = [
+                    [1.0 - gamma * mm[0][0], -gamma * mm[0][1]],
+                    [-gamma * mm[1][0], 1.0 - gamma * mm[1][1]],
+                ];
+                let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+                let inv = [
+                    [a[1][1] / det, -a[0][1] / det],
+                    [-a[1][0] / det, a[0][0] / det],
+                ];
+                for v in [[1.0, 0.0], [0.0, th.n_mol()], [0.3, -0.7 * th.n_mol()]] {
+                    let cos = th.mode(m);
+                    let r: Vec<f64> = cos.iter().flat_map(|&c| [v[0] * c, v[1] * c]).collect();
+                    let mut z = vec![0.0; model.len()];
+                    p.solve(&r, &mut z);
+                    let norm: f64 = cos.iter().map(|c| c * c).sum();
+                    let got = [0, 1].map(|k| {
+                        cos.iter()
+                            .enumerate()
+                            .map(|(i, c)| z[2 * i + k] * c)
+                            .sum::<f64>()
+                            / norm
+                    });
+                    let want = [
+                        inv[0][0] * v[0] + inv[0][1] * v[1],
+                        inv[1][0] * v[0] + inv[1][1] * v[1],
+                    ];
+                    let scale = [
+                        want[0].abs().max(v[0].abs()).max(v[1].abs() / th.n_mol()),
+                        want[1].abs().max(v[1].abs()).max(v[0].abs() * th.n_mol()),
+                    ];
+                    for k in 0..2 {
+                        let err = (got[k] - want[k]).abs() / scale[k];
+                        assert!(
+                            err < 1e-9,
+                            "{name}, gamma {gamma}, k = {m:?}, v = {v:?}, row {k}: P^-1 gives {:e}, \
+                             (I - gamma M)^-1 {:e} (rel {err:e})",
+                            got[k],
+                            want[k]
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
