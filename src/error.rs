@@ -148,6 +148,8 @@ pub enum CheckpointProblem {
         /// Unknowns of the scene.
         expected: usize,
     },
+    /// Its state leaves the physical domain.
+    Unphysical(Unphysical),
 }
 
 impl fmt::Display for CheckpointProblem {
@@ -167,6 +169,7 @@ impl fmt::Display for CheckpointProblem {
             CheckpointProblem::Unknowns { found, expected } => {
                 write!(f, "it holds {found} unknowns, the scene has {expected}")
             }
+            CheckpointProblem::Unphysical(e) => write!(f, "its state is not physical: {e}"),
         }
     }
 }

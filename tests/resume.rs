@@ -248,6 +248,23 @@ fn corrupt_or_foreign_checkpoints_are_refused_and_nothing_changes() {
         String::from_utf8_lossy(&r.stderr)
     );
     assert_eq!(files(&b), expect);
+    // A sealed checkpoint (valid checksum) whose state is not physical: x of particle 3
+    // outside (0, 1), then a negative temperature of particle 5.
+    for (entry, value, says) in [(6, 1.5, "particle 3"), (11, -1e9, "particle 5")] {
+        let mut c: Checkpoint = serde_json::from_slice(&good).unwrap();
+        c.y[entry] = value;
+        let text = serde_json::to_string(&c.sealed()).unwrap();
+        std::fs::write(&cp, text).unwrap();
+        expect = files(&b);
+        let r = resume(&b);
+        let err = String::from_utf8_lossy(&r.stderr).to_string();
+        assert_eq!(r.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains("its state is not physical") && err.contains(says),
+            "{err}"
+        );
+        assert_eq!(files(&b), expect);
+    }
     // A checkpoint of another scene.
     std::fs::write(&cp, &good).unwrap();
     let scene = b.join("scene.json");

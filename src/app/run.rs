@@ -212,7 +212,7 @@ pub fn resume(
     })?;
     let scene = crate::scene::parse(&scene_text, &[])?.validate()?;
     let model = scene.model();
-    let cp = Checkpoint::read(dir, &scene_text, model.len())?;
+    let cp = Checkpoint::read(dir, &scene_text, &model)?;
     if cp.next_output > scene.output_times().len() {
         return Err(Refusal::Resume(ResumeProblem::Complete(dir.to_path_buf())).into());
     }

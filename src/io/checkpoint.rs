@@ -2,11 +2,14 @@
 //!
 //! A checkpoint names the exact resolved scene it belongs to (a digest of `scene.json`) and
 //! carries a checksum of its own contents, so a truncated, edited or foreign checkpoint is
-//! refused before anything in the run's directory changes.
+//! refused before anything in the run's directory changes; so is one whose state is not
+//! physical (a mass fraction outside (0, 1) or a temperature <= 0), even with a valid
+//! checksum. (JSON holds no NaN or infinity: such a file does not parse.)
 
 use crate::error::{CheckpointProblem, Error, Refusal, ResumeProblem};
 use crate::io::atomic::write_atomic;
 use crate::io::trace::Counters;
+use crate::physics::model::Model;
 use crate::physics::observe::Observables;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -105,8 +108,10 @@ impl Checkpoint {
         write_atomic(&dir.join(FILE), text.as_bytes())
     }
 
-    /// Reads and checks the checkpoint of `dir` against its `scene.json` text.
-    pub fn read(dir: &Path, scene_text: &str, unknowns: usize) -> Result<Self, Error> {
+    /// Reads and checks the checkpoint of `dir` against its `scene.json` text and the
+    /// scene's model: its integrity, its scene, its length, and a physical state.
+    pub fn read(dir: &Path, scene_text: &str, model: &Model) -> Result<Self, Error> {
+        let unknowns = model.len();
         let path = dir.join(FILE);
         let refuse = |problem| {
             Error::Refused(Refusal::Resume(ResumeProblem::Checkpoint {
@@ -136,6 +141,9 @@ impl Checkpoint {
                 expected: unknowns,
             }));
         }
+        model
+            .thermo_pass(&c.y, &mut model.scratch())
+            .map_err(|e| refuse(CheckpointProblem::Unphysical(e)))?;
         Ok(c)
     }
 }
