@@ -292,6 +292,15 @@ pub enum SnapshotProblem {
         /// Where the scene puts it.
         expected: f64,
     },
+    /// A particle's state is not physical: `x` outside (0, 1), or `x` or `U` not finite.
+    State {
+        /// The particle.
+        particle: usize,
+        /// The column, `x` or `U`.
+        column: &'static str,
+        /// Its value.
+        value: f64,
+    },
     /// Its `T` column disagrees with `T(x, U)` of this scene's fluid.
     Temperature {
         /// The particle.
@@ -328,6 +337,20 @@ impl fmt::Display for SnapshotProblem {
                 }
             ),
             SnapshotProblem::Bad { line, column } => write!(f, "row {line}: bad `{column}`"),
+            SnapshotProblem::State {
+                particle,
+                column,
+                value,
+            } => write!(
+                f,
+                "particle {particle} has {column} = {}; allowed: {}",
+                fmt_f64(*value),
+                if *column == "x" {
+                    "a mass fraction in (0, 1)"
+                } else {
+                    "a finite energy"
+                }
+            ),
             SnapshotProblem::Index {
                 line,
                 index,
@@ -381,6 +404,13 @@ pub enum OutputOf {
 /// A request refused for a reason the user can change (exit status 2).
 #[derive(Debug)]
 pub enum Refusal {
+    /// The output directory (`--out`) cannot be created or written, or is not a directory.
+    OutputDir {
+        /// The directory.
+        dir: PathBuf,
+        /// What the system said.
+        error: std::io::Error,
+    },
     /// The output directory holds something already.
     OutputExists {
         /// The directory.
@@ -408,6 +438,11 @@ pub enum Refusal {
 impl fmt::Display for Refusal {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
+            Refusal::OutputDir { dir, error } => write!(
+                f,
+                "`--out` = {}: {error}; allowed: a directory demix can create and write",
+                dir.display()
+            ),
             Refusal::OutputExists { dir, of } => write!(
                 f,
                 "output directory {} exists and is not empty; choose another with --out, or {}",

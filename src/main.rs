@@ -8,7 +8,7 @@ use demix::app::summary::Derived;
 use demix::app::{reproduce, run, study};
 use demix::error::{Error, OutputOf, Refusal, SceneError};
 use demix::integrate::stability;
-use demix::io::atomic::write_atomic;
+use demix::io::atomic::{writable_dir, write_atomic};
 use demix::number::fmt_f64;
 use demix::physics::thermo::Fluid;
 use demix::scene::{self, ValidScene};
@@ -323,14 +323,15 @@ fn study_command(a: StudyArgs) -> Result<(), Error> {
         }
         .into());
     }
+    // Before the study: a directory that cannot be written is refused, not found out
+    // after the work is done.
+    writable_dir(&out)?;
     let quiet = a.quiet;
     let result = study::study(&sc, &opts, |what| {
         if !quiet {
             eprintln!("demix study: {what}");
         }
     })?;
-    std::fs::create_dir_all(&out)
-        .map_err(|e| Error::io(format!("creating {}", out.display()), e))?;
     write_atomic(&out.join("study.csv"), study::csv_text(&result).as_bytes())?;
     let title = format!(
         "{}: error at t = {} against CPU time",

@@ -832,6 +832,155 @@ fn init_snapshot_without_columns() {
     assert!(o.stderr.contains("no column `x`"), "stderr:\n{}", o.stderr);
 }
 
+/// A copy of `snap` with `column` of particle 5 (data row 6) set to `value`, or with its
+/// last two rows dropped when `column` is `None`.
+fn spoiled(snap: &Path, column: Option<&str>, value: &str) -> PathBuf {
+    let text = std::fs::read_to_string(snap).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    match column {
+        Some(c) => {
+            let k = lines[0].split(',').position(|h| h == c).unwrap();
+            let mut row: Vec<String> = lines[6].split(',').map(str::to_string).collect();
+            row[k] = value.to_string();
+            lines[6] = row.join(",");
+        }
+        None => lines.truncate(lines.len() - 2),
+    }
+    let p = snap.with_file_name(format!("spoiled_{}_{value}.csv", column.unwrap_or("rows")));
+    std::fs::write(&p, lines.join("\n") + "\n").unwrap();
+    p
+}
+
+#[test]
+fn init_snapshot_with_an_unphysical_or_non_finite_state() {
+    let dir = TempDir::new().unwrap();
+    let snap = snapshot_of(dir.path(), 8);
+    for (column, value, says) in [
+        (
+            "x",
+            "NaN",
+            "particle 5 has x = NaN; allowed: a mass fraction in (0, 1)",
+        ),
+        (
+            "x",
+            "inf",
+            "particle 5 has x = inf; allowed: a mass fraction in (0, 1)",
+        ),
+        (
+            "x",
+            "1.5",
+            "particle 5 has x = 1.5; allowed: a mass fraction in (0, 1)",
+        ),
+        (
+            "x",
+            "-0.1",
+            "particle 5 has x = -0.1; allowed: a mass fraction in (0, 1)",
+        ),
+        (
+            "U",
+            "NaN",
+            "particle 5 has U = NaN; allowed: a finite energy",
+        ),
+        (
+            "U",
+            "-inf",
+            "particle 5 has U = -inf; allowed: a finite energy",
+        ),
+    ] {
+        let bad = spoiled(&snap, Some(column), value);
+        let sub = dir.path().join(format!("run_{column}_{value}"));
+        std::fs::create_dir(&sub).unwrap();
+        let (o, out) = run_from(&sub, &bad);
+        assert_exit2(&o, &["reading snapshot", says]);
+        assert!(!out.exists(), "the refused run created its output dir");
+    }
+    let bad = spoiled(&snap, None, "");
+    let (o, out) = run_from(dir.path(), &bad);
+    assert_exit2(
+        &o,
+        &["it holds 62 particles, but the scene has 64 particles (particle 62 is missing)"],
+    );
+    assert!(!out.exists(), "the refused run created its output dir");
+}
+
+// ---------------------------------------------------------------------------------------
+// Output directories that cannot be used, and scenes that are empty or out of range.
+
+#[test]
+fn output_path_that_is_a_file_or_cannot_be_created() {
+    let dir = TempDir::new().unwrap();
+    let p = write_scene(dir.path(), &base_scene());
+    let file = dir.path().join("a_file");
+    std::fs::write(&file, "not a directory").unwrap();
+    let o = demix(&[
+        "run".as_ref(),
+        p.as_os_str(),
+        "--out".as_ref(),
+        file.as_os_str(),
+        "--quiet".as_ref(),
+    ]);
+    assert_exit2(
+        &o,
+        &[
+            "`--out` = ",
+            "a_file: a file is in the way, not a directory; allowed: a directory demix can \
+             create and write",
+        ],
+    );
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "not a directory");
+    // /proc takes no new directories, even from root.
+    let o = demix(&[
+        "run".as_ref(),
+        p.as_os_str(),
+        "--out".as_ref(),
+        "/proc/demix-out".as_ref(),
+        "--quiet".as_ref(),
+    ]);
+    assert_exit2(
+        &o,
+        &[
+            "`--out` = /proc/demix-out",
+            "allowed: a directory demix can create and write",
+        ],
+    );
+    let study_out = dir.path().join("a_file");
+    let o = demix(&[
+        "study".as_ref(),
+        p.as_os_str(),
+        "--out".as_ref(),
+        study_out.as_os_str(),
+        "--quiet".as_ref(),
+    ]);
+    assert_exit2(&o, &["a file is in the way, not a directory"]);
+}
+
+#[test]
+fn empty_scene_file() {
+    let dir = TempDir::new().unwrap();
+    let p = write_text(dir.path(), "");
+    let o = demix(&["check".as_ref(), p.as_os_str()]);
+    assert_exit2(
+        &o,
+        &["invalid scene: `scene` = (file); allowed: valid JSON (EOF while parsing a value"],
+    );
+}
+
+#[test]
+fn output_count_zero_or_absurd_and_an_empty_lattice() {
+    assert_refused(
+        &[("run.outputs", json!(0))],
+        &["`run.outputs` = 0; allowed: a count in 1..=1000000 or a list of times"],
+    );
+    assert_refused(
+        &[("run.outputs", json!(100_000_000_000u64))],
+        &["`run.outputs` = 100000000000; allowed: a count in 1..=1000000 or a list of times"],
+    );
+    assert_refused(
+        &[("lattice.particles_per_side", json!(0))],
+        &["`lattice.particles_per_side` = 0; allowed: an integer in 1..=4096 for dim 2"],
+    );
+}
+
 // ---------------------------------------------------------------------------------------
 // 7. Unknown built-in scene.
 

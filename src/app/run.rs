@@ -4,7 +4,7 @@ use crate::app::stepper::Interval;
 use crate::app::summary::{Derived, Summary};
 use crate::error::{Error, OutputOf, Refusal, ResumeProblem, SceneError};
 use crate::integrate::stability::{spectral_radius, Spectral};
-use crate::io::atomic::write_json;
+use crate::io::atomic::{writable_dir, write_json};
 use crate::io::checkpoint::{self, Checkpoint, History};
 use crate::io::picture::write_field_png;
 use crate::io::snapshot::{read_snapshot, write_snapshot_csv};
@@ -84,6 +84,16 @@ const OUTPUTS: &[&str] = &[
 
 /// Refuses a non-empty output directory unless `force`.
 fn refuse_existing(out: &Path, force: bool) -> Result<(), Error> {
+    if out.exists() && !out.is_dir() {
+        return Err(Refusal::OutputDir {
+            dir: out.to_path_buf(),
+            error: std::io::Error::new(
+                std::io::ErrorKind::AlreadyExists,
+                "a file is in the way, not a directory",
+            ),
+        }
+        .into());
+    }
     if out.exists() && !force {
         let non_empty = std::fs::read_dir(out)
             .map_err(|e| Error::io(format!("reading {}", out.display()), e))?
@@ -115,8 +125,7 @@ fn prepare_dir(out: &Path, force: bool) -> Result<(), Error> {
             r.map_err(|e| Error::io(format!("removing {}", p.display()), e))?;
         }
     }
-    std::fs::create_dir_all(out.join("snapshots"))
-        .map_err(|e| Error::io(format!("creating {}", out.display()), e))
+    writable_dir(&out.join("snapshots"))
 }
 
 /// The RK4 step of a run: the scene's `solver.dt`, refused above the stability limit

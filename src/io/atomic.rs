@@ -1,7 +1,7 @@
 //! Atomic writes: a file is written to a temporary name beside its target, synced, and
 //! renamed, so a reader never sees half of it.
 
-use crate::error::Error;
+use crate::error::{Error, Refusal};
 use std::io::Write;
 use std::path::Path;
 
@@ -23,4 +23,26 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
 pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), Error> {
     let text = serde_json::to_string_pretty(value).expect("demix's outputs serialise") + "\n";
     write_atomic(path, text.as_bytes())
+}
+
+/// Makes `dir` (and its parents) a directory demix can write into, or refuses it: a path
+/// that is a file, or one that cannot be created or written (a read-only mount, `/proc`).
+pub fn writable_dir(dir: &Path) -> Result<(), Error> {
+    let refuse = |error| Refusal::OutputDir {
+        dir: dir.to_path_buf(),
+        error,
+    };
+    if dir.exists() && !dir.is_dir() {
+        return Err(refuse(std::io::Error::new(
+            std::io::ErrorKind::AlreadyExists,
+            "a file is in the way, not a directory",
+        ))
+        .into());
+    }
+    std::fs::create_dir_all(dir).map_err(refuse)?;
+    // Creating a directory that exists succeeds on a read-only mount: probe a write.
+    let probe = dir.join(".demix-write-probe");
+    std::fs::write(&probe, b"").map_err(refuse)?;
+    std::fs::remove_file(&probe).map_err(refuse)?;
+    Ok(())
 }

@@ -138,6 +138,15 @@ fn read(path: &Path, lattice: &Lattice, fluid: &Fluid) -> Result<Vec<f64>, Snaps
                 });
             }
         }
+        let x_ok = x > 0.0 && x < 1.0;
+        if !(x_ok && u.is_finite()) {
+            let (column, value) = if x_ok { ("U", u) } else { ("x", x) };
+            return Err(SnapshotProblem::State {
+                particle: i,
+                column,
+                value,
+            });
+        }
         let t = number(cols.t, "T")?;
         let t_here = fluid.temperature(x, u);
         if !((t_here - t).abs() <= 1e-9 * t.abs().max(1e-300)) {
