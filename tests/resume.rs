@@ -155,6 +155,67 @@ fn rk4_interrupted_by_sigint_resumes_bit_identical() {
     }
 }
 
+/// `demix resume DIR` as a child process.
+fn start_resume(out: &Path) -> Child {
+    demix()
+        .arg("resume")
+        .arg(out)
+        .arg("--quiet")
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Interrupted while writing timed checkpoints (one every 10 ms of wall time, between
+/// outputs), then the resumed run interrupted again: the final trace and snapshots are
+/// still those of an uninterrupted run, bit for bit.
+#[test]
+fn interrupted_during_timed_checkpoints_and_again_after_resuming() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let mut args: Vec<&str> = RK4.to_vec();
+    args.extend([
+        "--set",
+        "run.checkpoint_seconds=0.01",
+        "--set",
+        "run.checkpoint_outputs=1000",
+    ]);
+    run_to_end(&args, &a);
+    let child = start(&args, &b);
+    wait_rows(&b, 6);
+    signal(&child, "-INT");
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let interrupted_at = rows(&b);
+    let again = start_resume(&b);
+    wait_rows(&b, interrupted_at + 6);
+    signal(&again, "-INT");
+    let o = again.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "the resumed run, interrupted: {err}"
+    );
+    assert!(err.contains("demix resume"), "{err}");
+    assert!(rows(&b) < 41, "interrupted again before the end");
+    let r = resume(&b);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(trace_without_timing(&a), trace_without_timing(&b));
+    for s in ["0000", "0010", "0020", "0030", "0040"] {
+        assert_eq!(
+            std::fs::read(a.join(format!("snapshots/{s}.csv"))).unwrap(),
+            std::fs::read(b.join(format!("snapshots/{s}.csv"))).unwrap(),
+            "snapshot {s}"
+        );
+    }
+}
+
 #[test]
 fn sigkill_loses_at_most_one_checkpoint_interval() {
     let dir = tempfile::TempDir::new().unwrap();
