@@ -6,6 +6,7 @@ use crate::error::{Error, Refusal, ResumeProblem};
 use crate::io::atomic::write_atomic;
 use crate::number::fmt_f64;
 use crate::physics::observe::Observables;
+use std::io::Write;
 use std::path::Path;
 
 /// Columns of `trace.csv`, in order.
@@ -39,11 +40,18 @@ pub const TRACE_COLUMNS: &[&str] = &[
     "last_order",
 ];
 
-/// The trace, kept in memory and rewritten atomically at every output so that the file on
-/// disk is always a whole CSV of the outputs so far.
+/// The trace. Its first write puts the whole CSV (header and any rows kept from a resumed
+/// run) in place atomically; every later write appends the new rows and syncs them, so an
+/// output costs the same however many came before. A row cut short by a crash lies after
+/// the rows the last checkpoint counts, and a resume drops it.
 #[derive(Debug)]
 pub struct Trace {
-    text: String,
+    /// Text not yet in the file: the whole trace before the first write, then new rows.
+    pending: String,
+    /// Data rows so far, in the file and pending.
+    rows: usize,
+    /// Whether the file holds the trace up to `pending`.
+    started: bool,
 }
 
 impl Default for Trace {
@@ -118,13 +126,15 @@ impl Trace {
     /// An empty trace with a heat column for each bath.
     pub fn new(baths: &[String]) -> Self {
         Trace {
-            text: trace_header(baths) + "\n",
+            pending: trace_header(baths) + "\n",
+            rows: 0,
+            started: false,
         }
     }
 
     /// Appends the row of time `t`; `heats` are the baths' heat so far.
     pub fn push(&mut self, t: f64, o: &Observables, c: &Counters, heats: &[f64]) {
-        let mut row = Row(&mut self.text);
+        let mut row = Row(&mut self.pending);
         // In the order of TRACE_COLUMNS.
         row.reals(&[t, o.entropy, o.energy, o.mass_a, o.t_mean, o.t_min, o.t_max]);
         row.reals(&[o.x_min, o.x_max, o.mu_min, o.mu_max, o.entropy_production]);
@@ -146,13 +156,14 @@ impl Trace {
         row.reals(&[c.last_step]);
         row.counts(&[c.last_order]);
         row.reals(heats);
-        self.text.pop(); // the last separator
-        self.text.push('\n');
+        self.pending.pop(); // the last separator
+        self.pending.push('\n');
+        self.rows += 1;
     }
 
     /// Data rows so far.
     pub fn rows(&self) -> usize {
-        self.text.lines().count() - 1
+        self.rows
     }
 
     /// The header and the first `rows` data rows of the trace at `path` (rows written after
@@ -180,15 +191,31 @@ impl Trace {
         }
         let mut t = Trace::new(baths);
         for l in kept {
-            t.text.push_str(l);
-            t.text.push('\n');
+            t.pending.push_str(l);
+            t.pending.push('\n');
         }
+        t.rows = rows;
         Ok(t)
     }
 
-    /// Writes the whole trace to `path`.
-    pub fn write(&self, path: &Path) -> Result<(), Error> {
-        write_atomic(path, self.text.as_bytes())
+    /// Brings the file at `path` up to date: the whole trace atomically the first time, then
+    /// the rows pushed since, appended and synced.
+    pub fn write(&mut self, path: &Path) -> Result<(), Error> {
+        if self.started {
+            let what = || format!("appending to {}", path.display());
+            let mut f = std::fs::OpenOptions::new()
+                .append(true)
+                .open(path)
+                .map_err(|e| Error::io(what(), e))?;
+            f.write_all(self.pending.as_bytes())
+                .map_err(|e| Error::io(what(), e))?;
+            f.sync_data().map_err(|e| Error::io(what(), e))?;
+        } else {
+            write_atomic(path, self.pending.as_bytes())?;
+            self.started = true;
+        }
+        self.pending.clear();
+        Ok(())
     }
 }
 

@@ -1,0 +1,35 @@
+//! The cost of one output's trace row (push, append, sync) after 10^2 and after 10^5
+//! earlier outputs: `cargo bench --bench outputs`. The trace is appended, not rewritten, so
+//! the two agree (with a rewrite the second would be about a thousand times the first).
+
+use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
+use demix::io::trace::{Counters, Trace};
+use demix::physics::observe::Observables;
+
+fn trace_row(c: &mut Criterion) {
+    let mut g = c.benchmark_group("trace_output");
+    g.sample_size(20);
+    for before in [100usize, 100_000] {
+        let dir = tempfile::TempDir::new().expect("temporary directory");
+        let path = dir.path().join("trace.csv");
+        let mut trace = Trace::new(&[]);
+        let o = Observables::default();
+        let k = Counters::default();
+        for i in 0..before {
+            trace.push(i as f64, &o, &k, &[]);
+        }
+        trace.write(&path).expect("first write");
+        let mut t = before as f64;
+        g.bench_with_input(BenchmarkId::from_parameter(before), &before, |b, _| {
+            b.iter(|| {
+                t += 1.0;
+                trace.push(black_box(t), &o, &k, &[]);
+                trace.write(&path).expect("append");
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, trace_row);
+criterion_main!(benches);
