@@ -137,6 +137,45 @@ fn jacobian_with_surface_tension_and_soret() {
 }
 
 #[test]
+fn jacobian_of_an_asymmetric_fluid_with_every_term() {
+    // alpha != 1, delta != 0 off x = 1/2: eps and its derivative, and the x-U coupling of
+    // every block, are non-zero.
+    check(
+        &[
+            "lattice.particles_per_side=12",
+            "lattice.box=67.5",
+            "fluid.alpha=1.3",
+            "fluid.delta=0.2",
+            "initial.mass_fraction=0.35",
+            "initial.temperature=0.9",
+            "surface_tension=0.6",
+            "transport.soret=0.03",
+        ],
+        true,
+    );
+}
+
+#[test]
+fn jacobian_in_3d() {
+    // 6^3: the 80-neighbour stencil, and with surface tension a 2h reach that wraps.
+    for (q, reach_2h) in [("0", false), ("0.5", true)] {
+        check(
+            &[
+                "lattice.dim=3",
+                "lattice.particles_per_side=6",
+                "lattice.box=33.75",
+                "fluid.alpha=0.8",
+                "fluid.delta=-0.3",
+                "initial.mass_fraction=0.6",
+                &format!("surface_tension={q}"),
+                "transport.soret=0.02",
+            ],
+            reach_2h,
+        );
+    }
+}
+
+#[test]
 fn pattern_sizes() {
     let m0 = scene(&[]).model();
     let p0 = Pattern::new(&m0);
