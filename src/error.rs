@@ -404,6 +404,17 @@ pub enum OutputOf {
 /// A request refused for a reason the user can change (exit status 2).
 #[derive(Debug)]
 pub enum Refusal {
+    /// Even a lower bound of the memory the scene needs exceeds what the machine has.
+    TooBig {
+        /// The estimate, in bytes.
+        needs: u64,
+        /// Available memory, in bytes.
+        available: u64,
+        /// Particles of the scene.
+        particles: u64,
+        /// Neighbours per particle.
+        neighbours: u64,
+    },
     /// The output directory (`--out`) cannot be created or written, or is not a directory.
     OutputDir {
         /// The directory.
@@ -438,6 +449,20 @@ pub enum Refusal {
 impl fmt::Display for Refusal {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
+            Refusal::TooBig {
+                needs,
+                available,
+                particles,
+                neighbours,
+            } => write!(
+                f,
+                "the scene needs at least {:.1} GB of memory ({particles} particles with \
+                 {neighbours} neighbours each; `demix check` itemises it) and this machine \
+                 has {:.1} GB available; allowed: a scene that fits (fewer particles, a smaller \
+                 lattice.overlap, or solver.linear = gmres_fft)",
+                *needs as f64 / 1e9,
+                *available as f64 / 1e9
+            ),
             Refusal::OutputDir { dir, error } => write!(
                 f,
                 "`--out` = {}: {error}; allowed: a directory demix can create and write",

@@ -4,6 +4,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use clap::{Args, Parser, Subcommand};
+use demix::app::memory::MemoryEstimate;
 use demix::app::summary::Derived;
 use demix::app::{reproduce, run, study};
 use demix::error::{Error, OutputOf, Refusal, SceneError};
@@ -256,6 +257,7 @@ fn resume_command(dir: &Path, quiet: bool) -> Result<(), Error> {
 
 fn check_command(a: &SceneArgs) -> Result<(), Error> {
     let sc = a.load()?;
+    MemoryEstimate::of(&sc).refuse_if_too_big()?;
     let model = sc.model();
     let y = run::start_state(&sc, &model, None)?;
     let sp =
@@ -307,6 +309,7 @@ fn study_options(a: &StudyArgs) -> Result<study::StudyOptions, Error> {
 
 fn study_command(a: StudyArgs) -> Result<(), Error> {
     let sc = a.output.scene.load()?;
+    MemoryEstimate::of(&sc).refuse_if_too_big()?;
     let out = a
         .output
         .out

@@ -954,6 +954,54 @@ fn output_path_that_is_a_file_or_cannot_be_created() {
     assert_exit2(&o, &["a file is in the way, not a directory"]);
 }
 
+/// A lattice far too big for this machine (256^3 particles at overlap 5: 484
+/// neighbours each) is refused up front with its memory estimate, by `check` and by `run`,
+/// before anything is allocated or written.
+#[test]
+fn a_scene_too_big_for_the_machine_is_refused_with_its_estimate() {
+    let dir = TempDir::new().unwrap();
+    let mut s = base_scene();
+    set(&mut s, "lattice.dim", json!(3));
+    set(&mut s, "lattice.particles_per_side", json!(256));
+    set(&mut s, "lattice.box", json!(1440));
+    set(&mut s, "lattice.overlap", json!(5));
+    let p = write_scene(dir.path(), &s);
+    let o = demix(&["check".as_ref(), p.as_os_str()]);
+    assert_exit2(
+        &o,
+        &[
+            "the scene needs at least ",
+            "GB of memory (16777216 particles with 484 neighbours each",
+            "allowed: a scene that fits",
+        ],
+    );
+    let out = dir.path().join("out");
+    let o = demix(&[
+        "run".as_ref(),
+        p.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+    ]);
+    assert_exit2(&o, &["the scene needs at least "]);
+    assert!(!out.exists(), "the refused run created its output dir");
+}
+
+/// `demix check` itemises the estimate, and the parts add up to the total.
+#[test]
+fn check_prints_the_memory_estimate() {
+    let o = check(&base_scene(), &[]);
+    assert_success(&o);
+    let d: Derived = serde_json::from_str(&o.stdout).unwrap();
+    let m = d.memory_estimate.expect("an estimate");
+    assert_eq!((m.particles, m.neighbours), (64, 20));
+    assert_eq!(
+        m.total_bytes,
+        m.model_bytes + m.integrator_bytes + m.newton_bytes
+    );
+    assert!(m.total_bytes >= 64 * 176, "{m:?}");
+}
+
 #[test]
 fn empty_scene_file() {
     let dir = TempDir::new().unwrap();

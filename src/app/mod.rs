@@ -1,5 +1,6 @@
 //! What the command line runs: a run, the accuracy study and the paper's reproduction.
 
+pub mod memory;
 pub mod reproduce;
 pub mod run;
 pub mod scaling;

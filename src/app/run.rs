@@ -1,5 +1,6 @@
 //! A run: from a validated scene to its output directory.
 
+use crate::app::memory::MemoryEstimate;
 use crate::app::stepper::Interval;
 use crate::app::summary::{Derived, Summary};
 use crate::error::{Error, OutputOf, Refusal, ResumeProblem, SceneError};
@@ -165,6 +166,7 @@ fn rk4_step(scene: &ValidScene, spectral: &Spectral, opts: &RunOptions) -> Resul
 /// Runs a scene, writing every output into `opts.out`. Returns the summary.
 pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
     refuse_existing(&opts.out, opts.force)?;
+    MemoryEstimate::of(&scene).refuse_if_too_big()?;
     let model = scene.model();
     let y = start_state(&scene, &model, opts.init.as_deref())?;
     let spectral = spectral_radius(&model, &y, POWER_ITERATIONS).map_err(Refusal::Stability)?;
@@ -220,6 +222,7 @@ pub fn resume(
         })
     })?;
     let scene = crate::scene::parse(&scene_text, &[])?.validate()?;
+    MemoryEstimate::of(&scene).refuse_if_too_big()?;
     let model = scene.model();
     let cp = Checkpoint::read(dir, &scene_text, &model)?;
     if cp.next_output > scene.output_times().len() {

@@ -2,6 +2,7 @@
 //! typed records that are written and read back with serde. The keys are the files'
 //! keys; a record read back refuses keys it does not know.
 
+use crate::app::memory::MemoryEstimate;
 use crate::integrate::implicit::{Algebra, Timing};
 use crate::integrate::stability::{LatticeSpectrum, Spectral};
 use crate::io::checkpoint::History;
@@ -74,6 +75,9 @@ pub struct BathInfo {
 pub struct Derived {
     /// Scene name.
     pub name: String,
+    /// A lower bound of the run's peak memory, by part, for its solver settings.
+    #[serde(default)]
+    pub memory_estimate: Option<MemoryEstimate>,
     /// Dimension.
     pub dim: usize,
     /// Particles.
@@ -152,6 +156,7 @@ impl Derived {
         let sum_vf: f64 = g.f_sum() * vol;
         Derived {
             name: s.name.clone(),
+            memory_estimate: Some(MemoryEstimate::of(scene)),
             dim: lat.dim,
             particles: lat.len(),
             molecules_per_particle: fl.n_mol(),
