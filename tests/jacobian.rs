@@ -248,3 +248,90 @@ fn jacobian_with_penalty_baths() {
         true,
     );
 }
+
+/// IDA's iteration matrix `dF/dy + c_j dF/dy'` of the residual form with fixed baths (the
+/// held particles' energy rows are `T(x_i, U_i) - T*`, each bath's heat row books what the
+/// constraint puts in) against central differences of the residual in `y` and in `y'`, on
+/// an asymmetric fluid with surface tension and Soret terms.
+#[test]
+fn ida_iteration_matrix_against_finite_differences() {
+    use demix::integrate::implicit::DaeModel;
+    use demix::sundials::DaeProblem;
+    let bath = r#"baths=[{"name": "cold", "shape": {"line": {"orientation": "horizontal", "at": 0}}, "temperature": 0.5, "mode": "fixed"}, {"name": "spot", "shape": {"disk": {"center": [33.75, 33.75], "radius": 6}}, "temperature": 1.2, "mode": "fixed"}]"#;
+    let sc = scene(&[
+        "lattice.particles_per_side=12",
+        "lattice.box=67.5",
+        "fluid.alpha=1.3",
+        "fluid.delta=0.2",
+        "surface_tension=0.6",
+        "transport.soret=0.03",
+        bath,
+    ]);
+    let model = sc.model();
+    assert_eq!(model.baths().iter().filter(|b| b.fixed).count(), 2);
+    let mut dae = DaeModel::new(model.clone()).expect("the residual form");
+    let (cp, ri) = (
+        dae.pattern().col_ptr().to_vec(),
+        dae.pattern().row_idx().to_vec(),
+    );
+    let n = model.len();
+    let y = random_state(&model, 7);
+    let mut rng = SplitMix64::new(11);
+    let yp: Vec<f64> = (0..n)
+        .map(|k| 1e-3 * rng.symmetric() * if k % 2 == 0 { 1.0 } else { 10.0 })
+        .collect();
+    for cj in [0.5, 40.0] {
+        let mut vals = vec![0.0; ri.len()];
+        let flow = dae.iteration_matrix(0.0, cj, &y, &yp, &mut vals);
+        assert_eq!(format!("{flow:?}"), "Ok");
+        let mut an = vec![vec![0.0; n]; n];
+        let mut present = vec![vec![false; n]; n];
+        for c in 0..n {
+            for k in cp[c]..cp[c + 1] {
+                an[ri[k]][c] = vals[k];
+                present[ri[k]][c] = true;
+            }
+        }
+        let mut res = |y: &[f64], yp: &[f64]| {
+            let mut r = vec![0.0; n];
+            let flow = dae.residual(0.0, y, yp, &mut r);
+            assert_eq!(format!("{flow:?}"), "Ok");
+            r
+        };
+        for c in 0..n {
+            let h = if c % 2 == 0 {
+                1e-6
+            } else {
+                1e-6 * model.fluid().n_mol()
+            };
+            let (mut a, mut b) = (y.clone(), y.clone());
+            a[c] += h;
+            b[c] -= h;
+            let (ra, rb) = (res(&a, &yp), res(&b, &yp));
+            let (mut pa, mut pb) = (yp.clone(), yp.clone());
+            pa[c] += h;
+            pb[c] -= h;
+            let (qa, qb) = (res(&y, &pa), res(&y, &pb));
+            let fd: Vec<f64> = (0..n)
+                .map(|r| (ra[r] - rb[r]) / (2.0 * h) + cj * (qa[r] - qb[r]) / (2.0 * h))
+                .collect();
+            let scale = fd.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(scale > 0.0, "column {c} is empty");
+            for r in 0..n {
+                let err = (an[r][c] - fd[r]).abs() / scale;
+                assert!(
+                    err < 1e-6,
+                    "cj {cj}: M[{r}][{c}] = {} against {} (rel. {err:e})",
+                    an[r][c],
+                    fd[r]
+                );
+                if !present[r][c] {
+                    assert!(
+                        fd[r].abs() < 1e-9 * scale,
+                        "entry ({r}, {c}) outside the pattern"
+                    );
+                }
+            }
+        }
+    }
+}
