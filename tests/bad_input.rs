@@ -121,6 +121,17 @@ fn write_scene(dir: &Path, scene: &Value) -> PathBuf {
     write_text(dir, &serde_json::to_string_pretty(scene).unwrap())
 }
 
+/// `demix run SCENE --out OUT --quiet`.
+fn run_into(scene: &Path, out: &Path) -> Outcome {
+    demix(&[
+        "run".as_ref(),
+        scene.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+    ])
+}
+
 /// `demix check` on `scene`.
 fn check(scene: &Value, extra: &[&str]) -> Outcome {
     let dir = TempDir::new().unwrap();
@@ -549,13 +560,7 @@ fn invalid_scene_refused_by_run_before_any_output() {
     set(&mut s, "fluid.density", json!(1.2));
     let p = write_scene(dir.path(), &s);
     let out = dir.path().join("out");
-    let o = demix(&[
-        "run".as_ref(),
-        p.as_os_str(),
-        "--out".as_ref(),
-        out.as_os_str(),
-        "--quiet".as_ref(),
-    ]);
+    let o = run_into(&p, &out);
     assert_exit2(&o, &["`fluid.density` = 1.2;"]);
     assert!(!out.exists(), "an invalid scene created its output dir");
 }
@@ -732,13 +737,7 @@ fn snapshot_of(dir: &Path, n: usize) -> PathBuf {
     std::fs::create_dir(&sub).unwrap();
     let p = write_scene(&sub, &s);
     let out = sub.join("out");
-    let o = demix(&[
-        "run".as_ref(),
-        p.as_os_str(),
-        "--out".as_ref(),
-        out.as_os_str(),
-        "--quiet".as_ref(),
-    ]);
+    let o = run_into(&p, &out);
     assert_success(&o);
     let snap = out.join("snapshots").join("0002.csv");
     assert!(snap.is_file(), "no final snapshot at {snap:?}");
@@ -912,13 +911,7 @@ fn output_path_that_is_a_file_or_cannot_be_created() {
     let p = write_scene(dir.path(), &base_scene());
     let file = dir.path().join("a_file");
     std::fs::write(&file, "not a directory").unwrap();
-    let o = demix(&[
-        "run".as_ref(),
-        p.as_os_str(),
-        "--out".as_ref(),
-        file.as_os_str(),
-        "--quiet".as_ref(),
-    ]);
+    let o = run_into(&p, &file);
     assert_exit2(
         &o,
         &[
@@ -976,13 +969,7 @@ fn a_scene_too_big_for_the_machine_is_refused_with_its_estimate() {
         ],
     );
     let out = dir.path().join("out");
-    let o = demix(&[
-        "run".as_ref(),
-        p.as_os_str(),
-        "--out".as_ref(),
-        out.as_os_str(),
-        "--quiet".as_ref(),
-    ]);
+    let o = run_into(&p, &out);
     assert_exit2(&o, &["the scene needs at least "]);
     assert!(!out.exists(), "the refused run created its output dir");
 }

@@ -35,6 +35,50 @@ fn dense(p: &Pattern, v: &[f64]) -> Vec<Vec<f64>> {
     a
 }
 
+/// Which entries of the `n x n` matrix the pattern holds.
+fn present(p: &Pattern) -> Vec<Vec<bool>> {
+    let n = p.dim();
+    let mut m = vec![vec![false; n]; n];
+    for c in 0..n {
+        for k in p.col_ptr()[c]..p.col_ptr()[c + 1] {
+            m[p.row_idx()[k]][c] = true;
+        }
+    }
+    m
+}
+
+/// The difference step of unknown `c`: x is O(1), U is O(N0).
+fn step(model: &Model, c: usize) -> f64 {
+    if c % 2 == 0 {
+        1e-6
+    } else {
+        1e-6 * model.fluid().n_mol()
+    }
+}
+
+/// Column `c` of the analytic matrix `an` against its central differences `fd`: every
+/// entry within 1e-6 of the column's largest difference, nothing outside the pattern.
+#[track_caller]
+fn assert_column(an: &[Vec<f64>], inside: &[Vec<bool>], c: usize, fd: &[f64], what: &str) {
+    let scale = fd.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(scale > 0.0, "{what}: column {c} is empty");
+    for r in 0..fd.len() {
+        let err = (an[r][c] - fd[r]).abs() / scale;
+        assert!(
+            err < 1e-6,
+            "{what}: [{r}][{c}] = {} against {} (rel. {err:e})",
+            an[r][c],
+            fd[r]
+        );
+        if !inside[r][c] {
+            assert!(
+                fd[r].abs() < 1e-9 * scale,
+                "{what}: entry ({r}, {c}) outside the pattern"
+            );
+        }
+    }
+}
+
 fn check(overrides: &[&str], expect_2h: bool) {
     let sc = scene(overrides);
     let model = sc.model();
@@ -42,6 +86,7 @@ fn check(overrides: &[&str], expect_2h: bool) {
     assert_eq!(pat.reaches_2h(), expect_2h);
     let mut s = JacScratch::new(&model, &pat);
     let mut vals = vec![0.0; pat.nnz()];
+    let inside = present(&pat);
     for seed in 1..=3 {
         let y = random_state(&model, seed);
         model.jacobian(&y, &pat, &mut vals, &mut s).unwrap();
@@ -49,46 +94,26 @@ fn check(overrides: &[&str], expect_2h: bool) {
         let n = model.len();
         let mut sc = model.scratch();
         let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
-        let mut present = vec![vec![false; n]; n];
         for c in 0..n {
-            for k in pat.col_ptr()[c]..pat.col_ptr()[c + 1] {
-                present[pat.row_idx()[k]][c] = true;
-            }
-        }
-        for c in 0..n {
-            let h = if c % 2 == 0 {
-                1e-6
-            } else {
-                1e-6 * model.fluid().n_mol()
-            };
+            let h = step(&model, c);
             let (mut yp, mut ym) = (y.clone(), y.clone());
             yp[c] += h;
             ym[c] -= h;
             model.rhs(&yp, &mut fp, &mut sc).unwrap();
             model.rhs(&ym, &mut fm, &mut sc).unwrap();
             let fd: Vec<f64> = (0..n).map(|r| (fp[r] - fm[r]) / (2.0 * h)).collect();
-            let scale = fd.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             if c >= model.state_len() {
                 // Nothing depends on a bath's heat: its column is empty, analytic and FD.
-                assert!(scale == 0.0 && (0..n).all(|r| an[r][c] == 0.0));
+                assert!(fd.iter().all(|v| *v == 0.0) && (0..n).all(|r| an[r][c] == 0.0));
                 continue;
             }
-            assert!(scale > 0.0);
-            for r in 0..n {
-                let err = (an[r][c] - fd[r]).abs() / scale;
-                assert!(
-                    err < 1e-6,
-                    "{overrides:?} seed {seed}: J[{r}][{c}] = {} against {} (rel. {err:e})",
-                    an[r][c],
-                    fd[r]
-                );
-                if !present[r][c] {
-                    assert!(
-                        fd[r].abs() < 1e-9 * scale,
-                        "entry ({r}, {c}) outside the pattern"
-                    );
-                }
-            }
+            assert_column(
+                &an,
+                &inside,
+                c,
+                &fd,
+                &format!("{overrides:?} seed {seed}: J"),
+            );
         }
     }
 }
@@ -270,10 +295,8 @@ fn ida_iteration_matrix_against_finite_differences() {
     let model = sc.model();
     assert_eq!(model.baths().iter().filter(|b| b.fixed).count(), 2);
     let mut dae = DaeModel::new(model.clone()).expect("the residual form");
-    let (cp, ri) = (
-        dae.pattern().col_ptr().to_vec(),
-        dae.pattern().row_idx().to_vec(),
-    );
+    let pat = dae.pattern().clone();
+    let inside = present(&pat);
     let n = model.len();
     let y = random_state(&model, 7);
     let mut rng = SplitMix64::new(11);
@@ -281,17 +304,10 @@ fn ida_iteration_matrix_against_finite_differences() {
         .map(|k| 1e-3 * rng.symmetric() * if k % 2 == 0 { 1.0 } else { 10.0 })
         .collect();
     for cj in [0.5, 40.0] {
-        let mut vals = vec![0.0; ri.len()];
+        let mut vals = vec![0.0; pat.nnz()];
         let flow = dae.iteration_matrix(0.0, cj, &y, &yp, &mut vals);
         assert_eq!(format!("{flow:?}"), "Ok");
-        let mut an = vec![vec![0.0; n]; n];
-        let mut present = vec![vec![false; n]; n];
-        for c in 0..n {
-            for k in cp[c]..cp[c + 1] {
-                an[ri[k]][c] = vals[k];
-                present[ri[k]][c] = true;
-            }
-        }
+        let an = dense(&pat, &vals);
         let mut res = |y: &[f64], yp: &[f64]| {
             let mut r = vec![0.0; n];
             let flow = dae.residual(0.0, y, yp, &mut r);
@@ -299,11 +315,7 @@ fn ida_iteration_matrix_against_finite_differences() {
             r
         };
         for c in 0..n {
-            let h = if c % 2 == 0 {
-                1e-6
-            } else {
-                1e-6 * model.fluid().n_mol()
-            };
+            let h = step(&model, c);
             let (mut a, mut b) = (y.clone(), y.clone());
             a[c] += h;
             b[c] -= h;
@@ -315,23 +327,7 @@ fn ida_iteration_matrix_against_finite_differences() {
             let fd: Vec<f64> = (0..n)
                 .map(|r| (ra[r] - rb[r]) / (2.0 * h) + cj * (qa[r] - qb[r]) / (2.0 * h))
                 .collect();
-            let scale = fd.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            assert!(scale > 0.0, "column {c} is empty");
-            for r in 0..n {
-                let err = (an[r][c] - fd[r]).abs() / scale;
-                assert!(
-                    err < 1e-6,
-                    "cj {cj}: M[{r}][{c}] = {} against {} (rel. {err:e})",
-                    an[r][c],
-                    fd[r]
-                );
-                if !present[r][c] {
-                    assert!(
-                        fd[r].abs() < 1e-9 * scale,
-                        "entry ({r}, {c}) outside the pattern"
-                    );
-                }
-            }
+            assert_column(&an, &inside, c, &fd, &format!("cj {cj}: M"));
         }
     }
 }

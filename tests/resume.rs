@@ -122,6 +122,34 @@ fn files(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
     m
 }
 
+/// Sends `sig` to `child` and waits: it must checkpoint and exit with status 130. Its
+/// stderr.
+fn interrupt(child: Child, sig: &str) -> String {
+    signal(&child, sig);
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    err
+}
+
+/// Resumes `b` to its end; its trace and snapshots must be `a`'s, bit for bit.
+fn resume_to_end_identical(a: &Path, b: &Path) {
+    let r = resume(b);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(
+        trace_without_timing(a),
+        trace_without_timing(b),
+        "no duplicate, no missing row"
+    );
+    for s in ["0000", "0010", "0020", "0030", "0040"] {
+        assert_eq!(
+            std::fs::read(a.join(format!("snapshots/{s}.csv"))).unwrap(),
+            std::fs::read(b.join(format!("snapshots/{s}.csv"))).unwrap(),
+            "snapshot {s}"
+        );
+    }
+}
+
 #[test]
 fn rk4_interrupted_by_sigint_resumes_bit_identical() {
     let dir = tempfile::TempDir::new().unwrap();
@@ -129,30 +157,10 @@ fn rk4_interrupted_by_sigint_resumes_bit_identical() {
     run_to_end(RK4, &a);
     let child = start(RK4, &b);
     wait_rows(&b, 8);
-    signal(&child, "-INT");
-    let o = child.wait_with_output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(130), "{err}");
+    let err = interrupt(child, "-INT");
     assert!(err.contains("demix resume"), "{err}");
     assert!(rows(&b) < 41, "interrupted before the end");
-    let r = resume(&b);
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    assert_eq!(
-        trace_without_timing(&a),
-        trace_without_timing(&b),
-        "no duplicate, no missing row"
-    );
-    for s in ["0000", "0010", "0020", "0030", "0040"] {
-        let (fa, fb) = (
-            a.join(format!("snapshots/{s}.csv")),
-            b.join(format!("snapshots/{s}.csv")),
-        );
-        assert_eq!(
-            std::fs::read(fa).unwrap(),
-            std::fs::read(fb).unwrap(),
-            "snapshot {s}"
-        );
-    }
+    resume_to_end_identical(&a, &b);
 }
 
 /// `demix resume DIR` as a child process.
@@ -183,37 +191,14 @@ fn interrupted_during_timed_checkpoints_and_again_after_resuming() {
     run_to_end(&args, &a);
     let child = start(&args, &b);
     wait_rows(&b, 6);
-    signal(&child, "-INT");
-    let o = child.wait_with_output().unwrap();
-    assert_eq!(
-        o.status.code(),
-        Some(130),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    interrupt(child, "-INT");
     let interrupted_at = rows(&b);
     let again = start_resume(&b);
     wait_rows(&b, interrupted_at + 6);
-    signal(&again, "-INT");
-    let o = again.wait_with_output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(
-        o.status.code(),
-        Some(130),
-        "the resumed run, interrupted: {err}"
-    );
+    let err = interrupt(again, "-INT");
     assert!(err.contains("demix resume"), "{err}");
     assert!(rows(&b) < 41, "interrupted again before the end");
-    let r = resume(&b);
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    assert_eq!(trace_without_timing(&a), trace_without_timing(&b));
-    for s in ["0000", "0010", "0020", "0030", "0040"] {
-        assert_eq!(
-            std::fs::read(a.join(format!("snapshots/{s}.csv"))).unwrap(),
-            std::fs::read(b.join(format!("snapshots/{s}.csv"))).unwrap(),
-            "snapshot {s}"
-        );
-    }
+    resume_to_end_identical(&a, &b);
 }
 
 #[test]
@@ -260,14 +245,7 @@ fn cvode_resumed_by_sigterm_agrees_within_tolerance() {
     run_to_end(args, &a);
     let child = start(args, &b);
     wait_rows(&b, 30);
-    signal(&child, "-TERM");
-    let o = child.wait_with_output().unwrap();
-    assert_eq!(
-        o.status.code(),
-        Some(130),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    interrupt(child, "-TERM");
     let r = resume(&b);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let ta = trace_without_timing(&a);
@@ -384,14 +362,7 @@ fn ida_resumed_agrees_within_tolerance() {
     );
     let child = start(args, &b);
     wait_rows(&b, 40);
-    signal(&child, "-INT");
-    let o = child.wait_with_output().unwrap();
-    assert_eq!(
-        o.status.code(),
-        Some(130),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    interrupt(child, "-INT");
     let r = resume(&b);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     assert_eq!(

@@ -5,7 +5,7 @@ use crate::app::stepper::Interval;
 use crate::app::summary::{Derived, Summary};
 use crate::error::{Error, OutputOf, Refusal, ResumeProblem, SceneError};
 use crate::integrate::stability::{spectral_radius, Spectral};
-use crate::io::atomic::{writable_dir, write_json};
+use crate::io::atomic::{refuse_non_directory, writable_dir, write_json};
 use crate::io::checkpoint::{self, Checkpoint, History};
 use crate::io::picture::write_field_png;
 use crate::io::snapshot::{read_snapshot, write_snapshot_csv};
@@ -85,16 +85,7 @@ const OUTPUTS: &[&str] = &[
 
 /// Refuses a non-empty output directory unless `force`.
 fn refuse_existing(out: &Path, force: bool) -> Result<(), Error> {
-    if out.exists() && !out.is_dir() {
-        return Err(Refusal::OutputDir {
-            dir: out.to_path_buf(),
-            error: std::io::Error::new(
-                std::io::ErrorKind::AlreadyExists,
-                "a file is in the way, not a directory",
-            ),
-        }
-        .into());
-    }
+    refuse_non_directory(out)?;
     if out.exists() && !force {
         let non_empty = std::fs::read_dir(out)
             .map_err(|e| Error::io(format!("reading {}", out.display()), e))?

@@ -28,21 +28,30 @@ pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), Err
 /// Makes `dir` (and its parents) a directory demix can write into, or refuses it: a path
 /// that is a file, or one that cannot be created or written (a read-only mount, `/proc`).
 pub fn writable_dir(dir: &Path) -> Result<(), Error> {
+    refuse_non_directory(dir)?;
     let refuse = |error| Refusal::OutputDir {
         dir: dir.to_path_buf(),
         error,
     };
-    if dir.exists() && !dir.is_dir() {
-        return Err(refuse(std::io::Error::new(
-            std::io::ErrorKind::AlreadyExists,
-            "a file is in the way, not a directory",
-        ))
-        .into());
-    }
     std::fs::create_dir_all(dir).map_err(refuse)?;
     // Creating a directory that exists succeeds on a read-only mount: probe a write.
     let probe = dir.join(".demix-write-probe");
     std::fs::write(&probe, b"").map_err(refuse)?;
     std::fs::remove_file(&probe).map_err(refuse)?;
+    Ok(())
+}
+
+/// Refuses an output path that exists but is not a directory (a file is in the way).
+pub fn refuse_non_directory(dir: &Path) -> Result<(), Error> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(Refusal::OutputDir {
+            dir: dir.to_path_buf(),
+            error: std::io::Error::new(
+                std::io::ErrorKind::AlreadyExists,
+                "a file is in the way, not a directory",
+            ),
+        }
+        .into());
+    }
     Ok(())
 }
