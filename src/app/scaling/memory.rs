@@ -1,14 +1,14 @@
 //! Memory per particle, measured from production runs: a child `demix run` of a bench
-//! lattice, its peak resident set (`VmHWM` of `/proc/<pid>/status`, read until it exits),
+//! lattice, its peak resident set (measured by `app::child`),
 //! at two sizes; the difference over the difference in particles is the memory per
 //! particle, free of the executable's fixed overhead.
 
 use super::Lat;
-use crate::error::{Error, ReportProblem};
+use crate::app::child::run_measured;
+use crate::error::Error;
 use crate::scene::LinearSpec;
 use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::Duration;
+use std::process::Command;
 
 /// One measured pair of runs.
 #[derive(Clone, Debug)]
@@ -51,14 +51,6 @@ fn cases(quick: bool) -> Vec<(LinearSpec, Lat, Lat)> {
     v
 }
 
-/// `VmHWM` of process `pid`, bytes, while it runs.
-fn peak_of(pid: u32) -> Option<f64> {
-    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024.0)
-}
-
 /// Runs `demix run` on `lat` with `linear` into `scratch`; its peak resident set, bytes.
 fn peak_rss(demix: &Path, lat: Lat, linear: LinearSpec, scratch: &Path) -> Result<f64, Error> {
     let dir = scratch.join(format!("{}-{}-{}", lat.pattern(), lat.n, linear.name()));
@@ -69,27 +61,7 @@ fn peak_rss(demix: &Path, lat: Lat, linear: LinearSpec, scratch: &Path) -> Resul
         cmd.args(["--set", &o]);
     }
     let what = format!("running {} for {}", demix.display(), lat.id(linear.name()));
-    let mut child = cmd
-        .stdout(Stdio::null())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .map_err(|e| Error::io(what.clone(), e))?;
-    let mut peak = 0.0f64;
-    let status = loop {
-        if let Some(status) = child.try_wait().map_err(|e| Error::io(what.clone(), e))? {
-            break status;
-        }
-        peak = peak.max(peak_of(child.id()).unwrap_or(0.0));
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    if !status.success() || peak == 0.0 {
-        return Err(Error::Report(ReportProblem::Probe {
-            what,
-            status: status.to_string(),
-            peak,
-        }));
-    }
-    Ok(peak)
+    Ok(run_measured(cmd, &what)?.peak_bytes)
 }
 
 /// Measures every case; the child runs' outputs go to a temporary directory, removed after.
