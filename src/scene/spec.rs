@@ -376,6 +376,25 @@ pub enum Orientation {
     Vertical,
 }
 
+impl BathShape {
+    /// The same region in a box `factor` times as large: every position and length in box
+    /// units multiplied (a line's width, in particles, is kept).
+    pub fn scale(&mut self, factor: f64) {
+        match self {
+            BathShape::Line { at, .. } => *at *= factor,
+            BathShape::Point { position } => position.iter_mut().for_each(|c| *c *= factor),
+            BathShape::Box { min, max } => min
+                .iter_mut()
+                .chain(max.iter_mut())
+                .for_each(|c| *c *= factor),
+            BathShape::Disk { center, radius } => {
+                center.iter_mut().for_each(|c| *c *= factor);
+                *radius *= factor;
+            }
+        }
+    }
+}
+
 /// How a bath holds its temperature.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
