@@ -3,7 +3,7 @@ CARGO ?= cargo
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 STAMP := $(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: deps build run test lint bench scaling-report clean
+.PHONY: deps build run test lint bench scaling-report targets-report clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font.
@@ -37,6 +37,12 @@ bench: build
 # `demix scaling-report --quick --out target/scaling-quick` instead.
 scaling-report: build
 	./target/release/demix scaling-report --criterion-dir target/criterion --out docs/scaling
+
+# docs/targets/ (targets.md, targets.csv): the headline runs, each a child demix run
+# measured from outside (about 15 minutes). `demix targets-report --quick --out DIR` is a
+# smoke run on small lattices.
+targets-report: build
+	./target/release/demix targets-report --out docs/targets
 
 clean:
 	$(CARGO) clean

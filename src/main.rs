@@ -156,6 +156,10 @@ enum Command {
     /// Write the kernel-scaling report (scaling.md, scaling.csv, scaling.png) from the
     /// estimates `cargo bench --bench kernels` left; memory per particle from child runs.
     ScalingReport(ScalingReportArgs),
+    /// Run the headline targets (the 256x256 and 64^3 coarsening runs against RK4, the
+    /// thermal-pattern scenes with fixed and penalty baths), each measured from outside;
+    /// writes targets.md and targets.csv.
+    TargetsReport(TargetsReportArgs),
     /// List the built-in scenes.
     Scenes,
     /// Coexistence and spinodal curves as CSV on stdout.
@@ -204,6 +208,7 @@ fn execute(cmd: Command) -> Result<(), Error> {
         Command::Study(a) => study_command(a),
         Command::Reproduce(a) => reproduce_command(a),
         Command::ScalingReport(a) => scaling_report_command(a),
+        Command::TargetsReport(a) => targets_report_command(a),
         Command::Scenes => {
             scenes_command();
             Ok(())
@@ -342,8 +347,15 @@ fn study_command(a: StudyArgs) -> Result<(), Error> {
         fmt_f64(*sc.output_times().last().unwrap())
     );
     study::plot(&result, &out.join("study.png"), &title)?;
-    let table = study::markdown(&result);
-    write_atomic(&out.join("study.md"), table.as_bytes())?;
+    let command = std::iter::once("demix".to_string())
+        .chain(std::env::args().skip(1))
+        .collect::<Vec<_>>()
+        .join(" ");
+    write_atomic(
+        &out.join("study.md"),
+        study::markdown(&result, &command).as_bytes(),
+    )?;
+    let table = study::table(&result);
     println!(
         "reference: CVODE rtol 1e-12, {:.2} CPU s; agrees with RK4 at dt_max/4 to {:.1e} in x, {:.1e} in T; rk4_dt_max = {}\n",
         result.reference_cpu_s,
@@ -447,5 +459,28 @@ fn scaling_report_command(a: ScalingReportArgs) -> Result<(), Error> {
         quick: a.quick,
     };
     println!("{}", demix::app::scaling::report(&opts)?);
+    Ok(())
+}
+
+/// The options of `demix targets-report`.
+#[derive(Args)]
+struct TargetsReportArgs {
+    /// Output directory.
+    #[arg(long, default_value = "docs/targets")]
+    out: PathBuf,
+    /// Small lattices and short horizons: a smoke run of the report.
+    #[arg(long)]
+    quick: bool,
+}
+
+/// `demix targets-report`: the headline runs, measured.
+fn targets_report_command(a: TargetsReportArgs) -> Result<(), Error> {
+    let exe = std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?;
+    let opts = demix::app::targets::TargetOptions {
+        demix: exe,
+        out: a.out,
+        quick: a.quick,
+    };
+    println!("{}", demix::app::targets::report(&opts)?);
     Ok(())
 }

@@ -1,5 +1,6 @@
 //! What the command line runs: a run, the accuracy study and the paper's reproduction.
 
+pub mod child;
 pub mod memory;
 pub mod reproduce;
 pub mod run;
@@ -7,3 +8,4 @@ pub mod scaling;
 pub mod stepper;
 pub mod study;
 pub mod summary;
+pub mod targets;

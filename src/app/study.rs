@@ -493,8 +493,92 @@ pub fn csv_text(study: &Study) -> String {
     out
 }
 
+/// The error targets of a study's summary: the cheapest point of each method reaching each.
+const SUMMARY_TARGETS: [f64; 3] = [1e-4, 1e-6, 1e-8];
+
+/// The larger of a point's max errors in x and T (NaN if it failed).
+fn point_error(r: &Row) -> f64 {
+    r.err_x_max.max(r.err_t_max)
+}
+
+/// The summary sentences of a study: for each error target, the cheapest point of each
+/// method whose max error in x and in T is within it, and how many times cheaper the
+/// cheapest method is than each other one.
+pub fn summary_lines(study: &Study) -> Vec<String> {
+    let mut methods: Vec<&str> = Vec::new();
+    for r in &study.rows {
+        if !methods.contains(&r.method.as_str()) {
+            methods.push(&r.method);
+        }
+    }
+    let mut lines = Vec::new();
+    for target in SUMMARY_TARGETS {
+        let mut best: Vec<&Row> = methods
+            .iter()
+            .filter_map(|m| {
+                study
+                    .rows
+                    .iter()
+                    .filter(|r| r.method == *m && r.failure.is_empty() && point_error(r) <= target)
+                    .min_by(|a, b| a.cpu_s.total_cmp(&b.cpu_s))
+            })
+            .collect();
+        best.sort_by(|a, b| a.cpu_s.total_cmp(&b.cpu_s));
+        let Some(first) = best.first() else {
+            lines.push(format!(
+                "- Max error {target:.0e} in x and T: no point reaches it."
+            ));
+            continue;
+        };
+        let each: Vec<String> = best
+            .iter()
+            .map(|r| {
+                let ratio = if std::ptr::eq(*r, *first) {
+                    String::new()
+                } else {
+                    format!(", {:.1} times the cost", r.cpu_s / first.cpu_s)
+                };
+                format!("{} at {:.0e}: {:.3} s{ratio}", r.method, r.setting, r.cpu_s)
+            })
+            .collect();
+        let missing: Vec<&str> = methods
+            .iter()
+            .filter(|m| !best.iter().any(|r| r.method == **m))
+            .copied()
+            .collect();
+        let none = if missing.is_empty() {
+            String::new()
+        } else {
+            format!("; not reached by {}", missing.join(", "))
+        };
+        lines.push(format!(
+            "- Max error {target:.0e} in x and T, cheapest point of each method (CPU s): {}{none}.",
+            each.join("; ")
+        ));
+    }
+    lines
+}
+
+/// `study.md`: the command that wrote it, the reference, the summary and the table.
+pub fn markdown(study: &Study, command: &str) -> String {
+    let mut out = format!(
+        "# Accuracy against run time\n\nWritten by `{command}`. Reference: CVODE at rtol 1e-12 ({:.2} CPU s), agreeing with RK4 at a quarter of its stability limit to {:.1e} in x and {:.1e} in T; `rk4_dt_max` = {}. Errors are the max over particles at `t_end`; RK4 settings are steps, CVODE's rtol.\n\n",
+        study.reference_cpu_s,
+        study.reference_agreement[0],
+        study.reference_agreement[1],
+        crate::number::fmt_f64(study.rk4_dt_max)
+    );
+    for line in summary_lines(study) {
+        out.push_str(&line);
+        out.push('\n');
+    }
+    out.push('\n');
+    out.push_str(&table(study));
+    out
+}
+
 /// The markdown table of a study.
-pub fn markdown(study: &Study) -> String {
+pub fn table(study: &Study) -> String {
     let mut out = String::from(
         "| method | rtol or dt | CPU s | steps | RHS evals | factorisations | max err x | max err T | entropy rel. err | energy drift | S decreased |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );

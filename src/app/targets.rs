@@ -1,0 +1,398 @@
+//! `demix targets-report`: the project's headline runs, each a child `demix run` measured
+//! from outside (wall and CPU time and peak resident set by `app::child`; steps,
+//! iterations and drifts from the run's `summary.json`), written with the ratios the
+//! documentation quotes to `targets.md` and `targets.csv`. The RK4 rows run a short horizon
+//! and extrapolate: the run's own wall time plus its integration rate between its first and
+//! last output times the rest of the horizon.
+
+use crate::app::child::{run_measured, Measured};
+use crate::app::summary::{SolverReport, Summary};
+use crate::error::{Error, SnapshotProblem};
+use crate::io::atomic::write_atomic;
+use crate::scene::{self, BathMode};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// What `demix targets-report` is asked.
+pub struct TargetOptions {
+    /// The demix executable to run.
+    pub demix: PathBuf,
+    /// Where `targets.md` and `targets.csv` go.
+    pub out: PathBuf,
+    /// Small lattices and short horizons (a smoke run of the report itself).
+    pub quick: bool,
+}
+
+/// One headline run.
+struct Target {
+    /// Short label, also the run directory's name.
+    id: &'static str,
+    /// What the run is, for the table.
+    what: String,
+    /// The shipped scene.
+    scene: &'static str,
+    /// Its overrides.
+    sets: Vec<String>,
+    /// For a short RK4 run: the horizon its time is extrapolated to.
+    extrapolate_to: Option<f64>,
+}
+
+/// `(t, wall_s)` of one trace row.
+type TraceRow = (f64, f64);
+
+/// A measured run.
+struct Row {
+    target: Target,
+    outside: Measured,
+    summary: Summary,
+    /// `(t, wall_s)` of the trace's first and last rows.
+    first: TraceRow,
+    last: TraceRow,
+}
+
+impl Row {
+    /// Wall seconds of the whole run, extrapolated to the horizon for a short RK4 run.
+    fn wall_s(&self) -> f64 {
+        match self.target.extrapolate_to {
+            None => self.outside.wall_s,
+            Some(t) => self.outside.wall_s + self.rate() * (t - self.last.0),
+        }
+    }
+
+    /// Wall seconds per time unit between the first and last outputs.
+    fn rate(&self) -> f64 {
+        (self.last.1 - self.first.1) / (self.last.0 - self.first.0)
+    }
+
+    /// The solver's label and its step count.
+    fn solver(&self) -> (String, u64, Option<f64>) {
+        match self.summary.solver.as_ref() {
+            Some(SolverReport::Rk4 { dt, steps, .. }) => (format!("RK4, dt {dt:.3}"), *steps, None),
+            Some(SolverReport::Cvode {
+                linear,
+                rtol,
+                statistics,
+                gmres_iterations_per_newton,
+                ..
+            }) => (
+                format!("CVODE {}, rtol {rtol:e}", linear.name()),
+                statistics.steps,
+                *gmres_iterations_per_newton,
+            ),
+            Some(SolverReport::Ida {
+                rtol, statistics, ..
+            }) => (format!("IDA faer, rtol {rtol:e}"), statistics.steps, None),
+            None => ("-".into(), 0, None),
+        }
+    }
+}
+
+/// The lattice overrides of quick mode (`n`x`n` or `n^3` in box `l`), none in full mode.
+fn lattice(quick: bool, n: usize, l: f64) -> Vec<String> {
+    if quick {
+        vec![
+            format!("lattice.particles_per_side={n}"),
+            format!("lattice.box={l}"),
+        ]
+    } else {
+        vec![]
+    }
+}
+
+/// The override that puts the shipped scene's baths where they lie in a box `factor`
+/// times its own, in `mode` (at rate 10 when a penalty).
+fn baths(scene_name: &str, factor: f64, mode: BathMode) -> Result<String, Error> {
+    let mut sc = scene::parse(&scene::load_text(scene_name)?, &[])?;
+    for b in &mut sc.baths {
+        b.shape.scale(factor);
+        b.mode = mode;
+        if mode == BathMode::Penalty {
+            b.rate = 10.0;
+        }
+    }
+    Ok(format!(
+        "baths={}",
+        serde_json::to_string(&sc.baths).expect("baths serialise")
+    ))
+}
+
+/// The runs of the report.
+fn targets(quick: bool) -> Result<Vec<Target>, Error> {
+    let (n2, l2, t2, t2_rk4) = if quick {
+        (32, 180.0, 1e4, 2000.0)
+    } else {
+        (256, 1440.0, 1e6, 8000.0)
+    };
+    let (n3, l3, t3, t3_rk4) = if quick {
+        (8, 45.0, 1000.0, 300.0)
+    } else {
+        (64, 360.0, 1e4, 1000.0)
+    };
+    let rk4 = |t_rk4: f64| {
+        vec![
+            "solver.method=rk4".to_string(),
+            format!("run.t_end={t_rk4}"),
+            format!("run.outputs=[100,{t_rk4}]"),
+            "run.snapshots=1".to_string(),
+        ]
+    };
+    let with = |mut a: Vec<String>, b: Vec<String>| {
+        a.extend(b);
+        a
+    };
+    let mut v = vec![
+        Target {
+            id: "coarsening_256",
+            what: format!(
+                "`coarsening_256`: {n2}x{n2}, L = {l2}, T_init 0.6, q = 1, to t = {t2:e}"
+            ),
+            scene: "coarsening_256",
+            sets: with(lattice(quick, n2, l2), vec![format!("run.t_end={t2}")]),
+            extrapolate_to: None,
+        },
+        Target {
+            id: "coarsening_256_rk4",
+            what: format!("same, RK4 at 0.8 of its limit, measured to t = {t2_rk4:e}"),
+            scene: "coarsening_256",
+            sets: with(lattice(quick, n2, l2), rk4(t2_rk4)),
+            extrapolate_to: Some(t2),
+        },
+        Target {
+            id: "coarsening_64cube",
+            what: format!(
+                "`coarsening_64cube`: {n3}^3, L = {l3}, T_init 0.6, q = 0.5, to t = {t3:e}"
+            ),
+            scene: "coarsening_64cube",
+            sets: with(lattice(quick, n3, l3), vec![format!("run.t_end={t3}")]),
+            extrapolate_to: None,
+        },
+        Target {
+            id: "coarsening_64cube_rk4",
+            what: format!("same, RK4 at 0.8 of its limit, measured to t = {t3_rk4:e}"),
+            scene: "coarsening_64cube",
+            sets: with(lattice(quick, n3, l3), rk4(t3_rk4)),
+            extrapolate_to: Some(t3),
+        },
+    ];
+    for (fig, t_end) in [("fig11", 75000.0), ("fig12", 300000.0)] {
+        let (factor, t) = if quick { (0.25, 2000.0) } else { (1.0, t_end) };
+        let mut base = lattice(quick, 16, 90.0);
+        if quick {
+            base.push(format!("run.t_end={t}"));
+            base.push(format!("run.outputs=[{},{t}]", t / 2.0));
+            base.push("run.snapshots=1".into());
+        }
+        for (mode, id) in [
+            (
+                BathMode::Fixed,
+                if fig == "fig11" {
+                    "fig11_fixed"
+                } else {
+                    "fig12_fixed"
+                },
+            ),
+            (
+                BathMode::Penalty,
+                if fig == "fig11" {
+                    "fig11_penalty"
+                } else {
+                    "fig12_penalty"
+                },
+            ),
+        ] {
+            let mut sets = base.clone();
+            sets.push(baths(fig, factor, mode)?);
+            let how = match mode {
+                BathMode::Fixed => "fixed baths (IDA)",
+                BathMode::Penalty => {
+                    sets.push("solver.method=cvode".into());
+                    "penalty baths at rate 10 (CVODE)"
+                }
+            };
+            v.push(Target {
+                id,
+                what: format!("`{fig}`, {how}, to t = {t:e}"),
+                scene: fig,
+                sets,
+                extrapolate_to: None,
+            });
+        }
+    }
+    Ok(v)
+}
+
+/// `(t, wall_s)` of the first and last rows of the trace in `dir`.
+fn trace_ends(dir: &Path) -> Result<(TraceRow, TraceRow), Error> {
+    let path = dir.join("trace.csv");
+    let problem = |p: SnapshotProblem| Error::ReadBack {
+        path: path.clone(),
+        problem: p,
+    };
+    let csv = |e: csv::Error| problem(SnapshotProblem::Csv(e.to_string()));
+    let mut r = csv::Reader::from_path(&path).map_err(csv)?;
+    let header = r.headers().map_err(csv)?.clone();
+    let col = |name: &'static str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .ok_or(problem(SnapshotProblem::NoColumn(name)))
+    };
+    let (ct, cw) = (col("t")?, col("wall_s")?);
+    let mut rows = Vec::new();
+    for rec in r.records() {
+        let rec = rec.map_err(csv)?;
+        let num = |k: usize| rec[k].parse::<f64>().unwrap_or(f64::NAN);
+        rows.push((num(ct), num(cw)));
+    }
+    match (rows.first(), rows.last()) {
+        (Some(a), Some(b)) if rows.len() >= 2 => Ok((*a, *b)),
+        _ => Err(problem(SnapshotProblem::Csv(
+            "fewer than two rows".to_string(),
+        ))),
+    }
+}
+
+/// Runs `t` with `demix` into `scratch/<id>` and measures it.
+fn measure(demix: &Path, t: Target, scratch: &Path) -> Result<Row, Error> {
+    let dir = scratch.join(t.id);
+    let mut cmd = Command::new(demix);
+    cmd.args(["run", t.scene, "--quiet", "--out"]).arg(&dir);
+    for s in &t.sets {
+        cmd.args(["--set", s]);
+    }
+    eprintln!("targets-report: {} ({})", t.id, t.sets.join(" "));
+    let outside = run_measured(cmd, &format!("running {} for {}", demix.display(), t.id))?;
+    let summary = Summary::read(&dir.join("summary.json"))?;
+    let (first, last) = trace_ends(&dir)?;
+    Ok(Row {
+        target: t,
+        outside,
+        summary,
+        first,
+        last,
+    })
+}
+
+/// The ratio sentences: CVODE against RK4 for each scene, penalty against fixed baths.
+fn sentences(rows: &[Row]) -> String {
+    let by = |id: &str| rows.iter().find(|r| r.target.id == id);
+    let mut s = String::new();
+    for (a, b) in [
+        ("coarsening_256", "coarsening_256_rk4"),
+        ("coarsening_64cube", "coarsening_64cube_rk4"),
+    ] {
+        if let (Some(a), Some(b)) = (by(a), by(b)) {
+            writeln!(
+                s,
+                "- `{}`: CVODE takes {:.1} s wall against RK4's {:.1} s extrapolated: **{:.1} times faster**. CVODE's last step is {:.0} time units, RK4's {:.2}.",
+                a.target.id,
+                a.wall_s(),
+                b.wall_s(),
+                b.wall_s() / a.wall_s(),
+                last_step(a),
+                last_step(b),
+            )
+            .unwrap();
+        }
+    }
+    for fig in ["fig11", "fig12"] {
+        let (f, p) = (by(&format!("{fig}_fixed")), by(&format!("{fig}_penalty")));
+        if let (Some(f), Some(p)) = (f, p) {
+            writeln!(
+                s,
+                "- `{fig}`: penalty baths (CVODE) {:.1} s against fixed baths (IDA) {:.1} s: {:.1} times faster, at {:.0} % of the peak memory.",
+                p.wall_s(),
+                f.wall_s(),
+                f.wall_s() / p.wall_s(),
+                100.0 * p.outside.peak_bytes / f.outside.peak_bytes,
+            )
+            .unwrap();
+        }
+    }
+    s
+}
+
+/// The solver's last step (RK4: its fixed step).
+fn last_step(r: &Row) -> f64 {
+    match r.summary.solver.as_ref() {
+        Some(SolverReport::Rk4 { dt, .. }) => *dt,
+        Some(SolverReport::Cvode { statistics, .. } | SolverReport::Ida { statistics, .. }) => {
+            statistics.last_step
+        }
+        None => f64::NAN,
+    }
+}
+
+/// `targets.md`: the command, the table and the sentences.
+fn markdown(rows: &[Row], quick: bool) -> String {
+    let mut md = format!(
+        "# The targets, measured\n\nWritten by `demix targets-report{}` (`make targets-report`): each run is a child `demix run` of a shipped scene, measured from outside on this machine, one run each. Wall: spawn to exit (RK4 rows: extrapolated, the short run's wall time plus its rate between its first and last output times the rest of the horizon). CPU: user and system time of the child (all threads), sampled every 20 ms; for the RK4 rows, of the short run. Peak: the child's peak resident set (`VmHWM`).\n\n",
+        if quick { " --quick" } else { "" }
+    );
+    md.push_str("| run | integrator | wall s | CPU s | CPU / wall | peak MB | steps | GMRES iterations per Newton | mass drift | energy drift |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    for r in rows {
+        let (solver, steps, gmres) = r.solver();
+        let inv = r.summary.invariants.as_ref();
+        let ext = r.target.extrapolate_to.is_some();
+        writeln!(
+            md,
+            "| {} | {solver} | {}{:.1} | {:.1} | {:.2} | {:.0} | {steps}{} | {} | {} | {} |",
+            r.target.what,
+            if ext { "~" } else { "" },
+            r.wall_s(),
+            r.outside.cpu_s,
+            r.outside.cpu_s / r.outside.wall_s,
+            r.outside.peak_bytes / 1e6,
+            if ext { " (measured)" } else { "" },
+            gmres.map_or("-".into(), |g| format!("{g:.2}")),
+            inv.map_or("-".into(), |i| format!("{:.1e}", i.mass_a_drift_relative)),
+            inv.map_or("-".into(), |i| format!("{:.1e}", i.energy_drift_relative)),
+        )
+        .unwrap();
+    }
+    md.push('\n');
+    md.push_str(&sentences(rows));
+    md
+}
+
+/// `targets.csv`: one row per run, the numbers of the table unrounded.
+fn csv_text(rows: &[Row]) -> String {
+    let mut s = String::from(
+        "id,wall_s,extrapolated,cpu_s,peak_bytes,steps,gmres_per_newton,mass_drift,energy_drift\n",
+    );
+    for r in rows {
+        let (_, steps, gmres) = r.solver();
+        let inv = r.summary.invariants.as_ref();
+        writeln!(
+            s,
+            "{},{},{},{},{},{steps},{},{},{}",
+            r.target.id,
+            r.wall_s(),
+            r.target.extrapolate_to.is_some(),
+            r.outside.cpu_s,
+            r.outside.peak_bytes,
+            gmres.map_or(String::new(), |g| g.to_string()),
+            inv.map_or(String::new(), |i| i.mass_a_drift_relative.to_string()),
+            inv.map_or(String::new(), |i| i.energy_drift_relative.to_string()),
+        )
+        .unwrap();
+    }
+    s
+}
+
+/// Runs every target and writes the report; returns its markdown.
+pub fn report(opts: &TargetOptions) -> Result<String, Error> {
+    crate::io::atomic::writable_dir(&opts.out)?;
+    let scratch = std::env::temp_dir().join(format!("demix-targets-{}", std::process::id()));
+    let mut rows = Vec::new();
+    for t in targets(opts.quick)? {
+        rows.push(measure(&opts.demix, t, &scratch)?);
+    }
+    std::fs::remove_dir_all(&scratch)
+        .map_err(|e| Error::io(format!("removing {}", scratch.display()), e))?;
+    let md = markdown(&rows, opts.quick);
+    write_atomic(&opts.out.join("targets.md"), md.as_bytes())?;
+    write_atomic(&opts.out.join("targets.csv"), csv_text(&rows).as_bytes())?;
+    Ok(md)
+}
