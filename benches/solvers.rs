@@ -2,17 +2,24 @@
 //! for CVODE with each linear solver and RK4 at its largest stable step.
 //!
 //! `cargo bench --bench solvers -- SCENE [--set KEY=VALUE]... [--rtols 1e-4,1e-6]
-//! [--linear faer,gmres,dense] [--no-rk4]`. Prints a markdown table. A benchmark, not a test:
-//! the numbers are this machine's, measured in one run.
+//! [--linear faer,gmres,dense] [--no-rk4] [--out DIR]`. Prints a markdown table and, with
+//! `--out`, writes it with the command that made it to `DIR/SCENE.md` (the committed reports
+//! under docs/solvers). A benchmark, not a test: the numbers are this machine's, measured in
+//! one run.
 
 use demix::app::study::{rk4_dt_max, solve, state_error, Setting};
 use demix::scene::{self, LinearSpec};
+use std::fmt::Write as _;
+
+/// The reference's relative tolerance (CVODE with faer).
+const REFERENCE_RTOL: f64 = 1e-12;
 
 fn main() {
     let mut args: Vec<String> = std::env::args()
         .skip(1)
         .filter(|a| a != "--bench")
         .collect();
+    let command = format!("cargo bench --bench solvers -- {}", args.join(" "));
     let mut take = |flag: &str| -> Option<String> {
         let k = args.iter().position(|a| a == flag)?;
         let v = args.get(k + 1).cloned();
@@ -33,6 +40,7 @@ fn main() {
     while let Some(s) = take("--set") {
         sets.push(s);
     }
+    let out = take("--out");
     let no_rk4 = args.iter().any(|a| a == "--no-rk4");
     args.retain(|a| a != "--no-rk4");
     let name = args.first().cloned().unwrap_or_else(|| "e3".into());
@@ -47,7 +55,7 @@ fn main() {
         &sc,
         &Setting::Cvode {
             linear: LinearSpec::Faer,
-            rtol: 1e-12,
+            rtol: REFERENCE_RTOL,
         },
     )
     .expect("reference");
@@ -66,8 +74,12 @@ fn main() {
             dt: 0.95 * rk4_dt_max(&sc).unwrap(),
         });
     }
-    println!("| {name} ({} particles, t = {t_end}) | CPU s | steps | RHS evals | factorisations | max err x | max err T | RHS / Jac / factor / solve s |", model.particles());
-    println!("|---|---|---|---|---|---|---|---|");
+    let mut md = format!(
+        "# Solvers on `{name}`\n\nWritten by `{command}`, one run of each setting on this machine. Error: max over particles at t_end = {t_end} against CVODE (faer) at rtol {REFERENCE_RTOL:e} ({:.1} CPU s); `atol = 1e-3 rtol`. The split is RHS / Jacobian / factorisation / solve wall seconds.\n\n",
+        reference.cpu_s
+    );
+    writeln!(md, "| {name} ({} particles, t = {t_end}) | CPU s | steps | RHS evals | factorisations | max err x | max err T | RHS / Jac / factor / solve s |", model.particles()).unwrap();
+    writeln!(md, "|---|---|---|---|---|---|---|---|").unwrap();
     for s in settings {
         match solve(&sc, &s) {
             Ok(r) => {
@@ -83,7 +95,8 @@ fn main() {
                         t.solve_s + t.jtimes_s
                     ),
                 };
-                println!(
+                writeln!(
+                    md,
                     "| {} | {:.2} | {} | {} | {} | {:.1e} | {:.1e} | {} |",
                     s.label(),
                     r.cpu_s,
@@ -93,9 +106,17 @@ fn main() {
                     e[0],
                     e[2],
                     split
-                );
+                )
+                .unwrap();
             }
-            Err(e) => println!("| {} | failed: {e} | | | | | | |", s.label()),
+            Err(e) => writeln!(md, "| {} | failed: {e} | | | | | | |", s.label()).unwrap(),
         }
+    }
+    print!("{md}");
+    if let Some(dir) = out {
+        let path = std::path::Path::new(&dir).join(format!("{name}.md"));
+        std::fs::create_dir_all(&dir).expect("creating the report's directory");
+        demix::io::atomic::write_atomic(&path, md.as_bytes()).expect("writing the report");
+        eprintln!("wrote {}", path.display());
     }
 }
