@@ -19,6 +19,31 @@ pub const QUICK_BOX: f64 = 90.0;
 /// The shipped scenes of the paper's Table I, E1 to E9.
 const TABLE_I: [&str; 9] = ["e1", "e2", "e3", "e4", "e5", "e6", "e7", "e8", "e9"];
 
+/// How the quick mode runs a Table I scene.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum QuickTableRun {
+    /// On the scene's own lattice (it takes a few seconds).
+    Own,
+    /// On the reduced `QUICK_SIDE` lattice, with this seed.
+    Reduced {
+        /// The seed of the initial perturbation.
+        seed: u64,
+    },
+}
+
+/// The quick mode's choice for each Table I scene. E2, E3 and E4 share `T_init` and `x`
+/// and differ in the paper only in size (1024, 4096 and 16384 particles at the same `N0`),
+/// so one reduced lattice and seed would run one case three times: E2 and E3 keep their own
+/// lattices (a few seconds each), E4's 128x128 is left to the full mode and its reduced run
+/// takes its own seed. The others differ in `T_init` or `x` and all run reduced.
+pub fn quick_table_run(name: &str) -> QuickTableRun {
+    match name {
+        "e2" | "e3" => QuickTableRun::Own,
+        "e4" => QuickTableRun::Reduced { seed: 4 },
+        _ => QuickTableRun::Reduced { seed: 1 },
+    }
+}
+
 /// A finished run: its summary and trace.
 pub struct Case {
     /// The run's directory.
@@ -208,31 +233,69 @@ pub fn scaled_baths(sc: &Scene, factor: f64) -> String {
 pub struct TableRun {
     /// The scene's name, `e1` to `e9`.
     pub name: String,
-    /// Its initial temperature.
-    pub t_init: f64,
-    /// Its mean mass fraction.
-    pub x: f64,
+    /// The scene as run (the shipped one with the reproduction's overrides).
+    pub scene: Scene,
     /// The finished run.
     pub case: Case,
 }
 
-/// Runs E1-E9 from their shipped scenes, with tight tolerances (so that the plateau's
-/// entropy is not lost in the integration error) and the quick mode's reductions.
+impl TableRun {
+    /// Its initial temperature.
+    pub fn t_init(&self) -> f64 {
+        self.scene.initial.temperature.unwrap_or(f64::NAN)
+    }
+
+    /// Its mean mass fraction.
+    pub fn x(&self) -> f64 {
+        self.scene.initial.mass_fraction
+    }
+
+    /// Its lattice and seed, for the report.
+    pub fn lattice_label(&self) -> String {
+        lattice_label(&self.scene)
+    }
+}
+
+/// The lattice and seed of `sc` as `n x n, box L, seed s`, for the report.
+pub fn lattice_label(sc: &Scene) -> String {
+    let l = &sc.lattice;
+    format!(
+        "{n}x{n}, box {}, seed {}",
+        l.side,
+        sc.initial.seed,
+        n = l.particles_per_side
+    )
+}
+
+/// The overrides of the Table I scene `name`: tight tolerances (so that the plateau's
+/// entropy is not lost in the integration error), horizon `t_end`, and in quick mode the
+/// lattice and seed [`quick_table_run`] gives.
+pub fn table1_overrides(name: &str, quick: bool, t_end: f64) -> Vec<String> {
+    let mut sets = match (quick, quick_table_run(name)) {
+        (false, _) | (true, QuickTableRun::Own) => vec![],
+        (true, QuickTableRun::Reduced { seed }) => {
+            let mut s = lattice(QUICK_SIDE, QUICK_BOX);
+            s.push(format!("initial.seed={seed}"));
+            s
+        }
+    };
+    sets.push(format!("run.t_end={t_end}"));
+    sets.push("run.outputs=50".into());
+    sets.push("run.first_output=10".into());
+    sets.push("run.snapshots=2".into());
+    sets.push("solver.rtol=1e-9".into());
+    sets.push("solver.atol=1e-12".into());
+    sets
+}
+
+/// Runs E1-E9 from their shipped scenes with [`table1_overrides`].
 pub fn table1(cx: &Ctx) -> Result<Vec<TableRun>, Error> {
     let mut runs = Vec::new();
     for name in TABLE_I {
-        let sc = shipped(name)?;
-        let mut sets = cx.reduced_lattice();
-        sets.push(format!("run.t_end={}", cx.t_end()));
-        sets.push("run.outputs=50".into());
-        sets.push("run.first_output=10".into());
-        sets.push("run.snapshots=2".into());
-        sets.push("solver.rtol=1e-9".into());
-        sets.push("solver.atol=1e-12".into());
+        let sets = table1_overrides(name, cx.opts.quick, cx.t_end());
         runs.push(TableRun {
             name: name.to_string(),
-            t_init: sc.initial.temperature.unwrap_or(f64::NAN),
-            x: sc.initial.mass_fraction,
+            scene: scene::parse(&scene::load_text(name)?, &sets)?,
             case: cx.case(name, name, &sets)?,
         });
     }
@@ -256,14 +319,19 @@ pub fn write_figure(
     frame: &Frame,
     series: &[Series],
 ) -> Result<(), Error> {
+    write_csv(dir, stem, header, rows)?;
+    plot(&dir.join(format!("{stem}.png")), frame, series)
+}
+
+/// Writes `dir/stem.csv`: `header`, then `rows`.
+pub fn write_csv(dir: &Path, stem: &str, header: &str, rows: &[Vec<f64>]) -> Result<(), Error> {
     let mut s = String::from(header);
     s.push('\n');
     for r in rows {
         s.push_str(&r.iter().map(|v| fmt_f64(*v)).collect::<Vec<_>>().join(","));
         s.push('\n');
     }
-    write_atomic(&dir.join(format!("{stem}.csv")), s.as_bytes())?;
-    plot(&dir.join(format!("{stem}.png")), frame, series)
+    write_atomic(&dir.join(format!("{stem}.csv")), s.as_bytes())
 }
 
 /// The frame of a histogram plot titled `title`.
@@ -319,6 +387,33 @@ mod tests {
             assert!(sc.description.starts_with("Paper Table I"), "{name}");
             assert!(sc.initial.temperature.is_some(), "{name}");
         }
+    }
+
+    /// The scene a Table I case runs, without its name and description.
+    fn physics(name: &str, quick: bool) -> Scene {
+        let sets = table1_overrides(name, quick, 1e6);
+        let mut sc = scene::parse(&scene::load_text(name).unwrap(), &sets).unwrap();
+        sc.name.clear();
+        sc.description.clear();
+        sc
+    }
+
+    #[test]
+    fn table_i_cases_are_distinct_runs_in_both_modes() {
+        for quick in [true, false] {
+            for (k, a) in TABLE_I.iter().enumerate() {
+                for b in &TABLE_I[k + 1..] {
+                    assert_ne!(physics(a, quick), physics(b, quick), "{a} and {b}");
+                }
+            }
+        }
+        // E2-E4 differ from each other in the lattice or the seed alone.
+        let e3 = physics("e3", true);
+        assert_eq!(e3.lattice.particles_per_side, 64, "E3 on its own lattice");
+        assert_eq!(physics("e2", true).lattice.particles_per_side, 32);
+        let e4 = physics("e4", true);
+        assert_eq!(e4.lattice.particles_per_side, QUICK_SIDE);
+        assert_ne!(e4.initial.seed, physics("e5", true).initial.seed);
     }
 
     #[test]

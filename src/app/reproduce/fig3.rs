@@ -13,15 +13,10 @@ pub fn write(cx: &Ctx, table1: &[TableRun], md: &mut String) -> Result<(), Error
     let dir = figure_dir(&cx.opts.out, "fig3")?;
     let mut series = Vec::new();
     let mut rows = Vec::new();
-    writeln!(md, "## Fig. 3: entropy against time (Table I)\n\nPaper: the total entropy of E1-E9 increases strictly to a plateau; the energy is conserved to machine precision.\n\n| run | T_init | x | S(t_end) - S(0) | largest decrease between outputs (relative to S) | energy drift |\n|---|---|---|---|---|---|").unwrap();
+    writeln!(md, "## Fig. 3: entropy against time (Table I)\n\nPaper: the total entropy of E1-E9 increases strictly to a plateau; the energy is conserved to machine precision.\n\n| run | lattice | T_init | x | S(t_end) - S(0) | largest decrease between outputs (relative to S) | energy drift |\n|---|---|---|---|---|---|---|").unwrap();
     let mut worst_dec = 0.0f64;
-    for TableRun {
-        name,
-        t_init: t,
-        x,
-        case: c,
-    } in table1
-    {
+    for run in table1 {
+        let (name, c) = (&run.name, &run.case);
         let ts = c.col("t");
         let s = c.col("entropy");
         let pts: Vec<(f64, f64)> = ts.iter().zip(&s).map(|(a, b)| (*a, b - s[0])).collect();
@@ -33,7 +28,10 @@ pub fn write(cx: &Ctx, table1: &[TableRun], md: &mut String) -> Result<(), Error
         worst_dec = worst_dec.max(dec);
         writeln!(
             md,
-            "| {name} | {t} | {x} | {:.4e} | {:.1e} | {:.1e} |",
+            "| {name} | {} | {} | {} | {:.4e} | {:.1e} | {:.1e} |",
+            run.lattice_label(),
+            run.t_init(),
+            run.x(),
             s[s.len() - 1] - s[0],
             dec,
             inv.energy_drift_relative
@@ -47,6 +45,20 @@ pub fn write(cx: &Ctx, table1: &[TableRun], md: &mut String) -> Result<(), Error
         Axis::linear("S - S(0)"),
     );
     write_figure(&dir, "fig3", COLUMNS, &rows, &frame, &series)?;
+    let sizes: Vec<String> = table1
+        .iter()
+        .filter(|r| ["e2", "e3", "e4"].contains(&r.name.as_str()))
+        .map(|r| {
+            let s = r.case.col("entropy");
+            format!(
+                "{} ({}) {:.4e}",
+                r.name,
+                r.lattice_label(),
+                (s[s.len() - 1] - s[0]) / r.case.summary.molecules
+            )
+        })
+        .collect();
+    writeln!(md, "\nE2, E3 and E4 share T_init and x and differ in the paper only in size, at one N0. Entropy gained per molecule: {}.", sizes.join("; ")).unwrap();
     writeln!(md, "\ndemix (CVODE, rtol 1e-9): every run's entropy rises to a plateau; the largest decrease between two outputs is {worst_dec:.1e} of S, at the plateau, where the entropy is flat to the integration error; the energy is constant to the drift shown. ![fig3](fig3/fig3.png)\n").unwrap();
     Ok(())
 }
