@@ -106,6 +106,9 @@ struct ReproduceArgs {
     /// Reduced versions (16x16 lattices, fewer sweep points): a few minutes.
     #[arg(long)]
     quick: bool,
+    /// With fig8-10, also scan the box and D0 of Figs. 9-10 (32 runs to t = 300).
+    #[arg(long)]
+    scan: bool,
     /// Output directory (default: runs/reproduce or runs/reproduce-quick); an
     /// interrupted reproduction resumes from it.
     #[arg(long)]
@@ -113,7 +116,7 @@ struct ReproduceArgs {
     /// No progress lines.
     #[arg(long)]
     quiet: bool,
-    /// Figures to make (default all): fig3 fig4 fig6 fig7 fig8-10 fig11-12.
+    /// Figures to make (default all): fig3 fig4 fig5 fig6 fig7 fig8-10 fig11-12.
     figures: Vec<String>,
 }
 
@@ -364,6 +367,7 @@ fn reproduce_command(a: ReproduceArgs) -> Result<(), Error> {
     let opts = reproduce::Options {
         out: a.out.unwrap_or_else(|| PathBuf::from("runs").join(default)),
         quick: a.quick,
+        scan: a.scan,
         quiet: a.quiet,
         interrupt: Some(interrupt_flag()?),
     };

@@ -5,6 +5,7 @@
 mod common;
 
 use common::scene;
+use demix::app::reproduce::Pattern;
 use demix::app::run::{start_state, Stepper};
 
 #[test]
@@ -54,5 +55,31 @@ fn e12_widths_on_16x16_match_the_coexistence_curve() {
             err.abs() < 1e-2,
             "T_init {t_init}: width {width} against {theory}"
         );
+    }
+}
+
+/// Paper Fig. 5 and MODEL.md section 7: separated without surface tension, neighbouring
+/// particles sit in different phases more often than independent particles would (1/2);
+/// the same quench with q = 1 makes smooth domains several spacings across.
+#[test]
+fn without_surface_tension_neighbours_alternate() {
+    for q in [0.0, 1.0] {
+        let sc = scene(&[&format!("surface_tension={q}"), "run.t_end=1e6"]);
+        let model = sc.model();
+        let mut y = start_state(&sc, &model, None).unwrap();
+        let mut st = Stepper::new(&sc, &model, &y, 0.0).unwrap();
+        st.advance(&model, &mut y, 0.0, 1e6).unwrap();
+        let x: Vec<f64> = (0..model.particles()).map(|i| y[2 * i]).collect();
+        let p = Pattern::of(&x, 16);
+        eprintln!(
+            "q {q}: x in [{:.4}, {:.4}], unlike pairs {:.3}",
+            p.x_min, p.x_max, p.unlike
+        );
+        assert!(p.x_min < 0.2 && p.x_max > 0.8, "q {q}: separated");
+        if q == 0.0 {
+            assert!(p.unlike > 0.55, "q = 0 alternates: {}", p.unlike);
+        } else {
+            assert!(p.domain_size() > 4.0, "q = 1 domains: {}", p.domain_size());
+        }
     }
 }

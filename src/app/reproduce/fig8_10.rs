@@ -1,25 +1,35 @@
-//! Figs. 8-10: E3 with and without surface tension, at the end (Fig. 8) and at `t = 300`
-//! (Figs. 9-10).
+//! Figs. 8-10: E3 with and without surface tension, at the end (Fig. 8), and the 256x256
+//! runs at `t = 300` (Figs. 9-10) from the shipped `fig10a` to `fig10d` scenes.
 
-use super::common::{figure_dir, histogram_frame, lattice, write_figure, Ctx, Histograms};
+use super::common::{figure_dir, histogram_frame, shipped, write_figure, Case, Ctx, Histograms};
+use super::pattern::Pattern;
 use crate::error::Error;
+use crate::scene::Scene;
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// The paper's lattice side for Figs. 9-10 (in box 1440, the density of E3).
-const PAPER_SIDE: usize = 256;
+/// The shipped scenes of Figs. 9-10, the paper's panels (a) to (d): q = 0, 0.35, 0.5, 1.
+pub const FIG10: [&str; 4] = ["fig10a", "fig10b", "fig10c", "fig10d"];
+
+/// The side of the quick mode's window on the 256x256 lattice (at the same spacing, so
+/// the same particles, box per particle and rates; only fewer domains).
+pub const WINDOW: usize = 64;
 
 /// Writes `fig8-10/` (CSV, PNG, the t = 300 snapshots) and the report's sections.
 pub fn write(cx: &Ctx, md: &mut String) -> Result<(), Error> {
     let dir = figure_dir(&cx.opts.out, "fig8-10")?;
     fig8(cx, &dir, md)?;
-    fig9_10(cx, &dir, md)
+    fig9_10(cx, &dir, md)?;
+    if cx.opts.scan {
+        super::scan9_10::write(cx, md)?;
+    }
+    Ok(())
 }
 
 /// Fig. 8: E3 with q = 0 and 1 to the end, final histograms.
 fn fig8(cx: &Ctx, dir: &Path, md: &mut String) -> Result<(), Error> {
     let mut hist = Histograms::default();
-    writeln!(md, "## Fig. 8: E3 with and without surface tension\n\nPaper: with surface tension the final distribution of x changes: particles on the smooth interfaces take intermediate values.\n\n| q | final T | x_d | x_l | particles with 0.3 < x < 0.7 |\n|---|---|---|---|---|").unwrap();
+    writeln!(md, "## Fig. 8: E3 with and without surface tension\n\nPaper: with surface tension the final distribution of x changes: particles on the smooth interfaces take intermediate values.\n\n| q | final T | x_d | x_l | particles with 0.3 < x < 0.7 | neighbour pairs in opposite phases |\n|---|---|---|---|---|---|").unwrap();
     for q in [0.0, 1.0] {
         let mut sets = cx.reduced_lattice();
         sets.push(format!("surface_tension={q}"));
@@ -31,13 +41,15 @@ fn fig8(cx: &Ctx, dir: &Path, md: &mut String) -> Result<(), Error> {
         hist.add(q, format!("E3, q = {q}"), &x);
         let eq = &c.summary.equilibrium;
         let mid = x.iter().filter(|v| **v > 0.3 && **v < 0.7).count();
+        let side = (x.len() as f64).sqrt().round() as usize;
         writeln!(
             md,
-            "| {q} | {:.4} | {:.4} | {:.4} | {mid} of {} |",
+            "| {q} | {:.4} | {:.4} | {:.4} | {mid} of {} | {:.3} |",
             eq.t_mean,
             eq.x_d,
             eq.x_l,
-            x.len()
+            x.len(),
+            Pattern::of(&x, side).unlike
         )
         .unwrap();
     }
@@ -54,33 +66,85 @@ fn fig8(cx: &Ctx, dir: &Path, md: &mut String) -> Result<(), Error> {
     Ok(())
 }
 
-/// Figs. 9-10: E3 for q = 0, 0.35, 0.5, 1 to t = 300 (the paper's 256x256 lattice in full
-/// mode, E3's own in quick), histograms and snapshots.
+/// The overrides that run `sc` (a 256x256 scene of Figs. 9-10) in box `side` instead of its
+/// own: on the whole lattice in full mode, on a `WINDOW`x`WINDOW` window at the same
+/// spacing in quick mode.
+pub fn in_box(cx: &Ctx, sc: &Scene, side: f64) -> Vec<String> {
+    let n = sc.lattice.particles_per_side;
+    let mut sets = cx.quick_lattice(WINDOW, side * WINDOW as f64 / n as f64);
+    if !cx.opts.quick {
+        sets.push(format!("lattice.box={side}"));
+    }
+    sets
+}
+
+/// A finished run to `t = 300` and the [`Pattern`] of its last snapshot.
+pub struct AtT300 {
+    /// The run.
+    pub case: Case,
+    /// Its `x` at `t = 300`.
+    pub x: Vec<f64>,
+    /// What the `x` shows.
+    pub pattern: Pattern,
+}
+
+impl AtT300 {
+    /// Runs (or reuses) case `name` from the shipped scene `base` with `sets`.
+    pub fn run(cx: &Ctx, name: &str, base: &str, sets: &[String]) -> Result<AtT300, Error> {
+        let case = cx.case(name, base, sets)?;
+        let x = case.snapshot_x(case.outputs() - 1)?;
+        let n = (x.len() as f64).sqrt().round() as usize;
+        let pattern = Pattern::of(&x, n);
+        Ok(AtT300 { case, x, pattern })
+    }
+
+    /// The run's last value of the trace column `name` (`steps`, `cpu_s`).
+    pub fn last(&self, name: &str) -> f64 {
+        self.case.col(name).last().copied().unwrap_or(f64::NAN)
+    }
+}
+
+/// Whether `v` increases strictly along the list.
+pub fn increasing(v: &[f64]) -> bool {
+    v.windows(2).all(|w| w[1] > w[0])
+}
+
+/// Figs. 9-10: the shipped `fig10a` to `fig10d` (on a `WINDOW`x`WINDOW` window at their
+/// spacing in quick mode), histograms and snapshots at `t = 300`.
 fn fig9_10(cx: &Ctx, dir: &Path, md: &mut String) -> Result<(), Error> {
     let mut hist = Histograms::default();
-    writeln!(md, "## Figs. 9-10: surface tension at t = 300\n\nPaper: {n0}x{n0} at T_init 0.6 to t = 300 for q = 0, 0.35, 0.5, 1; with q > 0 the domains are smooth and larger, and the histogram narrower around the coexistence values.\n\n| q | x_min at t = 300 | x_max at t = 300 | snapshot |\n|---|---|---|---|", n0 = PAPER_SIDE).unwrap();
-    for q in [0.0, 0.35, 0.5, 1.0] {
-        let mut sets = if cx.opts.quick {
-            vec![]
-        } else {
-            lattice(PAPER_SIDE, 1440.0)
-        };
-        sets.push(format!("surface_tension={q}"));
-        sets.push("run.t_end=300".into());
-        sets.push("run.outputs=[300]".into());
-        sets.push("run.snapshots=2".into());
-        sets.push("solver.linear=gmres".into());
-        let c = cx.case(&format!("st_q{q}"), "e3", &sets)?;
-        let x = c.snapshot_x(1)?;
-        hist.add(q, format!("q = {q}"), &x);
+    let sc = shipped(FIG10[0])?;
+    let (n, side) = (sc.lattice.particles_per_side, sc.lattice.side);
+    let lattice = if cx.opts.quick {
+        format!(
+            "a {WINDOW}x{WINDOW} window (box {}) of their {n}x{n} lattice at its spacing",
+            side * WINDOW as f64 / n as f64
+        )
+    } else {
+        format!("their {n}x{n} lattice")
+    };
+    writeln!(md, "## Figs. 9-10: surface tension at t = 300\n\nPaper: {n}x{n} particles at T_init 0.6 to t = 300 for q = 0, 0.35, 0.5, 1, not yet at equilibrium (box and D0 not given); the larger q, the wider the peaks of the histogram, the larger the domains and the wider the interfaces.\n\ndemix: the shipped scenes {} (box {side}, D0 = {}: the paper gives neither, the scan of `demix reproduce --scan` chose them), on {lattice}.\n\n| q | x_min | x_max | spread of x | domain size (spacings) | particles with 0.3 < x < 0.7 | snapshot |\n|---|---|---|---|---|---|---|",
+        FIG10.join(", "), sc.transport.diffusion).unwrap();
+    let mut sizes = Vec::new();
+    let mut interfaces = Vec::new();
+    for name in FIG10 {
+        let q = shipped(name)?.surface_tension;
+        let r = AtT300::run(cx, name, name, &in_box(cx, &sc, side))?;
+        hist.add(q, format!("q = {q}"), &r.x);
         let png = dir.join(format!("q{q}_t300.png"));
-        std::fs::copy(c.dir.join("snapshots/0001.png"), &png)
+        std::fs::copy(r.case.dir.join("snapshots/0001.png"), &png)
             .map_err(|e| Error::io("copying a snapshot", e))?;
-        let xmin = x.iter().cloned().fold(f64::INFINITY, f64::min);
-        let xmax = x.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let p = r.pattern;
+        sizes.push(p.domain_size());
+        interfaces.push(p.interface);
         writeln!(
             md,
-            "| {q} | {xmin:.4} | {xmax:.4} | ![q {q}](fig8-10/q{q}_t300.png) |"
+            "| {q} | {:.4} | {:.4} | {:.4} | {:.2} | {:.3} | ![q {q}](fig8-10/q{q}_t300.png) |",
+            p.x_min,
+            p.x_max,
+            p.spread,
+            p.domain_size(),
+            p.interface
         )
         .unwrap();
     }
@@ -93,6 +157,8 @@ fn fig9_10(cx: &Ctx, dir: &Path, md: &mut String) -> Result<(), Error> {
         &frame,
         &hist.series,
     )?;
-    writeln!(md, "\ndemix (MODEL.md's argon-like transport): at t = 300 the spinodal growth (rate ~1e-3) has barely begun, so the histograms are still one narrow peak; the paper's differences appear at later times in these units (see the quickstart and e3_surface scenes for q = 1 at t = 10^5). ![fig9](fig8-10/fig9.png)\n").unwrap();
+    let yes = |b: bool| if b { "yes" } else { "no" };
+    writeln!(md, "\nThe domain size (mean run of like particles along an axis) grows with q: {}; the fraction of particles between the phases grows with q: {}. ![fig9](fig8-10/fig9.png)\n",
+        yes(increasing(&sizes)), yes(increasing(&interfaces))).unwrap();
     Ok(())
 }

@@ -11,19 +11,25 @@ mod common;
 mod fig11_12;
 mod fig3;
 mod fig4;
+mod fig5;
 mod fig6;
 mod fig7;
 mod fig8_10;
+mod pattern;
+mod scan9_10;
 mod summary_read;
 
 use crate::error::Error;
 use crate::io::atomic::write_atomic;
 use common::{Ctx, QUICK_BOX, QUICK_SIDE};
+pub use pattern::Pattern;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
 /// The figures, in the order of the paper.
-pub const FIGURES: &[&str] = &["fig3", "fig4", "fig6", "fig7", "fig8-10", "fig11-12"];
+pub const FIGURES: &[&str] = &[
+    "fig3", "fig4", "fig5", "fig6", "fig7", "fig8-10", "fig11-12",
+];
 
 /// Options of `demix reproduce`.
 #[derive(Clone, Debug)]
@@ -32,6 +38,8 @@ pub struct Options {
     pub out: PathBuf,
     /// Reduced versions (smaller lattices, fewer sweep points).
     pub quick: bool,
+    /// With `fig8-10`, also the scan of box and `D0` behind Figs. 9-10.
+    pub scan: bool,
     /// No progress lines.
     pub quiet: bool,
     /// Set by SIGINT/SIGTERM.
@@ -54,8 +62,8 @@ pub fn reproduce(opts: &Options, figures: &[String]) -> Result<PathBuf, Error> {
     std::fs::create_dir_all(&opts.out)
         .map_err(|e| Error::io(format!("creating {}", opts.out.display()), e))?;
     let cx = Ctx { opts };
-    let mut md = header(opts.quick);
-    let table1 = if want("fig3") || want("fig7") {
+    let mut md = header(opts);
+    let table1 = if want("fig3") || want("fig5") || want("fig7") {
         common::table1(&cx)?
     } else {
         Vec::new()
@@ -64,6 +72,7 @@ pub fn reproduce(opts: &Options, figures: &[String]) -> Result<PathBuf, Error> {
         match f {
             "fig3" => fig3::write(&cx, &table1, &mut md),
             "fig4" => fig4::write(&cx, &mut md),
+            "fig5" => fig5::write(&cx, &table1, &mut md),
             "fig6" => fig6::write(&cx, &mut md),
             "fig7" => fig7::write(&cx, &table1, &mut md),
             "fig8-10" => fig8_10::write(&cx, &mut md),
@@ -77,17 +86,18 @@ pub fn reproduce(opts: &Options, figures: &[String]) -> Result<PathBuf, Error> {
 }
 
 /// The report's title and the mode it was made in.
-fn header(quick: bool) -> String {
+fn header(opts: &Options) -> String {
     let mut md = String::new();
     writeln!(
         md,
         "# demix against the paper\n\nThieulot, Janssen and Espanol, Phys. Rev. E 72, 016714 (2005). Produced by \
-         `demix reproduce{}`; every number below is measured by that command. {}\n",
-        if quick { " --quick" } else { "" },
-        if quick {
+         `demix reproduce{}{}`; every number below is measured by that command. {}\n",
+        if opts.quick { " --quick" } else { "" },
+        if opts.scan { " --scan" } else { "" },
+        if opts.quick {
             format!(
-                "Quick mode: {QUICK_SIDE}x{QUICK_SIDE} lattices (box {QUICK_BOX}, so N0 = 9.49 as in the paper), \
-                 fewer sweep points; the full set uses the paper's lattices."
+                "Quick mode: {QUICK_SIDE}x{QUICK_SIDE} lattices (box {QUICK_BOX}, so N0 = 9.49 as in the paper) \
+                 unless a table says otherwise, fewer sweep points; the full set uses the paper's lattices."
             )
         } else {
             "Full mode: the paper's lattices.".to_string()
