@@ -8,7 +8,7 @@ use crate::error::{Error, SnapshotProblem};
 use crate::io::atomic::write_atomic;
 use crate::io::plot::{plot, Axis, Frame, Series};
 use crate::number::fmt_f64;
-use crate::scene::{self, BathShape, Scene};
+use crate::scene::{self, Scene};
 use std::path::{Path, PathBuf};
 
 /// The lattice side of the quick mode's reduced runs.
@@ -210,18 +210,7 @@ pub fn shipped(name: &str) -> Result<Scene, Error> {
 pub fn scaled_baths(sc: &Scene, factor: f64) -> String {
     let mut baths = sc.baths.clone();
     for b in &mut baths {
-        match &mut b.shape {
-            BathShape::Line { at, .. } => *at *= factor,
-            BathShape::Point { position } => position.iter_mut().for_each(|c| *c *= factor),
-            BathShape::Box { min, max } => min
-                .iter_mut()
-                .chain(max.iter_mut())
-                .for_each(|c| *c *= factor),
-            BathShape::Disk { center, radius } => {
-                center.iter_mut().for_each(|c| *c *= factor);
-                *radius *= factor;
-            }
-        }
+        b.shape.scale(factor);
     }
     format!(
         "baths={}",
@@ -379,6 +368,7 @@ fn histogram(x: &[f64], bins: usize) -> Vec<(f64, f64)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scene::BathShape;
 
     #[test]
     fn table_i_scenes_give_temperature_and_mass_fraction() {
