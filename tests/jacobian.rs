@@ -331,3 +331,85 @@ fn ida_iteration_matrix_against_finite_differences() {
         }
     }
 }
+
+/// Past one parallel chunk (576 particles, more than `CHUNK` = 512): `J v` from the
+/// assembled blocks (`Pattern::mul_blocks`, the `gmres` solver's product) and from the
+/// compressed columns both against the central difference of the RHS along `v`, on an
+/// asymmetric fluid with surface tension, Soret terms and a penalty bath. The small lattices
+/// of the column-by-column checks above fit in one chunk, where a wrong chunk offset or a
+/// wrong product cannot show.
+#[test]
+fn jacobian_products_past_one_chunk_against_directional_differences() {
+    let sc = scene(&[
+        "lattice.particles_per_side=24",
+        "lattice.box=135",
+        "fluid.alpha=1.3",
+        "fluid.delta=0.2",
+        "surface_tension=1",
+        "transport.soret=0.002",
+        r#"baths=[{"shape": {"line": {"orientation": "horizontal", "at": 60}}, "temperature": 0.6, "rate": 2}]"#,
+    ]);
+    let model = sc.model();
+    assert!(model.particles() > demix::physics::reduce::CHUNK);
+    let pat = Pattern::new(&model);
+    let mut s = JacScratch::new(&model, &pat);
+    let mut vals = vec![0.0; pat.nnz()];
+    let y = random_state(&model, 11);
+    model.jacobian(&y, &pat, &mut vals, &mut s).unwrap();
+    let n = model.len();
+    let mut rng = SplitMix64::new(5);
+    let v: Vec<f64> = (0..n)
+        .map(|c| {
+            if c >= model.state_len() {
+                0.0
+            } else {
+                rng.symmetric() * step(&model, c) / 1e-6
+            }
+        })
+        .collect();
+    let eps = 1e-6;
+    let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
+    let mut scr = model.scratch();
+    let yp: Vec<f64> = y.iter().zip(&v).map(|(a, b)| a + eps * b).collect();
+    let ym: Vec<f64> = y.iter().zip(&v).map(|(a, b)| a - eps * b).collect();
+    model.rhs(&yp, &mut fp, &mut scr).unwrap();
+    model.rhs(&ym, &mut fm, &mut scr).unwrap();
+    let fd: Vec<f64> = fp
+        .iter()
+        .zip(&fm)
+        .map(|(a, b)| (a - b) / (2.0 * eps))
+        .collect();
+    let mut blocks = vec![0.0; n];
+    pat.mul_blocks(&model, &s, &v, &mut blocks);
+    let mut csc = vec![0.0; n];
+    for c in 0..n {
+        for k in pat.col_ptr()[c]..pat.col_ptr()[c + 1] {
+            csc[pat.row_idx()[k]] += vals[k] * v[c];
+        }
+    }
+    // Rows of x and of U differ in scale by N0: compare each kind against its own largest.
+    for (what, jv) in [("blocks", &blocks), ("columns", &csc)] {
+        for parity in 0..2 {
+            let rows = (parity..model.state_len()).step_by(2);
+            let scale = rows.clone().fold(0.0f64, |m, r| m.max(fd[r].abs()));
+            assert!(scale > 0.0);
+            for r in rows {
+                let err = (jv[r] - fd[r]).abs() / scale;
+                assert!(
+                    err < 1e-6,
+                    "{what}: row {r}: {} against {} (rel. {err:e})",
+                    jv[r],
+                    fd[r]
+                );
+            }
+        }
+        let heat = model.state_len();
+        let err = (jv[heat] - fd[heat]).abs() / fd[heat].abs().max(1e-300);
+        assert!(
+            err < 1e-6,
+            "{what}: bath heat row: {} against {}",
+            jv[heat],
+            fd[heat]
+        );
+    }
+}
