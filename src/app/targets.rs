@@ -222,6 +222,93 @@ fn targets(quick: bool) -> Result<Vec<Target>, Error> {
     Ok(v)
 }
 
+/// The lattice sides of the `auto` crossover runs.
+const CROSSOVER_SIDES: [usize; 4] = [8, 10, 12, 14];
+
+/// Runs of each crossover point; the shortest is kept.
+const CROSSOVER_REPEATS: usize = 3;
+
+/// One crossover run: side, surface tension, solver, wall seconds.
+struct Crossover {
+    n: usize,
+    q: f64,
+    faer_s: f64,
+    fft_s: f64,
+}
+
+/// The `auto` crossover: E3 (T_init 0.6, its spacing) on `n`x`n` lattices to t = 2 10^4,
+/// with faer's LU and with `gmres_fft`, without and with surface tension.
+fn crossover(demix: &Path, scratch: &Path) -> Result<Vec<Crossover>, Error> {
+    let mut v = Vec::new();
+    for q in [0.0, 1.0] {
+        for n in CROSSOVER_SIDES {
+            let mut wall = [0.0; 2];
+            for (k, linear) in ["faer", "gmres_fft"].into_iter().enumerate() {
+                let id = format!("crossover_q{q}_n{n}_{linear}");
+                let dir = scratch.join(&id);
+                let mut cmd = Command::new(demix);
+                cmd.args(["run", "e3", "--quiet", "--out"]).arg(&dir);
+                for s in [
+                    format!("lattice.particles_per_side={n}"),
+                    format!("lattice.box={}", n as f64 * 5.625),
+                    format!("surface_tension={q}"),
+                    format!("solver.linear={linear}"),
+                    "run.t_end=20000".into(),
+                    "run.outputs=2".into(),
+                    "run.snapshots=1".into(),
+                ] {
+                    cmd.args(["--set", &s]);
+                }
+                // The shortest of three: these runs take a fraction of a second, where a
+                // shared machine's noise is of their size.
+                let mut best = f64::INFINITY;
+                for _ in 0..CROSSOVER_REPEATS {
+                    let _ = std::fs::remove_dir_all(&dir);
+                    let mut c = Command::new(demix);
+                    c.args(cmd.get_args());
+                    let what = format!("running {} for {id}", demix.display());
+                    best = best.min(run_measured(c, &what)?.wall_s);
+                }
+                wall[k] = best;
+            }
+            v.push(Crossover {
+                n,
+                q,
+                faer_s: wall[0],
+                fft_s: wall[1],
+            });
+        }
+    }
+    Ok(v)
+}
+
+/// The crossover table and its sentence: the largest side at which faer was faster.
+fn crossover_markdown(rows: &[Crossover]) -> String {
+    let mut md = String::from("## The `auto` crossover\n\nE3 (T_init 0.6, spacing 5.625) on n x n lattices to t = 2 10^4 (two outputs, so that file syncs do not weigh), wall seconds of the whole run (the shortest of three) with the direct and the matrix-free solver:\n\n| q | n | faer s | gmres_fft s |\n|---|---|---|---|\n");
+    for r in rows {
+        writeln!(
+            md,
+            "| {} | {} | {:.3} | {:.3} |",
+            r.q, r.n, r.faer_s, r.fft_s
+        )
+        .unwrap();
+    }
+    md.push('\n');
+    for q in [0.0, 1.0] {
+        let faster: Vec<usize> = rows
+            .iter()
+            .filter(|r| r.q == q && r.faer_s < r.fft_s)
+            .map(|r| r.n)
+            .collect();
+        let what = if q == 0.0 { "without" } else { "with" };
+        match faster.iter().max() {
+            Some(n) => writeln!(md, "- {what} surface tension faer was faster up to {n}x{n} ({} of the sides measured).", faster.len()).unwrap(),
+            None => writeln!(md, "- {what} surface tension faer was faster at none of the sides measured.").unwrap(),
+        }
+    }
+    md
+}
+
 /// `(t, wall_s)` of the first and last rows of the trace in `dir`.
 fn trace_ends(dir: &Path) -> Result<(TraceRow, TraceRow), Error> {
     let path = dir.join("trace.csv");
@@ -389,9 +476,12 @@ pub fn report(opts: &TargetOptions) -> Result<String, Error> {
     for t in targets(opts.quick)? {
         rows.push(measure(&opts.demix, t, &scratch)?);
     }
+    let cross = crossover(&opts.demix, &scratch)?;
     std::fs::remove_dir_all(&scratch)
         .map_err(|e| Error::io(format!("removing {}", scratch.display()), e))?;
-    let md = markdown(&rows, opts.quick);
+    let mut md = markdown(&rows, opts.quick);
+    md.push('\n');
+    md.push_str(&crossover_markdown(&cross));
     write_atomic(&opts.out.join("targets.md"), md.as_bytes())?;
     write_atomic(&opts.out.join("targets.csv"), csv_text(&rows).as_bytes())?;
     Ok(md)
