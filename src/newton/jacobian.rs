@@ -11,10 +11,13 @@
 use crate::error::Unphysical;
 use crate::newton::pattern::ABSENT;
 pub use crate::newton::pattern::{Pattern, Stencil};
-use crate::physics::model::{by_terms, par_particles, Model, Scratch};
+use crate::physics::lattice::OffsetWeights;
+use crate::physics::model::{by_terms, par_particles, Model, Scratch, Terms};
 pub use crate::physics::pair::PointDerivs;
 use crate::physics::pair::{pair_partials, Point};
 use crate::physics::reduce::CHUNK;
+use crate::physics::surface::mu_hat_coefficient;
+use crate::physics::Params;
 use rayon::prelude::*;
 
 impl Pattern {
@@ -146,6 +149,7 @@ impl Model {
         );
         let f = self.blocks_fn();
         let (pts, derivs) = (&s.eval.points, &s.derivs);
+        let (g, coef) = (self.graph(), self.mu_hat_coefficient());
         let inv_mass = 1.0 / self.fluid().n_mol();
         s.bsr
             .par_chunks_mut(CHUNK * slots)
@@ -153,7 +157,13 @@ impl Model {
             .for_each(|(c, chunk)| {
                 for (k, blocks) in chunk.chunks_exact_mut(slots).enumerate() {
                     blocks.iter_mut().for_each(|b| *b = [0.0; 4]);
-                    f(self, c * CHUNK + k, stencil, pts, derivs, blocks);
+                    let i = c * CHUNK + k;
+                    let row = Row {
+                        weights: g.weights(),
+                        mu_hat_coef: coef,
+                        neighbours: g.neighbours(i),
+                    };
+                    f(&row, i, stencil, pts, derivs, blocks);
                     for b in blocks.iter_mut() {
                         // Row x_i is m dx_i/dt divided by m.
                         b[0] *= inv_mass;
@@ -201,13 +211,19 @@ impl Model {
         );
         let f = self.blocks_fn();
         let (pts, derivs) = (&s.eval.points, &s.derivs);
+        let (g, coef) = (self.graph(), self.mu_hat_coefficient());
         s.partial
             .par_chunks_mut(slots)
             .enumerate()
             .for_each(|(c, blocks)| {
                 blocks.iter_mut().for_each(|b| *b = [0.0; 4]);
                 for i in c * CHUNK..((c + 1) * CHUNK).min(n_t) {
-                    f(self, i, stencil, pts, derivs, blocks);
+                    let row = Row {
+                        weights: g.weights(),
+                        mu_hat_coef: coef,
+                        neighbours: g.neighbours(i),
+                    };
+                    f(&row, i, stencil, pts, derivs, blocks);
                 }
             });
         out.iter_mut().for_each(|b| *b = [0.0; 4]);
@@ -250,28 +266,72 @@ impl Model {
     }
 }
 
-type BlocksFn = fn(&Model, usize, &Stencil, &[Point], &[PointDerivs], &mut [[f64; 4]]);
+/// The Jacobian's 2x2 blocks per slot of `stencil` at the uniform state `(x, U)` of the
+/// physics `p` (kernel weights `w`), the x rows divided by the mass: what
+/// [`Model::averaged_blocks`] gives at a uniform state, without a model. They are the
+/// blocks of one particle whose neighbours are all in the same state, so the same code
+/// computes them ([`particle_blocks`] with every neighbour the particle itself).
+pub fn uniform_blocks(
+    p: &Params,
+    w: &OffsetWeights,
+    stencil: &Stencil,
+    x: f64,
+    u: f64,
+) -> Result<Vec<[f64; 4]>, Unphysical> {
+    let unphysical = || Unphysical {
+        particle: 0,
+        x,
+        temperature: p.fluid.temperature(x, u),
+    };
+    let point = Point::new(&p.fluid, &p.transport, x, u).ok_or_else(unphysical)?;
+    let derivs = PointDerivs::new(&p.fluid, &p.transport, &point, x);
+    let same = vec![0u32; w.per()];
+    let row = Row {
+        weights: w,
+        mu_hat_coef: mu_hat_coefficient(&p.fluid, &p.kernel, p.surface_tension),
+        neighbours: &same,
+    };
+    let mut blocks = vec![[0.0; 4]; stencil.slots()];
+    let f: BlocksFn = by_terms!(Terms::of(p), particle_blocks);
+    f(&row, 0, stencil, &[point], &[derivs], &mut blocks);
+    let inv_mass = 1.0 / p.fluid.n_mol();
+    for b in blocks.iter_mut() {
+        b[0] *= inv_mass;
+        b[2] *= inv_mass;
+    }
+    Ok(blocks)
+}
+
+/// What the blocks of one row particle read of the lattice: the kernel per offset, the
+/// factor of `mu_hat`, and the particle's neighbours in offset order.
+struct Row<'a> {
+    weights: &'a OffsetWeights,
+    mu_hat_coef: f64,
+    neighbours: &'a [u32],
+}
+
+type BlocksFn = fn(&Row, usize, &Stencil, &[Point], &[PointDerivs], &mut [[f64; 4]]);
 
 /// Adds row particle `i`'s Jacobian blocks (unscaled: the x rows are `m dx/dt`) into
 /// `blocks`, indexed by slot.
 #[inline(always)]
 fn particle_blocks<const ST: bool, const SR: bool>(
-    m: &Model,
+    around: &Row,
     i: usize,
     st: &Stencil,
     pts: &[Point],
     derivs: &[PointDerivs],
     blocks: &mut [[f64; 4]],
 ) {
-    let g = m.graph();
+    let g = around.weights;
     let per = g.per();
     let fs = g.f_sum();
     let (gf, gk) = (g.f(), g.k());
-    let coef = m.mu_hat_coefficient();
+    let coef = around.mu_hat_coef;
     let pi = &pts[i];
     let di = &derivs[i];
     let mut g_mh = [0.0; 2];
-    let row = g.neighbours(i);
+    let row = around.neighbours;
     for mm in 0..per {
         let j = row[mm] as usize;
         let pp = pair_partials::<ST, SR>(pi, &pts[j], gk[mm]);

@@ -33,16 +33,17 @@ pub struct Stencil {
 impl Stencil {
     /// The stencil of `model`: within `h`, or within `2h` when it has surface tension.
     pub fn new(model: &Model) -> Self {
-        Self::with_reach(model, model.terms().surface_tension)
+        Self::of(
+            model.lattice(),
+            model.kernel().h(),
+            model.terms().surface_tension,
+        )
     }
 
-    fn with_reach(model: &Model, reach_2h: bool) -> Self {
-        let lat = model.lattice();
-        let offs: Vec<Offset> = lat
-            .offsets(model.kernel().h())
-            .into_iter()
-            .map(|o| o.0)
-            .collect();
+    /// The stencil of a lattice whose kernel reaches `h`, to `2h` if `reach_2h`: what
+    /// [`Stencil::new`] gives for a model of this lattice, without the model.
+    pub fn of(lat: &Lattice, h: f64, reach_2h: bool) -> Self {
+        let offs: Vec<Offset> = lat.offsets(h).into_iter().map(|o| o.0).collect();
         // Slots keyed by the offset reduced modulo n, so that offsets meeting the same
         // particle on a small periodic lattice share one slot.
         let mut keys: Vec<Offset> = Vec::new();
@@ -205,7 +206,10 @@ impl Pattern {
 
     /// The pattern within `h` only, whatever the model (the preconditioner's part).
     pub fn within_h(model: &Model) -> Self {
-        Self::from_stencil(model, Stencil::with_reach(model, false))
+        Self::from_stencil(
+            model,
+            Stencil::of(model.lattice(), model.kernel().h(), false),
+        )
     }
 
     fn from_stencil(model: &Model, stencil: Stencil) -> Self {

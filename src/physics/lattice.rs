@@ -101,47 +101,34 @@ impl Lattice {
     }
 }
 
-/// The fixed neighbour graph: every particle's neighbours in one offset order, and the
-/// kernel values per offset.
+/// The kernel on the lattice offsets within `h`: `F(r_m)` and `K_m = F(r_m) / d^2` per
+/// offset `m`, the density `d = sum_j W(r_ij)` and `sum_m F(r_m)`.
 ///
-/// Invariants (established by [`Graph::new`], relied on everywhere): row `i` lists each
-/// neighbour `j != i` with `r_ij < h` exactly once, in the same offset order for every `i`
-/// (neighbour `m` of every particle sits at lattice offset `m`); `j` in row `i` if and only
-/// if `i` in row `j`. On the regular lattice every particle has the same density
-/// `d = sum_j W(r_ij)`, summed in the same order, so `F(r_ij)` and `K_ij = F / d^2` are
-/// per offset, stored once: the pair loops read one `u32` per pair from memory.
+/// On the regular lattice every particle has the same neighbourhood, so these are the
+/// same for every particle: a few numbers per offset, no per-particle storage. The
+/// neighbour graph ([`Graph`]) adds the particle indices; what needs only the weights (the
+/// Fourier symbol of a uniform state) is built from this alone.
 #[derive(Clone, Debug)]
-pub struct Graph {
-    per: usize,
-    /// Neighbour indices: those of `i` are `cols[i per..(i + 1) per]`.
-    cols: Vec<u32>,
+pub struct OffsetWeights {
+    offsets: Vec<Offset>,
     f: Vec<f64>,
     k: Vec<f64>,
     density: f64,
     f_sum: f64,
 }
 
-impl Graph {
-    /// Builds the graph of `lattice` for the kernel `kernel`.
+impl OffsetWeights {
+    /// The weights of `lattice` for the kernel `kernel`, in [`Lattice::offsets`] order.
     pub fn new(lattice: &Lattice, kernel: &Lucy) -> Self {
-        let n_t = lattice.len();
         let offs = lattice.offsets(kernel.h());
-        let per = offs.len();
-        let mut cols = Vec::with_capacity(n_t * per);
-        for i in 0..n_t {
-            for (o, _) in &offs {
-                cols.push(lattice.neighbour(i, o) as u32);
-            }
-        }
         let mut density = kernel.w(0.0);
         for (_, r) in &offs {
             density += kernel.w(*r);
         }
         let f: Vec<f64> = offs.iter().map(|(_, r)| kernel.f(*r)).collect();
         let k = f.iter().map(|f| f / (density * density)).collect();
-        Graph {
-            per,
-            cols,
+        OffsetWeights {
+            offsets: offs.into_iter().map(|(o, _)| o).collect(),
             f_sum: f.iter().sum(),
             f,
             k,
@@ -149,27 +136,17 @@ impl Graph {
         }
     }
 
-    /// Number of particles.
-    pub fn len(&self) -> usize {
-        self.cols.len() / self.per.max(1)
-    }
-
-    /// True for a graph of no particles.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
-    /// Neighbours of particle `i` (the regular lattice gives every particle the same count).
-    pub fn neighbours(&self, i: usize) -> &[u32] {
-        &self.cols[i * self.per..(i + 1) * self.per]
-    }
-
-    /// Neighbours per particle (the same for every particle).
+    /// Neighbours per particle: the offsets within `h`.
     pub fn per(&self) -> usize {
-        self.per
+        self.offsets.len()
     }
 
-    /// `F(r_m)` per neighbour offset `m` (neighbour `m` of every particle).
+    /// The lattice offset of each neighbour `m`, in units of the spacing.
+    pub fn offsets(&self) -> &[Offset] {
+        &self.offsets
+    }
+
+    /// `F(r_m)` per neighbour offset `m`.
     pub fn f(&self) -> &[f64] {
         &self.f
     }
@@ -187,6 +164,84 @@ impl Graph {
     /// `sum_m F(r_m)`, summed in offset order.
     pub fn f_sum(&self) -> f64 {
         self.f_sum
+    }
+}
+
+/// The fixed neighbour graph: every particle's neighbours in one offset order, and the
+/// kernel values per offset.
+///
+/// Invariants (established by [`Graph::new`], relied on everywhere): row `i` lists each
+/// neighbour `j != i` with `r_ij < h` exactly once, in the same offset order for every `i`
+/// (neighbour `m` of every particle sits at lattice offset `m`); `j` in row `i` if and only
+/// if `i` in row `j`. On the regular lattice every particle has the same density
+/// `d = sum_j W(r_ij)`, summed in the same order, so `F(r_ij)` and `K_ij = F / d^2` are
+/// per offset, stored once ([`OffsetWeights`]): the pair loops read one `u32` per pair
+/// from memory.
+#[derive(Clone, Debug)]
+pub struct Graph {
+    weights: OffsetWeights,
+    /// Neighbour indices: those of `i` are `cols[i per..(i + 1) per]`.
+    cols: Vec<u32>,
+}
+
+impl Graph {
+    /// Builds the graph of `lattice` for the kernel `kernel`.
+    pub fn new(lattice: &Lattice, kernel: &Lucy) -> Self {
+        let weights = OffsetWeights::new(lattice, kernel);
+        let n_t = lattice.len();
+        let mut cols = Vec::with_capacity(n_t * weights.per());
+        for i in 0..n_t {
+            for o in weights.offsets() {
+                cols.push(lattice.neighbour(i, o) as u32);
+            }
+        }
+        Graph { weights, cols }
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.cols.len() / self.per().max(1)
+    }
+
+    /// True for a graph of no particles.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Neighbours of particle `i` (the regular lattice gives every particle the same count).
+    pub fn neighbours(&self, i: usize) -> &[u32] {
+        let per = self.per();
+        &self.cols[i * per..(i + 1) * per]
+    }
+
+    /// The kernel values per offset, shared by every particle.
+    pub fn weights(&self) -> &OffsetWeights {
+        &self.weights
+    }
+
+    /// Neighbours per particle (the same for every particle).
+    pub fn per(&self) -> usize {
+        self.weights.per()
+    }
+
+    /// `F(r_m)` per neighbour offset `m` (neighbour `m` of every particle).
+    pub fn f(&self) -> &[f64] {
+        self.weights.f()
+    }
+
+    /// The pair weight `K_m = F(r_m) / d^2` per neighbour offset `m` (MODEL.md section 2).
+    pub fn k(&self) -> &[f64] {
+        self.weights.k()
+    }
+
+    /// Density `d = sum_j W(r_ij)`, self term included (the same for every particle).
+    pub fn density(&self) -> f64 {
+        self.weights.density()
+    }
+
+    /// `sum_m F(r_m)`, summed in offset order.
+    pub fn f_sum(&self) -> f64 {
+        self.weights.f_sum()
     }
 
     /// Number of ordered pairs stored.

@@ -41,6 +41,16 @@ pub struct Terms {
     pub soret: bool,
 }
 
+impl Terms {
+    /// The terms the physics `p` needs: surface tension when `q > 0`, Soret when `S0 != 0`.
+    pub fn of(p: &Params) -> Self {
+        Terms {
+            surface_tension: p.surface_tension > 0.0,
+            soret: p.transport.soret != 0.0,
+        }
+    }
+}
+
 /// The instance `f::<ST, SR>` of a function generic over the terms a model carries
 /// (`ST`: surface tension, `SR`: Soret), chosen from `terms` (a [`Terms`]): the one place
 /// where the four monomorphised pair loops are told apart. Give the result a `fn` type.
@@ -99,11 +109,7 @@ pub struct Model {
 impl Model {
     /// The model of `p`, with exactly the terms it needs.
     pub fn new(p: &Params) -> Self {
-        let terms = Terms {
-            surface_tension: p.surface_tension > 0.0,
-            soret: p.transport.soret != 0.0,
-        };
-        Self::with_terms(p, terms)
+        Self::with_terms(p, Terms::of(p))
     }
 
     /// The model with the given terms compiled in, whatever the coefficients (a term whose
