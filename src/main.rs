@@ -8,7 +8,6 @@ use demix::app::memory::MemoryEstimate;
 use demix::app::summary::Derived;
 use demix::app::{reproduce, run, study};
 use demix::error::{Error, OutputOf, Refusal, SceneError};
-use demix::integrate::stability;
 use demix::io::atomic::{writable_dir, write_atomic};
 use demix::number::fmt_f64;
 use demix::physics::thermo::Fluid;
@@ -266,11 +265,8 @@ fn resume_command(dir: &Path, quiet: bool) -> Result<(), Error> {
 fn check_command(a: &SceneArgs) -> Result<(), Error> {
     let sc = a.load()?;
     MemoryEstimate::of(&sc).refuse_if_too_big()?;
-    let model = sc.model();
-    let y = run::start_state(&sc, &model, None)?;
-    let sp =
-        stability::spectral_radius(&model, &y, run::POWER_ITERATIONS).map_err(Error::Stability)?;
-    let info = Derived::new(&sc, &model, &sp);
+    // Without building the model when the initial state is uniform up to its noise.
+    let info = Derived::new(&sc, &run::scene_spectrum(&sc)?);
     println!("{}", serde_json::to_string_pretty(&info).expect("json"));
     Ok(())
 }

@@ -208,7 +208,9 @@ fn check_reports_derived_parameters() {
     assert!((v.molecules_per_particle - 9.4921875).abs() < 1e-12);
     assert!((v.h - 14.0625).abs() < 1e-12);
     assert!(v.rk4_dt_max > 0.0);
-    assert!(v.rk4_dt_max_method.contains("power iteration"));
+    // e3 starts uniform up to its noise: the limit comes from the Fourier symbol.
+    assert!(v.rk4_dt_max_method.contains("Fourier symbols"));
+    assert_eq!(v.power_iterations, 0);
 }
 
 #[test]

@@ -4,7 +4,7 @@ use crate::app::memory::MemoryEstimate;
 use crate::app::stepper::Interval;
 use crate::app::summary::{Derived, Summary};
 use crate::error::{Error, OutputOf, Refusal, ResumeProblem, SceneError};
-use crate::integrate::stability::{spectral_radius, Spectral};
+use crate::integrate::stability::{noisy_uniform, Spectral, StartSpectrum};
 use crate::io::atomic::{refuse_non_directory, writable_dir, write_json};
 use crate::io::checkpoint::{self, Checkpoint, History};
 use crate::io::picture::write_field_png;
@@ -71,6 +71,19 @@ pub fn start_state(
         .thermo_pass(&y, &mut s)
         .map_err(Refusal::InitialState)?;
     Ok(y)
+}
+
+/// The spectrum at the scene's own initial state: from the Fourier symbol when that state
+/// is uniform up to its noise (no model is built), else by power iteration on the model.
+pub fn scene_spectrum(scene: &ValidScene) -> Result<StartSpectrum, Error> {
+    match scene.uniform_start() {
+        Some(init) => noisy_uniform(&scene.physics(), &init).map_err(Error::Stability),
+        None => {
+            let model = scene.model();
+            let y = start_state(scene, &model, None)?;
+            StartSpectrum::measured(&model, &y, POWER_ITERATIONS).map_err(Error::Stability)
+        }
+    }
 }
 
 /// Demix writes these into a run directory; `--force` removes only these.
@@ -160,7 +173,14 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
     MemoryEstimate::of(&scene).refuse_if_too_big()?;
     let model = scene.model();
     let y = start_state(&scene, &model, opts.init.as_deref())?;
-    let spectral = spectral_radius(&model, &y, POWER_ITERATIONS).map_err(Refusal::Stability)?;
+    // The symbol when the run starts from the scene's own state and that is uniform up to
+    // its noise; power iteration from a snapshot or a non-uniform start.
+    let spectrum = match scene.uniform_start().filter(|_| opts.init.is_none()) {
+        Some(init) => noisy_uniform(&scene.physics(), &init),
+        None => StartSpectrum::measured(&model, &y, POWER_ITERATIONS),
+    }
+    .map_err(Refusal::Stability)?;
+    let spectral = spectrum.spectral;
     let dt = if scene.scene().solver.method == Method::Rk4 {
         let dt = rk4_step(&scene, &spectral, opts)?;
         scene = scene.with_dt(dt)?;
@@ -172,7 +192,7 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
             .dt
             .unwrap_or(DEFAULT_DT_FRACTION * spectral.rk4_dt_max)
     };
-    let info = Derived::new(&scene, &model, &spectral);
+    let info = Derived::new(&scene, &spectrum);
     // Set up the integrator before touching the directory: a failure leaves it as it was.
     let stepper = Stepper::new(&scene, &model, &y, dt)?;
     prepare_dir(&opts.out, opts.force)?;

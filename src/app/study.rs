@@ -4,7 +4,6 @@
 use crate::app::run::Stepper;
 use crate::app::summary::SolverReport;
 use crate::error::{Error, SceneError};
-use crate::integrate::stability::spectral_radius;
 use crate::io::trace::Counters;
 use crate::physics::model::Model;
 use crate::scene::{LinearSpec, Method, SolverChange, ValidScene};
@@ -149,13 +148,10 @@ pub fn state_error(model: &Model, y: &[f64], reference: &[f64]) -> [f64; 4] {
     [mx, (sx / n as f64).sqrt(), mt, (stt / n as f64).sqrt()]
 }
 
-/// The largest stable RK4 step of the scene at its initial state.
+/// The largest stable RK4 step of the scene at its initial state (as `demix run` finds
+/// it: [`crate::app::run::scene_spectrum`]).
 pub fn rk4_dt_max(scene: &ValidScene) -> Result<f64, Error> {
-    let model = scene.model();
-    let y = scene.initial_state();
-    spectral_radius(&model, &y, crate::app::run::POWER_ITERATIONS)
-        .map(|s| s.rk4_dt_max)
-        .map_err(Error::Stability)
+    crate::app::run::scene_spectrum(scene).map(|s| s.spectral.rk4_dt_max)
 }
 
 /// Options of `demix study`.

@@ -4,22 +4,34 @@
 
 use crate::app::memory::MemoryEstimate;
 use crate::integrate::implicit::{Algebra, Timing};
-use crate::integrate::stability::{LatticeSpectrum, Spectral};
+use crate::integrate::stability::{Estimate, LatticeSpectrum, StartSpectrum};
 use crate::io::checkpoint::History;
+use crate::physics::lattice::OffsetWeights;
 use crate::physics::model::Model;
+use crate::physics::model::Terms;
 use crate::physics::observe::Observables;
 use crate::scene::{LinearSpec, ValidScene};
 use crate::sundials::Stats;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-/// How `rk4_dt_max` is obtained (reported beside it).
+/// How `rk4_dt_max` is obtained by power iteration (reported beside it).
 pub const DT_MAX_METHOD: &str = "estimate: 2.785 / spectral radius of the Jacobian at the \
      initial state, by power iteration on central finite-difference J v (converged to 1e-4)";
 
-/// How `lattice_spectrum` is obtained (reported beside it).
+/// How `rk4_dt_max` is obtained from the Fourier symbol (reported beside it).
+pub const DT_MAX_SYMBOL_METHOD: &str = "bound: 2.785 / spectral radius, the radius being \
+     (1 + noise) times the largest max |lambda(k)| of the Jacobian's 2x2 Fourier symbols at \
+     the uniform states x (1 - 2 noise), x and x (1 + 2 noise) (the initial state is \
+     uniform up to its noise)";
+
+/// How `lattice_spectrum` is obtained at a state that is not uniform (reported beside it).
 pub const LATTICE_SPECTRUM_METHOD: &str = "eigenvalues of the 2x2 Fourier symbols of the \
      Jacobian at the initial state, its blocks averaged over particles per lattice offset";
+
+/// How `lattice_spectrum` is obtained at a state uniform up to its noise.
+pub const LATTICE_SPECTRUM_SYMBOL_METHOD: &str = "eigenvalues of the 2x2 Fourier symbols \
+     of the Jacobian at the mean initial state (uniform: exactly block-circulant)";
 
 /// How far the Jacobian couples particles: `h` by the pair fluxes, `2h` with surface tension.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -141,19 +153,20 @@ pub struct Derived {
 }
 
 impl Derived {
-    /// The derived parameters of `scene`, with `spectral` its RK4 stability estimate.
-    pub fn new(scene: &ValidScene, model: &Model, spectral: &Spectral) -> Self {
-        let lattice_spectrum =
-            crate::integrate::stability::lattice_spectrum(model, &scene.initial_state()).ok();
-        let lat = model.lattice();
-        let k = model.kernel();
-        let fl = model.fluid();
+    /// The derived parameters of `scene`, with `spectrum` that of its start state. Built
+    /// from the scene alone (the kernel per lattice offset, not the neighbour graph), so
+    /// that `demix check` needs no model.
+    pub fn new(scene: &ValidScene, spectrum: &StartSpectrum) -> Self {
+        let p = scene.physics();
+        let (lat, k, fl) = (&p.lattice, &p.kernel, &p.fluid);
         let s = scene.scene();
-        let g = model.graph();
-        let terms = model.terms();
+        let w = OffsetWeights::new(lat, k);
+        let terms = Terms::of(&p);
         let t0 = s.initial.temperature;
         let vol = lat.volume();
-        let sum_vf: f64 = g.f_sum() * vol;
+        let sum_vf: f64 = w.f_sum() * vol;
+        let spectral = &spectrum.spectral;
+        let symbol = spectral.method == Estimate::Symbol;
         Derived {
             name: s.name.clone(),
             memory_estimate: Some(MemoryEstimate::of(scene)),
@@ -164,16 +177,16 @@ impl Derived {
             spacing: lat.spacing(),
             h: k.h(),
             particle_volume: vol,
-            neighbours: g.neighbours(0).len(),
-            pairs: g.pairs(),
-            unknowns: model.len(),
+            neighbours: w.per(),
+            pairs: lat.len() * w.per(),
+            unknowns: 2 * lat.len() + p.baths.len(),
             terms: TermsUsed {
                 surface_tension: terms.surface_tension,
                 soret: terms.soret,
-                bath: !model.baths().is_empty(),
+                bath: !p.baths.is_empty(),
             },
-            baths: model
-                .baths()
+            baths: p
+                .baths
                 .iter()
                 .map(|b| BathInfo {
                     name: b.name.clone(),
@@ -185,7 +198,7 @@ impl Derived {
             jacobian_reach: Reach::of(terms.surface_tension),
             a: fl.a(),
             critical_temperature: fl.critical_temperature(),
-            density_sum_times_volume: g.density() * vol,
+            density_sum_times_volume: w.density() * vol,
             sum_v_f_over_integral_f: sum_vf / k.integral_f(),
             fickian_diffusivity_at_t_init: t0.map(|t| s.transport.diffusion * t / fl.n0()),
             thermal_diffusivity: 2.0 * s.transport.conductivity / (lat.dim as f64 * fl.n0()),
@@ -193,11 +206,21 @@ impl Derived {
             spinodal_at_t_init: t0.and_then(|t| fl.spinodal(t)).map(|(a, b)| [a, b]),
             spectral_radius: spectral.rho,
             rk4_dt_max: spectral.rk4_dt_max,
-            rk4_dt_max_method: DT_MAX_METHOD.to_string(),
+            rk4_dt_max_method: if symbol {
+                DT_MAX_SYMBOL_METHOD
+            } else {
+                DT_MAX_METHOD
+            }
+            .to_string(),
             power_iterations: spectral.iterations,
-            stiffness_ratio: lattice_spectrum.map(|l| l.stiffness_ratio),
-            lattice_spectrum,
-            lattice_spectrum_method: LATTICE_SPECTRUM_METHOD.to_string(),
+            stiffness_ratio: spectrum.lattice.map(|l| l.stiffness_ratio),
+            lattice_spectrum: spectrum.lattice,
+            lattice_spectrum_method: if symbol {
+                LATTICE_SPECTRUM_SYMBOL_METHOD
+            } else {
+                LATTICE_SPECTRUM_METHOD
+            }
+            .to_string(),
             output_times: scene.output_times().len(),
             snapshots: scene.snapshot_indices(),
         }

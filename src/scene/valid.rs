@@ -133,6 +133,15 @@ impl ValidScene {
         }
     }
 
+    /// The initial state's parameters when that state is uniform up to its noise (MODEL.md
+    /// section 6: one mean mass fraction, no stripes) and the lattice translation-invariant
+    /// (no bath: a fixed bath holds its particles at another temperature from the start, a
+    /// penalty bath adds its rate to theirs); `None` otherwise.
+    pub fn uniform_start(&self) -> Option<Initial> {
+        let init = self.initial();
+        (init.stripes.is_none() && self.scene.baths.is_empty()).then_some(init)
+    }
+
     /// The scene's initial state (MODEL.md section 6), with its baths' heat variables.
     pub fn initial_state(&self) -> Vec<f64> {
         initial::initial_state(
