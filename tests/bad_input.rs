@@ -20,10 +20,15 @@ struct Outcome {
 
 /// Runs `demix args...` and checks that it did not panic, whatever else it did.
 fn demix<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Outcome {
-    let out = Command::new(env!("CARGO_BIN_EXE_demix"))
-        .args(args)
-        .output()
-        .expect("the demix binary starts");
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_demix"));
+    cmd.args(args);
+    outcome(cmd, args)
+}
+
+/// Runs `cmd` (demix with `args`, perhaps behind a wrapper) and checks that it did not
+/// panic, whatever else it did.
+fn outcome<S: AsRef<std::ffi::OsStr>>(mut cmd: Command, args: &[S]) -> Outcome {
+    let out = cmd.output().expect("the demix binary starts");
     let o = Outcome {
         code: out.status.code(),
         stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
@@ -945,6 +950,71 @@ fn output_path_that_is_a_file_or_cannot_be_created() {
         "--quiet".as_ref(),
     ]);
     assert_exit2(&o, &["a file is in the way, not a directory"]);
+}
+
+/// `setpriv` running a command as the unprivileged user nobody (65534), no groups.
+fn as_nobody() -> Command {
+    let mut c = Command::new("setpriv");
+    c.args(["--reuid=65534", "--regid=65534", "--clear-groups"]);
+    c
+}
+
+/// `--out` inside a directory the user may not write (0555, the run as nobody: root
+/// writes anywhere, whatever the permission bits) is refused with exit 2, naming `--out`
+/// and the reason, before any work and without creating anything. Skipped, saying so, only
+/// where `setpriv` cannot run demix as nobody or nobody can write there anyway.
+#[test]
+fn output_dir_whose_parent_cannot_be_written() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = TempDir::new().unwrap();
+    let mode = |p: &Path, m: u32| std::fs::set_permissions(p, std::fs::Permissions::from_mode(m));
+    mode(dir.path(), 0o755).unwrap();
+    let p = write_scene(dir.path(), &base_scene());
+    mode(&p, 0o644).unwrap();
+    let ro = dir.path().join("read_only");
+    std::fs::create_dir(&ro).unwrap();
+    mode(&ro, 0o555).unwrap();
+    let runs = as_nobody()
+        .arg(env!("CARGO_BIN_EXE_demix"))
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    let writes = as_nobody()
+        .arg("touch")
+        .arg(ro.join("probe"))
+        .status()
+        .is_ok_and(|s| s.success());
+    if !runs || writes {
+        eprintln!(
+            "SKIPPED output_dir_whose_parent_cannot_be_written: setpriv cannot run demix as \
+             nobody here (runs: {runs}), or nobody can write a 0555 directory (writes: {writes})"
+        );
+        return;
+    }
+    let out = ro.join("out");
+    let args = [
+        "run".as_ref(),
+        p.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+    ];
+    let mut cmd = as_nobody();
+    cmd.arg(env!("CARGO_BIN_EXE_demix")).args(args);
+    let o = outcome(cmd, &args);
+    assert_exit2(
+        &o,
+        &[
+            &format!("`--out` = {}: Permission denied", out.display()),
+            "allowed: a directory demix can create and write",
+        ],
+    );
+    assert!(!out.exists(), "the refused run created its output dir");
+    assert_eq!(
+        std::fs::read_dir(&ro).unwrap().count(),
+        0,
+        "left something behind"
+    );
 }
 
 /// A lattice far too big for this machine (256^3 particles at overlap 5: 484

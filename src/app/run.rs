@@ -5,7 +5,7 @@ use crate::app::stepper::Interval;
 use crate::app::summary::{Derived, Summary};
 use crate::error::{Error, OutputOf, Refusal, ResumeProblem, SceneError};
 use crate::integrate::stability::{noisy_uniform, Spectral, StartSpectrum};
-use crate::io::atomic::{refuse_non_directory, writable_dir, write_json};
+use crate::io::atomic::{refuse_non_directory, refuse_unwritable, writable_dir, write_json};
 use crate::io::checkpoint::{self, Checkpoint, History};
 use crate::io::picture::write_field_png;
 use crate::io::snapshot::{read_snapshot, write_snapshot_csv};
@@ -130,6 +130,8 @@ fn prepare_dir(out: &Path, force: bool) -> Result<(), Error> {
             r.map_err(|e| Error::io(format!("removing {}", p.display()), e))?;
         }
     }
+    // The directory first, so that a refusal names `--out` itself.
+    writable_dir(out)?;
     writable_dir(&out.join("snapshots"))
 }
 
@@ -170,6 +172,8 @@ fn rk4_step(scene: &ValidScene, spectral: &Spectral, opts: &RunOptions) -> Resul
 /// Runs a scene, writing every output into `opts.out`. Returns the summary.
 pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
     refuse_existing(&opts.out, opts.force)?;
+    // Before the work, without creating it: an `--out` that cannot be written.
+    refuse_unwritable(&opts.out)?;
     MemoryEstimate::of(&scene).refuse_if_too_big()?;
     let model = scene.model();
     let y = start_state(&scene, &model, opts.init.as_deref())?;

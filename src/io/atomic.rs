@@ -4,6 +4,7 @@
 use crate::error::{Error, Refusal};
 use std::io::Write;
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Writes `bytes` to `path` atomically: temporary file, fsync, rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
@@ -36,6 +37,33 @@ pub fn writable_dir(dir: &Path) -> Result<(), Error> {
     std::fs::create_dir_all(dir).map_err(refuse)?;
     // Creating a directory that exists succeeds on a read-only mount: probe a write.
     let probe = dir.join(".demix-write-probe");
+    std::fs::write(&probe, b"").map_err(refuse)?;
+    std::fs::remove_file(&probe).map_err(refuse)?;
+    Ok(())
+}
+
+/// Refuses an output directory that demix could not create or write, without creating
+/// it: a probe file is written and removed in `dir` if it exists, else in its nearest
+/// existing ancestor (where `dir` would be created). For a command that does its work
+/// before it makes its directory, so that an unusable `--out` is refused before the work.
+pub fn refuse_unwritable(dir: &Path) -> Result<(), Error> {
+    refuse_non_directory(dir)?;
+    let refuse = |error| Refusal::OutputDir {
+        dir: dir.to_path_buf(),
+        error,
+    };
+    let absolute = std::path::absolute(dir).map_err(refuse)?;
+    let Some(base) = absolute.ancestors().find(|a| a.exists()) else {
+        return Ok(());
+    };
+    if !base.is_dir() {
+        // A file where a parent directory would be: creating `dir` fails as it will later.
+        return std::fs::create_dir_all(dir).map_err(|e| refuse(e).into());
+    }
+    // A name of this process and call alone: demix runs may probe one parent at once.
+    static PROBES: AtomicU64 = AtomicU64::new(0);
+    let k = PROBES.fetch_add(1, Ordering::Relaxed);
+    let probe = base.join(format!(".demix-write-probe.{}.{k}", std::process::id()));
     std::fs::write(&probe, b"").map_err(refuse)?;
     std::fs::remove_file(&probe).map_err(refuse)?;
     Ok(())
