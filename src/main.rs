@@ -313,6 +313,7 @@ fn study_options(a: &StudyArgs) -> Result<study::StudyOptions, Error> {
 
 fn study_command(a: StudyArgs) -> Result<(), Error> {
     let sc = a.output.scene.load()?;
+    study::refuse_unsupported(&sc)?;
     MemoryEstimate::of(&sc).refuse_if_too_big()?;
     let out = a
         .output

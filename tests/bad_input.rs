@@ -1017,6 +1017,38 @@ fn output_dir_whose_parent_cannot_be_written() {
     );
 }
 
+/// `demix study` on a scene with a fixed bath is refused up front, saying that study does
+/// not support fixed baths (not by the RK4 cross-check's bath-mode validation halfway).
+#[test]
+fn study_refuses_a_fixed_bath() {
+    let dir = TempDir::new().unwrap();
+    let mut s = base_scene();
+    set(&mut s, "solver.method", json!("cvode"));
+    set(
+        &mut s,
+        "baths",
+        json!([{ "shape": { "point": { "position": [20, 20] } }, "temperature": 0.5, "mode": "fixed" }]),
+    );
+    let p = write_scene(dir.path(), &s);
+    let out = dir.path().join("study");
+    let o = demix(&[
+        "study".as_ref(),
+        p.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+    ]);
+    assert_exit2(
+        &o,
+        &[
+            "`baths[0].mode` = fixed;",
+            "allowed: penalty: `demix study` does not support fixed baths",
+        ],
+    );
+    assert!(!o.stderr.contains("solver.method = rk4"), "{}", o.stderr);
+    assert!(!out.exists(), "the refused study created its output dir");
+}
+
 /// A lattice far too big for this machine (256^3 particles at overlap 5: 484
 /// neighbours each) is refused up front with its memory estimate, by `check` and by `run`,
 /// before anything is allocated or written.

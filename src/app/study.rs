@@ -422,13 +422,37 @@ fn point(
     }
 }
 
+/// Refuses a scene a study cannot be made of: one with a fixed bath. A study compares
+/// CVODE and RK4 on the same ODE, and a fixed temperature turns the system into a DAE that
+/// only IDA solves (RK4 cannot hold it, so there is no cross-check and no RK4 sweep).
+pub fn refuse_unsupported(scene: &ValidScene) -> Result<(), SceneError> {
+    use crate::scene::BathMode;
+    match scene
+        .scene()
+        .baths
+        .iter()
+        .position(|b| b.mode == BathMode::Fixed)
+    {
+        Some(b) => Err(SceneError::new(
+            &format!("baths[{b}].mode"),
+            "fixed",
+            "penalty: `demix study` does not support fixed baths (it compares CVODE with \
+             RK4, and a fixed temperature makes the system a DAE that only IDA solves); \
+             make the bath a penalty bath, or run the scene with `demix run`",
+        )),
+        None => Ok(()),
+    }
+}
+
 /// Runs a study of `scene`: the reference, its cross-check, then the sweep. `progress` is
-/// told each point as it starts.
+/// told each point as it starts. A scene with a fixed bath is refused
+/// ([`refuse_unsupported`]).
 pub fn study(
     scene: &ValidScene,
     opts: &StudyOptions,
     mut progress: impl FnMut(&str),
 ) -> Result<Study, Error> {
+    refuse_unsupported(scene)?;
     let model = scene.model();
     let dt_max = rk4_dt_max(scene)?;
     let (reference, agreement) = reference(
