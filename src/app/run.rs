@@ -4,8 +4,8 @@ use crate::app::memory::MemoryEstimate;
 use crate::app::stepper::Interval;
 use crate::app::summary::{Derived, Summary};
 use crate::error::{Error, OutputOf, Refusal, ResumeProblem, SceneError};
-use crate::integrate::stability::{spectral_radius, Spectral};
-use crate::io::atomic::{refuse_non_directory, writable_dir, write_json};
+use crate::integrate::stability::{noisy_uniform, Spectral, StartSpectrum};
+use crate::io::atomic::{refuse_non_directory, refuse_unwritable, writable_dir, write_json};
 use crate::io::checkpoint::{self, Checkpoint, History};
 use crate::io::picture::write_field_png;
 use crate::io::snapshot::{read_snapshot, write_snapshot_csv};
@@ -73,6 +73,19 @@ pub fn start_state(
     Ok(y)
 }
 
+/// The spectrum at the scene's own initial state: from the Fourier symbol when that state
+/// is uniform up to its noise (no model is built), else by power iteration on the model.
+pub fn scene_spectrum(scene: &ValidScene) -> Result<StartSpectrum, Error> {
+    match scene.uniform_start() {
+        Some(init) => noisy_uniform(&scene.physics(), &init).map_err(Error::Stability),
+        None => {
+            let model = scene.model();
+            let y = start_state(scene, &model, None)?;
+            StartSpectrum::measured(&model, &y, POWER_ITERATIONS).map_err(Error::Stability)
+        }
+    }
+}
+
 /// Demix writes these into a run directory; `--force` removes only these.
 const OUTPUTS: &[&str] = &[
     "scene.json",
@@ -117,6 +130,8 @@ fn prepare_dir(out: &Path, force: bool) -> Result<(), Error> {
             r.map_err(|e| Error::io(format!("removing {}", p.display()), e))?;
         }
     }
+    // The directory first, so that a refusal names `--out` itself.
+    writable_dir(out)?;
     writable_dir(&out.join("snapshots"))
 }
 
@@ -157,10 +172,19 @@ fn rk4_step(scene: &ValidScene, spectral: &Spectral, opts: &RunOptions) -> Resul
 /// Runs a scene, writing every output into `opts.out`. Returns the summary.
 pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
     refuse_existing(&opts.out, opts.force)?;
+    // Before the work, without creating it: an `--out` that cannot be written.
+    refuse_unwritable(&opts.out)?;
     MemoryEstimate::of(&scene).refuse_if_too_big()?;
     let model = scene.model();
     let y = start_state(&scene, &model, opts.init.as_deref())?;
-    let spectral = spectral_radius(&model, &y, POWER_ITERATIONS).map_err(Refusal::Stability)?;
+    // The symbol when the run starts from the scene's own state and that is uniform up to
+    // its noise; power iteration from a snapshot or a non-uniform start.
+    let spectrum = match scene.uniform_start().filter(|_| opts.init.is_none()) {
+        Some(init) => noisy_uniform(&scene.physics(), &init),
+        None => StartSpectrum::measured(&model, &y, POWER_ITERATIONS),
+    }
+    .map_err(Refusal::Stability)?;
+    let spectral = spectrum.spectral;
     let dt = if scene.scene().solver.method == Method::Rk4 {
         let dt = rk4_step(&scene, &spectral, opts)?;
         scene = scene.with_dt(dt)?;
@@ -172,7 +196,7 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
             .dt
             .unwrap_or(DEFAULT_DT_FRACTION * spectral.rk4_dt_max)
     };
-    let info = Derived::new(&scene, &model, &spectral);
+    let info = Derived::new(&scene, &spectrum);
     // Set up the integrator before touching the directory: a failure leaves it as it was.
     let stepper = Stepper::new(&scene, &model, &y, dt)?;
     prepare_dir(&opts.out, opts.force)?;

@@ -4,7 +4,6 @@
 use crate::app::run::Stepper;
 use crate::app::summary::SolverReport;
 use crate::error::{Error, SceneError};
-use crate::integrate::stability::spectral_radius;
 use crate::io::trace::Counters;
 use crate::physics::model::Model;
 use crate::scene::{LinearSpec, Method, SolverChange, ValidScene};
@@ -149,13 +148,10 @@ pub fn state_error(model: &Model, y: &[f64], reference: &[f64]) -> [f64; 4] {
     [mx, (sx / n as f64).sqrt(), mt, (stt / n as f64).sqrt()]
 }
 
-/// The largest stable RK4 step of the scene at its initial state.
+/// The largest stable RK4 step of the scene at its initial state (as `demix run` finds
+/// it: [`crate::app::run::scene_spectrum`]).
 pub fn rk4_dt_max(scene: &ValidScene) -> Result<f64, Error> {
-    let model = scene.model();
-    let y = scene.initial_state();
-    spectral_radius(&model, &y, crate::app::run::POWER_ITERATIONS)
-        .map(|s| s.rk4_dt_max)
-        .map_err(Error::Stability)
+    crate::app::run::scene_spectrum(scene).map(|s| s.spectral.rk4_dt_max)
 }
 
 /// Options of `demix study`.
@@ -426,13 +422,37 @@ fn point(
     }
 }
 
+/// Refuses a scene a study cannot be made of: one with a fixed bath. A study compares
+/// CVODE and RK4 on the same ODE, and a fixed temperature turns the system into a DAE that
+/// only IDA solves (RK4 cannot hold it, so there is no cross-check and no RK4 sweep).
+pub fn refuse_unsupported(scene: &ValidScene) -> Result<(), SceneError> {
+    use crate::scene::BathMode;
+    match scene
+        .scene()
+        .baths
+        .iter()
+        .position(|b| b.mode == BathMode::Fixed)
+    {
+        Some(b) => Err(SceneError::new(
+            &format!("baths[{b}].mode"),
+            "fixed",
+            "penalty: `demix study` does not support fixed baths (it compares CVODE with \
+             RK4, and a fixed temperature makes the system a DAE that only IDA solves); \
+             make the bath a penalty bath, or run the scene with `demix run`",
+        )),
+        None => Ok(()),
+    }
+}
+
 /// Runs a study of `scene`: the reference, its cross-check, then the sweep. `progress` is
-/// told each point as it starts.
+/// told each point as it starts. A scene with a fixed bath is refused
+/// ([`refuse_unsupported`]).
 pub fn study(
     scene: &ValidScene,
     opts: &StudyOptions,
     mut progress: impl FnMut(&str),
 ) -> Result<Study, Error> {
+    refuse_unsupported(scene)?;
     let model = scene.model();
     let dt_max = rk4_dt_max(scene)?;
     let (reference, agreement) = reference(
