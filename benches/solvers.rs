@@ -51,6 +51,7 @@ fn main() {
     let model = sc.model();
     let t_end = *sc.output_times().last().unwrap();
     eprintln!("{name}: {} particles, t_end {t_end}", model.particles());
+    let load = demix::app::child::load_average();
     let reference = solve(
         &sc,
         &Setting::Cvode {
@@ -75,8 +76,9 @@ fn main() {
         });
     }
     let mut md = format!(
-        "# Solvers on `{name}`\n\nWritten by `{command}`, one run of each setting on this machine. Error: max over particles at t_end = {t_end} against CVODE (faer) at rtol {REFERENCE_RTOL:e} ({:.1} CPU s); `atol = 1e-3 rtol`. The split is RHS / Jacobian / factorisation / solve wall seconds.\n\n",
-        reference.cpu_s
+        "# Solvers on `{name}`\n\nWritten by `{command}`, one run of each setting on this machine. Error: max over particles at t_end = {t_end} against CVODE (faer) at rtol {REFERENCE_RTOL:e} ({:.1} CPU s); `atol = 1e-3 rtol`. The split is RHS / Jacobian / factorisation / solve wall seconds. One-minute load average at the start: {} (2 cores).\n\n",
+        reference.cpu_s,
+        load.map_or("unknown".into(), |l| format!("{l:.1}"))
     );
     writeln!(md, "| {name} ({} particles, t = {t_end}) | CPU s | steps | RHS evals | factorisations | max err x | max err T | RHS / Jac / factor / solve s |", model.particles()).unwrap();
     writeln!(md, "|---|---|---|---|---|---|---|---|").unwrap();

@@ -75,3 +75,14 @@ pub fn run_measured(mut cmd: Command, what: &str) -> Result<Measured, Error> {
         cpu_s,
     })
 }
+
+/// The machine's one-minute load average (`/proc/loadavg`), for reports measured on a
+/// shared machine to state what else was running.
+pub fn load_average() -> Option<f64> {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
+}

@@ -5,7 +5,7 @@
 //! and extrapolate: the run's own wall time plus its integration rate between its first and
 //! last output times the rest of the horizon.
 
-use crate::app::child::{run_measured, Measured};
+use crate::app::child::{load_average, run_measured, Measured};
 use crate::app::summary::{SolverReport, Summary};
 use crate::error::{Error, SnapshotProblem};
 use crate::io::atomic::write_atomic;
@@ -412,10 +412,12 @@ fn last_step(r: &Row) -> f64 {
 }
 
 /// `targets.md`: the command, the table and the sentences.
-fn markdown(rows: &[Row], quick: bool) -> String {
+fn markdown(rows: &[Row], quick: bool, load: [Option<f64>; 2]) -> String {
     let mut md = format!(
-        "# The targets, measured\n\nWritten by `demix targets-report{}` (`make targets-report`): each run is a child `demix run` of a shipped scene, measured from outside on this machine, one run each. Wall: spawn to exit (RK4 rows: extrapolated, the short run's wall time plus its rate between its first and last output times the rest of the horizon). CPU: user and system time of the child (all threads), sampled every 20 ms; for the RK4 rows, of the short run. Peak: the child's peak resident set (`VmHWM`).\n\n",
-        if quick { " --quick" } else { "" }
+        "# The targets, measured\n\nWritten by `demix targets-report{}` (`make targets-report`): each run is a child `demix run` of a shipped scene, measured from outside on this machine, one run each. Wall: spawn to exit (RK4 rows: extrapolated, the short run's wall time plus its rate between its first and last output times the rest of the horizon). CPU: user and system time of the child (all threads), sampled every 20 ms; for the RK4 rows, of the short run. Peak: the child's peak resident set (`VmHWM`). The machine's one-minute load average was {} at the start and {} at the end (2 cores; above 2, other work shared them).\n\n",
+        if quick { " --quick" } else { "" },
+        fmt_load(load[0]),
+        fmt_load(load[1]),
     );
     md.push_str("| run | integrator | wall s | CPU s | CPU / wall | peak MB | steps | GMRES iterations per Newton | mass drift | energy drift |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for r in rows {
@@ -441,6 +443,11 @@ fn markdown(rows: &[Row], quick: bool) -> String {
     md.push('\n');
     md.push_str(&sentences(rows));
     md
+}
+
+/// A load average, or `unknown`.
+fn fmt_load(l: Option<f64>) -> String {
+    l.map_or("unknown".into(), |l| format!("{l:.1}"))
 }
 
 /// `targets.csv`: one row per run, the numbers of the table unrounded.
@@ -472,6 +479,7 @@ fn csv_text(rows: &[Row]) -> String {
 pub fn report(opts: &TargetOptions) -> Result<String, Error> {
     crate::io::atomic::writable_dir(&opts.out)?;
     let scratch = std::env::temp_dir().join(format!("demix-targets-{}", std::process::id()));
+    let load_start = load_average();
     let mut rows = Vec::new();
     for t in targets(opts.quick)? {
         rows.push(measure(&opts.demix, t, &scratch)?);
@@ -479,7 +487,7 @@ pub fn report(opts: &TargetOptions) -> Result<String, Error> {
     let cross = crossover(&opts.demix, &scratch)?;
     std::fs::remove_dir_all(&scratch)
         .map_err(|e| Error::io(format!("removing {}", scratch.display()), e))?;
-    let mut md = markdown(&rows, opts.quick);
+    let mut md = markdown(&rows, opts.quick, [load_start, load_average()]);
     md.push('\n');
     md.push_str(&crossover_markdown(&cross));
     write_atomic(&opts.out.join("targets.md"), md.as_bytes())?;
