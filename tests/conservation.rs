@@ -132,3 +132,23 @@ fn entropy_production_matches_the_rate_of_entropy_change() {
         o.entropy_production
     );
 }
+
+/// The right-hand side refuses an unphysical state naming the lowest-index offender with
+/// its own mass fraction and temperature (what a failed run reports), past one parallel
+/// chunk and with a second offender further on.
+#[test]
+fn an_unphysical_state_is_named_by_its_first_particle() {
+    let sc = scene(&["lattice.particles_per_side=24", "lattice.box=135"]);
+    let model = sc.model();
+    let mut y = sc.initial_state();
+    let (i, j) = (530, 560);
+    y[2 * i + 1] = -1e6;
+    y[2 * j] = 1.25;
+    let mut dy = vec![0.0; model.len()];
+    let e = model.rhs(&y, &mut dy, &mut model.scratch()).unwrap_err();
+    assert_eq!(e.particle, i);
+    assert_eq!(e.x, y[2 * i]);
+    let t = model.fluid().temperature(y[2 * i], -1e6);
+    assert!(t < 0.0, "{t}");
+    assert_eq!(e.temperature, t);
+}
