@@ -558,7 +558,12 @@ pub fn summary_lines(study: &Study) -> Vec<String> {
                 } else {
                     format!(", {:.1} times the cost", r.cpu_s / first.cpu_s)
                 };
-                format!("{} at {:.0e}: {:.3} s{ratio}", r.method, r.setting, r.cpu_s)
+                let setting = if r.method == "rk4" {
+                    format!("dt {:.3}", r.setting)
+                } else {
+                    format!("rtol {:.0e}", r.setting)
+                };
+                format!("{} at {setting}: {:.3} s{ratio}", r.method, r.cpu_s)
             })
             .collect();
         let missing: Vec<&str> = methods
