@@ -3,7 +3,7 @@ CARGO ?= cargo
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 STAMP := $(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: deps build run test lint bench scaling-report targets-report clean
+.PHONY: deps build run test lint bench scaling-report targets-report mutants clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font.
@@ -43,6 +43,15 @@ scaling-report: build
 # smoke run on small lattices.
 targets-report: build
 	./target/release/demix targets-report --out docs/targets
+
+# Mutation testing of the physics (RHS, pair fluxes, thermodynamics, kernel, Jacobian)
+# against the tests that measure it; results in mutants.out/. Hours for every mutant on
+# 2 cores: MUTANTS_ARGS="--shard 0/4" runs a quarter (round-robin with --sharding).
+MUTANT_FILES := src/physics/pair.rs src/physics/thermo.rs src/physics/kernel.rs src/physics/model.rs src/newton/jacobian.rs
+MUTANT_TESTS := --lib --test linear_theory --test properties --test jacobian --test conservation --test terms
+mutants: deps
+	command -v cargo-mutants >/dev/null || $(CARGO) install cargo-mutants --locked
+	$(CARGO) mutants --profile mutants $(addprefix -f ,$(MUTANT_FILES)) $(MUTANTS_ARGS) -- $(MUTANT_TESTS)
 
 clean:
 	$(CARGO) clean
