@@ -18,6 +18,7 @@
 //! | 5 | `dx_i/dt`, `dU_i/dt` summed over pairs | [`model`] |
 //! | 3-5 | `E`, `S`, `dS/dt` | [`observe`] |
 //! | 6 | the initial state | [`initial`] |
+//! | | `S(k)`, its shells and moments, `L1`, `L2` (coarsening) | [`structure`] |
 //! | | fixed-order parallel chunks, compensated sums | [`reduce`] |
 
 pub mod bath;
@@ -28,6 +29,7 @@ pub mod model;
 pub mod observe;
 pub mod pair;
 pub mod reduce;
+pub mod structure;
 pub mod surface;
 pub mod thermo;
 
