@@ -250,6 +250,79 @@ impl fmt::Display for ResumeProblem {
     }
 }
 
+/// Why a directory cannot be analysed by `demix analyze` (each names the path).
+#[derive(Debug)]
+pub enum AnalysisProblem {
+    /// `dir` is missing, not a directory, or holds no readable `scene.json`.
+    NotARun {
+        /// The directory given.
+        dir: PathBuf,
+        /// Why.
+        error: std::io::Error,
+    },
+    /// The run's `scene.json` is not a valid scene.
+    Scene {
+        /// The scene file.
+        path: PathBuf,
+        /// Why.
+        error: SceneError,
+    },
+    /// The run's `trace.csv` cannot be read, or a row has no time.
+    Trace {
+        /// The trace file.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
+    /// The run's `snapshots/` holds no `NNNN.csv`.
+    NoSnapshots(PathBuf),
+    /// A snapshot's output index has no row in the trace, so no time.
+    NoTime {
+        /// The snapshot.
+        path: PathBuf,
+        /// Its output index.
+        index: usize,
+        /// Data rows in the trace.
+        rows: usize,
+    },
+    /// An analysis file of an earlier `demix analyze` is in the way (no `--force`).
+    Exists(PathBuf),
+}
+
+impl fmt::Display for AnalysisProblem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            AnalysisProblem::NotARun { dir, error } => write!(
+                f,
+                "{} is not a run directory: no readable scene.json ({error}); allowed: the \
+                 output directory of `demix run`",
+                dir.display()
+            ),
+            AnalysisProblem::Scene { path, error } => {
+                write!(f, "{}: not a valid scene: {error}", path.display())
+            }
+            AnalysisProblem::Trace { path, message } => {
+                write!(f, "cannot read the trace {}: {message}", path.display())
+            }
+            AnalysisProblem::NoSnapshots(dir) => write!(
+                f,
+                "{} holds no snapshot NNNN.csv; allowed: a run with run.snapshots >= 1",
+                dir.display()
+            ),
+            AnalysisProblem::NoTime { path, index, rows } => write!(
+                f,
+                "snapshot {} is output {index}, but the trace has {rows} rows (no time for it)",
+                path.display()
+            ),
+            AnalysisProblem::Exists(path) => write!(
+                f,
+                "{} exists; pass --force to replace the earlier analysis",
+                path.display()
+            ),
+        }
+    }
+}
+
 /// Why a snapshot CSV cannot be a run's initial state (each names the row or particle), or
 /// a CSV file demix wrote cannot be read back.
 #[derive(Debug)]
@@ -444,6 +517,8 @@ pub enum Refusal {
     },
     /// The run directory cannot be resumed.
     Resume(ResumeProblem),
+    /// The run directory cannot be analysed.
+    Analysis(AnalysisProblem),
 }
 
 impl fmt::Display for Refusal {
@@ -484,6 +559,7 @@ impl fmt::Display for Refusal {
                 write!(f, "reading snapshot {}: {problem}", path.display())
             }
             Refusal::Resume(problem) => write!(f, "{problem}"),
+            Refusal::Analysis(problem) => write!(f, "{problem}"),
         }
     }
 }

@@ -6,7 +6,7 @@
 use clap::{Args, Parser, Subcommand};
 use demix::app::memory::MemoryEstimate;
 use demix::app::summary::Derived;
-use demix::app::{reproduce, run, study};
+use demix::app::{analyze, reproduce, run, study};
 use demix::error::{Error, OutputOf, Refusal, SceneError};
 use demix::io::atomic::{writable_dir, write_atomic};
 use demix::number::fmt_f64;
@@ -119,6 +119,16 @@ struct ReproduceArgs {
     figures: Vec<String>,
 }
 
+/// `demix analyze`.
+#[derive(Args)]
+struct AnalyzeArgs {
+    /// The run's output directory (with scene.json, trace.csv and snapshots/).
+    dir: PathBuf,
+    /// Replace the files of an earlier analysis.
+    #[arg(long)]
+    force: bool,
+}
+
 /// `demix thermo`.
 #[derive(Args)]
 struct ThermoArgs {
@@ -162,6 +172,10 @@ enum Command {
     /// thermal-pattern scenes with fixed and penalty baths), each measured from outside;
     /// writes targets.md and targets.csv.
     TargetsReport(TargetsReportArgs),
+    /// Coarsening observables of a run from its snapshots: structure.csv (S(k) in shells),
+    /// domains.csv (k1, k2, L1, L2 per snapshot) and domains.png in the run directory;
+    /// prints domains.csv.
+    Analyze(AnalyzeArgs),
     /// List the built-in scenes.
     Scenes,
     /// Coexistence and spinodal curves as CSV on stdout.
@@ -211,6 +225,7 @@ fn execute(cmd: Command) -> Result<(), Error> {
         Command::Reproduce(a) => reproduce_command(a),
         Command::ScalingReport(a) => scaling_report_command(a),
         Command::TargetsReport(a) => targets_report_command(a),
+        Command::Analyze(a) => analyze_command(&a),
         Command::Scenes => {
             scenes_command();
             Ok(())
@@ -382,6 +397,28 @@ fn reproduce_command(a: ReproduceArgs) -> Result<(), Error> {
     };
     let path = reproduce::reproduce(&opts, &a.figures)?;
     println!("{}", path.display());
+    Ok(())
+}
+
+fn analyze_command(a: &AnalyzeArgs) -> Result<(), Error> {
+    let result = analyze::analyze(&a.dir, a.force)?;
+    print!("{}", analyze::domains_csv(&result.snapshots));
+    let written: Vec<&str> = analyze::ANALYSIS_OUTPUTS
+        .iter()
+        .copied()
+        .filter(|n| result.picture || *n != "domains.png")
+        .collect();
+    eprintln!(
+        "demix: {} snapshots analysed: {} in {}{}",
+        result.snapshots.len(),
+        written.join(", "),
+        a.dir.display(),
+        if result.picture {
+            ""
+        } else {
+            " (no domains.png: no snapshot at t > 0 has a domain size)"
+        }
+    );
     Ok(())
 }
 

@@ -1,5 +1,7 @@
-//! What the command line runs: a run, the accuracy study and the paper's reproduction.
+//! What the command line runs: a run, its analysis, the accuracy study and the paper's
+//! reproduction.
 
+pub mod analyze;
 pub mod child;
 pub mod memory;
 pub mod reproduce;

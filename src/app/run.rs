@@ -94,6 +94,10 @@ const OUTPUTS: &[&str] = &[
     "summary.json",
     "checkpoint.json",
     "snapshots",
+    // `demix analyze`'s: stale once the run is replaced.
+    "structure.csv",
+    "domains.csv",
+    "domains.png",
 ];
 
 /// Refuses a non-empty output directory unless `force`.

@@ -1,0 +1,276 @@
+//! `demix analyze`: the coarsening observables of a finished (or interrupted) run, from
+//! its snapshots (issue 13).
+//!
+//! Snapshot `snapshots/NNNN.csv` is the state at output index `NNNN` (0: the initial
+//! state), whose time is the `t` of data row `NNNN` of `trace.csv` (the run writes one
+//! trace row per output, the snapshot after it). Written into the run directory:
+//!
+//! - `structure.csv`: `t,k,S,count`, one row per snapshot and shell of
+//!   [`structure_factor`] (`k` the shell centre, 1 / length);
+//! - `domains.csv`: `t,k1,k2,L1,L2` per snapshot; the four are empty for a uniform field
+//!   (no moments);
+//! - `domains.png`: `L1(t)` and `L2(t)` log-log, with a `t^(1/3)` guide through the last
+//!   point (drawn only when some snapshot at `t > 0` has a domain size).
+
+use crate::error::{AnalysisProblem, Error, Refusal};
+use crate::io::atomic::write_atomic;
+use crate::io::plot::{plot, Axis, Frame, Series, Style};
+use crate::io::snapshot::read_snapshot;
+use crate::number::fmt_f64;
+use crate::physics::structure::{structure_factor, StructureFactor};
+use crate::scene::ValidScene;
+use std::path::{Path, PathBuf};
+
+/// The files `demix analyze` writes into a run directory.
+pub const ANALYSIS_OUTPUTS: &[&str] = &["structure.csv", "domains.csv", "domains.png"];
+
+/// The structure factor of one snapshot.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SnapshotStructure {
+    /// Output index (the `NNNN` of the file name).
+    pub index: usize,
+    /// Its time, from the trace.
+    pub t: f64,
+    /// `S(k)` in shells, and its moments.
+    pub structure: StructureFactor,
+}
+
+/// What [`analyze`] did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Analysis {
+    /// Per snapshot, in order of output index.
+    pub snapshots: Vec<SnapshotStructure>,
+    /// Whether `domains.png` was drawn (it needs a domain size at some `t > 0`).
+    pub picture: bool,
+}
+
+fn refuse(problem: AnalysisProblem) -> Error {
+    Error::Refused(Refusal::Analysis(problem))
+}
+
+/// The validated scene of the run in `dir`.
+pub fn run_scene(dir: &Path) -> Result<ValidScene, Error> {
+    let path = dir.join("scene.json");
+    let text = std::fs::read_to_string(&path).map_err(|error| {
+        refuse(AnalysisProblem::NotARun {
+            dir: dir.to_path_buf(),
+            error,
+        })
+    })?;
+    crate::scene::parse(&text, &[])
+        .and_then(|s| s.validate())
+        .map_err(|error| refuse(AnalysisProblem::Scene { path, error }))
+}
+
+/// The `t` column of the trace at `path`, one entry per data row (= output index).
+pub fn trace_times(path: &Path) -> Result<Vec<f64>, Error> {
+    let problem = |message: String| {
+        refuse(AnalysisProblem::Trace {
+            path: path.to_path_buf(),
+            message,
+        })
+    };
+    // Flexible: a row cut short by a crash still has its time first.
+    let mut rdr = csv::ReaderBuilder::new()
+        .flexible(true)
+        .from_path(path)
+        .map_err(|e| problem(e.to_string()))?;
+    let col = rdr
+        .headers()
+        .map_err(|e| problem(e.to_string()))?
+        .iter()
+        .position(|h| h == "t")
+        .ok_or_else(|| problem("no column `t`".into()))?;
+    let mut times = Vec::new();
+    for (row, rec) in rdr.records().enumerate() {
+        let rec = rec.map_err(|e| problem(e.to_string()))?;
+        let t = rec
+            .get(col)
+            .and_then(|v| v.parse::<f64>().ok())
+            .filter(|t| t.is_finite())
+            .ok_or_else(|| problem(format!("data row {}: bad `t`", row + 1)))?;
+        times.push(t);
+    }
+    Ok(times)
+}
+
+/// The snapshots `NNNN.csv` in `dir/snapshots`, by output index.
+pub fn snapshot_files(dir: &Path) -> Result<Vec<(usize, PathBuf)>, Error> {
+    let snaps = dir.join("snapshots");
+    let entries = match std::fs::read_dir(&snaps) {
+        Ok(e) => e,
+        Err(_) => return Err(refuse(AnalysisProblem::NoSnapshots(snaps))),
+    };
+    let mut files = Vec::new();
+    for entry in entries {
+        let entry = entry.map_err(|e| Error::io(format!("reading {}", snaps.display()), e))?;
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        let Some(stem) = name.strip_suffix(".csv") else {
+            continue;
+        };
+        if stem.is_empty() || !stem.bytes().all(|b| b.is_ascii_digit()) {
+            continue;
+        }
+        if let Ok(k) = stem.parse::<usize>() {
+            files.push((k, entry.path()));
+        }
+    }
+    if files.is_empty() {
+        return Err(refuse(AnalysisProblem::NoSnapshots(snaps)));
+    }
+    files.sort();
+    Ok(files)
+}
+
+/// The structure factor of every snapshot of the run in `dir`, read and checked against
+/// the run's scene (lattice and fluid), each with its time from the trace.
+pub fn measure(dir: &Path) -> Result<Vec<SnapshotStructure>, Error> {
+    let scene = run_scene(dir)?;
+    let (lattice, fluid) = (scene.lattice(), scene.fluid());
+    let trace = dir.join("trace.csv");
+    if !trace.is_file() {
+        return Err(refuse(AnalysisProblem::Trace {
+            path: trace,
+            message: "no such file".into(),
+        }));
+    }
+    let times = trace_times(&trace)?;
+    let mut out = Vec::new();
+    for (index, path) in snapshot_files(dir)? {
+        let Some(&t) = times.get(index) else {
+            return Err(refuse(AnalysisProblem::NoTime {
+                path,
+                index,
+                rows: times.len(),
+            }));
+        };
+        let y = read_snapshot(&path, &lattice, &fluid)?;
+        let x: Vec<f64> = y.iter().step_by(2).copied().collect();
+        out.push(SnapshotStructure {
+            index,
+            t,
+            structure: structure_factor(&lattice, &x),
+        });
+    }
+    Ok(out)
+}
+
+/// `structure.csv`: `t,k,S,count`.
+pub fn structure_csv(snapshots: &[SnapshotStructure]) -> String {
+    let mut text = String::from("t,k,S,count\n");
+    for s in snapshots {
+        for sh in &s.structure.shells {
+            text.push_str(&format!(
+                "{},{},{},{}\n",
+                fmt_f64(s.t),
+                fmt_f64(sh.k),
+                fmt_f64(sh.s),
+                sh.count
+            ));
+        }
+    }
+    text
+}
+
+/// `domains.csv`: `t,k1,k2,L1,L2`, the last four empty when a field has no moments.
+pub fn domains_csv(snapshots: &[SnapshotStructure]) -> String {
+    let mut text = String::from("t,k1,k2,L1,L2\n");
+    for s in snapshots {
+        text.push_str(&fmt_f64(s.t));
+        match s.structure.moments {
+            Some(m) => {
+                for v in [m.k1, m.k2, m.l1(), m.l2()] {
+                    text.push(',');
+                    text.push_str(&fmt_f64(v));
+                }
+            }
+            None => text.push_str(",,,,"),
+        }
+        text.push('\n');
+    }
+    text
+}
+
+/// Draws `domains.png`; false (nothing drawn) when no snapshot at `t > 0` has a domain
+/// size.
+fn draw(path: &Path, title: &str, snapshots: &[SnapshotStructure]) -> Result<bool, Error> {
+    let at = |f: fn(&crate::physics::structure::Moments) -> f64| -> Vec<(f64, f64)> {
+        snapshots
+            .iter()
+            .filter(|s| s.t > 0.0)
+            .filter_map(|s| s.structure.moments.as_ref().map(|m| (s.t, f(m))))
+            .filter(|p| p.1.is_finite() && p.1 > 0.0)
+            .collect()
+    };
+    let l1 = at(|m| m.l1());
+    let l2 = at(|m| m.l2());
+    let (Some(&first), Some(&last)) = (l1.first(), l1.last()) else {
+        return Ok(false);
+    };
+    // A t^(1/3) guide through the last L1, over the times shown.
+    let c = last.1 / last.0.cbrt();
+    let guide = vec![(first.0, c * first.0.cbrt()), (last.0, last.1)];
+    // Padded ranges: a log axis spanning less than a decade gets no tick labels.
+    let (lo, hi) = l1
+        .iter()
+        .chain(&l2)
+        .fold((f64::INFINITY, 0.0_f64), |(a, b), p| {
+            (a.min(p.1), b.max(p.1))
+        });
+    let lo = lo.min(guide[0].1);
+    let mut frame = Frame::new(title, Axis::log("t"), Axis::log("domain size (length)"));
+    frame.x.range = Some((first.0 / 1.5, last.0 * 1.5));
+    frame.y.range = Some((lo / 2.0, hi * 2.0));
+    let series = [
+        Series {
+            label: "L1 = 2 pi / k1".into(),
+            points: l1,
+            style: Style::LineAndMarkers,
+        },
+        Series {
+            label: "L2 = 2 pi / sqrt(k2)".into(),
+            points: l2,
+            style: Style::LineAndMarkers,
+        },
+        Series::line("t^(1/3)", guide),
+    ];
+    plot(path, &frame, &series)?;
+    Ok(true)
+}
+
+/// Analyses the run in `dir`: refuses earlier analysis files unless `force`, measures
+/// every snapshot, then writes `structure.csv`, `domains.csv` and `domains.png`
+/// atomically (a `domains.png` of an earlier analysis is removed when there is nothing
+/// to draw).
+pub fn analyze(dir: &Path, force: bool) -> Result<Analysis, Error> {
+    if !dir.is_dir() {
+        return Err(refuse(AnalysisProblem::NotARun {
+            dir: dir.to_path_buf(),
+            error: std::io::Error::new(std::io::ErrorKind::NotFound, "no such directory"),
+        }));
+    }
+    if !force {
+        if let Some(p) = ANALYSIS_OUTPUTS
+            .iter()
+            .map(|n| dir.join(n))
+            .find(|p| p.exists())
+        {
+            return Err(refuse(AnalysisProblem::Exists(p)));
+        }
+    }
+    let snapshots = measure(dir)?;
+    write_atomic(
+        &dir.join("structure.csv"),
+        structure_csv(&snapshots).as_bytes(),
+    )?;
+    write_atomic(&dir.join("domains.csv"), domains_csv(&snapshots).as_bytes())?;
+    let png = dir.join("domains.png");
+    let name = run_scene(dir)?.scene().name.clone();
+    let picture = draw(&png, &format!("{name}: domain size"), &snapshots)?;
+    if !picture && png.exists() {
+        std::fs::remove_file(&png)
+            .map_err(|e| Error::io(format!("removing {}", png.display()), e))?;
+    }
+    Ok(Analysis { snapshots, picture })
+}
