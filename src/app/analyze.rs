@@ -247,7 +247,11 @@ pub fn analyze(dir: &Path, force: bool) -> Result<Analysis, Error> {
     if !dir.is_dir() {
         return Err(refuse(AnalysisProblem::NotARun {
             dir: dir.to_path_buf(),
-            error: std::io::Error::new(std::io::ErrorKind::NotFound, "no such directory"),
+            error: if dir.exists() {
+                std::io::Error::new(std::io::ErrorKind::NotADirectory, "not a directory")
+            } else {
+                std::io::Error::new(std::io::ErrorKind::NotFound, "no such directory")
+            },
         }));
     }
     if !force {
