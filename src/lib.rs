@@ -17,8 +17,8 @@
 //!   the physics' parameters;
 //! - [`io`]: atomic files, trace, snapshots, pictures, checkpoints;
 //! - [`integrate`]: RK4 and its stability limit, the model packaged for CVODE and IDA;
-//! - [`app`]: a run and its typed summaries, the accuracy study, the paper's reproduction,
-//!   the scaling report.
+//! - [`app`]: a run and its typed summaries, its analysis (`S(k)`, domain sizes), the
+//!   accuracy study, the paper's reproduction, the scaling report.
 //!
 //! # Building a model and integrating it
 //!
