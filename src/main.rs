@@ -19,6 +19,31 @@ use std::sync::Arc;
 
 /// Demixing of a van der Waals binary mixture by diffusion, in a thermodynamically
 /// consistent fluid-particle (SPH) model.
+/// Writes `text` to standard output. A reader that closed the pipe early (`demix scenes |
+/// head`) ends the program quietly with status 0 instead of a panic; any other failure to
+/// write is an error on standard error and status 1.
+fn emit(text: &str) {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("demix: error: writing to standard output: {e}");
+        std::process::exit(1);
+    }
+}
+
+/// `println!` through [`emit`].
+macro_rules! say {
+    ($($t:tt)*) => { emit(&format!("{}\n", format_args!($($t)*))) };
+}
+
+/// `print!` through [`emit`].
+macro_rules! say_raw {
+    ($($t:tt)*) => { emit(&format!($($t)*)) };
+}
+
 #[derive(Parser)]
 #[command(name = "demix", version, about)]
 struct Cli {
@@ -282,7 +307,7 @@ fn check_command(a: &SceneArgs) -> Result<(), Error> {
     MemoryEstimate::of(&sc).refuse_if_too_big()?;
     // Without building the model when the initial state is uniform up to its noise.
     let info = Derived::new(&sc, &run::scene_spectrum(&sc)?);
-    println!("{}", serde_json::to_string_pretty(&info).expect("json"));
+    say!("{}", serde_json::to_string_pretty(&info).expect("json"));
     Ok(())
 }
 
@@ -371,14 +396,14 @@ fn study_command(a: StudyArgs) -> Result<(), Error> {
         study::markdown(&result, &command).as_bytes(),
     )?;
     let table = study::table(&result);
-    println!(
+    say!(
         "reference: CVODE rtol 1e-12, {:.2} CPU s; agrees with RK4 at dt_max/4 to {:.1e} in x, {:.1e} in T; rk4_dt_max = {}\n",
         result.reference_cpu_s,
         result.reference_agreement[0],
         result.reference_agreement[1],
         fmt_f64(result.rk4_dt_max)
     );
-    print!("{table}");
+    say_raw!("{table}");
     Ok(())
 }
 
@@ -396,13 +421,13 @@ fn reproduce_command(a: ReproduceArgs) -> Result<(), Error> {
         interrupt: Some(interrupt_flag()?),
     };
     let path = reproduce::reproduce(&opts, &a.figures)?;
-    println!("{}", path.display());
+    say!("{}", path.display());
     Ok(())
 }
 
 fn analyze_command(a: &AnalyzeArgs) -> Result<(), Error> {
     let result = analyze::analyze(&a.dir, a.force)?;
-    print!("{}", analyze::domains_csv(&result.snapshots));
+    say_raw!("{}", analyze::domains_csv(&result.snapshots));
     let written: Vec<&str> = analyze::ANALYSIS_OUTPUTS
         .iter()
         .copied()
@@ -427,7 +452,7 @@ fn scenes_command() {
         let desc = scene::parse(text, &[])
             .map(|s| s.description)
             .unwrap_or_else(|e| format!("(invalid: {e})"));
-        println!("{name:<24} {desc}");
+        say!("{name:<24} {desc}");
     }
 }
 
@@ -453,12 +478,12 @@ fn thermo_command(a: &ThermoArgs) -> Result<(), Error> {
     // The curves do not depend on n0 or N0 in these units; any valid values do.
     let fl = Fluid::new(2, 0.3, alpha, delta, 1.0, 0.06);
     let tc = fl.critical_temperature();
-    println!("T,x_coex_low,x_coex_high,x_spin_low,x_spin_high");
+    say!("T,x_coex_low,x_coex_high,x_spin_low,x_spin_high");
     for k in 0..points {
         let t = t_min + (tc - t_min) * k as f64 / (points - 1) as f64;
         let (cl, ch) = fl.coexistence(t).unwrap_or((0.5, 0.5));
         let (sl, sh) = fl.spinodal(t).unwrap_or((0.5, 0.5));
-        println!(
+        say!(
             "{},{},{},{},{}",
             fmt_f64(t),
             fmt_f64(cl),
@@ -496,7 +521,7 @@ fn scaling_report_command(a: ScalingReportArgs) -> Result<(), Error> {
         demix: (!a.no_memory).then_some(exe),
         quick: a.quick,
     };
-    println!("{}", demix::app::scaling::report(&opts)?);
+    say!("{}", demix::app::scaling::report(&opts)?);
     Ok(())
 }
 
@@ -519,6 +544,6 @@ fn targets_report_command(a: TargetsReportArgs) -> Result<(), Error> {
         out: a.out,
         quick: a.quick,
     };
-    println!("{}", demix::app::targets::report(&opts)?);
+    say!("{}", demix::app::targets::report(&opts)?);
     Ok(())
 }

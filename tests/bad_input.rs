@@ -1203,3 +1203,26 @@ fn zero_threads_are_refused() {
     let o = demix(&["--threads", "0", "check", "quickstart"]);
     assert_exit2(&o, &["`--threads` = 0", ">= 1"]);
 }
+
+/// A reader that closes the pipe before demix writes (`demix scenes | head -0`) ends it
+/// quietly with status 0: no panic, no message.
+#[test]
+fn a_closed_standard_output_ends_quietly() {
+    for args in [
+        &["scenes"][..],
+        &["thermo"][..],
+        &["check", "quickstart"][..],
+    ] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_demix"))
+            .args(args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take());
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}
