@@ -174,13 +174,13 @@ fn auto_chooses_the_direct_solver_for_small_lattices_and_fft_for_large() {
     // The default is auto: 16x16 is past the crossover.
     assert_eq!(linear(&[]), LinearSpec::GmresFft);
     assert_eq!(linear(&["solver.linear=auto"]), LinearSpec::GmresFft);
-    // The 2h pattern's crossover is lower: 10x10 is direct without, GMRES with it.
-    let ten = ["lattice.particles_per_side=10", "lattice.box=56.25"];
-    assert_eq!(linear(&ten), LinearSpec::Faer);
-    assert_eq!(
-        linear(&[ten[0], ten[1], "surface_tension=1"]),
-        LinearSpec::GmresFft
-    );
+    // The switch lies between 11x11 and 12x12, with the 2h pattern of surface tension too.
+    let eleven = ["lattice.particles_per_side=11", "lattice.box=61.875"];
+    let twelve = ["lattice.particles_per_side=12", "lattice.box=67.5"];
+    for q in ["surface_tension=0", "surface_tension=1"] {
+        assert_eq!(linear(&[eleven[0], eleven[1], q]), LinearSpec::Faer);
+        assert_eq!(linear(&[twelve[0], twelve[1], q]), LinearSpec::GmresFft);
+    }
     // An explicit choice is kept.
     assert_eq!(linear(&["solver.linear=faer"]), LinearSpec::Faer);
 }

@@ -210,13 +210,14 @@ pub enum LinearSpec {
 }
 
 /// Particles up to which `auto` chooses faer's sparse LU without surface tension (the
-/// `h` pattern); beyond, GMRES with the FFT preconditioner. Measured crossover (wall time
-/// of a quench to t = 2e4, README "Scaling"): between 10x10 and 12x12.
+/// `h` pattern); beyond, GMRES with the FFT preconditioner. Measured by `make
+/// targets-report` (docs/targets/targets.md, "The `auto` crossover"; `tests/claims.rs`
+/// keeps the two within one measured step).
 pub const AUTO_DIRECT_MAX_PARTICLES: usize = 121;
 
-/// As [`AUTO_DIRECT_MAX_PARTICLES`], with surface tension (the wider `2h` pattern, whose
-/// LU fills sooner): measured between 8x8 and 10x10.
-pub const AUTO_DIRECT_MAX_PARTICLES_2H: usize = 81;
+/// As [`AUTO_DIRECT_MAX_PARTICLES`], with surface tension (the wider `2h` pattern). The
+/// same report measured the crossover at the same side as without.
+pub const AUTO_DIRECT_MAX_PARTICLES_2H: usize = 121;
 
 impl LinearSpec {
     /// The name a scene spells it with.
