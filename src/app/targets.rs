@@ -236,7 +236,7 @@ struct Crossover {
     fft_s: f64,
 }
 
-/// The `auto` crossover: E3 (T_init 0.6, its spacing) on `n`x`n` lattices to t = 2 10^4,
+/// The `auto` crossover: E3 (T_init 0.6, its spacing) on `n`x`n` lattices to t = 2 10^5,
 /// with faer's LU and with `gmres_fft`, without and with surface tension.
 fn crossover(demix: &Path, scratch: &Path) -> Result<Vec<Crossover>, Error> {
     let mut v = Vec::new();
@@ -253,7 +253,7 @@ fn crossover(demix: &Path, scratch: &Path) -> Result<Vec<Crossover>, Error> {
                     format!("lattice.box={}", n as f64 * 5.625),
                     format!("surface_tension={q}"),
                     format!("solver.linear={linear}"),
-                    "run.t_end=20000".into(),
+                    "run.t_end=200000".into(),
                     "run.outputs=2".into(),
                     "run.snapshots=1".into(),
                 ] {
@@ -267,7 +267,10 @@ fn crossover(demix: &Path, scratch: &Path) -> Result<Vec<Crossover>, Error> {
                     let mut c = Command::new(demix);
                     c.args(cmd.get_args());
                     let what = format!("running {} for {id}", demix.display());
-                    best = best.min(run_measured(c, &what)?.wall_s);
+                    run_measured(c, &what)?;
+                    // The run's own wall time at its last output: the integration, without
+                    // the process start and the set-up both solvers share.
+                    best = best.min(trace_ends(&dir)?.1 .1);
                 }
                 wall[k] = best;
             }
@@ -284,7 +287,7 @@ fn crossover(demix: &Path, scratch: &Path) -> Result<Vec<Crossover>, Error> {
 
 /// The crossover table and its sentence: the largest side at which faer was faster.
 fn crossover_markdown(rows: &[Crossover]) -> String {
-    let mut md = String::from("## The `auto` crossover\n\nE3 (T_init 0.6, spacing 5.625) on n x n lattices to t = 2 10^4 (two outputs, so that file syncs do not weigh), wall seconds of the whole run (the shortest of three) with the direct and the matrix-free solver:\n\n| q | n | faer s | gmres_fft s |\n|---|---|---|---|\n");
+    let mut md = String::from("## The `auto` crossover\n\nE3 (T_init 0.6, spacing 5.625) on n x n lattices to t = 2 10^5 (two outputs, so that file syncs do not weigh), the run's own wall seconds at its last output (the shortest of three; process start and set-up excluded) with the direct and the matrix-free solver:\n\n| q | n | faer s | gmres_fft s |\n|---|---|---|---|\n");
     for r in rows {
         writeln!(
             md,
