@@ -383,3 +383,26 @@ proptest! {
         }
     }
 }
+
+/// The absolute entropy of one particle against MODEL.md section 3 written out here,
+/// `S = N0 [(D + 2)/2 - ln(n0 Lambda^D / (1 - n0))] - N0 [x ln x + (1 - x) ln(1 - x)]`
+/// with `Lambda = lambda_c T^(-1/2)`, in 2D and 3D and for two thermal wavelengths (the
+/// derivative checks cannot see the constant `lambda_c` shifts it by).
+#[test]
+fn the_entropy_is_model_md_section_3_to_round_off() {
+    for (dim, n0, n_mol, lambda_c) in [(2usize, 0.3f64, 9.49f64, 0.06f64), (3, 0.25, 31.0, 0.2)] {
+        let f = Fluid::new(dim, n0, 1.3, 0.2, n_mol, lambda_c);
+        assert_eq!(f.lambda_c(), lambda_c);
+        for (x, t) in [(0.3f64, 0.7f64), (0.81, 1.6)] {
+            let d = dim as f64;
+            let lambda = lambda_c * t.powf(-0.5);
+            let expect = n_mol * ((d + 2.0) / 2.0 - (n0 * lambda.powf(d) / (1.0 - n0)).ln())
+                - n_mol * (x * x.ln() + (1.0 - x) * (1.0 - x).ln());
+            let got = f.entropy(x, f.energy(x, t));
+            assert!(
+                (got - expect).abs() < 1e-12 * expect.abs().max(1.0),
+                "D = {dim}, x = {x}, T = {t}: {got} against {expect}"
+            );
+        }
+    }
+}
