@@ -406,3 +406,28 @@ fn the_entropy_is_model_md_section_3_to_round_off() {
         }
     }
 }
+
+/// `(d mu / d x)_T` against central differences of `mu`, and the spinodal's two roots:
+/// one either side of the critical composition, each where `(d mu / d x)_T` vanishes
+/// (by differences of `mu`, not through `dmu_dx`), on an asymmetric fluid.
+#[test]
+fn the_spinodal_is_where_mu_stops_rising() {
+    let f = Fluid::new(2, 0.3, 1.3, 0.2, 9.49, 0.06);
+    let dmu = |x: f64, t: f64| {
+        let h = 1e-6;
+        (f.mu(x + h, t) - f.mu(x - h, t)) / (2.0 * h)
+    };
+    for (x, t) in [(0.3f64, 0.7f64), (0.62, 1.2), (0.9, 0.4)] {
+        let (a, b) = (f.dmu_dx(x, t), dmu(x, t));
+        assert!((a - b).abs() < 1e-6 * b.abs().max(1.0), "x {x}, T {t}: {a} against {b}");
+    }
+    let tc = f.critical_temperature();
+    for t in [0.3 * tc, 0.8 * tc] {
+        let (lo, hi) = f.spinodal(t).expect("below T_c");
+        assert!(lo < 0.5 && hi > 0.5 && lo > 0.0 && hi < 1.0, "{lo}, {hi}");
+        for x in [lo, hi] {
+            assert!(dmu(x, t).abs() < 1e-6, "T {t}: d mu/dx at {x} = {}", dmu(x, t));
+        }
+    }
+    assert!(f.spinodal(1.01 * tc).is_none());
+}
