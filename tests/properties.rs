@@ -419,14 +419,21 @@ fn the_spinodal_is_where_mu_stops_rising() {
     };
     for (x, t) in [(0.3f64, 0.7f64), (0.62, 1.2), (0.9, 0.4)] {
         let (a, b) = (f.dmu_dx(x, t), dmu(x, t));
-        assert!((a - b).abs() < 1e-6 * b.abs().max(1.0), "x {x}, T {t}: {a} against {b}");
+        assert!(
+            (a - b).abs() < 1e-6 * b.abs().max(1.0),
+            "x {x}, T {t}: {a} against {b}"
+        );
     }
     let tc = f.critical_temperature();
     for t in [0.3 * tc, 0.8 * tc] {
         let (lo, hi) = f.spinodal(t).expect("below T_c");
         assert!(lo < 0.5 && hi > 0.5 && lo > 0.0 && hi < 1.0, "{lo}, {hi}");
         for x in [lo, hi] {
-            assert!(dmu(x, t).abs() < 1e-6, "T {t}: d mu/dx at {x} = {}", dmu(x, t));
+            assert!(
+                dmu(x, t).abs() < 1e-6,
+                "T {t}: d mu/dx at {x} = {}",
+                dmu(x, t)
+            );
         }
     }
     assert!(f.spinodal(1.01 * tc).is_none());
