@@ -15,15 +15,12 @@ pub const FIG10: [&str; 4] = ["fig10a", "fig10b", "fig10c", "fig10d"];
 /// the same particles, box per particle and rates; only fewer domains).
 pub const WINDOW: usize = 64;
 
-/// Writes `fig8-10/` (CSV, PNG, the t = 300 snapshots) and the report's sections.
+/// Writes `fig8-10/` (CSV, PNG, the t = 300 snapshots) and the report's sections (the
+/// scan behind Figs. 9-10, which uses this file's helpers, is called after it by the driver).
 pub fn write(cx: &Ctx, md: &mut String) -> Result<(), Error> {
     let dir = figure_dir(&cx.opts.out, "fig8-10")?;
     fig8(cx, &dir, md)?;
-    fig9_10(cx, &dir, md)?;
-    if cx.opts.scan {
-        super::scan9_10::write(cx, md)?;
-    }
-    Ok(())
+    fig9_10(cx, &dir, md)
 }
 
 /// Fig. 8: E3 with q = 0 and 1 to the end, final histograms.

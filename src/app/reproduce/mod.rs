@@ -75,7 +75,13 @@ pub fn reproduce(opts: &Options, figures: &[String]) -> Result<PathBuf, Error> {
             "fig5" => fig5::write(&cx, &table1, &mut md),
             "fig6" => fig6::write(&cx, &mut md),
             "fig7" => fig7::write(&cx, &table1, &mut md),
-            "fig8-10" => fig8_10::write(&cx, &mut md),
+            "fig8-10" => fig8_10::write(&cx, &mut md).and_then(|()| {
+                if cx.opts.scan {
+                    scan9_10::write(&cx, &mut md)
+                } else {
+                    Ok(())
+                }
+            }),
             "fig11-12" => fig11_12::write(&cx, &mut md),
             _ => unreachable!("FIGURES lists the figures written here"),
         }?;
