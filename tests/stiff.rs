@@ -116,10 +116,11 @@ enum Integrator {
     Rk4,
 }
 
-/// Where `stiff/cold` stops: particle 912, at t = 2158 to 0.5 % (measured: CVODE/faer
-/// 2158.18, CVODE/GMRES-FFT 2158.06, RK4 2152.93), with x just above 1 (measured: 1 +
-/// 3.4e-6, 1 + 2.7e-8, 1 + 9.7e-4). At T ~ 0.02 the coexisting mass fraction lies within
-/// 1e-40 of 1, which double precision cannot hold next to 1.
+/// Where `stiff/cold` stops: particle 912, at t = 2158 to 0.5 %, with x just above 1
+/// (CVODE retries smaller steps, so its trial state crosses 1 by little, 1e-8 to 1e-5 as
+/// run here; RK4's fixed last step lands further past, by up to 1e-2: its overshoot moved
+/// from 1e-3 to 1.8e-3 when the step shrank by 1 %). At T ~ 0.02 the coexisting mass
+/// fraction lies within 1e-40 of 1, which double precision cannot hold next to 1.
 const COLD_PARTICLE: usize = 912;
 const COLD_T: f64 = 2158.0;
 
@@ -140,7 +141,11 @@ fn assert_cold_stop(msg: &str, integrator: Integrator, what: &str) {
     let (t, suffix) = rest.split_once(';').unwrap_or((rest, ""));
     assert_eq!(particle, COLD_PARTICLE.to_string(), "{what}: {msg}");
     let (xv, tv): (f64, f64) = (x.parse().expect(msg), t.parse().expect(msg));
-    assert!(xv > 1.0 && xv < 1.001, "{what}: x = {x}: {msg}");
+    let overshoot = match integrator {
+        Integrator::Cvode => 1e-4,
+        Integrator::Rk4 => 1e-2,
+    };
+    assert!(xv > 1.0 && xv < 1.0 + overshoot, "{what}: x = {x}: {msg}");
     assert!(
         (tv - COLD_T).abs() <= 5e-3 * COLD_T,
         "{what}: t = {t}, not 2158 to 0.5 %: {msg}"
