@@ -47,8 +47,8 @@ targets-report: build
 # Mutation testing of the physics (RHS, pair fluxes, thermodynamics, kernel, Jacobian)
 # against the tests that measure it; results in mutants.out/. Hours for every mutant on
 # 2 cores: MUTANTS_ARGS="--shard 0/4" runs a quarter (round-robin with --sharding).
-MUTANT_FILES := src/physics/pair.rs src/physics/thermo.rs src/physics/kernel.rs src/physics/model.rs src/newton/jacobian.rs
-MUTANT_TESTS := --lib --test linear_theory --test properties --test jacobian --test conservation --test terms
+MUTANT_FILES := src/physics/pair.rs src/physics/thermo.rs src/physics/kernel.rs src/physics/model.rs src/newton/jacobian.rs src/physics/structure.rs
+MUTANT_TESTS := --lib --test linear_theory --test properties --test jacobian --test conservation --test terms --test structure
 mutants: deps
 	command -v cargo-mutants >/dev/null || $(CARGO) install cargo-mutants --locked
 	$(CARGO) mutants --profile mutants $(addprefix -f ,$(MUTANT_FILES)) $(MUTANTS_ARGS) -- $(MUTANT_TESTS)
