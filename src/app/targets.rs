@@ -246,9 +246,7 @@ fn crossover(demix: &Path, scratch: &Path) -> Result<Vec<Crossover>, Error> {
             for (k, linear) in ["faer", "gmres_fft"].into_iter().enumerate() {
                 let id = format!("crossover_q{q}_n{n}_{linear}");
                 let dir = scratch.join(&id);
-                let mut cmd = Command::new(demix);
-                cmd.args(["run", "e3", "--quiet", "--out"]).arg(&dir);
-                for s in [
+                let sets = [
                     format!("lattice.particles_per_side={n}"),
                     format!("lattice.box={}", n as f64 * 5.625),
                     format!("surface_tension={q}"),
@@ -256,18 +254,14 @@ fn crossover(demix: &Path, scratch: &Path) -> Result<Vec<Crossover>, Error> {
                     "run.t_end=200000".into(),
                     "run.outputs=2".into(),
                     "run.snapshots=1".into(),
-                ] {
-                    cmd.args(["--set", &s]);
-                }
+                ];
                 // The shortest of three: these runs take a fraction of a second, where a
-                // shared machine's noise is of their size.
+                // shared machine's noise is of their size. `--force` replaces the last one.
                 let mut best = f64::INFINITY;
                 for _ in 0..CROSSOVER_REPEATS {
-                    let _ = std::fs::remove_dir_all(&dir);
-                    let mut c = Command::new(demix);
-                    c.args(cmd.get_args());
-                    let what = format!("running {} for {id}", demix.display());
-                    run_measured(c, &what)?;
+                    let mut cmd = run_command(demix, "e3", &dir, &sets);
+                    cmd.arg("--force");
+                    run_measured(cmd, &format!("running {} for {id}", demix.display()))?;
                     // The run's own wall time at its last output: the integration, without
                     // the process start and the set-up both solvers share.
                     best = best.min(trace_ends(&dir)?.1 .1);
@@ -343,14 +337,20 @@ fn trace_ends(dir: &Path) -> Result<(TraceRow, TraceRow), Error> {
     }
 }
 
+/// `demix run SCENE --quiet --out DIR --set S...`.
+fn run_command(demix: &Path, scene: &str, dir: &Path, sets: &[String]) -> Command {
+    let mut cmd = Command::new(demix);
+    cmd.args(["run", scene, "--quiet", "--out"]).arg(dir);
+    for s in sets {
+        cmd.args(["--set", s]);
+    }
+    cmd
+}
+
 /// Runs `t` with `demix` into `scratch/<id>` and measures it.
 fn measure(demix: &Path, t: Target, scratch: &Path) -> Result<Row, Error> {
     let dir = scratch.join(t.id);
-    let mut cmd = Command::new(demix);
-    cmd.args(["run", t.scene, "--quiet", "--out"]).arg(&dir);
-    for s in &t.sets {
-        cmd.args(["--set", s]);
-    }
+    let cmd = run_command(demix, t.scene, &dir, &t.sets);
     eprintln!("targets-report: {} ({})", t.id, t.sets.join(" "));
     let outside = run_measured(cmd, &format!("running {} for {}", demix.display(), t.id))?;
     let summary = Summary::read(&dir.join("summary.json"))?;
