@@ -6,6 +6,7 @@
 //! The layers, from the bottom up (each imports only from those above it in this list):
 //!
 //! - [`number`]: numbers as text, in shortest round-trip form;
+//! - [`stats`]: means, standard errors and straight-line fits of the study commands;
 //! - [`sundials`]: the safe wrapper of CVODE and IDA, the only module with `unsafe`;
 //! - [`error`]: typed errors, each with the exit status the command line gives it;
 //! - [`physics`]: MODEL.md sections 2-6 (kernel, lattice, thermodynamics, pair fluxes,
@@ -96,6 +97,7 @@ pub mod newton;
 pub mod number;
 pub mod physics;
 pub mod scene;
+pub mod stats;
 #[allow(unsafe_code)]
 pub mod sundials;
 
