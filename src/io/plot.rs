@@ -1,5 +1,6 @@
 //! Line and marker plots as PNG (plotters), the one plotting helper of the crate
-//! (`demix reproduce` and `demix study`).
+//! (`demix reproduce`, `demix study`, `demix analyze` and the study commands): one chart
+//! per picture ([`plot`]) or several stacked ([`plot_panels`]).
 
 use crate::error::Error;
 use std::path::Path;
@@ -13,6 +14,10 @@ pub enum Style {
     Markers,
     /// A line and a circle at each point (the legend shows the line).
     LineAndMarkers,
+    /// A translucent filled polygon through the points (a band: its upper edge forward,
+    /// its lower edge back, as [`Series::band`] builds it), in the colour of the series
+    /// after it (the line it surrounds, drawn on top).
+    Band,
 }
 
 /// One series of a plot.
@@ -41,6 +46,17 @@ impl Series {
             label: label.into(),
             points,
             style: Style::Markers,
+        }
+    }
+
+    /// The band between `lower` and `upper` (points at the same `x`, in order), e.g. a
+    /// mean minus and plus its standard error.
+    pub fn band(label: impl Into<String>, lower: &[(f64, f64)], upper: &[(f64, f64)]) -> Series {
+        let points = upper.iter().chain(lower.iter().rev()).copied().collect();
+        Series {
+            label: label.into(),
+            points,
+            style: Style::Band,
         }
     }
 }
@@ -148,74 +164,25 @@ fn ranges(frame: &Frame, series: &[Series]) -> ((f64, f64), (f64, f64)) {
 
 /// Draws `series` in `frame` to the PNG `path` (written to a temporary file, then renamed).
 pub fn plot(path: &Path, frame: &Frame, series: &[Series]) -> Result<(), Error> {
+    plot_panels(path, frame.size, &[(frame, series)])
+}
+
+/// Draws the `panels`, each a frame and its series, stacked from top to bottom in one PNG
+/// of `size` pixels at `path` (each frame's own `size` is not used). Written to a
+/// temporary file, then renamed.
+pub fn plot_panels(
+    path: &Path,
+    size: (u32, u32),
+    panels: &[(&Frame, &[Series])],
+) -> Result<(), Error> {
     use plotters::prelude::*;
-    let ((x0, x1), (y0, y1)) = ranges(frame, series);
     let tmp = path.with_extension("tmp.png");
     let draw = || -> Result<(), Box<dyn std::error::Error>> {
-        let root = BitMapBackend::new(&tmp, frame.size).into_drawing_area();
+        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
         root.fill(&WHITE)?;
-        let mut b = ChartBuilder::on(&root);
-        b.caption(frame.title, ("sans-serif", frame.caption_size))
-            .margin(frame.margin)
-            .x_label_area_size(frame.label_areas.0)
-            .y_label_area_size(frame.label_areas.1);
-        macro_rules! body {
-            ($chart:ident) => {{
-                let mut mesh = $chart.configure_mesh();
-                mesh.x_desc(frame.x.label).y_desc(frame.y.label);
-                if let Some(f) = frame.y_ticks {
-                    mesh.y_label_formatter(f);
-                }
-                mesh.draw()?;
-                for (k, s) in series.iter().enumerate() {
-                    let color = Palette99::pick(k).to_rgba();
-                    let p: Vec<(f64, f64)> = s
-                        .points
-                        .iter()
-                        .copied()
-                        .filter(|&q| (!frame.x.log || q.0 > 0.0) && (!frame.y.log || q.1 > 0.0))
-                        .collect();
-                    if s.style == Style::Markers {
-                        $chart
-                            .draw_series(p.iter().map(|&q| Circle::new(q, 4, color.filled())))?
-                            .label(s.label.clone())
-                            .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
-                        continue;
-                    }
-                    $chart
-                        .draw_series(LineSeries::new(p.clone(), color.stroke_width(2)))?
-                        .label(s.label.clone())
-                        .legend(move |(x, y)| {
-                            PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                        });
-                    if s.style == Style::LineAndMarkers {
-                        $chart.draw_series(p.iter().map(|&q| Circle::new(q, 4, color.filled())))?;
-                    }
-                }
-                $chart
-                    .configure_series_labels()
-                    .background_style(WHITE.mix(0.8))
-                    .border_style(BLACK)
-                    .draw()?;
-            }};
-        }
-        match (frame.x.log, frame.y.log) {
-            (false, false) => {
-                let mut chart = b.build_cartesian_2d(x0..x1, y0..y1)?;
-                body!(chart);
-            }
-            (true, false) => {
-                let mut chart = b.build_cartesian_2d((x0..x1).log_scale(), y0..y1)?;
-                body!(chart);
-            }
-            (false, true) => {
-                let mut chart = b.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?;
-                body!(chart);
-            }
-            (true, true) => {
-                let mut chart = b.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())?;
-                body!(chart);
-            }
+        let areas = root.split_evenly((panels.len().max(1), 1));
+        for (area, (frame, series)) in areas.iter().zip(panels) {
+            chart(area, frame, series)?;
         }
         root.present()?;
         Ok(())
@@ -226,4 +193,91 @@ pub fn plot(path: &Path, frame: &Frame, series: &[Series]) -> Result<(), Error> 
         encoding: false,
     })?;
     std::fs::rename(&tmp, path).map_err(|e| Error::io(format!("writing {}", path.display()), e))
+}
+
+/// The bitmap area a chart is drawn on.
+type Area<'a> =
+    plotters::drawing::DrawingArea<plotters::backend::BitMapBackend<'a>, plotters::coord::Shift>;
+
+/// Draws one chart, `series` in `frame`, on `area`.
+fn chart(area: &Area, frame: &Frame, series: &[Series]) -> Result<(), Box<dyn std::error::Error>> {
+    use plotters::prelude::*;
+    let ((x0, x1), (y0, y1)) = ranges(frame, series);
+    let mut b = ChartBuilder::on(area);
+    b.caption(frame.title, ("sans-serif", frame.caption_size))
+        .margin(frame.margin)
+        .x_label_area_size(frame.label_areas.0)
+        .y_label_area_size(frame.label_areas.1);
+    macro_rules! body {
+        ($chart:ident) => {{
+            let mut mesh = $chart.configure_mesh();
+            mesh.x_desc(frame.x.label).y_desc(frame.y.label);
+            if let Some(f) = frame.y_ticks {
+                mesh.y_label_formatter(f);
+            }
+            mesh.draw()?;
+            for (k, s) in series.iter().enumerate() {
+                let color = Palette99::pick(k + usize::from(s.style == Style::Band)).to_rgba();
+                let p: Vec<(f64, f64)> = s
+                    .points
+                    .iter()
+                    .copied()
+                    .filter(|&q| (!frame.x.log || q.0 > 0.0) && (!frame.y.log || q.1 > 0.0))
+                    .collect();
+                match s.style {
+                    Style::Markers => {
+                        $chart
+                            .draw_series(p.iter().map(|&q| Circle::new(q, 4, color.filled())))?
+                            .label(s.label.clone())
+                            .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+                        continue;
+                    }
+                    Style::Band => {
+                        let fill = color.mix(0.25).filled();
+                        $chart
+                            .draw_series(std::iter::once(Polygon::new(p.clone(), fill)))?
+                            .label(s.label.clone())
+                            .legend(move |(x, y)| {
+                                Rectangle::new([(x, y - 4), (x + 20, y + 4)], fill)
+                            });
+                        continue;
+                    }
+                    Style::Line | Style::LineAndMarkers => {}
+                }
+                $chart
+                    .draw_series(LineSeries::new(p.clone(), color.stroke_width(2)))?
+                    .label(s.label.clone())
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                    });
+                if s.style == Style::LineAndMarkers {
+                    $chart.draw_series(p.iter().map(|&q| Circle::new(q, 4, color.filled())))?;
+                }
+            }
+            $chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()?;
+        }};
+    }
+    match (frame.x.log, frame.y.log) {
+        (false, false) => {
+            let mut chart = b.build_cartesian_2d(x0..x1, y0..y1)?;
+            body!(chart);
+        }
+        (true, false) => {
+            let mut chart = b.build_cartesian_2d((x0..x1).log_scale(), y0..y1)?;
+            body!(chart);
+        }
+        (false, true) => {
+            let mut chart = b.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?;
+            body!(chart);
+        }
+        (true, true) => {
+            let mut chart = b.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())?;
+            body!(chart);
+        }
+    }
+    Ok(())
 }
