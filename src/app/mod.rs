@@ -3,6 +3,8 @@
 
 pub mod analyze;
 pub mod child;
+pub mod curves;
+pub mod figures;
 pub mod memory;
 pub mod reproduce;
 pub mod run;
