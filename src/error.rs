@@ -465,6 +465,77 @@ impl fmt::Display for SnapshotProblem {
     }
 }
 
+/// Why the directory of a study of many runs (`demix ensemble`, `demix relaxation`)
+/// cannot be used (each names the path).
+#[derive(Debug)]
+pub enum StudyProblem {
+    /// `dir` holds a study of another scene: its scene file differs from this one in more
+    /// than the key the study varies.
+    OtherScene {
+        /// The study directory.
+        dir: PathBuf,
+        /// Its scene file.
+        file: PathBuf,
+    },
+    /// `dir` is not empty but holds no study scene file of this command.
+    NotAStudy {
+        /// The study directory.
+        dir: PathBuf,
+        /// The scene file it would have.
+        file: String,
+    },
+    /// A run directory of the study holds a run of another scene.
+    OtherRun {
+        /// The run directory.
+        dir: PathBuf,
+    },
+    /// A run of the study does not match the others (its output times or shells).
+    Inconsistent {
+        /// The run directory.
+        dir: PathBuf,
+        /// What differs.
+        what: &'static str,
+    },
+    /// A study output differs from what would be written now (no `--force`).
+    Exists(PathBuf),
+}
+
+impl fmt::Display for StudyProblem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            StudyProblem::OtherScene { dir, file } => write!(
+                f,
+                "`--out` = {}: it holds a study of another scene ({} differs); allowed: an \
+                 empty or new directory, or the one made by the same command",
+                dir.display(),
+                file.display()
+            ),
+            StudyProblem::NotAStudy { dir, file } => write!(
+                f,
+                "`--out` = {}: not empty and without {file}, so not a directory this command \
+                 made; allowed: an empty or new directory, or the one made by the same command",
+                dir.display()
+            ),
+            StudyProblem::OtherRun { dir } => write!(
+                f,
+                "{} holds a run of another scene than the study's; remove it or choose another \
+                 --out",
+                dir.display()
+            ),
+            StudyProblem::Inconsistent { dir, what } => write!(
+                f,
+                "the run in {}: {what}; it does not belong with the study's other runs",
+                dir.display()
+            ),
+            StudyProblem::Exists(path) => write!(
+                f,
+                "{} exists and would change; pass --force to replace it",
+                path.display()
+            ),
+        }
+    }
+}
+
 /// Which command refuses an existing output directory (the advice differs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OutputOf {
@@ -519,6 +590,8 @@ pub enum Refusal {
     Resume(ResumeProblem),
     /// The run directory cannot be analysed.
     Analysis(AnalysisProblem),
+    /// The directory of a study of many runs cannot be used.
+    Study(StudyProblem),
 }
 
 impl fmt::Display for Refusal {
@@ -560,6 +633,7 @@ impl fmt::Display for Refusal {
             }
             Refusal::Resume(problem) => write!(f, "{problem}"),
             Refusal::Analysis(problem) => write!(f, "{problem}"),
+            Refusal::Study(problem) => write!(f, "{problem}"),
         }
     }
 }
@@ -618,6 +692,23 @@ pub enum Error {
     },
     /// The scaling report cannot be made from the bench's measurements.
     Report(ReportProblem),
+    /// A child run of a study failed (exit status 1).
+    RunFailed {
+        /// Its run directory.
+        dir: PathBuf,
+        /// How it ended.
+        message: String,
+    },
+    /// A study of many runs was stopped by SIGINT or SIGTERM (exit status 130); its runs
+    /// wrote checkpoints.
+    StudyInterrupted {
+        /// The study directory.
+        dir: PathBuf,
+        /// Runs complete.
+        finished: usize,
+        /// Runs of the study.
+        total: usize,
+    },
     /// Stopped by SIGINT or SIGTERM after writing a checkpoint (exit status 130).
     Interrupted {
         /// Time of the checkpoint.
@@ -632,7 +723,7 @@ impl Error {
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Scene(_) | Error::Refused(_) => 2,
-            Error::Interrupted { .. } => 130,
+            Error::Interrupted { .. } | Error::StudyInterrupted { .. } => 130,
             _ => 1,
         }
     }
@@ -676,6 +767,19 @@ impl fmt::Display for Error {
             Error::NothingToPlot => f.write_str("no successful point to plot"),
             Error::Io(what, e) => write!(f, "{what}: {e}"),
             Error::ReadBack { path, problem } => write!(f, "reading {}: {problem}", path.display()),
+            Error::RunFailed { dir, message } => {
+                write!(f, "the run in {} failed: {message}", dir.display())
+            }
+            Error::StudyInterrupted {
+                dir,
+                finished,
+                total,
+            } => write!(
+                f,
+                "interrupted with {finished} of {total} runs complete in {}; the others wrote \
+                 checkpoints: run the same command again to continue",
+                dir.display()
+            ),
             Error::Interrupted { t, dir } => write!(
                 f,
                 "interrupted at t = {t}; a checkpoint is written: continue with `demix resume {}`",

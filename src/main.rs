@@ -6,7 +6,7 @@
 use clap::{Args, Parser, Subcommand};
 use demix::app::memory::MemoryEstimate;
 use demix::app::summary::Derived;
-use demix::app::{analyze, reproduce, run, study};
+use demix::app::{analyze, ensemble, reproduce, run, study};
 use demix::error::{Error, OutputOf, Refusal, SceneError};
 use demix::io::atomic::{writable_dir, write_atomic};
 use demix::number::fmt_f64;
@@ -154,6 +154,43 @@ struct AnalyzeArgs {
     force: bool,
 }
 
+/// `demix ensemble`.
+#[derive(Args)]
+struct EnsembleArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Independent seeds: initial.seed = S .. S+N-1, each a run in DIR/seed-NNNN.
+    #[arg(long, value_name = "N")]
+    seeds: usize,
+    /// The first seed S.
+    #[arg(long, value_name = "S", default_value_t = 1)]
+    first_seed: u64,
+    /// Runs at a time; each gets RAYON_NUM_THREADS = cores / J (at least 1).
+    #[arg(long, value_name = "J", default_value_t = 1)]
+    jobs: usize,
+    /// The ensemble directory; the same command again completes an interrupted ensemble.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Fit window: the outputs where the mean L1 lies in [LO, HI] (default: between 3
+    /// kernel radii and a tenth of the box).
+    #[arg(
+        long,
+        value_name = "LO,HI",
+        value_delimiter = ',',
+        conflicts_with = "window_t"
+    )]
+    window_l: Option<Vec<f64>>,
+    /// Fit window: the outputs with t in [T0, T1].
+    #[arg(long, value_name = "T0,T1", value_delimiter = ',')]
+    window_t: Option<Vec<f64>>,
+    /// Replace ensemble outputs that would change (the seed runs are kept).
+    #[arg(long)]
+    force: bool,
+    /// No progress lines.
+    #[arg(long)]
+    quiet: bool,
+}
+
 /// `demix thermo`.
 #[derive(Args)]
 struct ThermoArgs {
@@ -201,6 +238,10 @@ enum Command {
     /// domains.csv (k1, k2, L1, L2 per snapshot) and domains.png in the run directory;
     /// prints domains.csv.
     Analyze(AnalyzeArgs),
+    /// Independent seeds of a coarsening scene, each a child run, averaged output by output:
+    /// ensemble.csv, ensemble_structure.csv, coarsening.png, collapse.png and ensemble.md
+    /// (the exponent of L1 ~ t^a with its standard error); resumable.
+    Ensemble(EnsembleArgs),
     /// List the built-in scenes.
     Scenes,
     /// Coexistence and spinodal curves as CSV on stdout.
@@ -251,6 +292,7 @@ fn execute(cmd: Command) -> Result<(), Error> {
         Command::ScalingReport(a) => scaling_report_command(a),
         Command::TargetsReport(a) => targets_report_command(a),
         Command::Analyze(a) => analyze_command(&a),
+        Command::Ensemble(a) => ensemble_command(a),
         Command::Scenes => {
             scenes_command();
             Ok(())
@@ -387,13 +429,9 @@ fn study_command(a: StudyArgs) -> Result<(), Error> {
         fmt_f64(*sc.output_times().last().unwrap())
     );
     study::plot(&result, &out.join("study.png"), &title)?;
-    let command = std::iter::once("demix".to_string())
-        .chain(std::env::args().skip(1))
-        .collect::<Vec<_>>()
-        .join(" ");
     write_atomic(
         &out.join("study.md"),
-        study::markdown(&result, &command).as_bytes(),
+        study::markdown(&result, &command_line()).as_bytes(),
     )?;
     let table = study::table(&result);
     say!(
@@ -443,6 +481,82 @@ fn analyze_command(a: &AnalyzeArgs) -> Result<(), Error> {
         } else {
             " (no domains.png: no snapshot at t > 0 has a domain size)"
         }
+    );
+    Ok(())
+}
+
+/// The command line as typed, for a report's first line.
+fn command_line() -> String {
+    std::iter::once("demix".to_string())
+        .chain(std::env::args().skip(1))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// A window flag's two numbers, or the error naming it.
+fn window_pair(flag: &str, v: &[f64]) -> Result<(f64, f64), Error> {
+    match *v {
+        [a, b] => Ok((a, b)),
+        _ => Err(SceneError::new(
+            flag,
+            v.iter().map(|x| fmt_f64(*x)).collect::<Vec<_>>().join(","),
+            "two numbers LO,HI",
+        )
+        .into()),
+    }
+}
+
+fn ensemble_command(a: EnsembleArgs) -> Result<(), Error> {
+    use demix::app::ensemble_report::Window;
+    let sc = a.scene.load()?;
+    let window = match (&a.window_l, &a.window_t) {
+        (Some(l), _) => {
+            let (lo, hi) = window_pair("--window-l", l)?;
+            Window::Length(lo, hi)
+        }
+        (None, Some(t)) => {
+            let (t0, t1) = window_pair("--window-t", t)?;
+            Window::Time(t0, t1)
+        }
+        (None, None) => Window::Default,
+    };
+    let opts = ensemble::EnsembleOptions {
+        demix: std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?,
+        out: a.out.clone(),
+        seeds: a.seeds,
+        first_seed: a.first_seed,
+        jobs: a.jobs,
+        window,
+        force: a.force,
+        quiet: a.quiet,
+        command: command_line(),
+        interrupt: Some(interrupt_flag()?),
+    };
+    let result = ensemble::ensemble(&sc, &opts)?;
+    let ran = result
+        .done
+        .iter()
+        .filter(|d| **d != demix::app::batch::Done::Earlier)
+        .count();
+    eprintln!(
+        "demix: ensemble of {} seeds in {} ({ran} run now, {} complete earlier): {}",
+        result.seeds.len(),
+        a.out.display(),
+        result.seeds.len() - ran,
+        result.files.join(", ")
+    );
+    let fit = result.fit.map_err(Error::from)?;
+    let sig = demix::app::figures::sig;
+    say!(
+        "exponent of L1 ~ t^a over t in [{}, {}] ({} outputs): a = {}{} from the seeds' fits, {} from the mean curve",
+        sig(fit.span.0, 4),
+        sig(fit.span.1, 4),
+        fit.indices.len(),
+        sig(fit.exponent.mean, 4),
+        fit.exponent
+            .stderr
+            .map_or(String::new(), |e| format!(" +- {}", sig(e, 2))),
+        sig(fit.of_mean.slope, 4)
     );
     Ok(())
 }

@@ -28,13 +28,37 @@ pub struct PowerLaw {
     pub span: (f64, f64),
 }
 
-/// A time as a short label.
-pub fn short(v: f64) -> String {
-    if v != 0.0 && (v.abs() >= 1e4 || v.abs() < 1e-2) {
-        format!("{v:.2e}")
-    } else {
-        format!("{}", (v * 1000.0).round() / 1000.0)
+/// A number with `digits` significant digits (trailing zeros dropped), plain between
+/// 1e-3 and 1e5, else in scientific notation.
+pub fn sig(v: f64, digits: usize) -> String {
+    if !v.is_finite() {
+        return "-".into();
     }
+    if v == 0.0 {
+        return "0".into();
+    }
+    let e = v.abs().log10().floor() as i32;
+    let trim = |s: String| -> String {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    };
+    if !(-3..5).contains(&e) {
+        let s = format!("{:.*e}", digits.saturating_sub(1), v);
+        let (m, x) = s
+            .split_once('e')
+            .expect("scientific notation has an exponent");
+        return format!("{}e{x}", trim(m.to_string()));
+    }
+    let decimals = (digits as i32 - 1 - e).max(0) as usize;
+    trim(format!("{v:.decimals$}"))
+}
+
+/// Tick labels of a log axis: one significant digit.
+fn log_ticks(v: &f64) -> String {
+    sig(*v, 2)
 }
 
 /// The value `v` and the band `v -+ stderr` of a column, at `t > 0` where defined.
@@ -81,10 +105,11 @@ pub fn coarsening(
     let mut top = Frame::new(title, Axis::log("t"), Axis::log("domain size (length)"));
     top.x.range = Some(x_range);
     top.y.range = Some((lo / 2.0, hi * 2.0));
+    top.y_ticks = Some(&log_ticks);
     let mut series = Vec::new();
     let mut labelled = |band: Option<Series>, label: &str, points: Vec<(f64, f64)>| {
         if let Some(mut b) = band {
-            b.label = format!("{label} -+ standard error");
+            b.label = format!("{label} +- one standard error");
             series.push(b);
         }
         series.push(Series {
@@ -102,8 +127,8 @@ pub fn coarsening(
             format!(
                 "fit: L1 ~ t^{:.3} over t in [{}, {}]",
                 f.line.slope,
-                short(f.span.0),
-                short(f.span.1)
+                sig(f.span.0, 3),
+                sig(f.span.1, 3)
             ),
             vec![at(f.span.0), at(f.span.1)],
         ));
@@ -159,13 +184,19 @@ fn spread_in_log(times: &[f64], n: usize) -> Vec<usize> {
     picked
 }
 
-/// Draws `collapse.png` at `path`; false (nothing drawn) when no output at `t > 0` has
-/// both `S(k)` and an `L1`.
-pub fn collapse(path: &Path, title: &str, curves: &Curves) -> Result<bool, Error> {
+/// Draws `collapse.png` at `path` from the outputs with `t` in `span` (all at `t > 0`
+/// when `None`); false (nothing drawn) when none of them has both `S(k)` and an `L1`.
+pub fn collapse(
+    path: &Path,
+    title: &str,
+    curves: &Curves,
+    span: Option<(f64, f64)>,
+) -> Result<bool, Error> {
+    let (t0, t1) = span.unwrap_or((0.0, f64::INFINITY));
     let usable: Vec<(f64, f64, &crate::app::curves::StructureAt)> = curves
         .structure
         .iter()
-        .filter(|s| s.t > 0.0)
+        .filter(|s| s.t > 0.0 && s.t >= t0 && s.t <= t1)
         .filter_map(|s| curves.l1_at(s.t).filter(|l| *l > 0.0).map(|l| (s.t, l, s)))
         .collect();
     if usable.is_empty() {
@@ -184,7 +215,7 @@ pub fn collapse(path: &Path, title: &str, curves: &Curves) -> Result<bool, Error
                 .map(|sh| (sh.k / k1, k1.powi(d) * sh.s.value))
                 .collect();
             Series {
-                label: format!("t = {}", short(t)),
+                label: format!("t = {}", sig(t, 3)),
                 points,
                 style: Style::LineAndMarkers,
             }
@@ -207,6 +238,7 @@ pub fn collapse(path: &Path, title: &str, curves: &Curves) -> Result<bool, Error
         // Six decades below the peak at most: the shells far past it are noise.
         frame.y.range = Some((lo.max(hi * 1e-6) / 2.0, hi * 2.0));
     }
+    frame.y_ticks = Some(&log_ticks);
     plot(path, &frame, &series)?;
     Ok(true)
 }
@@ -229,7 +261,7 @@ pub fn relaxation(path: &Path, title: &str, r: &Relaxation) -> Result<bool, Erro
     let t_last = deficit.last().map_or(fit.span.1, |p| p.0);
     let err = fit
         .tau_stderr
-        .map_or(String::new(), |e| format!(" +- {}", short(e)));
+        .map_or(String::new(), |e| format!(" +- {}", sig(e, 3)));
     let series = [
         Series {
             label: "S_eq - S(t)".into(),
@@ -239,9 +271,9 @@ pub fn relaxation(path: &Path, title: &str, r: &Relaxation) -> Result<bool, Erro
         Series::line(
             format!(
                 "exp(-t / tau), tau = {}{err} (fitted on t in [{}, {}])",
-                short(fit.tau),
-                short(fit.span.0),
-                short(fit.span.1)
+                sig(fit.tau, 3),
+                sig(fit.span.0, 3),
+                sig(fit.span.1, 3)
             ),
             vec![at(fit.span.0 / 2.0), at(t_last.max(fit.span.1))],
         ),
@@ -252,6 +284,7 @@ pub fn relaxation(path: &Path, title: &str, r: &Relaxation) -> Result<bool, Erro
         Axis::log("entropy deficit S_eq - S"),
     );
     frame.y.range = Some((floor, r.change * 2.0));
+    frame.y_ticks = Some(&log_ticks);
     plot(path, &frame, &series)?;
     Ok(true)
 }

@@ -2,8 +2,11 @@
 //! reproduction.
 
 pub mod analyze;
+pub mod batch;
 pub mod child;
 pub mod curves;
+pub mod ensemble;
+pub mod ensemble_report;
 pub mod figures;
 pub mod memory;
 pub mod reproduce;

@@ -1,0 +1,306 @@
+//! A study of many runs of one scene (`demix ensemble`, `demix relaxation`): each run a
+//! child `demix run` into its own directory under the study directory, `jobs` at a time,
+//! and the whole resumable.
+//!
+//! The study directory holds the scene as validated (`<kind>-scene.json`), from which
+//! every child runs with its own `--set` overrides (the seed, the temperature). Running
+//! the same study again skips the complete runs (`summary.json` with status complete),
+//! resumes the interrupted ones (`demix resume`, from their checkpoint) and starts the
+//! rest; a study directory made for another scene is refused, compared without the keys
+//! the study varies. Each child's rayon pool gets `RAYON_NUM_THREADS` = cores / jobs (at
+//! least 1), so the children share the machine instead of each taking all of it.
+
+use crate::app::summary::{Status, Summary};
+use crate::error::{Error, Refusal, StudyProblem};
+use crate::io::atomic::{writable_dir, write_atomic};
+use crate::scene::ValidScene;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// One run of a study.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Job {
+    /// Its directory's name under the study directory.
+    pub name: String,
+    /// Its `--set` overrides of the study's scene.
+    pub sets: Vec<String>,
+}
+
+/// How a run of the study was brought to completion.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Done {
+    /// It was complete already.
+    Earlier,
+    /// It was started now.
+    Ran,
+    /// It was interrupted earlier and resumed now.
+    Resumed,
+}
+
+/// A study of many runs: where, of what, and how many at a time.
+pub struct Batch<'a> {
+    /// The demix executable the children run.
+    pub demix: &'a Path,
+    /// The study directory.
+    pub dir: &'a Path,
+    /// The study's kind, naming its scene file `<kind>-scene.json`.
+    pub kind: &'static str,
+    /// The scene, with every override but the ones the jobs set.
+    pub scene: &'a ValidScene,
+    /// Dotted keys the jobs vary, left out when scenes are compared.
+    pub varied: &'a [&'a str],
+    /// Children at a time.
+    pub jobs: usize,
+    /// No progress lines.
+    pub quiet: bool,
+    /// Set by SIGINT or SIGTERM: no new child starts, the running ones are told to stop
+    /// (they checkpoint).
+    pub interrupt: Option<Arc<AtomicBool>>,
+}
+
+/// The scene as JSON, as a run's `scene.json` holds it.
+fn scene_value(scene: &ValidScene) -> Value {
+    serde_json::to_value(scene.scene()).expect("a scene serialises")
+}
+
+/// `value` without the dotted `keys`.
+fn without(mut value: Value, keys: &[&str]) -> Value {
+    for key in keys {
+        let (parent, last) = key.rsplit_once('.').unwrap_or(("", key));
+        let pointer = if parent.is_empty() {
+            String::new()
+        } else {
+            format!("/{}", parent.replace('.', "/"))
+        };
+        if let Some(Value::Object(map)) = value.pointer_mut(&pointer) {
+            map.remove(last);
+        }
+    }
+    value
+}
+
+/// The JSON in the file at `path`, `None` when it cannot be read or parsed.
+fn read_value(path: &Path) -> Option<Value> {
+    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
+}
+
+impl Batch<'_> {
+    /// The study's scene file.
+    pub fn scene_file(&self) -> PathBuf {
+        self.dir.join(format!("{}-scene.json", self.kind))
+    }
+
+    /// Makes the study directory, or checks that it is this study's: an existing one
+    /// must hold this scene (up to the varied keys) or be empty.
+    pub fn prepare(&self) -> Result<(), Error> {
+        let file = self.scene_file();
+        let refuse = |p| Error::Refused(Refusal::Study(p));
+        if file.exists() {
+            let ours = without(scene_value(self.scene), self.varied);
+            let theirs = read_value(&file).map(|v| without(v, self.varied));
+            if theirs.as_ref() != Some(&ours) {
+                return Err(refuse(StudyProblem::OtherScene {
+                    dir: self.dir.to_path_buf(),
+                    file,
+                }));
+            }
+            return Ok(());
+        }
+        if self.dir.exists() {
+            let non_empty = std::fs::read_dir(self.dir)
+                .map_err(|e| Error::io(format!("reading {}", self.dir.display()), e))?
+                .next()
+                .is_some();
+            if non_empty {
+                return Err(refuse(StudyProblem::NotAStudy {
+                    dir: self.dir.to_path_buf(),
+                    file: format!("{}-scene.json", self.kind),
+                }));
+            }
+        }
+        writable_dir(self.dir)?;
+        let text = serde_json::to_string_pretty(self.scene.scene()).expect("scene serialises");
+        write_atomic(&file, (text + "\n").as_bytes())
+    }
+
+    /// The run directory of `job`.
+    pub fn run_dir(&self, job: &Job) -> PathBuf {
+        self.dir.join(&job.name)
+    }
+
+    /// What is left to do for `job`: `Some(true)` resume, `Some(false)` start, `None`
+    /// nothing (complete). A failed run, or one of another scene, is an error.
+    fn todo(&self, job: &Job) -> Result<Option<bool>, Error> {
+        let dir = self.run_dir(job);
+        let scene_json = dir.join("scene.json");
+        if scene_json.exists() {
+            let text = serde_json::to_string(self.scene.scene()).expect("scene serialises");
+            let expected = crate::scene::parse(&text, &job.sets)?.validate()?;
+            let mut theirs = read_value(&scene_json);
+            let expected = scene_value(&expected);
+            // RK4 runs record the step they chose.
+            if let Some(t) = theirs.as_mut() {
+                if expected.pointer("/solver/dt").is_none_or(Value::is_null) {
+                    *t = without(t.take(), &["solver.dt"]);
+                }
+            }
+            if theirs.as_ref() != Some(&expected) {
+                return Err(Error::Refused(Refusal::Study(StudyProblem::OtherRun {
+                    dir,
+                })));
+            }
+        }
+        let summary = dir.join("summary.json");
+        if summary.exists() {
+            let s = Summary::read(&summary)?;
+            return match s.status {
+                Status::Complete => Ok(None),
+                Status::Failed => Err(Error::RunFailed {
+                    dir,
+                    message: s.error.unwrap_or_else(|| "no error recorded".into()),
+                }),
+            };
+        }
+        Ok(Some(dir.join("checkpoint.json").exists()))
+    }
+
+    /// The command of `job`: a fresh run, or a resume.
+    fn command(&self, job: &Job, resume: bool) -> Command {
+        let dir = self.run_dir(job);
+        let mut cmd = Command::new(self.demix);
+        if resume {
+            cmd.arg("resume").arg(&dir).arg("--quiet");
+        } else {
+            cmd.arg("run").arg(self.scene_file());
+            for s in &job.sets {
+                cmd.args(["--set", s]);
+            }
+            // A directory left by a child stopped before its first checkpoint.
+            cmd.arg("--out").arg(&dir).args(["--quiet", "--force"]);
+        }
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        cmd.env("RAYON_NUM_THREADS", (cores / self.jobs).max(1).to_string());
+        cmd.stdout(Stdio::null()).stderr(Stdio::inherit());
+        cmd
+    }
+
+    fn interrupted(&self) -> bool {
+        self.interrupt
+            .as_ref()
+            .is_some_and(|f| f.load(Ordering::Relaxed))
+    }
+
+    /// Waits for `child`, telling it to stop (SIGTERM: it checkpoints) if the study is
+    /// interrupted meanwhile. Its exit code.
+    fn wait(&self, mut child: Child, what: &str) -> Result<Option<i32>, Error> {
+        let mut told = false;
+        loop {
+            if let Some(status) = child
+                .try_wait()
+                .map_err(|e| Error::io(what.to_string(), e))?
+            {
+                return Ok(status.code());
+            }
+            if self.interrupted() && !told {
+                told = true;
+                let term = Command::new("kill")
+                    .args(["-TERM", &child.id().to_string()])
+                    .stderr(Stdio::null())
+                    .status();
+                if !term.is_ok_and(|s| s.success()) {
+                    let _ = child.kill();
+                }
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// Brings every job to completion, `jobs` at a time; how each was done, in order.
+    pub fn run(&self, jobs: &[Job]) -> Result<Vec<Done>, Error> {
+        let todo: Vec<Option<bool>> = jobs
+            .iter()
+            .map(|j| self.todo(j))
+            .collect::<Result<_, _>>()?;
+        let done: Mutex<Vec<Option<Done>>> = Mutex::new(
+            todo.iter()
+                .map(|t| t.is_none().then_some(Done::Earlier))
+                .collect(),
+        );
+        let failure: Mutex<Option<Error>> = Mutex::new(None);
+        let next = AtomicUsize::new(0);
+        let pending: Vec<usize> = (0..jobs.len()).filter(|&k| todo[k].is_some()).collect();
+        let total = jobs.len();
+        let worker = || loop {
+            let i = next.fetch_add(1, Ordering::Relaxed);
+            let Some(&k) = pending.get(i) else { break };
+            if self.interrupted() || failure.lock().expect("lock").is_some() {
+                break;
+            }
+            let (job, resume) = (&jobs[k], todo[k] == Some(true));
+            let dir = self.run_dir(job);
+            let what = format!("running {} for {}", self.demix.display(), dir.display());
+            let start = Instant::now();
+            let code = self
+                .command(job, resume)
+                .spawn()
+                .map_err(|e| Error::io(what.clone(), e))
+                .and_then(|child| self.wait(child, &what));
+            let outcome = match code {
+                Ok(Some(0)) => Ok(if resume { Done::Resumed } else { Done::Ran }),
+                Ok(Some(130)) | Ok(None) if self.interrupted() => continue,
+                Ok(code) => Err(Error::RunFailed {
+                    dir: dir.clone(),
+                    message: match code {
+                        Some(c) => format!("demix exited with status {c}"),
+                        None => "demix was killed by a signal".into(),
+                    },
+                }),
+                Err(e) => Err(e),
+            };
+            match outcome {
+                Ok(d) => {
+                    let mut done = done.lock().expect("lock");
+                    done[k] = Some(d);
+                    let complete = done.iter().filter(|d| d.is_some()).count();
+                    if !self.quiet {
+                        eprintln!(
+                            "demix {}: {} {} in {:.1} s ({complete} of {total} complete)",
+                            self.kind,
+                            job.name,
+                            if resume {
+                                "resumed and finished"
+                            } else {
+                                "finished"
+                            },
+                            start.elapsed().as_secs_f64()
+                        );
+                    }
+                }
+                Err(e) => {
+                    failure.lock().expect("lock").get_or_insert(e);
+                }
+            }
+        };
+        std::thread::scope(|s| {
+            for _ in 0..self.jobs.min(pending.len()) {
+                s.spawn(worker);
+            }
+        });
+        if let Some(e) = failure.into_inner().expect("lock") {
+            return Err(e);
+        }
+        let done = done.into_inner().expect("lock");
+        if done.iter().any(Option::is_none) {
+            return Err(Error::StudyInterrupted {
+                dir: self.dir.to_path_buf(),
+                finished: done.iter().filter(|d| d.is_some()).count(),
+                total,
+            });
+        }
+        Ok(done.into_iter().map(|d| d.expect("all done")).collect())
+    }
+}

@@ -1,0 +1,445 @@
+//! The fit and the report of `demix ensemble`: the coarsening exponent `a` of
+//! `L1 ~ t^a` over a fit window, per seed and of the mean curve, and `ensemble.md`, whose
+//! every sentence with a number is generated from the runs.
+//!
+//! The fit window is a set of outputs at `t > 0` where the mean `L1` is defined:
+//!
+//! - by default, those where the mean `L1` lies between [`WINDOW_INTERFACE_WIDTHS`]
+//!   interface widths and [`WINDOW_BOX_FRACTION`] of the box side, the interface width
+//!   taken as the kernel radius `h = overlap * spacing` (an interface is a few kernel
+//!   radii wide at most; past a tenth of the box, the few domains left feel the periodic
+//!   images);
+//! - `--window-l LO,HI`: where the mean `L1` lies in `[LO, HI]`;
+//! - `--window-t T0,T1`: the outputs with `t` in `[T0, T1]`.
+//!
+//! It must hold at least [`MIN_WINDOW_OUTPUTS`] outputs.
+
+use crate::app::curves::{Curves, Source};
+use crate::app::figures::{sig, PowerLaw};
+use crate::error::SceneError;
+use crate::scene::{Outputs, ValidScene};
+use crate::stats::{fit_power_law, mean_stderr, LineFit, MeanError, Relaxation};
+use std::fmt::Write as _;
+
+/// The default window's lower bound, in interface widths (kernel radii `h`).
+pub const WINDOW_INTERFACE_WIDTHS: f64 = 3.0;
+
+/// The default window's upper bound, as a fraction of the box side.
+pub const WINDOW_BOX_FRACTION: f64 = 0.1;
+
+/// The fewest outputs a fit window may hold.
+pub const MIN_WINDOW_OUTPUTS: usize = 3;
+
+/// The Lifshitz-Slyozov exponent the fit is compared with.
+pub const LIFSHITZ_SLYOZOV: f64 = 1.0 / 3.0;
+
+/// How the fit window is chosen.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Window {
+    /// Where the mean `L1` lies between a few interface widths and a tenth of the box.
+    Default,
+    /// Where the mean `L1` lies in `[lo, hi]` (`--window-l`).
+    Length(f64, f64),
+    /// The outputs with `t` in `[t0, t1]` (`--window-t`).
+    Time(f64, f64),
+}
+
+/// The flag and value of a window, for errors and the report.
+fn flag(w: &Window) -> (&'static str, String) {
+    match *w {
+        Window::Default => ("--window-l", "(the default)".into()),
+        Window::Length(a, b) => ("--window-l", format!("{a},{b}")),
+        Window::Time(a, b) => ("--window-t", format!("{a},{b}")),
+    }
+}
+
+/// Checks a window's bounds, and that a time window holds at least
+/// [`MIN_WINDOW_OUTPUTS`] of the output times `times` (the times after `t = 0`).
+pub fn check_window(w: &Window, times: &[f64]) -> Result<(), SceneError> {
+    let (Window::Length(a, b) | Window::Time(a, b)) = *w else {
+        return Ok(());
+    };
+    let (key, value) = flag(w);
+    if !(a > 0.0 && b > a && b.is_finite()) {
+        return Err(SceneError::new(key, value, "LO,HI with 0 < LO < HI"));
+    }
+    if let Window::Time(t0, t1) = *w {
+        let k = times.iter().filter(|&&t| t >= t0 && t <= t1).count();
+        if k < MIN_WINDOW_OUTPUTS {
+            return Err(SceneError::new(
+                key,
+                value,
+                format!(
+                    "a window holding at least {MIN_WINDOW_OUTPUTS} output times (it holds {k}; \
+                     the outputs run from t = {} to {})",
+                    sig(times[0], 4),
+                    sig(times[times.len() - 1], 4)
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The exponent fit of an ensemble.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Fit {
+    /// The window asked for.
+    pub window: Window,
+    /// Its bounds: lengths for the default and `--window-l`, times for `--window-t`.
+    pub bounds: (f64, f64),
+    /// The outputs in it (indices of the curves).
+    pub indices: Vec<usize>,
+    /// The first and last time in it.
+    pub span: (f64, f64),
+    /// Each seed's fit of `ln L1` against `ln t` over the window.
+    pub per_seed: Vec<LineFit>,
+    /// The mean of the per-seed exponents, with `sd / sqrt(N)`.
+    pub exponent: MeanError,
+    /// The fit of the mean curve.
+    pub of_mean: LineFit,
+}
+
+impl Fit {
+    /// The fit of the mean curve over its window, as drawn.
+    pub fn power_law(&self) -> PowerLaw {
+        PowerLaw {
+            line: self.of_mean,
+            span: self.span,
+        }
+    }
+}
+
+/// The default window's bounds for `scene`: `(3 h, L / 10)`.
+pub fn default_bounds(scene: &ValidScene) -> (f64, f64) {
+    let lat = scene.lattice();
+    let h = scene.scene().lattice.overlap * lat.spacing();
+    (WINDOW_INTERFACE_WIDTHS * h, WINDOW_BOX_FRACTION * lat.side)
+}
+
+/// The exponent fit over `window` of the mean curve `mean` and of each of `runs`; an error
+/// naming the window's flag when it holds fewer than [`MIN_WINDOW_OUTPUTS`] outputs.
+pub fn fit(
+    scene: &ValidScene,
+    window: &Window,
+    mean: &Curves,
+    runs: &[Curves],
+) -> Result<Fit, SceneError> {
+    let bounds = match *window {
+        Window::Default => default_bounds(scene),
+        Window::Length(a, b) | Window::Time(a, b) => (a, b),
+    };
+    let defined: Vec<(usize, f64)> = (0..mean.t.len())
+        .filter(|&i| mean.t[i] > 0.0)
+        .filter_map(|i| mean.l1[i].map(|e| (i, e.value)))
+        .collect();
+    let indices: Vec<usize> = defined
+        .iter()
+        .filter(|&&(i, l)| {
+            let v = if matches!(window, Window::Time(..)) {
+                mean.t[i]
+            } else {
+                l
+            };
+            v >= bounds.0 && v <= bounds.1
+        })
+        .map(|p| p.0)
+        .collect();
+    if indices.len() < MIN_WINDOW_OUTPUTS {
+        let (key, value) = flag(window);
+        let value = match window {
+            Window::Default => format!("{},{} {value}", sig(bounds.0, 4), sig(bounds.1, 4)),
+            _ => value,
+        };
+        let (lo, hi) = defined.iter().fold((f64::INFINITY, 0.0_f64), |(a, b), p| {
+            (a.min(p.1), b.max(p.1))
+        });
+        let range = if defined.is_empty() {
+            "no output has one".to_string()
+        } else {
+            format!("the mean L1 runs from {} to {}", sig(lo, 4), sig(hi, 4))
+        };
+        return Err(SceneError::new(
+            key,
+            value,
+            format!(
+                "a window holding at least {MIN_WINDOW_OUTPUTS} outputs with a domain size (it \
+                 holds {}; {range}); give one with --window-l LO,HI or --window-t T0,T1",
+                indices.len()
+            ),
+        ));
+    }
+    let t: Vec<f64> = indices.iter().map(|&i| mean.t[i]).collect();
+    let fit_of = |l: &[Option<crate::app::curves::Estimate>]| -> Option<LineFit> {
+        let v: Option<Vec<f64>> = indices.iter().map(|&i| l[i].map(|e| e.value)).collect();
+        fit_power_law(&t, &v?)
+    };
+    let no_fit = |what: &str| {
+        let (key, value) = flag(window);
+        SceneError::new(
+            key,
+            value,
+            format!("a window where {what} has positive domain sizes to fit"),
+        )
+    };
+    let per_seed: Vec<LineFit> = runs
+        .iter()
+        .map(|r| fit_of(&r.l1).ok_or_else(|| no_fit("every seed")))
+        .collect::<Result<_, _>>()?;
+    let slopes: Vec<f64> = per_seed.iter().map(|f| f.slope).collect();
+    let exponent = mean_stderr(&slopes).ok_or_else(|| no_fit("every seed"))?;
+    let of_mean = fit_of(&mean.l1).ok_or_else(|| no_fit("the mean"))?;
+    Ok(Fit {
+        window: *window,
+        bounds,
+        span: (t[0], t[t.len() - 1]),
+        indices,
+        per_seed,
+        exponent,
+        of_mean,
+    })
+}
+
+/// What `ensemble.md` reports.
+pub struct Report<'a> {
+    /// The command that wrote it.
+    pub command: &'a str,
+    /// The scene (with the first seed).
+    pub scene: &'a ValidScene,
+    /// The seeds.
+    pub seeds: &'a [u64],
+    /// Each seed's curves.
+    pub runs: &'a [Curves],
+    /// Their means.
+    pub mean: &'a Curves,
+    /// The exponent fit.
+    pub fit: &'a Fit,
+    /// The relaxation of the mean entropy.
+    pub relaxation: &'a Relaxation,
+}
+
+/// The setup lines: seeds, lattice, fluid, outputs.
+fn setup(r: &Report, out: &mut String) {
+    let sc = r.scene.scene();
+    let lat = r.scene.lattice();
+    let h = sc.lattice.overlap * lat.spacing();
+    let side = vec![lat.n.to_string(); lat.dim].join("x");
+    let (first, last) = (r.seeds[0], r.seeds[r.seeds.len() - 1]);
+    let defined = r.mean.l1.iter().filter(|v| v.is_some()).count();
+    let times = r.scene.output_times();
+    let spacing = match &sc.run.outputs {
+        Outputs::Count(_) => format!("{:?} spacing", sc.run.spacing).to_lowercase(),
+        Outputs::Times(_) => "times given in the scene".into(),
+    };
+    let source = match r.mean.source {
+        Source::Trace => "from the runs' own trace columns and structure.csv",
+        Source::Snapshots => "measured on the runs' snapshots",
+    };
+    let init = &sc.initial;
+    let temperature = init.temperature.map_or("given by its energy".into(), |t| {
+        format!("T_init = {}", sig(t, 4))
+    });
+    let _ = writeln!(
+        out,
+        "- Seeds: {} (`initial.seed` {first} to {last}), each a complete run in `seed-NNNN/`.",
+        r.seeds.len()
+    );
+    let _ = writeln!(
+        out,
+        "- Lattice: {side} (D = {}), box side {}, spacing {}; interface width taken as the \
+         kernel radius h = overlap * spacing = {} * {} = {}.",
+        lat.dim,
+        sig(lat.side, 6),
+        sig(lat.spacing(), 6),
+        sig(sc.lattice.overlap, 4),
+        sig(lat.spacing(), 6),
+        sig(h, 6)
+    );
+    let _ = writeln!(
+        out,
+        "- Fluid: surface tension q = {}, {temperature}, mean mass fraction {}, noise {}.",
+        sig(sc.surface_tension, 4),
+        sig(init.mass_fraction, 4),
+        sig(init.noise, 4)
+    );
+    let _ = writeln!(
+        out,
+        "- Outputs: {} after t = 0, from t = {} to {} ({spacing}); a domain size at {defined} \
+         of the {} outputs, {source}.",
+        times.len(),
+        sig(times[0], 4),
+        sig(times[times.len() - 1], 4),
+        r.mean.t.len()
+    );
+}
+
+/// The sentences on the exponent.
+fn exponent(r: &Report, out: &mut String) {
+    let f = r.fit;
+    let n = r.seeds.len();
+    let a = f.exponent.mean;
+    let reg = |l: &LineFit| l.slope_stderr.map_or("-".into(), |e| sig(e, 2));
+    match f.exponent.stderr {
+        Some(se) => {
+            let sd = se * (n as f64).sqrt();
+            let _ = writeln!(
+                out,
+                "- Per-seed fits of ln L1 against ln t over the window: a = {} +- {} (the mean \
+                 of the {n} fits +- sd / sqrt(N), sd = {}).",
+                sig(a, 4),
+                sig(se, 2),
+                sig(sd, 2)
+            );
+        }
+        None => {
+            let _ = writeln!(
+                out,
+                "- The one seed's fit of ln L1 against ln t over the window: a = {} (one seed: \
+                 no spread across seeds, so no standard error from it).",
+                sig(a, 4)
+            );
+        }
+    }
+    let _ = writeln!(
+        out,
+        "- The fit of the mean curve: a = {} +- {} (its regression standard error).",
+        sig(f.of_mean.slope, 4),
+        reg(&f.of_mean)
+    );
+    let diff = a - LIFSHITZ_SLYOZOV;
+    let side = if diff < 0.0 { "below" } else { "above" };
+    let sentence = match f.exponent.stderr.filter(|se| *se > 0.0) {
+        Some(se) => {
+            let z = diff.abs() / se;
+            let verdict = if z <= 2.0 {
+                "consistent with 1/3 within two standard errors"
+            } else {
+                "not consistent with 1/3 within two standard errors"
+            };
+            format!(
+                "- Against Lifshitz-Slyozov 1/3: a - 1/3 = {}, {} standard errors {side} it: \
+                 {verdict}.",
+                sig(diff, 2),
+                sig(z, 2)
+            )
+        }
+        None => format!(
+            "- Against Lifshitz-Slyozov 1/3: a - 1/3 = {} ({side}); with no standard error \
+             across seeds this says nothing about agreement.",
+            sig(diff, 2)
+        ),
+    };
+    let _ = writeln!(out, "{sentence}");
+    let _ = writeln!(
+        out,
+        "\n| seed | a | regression stderr | L1 at t = {} | L1 at t = {} |\n|---|---|---|---|---|",
+        sig(f.span.0, 4),
+        sig(f.span.1, 4)
+    );
+    let (i0, i1) = (f.indices[0], f.indices[f.indices.len() - 1]);
+    for ((s, run), l) in r.seeds.iter().zip(r.runs).zip(&f.per_seed) {
+        let at = |i: usize| run.l1[i].map_or("-".into(), |e| sig(e.value, 4));
+        let _ = writeln!(
+            out,
+            "| {s} | {} | {} | {} | {} |",
+            sig(l.slope, 4),
+            reg(l),
+            at(i0),
+            at(i1)
+        );
+    }
+}
+
+/// The window's paragraph.
+fn window(r: &Report, out: &mut String) {
+    let f = r.fit;
+    let (lo, hi) = f.bounds;
+    let how = match f.window {
+        Window::Default => format!(
+            "The default: the outputs where the mean L1 lies between {WINDOW_INTERFACE_WIDTHS} \
+             interface widths ({WINDOW_INTERFACE_WIDTHS} h = {}) and {WINDOW_BOX_FRACTION} of \
+             the box side ({})",
+            sig(lo, 4),
+            sig(hi, 4)
+        ),
+        Window::Length(..) => format!(
+            "Given by `--window-l`: the outputs where the mean L1 lies in [{}, {}]",
+            sig(lo, 4),
+            sig(hi, 4)
+        ),
+        Window::Time(..) => format!(
+            "Given by `--window-t`: the outputs with t in [{}, {}]",
+            sig(lo, 4),
+            sig(hi, 4)
+        ),
+    };
+    let l = |i: usize| r.mean.l1[i].map_or(f64::NAN, |e| e.value);
+    let (i0, i1) = (f.indices[0], f.indices[f.indices.len() - 1]);
+    let _ = writeln!(
+        out,
+        "{how}: {} outputs, t from {} to {}, mean L1 from {} to {}.",
+        f.indices.len(),
+        sig(f.span.0, 4),
+        sig(f.span.1, 4),
+        sig(l(i0), 4),
+        sig(l(i1), 4)
+    );
+}
+
+/// The relaxation paragraph.
+fn relaxation(r: &Report, out: &mut String) {
+    let x = r.relaxation;
+    let text = match (&x.tau, x.equilibrated) {
+        (Some(fit), _) => format!(
+            "The mean entropy relaxes to its final value: the deficit S_eq - S decays as \
+             exp(-t / tau) with tau = {}{} (fitted on t from {} to {}, {} outputs); see \
+             relaxation.png.",
+            sig(fit.tau, 4),
+            fit.tau_stderr
+                .map_or(String::new(), |e| format!(" +- {}", sig(e, 2))),
+            sig(fit.span.0, 4),
+            sig(fit.span.1, 4),
+            fit.line.points
+        ),
+        (None, true) => format!(
+            "The mean entropy is equilibrated but has no relaxation time: {}.",
+            x.note.as_deref().unwrap_or("no fit")
+        ),
+        (None, false) if x.residual.is_finite() => format!(
+            "Not equilibrated: over the second half of the run the mean entropy is still up to \
+             {} of its total change below its final value, so there is no relaxation time \
+             (and no relaxation.png).",
+            sig(x.residual, 2)
+        ),
+        (None, false) => format!(
+            "No relaxation: {}.",
+            x.note.as_deref().unwrap_or("no entropy")
+        ),
+    };
+    let _ = writeln!(out, "{text}");
+}
+
+/// `ensemble.md`.
+pub fn markdown(r: &Report) -> String {
+    let mut out = format!(
+        "# Coarsening ensemble: {}\n\nWritten by `{}`.\n\n## Setup\n\n",
+        r.scene.scene().name,
+        r.command
+    );
+    setup(r, &mut out);
+    out.push_str("\n## Fit window\n\n");
+    window(r, &mut out);
+    out.push_str("\n## Coarsening exponent of L1 ~ t^a\n\n");
+    exponent(r, &mut out);
+    out.push_str("\n## Relaxation\n\n");
+    relaxation(r, &mut out);
+    out.push_str(
+        "\n## Files\n\n- `ensemble.csv`: per output, the means and standard errors across \
+         seeds of L1, L2, the interface density, the domain count and the entropy.\n- \
+         `ensemble_structure.csv`: the mean S(k) per shell.\n- `coarsening.png`: the mean L1 \
+         and L2 with their standard-error bands, a t^(1/3) guide and the fit of the mean \
+         curve; below, the effective exponent d ln L1 / d ln t.\n- `collapse.png`: k1^D S(k, \
+         t) against k / k1 at up to five outputs.\n",
+    );
+    out
+}
