@@ -19,9 +19,11 @@
 //! | 3-5 | `E`, `S`, `dS/dt` | [`observe`] |
 //! | 6 | the initial state | [`initial`] |
 //! | | `S(k)`, its shells and moments, `L1`, `L2` (coarsening) | [`structure`] |
+//! | | interface density, connected A-rich domains (coarsening) | [`domains`] |
 //! | | fixed-order parallel chunks, compensated sums | [`reduce`] |
 
 pub mod bath;
+pub mod domains;
 pub mod initial;
 pub mod kernel;
 pub mod lattice;
