@@ -4,7 +4,10 @@
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use demix::io::trace::{Counters, Trace};
+use demix::physics::domains::Coarsening;
+use demix::physics::lattice::Lattice;
 use demix::physics::observe::Observables;
+use demix::physics::thermo::Fluid;
 
 fn trace_row(c: &mut Criterion) {
     let mut g = c.benchmark_group("trace_output");
@@ -15,15 +18,26 @@ fn trace_row(c: &mut Criterion) {
         let mut trace = Trace::new(&[]);
         let o = Observables::default();
         let k = Counters::default();
+        // A row with every coarsening cell filled.
+        let lat = Lattice {
+            dim: 2,
+            n: 16,
+            side: 90.0,
+        };
+        let x: Vec<f64> = (0..lat.len())
+            .map(|j| 0.3 + 0.4 * ((j % 7) as f64 / 7.0))
+            .collect();
+        let fluid = Fluid::new(2, 0.3, 1.0, 0.0, 9.49, 0.06);
+        let co = Coarsening::of(&lat, &fluid, &x, 0.6);
         for i in 0..before {
-            trace.push(i as f64, &o, &k, &[]);
+            trace.push(i as f64, &o, &co, &k, &[]);
         }
         trace.write(&path).expect("first write");
         let mut t = before as f64;
         g.bench_with_input(BenchmarkId::from_parameter(before), &before, |b, _| {
             b.iter(|| {
                 t += 1.0;
-                trace.push(black_box(t), &o, &k, &[]);
+                trace.push(black_box(t), &o, &co, &k, &[]);
                 trace.write(&path).expect("append");
             })
         });

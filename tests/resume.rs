@@ -141,6 +141,11 @@ fn resume_to_end_identical(a: &Path, b: &Path) {
         trace_without_timing(b),
         "no duplicate, no missing row"
     );
+    assert_eq!(
+        std::fs::read(a.join("structure.csv")).unwrap(),
+        std::fs::read(b.join("structure.csv")).unwrap(),
+        "structure.csv: no duplicate, no missing block"
+    );
     for s in ["0000", "0010", "0020", "0030", "0040"] {
         assert_eq!(
             std::fs::read(a.join(format!("snapshots/{s}.csv"))).unwrap(),
@@ -222,6 +227,11 @@ fn sigkill_loses_at_most_one_checkpoint_interval() {
     let r = resume(&b);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     assert_eq!(trace_without_timing(&a), trace_without_timing(&b));
+    // A block cut short by the kill is dropped, and the rest written once.
+    assert_eq!(
+        std::fs::read(a.join("structure.csv")).unwrap(),
+        std::fs::read(b.join("structure.csv")).unwrap()
+    );
 }
 
 #[test]

@@ -9,8 +9,10 @@ use crate::io::atomic::{refuse_non_directory, refuse_unwritable, writable_dir, w
 use crate::io::checkpoint::{self, Checkpoint, History};
 use crate::io::picture::write_field_png;
 use crate::io::snapshot::{read_snapshot, write_snapshot_csv};
+use crate::io::structure::StructureLog;
 use crate::io::trace::{Counters, Trace};
 use crate::number::fmt_f64;
+use crate::physics::domains::Coarsening;
 use crate::physics::model::Model;
 use crate::physics::observe::Observables;
 use crate::scene::{Method, ValidScene};
@@ -220,8 +222,11 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
         trace_rows: 0,
         checksum: String::new(),
     };
-    let trace = Trace::new(&bath_names(&model));
-    Driver::new(&scene, &model, stepper, start, trace, opts).run(Some(info))
+    let logs = Logs {
+        trace: Trace::new(&bath_names(&model)),
+        structure: StructureLog::default(),
+    };
+    Driver::new(&scene, &model, stepper, start, logs, opts).run(Some(info))
 }
 
 fn bath_names(model: &Model) -> Vec<String> {
@@ -247,7 +252,10 @@ pub fn resume(
     if cp.next_output > scene.output_times().len() {
         return Err(Refusal::Resume(ResumeProblem::Complete(dir.to_path_buf())).into());
     }
-    let trace = Trace::read(&dir.join("trace.csv"), cp.trace_rows, &bath_names(&model))?;
+    let logs = Logs {
+        trace: Trace::read(&dir.join("trace.csv"), cp.trace_rows, &bath_names(&model))?,
+        structure: StructureLog::read(&dir.join("structure.csv"), cp.trace_rows)?,
+    };
     // An unreadable derived.json is not worth refusing the resume for: the summary says null.
     let info: Option<Derived> = std::fs::read_to_string(dir.join("derived.json"))
         .ok()
@@ -262,7 +270,14 @@ pub fn resume(
         quiet,
         interrupt,
     };
-    Driver::new(&scene, &model, stepper, cp, trace, &opts).run(info)
+    Driver::new(&scene, &model, stepper, cp, logs, &opts).run(info)
+}
+
+/// The files a run appends to at every output: `trace.csv` and `structure.csv`, each with
+/// one row (block) per output.
+struct Logs {
+    trace: Trace,
+    structure: StructureLog,
 }
 
 /// Where the output loop of a pass ended.
@@ -282,7 +297,7 @@ struct Driver<'a> {
     stepper: Stepper,
     /// Where the run is; its `work` is that of the earlier segments of a resumed run.
     at: Checkpoint,
-    trace: Trace,
+    logs: Logs,
     scratch: crate::physics::model::Scratch,
     times: Vec<f64>,
     cpu0: cpu_time::ProcessTime,
@@ -297,7 +312,7 @@ impl<'a> Driver<'a> {
         model: &'a Model,
         stepper: Stepper,
         at: Checkpoint,
-        trace: Trace,
+        logs: Logs,
         opts: &'a RunOptions,
     ) -> Self {
         Driver {
@@ -306,7 +321,7 @@ impl<'a> Driver<'a> {
             opts,
             stepper,
             at,
-            trace,
+            logs,
             scratch: model.scratch(),
             times: scene.output_times().to_vec(),
             cpu0: cpu_time::ProcessTime::now(),
@@ -404,9 +419,18 @@ impl<'a> Driver<'a> {
         };
         let c = self.counters();
         let t = self.at.t;
-        self.trace
-            .push(t, &obs, &c, &self.at.y[model.state_len()..]);
-        self.trace.write(&self.opts.out.join("trace.csv"))?;
+        let x: Vec<f64> = self.at.y[..model.state_len()]
+            .iter()
+            .step_by(2)
+            .copied()
+            .collect();
+        let co = Coarsening::of(model.lattice(), model.fluid(), &x, obs.t_mean);
+        let out = &self.opts.out;
+        self.logs.structure.push(t, &co.structure);
+        self.logs.structure.write(&out.join("structure.csv"))?;
+        let heats = &self.at.y[model.state_len()..];
+        self.logs.trace.push(t, &obs, &co, &c, heats);
+        self.logs.trace.write(&out.join("trace.csv"))?;
         self.at.history.push(&obs);
         if self.scene.snapshot_indices().contains(&k) {
             write_snapshot(&self.opts.out, k, model, &self.at.y, &obs)?;
@@ -444,7 +468,7 @@ impl<'a> Driver<'a> {
     fn save(&mut self, c: &Counters) -> Result<(), Error> {
         Checkpoint {
             work: *c,
-            trace_rows: self.trace.rows(),
+            trace_rows: self.logs.trace.rows(),
             ..self.at.clone()
         }
         .sealed()

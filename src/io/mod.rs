@@ -1,8 +1,10 @@
-//! Files: atomic writes, the trace, snapshots, pictures, plots and checkpoints.
+//! Files: atomic writes, append-only CSV, the trace, the structure factor, snapshots, pictures, plots and checkpoints.
 
+pub mod append;
 pub mod atomic;
 pub mod checkpoint;
 pub mod picture;
 pub mod plot;
 pub mod snapshot;
+pub mod structure;
 pub mod trace;

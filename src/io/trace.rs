@@ -1,12 +1,14 @@
 //! The trace: one CSV row of observables and solver counters per output time.
 //!
 //! Every number is written in its shortest round-trip form, so it reads back bit-identical.
+//! A coarsening observable that does not exist (no moments of a uniform field, no phases
+//! at or above `T_c`) is an empty cell.
 
 use crate::error::{Error, Refusal, ResumeProblem};
-use crate::io::atomic::write_atomic;
+use crate::io::append::AppendCsv;
 use crate::number::fmt_f64;
+use crate::physics::domains::Coarsening;
 use crate::physics::observe::Observables;
-use std::io::Write;
 use std::path::Path;
 
 /// Columns of `trace.csv`, in order.
@@ -38,20 +40,20 @@ pub const TRACE_COLUMNS: &[&str] = &[
     "lin_iters",
     "last_step",
     "last_order",
+    "k1",
+    "k2",
+    "L1",
+    "L2",
+    "interface_density",
+    "domains",
 ];
 
-/// The trace. Its first write puts the whole CSV (header and any rows kept from a resumed
-/// run) in place atomically; every later write appends the new rows and syncs them, so an
-/// output costs the same however many came before. A row cut short by a crash lies after
-/// the rows the last checkpoint counts, and a resume drops it.
+/// The trace, an [`AppendCsv`]: written whole the first time, then appended to.
 #[derive(Debug)]
 pub struct Trace {
-    /// Text not yet in the file: the whole trace before the first write, then new rows.
-    pending: String,
+    file: AppendCsv,
     /// Data rows so far, in the file and pending.
     rows: usize,
-    /// Whether the file holds the trace up to `pending`.
-    started: bool,
 }
 
 impl Default for Trace {
@@ -126,15 +128,15 @@ impl Trace {
     /// An empty trace with a heat column for each bath.
     pub fn new(baths: &[String]) -> Self {
         Trace {
-            pending: trace_header(baths) + "\n",
+            file: AppendCsv::new(&trace_header(baths)),
             rows: 0,
-            started: false,
         }
     }
 
-    /// Appends the row of time `t`; `heats` are the baths' heat so far.
-    pub fn push(&mut self, t: f64, o: &Observables, c: &Counters, heats: &[f64]) {
-        let mut row = Row(&mut self.pending);
+    /// Appends the row of time `t`; `co` its coarsening observables (empty cells where
+    /// they are `None`), `heats` the baths' heat so far.
+    pub fn push(&mut self, t: f64, o: &Observables, co: &Coarsening, c: &Counters, heats: &[f64]) {
+        let mut row = Row(self.file.pending_mut());
         // In the order of TRACE_COLUMNS.
         row.reals(&[t, o.entropy, o.energy, o.mass_a, o.t_mean, o.t_min, o.t_max]);
         row.reals(&[o.x_min, o.x_max, o.mu_min, o.mu_max, o.entropy_production]);
@@ -155,9 +157,22 @@ impl Trace {
         row.counts(&[c.err_test_fails, c.lin_iters]);
         row.reals(&[c.last_step]);
         row.counts(&[c.last_order]);
+        match co.moments() {
+            Some(m) => row.reals(&[m.k1, m.k2, m.l1(), m.l2()]),
+            None => row.empty(4),
+        }
+        match co.interface_density {
+            Some(v) => row.reals(&[v]),
+            None => row.empty(1),
+        }
+        match co.domains {
+            Some(n) => row.counts(&[n as u64]),
+            None => row.empty(1),
+        }
         row.reals(heats);
-        self.pending.pop(); // the last separator
-        self.pending.push('\n');
+        let pending = self.file.pending_mut();
+        pending.pop(); // the last separator
+        pending.push('\n');
         self.rows += 1;
     }
 
@@ -169,53 +184,24 @@ impl Trace {
     /// The header and the first `rows` data rows of the trace at `path` (rows written after
     /// the checkpoint are dropped, so a resumed trace has no duplicate).
     pub fn read(path: &Path, rows: usize, baths: &[String]) -> Result<Self, Error> {
-        let refuse = |problem| Error::Refused(Refusal::Resume(problem));
-        let text = std::fs::read_to_string(path).map_err(|error| {
-            refuse(ResumeProblem::TraceUnreadable {
+        let header = trace_header(baths);
+        let lines = AppendCsv::read_lines(path, &header)?;
+        if lines.len() < rows {
+            return Err(Error::Refused(Refusal::Resume(ResumeProblem::TraceRows {
                 path: path.to_path_buf(),
-                error,
-            })
-        })?;
-        let mut lines = text.lines();
-        let header = lines.next().unwrap_or_default();
-        if header != trace_header(baths) {
-            return Err(refuse(ResumeProblem::TraceHeader(path.to_path_buf())));
-        }
-        let kept: Vec<&str> = lines.take(rows).collect();
-        if kept.len() != rows {
-            return Err(refuse(ResumeProblem::TraceRows {
-                path: path.to_path_buf(),
-                found: kept.len(),
+                found: lines.len(),
                 expected: rows,
-            }));
+            })));
         }
-        let mut t = Trace::new(baths);
-        for l in kept {
-            t.pending.push_str(l);
-            t.pending.push('\n');
-        }
-        t.rows = rows;
-        Ok(t)
+        Ok(Trace {
+            file: AppendCsv::resumed(&header, &lines[..rows]),
+            rows,
+        })
     }
 
-    /// Brings the file at `path` up to date: the whole trace atomically the first time, then
-    /// the rows pushed since, appended and synced.
+    /// Brings the file at `path` up to date (see [`AppendCsv::write`]).
     pub fn write(&mut self, path: &Path) -> Result<(), Error> {
-        if self.started {
-            let what = || format!("appending to {}", path.display());
-            let mut f = std::fs::OpenOptions::new()
-                .append(true)
-                .open(path)
-                .map_err(|e| Error::io(what(), e))?;
-            f.write_all(self.pending.as_bytes())
-                .map_err(|e| Error::io(what(), e))?;
-            f.sync_data().map_err(|e| Error::io(what(), e))?;
-        } else {
-            write_atomic(path, self.pending.as_bytes())?;
-            self.started = true;
-        }
-        self.pending.clear();
-        Ok(())
+        self.file.write(path)
     }
 }
 
@@ -226,6 +212,12 @@ impl Row<'_> {
     fn reals(&mut self, v: &[f64]) {
         for x in v {
             self.0.push_str(&fmt_f64(*x));
+            self.0.push(',');
+        }
+    }
+
+    fn empty(&mut self, cells: usize) {
+        for _ in 0..cells {
             self.0.push(',');
         }
     }
