@@ -197,9 +197,9 @@ enum Command {
     /// thermal-pattern scenes with fixed and penalty baths), each measured from outside;
     /// writes targets.md and targets.csv.
     TargetsReport(TargetsReportArgs),
-    /// Coarsening observables of a run from its snapshots: structure.csv (S(k) in shells),
-    /// domains.csv (k1, k2, L1, L2 per snapshot) and domains.png in the run directory;
-    /// prints domains.csv.
+    /// Coarsening observables of a run recomputed from its snapshots: structure.csv (S(k)
+    /// in shells), domains.csv (k1, k2, L1, L2, interface density, domains per snapshot)
+    /// and domains.png in RUN_DIR/analysis/; prints domains.csv.
     Analyze(AnalyzeArgs),
     /// List the built-in scenes.
     Scenes,
@@ -437,7 +437,7 @@ fn analyze_command(a: &AnalyzeArgs) -> Result<(), Error> {
         "demix: {} snapshots analysed: {} in {}{}",
         result.snapshots.len(),
         written.join(", "),
-        a.dir.display(),
+        a.dir.join(analyze::ANALYSIS_DIR).display(),
         if result.picture {
             ""
         } else {

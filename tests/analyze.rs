@@ -60,11 +60,12 @@ fn analysis_files_match_the_library_on_the_same_snapshots() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    let analysis = run.join("analysis");
     for f in ["structure.csv", "domains.csv", "domains.png"] {
-        assert!(run.join(f).is_file(), "{f} written");
+        assert!(analysis.join(f).is_file(), "{f} written");
     }
     // stdout is domains.csv.
-    let domains_text = std::fs::read_to_string(run.join("domains.csv")).expect("domains");
+    let domains_text = std::fs::read_to_string(analysis.join("domains.csv")).expect("domains");
     assert_eq!(String::from_utf8_lossy(&out.stdout), domains_text);
 
     let sc = scene::parse(
@@ -78,8 +79,8 @@ fn analysis_files_match_the_library_on_the_same_snapshots() {
     // Outputs 0, 25, 50 at t = 0, 1000, 2000 (50 linear outputs to 2000).
     let snaps = sc.snapshot_indices();
     assert_eq!(snaps, vec![0, 25, 50]);
-    let domains = rows(&run.join("domains.csv"));
-    let structure = rows(&run.join("structure.csv"));
+    let domains = rows(&analysis.join("domains.csv"));
+    let structure = rows(&analysis.join("structure.csv"));
     assert_eq!(domains.len(), 3);
     let mut used = 0;
     for (row, &k) in domains.iter().zip(&snaps) {
@@ -114,6 +115,36 @@ fn analysis_files_match_the_library_on_the_same_snapshots() {
         }
     }
     assert_eq!(used, structure.len(), "no extra rows");
+
+    // The run wrote the same observables as it went: at each snapshot time its own
+    // structure.csv block and the trace's coarsening columns equal the analysis of the
+    // snapshot, bit for bit; and it wrote a block for every output, not only snapshots.
+    let own = rows(&run.join("structure.csv"));
+    let trace = csv::Reader::from_path(run.join("trace.csv"))
+        .expect("trace")
+        .headers()
+        .expect("header")
+        .clone();
+    let col = |name: &str| trace.iter().position(|h| h == name).expect(name);
+    let trace_rows = rows(&run.join("trace.csv"));
+    assert_eq!(trace_rows.len(), sc.output_times().len() + 1);
+    let mut own_times: Vec<f64> = own.iter().map(|r| num(&r[0])).collect();
+    own_times.dedup();
+    let trace_times: Vec<f64> = trace_rows.iter().map(|r| num(&r[0])).collect();
+    assert_eq!(own_times, trace_times, "one block per output");
+    for (row, &k) in domains.iter().zip(&snaps) {
+        let t = num(&row[0]);
+        let block: Vec<&Vec<String>> = own.iter().filter(|r| num(&r[0]) == t).collect();
+        let mine: Vec<&Vec<String>> = structure.iter().filter(|r| num(&r[0]) == t).collect();
+        assert_eq!(block, mine, "structure at output {k}");
+        let tr = &trace_rows[k];
+        for (c, name) in ["k1", "k2", "L1", "L2", "interface_density", "domains"]
+            .iter()
+            .enumerate()
+        {
+            assert_eq!(tr[col(name)], row[c + 1], "{name} at output {k}");
+        }
+    }
     // Demixing grows the domains.
     assert!(num(&domains[2][3]) > num(&domains[0][3]), "{domains:?}");
 
@@ -125,11 +156,11 @@ fn analysis_files_match_the_library_on_the_same_snapshots() {
         err.contains("structure.csv") && err.contains("--force"),
         "{err}"
     );
-    std::fs::write(run.join("domains.csv"), "stale").expect("write");
+    std::fs::write(analysis.join("domains.csv"), "stale").expect("write");
     let forced = demix(&[Path::new("analyze"), &run, Path::new("--force")]);
     assert!(forced.status.success());
     assert_eq!(
-        std::fs::read_to_string(run.join("domains.csv")).expect("domains"),
+        std::fs::read_to_string(analysis.join("domains.csv")).expect("domains"),
         domains_text
     );
 }
@@ -181,5 +212,5 @@ fn bad_run_directories_are_refused_by_name() {
     // A scene.json that is not a scene.
     std::fs::write(run.join("scene.json"), "{\"lattice\": 3}").expect("write");
     assert_refused(&run, "not a valid scene");
-    assert!(!run.join("structure.csv").exists(), "nothing written");
+    assert!(!run.join("analysis").exists(), "nothing written");
 }

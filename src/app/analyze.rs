@@ -1,14 +1,22 @@
 //! `demix analyze`: the coarsening observables of a finished (or interrupted) run, from
 //! its snapshots (issue 13).
 //!
+//! A run writes the same observables at every output as it goes (`structure.csv` and the
+//! trace's coarsening columns); this recomputes them from the snapshots, so a run made by
+//! an earlier version, or one whose files are in doubt, can be analysed.
+//!
 //! Snapshot `snapshots/NNNN.csv` is the state at output index `NNNN` (0: the initial
 //! state), whose time is the `t` of data row `NNNN` of `trace.csv` (the run writes one
-//! trace row per output, the snapshot after it). Written into the run directory:
+//! trace row per output, the snapshot after it). Written into `RUN_DIR/analysis/`:
 //!
 //! - `structure.csv`: `t,k,S,count`, one row per snapshot and shell of
-//!   [`structure_factor`] (`k` the shell centre, 1 / length);
-//! - `domains.csv`: `t,k1,k2,L1,L2` per snapshot; the four are empty for a uniform field
-//!   (no moments);
+//!   [`structure_factor`] (`k` the shell centre, 1 / length), the format of the run's own
+//!   `structure.csv`;
+//! - `domains.csv`: `t,k1,k2,L1,L2,interface_density,domains` per snapshot, as the
+//!   trace's columns of the same names (see [`crate::physics::domains`]; the interface
+//!   density and domains at the snapshot's mean temperature); a cell is empty where the
+//!   observable does not exist (no moments of a uniform field, no phases at or above
+//!   `T_c`);
 //! - `domains.png`: `L1(t)` and `L2(t)` log-log, with a `t^(1/3)` guide through the last
 //!   point (drawn only when some snapshot at `t > 0` has a domain size).
 
@@ -16,12 +24,16 @@ use crate::error::{AnalysisProblem, Error, Refusal};
 use crate::io::atomic::write_atomic;
 use crate::io::plot::{plot, Axis, Frame, Series, Style};
 use crate::io::snapshot::read_snapshot;
+use crate::io::structure::{push_rows, STRUCTURE_HEADER};
 use crate::number::fmt_f64;
-use crate::physics::structure::{structure_factor, StructureFactor};
+use crate::physics::domains::Coarsening;
 use crate::scene::ValidScene;
 use std::path::{Path, PathBuf};
 
-/// The files `demix analyze` writes into a run directory.
+/// The directory of a run that `demix analyze` writes into.
+pub const ANALYSIS_DIR: &str = "analysis";
+
+/// The files `demix analyze` writes into [`ANALYSIS_DIR`].
 pub const ANALYSIS_OUTPUTS: &[&str] = &["structure.csv", "domains.csv", "domains.png"];
 
 /// The structure factor of one snapshot.
@@ -31,8 +43,8 @@ pub struct SnapshotStructure {
     pub index: usize,
     /// Its time, from the trace.
     pub t: f64,
-    /// `S(k)` in shells, and its moments.
-    pub structure: StructureFactor,
+    /// `S(k)` in shells and its moments, the interface density and the domains.
+    pub coarsening: Coarsening,
 }
 
 /// What [`analyze`] did.
@@ -136,6 +148,8 @@ pub fn measure(dir: &Path) -> Result<Vec<SnapshotStructure>, Error> {
         }));
     }
     let times = trace_times(&trace)?;
+    let model = scene.model();
+    let mut scratch = model.scratch();
     let mut out = Vec::new();
     for (index, path) in snapshot_files(dir)? {
         let Some(&t) = times.get(index) else {
@@ -147,10 +161,15 @@ pub fn measure(dir: &Path) -> Result<Vec<SnapshotStructure>, Error> {
         };
         let y = read_snapshot(&path, &lattice, &fluid)?;
         let x: Vec<f64> = y.iter().step_by(2).copied().collect();
+        // The run's own mean temperature (the trace's `T_mean`), bit for bit.
+        let t_mean = model
+            .observe(&y, &mut scratch)
+            .map_err(Error::SnapshotState)?
+            .t_mean;
         out.push(SnapshotStructure {
             index,
             t,
-            structure: structure_factor(&lattice, &x),
+            coarsening: Coarsening::of(&lattice, &fluid, &x, t_mean),
         });
     }
     Ok(out)
@@ -158,27 +177,21 @@ pub fn measure(dir: &Path) -> Result<Vec<SnapshotStructure>, Error> {
 
 /// `structure.csv`: `t,k,S,count`.
 pub fn structure_csv(snapshots: &[SnapshotStructure]) -> String {
-    let mut text = String::from("t,k,S,count\n");
+    let mut text = format!("{STRUCTURE_HEADER}\n");
     for s in snapshots {
-        for sh in &s.structure.shells {
-            text.push_str(&format!(
-                "{},{},{},{}\n",
-                fmt_f64(s.t),
-                fmt_f64(sh.k),
-                fmt_f64(sh.s),
-                sh.count
-            ));
-        }
+        push_rows(&mut text, s.t, &s.coarsening.structure);
     }
     text
 }
 
-/// `domains.csv`: `t,k1,k2,L1,L2`, the last four empty when a field has no moments.
+/// `domains.csv`: `t,k1,k2,L1,L2,interface_density,domains`, empty cells where an
+/// observable does not exist.
 pub fn domains_csv(snapshots: &[SnapshotStructure]) -> String {
-    let mut text = String::from("t,k1,k2,L1,L2\n");
+    let mut text = String::from("t,k1,k2,L1,L2,interface_density,domains\n");
     for s in snapshots {
+        let co = &s.coarsening;
         text.push_str(&fmt_f64(s.t));
-        match s.structure.moments {
+        match co.moments() {
             Some(m) => {
                 for v in [m.k1, m.k2, m.l1(), m.l2()] {
                     text.push(',');
@@ -186,6 +199,14 @@ pub fn domains_csv(snapshots: &[SnapshotStructure]) -> String {
                 }
             }
             None => text.push_str(",,,,"),
+        }
+        text.push(',');
+        if let Some(v) = co.interface_density {
+            text.push_str(&fmt_f64(v));
+        }
+        text.push(',');
+        if let Some(n) = co.domains {
+            text.push_str(&n.to_string());
         }
         text.push('\n');
     }
@@ -199,7 +220,7 @@ fn draw(path: &Path, title: &str, snapshots: &[SnapshotStructure]) -> Result<boo
         snapshots
             .iter()
             .filter(|s| s.t > 0.0)
-            .filter_map(|s| s.structure.moments.as_ref().map(|m| (s.t, f(m))))
+            .filter_map(|s| s.coarsening.moments().map(|m| (s.t, f(&m))))
             .filter(|p| p.1.is_finite() && p.1 > 0.0)
             .collect()
     };
@@ -240,8 +261,8 @@ fn draw(path: &Path, title: &str, snapshots: &[SnapshotStructure]) -> Result<boo
 }
 
 /// Analyses the run in `dir`: refuses earlier analysis files unless `force`, measures
-/// every snapshot, then writes `structure.csv`, `domains.csv` and `domains.png`
-/// atomically (a `domains.png` of an earlier analysis is removed when there is nothing
+/// every snapshot, then writes `structure.csv`, `domains.csv` and `domains.png` into
+/// `dir/analysis/`, each atomically (a `domains.png` of an earlier analysis is removed when there is nothing
 /// to draw).
 pub fn analyze(dir: &Path, force: bool) -> Result<Analysis, Error> {
     if !dir.is_dir() {
@@ -254,22 +275,25 @@ pub fn analyze(dir: &Path, force: bool) -> Result<Analysis, Error> {
             },
         }));
     }
+    let out = dir.join(ANALYSIS_DIR);
     if !force {
         if let Some(p) = ANALYSIS_OUTPUTS
             .iter()
-            .map(|n| dir.join(n))
+            .map(|n| out.join(n))
             .find(|p| p.exists())
         {
             return Err(refuse(AnalysisProblem::Exists(p)));
         }
     }
     let snapshots = measure(dir)?;
+    std::fs::create_dir_all(&out)
+        .map_err(|e| Error::io(format!("creating {}", out.display()), e))?;
     write_atomic(
-        &dir.join("structure.csv"),
+        &out.join("structure.csv"),
         structure_csv(&snapshots).as_bytes(),
     )?;
-    write_atomic(&dir.join("domains.csv"), domains_csv(&snapshots).as_bytes())?;
-    let png = dir.join("domains.png");
+    write_atomic(&out.join("domains.csv"), domains_csv(&snapshots).as_bytes())?;
+    let png = out.join("domains.png");
     let name = run_scene(dir)?.scene().name.clone();
     let picture = draw(&png, &format!("{name}: domain size"), &snapshots)?;
     if !picture && png.exists() {
