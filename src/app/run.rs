@@ -96,8 +96,10 @@ const OUTPUTS: &[&str] = &[
     "summary.json",
     "checkpoint.json",
     "snapshots",
-    // `demix analyze`'s: stale once the run is replaced.
     "structure.csv",
+    // `demix analyze`'s: stale once the run is replaced (the last three from before it
+    // wrote into `analysis/`).
+    "analysis",
     "domains.csv",
     "domains.png",
 ];
