@@ -234,9 +234,9 @@ enum Command {
     /// thermal-pattern scenes with fixed and penalty baths), each measured from outside;
     /// writes targets.md and targets.csv.
     TargetsReport(TargetsReportArgs),
-    /// Coarsening observables of a run from its snapshots: structure.csv (S(k) in shells),
-    /// domains.csv (k1, k2, L1, L2 per snapshot) and domains.png in the run directory;
-    /// prints domains.csv.
+    /// Coarsening observables of a run recomputed from its snapshots: structure.csv (S(k)
+    /// in shells), domains.csv (k1, k2, L1, L2, interface density, domains per snapshot)
+    /// and domains.png in RUN_DIR/analysis/; prints domains.csv.
     Analyze(AnalyzeArgs),
     /// Independent seeds of a coarsening scene, each a child run, averaged output by output:
     /// ensemble.csv, ensemble_structure.csv, coarsening.png, collapse.png and ensemble.md
@@ -475,7 +475,7 @@ fn analyze_command(a: &AnalyzeArgs) -> Result<(), Error> {
         "demix: {} snapshots analysed: {} in {}{}",
         result.snapshots.len(),
         written.join(", "),
-        a.dir.display(),
+        a.dir.join(analyze::ANALYSIS_DIR).display(),
         if result.picture {
             ""
         } else {
