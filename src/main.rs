@@ -469,7 +469,11 @@ fn analyze_command(a: &AnalyzeArgs) -> Result<(), Error> {
     let written: Vec<&str> = analyze::ANALYSIS_OUTPUTS
         .iter()
         .copied()
-        .filter(|n| result.picture || *n != "domains.png")
+        .filter(|n| match *n {
+            "domains.png" => result.picture,
+            "coarsening.png" | "collapse.png" | "relaxation.png" => result.pictures.contains(n),
+            _ => true,
+        })
         .collect();
     eprintln!(
         "demix: {} snapshots analysed: {} in {}{}",

@@ -20,6 +20,8 @@
 //! - `domains.png`: `L1(t)` and `L2(t)` log-log, with a `t^(1/3)` guide through the last
 //!   point (drawn only when some snapshot at `t > 0` has a domain size).
 
+use crate::app::curves::{self, Curves};
+use crate::app::figures;
 use crate::error::{AnalysisProblem, Error, Refusal};
 use crate::io::atomic::write_atomic;
 use crate::io::plot::{plot, Axis, Frame, Series, Style};
@@ -33,8 +35,16 @@ use std::path::{Path, PathBuf};
 /// The directory of a run that `demix analyze` writes into.
 pub const ANALYSIS_DIR: &str = "analysis";
 
-/// The files `demix analyze` writes into [`ANALYSIS_DIR`].
-pub const ANALYSIS_OUTPUTS: &[&str] = &["structure.csv", "domains.csv", "domains.png"];
+/// The files `demix analyze` writes into [`ANALYSIS_DIR`] (the last three from the
+/// run's own observables at every output when it has them: see [`run_curves`]).
+pub const ANALYSIS_OUTPUTS: &[&str] = &[
+    "structure.csv",
+    "domains.csv",
+    "domains.png",
+    "coarsening.png",
+    "collapse.png",
+    "relaxation.png",
+];
 
 /// The structure factor of one snapshot.
 #[derive(Clone, Debug, PartialEq)]
@@ -54,6 +64,9 @@ pub struct Analysis {
     pub snapshots: Vec<SnapshotStructure>,
     /// Whether `domains.png` was drawn (it needs a domain size at some `t > 0`).
     pub picture: bool,
+    /// Which of `coarsening.png`, `collapse.png` and `relaxation.png` were drawn (see
+    /// [`figures::draw_all`]).
+    pub pictures: Vec<&'static str>,
 }
 
 fn refuse(problem: AnalysisProblem) -> Error {
@@ -175,6 +188,40 @@ pub fn measure(dir: &Path) -> Result<Vec<SnapshotStructure>, Error> {
     Ok(out)
 }
 
+/// The coarsening curves of the run in `dir`: from its own trace columns and
+/// `structure.csv` (every output) when it has them, else from `snapshots` (measured here
+/// when `None`; see [`measure`]).
+pub fn run_curves(dir: &Path, snapshots: Option<&[SnapshotStructure]>) -> Result<Curves, Error> {
+    let dim = run_scene(dir)?.lattice().dim;
+    let (mut c, own) = curves::from_trace(&dir.join("trace.csv"), dim)?;
+    let structure = dir.join("structure.csv");
+    if own && structure.is_file() {
+        c.structure = curves::read_structure(&structure)?;
+        return Ok(c);
+    }
+    let measured;
+    let snaps = match snapshots {
+        Some(s) => s,
+        None => match measure(dir) {
+            Ok(s) => {
+                measured = s;
+                &measured
+            }
+            // With its own observables, a run without snapshots just has no S(k).
+            Err(Error::Refused(Refusal::Analysis(AnalysisProblem::NoSnapshots(_)))) if own => {
+                return Ok(c)
+            }
+            Err(e) => return Err(e),
+        },
+    };
+    curves::add_snapshots(
+        &mut c,
+        snaps.iter().map(|s| (s.index, s.t, &s.coarsening)),
+        own,
+    );
+    Ok(c)
+}
+
 /// `structure.csv`: `t,k,S,count`.
 pub fn structure_csv(snapshots: &[SnapshotStructure]) -> String {
     let mut text = format!("{STRUCTURE_HEADER}\n");
@@ -262,8 +309,9 @@ fn draw(path: &Path, title: &str, snapshots: &[SnapshotStructure]) -> Result<boo
 
 /// Analyses the run in `dir`: refuses earlier analysis files unless `force`, measures
 /// every snapshot, then writes `structure.csv`, `domains.csv` and `domains.png` into
-/// `dir/analysis/`, each atomically (a `domains.png` of an earlier analysis is removed when there is nothing
-/// to draw).
+/// `dir/analysis/`, each atomically, and draws the coarsening, collapse and relaxation
+/// pictures there from [`run_curves`] (a picture of an earlier analysis is removed when
+/// there is nothing to draw).
 pub fn analyze(dir: &Path, force: bool) -> Result<Analysis, Error> {
     if !dir.is_dir() {
         return Err(refuse(AnalysisProblem::NotARun {
@@ -300,5 +348,11 @@ pub fn analyze(dir: &Path, force: bool) -> Result<Analysis, Error> {
         std::fs::remove_file(&png)
             .map_err(|e| Error::io(format!("removing {}", png.display()), e))?;
     }
-    Ok(Analysis { snapshots, picture })
+    let curves = run_curves(dir, Some(&snapshots))?;
+    let (pictures, _) = figures::draw_all(&out, &name, &curves, None, None)?;
+    Ok(Analysis {
+        snapshots,
+        picture,
+        pictures,
+    })
 }

@@ -4,12 +4,13 @@
 //!
 //! A run that writes them itself has them in its `trace.csv` (columns `L1`, `L2`,
 //! `interface_density`, `domains`, empty when the field is uniform) and its
-//! `structure.csv` (`t,k,S,count`, every output); a run that does not has only its
-//! snapshots, which are measured instead ([`analyze::measure`]): then the domain sizes are
-//! known at the snapshots alone, and the interface density and domain count not at all.
+//! `structure.csv` (`t,k,S,count`, every output); a run made before the run wrote them
+//! has only its snapshots, which are measured instead (`demix analyze`'s measurement), so
+//! its observables are known at the snapshot outputs alone.
 
-use crate::app::analyze;
 use crate::error::{AnalysisProblem, Error, Refusal};
+use crate::physics::domains::Coarsening;
+use crate::physics::structure::Shell;
 use std::path::Path;
 
 /// A value, or the mean of several, with its standard error when there is one.
@@ -42,9 +43,20 @@ pub struct ShellPoint {
     pub count: usize,
 }
 
+impl ShellPoint {
+    /// One run's shell.
+    pub fn exact(sh: &Shell) -> ShellPoint {
+        ShellPoint {
+            k: sh.k,
+            s: Estimate::exact(sh.s),
+            count: sh.count,
+        }
+    }
+}
+
 /// `S(k)` in shells at one output time.
 #[derive(Clone, Debug, PartialEq)]
-pub struct StructureAt {
+pub struct Spectrum {
     /// The output time.
     pub t: f64,
     /// The shells, by increasing `k`.
@@ -78,7 +90,7 @@ pub struct Curves {
     /// The number of domains.
     pub domains: Vec<Option<Estimate>>,
     /// `S(k)` at the outputs that have it.
-    pub structure: Vec<StructureAt>,
+    pub structure: Vec<Spectrum>,
     /// Where the domain sizes came from.
     pub source: Source,
 }
@@ -156,53 +168,40 @@ fn has_column(path: &Path, name: &str) -> Result<bool, Error> {
     Ok(header.iter().any(|h| h == name))
 }
 
-/// `structure.csv` (`t,k,S,count`) grouped by output time, in file order.
-pub fn read_structure(path: &Path) -> Result<Vec<StructureAt>, Error> {
-    let cols = csv_columns(path, &["t", "k", "S", "count"])?;
-    let mut out: Vec<StructureAt> = Vec::new();
-    for row in 0..cols[0].len() {
-        let get = |c: usize| {
-            cols[c][row].ok_or_else(|| {
-                trace_problem(path, format!("data row {}: empty or missing cell", row + 1))
-            })
-        };
-        let (t, k, s, count) = (get(0)?, get(1)?, get(2)?, get(3)?);
-        let shell = ShellPoint {
-            k,
-            s: Estimate::exact(s),
-            count: count as usize,
-        };
-        match out.last_mut() {
-            Some(last) if last.t == t => last.shells.push(shell),
-            _ => out.push(StructureAt {
-                t,
-                shells: vec![shell],
-            }),
-        }
-    }
-    Ok(out)
+/// The run's own `structure.csv` at `path` (`t,k,S,count`), by output time.
+pub fn read_structure(path: &Path) -> Result<Vec<Spectrum>, Error> {
+    let blocks = crate::io::structure::read_structure(path)
+        .map_err(|message| trace_problem(path, message))?;
+    Ok(blocks
+        .into_iter()
+        .map(|b| Spectrum {
+            t: b.t,
+            shells: b.shells.iter().map(ShellPoint::exact).collect(),
+        })
+        .collect())
 }
 
-/// The curves of the run in `dir`: from its own trace columns and `structure.csv` when
-/// the trace has an `L1` column, else from its snapshots.
-pub fn load(dir: &Path) -> Result<Curves, Error> {
-    let scene = analyze::run_scene(dir)?;
-    let trace = dir.join("trace.csv");
+/// The curves in the trace at `trace` of a run on a `dim`-dimensional lattice, and
+/// whether the run wrote its own coarsening observables (the trace has an `L1` column;
+/// if not, those columns are all `None` and `source` is [`Source::Snapshots`]). The
+/// structure factor is not read: see [`read_structure`] and [`add_snapshots`].
+pub fn from_trace(trace: &Path, dim: usize) -> Result<(Curves, bool), Error> {
     if !trace.is_file() {
-        return Err(trace_problem(&trace, "no such file".into()));
+        return Err(trace_problem(trace, "no such file".into()));
     }
     let names = ["t", "entropy", "L1", "L2", "interface_density", "domains"];
-    let cols = csv_columns(&trace, &names)?;
+    let cols = csv_columns(trace, &names)?;
     let t: Vec<f64> = cols[0]
         .iter()
         .enumerate()
         .map(|(row, v)| {
-            v.ok_or_else(|| trace_problem(&trace, format!("data row {}: bad `t`", row + 1)))
+            v.ok_or_else(|| trace_problem(trace, format!("data row {}: bad `t`", row + 1)))
         })
         .collect::<Result<_, _>>()?;
+    let own = has_column(trace, "L1")?;
     let exact = |c: &Vec<Option<f64>>| c.iter().map(|v| v.map(Estimate::exact)).collect();
-    let mut curves = Curves {
-        dim: scene.lattice().dim,
+    let curves = Curves {
+        dim,
         entropy: exact(&cols[1]),
         l1: exact(&cols[2]),
         l2: exact(&cols[3]),
@@ -210,45 +209,36 @@ pub fn load(dir: &Path) -> Result<Curves, Error> {
         domains: exact(&cols[5]),
         t,
         structure: Vec::new(),
-        source: Source::Trace,
+        source: if own {
+            Source::Trace
+        } else {
+            Source::Snapshots
+        },
     };
-    let structure = dir.join("structure.csv");
-    let own = has_column(&trace, "L1")?;
-    if own && structure.is_file() {
-        curves.structure = read_structure(&structure)?;
-        return Ok(curves);
-    }
-    // The snapshots: `S(k)`, and without the trace's own columns the domain sizes at the
-    // snapshot outputs only.
-    if !own {
-        curves.source = Source::Snapshots;
-        curves.l1 = vec![None; curves.t.len()];
-        curves.l2 = vec![None; curves.t.len()];
-    }
-    let snapshots = match analyze::measure(dir) {
-        Ok(s) => s,
-        // With its own domain sizes, a run without snapshots just has no S(k).
-        Err(Error::Refused(Refusal::Analysis(AnalysisProblem::NoSnapshots(_)))) if own => {
-            Vec::new()
+    Ok((curves, own))
+}
+
+/// Adds the snapshots' measurements `(output index, t, observables)` to `curves`: their
+/// `S(k)`, and, unless `own` (the run wrote its own), their domain sizes, interface
+/// density and domain count at their outputs.
+pub fn add_snapshots<'a>(
+    curves: &mut Curves,
+    snapshots: impl IntoIterator<Item = (usize, f64, &'a Coarsening)>,
+    own: bool,
+) {
+    for (k, t, co) in snapshots {
+        curves.structure.push(Spectrum {
+            t,
+            shells: co.structure.shells.iter().map(ShellPoint::exact).collect(),
+        });
+        if own || k >= curves.t.len() {
+            continue;
         }
-        Err(e) => return Err(e),
-    };
-    for snap in snapshots {
-        let shells = snap
-            .structure
-            .shells
-            .iter()
-            .map(|s| ShellPoint {
-                k: s.k,
-                s: Estimate::exact(s.s),
-                count: s.count,
-            })
-            .collect();
-        curves.structure.push(StructureAt { t: snap.t, shells });
-        if let (Some(m), false) = (snap.structure.moments, own) {
-            curves.l1[snap.index] = Some(Estimate::exact(m.l1()));
-            curves.l2[snap.index] = Some(Estimate::exact(m.l2()));
+        if let Some(m) = co.moments() {
+            curves.l1[k] = Some(Estimate::exact(m.l1()));
+            curves.l2[k] = Some(Estimate::exact(m.l2()));
         }
+        curves.interface_density[k] = co.interface_density.map(Estimate::exact);
+        curves.domains[k] = co.domains.map(|d| Estimate::exact(d as f64));
     }
-    Ok(curves)
 }

@@ -18,8 +18,9 @@
 //! [`batch`]: crate::app::batch
 //! [`figures`]: crate::app::figures
 
+use crate::app::analyze;
 use crate::app::batch::{Batch, Done, Job};
-use crate::app::curves::{self, Curves, Estimate, ShellPoint, StructureAt};
+use crate::app::curves::{Curves, Estimate, ShellPoint, Spectrum};
 use crate::app::ensemble_report::{self as report, Fit, Window};
 use crate::app::figures;
 use crate::error::{Error, Refusal, SceneError, StudyProblem};
@@ -159,7 +160,7 @@ pub fn average(runs: &[Curves], names: &[String]) -> Result<Curves, Error> {
         .structure
         .iter()
         .enumerate()
-        .map(|(j, at)| StructureAt {
+        .map(|(j, at)| Spectrum {
             t: at.t,
             shells: at
                 .shells
@@ -301,22 +302,19 @@ pub fn ensemble(scene: &ValidScene, opts: &EnsembleOptions) -> Result<Ensemble, 
         .collect();
     let runs: Vec<Curves> = jobs
         .iter()
-        .map(|j| curves::load(&batch.run_dir(j)))
+        .map(|j| analyze::run_curves(&batch.run_dir(j), None))
         .collect::<Result<_, _>>()?;
     let mean = average(&runs, &names)?;
     let seeds: Vec<u64> = (0..opts.seeds as u64)
         .map(|k| opts.first_seed + k)
         .collect();
     let fit = report::fit(scene, &opts.window, &mean, &runs);
-    let relax = relaxation(
-        &mean.t,
-        &mean
-            .entropy
-            .iter()
-            .map(|e| e.map_or(f64::NAN, |e| e.value))
-            .collect::<Vec<_>>(),
-        &RelaxationRule::default(),
-    );
+    let entropy: Vec<f64> = mean
+        .entropy
+        .iter()
+        .map(|e| e.map_or(f64::NAN, |e| e.value))
+        .collect();
+    let relax = relaxation(&mean.t, &entropy, &RelaxationRule::default());
     let mut texts = vec![
         ("ensemble.csv", ensemble_csv(&mean, runs.len())),
         ("ensemble_structure.csv", structure_csv(&mean)),
@@ -336,21 +334,18 @@ pub fn ensemble(scene: &ValidScene, opts: &EnsembleOptions) -> Result<Ensemble, 
     let wrote = write_texts(&opts.out, &texts, opts.force)?;
     let name = &scene.scene().name;
     let mut files: Vec<String> = texts.iter().map(|t| t.0.to_string()).collect();
-    let pictures = ["coarsening.png", "collapse.png", "relaxation.png"];
-    if wrote || pictures[..2].iter().any(|p| !opts.out.join(p).exists()) {
+    if wrote
+        || figures::PICTURES[..2]
+            .iter()
+            .any(|p| !opts.out.join(p).exists())
+    {
         let power = fit.as_ref().ok().map(|f| f.power_law());
-        let title = format!("{name}: mean of {} seeds", runs.len());
-        figures::coarsening(&opts.out.join(pictures[0]), &title, &mean, power.as_ref())?;
         let span = fit.as_ref().ok().map(|f| f.span);
-        figures::collapse(&opts.out.join(pictures[1]), &title, &mean, span)?;
-        let relax_png = opts.out.join(pictures[2]);
-        if !figures::relaxation(&relax_png, &title, &relax)? && relax_png.exists() {
-            std::fs::remove_file(&relax_png)
-                .map_err(|e| Error::io(format!("removing {}", relax_png.display()), e))?;
-        }
+        let title = format!("{name}: mean of {} seeds", runs.len());
+        figures::draw_all(&opts.out, &title, &mean, power.as_ref(), span)?;
     }
     files.extend(
-        pictures
+        figures::PICTURES
             .iter()
             .filter(|p| opts.out.join(p).exists())
             .map(|p| p.to_string()),

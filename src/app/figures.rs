@@ -12,9 +12,47 @@
 use crate::app::curves::{Curves, Estimate};
 use crate::error::Error;
 use crate::io::plot::{plot, plot_panels, Axis, Frame, Series, Style};
-use crate::stats::{effective_exponents, LineFit, Relaxation};
+use crate::stats::{effective_exponents, LineFit, Relaxation, RelaxationRule};
 use std::f64::consts::PI;
 use std::path::Path;
+
+/// The pictures [`draw_all`] draws, in order.
+pub const PICTURES: [&str; 3] = ["coarsening.png", "collapse.png", "relaxation.png"];
+
+/// Draws [`PICTURES`] of `curves` into `dir`: `coarsening.png` with the power law `fit`,
+/// `collapse.png` from the outputs in `span`, and `relaxation.png` of the entropy by the
+/// default [`RelaxationRule`]. A picture with nothing to draw is not drawn, and one left
+/// by an earlier call is removed. Returns those drawn and the relaxation measured.
+pub fn draw_all(
+    dir: &Path,
+    title: &str,
+    curves: &Curves,
+    fit: Option<&PowerLaw>,
+    span: Option<(f64, f64)>,
+) -> Result<(Vec<&'static str>, Relaxation), Error> {
+    let entropy: Vec<f64> = curves
+        .entropy
+        .iter()
+        .map(|e| e.map_or(f64::NAN, |e| e.value))
+        .collect();
+    let relax = crate::stats::relaxation(&curves.t, &entropy, &RelaxationRule::default());
+    let [a, b, c] = PICTURES.map(|p| dir.join(p));
+    let drawn = [
+        coarsening(&a, title, curves, fit)?,
+        collapse(&b, title, curves, span)?,
+        relaxation(&c, title, &relax)?,
+    ];
+    let mut out = Vec::new();
+    for ((name, path), drawn) in PICTURES.iter().zip([a, b, c]).zip(drawn) {
+        if drawn {
+            out.push(*name);
+        } else if path.exists() {
+            std::fs::remove_file(&path)
+                .map_err(|e| Error::io(format!("removing {}", path.display()), e))?;
+        }
+    }
+    Ok((out, relax))
+}
 
 /// How many output times `collapse.png` shows at most.
 pub const COLLAPSE_TIMES: usize = 5;
@@ -193,7 +231,7 @@ pub fn collapse(
     span: Option<(f64, f64)>,
 ) -> Result<bool, Error> {
     let (t0, t1) = span.unwrap_or((0.0, f64::INFINITY));
-    let usable: Vec<(f64, f64, &crate::app::curves::StructureAt)> = curves
+    let usable: Vec<(f64, f64, &crate::app::curves::Spectrum)> = curves
         .structure
         .iter()
         .filter(|s| s.t > 0.0 && s.t >= t0 && s.t <= t1)
