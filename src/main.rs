@@ -6,7 +6,7 @@
 use clap::{Args, Parser, Subcommand};
 use demix::app::memory::MemoryEstimate;
 use demix::app::summary::Derived;
-use demix::app::{analyze, ensemble, reproduce, run, study};
+use demix::app::{analyze, ensemble, relaxation, reproduce, run, study};
 use demix::error::{Error, OutputOf, Refusal, SceneError};
 use demix::io::atomic::{writable_dir, write_atomic};
 use demix::number::fmt_f64;
@@ -191,6 +191,31 @@ struct EnsembleArgs {
     quiet: bool,
 }
 
+/// `demix relaxation`.
+#[derive(Args)]
+struct RelaxationArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Initial temperatures below T_c, comma-separated; each a run in DIR/T-<T>.
+    #[arg(long, value_delimiter = ',', required = true)]
+    temperatures: Vec<f64>,
+    /// t_F is the first time the entropy deficit falls below this fraction of its change.
+    #[arg(long, value_name = "F", default_value_t = demix::stats::DEFAULT_FRACTION)]
+    fraction: f64,
+    /// Runs at a time; each gets RAYON_NUM_THREADS = cores / J (at least 1).
+    #[arg(long, value_name = "J", default_value_t = 1)]
+    jobs: usize,
+    /// The study directory; the same command again completes an interrupted study.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Replace study outputs that would change (the runs are kept).
+    #[arg(long)]
+    force: bool,
+    /// No progress lines.
+    #[arg(long)]
+    quiet: bool,
+}
+
 /// `demix thermo`.
 #[derive(Args)]
 struct ThermoArgs {
@@ -242,6 +267,10 @@ enum Command {
     /// ensemble.csv, ensemble_structure.csv, coarsening.png, collapse.png and ensemble.md
     /// (the exponent of L1 ~ t^a with its standard error); resumable.
     Ensemble(EnsembleArgs),
+    /// Critical slowing down: the scene at several initial temperatures below T_c, each a
+    /// child run; the relaxation time of each run's entropy in relaxation.csv,
+    /// relaxation.md (with tau ~ (T_c - T)^(-z nu)) and relaxation.png; resumable.
+    Relaxation(RelaxationArgs),
     /// List the built-in scenes.
     Scenes,
     /// Coexistence and spinodal curves as CSV on stdout.
@@ -293,6 +322,7 @@ fn execute(cmd: Command) -> Result<(), Error> {
         Command::TargetsReport(a) => targets_report_command(a),
         Command::Analyze(a) => analyze_command(&a),
         Command::Ensemble(a) => ensemble_command(a),
+        Command::Relaxation(a) => relaxation_command(a),
         Command::Scenes => {
             scenes_command();
             Ok(())
@@ -561,6 +591,30 @@ fn ensemble_command(a: EnsembleArgs) -> Result<(), Error> {
             .stderr
             .map_or(String::new(), |e| format!(" +- {}", sig(e, 2))),
         sig(fit.of_mean.slope, 4)
+    );
+    Ok(())
+}
+
+fn relaxation_command(a: RelaxationArgs) -> Result<(), Error> {
+    let sc = a.scene.load()?;
+    let opts = relaxation::RelaxationOptions {
+        demix: std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?,
+        out: a.out.clone(),
+        temperatures: a.temperatures,
+        fraction: a.fraction,
+        jobs: a.jobs,
+        force: a.force,
+        quiet: a.quiet,
+        command: command_line(),
+        interrupt: Some(interrupt_flag()?),
+    };
+    let study = relaxation::study(&sc, &opts)?;
+    say_raw!("{}", relaxation::csv_text(&study.points));
+    eprintln!(
+        "demix: relaxation at {} temperatures in {}: {}",
+        study.points.len(),
+        a.out.display(),
+        study.files.join(", ")
     );
     Ok(())
 }

@@ -117,7 +117,8 @@ pub struct RelaxationRule {
     pub tolerance: f64,
     /// The exponential is fitted on the outputs whose deficit lies between these fractions
     /// of the total change (the late part, where the slowest mode is left); the lower
-    /// bound is raised to 100 times the residual when that is larger.
+    /// bound is raised to 10 times the residual when that is larger (for an exponential
+    /// the error of `S_eq` is below the residual times `exp(-t_end / (2 tau))`).
     pub tail: (f64, f64),
 }
 
@@ -220,7 +221,7 @@ pub fn relaxation(t: &[f64], s: &[f64], rule: &RelaxationRule) -> Relaxation {
         return r;
     }
     r.t_fraction = first_below(&r.deficit, rule.fraction * change);
-    let low = rule.tail.0.max(100.0 * residual) * change;
+    let low = rule.tail.0.max(10.0 * residual) * change;
     let high = rule.tail.1 * change;
     let tail: Vec<(f64, f64)> = r
         .deficit
@@ -241,8 +242,8 @@ pub fn relaxation(t: &[f64], s: &[f64], rule: &RelaxationRule) -> Relaxation {
         }
         None => {
             r.note = Some(format!(
-                "{} outputs with a deficit in [{:e}, {:e}] of the change (the late part); an \
-                 exponential fit needs at least 3, decaying",
+                "{} outputs with a deficit in [{:.2e}, {:.2e}] of the change (the late part); \
+                 an exponential fit needs at least 3, decaying",
                 tail.len(),
                 low / change,
                 rule.tail.1

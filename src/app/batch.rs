@@ -13,6 +13,7 @@
 use crate::app::summary::{Status, Summary};
 use crate::error::{Error, Refusal, StudyProblem};
 use crate::io::atomic::{writable_dir, write_atomic};
+use crate::number::fmt_f64;
 use crate::scene::ValidScene;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -303,4 +304,37 @@ impl Batch<'_> {
         }
         Ok(done.into_iter().map(|d| d.expect("all done")).collect())
     }
+}
+
+/// A number for a CSV cell: empty when there is none.
+pub fn cell(v: Option<f64>) -> String {
+    v.filter(|v| v.is_finite()).map(fmt_f64).unwrap_or_default()
+}
+
+/// `text` without its "Written by" line (the command that wrote it).
+fn without_command(text: &str) -> Vec<&str> {
+    text.lines()
+        .filter(|l| !l.starts_with("Written by `"))
+        .collect()
+}
+
+/// Text outputs to write: each is written when missing or different (a report that
+/// differs only in the command that wrote it is not), which without `force` is refused
+/// for an existing file. Returns whether any was (re)written.
+pub fn write_texts(dir: &Path, texts: &[(&str, String)], force: bool) -> Result<bool, Error> {
+    let mut changed = Vec::new();
+    for (name, text) in texts {
+        let path = dir.join(name);
+        match std::fs::read_to_string(&path) {
+            Ok(old) if without_command(&old) == without_command(text) => {}
+            Ok(_) if !force => {
+                return Err(Error::Refused(Refusal::Study(StudyProblem::Exists(path))));
+            }
+            _ => changed.push((path, text)),
+        }
+    }
+    for (path, text) in &changed {
+        write_atomic(path, text.as_bytes())?;
+    }
+    Ok(!changed.is_empty())
 }

@@ -19,16 +19,15 @@
 //! [`figures`]: crate::app::figures
 
 use crate::app::analyze;
-use crate::app::batch::{Batch, Done, Job};
+use crate::app::batch::{cell, write_texts, Batch, Done, Job};
 use crate::app::curves::{Curves, Estimate, ShellPoint, Spectrum};
 use crate::app::ensemble_report::{self as report, Fit, Window};
 use crate::app::figures;
 use crate::error::{Error, Refusal, SceneError, StudyProblem};
-use crate::io::atomic::write_atomic;
 use crate::number::fmt_f64;
 use crate::scene::ValidScene;
 use crate::stats::{mean_stderr, relaxation, RelaxationRule};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
@@ -198,11 +197,6 @@ pub fn average(runs: &[Curves], names: &[String]) -> Result<Curves, Error> {
     })
 }
 
-/// A number for a CSV cell: empty when there is none.
-fn cell(v: Option<f64>) -> String {
-    v.filter(|v| v.is_finite()).map(fmt_f64).unwrap_or_default()
-}
-
 /// `ensemble.csv` of the means of `seeds` runs.
 pub fn ensemble_csv(mean: &Curves, seeds: usize) -> String {
     let mut text = String::from("t,seeds");
@@ -248,34 +242,6 @@ pub fn structure_csv(mean: &Curves) -> String {
         }
     }
     text
-}
-
-/// `text` without its "Written by" line (the command that wrote it).
-fn without_command(text: &str) -> Vec<&str> {
-    text.lines()
-        .filter(|l| !l.starts_with("Written by `"))
-        .collect()
-}
-
-/// Text outputs to write: each is written when missing or different (a report that
-/// differs only in the command that wrote it is not), which without `force` is refused
-/// for an existing file. Returns whether any was (re)written.
-pub fn write_texts(dir: &Path, texts: &[(&str, String)], force: bool) -> Result<bool, Error> {
-    let mut changed = Vec::new();
-    for (name, text) in texts {
-        let path = dir.join(name);
-        match std::fs::read_to_string(&path) {
-            Ok(old) if without_command(&old) == without_command(text) => {}
-            Ok(_) if !force => {
-                return Err(Error::Refused(Refusal::Study(StudyProblem::Exists(path))));
-            }
-            _ => changed.push((path, text)),
-        }
-    }
-    for (path, text) in &changed {
-        write_atomic(path, text.as_bytes())?;
-    }
-    Ok(!changed.is_empty())
 }
 
 /// Runs (or completes) the ensemble, then averages it and writes its outputs. A fit

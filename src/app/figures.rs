@@ -95,7 +95,7 @@ pub fn sig(v: f64, digits: usize) -> String {
 }
 
 /// Tick labels of a log axis: one significant digit.
-fn log_ticks(v: &f64) -> String {
+pub fn log_ticks(v: &f64) -> String {
     sig(*v, 2)
 }
 

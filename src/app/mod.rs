@@ -1,5 +1,6 @@
-//! What the command line runs: a run, its analysis, the accuracy study and the paper's
-//! reproduction.
+//! What the command line runs: a run, its analysis, the accuracy study, the paper's
+//! reproduction, and the studies of many runs (coarsening ensembles, relaxation against
+//! the distance to T_c).
 
 pub mod analyze;
 pub mod batch;
@@ -9,6 +10,7 @@ pub mod ensemble;
 pub mod ensemble_report;
 pub mod figures;
 pub mod memory;
+pub mod relaxation;
 pub mod reproduce;
 pub mod run;
 pub mod scaling;
