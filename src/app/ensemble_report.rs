@@ -443,3 +443,145 @@ pub fn markdown(r: &Report) -> String {
     );
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::app::curves::{Estimate, Source};
+
+    /// The quickstart scene on a 256 x 256 lattice in a box of 1440: h = 14.0625, so the
+    /// default window is L1 in [42.1875, 144].
+    fn scene() -> ValidScene {
+        let sets = [
+            "lattice.particles_per_side=256".to_string(),
+            "lattice.box=1440".to_string(),
+        ];
+        let text = crate::scene::load_text("quickstart").unwrap();
+        crate::scene::parse(&text, &sets)
+            .unwrap()
+            .validate()
+            .unwrap()
+    }
+
+    /// Curves with `L1 = l(t)` at the times `t` (0 first, where there is none).
+    fn curves(t: &[f64], l: impl Fn(f64) -> f64) -> Curves {
+        let l1: Vec<Option<Estimate>> = t
+            .iter()
+            .map(|&v| (v > 0.0).then(|| Estimate::exact(l(v))))
+            .collect();
+        Curves {
+            dim: 2,
+            t: t.to_vec(),
+            entropy: vec![None; t.len()],
+            l2: l1.clone(),
+            l1,
+            interface_density: vec![None; t.len()],
+            domains: vec![None; t.len()],
+            structure: Vec::new(),
+            source: Source::Trace,
+        }
+    }
+
+    fn times() -> Vec<f64> {
+        std::iter::once(0.0)
+            .chain((0..31).map(|i| 10f64.powf(2.0 + i as f64 / 10.0)))
+            .collect()
+    }
+
+    #[test]
+    fn the_exponent_of_noisy_seeds_and_its_standard_error_from_their_spread() {
+        // Eight seeds of L1 = 3 t^0.3 (1 + 4 % noise); t from 1e2 to 1e5.
+        let t = times();
+        let (a, amp) = (0.3, 3.0);
+        let mut state = 11u64;
+        let mut noise = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+            (state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        };
+        let runs: Vec<Curves> = (0..8)
+            .map(|_| {
+                let eps: Vec<f64> = t.iter().map(|_| 0.04 * noise()).collect();
+                let mut c = curves(&t, |_| 0.0);
+                for (i, &v) in t.iter().enumerate().skip(1) {
+                    c.l1[i] = Some(Estimate::exact(amp * v.powf(a) * (1.0 + eps[i])));
+                }
+                c
+            })
+            .collect();
+        let mean = curves(&t, |v| amp * v.powf(a));
+        let fit = fit(&scene(), &Window::Default, &mean, &runs).unwrap();
+        // The default window: where the mean L1 = 3 t^0.3 lies in [42.1875, 144] (from
+        // t = 6.7e3 to the last output).
+        let (lo, hi) = (3.0 * 2.5 * 5.625, 144.0);
+        let inside: Vec<usize> = (1..t.len())
+            .filter(|&i| {
+                let l = amp * t[i].powf(a);
+                l >= lo && l <= hi
+            })
+            .collect();
+        assert_eq!(fit.indices, inside);
+        assert!(inside.len() >= 3, "{inside:?}");
+        // The per-seed exponents, fitted here, and their spread.
+        let slopes: Vec<f64> = runs
+            .iter()
+            .map(|r| {
+                let x: Vec<f64> = inside.iter().map(|&i| t[i].ln()).collect();
+                let y: Vec<f64> = inside
+                    .iter()
+                    .map(|&i| r.l1[i].unwrap().value.ln())
+                    .collect();
+                let n = x.len() as f64;
+                let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+                let sxy: f64 = x.iter().zip(&y).map(|(p, q)| (p - mx) * (q - my)).sum();
+                let sxx: f64 = x.iter().map(|p| (p - mx).powi(2)).sum();
+                sxy / sxx
+            })
+            .collect();
+        let m = slopes.iter().sum::<f64>() / 8.0;
+        let sd = (slopes.iter().map(|s| (s - m).powi(2)).sum::<f64>() / 7.0).sqrt();
+        assert!((fit.exponent.mean - m).abs() < 1e-12);
+        assert!((fit.exponent.stderr.unwrap() - sd / 8f64.sqrt()).abs() < 1e-12);
+        let se = fit.exponent.stderr.unwrap();
+        assert!(
+            (fit.exponent.mean - a).abs() < 4.0 * se,
+            "{} +- {se}",
+            fit.exponent.mean
+        );
+        // The noiseless mean curve gives a exactly.
+        assert!((fit.of_mean.slope - a).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_window_with_two_outputs_is_refused_by_its_flag() {
+        let t = times();
+        let mean = curves(&t, |v| v.sqrt());
+        // sqrt(t) in [100, 120]: t in [1e4, 1.44e4], outputs 1e4 and 1.26e4.
+        let e = fit(
+            &scene(),
+            &Window::Length(100.0, 120.0),
+            &mean,
+            std::slice::from_ref(&mean),
+        )
+        .unwrap_err();
+        assert_eq!(e.key, "--window-l");
+        assert_eq!(e.value, "100,120");
+        assert!(e.allowed.contains("it holds 2"), "{}", e.allowed);
+        // By default: sqrt(t) reaches 42.19 at t = 1780 and 144 at 20736.
+        let ok = fit(
+            &scene(),
+            &Window::Default,
+            &mean,
+            std::slice::from_ref(&mean),
+        )
+        .unwrap();
+        assert!(ok
+            .indices
+            .iter()
+            .all(|&i| t[i] >= 1779.0 && t[i] <= 20737.0));
+        assert!((ok.exponent.mean - 0.5).abs() < 1e-12 && ok.exponent.stderr.is_none());
+        // Only the default window is known before the runs for lengths; a time window is
+        // checked against the output times.
+        let early = check_window(&Window::Time(1.0, 150.0), &t[1..]).unwrap_err();
+        assert!(early.allowed.contains("it holds 2"), "{}", early.allowed);
+    }
+}
