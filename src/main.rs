@@ -527,33 +527,12 @@ fn command_line() -> String {
         .join(" ")
 }
 
-/// A window flag's two numbers, or the error naming it.
-fn window_pair(flag: &str, v: &[f64]) -> Result<(f64, f64), Error> {
-    match *v {
-        [a, b] => Ok((a, b)),
-        _ => Err(SceneError::new(
-            flag,
-            v.iter().map(|x| fmt_f64(*x)).collect::<Vec<_>>().join(","),
-            "two numbers LO,HI",
-        )
-        .into()),
-    }
-}
-
 fn ensemble_command(a: EnsembleArgs) -> Result<(), Error> {
-    use demix::app::ensemble_report::Window;
     let sc = a.scene.load()?;
-    let window = match (&a.window_l, &a.window_t) {
-        (Some(l), _) => {
-            let (lo, hi) = window_pair("--window-l", l)?;
-            Window::Length(lo, hi)
-        }
-        (None, Some(t)) => {
-            let (t0, t1) = window_pair("--window-t", t)?;
-            Window::Time(t0, t1)
-        }
-        (None, None) => Window::Default,
-    };
+    let window = demix::app::ensemble_report::Window::from_flags(
+        a.window_l.as_deref(),
+        a.window_t.as_deref(),
+    )?;
     let opts = ensemble::EnsembleOptions {
         demix: std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?,
         out: a.out.clone(),
@@ -567,31 +546,8 @@ fn ensemble_command(a: EnsembleArgs) -> Result<(), Error> {
         interrupt: Some(interrupt_flag()?),
     };
     let result = ensemble::ensemble(&sc, &opts)?;
-    let ran = result
-        .done
-        .iter()
-        .filter(|d| **d != demix::app::batch::Done::Earlier)
-        .count();
-    eprintln!(
-        "demix: ensemble of {} seeds in {} ({ran} run now, {} complete earlier): {}",
-        result.seeds.len(),
-        a.out.display(),
-        result.seeds.len() - ran,
-        result.files.join(", ")
-    );
-    let fit = result.fit.map_err(Error::from)?;
-    let sig = demix::app::figures::sig;
-    say!(
-        "exponent of L1 ~ t^a over t in [{}, {}] ({} outputs): a = {}{} from the seeds' fits, {} from the mean curve",
-        sig(fit.span.0, 4),
-        sig(fit.span.1, 4),
-        fit.indices.len(),
-        sig(fit.exponent.mean, 4),
-        fit.exponent
-            .stderr
-            .map_or(String::new(), |e| format!(" +- {}", sig(e, 2))),
-        sig(fit.of_mean.slope, 4)
-    );
+    eprintln!("demix: {}", result.summary(&a.out));
+    say!("{}", result.fit.map_err(Error::from)?.summary());
     Ok(())
 }
 

@@ -277,16 +277,8 @@ fn draw(path: &Path, title: &str, snapshots: &[SnapshotStructure]) -> Result<boo
         return Ok(false);
     };
     // A t^(1/3) guide through the last L1, over the times shown.
-    let c = last.1 / last.0.cbrt();
-    let guide = vec![(first.0, c * first.0.cbrt()), (last.0, last.1)];
+    let (guide, (lo, hi)) = figures::cube_root_guide(&l1, &l2);
     // Padded ranges: a log axis spanning less than a decade gets no tick labels.
-    let (lo, hi) = l1
-        .iter()
-        .chain(&l2)
-        .fold((f64::INFINITY, 0.0_f64), |(a, b), p| {
-            (a.min(p.1), b.max(p.1))
-        });
-    let lo = lo.min(guide[0].1);
     let mut frame = Frame::new(title, Axis::log("t"), Axis::log("domain size (length)"));
     frame.x.range = Some((first.0 / 1.5, last.0 * 1.5));
     frame.y.range = Some((lo / 2.0, hi * 2.0));

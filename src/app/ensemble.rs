@@ -71,6 +71,20 @@ pub struct Ensemble {
     pub files: Vec<String>,
 }
 
+impl Ensemble {
+    /// One line: the seeds, how many ran now, the files, in the directory `out`.
+    pub fn summary(&self, out: &std::path::Path) -> String {
+        let ran = self.done.iter().filter(|d| **d != Done::Earlier).count();
+        format!(
+            "ensemble of {} seeds in {} ({ran} run now, {} complete earlier): {}",
+            self.seeds.len(),
+            out.display(),
+            self.seeds.len() - ran,
+            self.files.join(", ")
+        )
+    }
+}
+
 /// The run directory name of seed `s`.
 pub fn seed_dir(s: u64) -> String {
     format!("seed-{s:04}")

@@ -17,6 +17,7 @@
 use crate::app::curves::{Curves, Source};
 use crate::app::figures::{sig, PowerLaw};
 use crate::error::SceneError;
+use crate::number::fmt_f64;
 use crate::scene::{Outputs, ValidScene};
 use crate::stats::{fit_power_law, mean_stderr, LineFit, MeanError, Relaxation};
 use std::fmt::Write as _;
@@ -42,6 +43,32 @@ pub enum Window {
     Length(f64, f64),
     /// The outputs with `t` in `[t0, t1]` (`--window-t`).
     Time(f64, f64),
+}
+
+impl Window {
+    /// The window of the flags `--window-l` and `--window-t` (at most one given), each
+    /// two numbers.
+    pub fn from_flags(l: Option<&[f64]>, t: Option<&[f64]>) -> Result<Window, SceneError> {
+        let pair = |flag: &str, v: &[f64]| match *v {
+            [a, b] => Ok((a, b)),
+            _ => Err(SceneError::new(
+                flag,
+                v.iter().map(|x| fmt_f64(*x)).collect::<Vec<_>>().join(","),
+                "two numbers LO,HI",
+            )),
+        };
+        Ok(match (l, t) {
+            (Some(l), _) => {
+                let (lo, hi) = pair("--window-l", l)?;
+                Window::Length(lo, hi)
+            }
+            (None, Some(t)) => {
+                let (t0, t1) = pair("--window-t", t)?;
+                Window::Time(t0, t1)
+            }
+            (None, None) => Window::Default,
+        })
+    }
 }
 
 /// The flag and value of a window, for errors and the report.
@@ -101,6 +128,22 @@ pub struct Fit {
 }
 
 impl Fit {
+    /// One line: the window and both exponents.
+    pub fn summary(&self) -> String {
+        format!(
+            "exponent of L1 ~ t^a over t in [{}, {}] ({} outputs): a = {}{} from the seeds' \
+             fits, {} from the mean curve",
+            sig(self.span.0, 4),
+            sig(self.span.1, 4),
+            self.indices.len(),
+            sig(self.exponent.mean, 4),
+            self.exponent
+                .stderr
+                .map_or(String::new(), |e| format!(" +- {}", sig(e, 2))),
+            sig(self.of_mean.slope, 4)
+        )
+    }
+
     /// The fit of the mean curve over its window, as drawn.
     pub fn power_law(&self) -> PowerLaw {
         PowerLaw {

@@ -99,6 +99,22 @@ pub fn log_ticks(v: &f64) -> String {
     sig(*v, 2)
 }
 
+/// A `t^(1/3)` guide through the last point of `l1` (from its first time to its last),
+/// and the range of the values of `l1`, `l2` and the guide. `l1` must not be empty.
+pub fn cube_root_guide(l1: &[(f64, f64)], l2: &[(f64, f64)]) -> (Vec<(f64, f64)>, (f64, f64)) {
+    let (first, last) = (l1[0], l1[l1.len() - 1]);
+    let c = last.1 / last.0.cbrt();
+    let guide = vec![(first.0, c * first.0.cbrt()), (last.0, last.1)];
+    let range = l1
+        .iter()
+        .chain(l2)
+        .chain(&guide)
+        .fold((f64::INFINITY, 0.0_f64), |(a, b), p| {
+            (a.min(p.1), b.max(p.1))
+        });
+    (guide, range)
+}
+
 /// The value `v` and the band `v -+ stderr` of a column, at `t > 0` where defined.
 fn with_band(curves: &Curves, column: &[Option<Estimate>]) -> (Vec<(f64, f64)>, Option<Series>) {
     let points = curves.points(column);
@@ -130,15 +146,7 @@ pub fn coarsening(
     let (Some(&first), Some(&last)) = (l1.first(), l1.last()) else {
         return Ok(false);
     };
-    let c = last.1 / last.0.cbrt();
-    let guide = vec![(first.0, c * first.0.cbrt()), (last.0, last.1)];
-    let (lo, hi) = l1
-        .iter()
-        .chain(&l2)
-        .chain(&guide)
-        .fold((f64::INFINITY, 0.0_f64), |(a, b), p| {
-            (a.min(p.1), b.max(p.1))
-        });
+    let (guide, (lo, hi)) = cube_root_guide(&l1, &l2);
     let x_range = (first.0 / 1.5, last.0 * 1.5);
     let mut top = Frame::new(title, Axis::log("t"), Axis::log("domain size (length)"));
     top.x.range = Some(x_range);
