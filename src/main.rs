@@ -261,7 +261,8 @@ enum Command {
     TargetsReport(TargetsReportArgs),
     /// Coarsening observables of a run recomputed from its snapshots: structure.csv (S(k)
     /// in shells), domains.csv (k1, k2, L1, L2, interface density, domains per snapshot)
-    /// and domains.png in RUN_DIR/analysis/; prints domains.csv.
+    /// and domains.png in RUN_DIR/analysis/, with coarsening.png, collapse.png and (for a
+    /// run that equilibrated) relaxation.png from every output; prints domains.csv.
     Analyze(AnalyzeArgs),
     /// Independent seeds of a coarsening scene, each a child run, averaged output by output:
     /// ensemble.csv, ensemble_structure.csv, coarsening.png, collapse.png and ensemble.md

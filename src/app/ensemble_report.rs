@@ -481,8 +481,12 @@ pub fn markdown(r: &Report) -> String {
          seeds of L1, L2, the interface density, the domain count and the entropy.\n- \
          `ensemble_structure.csv`: the mean S(k) per shell.\n- `coarsening.png`: the mean L1 \
          and L2 with their standard-error bands, a t^(1/3) guide and the fit of the mean \
-         curve; below, the effective exponent d ln L1 / d ln t.\n- `collapse.png`: k1^D S(k, \
-         t) against k / k1 at up to five outputs.\n",
+         curve; below, the effective exponent d ln L1 / d ln t.\n",
+    );
+    let _ = writeln!(
+        out,
+        "- `collapse.png`: k1^D S(k, t) against k / k1 at up to {} outputs of the fit window.",
+        crate::app::figures::COLLAPSE_TIMES
     );
     out
 }
