@@ -180,8 +180,15 @@ impl Batch<'_> {
             for s in &job.sets {
                 cmd.args(["--set", s]);
             }
-            // A directory left by a child stopped before its first checkpoint.
-            cmd.arg("--out").arg(&dir).args(["--quiet", "--force"]);
+            cmd.arg("--out").arg(&dir).arg("--quiet");
+            // A directory left by a child stopped before its first checkpoint (its scene,
+            // if written, is this one: see `todo`) is replaced. Only then: `--force` also
+            // lets an RK4 step above its limit through, which that child had passed
+            // without it.
+            let left = std::fs::read_dir(&dir).is_ok_and(|mut d| d.next().is_some());
+            if left {
+                cmd.arg("--force");
+            }
         }
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         cmd.env("RAYON_NUM_THREADS", (cores / self.jobs).max(1).to_string());
@@ -252,12 +259,16 @@ impl Batch<'_> {
                 .and_then(|child| self.wait(child, &what));
             let outcome = match code {
                 Ok(Some(0)) => Ok(if resume { Done::Resumed } else { Done::Ran }),
-                Ok(Some(130)) | Ok(None) if self.interrupted() => continue,
+                // Interrupted (it checkpointed): the study is incomplete, to be resumed.
+                Ok(Some(130)) => continue,
+                Ok(None) if self.interrupted() => continue,
                 Ok(code) => Err(Error::RunFailed {
                     dir: dir.clone(),
                     message: match code {
                         Some(c) => format!("demix exited with status {c}"),
-                        None => "demix was killed by a signal".into(),
+                        None => "demix was killed by a signal (the same command again resumes it from its \
+                         checkpoint)"
+                        .into(),
                     },
                 }),
                 Err(e) => Err(e),
