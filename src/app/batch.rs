@@ -266,9 +266,9 @@ impl Batch<'_> {
                     dir: dir.clone(),
                     message: match code {
                         Some(c) => format!("demix exited with status {c}"),
-                        None => "demix was killed by a signal (the same command again resumes it from its \
-                         checkpoint)"
-                        .into(),
+                        None => "demix was killed by a signal (the same command again \
+                                 resumes it from its checkpoint)"
+                            .into(),
                     },
                 }),
                 Err(e) => Err(e),
