@@ -6,12 +6,15 @@ STAMP := $(shell date +%Y%m%d-%H%M%S)
 .PHONY: deps build run test lint bench scaling-report targets-report mutants clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
-# plotters draws text with fontconfig and a TrueType font.
+# plotters draws text with fontconfig and a TrueType font; tests/snapshot_formats.rs loads
+# npy snapshots with NumPy (the system python3's, where apt installs it, or the first
+# python3 on PATH).
 deps:
 	@if ! command -v cmake >/dev/null 2>&1 || ! { ldconfig -p 2>/dev/null | grep -q libclang || ls /usr/lib/llvm-*/lib/libclang*.so* >/dev/null 2>&1; } \
-		|| ! pkg-config --exists fontconfig 2>/dev/null || ! ls /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf >/dev/null 2>&1; then \
-		echo "installing cmake, libclang, fontconfig and a font (needed to build SUNDIALS and draw plots)"; \
-		$(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq cmake libclang-dev clang pkg-config libfontconfig1-dev fonts-dejavu-core >/dev/null; \
+		|| ! pkg-config --exists fontconfig 2>/dev/null || ! ls /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf >/dev/null 2>&1 \
+		|| ! { python3 -c 'import numpy' || /usr/bin/python3 -c 'import numpy'; } >/dev/null 2>&1; then \
+		echo "installing cmake, libclang, fontconfig, a font and NumPy (needed to build SUNDIALS, draw plots and test npy snapshots)"; \
+		$(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq cmake libclang-dev clang pkg-config libfontconfig1-dev fonts-dejavu-core python3-numpy >/dev/null; \
 	fi
 
 build: deps

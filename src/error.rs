@@ -274,8 +274,15 @@ pub enum AnalysisProblem {
         /// Why.
         message: String,
     },
-    /// The run's `snapshots/` holds no `NNNN.csv`.
+    /// The run's `snapshots/` holds no `NNNN.csv`, `NNNN.npy` or `NNNN.vti`.
     NoSnapshots(PathBuf),
+    /// One output index has both an npy and a vti snapshot: which is the run's is unclear.
+    Ambiguous {
+        /// The output index.
+        index: usize,
+        /// The snapshot files of that index.
+        files: Vec<PathBuf>,
+    },
     /// A snapshot's output index has no row in the trace, so no time.
     NoTime {
         /// The snapshot.
@@ -306,8 +313,19 @@ impl fmt::Display for AnalysisProblem {
             }
             AnalysisProblem::NoSnapshots(dir) => write!(
                 f,
-                "{} holds no snapshot NNNN.csv; allowed: a run with run.snapshots >= 1",
+                "{} holds no snapshot NNNN.csv, NNNN.npy or NNNN.vti; allowed: a run with \
+                 run.snapshots >= 1",
                 dir.display()
+            ),
+            AnalysisProblem::Ambiguous { index, files } => write!(
+                f,
+                "output {index} has two binary snapshots ({}); allowed: one of NNNN.npy or \
+                 NNNN.vti per output (remove the one that is not the run's)",
+                files
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ),
             AnalysisProblem::NoTime { path, index, rows } => write!(
                 f,
@@ -323,12 +341,50 @@ impl fmt::Display for AnalysisProblem {
     }
 }
 
-/// Why a snapshot CSV cannot be a run's initial state (each names the row or particle), or
-/// a CSV file demix wrote cannot be read back.
+/// Why a snapshot (CSV, npy or vti) cannot be a run's initial state (each names the row,
+/// particle or header field), or a CSV file demix wrote cannot be read back.
 #[derive(Debug)]
 pub enum SnapshotProblem {
     /// The CSV reader failed.
     Csv(String),
+    /// The file cannot be opened or read.
+    Unreadable(std::io::Error),
+    /// The file's extension is not that of a snapshot format.
+    Extension,
+    /// The header of an npy or vti file is not one demix reads.
+    Header {
+        /// `npy` or `vti`.
+        format: &'static str,
+        /// What is wrong, and what is allowed.
+        what: String,
+    },
+    /// The array's shape (npy) or the grid's extent (vti) is not this scene's lattice.
+    Shape {
+        /// `shape` or `WholeExtent`.
+        what: &'static str,
+        /// As the file gives it.
+        found: String,
+        /// What this scene's lattice needs.
+        expected: String,
+    },
+    /// The data holds another number of bytes than the header declares.
+    Length {
+        /// Bytes the header declares.
+        expected: u64,
+        /// Bytes the file holds.
+        found: u64,
+    },
+    /// The vti grid's `Origin` or `Spacing` is not this scene's lattice.
+    Grid {
+        /// `Origin` or `Spacing`.
+        what: &'static str,
+        /// As the file gives it.
+        found: String,
+        /// What this scene's lattice has.
+        expected: String,
+    },
+    /// A vti snapshot has no point-data array of this name.
+    NoArray(&'static str),
     /// A column is missing.
     NoColumn(&'static str),
     /// It holds another number of particles than the scene.
@@ -397,6 +453,39 @@ impl fmt::Display for SnapshotProblem {
         use crate::number::fmt_f64;
         match self {
             SnapshotProblem::Csv(e) => write!(f, "{e}"),
+            SnapshotProblem::Unreadable(e) => write!(f, "{e}"),
+            SnapshotProblem::Extension => f.write_str(
+                "not a snapshot file name; allowed: a name ending in .csv, .npy or .vti",
+            ),
+            SnapshotProblem::Header { format, what } => write!(f, "bad {format} header: {what}"),
+            SnapshotProblem::Shape {
+                what,
+                found,
+                expected,
+            } => write!(
+                f,
+                "its {what} is {found}, but this scene's lattice needs {expected}; the snapshot \
+                 was written on another lattice (dim or particles_per_side)"
+            ),
+            SnapshotProblem::Length { expected, found } if found < expected => write!(
+                f,
+                "truncated: {found} bytes of data where its header declares {expected}"
+            ),
+            SnapshotProblem::Length { expected, found } => write!(
+                f,
+                "{} bytes after the {expected} bytes of data its header declares",
+                found - expected
+            ),
+            SnapshotProblem::Grid {
+                what,
+                found,
+                expected,
+            } => write!(
+                f,
+                "its {what} is {found}, but this scene's lattice has {expected}; the snapshot \
+                 was written on another lattice (box or particles_per_side)"
+            ),
+            SnapshotProblem::NoArray(name) => write!(f, "no point-data array `{name}`"),
             SnapshotProblem::NoColumn(c) => write!(f, "no column `{c}`"),
             SnapshotProblem::Count { found, expected } => write!(
                 f,

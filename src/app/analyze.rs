@@ -1,9 +1,10 @@
 //! `demix analyze`: the coarsening observables of a finished (or interrupted) run, from
 //! its snapshots (issue 13).
 //!
-//! Snapshot `snapshots/NNNN.csv` is the state at output index `NNNN` (0: the initial
-//! state), whose time is the `t` of data row `NNNN` of `trace.csv` (the run writes one
-//! trace row per output, the snapshot after it). Written into the run directory:
+//! Snapshot `snapshots/NNNN.csv` (or `.npy`, `.vti`) is the state at output index `NNNN`
+//! (0: the initial state), whose time is the `t` of data row `NNNN` of `trace.csv` (the
+//! run writes one trace row per output, the snapshot after it). Written into the run
+//! directory:
 //!
 //! - `structure.csv`: `t,k,S,count`, one row per snapshot and shell of
 //!   [`structure_factor`] (`k` the shell centre, 1 / length);
@@ -15,10 +16,11 @@
 use crate::error::{AnalysisProblem, Error, Refusal};
 use crate::io::atomic::write_atomic;
 use crate::io::plot::{plot, Axis, Frame, Series, Style};
-use crate::io::snapshot::read_snapshot;
+use crate::io::snapshot::{index_of, read_snapshot, Format};
 use crate::number::fmt_f64;
 use crate::physics::structure::{structure_factor, StructureFactor};
 use crate::scene::ValidScene;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// The files `demix analyze` writes into a run directory.
@@ -94,32 +96,44 @@ pub fn trace_times(path: &Path) -> Result<Vec<f64>, Error> {
     Ok(times)
 }
 
-/// The snapshots `NNNN.csv` in `dir/snapshots`, by output index.
+/// The snapshots `NNNN.csv`, `NNNN.npy` or `NNNN.vti` in `dir/snapshots`, by output
+/// index. A run writes one format, but a directory may hold another's files for an index
+/// too (a CSV converted, an older run resumed): a binary snapshot is taken over a CSV one
+/// (it is the exact dump, and cheaper to read), and an index with both an npy and a vti
+/// snapshot is refused, as neither can be told to be the run's.
 pub fn snapshot_files(dir: &Path) -> Result<Vec<(usize, PathBuf)>, Error> {
     let snaps = dir.join("snapshots");
     let entries = match std::fs::read_dir(&snaps) {
         Ok(e) => e,
         Err(_) => return Err(refuse(AnalysisProblem::NoSnapshots(snaps))),
     };
-    let mut files = Vec::new();
+    let mut found: BTreeMap<usize, Vec<(Format, PathBuf)>> = BTreeMap::new();
     for entry in entries {
         let entry = entry.map_err(|e| Error::io(format!("reading {}", snaps.display()), e))?;
-        let name = entry.file_name();
-        let name = name.to_string_lossy();
-        let Some(stem) = name.strip_suffix(".csv") else {
-            continue;
-        };
-        if stem.is_empty() || !stem.bytes().all(|b| b.is_ascii_digit()) {
-            continue;
-        }
-        if let Ok(k) = stem.parse::<usize>() {
-            files.push((k, entry.path()));
+        if let Some((k, format)) = index_of(&entry.file_name().to_string_lossy()) {
+            found.entry(k).or_default().push((format, entry.path()));
         }
     }
-    if files.is_empty() {
+    if found.is_empty() {
         return Err(refuse(AnalysisProblem::NoSnapshots(snaps)));
     }
-    files.sort();
+    let mut files = Vec::new();
+    for (index, mut of_index) in found {
+        of_index.sort();
+        let binary: Vec<PathBuf> = of_index
+            .iter()
+            .filter(|(f, _)| *f != Format::Csv)
+            .map(|(_, p)| p.clone())
+            .collect();
+        if binary.len() > 1 {
+            return Err(refuse(AnalysisProblem::Ambiguous {
+                index,
+                files: binary,
+            }));
+        }
+        let (_, path) = of_index.pop().expect("each index has a file");
+        files.push((index, path));
+    }
     Ok(files)
 }
 

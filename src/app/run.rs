@@ -8,12 +8,12 @@ use crate::integrate::stability::{noisy_uniform, Spectral, StartSpectrum};
 use crate::io::atomic::{refuse_non_directory, refuse_unwritable, writable_dir, write_json};
 use crate::io::checkpoint::{self, Checkpoint, History};
 use crate::io::picture::write_field_png;
-use crate::io::snapshot::{read_snapshot, write_snapshot_csv};
+use crate::io::snapshot::{self, read_snapshot, Format};
 use crate::io::trace::{Counters, Trace};
 use crate::number::fmt_f64;
 use crate::physics::model::Model;
 use crate::physics::observe::Observables;
-use crate::scene::{Method, ValidScene};
+use crate::scene::{Method, SnapshotFormat, ValidScene};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -409,7 +409,7 @@ impl<'a> Driver<'a> {
         self.trace.write(&self.opts.out.join("trace.csv"))?;
         self.at.history.push(&obs);
         if self.scene.snapshot_indices().contains(&k) {
-            write_snapshot(&self.opts.out, k, model, &self.at.y, &obs)?;
+            write_snapshot(&self.opts.out, k, self.scene, model, &self.at.y, &obs)?;
         }
         self.at.next_output = k + 1;
         let every = self.scene.scene().run.checkpoint_outputs;
@@ -481,15 +481,24 @@ fn progress_bar(quiet: bool) -> indicatif::ProgressBar {
     bar
 }
 
+/// Writes snapshot `k` in the scene's format, and its pictures.
 fn write_snapshot(
     dir: &Path,
     k: usize,
+    scene: &ValidScene,
     model: &Model,
     y: &[f64],
     obs: &Observables,
 ) -> Result<(), Error> {
-    let base = dir.join("snapshots").join(format!("{k:04}"));
-    write_snapshot_csv(&base.with_extension("csv"), model, y)?;
+    let snaps = dir.join("snapshots");
+    let format = match scene.scene().run.snapshot_format {
+        SnapshotFormat::Npy => Format::Npy,
+        SnapshotFormat::Vti => Format::Vti,
+        // `auto` is resolved at validation.
+        SnapshotFormat::Csv | SnapshotFormat::Auto => Format::Csv,
+    };
+    snapshot::write_snapshot(&snaps, k, format, model, y, scene.output_times())?;
+    let base = snaps.join(format!("{k:04}"));
     let x: Vec<f64> = y[..model.state_len()].iter().step_by(2).copied().collect();
     write_field_png(&base.with_extension("png"), model, &x, 0.0, 1.0)?;
     // The temperature field is worth a picture when it is not uniform to the eye.

@@ -1,5 +1,6 @@
 //! The scene file's sections as serde structs, with MODEL.md section 1's defaults for what a
-//! file leaves out, and the choice that `solver.linear = auto` stands for.
+//! file leaves out, and the choices that `solver.linear = auto` and `run.snapshot_format =
+//! auto` stand for.
 
 use crate::physics::lattice::Lattice;
 use serde::{Deserialize, Serialize};
@@ -163,6 +164,67 @@ pub struct RunSpec {
     pub checkpoint_outputs: usize,
     /// Write a checkpoint after this many wall seconds, also between outputs.
     pub checkpoint_seconds: f64,
+    /// The snapshots' file format; `auto` is resolved at validation
+    /// ([`SnapshotFormat::automatic`]), so a run's `scene.json` names the one it wrote.
+    pub snapshot_format: SnapshotFormat,
+}
+
+/// File format of a run's snapshots.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum SnapshotFormat {
+    /// Text, one row per particle with its position (`NNNN.csv`).
+    Csv,
+    /// A NumPy float64 array, the channels on the last axis (`NNNN.npy`, `fields.json`).
+    Npy,
+    /// VTK XML ImageData for ParaView (`NNNN.vti`, `snapshots.pvd`).
+    Vti,
+    /// Chosen by lattice size at validation ([`SnapshotFormat::automatic`]).
+    Auto,
+}
+
+/// Particles up to which `auto` writes CSV snapshots; beyond, npy. 128 x 128, the largest
+/// lattice of the paper's Table I (E4): every Table I run keeps text a spreadsheet or
+/// `pandas.read_csv` opens. A CSV row spends at least 4 characters (a digit and a comma)
+/// and in practice about 17 per number of a noisy state, the binary 8 bytes, and the CSV
+/// also holds the index and the positions: a CSV snapshot is 3 to 4 times the npy's size
+/// and takes far longer to write and parse (`cargo bench --bench snapshots`, the report
+/// docs/snapshots/formats.md measures both). Beyond this size (the scaling targets and
+/// Figs. 9-10 at 256 x 256, 64^3) a snapshot's text would be megabytes per snapshot.
+pub const AUTO_CSV_MAX_PARTICLES: usize = 16_384;
+
+impl SnapshotFormat {
+    /// The name a scene spells it with (and the file extension).
+    pub fn name(&self) -> &'static str {
+        match self {
+            SnapshotFormat::Csv => "csv",
+            SnapshotFormat::Npy => "npy",
+            SnapshotFormat::Vti => "vti",
+            SnapshotFormat::Auto => "auto",
+        }
+    }
+
+    /// The format `auto` stands for on a lattice of `particles`: CSV up to
+    /// [`AUTO_CSV_MAX_PARTICLES`], npy beyond. npy rather than vti: it is the smaller file
+    /// (no XML, no per-array counts), loads with one call in NumPy, the tool most analyses
+    /// use, without VTK, and its array is the lattice as NumPy indexes it; vti is one
+    /// setting away for ParaView.
+    pub fn automatic(particles: usize) -> SnapshotFormat {
+        if particles <= AUTO_CSV_MAX_PARTICLES {
+            SnapshotFormat::Csv
+        } else {
+            SnapshotFormat::Npy
+        }
+    }
+
+    /// This format with `auto` replaced by the one it stands for on `scene`'s lattice.
+    pub(crate) fn resolved(self, scene: &Scene) -> SnapshotFormat {
+        if self != SnapshotFormat::Auto {
+            return self;
+        }
+        let l = &scene.lattice;
+        SnapshotFormat::automatic(l.particles_per_side.pow(l.dim as u32))
+    }
 }
 
 impl Default for RunSpec {
@@ -175,6 +237,7 @@ impl Default for RunSpec {
             snapshots: 5,
             checkpoint_outputs: 1,
             checkpoint_seconds: 300.0,
+            snapshot_format: SnapshotFormat::Auto,
         }
     }
 }

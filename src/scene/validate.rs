@@ -49,6 +49,7 @@ impl Scene {
             scene.solver.linear = LinearSpec::Faer;
         }
         scene.solver.linear = scene.solver.linear.resolved(&scene);
+        scene.run.snapshot_format = scene.run.snapshot_format.resolved(&scene);
         let atol_given = scene.solver.atol.is_some();
         scene.solver.atol = Some(scene.solver.absolute_tolerance());
         Ok(ValidScene {

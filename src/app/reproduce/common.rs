@@ -7,6 +7,7 @@ use crate::app::run::{self, RunOptions};
 use crate::error::{Error, SnapshotProblem};
 use crate::io::atomic::write_atomic;
 use crate::io::plot::{plot, Axis, Frame, Series};
+use crate::io::snapshot::{read_x, snapshot_path, Format};
 use crate::number::fmt_f64;
 use crate::scene::{self, Scene};
 use std::path::{Path, PathBuf};
@@ -84,10 +85,15 @@ impl Case {
         self.trace.len()
     }
 
-    /// The `x` of every particle in snapshot `k`.
+    /// The `x` of every particle in snapshot `k`, in whichever format the run wrote it.
     pub fn snapshot_x(&self, k: usize) -> Result<Vec<f64>, Error> {
-        let path = self.dir.join("snapshots").join(format!("{k:04}.csv"));
-        snapshot_x(&path).map_err(|problem| Error::ReadBack { path, problem })
+        let snaps = self.dir.join("snapshots");
+        let path = Format::ALL
+            .into_iter()
+            .map(|f| snapshot_path(&snaps, k, f))
+            .find(|p| p.is_file())
+            .unwrap_or_else(|| snapshot_path(&snaps, k, Format::Csv));
+        read_x(&path).map_err(|problem| Error::ReadBack { path, problem })
     }
 }
 
@@ -109,26 +115,6 @@ fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), SnapshotProblem
         })
         .collect::<Result<_, _>>()?;
     Ok((header, rows))
-}
-
-/// The `x` column of the snapshot `path`.
-fn snapshot_x(path: &Path) -> Result<Vec<f64>, SnapshotProblem> {
-    let (header, rows) = read_csv(path)?;
-    let cx = header
-        .iter()
-        .position(|c| c == "x")
-        .ok_or(SnapshotProblem::NoColumn("x"))?;
-    rows.iter()
-        .enumerate()
-        .map(|(row, r)| {
-            Some(r[cx])
-                .filter(|x| x.is_finite())
-                .ok_or(SnapshotProblem::Bad {
-                    line: row + 2,
-                    column: "x",
-                })
-        })
-        .collect()
 }
 
 /// The reproduction's options, and the cases run under them.

@@ -1,60 +1,37 @@
-//! Snapshots: the state and its temperature and chemical potential per particle, as CSV
-//! (written in round-trip form, so a snapshot read back is the state bit for bit).
+//! CSV snapshots: `i,px,py[,pz],x,U,T,mu[,mu_hat]`, one row per particle, every number in
+//! shortest round-trip form (so a snapshot read back is the state bit for bit).
 
-use crate::error::{Error, Refusal, SnapshotProblem};
+use super::{physical, temperature_agrees, Fields};
+use crate::error::{Error, SnapshotProblem};
 use crate::io::atomic::write_atomic;
 use crate::number::fmt_f64;
 use crate::physics::lattice::Lattice;
-use crate::physics::model::Model;
 use crate::physics::thermo::Fluid;
 use std::path::Path;
 
-/// Writes `snapshots/NNNN.csv`: `i,px,py[,pz],x,U,T,mu` (and `mu_hat` with surface tension).
-pub fn write_snapshot_csv(path: &Path, model: &Model, y: &[f64]) -> Result<(), Error> {
-    let lat = model.lattice();
-    let fl = model.fluid();
-    let mut s = model.scratch();
-    model.thermo_pass(y, &mut s).map_err(Error::SnapshotState)?;
-    let st = model.terms().surface_tension;
+/// Writes `fields` as `i,px,py[,pz],x,U,T,mu` (and `mu_hat` with surface tension).
+pub fn write(path: &Path, fields: &Fields) -> Result<(), Error> {
+    let lat = &fields.lattice;
     let mut text = String::from(if lat.dim == 3 {
-        "i,px,py,pz,x,U,T,mu"
+        "i,px,py,pz"
     } else {
-        "i,px,py,x,U,T,mu"
+        "i,px,py"
     });
-    text.push_str(if st { ",mu_hat\n" } else { "\n" });
-    for (i, p) in s.points.iter().enumerate() {
+    for c in fields.channels() {
+        text.push(',');
+        text.push_str(c);
+    }
+    text.push('\n');
+    for i in 0..lat.len() {
         let pos = lat.position(i);
-        let x = y[2 * i];
         text.push_str(&i.to_string());
-        for c in pos.iter().take(lat.dim) {
+        for v in pos.iter().take(lat.dim).chain(fields.particle(i)) {
             text.push(',');
-            text.push_str(&fmt_f64(*c));
-        }
-        for v in [x, y[2 * i + 1], p.t, fl.mu(x, p.t)] {
-            text.push(',');
-            text.push_str(&fmt_f64(v));
-        }
-        if st {
-            text.push(',');
-            text.push_str(&fmt_f64(p.mu_hat));
+            text.push_str(&fmt_f64(*v));
         }
         text.push('\n');
     }
     write_atomic(path, text.as_bytes())
-}
-
-/// Reads a snapshot CSV back into an interleaved state `[x_0, U_0, ...]`, checking that it
-/// was written on the same lattice (particle count and positions).
-///
-/// The snapshot's `T` column must agree with `T(x, U)` of `fluid`, so a snapshot written
-/// with other fluid parameters (density, box, alpha, delta) is refused, not reinterpreted.
-pub fn read_snapshot(path: &Path, lattice: &Lattice, fluid: &Fluid) -> Result<Vec<f64>, Error> {
-    read(path, lattice, fluid).map_err(|problem| {
-        Error::Refused(Refusal::Snapshot {
-            path: path.to_path_buf(),
-            problem,
-        })
-    })
 }
 
 const AXES: [&str; 3] = ["px", "py", "pz"];
@@ -89,7 +66,10 @@ impl Columns {
     }
 }
 
-fn read(path: &Path, lattice: &Lattice, fluid: &Fluid) -> Result<Vec<f64>, SnapshotProblem> {
+/// Reads a CSV snapshot back into an interleaved state `[x_0, U_0, ...]`, checking its
+/// particle count, positions and state against `lattice` and `fluid` (see
+/// [`super::read_snapshot`]).
+pub fn read(path: &Path, lattice: &Lattice, fluid: &Fluid) -> Result<Vec<f64>, SnapshotProblem> {
     let particles = lattice.len();
     let csv_problem = |e: csv::Error| SnapshotProblem::Csv(e.to_string());
     let mut rdr = csv::Reader::from_path(path).map_err(csv_problem)?;
@@ -138,24 +118,9 @@ fn read(path: &Path, lattice: &Lattice, fluid: &Fluid) -> Result<Vec<f64>, Snaps
                 });
             }
         }
-        let x_ok = x > 0.0 && x < 1.0;
-        if !(x_ok && u.is_finite()) {
-            let (column, value) = if x_ok { ("U", u) } else { ("x", x) };
-            return Err(SnapshotProblem::State {
-                particle: i,
-                column,
-                value,
-            });
-        }
+        physical(i, x, u)?;
         let t = number(cols.t, "T")?;
-        let t_here = fluid.temperature(x, u);
-        if !((t_here - t).abs() <= 1e-9 * t.abs().max(1e-300)) {
-            return Err(SnapshotProblem::Temperature {
-                particle: i,
-                found: t,
-                expected: t_here,
-            });
-        }
+        temperature_agrees(i, x, u, t, fluid)?;
         seen[i] = true;
         y[2 * i] = x;
         y[2 * i + 1] = u;
@@ -167,4 +132,29 @@ fn read(path: &Path, lattice: &Lattice, fluid: &Fluid) -> Result<Vec<f64>, Snaps
         });
     }
     Ok(y)
+}
+
+/// The `x` column of the CSV snapshot `path`, each a finite number.
+pub fn read_x(path: &Path) -> Result<Vec<f64>, SnapshotProblem> {
+    let csv_problem = |e: csv::Error| SnapshotProblem::Csv(e.to_string());
+    let mut rdr = csv::Reader::from_path(path).map_err(csv_problem)?;
+    let cx = rdr
+        .headers()
+        .map_err(csv_problem)?
+        .iter()
+        .position(|h| h == "x")
+        .ok_or(SnapshotProblem::NoColumn("x"))?;
+    rdr.records()
+        .enumerate()
+        .map(|(row, rec)| {
+            let rec = rec.map_err(csv_problem)?;
+            rec.get(cx)
+                .and_then(|v| v.parse::<f64>().ok())
+                .filter(|x| x.is_finite())
+                .ok_or(SnapshotProblem::Bad {
+                    line: row + 2,
+                    column: "x",
+                })
+        })
+        .collect()
 }
