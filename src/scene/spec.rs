@@ -183,14 +183,15 @@ pub enum SnapshotFormat {
     Auto,
 }
 
-/// Particles up to which `auto` writes CSV snapshots; beyond, npy. 128 x 128, the largest
-/// lattice of the paper's Table I (E4): every Table I run keeps text a spreadsheet or
-/// `pandas.read_csv` opens. A CSV row spends at least 4 characters (a digit and a comma)
-/// and in practice about 17 per number of a noisy state, the binary 8 bytes, and the CSV
-/// also holds the index and the positions: a CSV snapshot is 3 to 4 times the npy's size
-/// and takes far longer to write and parse (`cargo bench --bench snapshots`, the report
-/// docs/snapshots/formats.md measures both). Beyond this size (the scaling targets and
-/// Figs. 9-10 at 256 x 256, 64^3) a snapshot's text would be megabytes per snapshot.
+/// Particles up to which `auto` writes CSV snapshots; beyond, npy. 128 x 128 (25^3 in
+/// 3D): the largest lattice of the paper's Table I (E4), so every Table I run keeps
+/// snapshots a spreadsheet or `pandas.read_csv` opens, each about a megabyte. The binary
+/// formats hold 8 bytes per channel and particle (npy: a 128-byte header and `8 C N`
+/// bytes); CSV holds the index and positions too, at up to 24 characters per number in
+/// shortest round-trip form: 2.6 to 3.2 times the npy size, several times slower to write
+/// and tens of times slower to read (the report docs/snapshots/formats.md of `cargo bench
+/// --bench snapshots`). Beyond, text stops being cheap: a CSV snapshot is 7 MB at
+/// 256 x 256 (the scaling target, Figs. 9-10) and 34 MB at 64^3, about a second to write.
 pub const AUTO_CSV_MAX_PARTICLES: usize = 16_384;
 
 impl SnapshotFormat {

@@ -252,6 +252,10 @@ mod tests {
             format!("{dict}{}\n", " ".repeat(len - dict.len() - 1))
         );
         assert_eq!(python_tuple(&[7]), "(7,)");
+        // Every lattice a scene allows has a 128-byte header (the size docs state).
+        for shape in [[6, 6, 4].as_slice(), &[4096, 4096, 5], &[256, 256, 256, 5]] {
+            assert_eq!(header(shape).len(), 128, "{shape:?}");
+        }
     }
 
     #[test]
