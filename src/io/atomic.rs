@@ -8,13 +8,26 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Writes `bytes` to `path` atomically: temporary file, fsync, rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
+    write_atomic_with(path, |w| w.write_all(bytes))
+}
+
+/// Writes to `path` atomically what `fill` writes into the (buffered) temporary file, so a
+/// large output is streamed, not first assembled in memory.
+pub fn write_atomic_with(
+    path: &Path,
+    fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<(), Error> {
     let tmp = path.with_extension(match path.extension() {
         Some(e) => format!("{}.tmp", e.to_string_lossy()),
         None => "tmp".into(),
     });
     let what = || format!("writing {}", path.display());
-    let mut f = std::fs::File::create(&tmp).map_err(|e| Error::io(what(), e))?;
-    f.write_all(bytes).map_err(|e| Error::io(what(), e))?;
+    let f = std::fs::File::create(&tmp).map_err(|e| Error::io(what(), e))?;
+    let mut w = std::io::BufWriter::new(f);
+    fill(&mut w).map_err(|e| Error::io(what(), e))?;
+    let f = w
+        .into_inner()
+        .map_err(|e| Error::io(what(), e.into_error()))?;
     f.sync_all().map_err(|e| Error::io(what(), e))?;
     drop(f);
     std::fs::rename(&tmp, path).map_err(|e| Error::io(what(), e))

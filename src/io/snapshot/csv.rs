@@ -3,35 +3,42 @@
 
 use super::{physical, temperature_agrees, Fields};
 use crate::error::{Error, SnapshotProblem};
-use crate::io::atomic::write_atomic;
+use crate::io::atomic::write_atomic_with;
 use crate::number::fmt_f64;
 use crate::physics::lattice::Lattice;
 use crate::physics::thermo::Fluid;
 use std::path::Path;
 
-/// Writes `fields` as `i,px,py[,pz],x,U,T,mu` (and `mu_hat` with surface tension).
+/// Writes `fields` as `i,px,py[,pz],x,U,T,mu` (and `mu_hat` with surface tension), a row
+/// at a time.
 pub fn write(path: &Path, fields: &Fields) -> Result<(), Error> {
     let lat = &fields.lattice;
-    let mut text = String::from(if lat.dim == 3 {
+    let mut head = String::from(if lat.dim == 3 {
         "i,px,py,pz"
     } else {
         "i,px,py"
     });
     for c in fields.channels() {
-        text.push(',');
-        text.push_str(c);
+        head.push(',');
+        head.push_str(c);
     }
-    text.push('\n');
-    for i in 0..lat.len() {
-        let pos = lat.position(i);
-        text.push_str(&i.to_string());
-        for v in pos.iter().take(lat.dim).chain(fields.particle(i)) {
-            text.push(',');
-            text.push_str(&fmt_f64(*v));
+    head.push('\n');
+    write_atomic_with(path, |w| {
+        w.write_all(head.as_bytes())?;
+        let mut row = String::new();
+        for i in 0..lat.len() {
+            row.clear();
+            row.push_str(&i.to_string());
+            let pos = lat.position(i);
+            for v in pos.iter().take(lat.dim).chain(fields.particle(i)) {
+                row.push(',');
+                row.push_str(&fmt_f64(*v));
+            }
+            row.push('\n');
+            w.write_all(row.as_bytes())?;
         }
-        text.push('\n');
-    }
-    write_atomic(path, text.as_bytes())
+        Ok(())
+    })
 }
 
 const AXES: [&str; 3] = ["px", "py", "pz"];

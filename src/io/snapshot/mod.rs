@@ -303,6 +303,22 @@ fn state_of(
     Ok(y)
 }
 
+/// Writes `values` as little-endian f64s, a block at a time.
+fn write_f64s_le(
+    w: &mut dyn std::io::Write,
+    values: impl Iterator<Item = f64>,
+) -> std::io::Result<()> {
+    let mut block = Vec::with_capacity(1 << 16);
+    for v in values {
+        block.extend(v.to_le_bytes());
+        if block.len() == block.capacity() {
+            w.write_all(&block)?;
+            block.clear();
+        }
+    }
+    w.write_all(&block)
+}
+
 /// Little-endian f64s of `bytes` (a multiple of 8 long).
 fn f64s_le(bytes: &[u8]) -> Vec<f64> {
     bytes

@@ -9,9 +9,9 @@
 //! at a multiple of 64 bytes), then the data. Version 2.0 and 3.0 headers (a u32 length)
 //! are read too.
 
-use super::{f64s_le, read_bytes, state_of, Fields};
+use super::{f64s_le, read_bytes, state_of, write_f64s_le, Fields};
 use crate::error::{Error, SnapshotProblem};
-use crate::io::atomic::write_atomic;
+use crate::io::atomic::write_atomic_with;
 use crate::physics::lattice::Lattice;
 use crate::physics::thermo::Fluid;
 use std::path::Path;
@@ -54,12 +54,10 @@ pub fn header(shape: &[usize]) -> Vec<u8> {
 
 /// Writes `fields` as an npy array of shape [`shape`].
 pub fn write(path: &Path, fields: &Fields) -> Result<(), Error> {
-    let mut bytes = header(&shape(&fields.lattice, fields.width));
-    bytes.reserve(8 * fields.values.len());
-    for v in &fields.values {
-        bytes.extend(v.to_le_bytes());
-    }
-    write_atomic(path, &bytes)
+    write_atomic_with(path, |w| {
+        w.write_all(&header(&shape(&fields.lattice, fields.width)))?;
+        write_f64s_le(w, fields.values.iter().copied())
+    })
 }
 
 /// What an npy header declares.

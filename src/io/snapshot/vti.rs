@@ -9,9 +9,9 @@
 //! little-endian, at the `offset` its `DataArray` names. The snapshot's time is field data
 //! `TimeValue`.
 
-use super::{f64s_le, output_time, read_bytes, state_of, Fields, Format};
+use super::{f64s_le, output_time, read_bytes, state_of, write_f64s_le, Fields, Format};
 use crate::error::{Error, SnapshotProblem};
-use crate::io::atomic::write_atomic;
+use crate::io::atomic::{write_atomic, write_atomic_with};
 use crate::number::fmt_f64;
 use crate::physics::lattice::Lattice;
 use crate::physics::thermo::Fluid;
@@ -76,16 +76,14 @@ pub fn write(path: &Path, fields: &Fields, t: Option<f64>) -> Result<(), Error> 
     let _ = writeln!(w, "    </Piece>");
     let _ = writeln!(w, "  </ImageData>");
     let _ = write!(w, "  <AppendedData encoding=\"raw\">\n   _");
-    let mut bytes = xml.into_bytes();
-    bytes.reserve(block * fields.width + 32);
-    for c in 0..fields.width {
-        bytes.extend((8 * points as u64).to_le_bytes());
-        for v in fields.channel(c) {
-            bytes.extend(v.to_le_bytes());
+    write_atomic_with(path, |w| {
+        w.write_all(xml.as_bytes())?;
+        for c in 0..fields.width {
+            w.write_all(&(8 * points as u64).to_le_bytes())?;
+            write_f64s_le(w, fields.channel(c))?;
         }
-    }
-    bytes.extend(b"\n  </AppendedData>\n</VTKFile>\n");
-    write_atomic(path, &bytes)
+        w.write_all(b"\n  </AppendedData>\n</VTKFile>\n")
+    })
 }
 
 /// `snapshots.pvd` listing `entries` (output index, time) as `NNNN.vti` at `timestep` =
