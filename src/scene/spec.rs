@@ -188,10 +188,11 @@ pub enum SnapshotFormat {
 /// snapshots a spreadsheet or `pandas.read_csv` opens, each about a megabyte. The binary
 /// formats hold 8 bytes per channel and particle (npy: a 128-byte header and `8 C N`
 /// bytes); CSV holds the index and positions too, at up to 24 characters per number in
-/// shortest round-trip form: 2.6 to 3.2 times the npy size, several times slower to write
-/// and tens of times slower to read (the report docs/snapshots/formats.md of `cargo bench
-/// --bench snapshots`). Beyond, text stops being cheap: a CSV snapshot is 7 MB at
-/// 256 x 256 (the scaling target, Figs. 9-10) and 34 MB at 64^3, about a second to write.
+/// shortest round-trip form: 2.6 to 3.2 times the npy size, slower to write on large
+/// lattices and tens of times slower to read (the report docs/snapshots/formats.md of
+/// `cargo bench --bench snapshots`). Beyond, text stops being cheap: a CSV snapshot is
+/// 7 MB at 256 x 256 (the scaling target, Figs. 9-10) and 34 MB at 64^3, where writing
+/// and reading it take a large fraction of a second.
 pub const AUTO_CSV_MAX_PARTICLES: usize = 16_384;
 
 impl SnapshotFormat {
