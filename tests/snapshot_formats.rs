@@ -10,7 +10,7 @@
 //! size, and bad files refused by name.
 
 use demix::integrate::rk4::Rk4;
-use demix::io::snapshot::read_snapshot;
+use demix::io::snapshot::{read_snapshot, read_x};
 use demix::scene::{self, SnapshotFormat, AUTO_CSV_MAX_PARTICLES};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -250,6 +250,9 @@ fn every_format_reads_back_as_the_state_bit_for_bit() {
                 let path = run.join(format!("{name}.{ext}"));
                 let back = read_snapshot(&path, &lattice, &fluid).unwrap();
                 assert_eq!(&back, y, "{c:?}: {} is the state", path.display());
+                // Without a scene (`demix reproduce`'s reader): the mass fractions.
+                let x: Vec<f64> = y.iter().step_by(2).copied().collect();
+                assert_eq!(read_x(&path).unwrap(), x, "{}", path.display());
             }
             // npy: a C-order <f8 array, the lattice's axes slowest first, channels last.
             let (header, data) =

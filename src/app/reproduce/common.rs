@@ -85,10 +85,11 @@ impl Case {
         self.trace.len()
     }
 
-    /// The `x` of every particle in snapshot `k`, in whichever format the run wrote it.
+    /// The `x` of every particle in snapshot `k`, in whichever format the run wrote it
+    /// (a binary one first, as `demix analyze` reads them).
     pub fn snapshot_x(&self, k: usize) -> Result<Vec<f64>, Error> {
         let snaps = self.dir.join("snapshots");
-        let path = Format::ALL
+        let path = [Format::Npy, Format::Vti, Format::Csv]
             .into_iter()
             .map(|f| snapshot_path(&snaps, k, f))
             .find(|p| p.is_file())
