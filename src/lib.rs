@@ -19,7 +19,8 @@
 //! - [`io`]: atomic files, trace, snapshots, pictures, checkpoints;
 //! - [`integrate`]: RK4 and its stability limit, the model packaged for CVODE and IDA;
 //! - [`app`]: a run and its typed summaries, its analysis (`S(k)`, domain sizes), the
-//!   accuracy study, the paper's reproduction, the scaling report.
+//!   accuracy study, the paper's reproduction, the scaling report, and the studies of many
+//!   runs (coarsening ensembles, relaxation against the distance to `T_c`).
 //!
 //! # Building a model and integrating it
 //!

@@ -223,6 +223,15 @@ fn three_seeds_average_to_the_means_of_their_own_traces() {
     assert_eq!(png_size(&dir.join("coarsening.png")), (800, 960));
     assert_eq!(png_size(&dir.join("collapse.png")), (800, 520));
     assert!(!dir.join("relaxation.png").exists());
+    // `demix analyze` draws the same pictures of one seed from its own files.
+    ok(&run(&[Path::new("analyze"), &seeds[0]]));
+    let analysis = seeds[0].join("analysis");
+    assert_eq!(png_size(&analysis.join("coarsening.png")), (800, 960));
+    assert_eq!(png_size(&analysis.join("collapse.png")), (800, 520));
+    assert!(
+        !analysis.join("relaxation.png").exists(),
+        "still coarsening"
+    );
 
     // A directory made for another scene is refused, naming it.
     let mut other: Vec<&str> = SMALL.to_vec();
