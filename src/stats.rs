@@ -208,12 +208,21 @@ pub fn relaxation(t: &[f64], s: &[f64], rule: &RelaxationRule) -> Relaxation {
         r.note = Some("no growth: the last value is not above the first".into());
         return r;
     }
-    let residual = r
+    let late: Vec<f64> = r
         .deficit
         .iter()
         .filter(|p| p.0 >= 0.5 * t_end)
         .map(|p| (p.1 / change).abs())
-        .fold(0.0, f64::max);
+        .collect();
+    if late.is_empty() {
+        r.note = Some(
+            "no output in the second half of the run before the last, so equilibrium cannot \
+             be checked"
+                .into(),
+        );
+        return r;
+    }
+    let residual = late.iter().copied().fold(0.0, f64::max);
     r.residual = residual;
     r.equilibrated = residual <= rule.tolerance;
     if !r.equilibrated {
@@ -415,6 +424,13 @@ mod tests {
         assert_eq!(r.note.as_deref(), Some("not equilibrated"));
         assert!(r.tau.is_none() && r.t_fraction.is_none());
         assert!(r.residual > 0.01, "{}", r.residual);
+        // Nothing between t_end / 2 and t_end: not checked, so not equilibrated.
+        let sparse = relaxation(
+            &[0.0, 1.0, 10.0],
+            &[0.0, 1.0, 1.0],
+            &RelaxationRule::default(),
+        );
+        assert!(!sparse.equilibrated && sparse.note.unwrap().contains("second half"));
         // A series that does not grow is not a relaxation either.
         let flat = relaxation(
             &[0.0, 1.0, 2.0],
