@@ -236,3 +236,39 @@ fn parallel_kernels_are_bit_identical_for_any_thread_count() {
         }
     }
 }
+
+/// IDA (a fixed bath) gives the same bits on 1, 2 and 3 threads too: its state is several
+/// chunks of the vector operations, which then run in parallel.
+#[test]
+fn ida_runs_are_bit_identical_for_any_thread_count() {
+    let bath = r#"baths=[{"name": "cold", "shape": {"line": {"orientation": "horizontal", "at": 112}}, "temperature": 0.5, "mode": "fixed"}]"#;
+    let sc = scene(&[
+        bath,
+        "initial.temperature=1.0",
+        "surface_tension=0",
+        "lattice.particles_per_side=40",
+        "lattice.box=225",
+        "run.t_end=5",
+    ]);
+    assert_eq!(sc.scene().solver.method, demix::scene::Method::Ida);
+    let model = sc.model();
+    assert!(model.len() > 3 * 2 * demix::physics::reduce::CHUNK);
+    let y0 = demix::app::run::start_state(&sc, &model, None).unwrap();
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut y = y0.clone();
+            let mut st = Stepper::new(&sc, &model, &y, 0.0).unwrap();
+            st.advance(&model, &mut y, 0.0, 5.0).unwrap();
+            y.iter().map(|x| x.to_bits()).collect::<Vec<u64>>()
+        })
+    };
+    let one = run(1);
+    assert!(one != y0.iter().map(|x| x.to_bits()).collect::<Vec<u64>>());
+    for threads in [2, 3] {
+        assert!(run(threads) == one, "IDA run differs on {threads} threads");
+    }
+}

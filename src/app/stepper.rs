@@ -287,6 +287,8 @@ fn solver_options(scene: &ValidScene, model: &Model, y0: &[f64]) -> Options {
         initial_step: sv.initial_step,
         stop_time: *scene.output_times().last().expect("outputs"),
         max_gamma_change: sv.max_gamma_change,
+        // The model's particle chunk: two unknowns per particle.
+        chunk: 2 * crate::physics::reduce::CHUNK,
     }
 }
 

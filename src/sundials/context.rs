@@ -1,5 +1,5 @@
 //! The SUNDIALS objects an integrator owns, each freeing itself on drop: the context, the
-//! serial vectors, the matrix and the linear solver. Whoever holds them must drop them
+//! vectors (the Rust N_Vector of [`super::nvector`]), the matrix and the linear solver. Whoever holds them must drop them
 //! before the context they were made in (the integrator's field order does so).
 
 use super::callbacks::err_handler;
@@ -54,20 +54,25 @@ impl Drop for Context {
     }
 }
 
-/// A serial N_Vector of known length.
+/// An N_Vector of known length (the Rust one of [`super::nvector`]).
 pub(super) struct Vector {
     raw: sys::N_Vector,
     len: usize,
 }
 
 impl Vector {
-    /// A new vector holding a copy of `values`.
-    pub(super) fn from_slice(ctx: &Context, values: &[f64]) -> Result<Self, SetupError> {
+    /// A new vector holding a copy of `values`, its operations over chunks of `chunk`
+    /// entries.
+    pub(super) fn from_slice(
+        ctx: &Context,
+        values: &[f64],
+        chunk: usize,
+    ) -> Result<Self, SetupError> {
         let len = values.len();
         // SAFETY: `ctx` is live; a non-null result is a fresh vector of length `len`.
         let raw = created(
-            unsafe { sys::N_VNew_Serial(len as sys::sunindextype, ctx.raw()) },
-            "N_VNew_Serial",
+            unsafe { super::nvector::new(ctx.raw(), len, chunk) },
+            "creating an N_Vector",
         )?;
         let mut v = Vector { raw, len };
         v.as_mut_slice().copy_from_slice(values);

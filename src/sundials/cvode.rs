@@ -100,7 +100,8 @@ impl<P: Problem> Cvode<P> {
             });
         }
         let pattern = (col_ptr, row_idx);
-        let mut cv = Handle::create(problem, pattern, linear, (t0, y0, None), &[&opts.atol])?;
+        let start = (t0, y0, None);
+        let mut cv = Handle::create(problem, pattern, linear, start, &[&opts.atol], opts.chunk)?;
         let (mem, y, _) = cv.raw();
         // SAFETY: `mem` is CVODE's fresh memory and `y` a live vector of length n; the
         // callback's user data is set in `configure`, before CVODE calls it.
@@ -259,6 +260,7 @@ mod tests {
             initial_step: None,
             stop_time: 2.0,
             max_gamma_change: 0.3,
+            chunk: 1024,
         }
     }
 

@@ -78,6 +78,10 @@ pub struct Handle<E: Engine, P> {
     yp: Option<Vector>,
     /// Vectors SUNDIALS was given at set-up: the tolerances, IDA's differential id.
     kept: Vec<Vector>,
+    /// Entries per chunk of the vector operations.
+    chunk: usize,
+    /// Wall seconds spent in the integrator's calls.
+    wall_s: f64,
     ctx: Context,
     shared: Box<Shared<P>>,
     t: f64,
@@ -87,13 +91,15 @@ pub struct Handle<E: Engine, P> {
 impl<E: Engine, P> Handle<E, P> {
     /// A new integrator memory for `problem` from `(t0, y0)`, with the pattern and linear
     /// solver kind the callbacks need, before any SUNDIALS call but `create`. `yp0` is
-    /// IDA's `y'`; `kept` the values of the set-up vectors, the tolerances first.
+    /// IDA's `y'`; `kept` the values of the set-up vectors, the tolerances first; `chunk`
+    /// the entries per chunk of the vector operations.
     pub(super) fn create(
         problem: P,
         (col_ptr, row_idx): (&[usize], &[usize]),
         linear: Linear,
         (t0, y0, yp0): (f64, &[f64], Option<&[f64]>),
         kept: &[&[f64]],
+        chunk: usize,
     ) -> Result<Self, SetupError> {
         let api = E::API;
         let n = y0.len();
@@ -101,11 +107,13 @@ impl<E: Engine, P> Handle<E, P> {
         // SAFETY: the `Shared` lives in a heap allocation that does not move and is
         // dropped after the context (field order of `Handle`).
         let ctx = unsafe { Context::new::<P>(shared.as_user_data())? };
-        let y = Vector::from_slice(&ctx, y0)?;
-        let yp = yp0.map(|v| Vector::from_slice(&ctx, v)).transpose()?;
+        let y = Vector::from_slice(&ctx, y0, chunk)?;
+        let yp = yp0
+            .map(|v| Vector::from_slice(&ctx, v, chunk))
+            .transpose()?;
         let kept = kept
             .iter()
-            .map(|v| Vector::from_slice(&ctx, v))
+            .map(|v| Vector::from_slice(&ctx, v, chunk))
             .collect::<Result<Vec<_>, _>>()?;
         let c = &api.create;
         // SAFETY: `ctx` is live; a non-null result is a fresh memory, owned at once.
@@ -120,6 +128,8 @@ impl<E: Engine, P> Handle<E, P> {
             y,
             yp,
             kept,
+            chunk,
+            wall_s: 0.0,
             ctx,
             shared,
             t: t0,
@@ -207,8 +217,10 @@ impl<E: Engine, P> Handle<E, P> {
     ) -> Result<f64, Failure> {
         self.shared.clear();
         let mut tret = self.t;
+        let start = std::time::Instant::now();
         // No Rust reference to `shared` is held across the call, so the callbacks may take one.
         let flag = solve(self.mem.raw, &mut tret);
+        self.wall_s += start.elapsed().as_secs_f64();
         self.t = tret;
         if flag >= 0 {
             Ok(tret)
@@ -248,7 +260,7 @@ impl<E: Engine, P> Handle<E, P> {
             t,
             detail,
         };
-        let mut tmp = Vector::from_slice(&self.ctx, out).map_err(|_| {
+        let mut tmp = Vector::from_slice(&self.ctx, out, self.chunk).map_err(|_| {
             fail(
                 api.mem_fail,
                 "MEM_FAIL",
@@ -263,6 +275,12 @@ impl<E: Engine, P> Handle<E, P> {
         }
         out.copy_from_slice(tmp.as_mut_slice());
         Ok(())
+    }
+
+    /// Wall seconds spent in the integrator's calls so far (stepping, callbacks included;
+    /// not interpolation).
+    pub fn wall_seconds(&self) -> f64 {
+        self.wall_s
     }
 
     /// The current time.

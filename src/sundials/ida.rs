@@ -114,7 +114,7 @@ impl<P: DaeProblem> Ida<P> {
         let pattern = (col_ptr, row_idx);
         let start = (t0, y0, Some(yp0));
         let kept: [&[f64]; 2] = [&opts.atol, &id];
-        let mut ida = Handle::create(problem, pattern, Linear::Custom, start, &kept)?;
+        let mut ida = Handle::create(problem, pattern, Linear::Custom, start, &kept, opts.chunk)?;
         let (mem, y, yp) = ida.raw();
         // SAFETY: `mem` is IDA's fresh memory, `y` and `yp` live vectors of length n; the
         // callback's user data is set in `configure`, before IDA calls it.

@@ -18,9 +18,13 @@
 //! - [`Linear::Dense`]: SUNDIALS' dense LU, for small cross-checks;
 //! - [`Linear::Gmres`]: SUNDIALS SPGMR with the problem's `J v` and left preconditioner.
 //!
+//! The vectors are an N_Vector implemented in Rust (`nvector`): their operations run over
+//! fixed chunks of entries on rayon, bit-identical for any number of threads.
+//!
 //! Files: `handle` (what CVODE and IDA share), `cvode` and `ida` (what differs),
-//! `context` (the owned SUNDIALS objects), `callbacks` (the guarded C callbacks), `linear`
-//! (the linear solvers), `flags` (failures, set-up errors, flag names).
+//! `context` (the owned SUNDIALS objects), `nvector` (the vectors), `callbacks` (the
+//! guarded C callbacks), `linear` (the linear solvers), `flags` (failures, set-up errors,
+//! flag names).
 
 mod callbacks;
 mod context;
@@ -29,6 +33,7 @@ mod flags;
 mod handle;
 mod ida;
 mod linear;
+mod nvector;
 mod slices;
 
 pub use cvode::{Cvode, CvodeEngine};
@@ -111,6 +116,10 @@ pub struct Options {
     /// Relative change of `gamma` that triggers a new Newton-matrix setup (CVODE's
     /// `dgmax_lsetup`, default 0.3).
     pub max_gamma_change: f64,
+    /// Entries per chunk of the vector operations: they run over these fixed chunks in
+    /// parallel, so results do not depend on the number of threads; a vector of one chunk
+    /// gives the bits of SUNDIALS' serial vector.
+    pub chunk: usize,
 }
 
 /// Integrator statistics (CVODE's counters).

@@ -1,14 +1,14 @@
-//! A serial N_Vector's data seen as a Rust slice, for the callbacks and the vectors.
+//! An N_Vector's data seen as a Rust slice, for the callbacks and the vectors.
 
 use sundials_sys as sys;
 
-/// A serial N_Vector's data as a slice.
+/// An N_Vector's data (contiguous, as ours and SUNDIALS' serial one are) as a slice.
 ///
 /// # Safety
-/// `v` must be a live serial N_Vector of length `n` that nothing writes while the slice
+/// `v` must be a live N_Vector with `n` contiguous values that nothing writes while the slice
 /// lives.
 pub(super) unsafe fn slice<'a>(v: sys::N_Vector, n: usize) -> &'a [f64] {
-    // SAFETY: the caller's promise; a serial vector's data is `n` contiguous reals.
+    // SAFETY: the caller's promise.
     unsafe { std::slice::from_raw_parts(sys::N_VGetArrayPointer(v), n) }
 }
 

@@ -1,0 +1,196 @@
+//! An N_Vector implemented in Rust: its values in a Rust buffer, cut into fixed chunks, and
+//! its operations run over the chunks on rayon, so CVODE's and IDA's vector work uses every
+//! core.
+//!
+//! The content is a [`Content`]: the buffer, the length and the chunk size (a clone keeps
+//! the chunk size). Element-wise operations compute every entry with the same arithmetic,
+//! in the same order, as SUNDIALS' serial vector (including its special cases, such as
+//! `c (x + y)` for `a = b` in `N_VLinearSum`), so they give its bits. Reductions sum per
+//! chunk in entry order and combine the chunks' partials in chunk order (see
+//! [`chunks::Partials`]): bit-identical for any number of threads, and equal to the serial
+//! vector's bits when the vector is one chunk. The fused operations give the bits of the
+//! unfused sequences SUNDIALS would otherwise run (the serial vector leaves them off).
+//!
+//! No operation can unwind into C: each runs inside [`no_unwind`], which aborts the
+//! process on a panic (a bug; the operations index nothing and allocate only partials).
+
+mod chunks;
+mod ops;
+#[cfg(test)]
+mod tests;
+
+use chunks::Chunks;
+use std::ffi::c_int;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::ptr;
+use sundials_sys as sys;
+
+/// A vector's content.
+pub(super) struct Content {
+    /// The values the vector owns (empty for a vector made by `N_VCloneEmpty`), freed
+    /// with the content.
+    _owned: Vec<f64>,
+    /// The values: `buf`'s, or those set by `N_VSetArrayPointer` (null if none).
+    data: *mut f64,
+    /// The chunks of its entries.
+    chunks: Chunks,
+}
+
+/// A new vector of `len` zeros in `ctx`, `chunk` entries per chunk; null if memory failed.
+///
+/// # Safety
+/// `ctx` must be a live SUNDIALS context.
+pub(super) unsafe fn new(ctx: sys::SUNContext, len: usize, chunk: usize) -> sys::N_Vector {
+    // SAFETY: the caller's promise.
+    unsafe { make(ctx, Chunks::new(len, chunk), true) }
+}
+
+/// A vector with `chunks` in `ctx`, owning zeroed values if `with_data`; null if memory
+/// failed.
+///
+/// # Safety
+/// `ctx` must be a live SUNDIALS context.
+unsafe fn make(ctx: sys::SUNContext, chunks: Chunks, with_data: bool) -> sys::N_Vector {
+    let mut buf = Vec::new();
+    if with_data {
+        if buf.try_reserve_exact(chunks.len()).is_err() {
+            return ptr::null_mut();
+        }
+        buf.resize(chunks.len(), 0.0);
+    }
+    let data = if with_data {
+        buf.as_mut_ptr()
+    } else {
+        ptr::null_mut()
+    };
+    // SAFETY: `ctx` is live; a non-null result is an empty vector with a zeroed ops table,
+    // ours to fill; the content is a leaked box that `destroy` takes back.
+    unsafe {
+        let v = sys::N_VNewEmpty(ctx);
+        if v.is_null() {
+            return v;
+        }
+        install(&mut *(*v).ops);
+        let content = Box::new(Content {
+            _owned: buf,
+            data,
+            chunks,
+        });
+        (*v).content = Box::into_raw(content).cast();
+        v
+    }
+}
+
+/// Runs an operation's body, aborting the process if it panics: no panic unwinds into C.
+fn no_unwind<T>(f: impl FnOnce() -> T) -> T {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(v) => v,
+        Err(_) => {
+            eprintln!("demix: a panic in an N_Vector operation (a bug); aborting");
+            std::process::abort()
+        }
+    }
+}
+
+/// The content of `v`.
+///
+/// # Safety
+/// `v` must be a live vector made here (by [`new`] or a clone of one), whose content
+/// nothing changes while the borrow lives.
+unsafe fn content<'a>(v: sys::N_Vector) -> &'a Content {
+    // SAFETY: the caller's promise: the content is a `Content` owned by `v`.
+    unsafe { &*(*v).content.cast::<Content>() }
+}
+
+/// Fills the ops table: every operation CVODE, IDA, SPGMR and the dense solver call.
+fn install(ops: &mut sys::_generic_N_Vector_Ops) {
+    ops.nvgetvectorid = Some(vector_id);
+    ops.nvclone = Some(clone);
+    ops.nvcloneempty = Some(clone_empty);
+    ops.nvdestroy = Some(destroy);
+    ops.nvspace = Some(space);
+    ops.nvgetarraypointer = Some(array_pointer);
+    ops.nvsetarraypointer = Some(set_array_pointer);
+    ops.nvgetlength = Some(length);
+    ops.nvgetlocallength = Some(length);
+    ops::install(ops);
+}
+
+unsafe extern "C" fn vector_id(_v: sys::N_Vector) -> sys::N_Vector_ID {
+    sys::N_Vector_ID_SUNDIALS_NVEC_CUSTOM
+}
+
+/// A new vector like `w` (length, chunks, context), with its own values, or none.
+///
+/// # Safety
+/// `w` must be a live vector made here.
+unsafe fn clone_of(w: sys::N_Vector, with_data: bool) -> sys::N_Vector {
+    no_unwind(|| {
+        // SAFETY: `w` is live and made here; its context outlives it.
+        unsafe { make((*w).sunctx, content(w).chunks, with_data) }
+    })
+}
+
+unsafe extern "C" fn clone(w: sys::N_Vector) -> sys::N_Vector {
+    // SAFETY: SUNDIALS passes a live vector of this kind.
+    unsafe { clone_of(w, true) }
+}
+
+unsafe extern "C" fn clone_empty(w: sys::N_Vector) -> sys::N_Vector {
+    // SAFETY: as in `clone`.
+    unsafe { clone_of(w, false) }
+}
+
+unsafe extern "C" fn destroy(v: sys::N_Vector) {
+    if v.is_null() {
+        return;
+    }
+    // SAFETY: `v` is a live vector made here, destroyed once; its content is the box leaked
+    // by `make` (or null), and its shell and ops table are SUNDIALS' to free.
+    unsafe {
+        let c = (*v).content.cast::<Content>();
+        if !c.is_null() {
+            drop(Box::from_raw(c));
+            (*v).content = ptr::null_mut();
+        }
+        sys::N_VFreeEmpty(v);
+    }
+}
+
+unsafe extern "C" fn space(
+    v: sys::N_Vector,
+    lrw: *mut sys::sunindextype,
+    liw: *mut sys::sunindextype,
+) {
+    // SAFETY: SUNDIALS passes a live vector of this kind and valid places for the sizes.
+    unsafe {
+        *lrw = content(v).chunks.len() as sys::sunindextype;
+        *liw = 2;
+    }
+}
+
+unsafe extern "C" fn array_pointer(v: sys::N_Vector) -> *mut f64 {
+    // SAFETY: as in `space`.
+    unsafe { content(v).data }
+}
+
+unsafe extern "C" fn set_array_pointer(data: *mut f64, v: sys::N_Vector) {
+    // SAFETY: as in `space`; SUNDIALS promises `data` holds the vector's length (the owned
+    // buffer, if any, stays allocated until `destroy`).
+    unsafe {
+        let c = &mut *(*v).content.cast::<Content>();
+        if c.chunks.len() > 0 {
+            c.data = data;
+        }
+    }
+}
+
+unsafe extern "C" fn length(v: sys::N_Vector) -> sys::sunindextype {
+    // SAFETY: as in `space`.
+    unsafe { content(v).chunks.len() as sys::sunindextype }
+}
+
+/// SUNDIALS' boolean.
+fn boolean(b: bool) -> c_int {
+    c_int::from(b)
+}

@@ -1,0 +1,568 @@
+//! The vector operations: element-wise over the fixed chunks in parallel, reductions by
+//! per-chunk partials combined in chunk order (see the parent module for the arithmetic
+//! they keep). Every operation reads and writes entry `i` of each vector only while
+//! computing entry `i`, through raw pointers, so vectors may be the same one (as SUNDIALS
+//! allows: `z = x` and so on) without a Rust reference to aliased memory.
+
+use super::chunks::Chunks;
+use super::{boolean, content, no_unwind};
+use std::ffi::c_int;
+use sundials_sys as sys;
+
+/// A vector's values, shared between the threads that run its chunks: each entry is
+/// written only by the one that runs its chunk, and read only while computing that entry.
+#[derive(Clone, Copy)]
+struct Raw(*mut f64);
+
+// SAFETY: see the type's doc: chunks are disjoint, so no entry is accessed by two threads.
+unsafe impl Send for Raw {}
+// SAFETY: as for `Send`.
+unsafe impl Sync for Raw {}
+
+impl Raw {
+    /// Entry `i`.
+    ///
+    /// # Safety
+    /// `i` must be within the vector, and no other thread may write it meanwhile.
+    #[inline(always)]
+    unsafe fn get(self, i: usize) -> f64 {
+        // SAFETY: the caller's promise.
+        unsafe { *self.0.add(i) }
+    }
+
+    /// Sets entry `i`.
+    ///
+    /// # Safety
+    /// As for [`Raw::get`], and no other thread may read it meanwhile.
+    #[inline(always)]
+    unsafe fn set(self, i: usize, v: f64) {
+        // SAFETY: the caller's promise.
+        unsafe { *self.0.add(i) = v }
+    }
+}
+
+/// The values and chunks of `v`.
+///
+/// # Safety
+/// `v` must be a live vector made by this module's parent, with values.
+unsafe fn view(v: sys::N_Vector) -> (Raw, Chunks) {
+    // SAFETY: the caller's promise.
+    let c = unsafe { content(v) };
+    (Raw(c.data), c.chunks)
+}
+
+/// The values of `v`.
+///
+/// # Safety
+/// As for [`view`].
+unsafe fn data(v: sys::N_Vector) -> Raw {
+    // SAFETY: the caller's promise.
+    unsafe { view(v).0 }
+}
+
+/// The C array `vs` of `n` vectors (none if `n < 1`).
+///
+/// # Safety
+/// `vs` must point to `n` live vectors made here if `n >= 1`.
+unsafe fn list(n: c_int, vs: *mut sys::N_Vector) -> Vec<sys::N_Vector> {
+    if n < 1 || vs.is_null() {
+        return Vec::new();
+    }
+    // SAFETY: the caller's promise.
+    unsafe { std::slice::from_raw_parts(vs, n as usize).to_vec() }
+}
+
+/// `z_i = f(x_i)` over `ch`.
+///
+/// # Safety
+/// `z` and `x` must hold `ch.len()` entries and be accessed by nothing else meanwhile.
+unsafe fn map1(ch: Chunks, z: Raw, x: Raw, f: impl Fn(f64) -> f64 + Sync + Send) {
+    ch.for_each(|r| {
+        for i in r {
+            // SAFETY: `i` is in this chunk, run by this thread only (the caller's promise).
+            unsafe { z.set(i, f(x.get(i))) }
+        }
+    });
+}
+
+/// `z_i = f(x_i, y_i)` over `ch`.
+///
+/// # Safety
+/// As for [`map1`], for `z`, `x` and `y`.
+unsafe fn map2(ch: Chunks, z: Raw, x: Raw, y: Raw, f: impl Fn(f64, f64) -> f64 + Sync + Send) {
+    ch.for_each(|r| {
+        for i in r {
+            // SAFETY: as in `map1`.
+            unsafe { z.set(i, f(x.get(i), y.get(i))) }
+        }
+    });
+}
+
+/// The sum of `term(i)` over the entries, in entry order per chunk, then over the chunks.
+fn sum(ch: Chunks, term: impl Fn(usize) -> f64 + Sync + Send) -> f64 {
+    ch.partials(|_, r| {
+        let mut s = 0.0;
+        for i in r {
+            s += term(i);
+        }
+        s
+    })
+    .fold(|a, b| a + b)
+    .unwrap_or(0.0)
+}
+
+/// Fills `ops` with the operations of this file.
+pub(super) fn install(ops: &mut sys::_generic_N_Vector_Ops) {
+    ops.nvlinearsum = Some(linear_sum);
+    ops.nvconst = Some(constant);
+    ops.nvprod = Some(prod);
+    ops.nvdiv = Some(div);
+    ops.nvscale = Some(scale);
+    ops.nvabs = Some(abs);
+    ops.nvinv = Some(inv);
+    ops.nvaddconst = Some(add_const);
+    ops.nvdotprod = Some(dot_prod);
+    ops.nvmaxnorm = Some(max_norm);
+    ops.nvwrmsnorm = Some(wrms_norm);
+    ops.nvwrmsnormmask = Some(wrms_norm_mask);
+    ops.nvmin = Some(min);
+    ops.nvwl2norm = Some(wl2_norm);
+    ops.nvl1norm = Some(l1_norm);
+    ops.nvcompare = Some(compare);
+    ops.nvinvtest = Some(inv_test);
+    ops.nvconstrmask = Some(constr_mask);
+    ops.nvminquotient = Some(min_quotient);
+    ops.nvlinearcombination = Some(linear_combination);
+    ops.nvscaleaddmulti = Some(scale_add_multi);
+    ops.nvdotprodmulti = Some(dot_prod_multi);
+}
+
+// Every operation below is called by SUNDIALS with live vectors made here, of one length
+// and chunk size: that is what each `SAFETY` comment relies on.
+
+unsafe extern "C" fn linear_sum(
+    a: f64,
+    x: sys::N_Vector,
+    b: f64,
+    y: sys::N_Vector,
+    z: sys::N_Vector,
+) {
+    no_unwind(|| {
+        // SAFETY: see above; entries are read and written through `Raw` only.
+        unsafe {
+            let (xr, ch) = view(x);
+            let (yr, zr) = (data(y), data(z));
+            // The serial vector's cases, in its order, with its arithmetic.
+            if b == 1.0 && z == y {
+                map2(ch, zr, xr, yr, move |x, y| y + a * x);
+            } else if a == 1.0 && z == x {
+                map2(ch, zr, xr, yr, move |x, y| x + b * y);
+            } else if a == 1.0 && b == 1.0 {
+                map2(ch, zr, xr, yr, |x, y| x + y);
+            } else if a == 1.0 && b == -1.0 {
+                map2(ch, zr, xr, yr, |x, y| x - y);
+            } else if a == -1.0 && b == 1.0 {
+                map2(ch, zr, xr, yr, |x, y| y - x);
+            } else if a == 1.0 {
+                map2(ch, zr, xr, yr, move |x, y| b * y + x);
+            } else if b == 1.0 {
+                map2(ch, zr, xr, yr, move |x, y| a * x + y);
+            } else if a == -1.0 {
+                map2(ch, zr, xr, yr, move |x, y| b * y - x);
+            } else if b == -1.0 {
+                map2(ch, zr, xr, yr, move |x, y| a * x - y);
+            } else if a == b {
+                map2(ch, zr, xr, yr, move |x, y| a * (x + y));
+            } else if a == -b {
+                map2(ch, zr, xr, yr, move |x, y| a * (x - y));
+            } else {
+                map2(ch, zr, xr, yr, move |x, y| a * x + b * y);
+            }
+        }
+    })
+}
+
+unsafe extern "C" fn constant(c: f64, z: sys::N_Vector) {
+    // SAFETY: see above.
+    no_unwind(|| unsafe {
+        let (zr, ch) = view(z);
+        map1(ch, zr, zr, move |_| c);
+    })
+}
+
+unsafe extern "C" fn prod(x: sys::N_Vector, y: sys::N_Vector, z: sys::N_Vector) {
+    // SAFETY: see above.
+    no_unwind(|| unsafe {
+        let (xr, ch) = view(x);
+        map2(ch, data(z), xr, data(y), |x, y| x * y);
+    })
+}
+
+unsafe extern "C" fn div(x: sys::N_Vector, y: sys::N_Vector, z: sys::N_Vector) {
+    // SAFETY: see above.
+    no_unwind(|| unsafe {
+        let (xr, ch) = view(x);
+        map2(ch, data(z), xr, data(y), |x, y| x / y);
+    })
+}
+
+/// `z = c x` with the serial vector's cases: in place `x c`, a copy for 1, a negation for -1.
+///
+/// # Safety
+/// As for the operations: live vectors made here.
+unsafe fn scale_into(c: f64, x: sys::N_Vector, z: sys::N_Vector) {
+    // SAFETY: the caller's promise.
+    unsafe {
+        let (xr, ch) = view(x);
+        let zr = data(z);
+        if z == x {
+            map1(ch, zr, xr, move |x| x * c);
+        } else if c == 1.0 {
+            map1(ch, zr, xr, |x| x);
+        } else if c == -1.0 {
+            map1(ch, zr, xr, |x| -x);
+        } else {
+            map1(ch, zr, xr, move |x| c * x);
+        }
+    }
+}
+
+unsafe extern "C" fn scale(c: f64, x: sys::N_Vector, z: sys::N_Vector) {
+    // SAFETY: see above.
+    no_unwind(|| unsafe { scale_into(c, x, z) })
+}
+
+unsafe extern "C" fn abs(x: sys::N_Vector, z: sys::N_Vector) {
+    // SAFETY: see above.
+    no_unwind(|| unsafe {
+        let (xr, ch) = view(x);
+        map1(ch, data(z), xr, f64::abs);
+    })
+}
+
+unsafe extern "C" fn inv(x: sys::N_Vector, z: sys::N_Vector) {
+    // SAFETY: see above.
+    no_unwind(|| unsafe {
+        let (xr, ch) = view(x);
+        map1(ch, data(z), xr, |x| 1.0 / x);
+    })
+}
+
+unsafe extern "C" fn add_const(x: sys::N_Vector, b: f64, z: sys::N_Vector) {
+    // SAFETY: see above.
+    no_unwind(|| unsafe {
+        let (xr, ch) = view(x);
+        map1(ch, data(z), xr, move |x| x + b);
+    })
+}
+
+unsafe extern "C" fn compare(c: f64, x: sys::N_Vector, z: sys::N_Vector) {
+    // SAFETY: see above.
+    no_unwind(|| unsafe {
+        let (xr, ch) = view(x);
+        map1(
+            ch,
+            data(z),
+            xr,
+            move |x| if x.abs() >= c { 1.0 } else { 0.0 },
+        );
+    })
+}
+
+unsafe extern "C" fn dot_prod(x: sys::N_Vector, y: sys::N_Vector) -> f64 {
+    // SAFETY: see above; the vectors are only read.
+    no_unwind(|| unsafe {
+        let (xr, ch) = view(x);
+        let yr = data(y);
+        sum(ch, |i| xr.get(i) * yr.get(i))
+    })
+}
+
+unsafe extern "C" fn max_norm(x: sys::N_Vector) -> f64 {
+    // SAFETY: see above; the vector is only read.
+    no_unwind(|| unsafe {
+        let (xr, ch) = view(x);
+        let p = ch.partials(|_, r| {
+            let mut m = 0.0;
+            for i in r {
+                let a = xr.get(i).abs();
+                if a > m {
+                    m = a;
+                }
+            }
+            m
+        });
+        p.fold(|a, b| if b > a { b } else { a }).unwrap_or(0.0)
+    })
+}
+
+/// The sum of `(x_i w_i)^2` over the entries where `keep(i)`.
+///
+/// # Safety
+/// As for the operations; `keep` must be sound to call for every entry.
+unsafe fn weighted_squares(
+    x: sys::N_Vector,
+    w: sys::N_Vector,
+    keep: impl Fn(usize) -> bool + Sync + Send,
+) -> (f64, usize) {
+    // SAFETY: the caller's promise; the vectors are only read.
+    unsafe {
+        let (xr, ch) = view(x);
+        let wr = data(w);
+        let s = sum(ch, |i| {
+            if keep(i) {
+                let p = xr.get(i) * wr.get(i);
+                p * p
+            } else {
+                0.0
+            }
+        });
+        (s, ch.len())
+    }
+}
+
+unsafe extern "C" fn wrms_norm(x: sys::N_Vector, w: sys::N_Vector) -> f64 {
+    // SAFETY: see above.
+    no_unwind(|| unsafe {
+        let (s, n) = weighted_squares(x, w, |_| true);
+        (s / n as f64).sqrt()
+    })
+}
+
+unsafe extern "C" fn wrms_norm_mask(x: sys::N_Vector, w: sys::N_Vector, id: sys::N_Vector) -> f64 {
+    // SAFETY: see above.
+    no_unwind(|| unsafe {
+        let idr = data(id);
+        let (s, n) = weighted_squares(x, w, |i| idr.get(i) > 0.0);
+        (s / n as f64).sqrt()
+    })
+}
+
+unsafe extern "C" fn wl2_norm(x: sys::N_Vector, w: sys::N_Vector) -> f64 {
+    // SAFETY: see above.
+    no_unwind(|| unsafe { weighted_squares(x, w, |_| true).0.sqrt() })
+}
+
+unsafe extern "C" fn l1_norm(x: sys::N_Vector) -> f64 {
+    // SAFETY: see above; the vector is only read.
+    no_unwind(|| unsafe {
+        let (xr, ch) = view(x);
+        sum(ch, |i| xr.get(i).abs())
+    })
+}
+
+unsafe extern "C" fn min(x: sys::N_Vector) -> f64 {
+    // SAFETY: see above; the vector is only read.
+    no_unwind(|| unsafe {
+        let (xr, ch) = view(x);
+        // The serial vector starts from the first entry and keeps the first of equal
+        // minima: so does chunk 0, and later chunks start above every entry.
+        let p = ch.partials(|c, r| {
+            let mut m = if c == 0 { xr.get(0) } else { f64::INFINITY };
+            for i in r {
+                let v = xr.get(i);
+                if v < m {
+                    m = v;
+                }
+            }
+            m
+        });
+        p.fold(|a, b| if b < a { b } else { a })
+            .unwrap_or(f64::INFINITY)
+    })
+}
+
+unsafe extern "C" fn inv_test(x: sys::N_Vector, z: sys::N_Vector) -> c_int {
+    // SAFETY: see above.
+    no_unwind(|| unsafe {
+        let (xr, ch) = view(x);
+        let zr = data(z);
+        let p = ch.partials(|_, r| {
+            let mut no_zero = true;
+            for i in r {
+                let v = xr.get(i);
+                if v == 0.0 {
+                    no_zero = false;
+                } else {
+                    zr.set(i, 1.0 / v);
+                }
+            }
+            no_zero
+        });
+        boolean(p.fold(|a, b| a && b).unwrap_or(true))
+    })
+}
+
+unsafe extern "C" fn constr_mask(c: sys::N_Vector, x: sys::N_Vector, m: sys::N_Vector) -> c_int {
+    // SAFETY: see above.
+    no_unwind(|| unsafe {
+        let (xr, ch) = view(x);
+        let (cr, mr) = (data(c), data(m));
+        let p = ch.partials(|_, r| {
+            let mut violated = false;
+            for i in r {
+                let (ci, xi) = (cr.get(i), xr.get(i));
+                mr.set(i, 0.0);
+                if ci == 0.0 {
+                    continue;
+                }
+                let a = ci.abs();
+                if (a > 1.5 && xi * ci <= 0.0) || (a > 0.5 && xi * ci < 0.0) {
+                    mr.set(i, 1.0);
+                    violated = true;
+                }
+            }
+            violated
+        });
+        boolean(!p.fold(|a, b| a || b).unwrap_or(false))
+    })
+}
+
+/// `SUNMIN(a, b)`: `a` if `a < b`, else `b`.
+fn sun_min(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+unsafe extern "C" fn min_quotient(num: sys::N_Vector, denom: sys::N_Vector) -> f64 {
+    // SAFETY: see above; the vectors are only read.
+    no_unwind(|| unsafe {
+        let (nr, ch) = view(num);
+        let dr = data(denom);
+        let p = ch.partials(|_, r| {
+            let mut m: Option<f64> = None;
+            for i in r {
+                let d = dr.get(i);
+                if d != 0.0 {
+                    let q = nr.get(i) / d;
+                    m = Some(m.map_or(q, |m| sun_min(m, q)));
+                }
+            }
+            m
+        });
+        let folded = p.fold(|a, b| match (a, b) {
+            (Some(a), Some(b)) => Some(sun_min(a, b)),
+            (a, b) => a.or(b),
+        });
+        folded.flatten().unwrap_or(f64::MAX)
+    })
+}
+
+unsafe extern "C" fn linear_combination(
+    nvec: c_int,
+    c: *mut f64,
+    xs: *mut sys::N_Vector,
+    z: sys::N_Vector,
+) -> sys::SUNErrCode {
+    // SAFETY: see above; `c` and `xs` hold `nvec` entries.
+    no_unwind(|| unsafe {
+        let xs = list(nvec, xs);
+        if xs.is_empty() {
+            return sys::SUN_ERR_ARG_OUTOFRANGE;
+        }
+        let c = std::slice::from_raw_parts(c, xs.len()).to_vec();
+        // SUNDIALS' own sequence without this operation: `z = c_0 x_0`, then
+        // `z = z + c_k x_k` for each next k (reading `z` itself where `x_k` is `z`). Chunk
+        // by chunk, vector by vector, each entry sees the same operations in that order.
+        if xs[1..].contains(&z) {
+            scale_into(c[0], xs[0], z);
+            for (k, &x) in xs.iter().enumerate().skip(1) {
+                linear_sum(c[k], x, 1.0, z, z);
+            }
+            return sys::SUN_SUCCESS;
+        }
+        let (zr, ch) = view(z);
+        let first = (data(xs[0]), xs[0] == z, c[0]);
+        let rest: Vec<(Raw, f64)> = xs[1..]
+            .iter()
+            .zip(&c[1..])
+            .map(|(&x, &c)| (data(x), c))
+            .collect();
+        ch.for_each(|r| {
+            let (x0, in_place, c0) = first;
+            for i in r.clone() {
+                let v = x0.get(i);
+                let s = if in_place || (c0 != 1.0 && c0 != -1.0) {
+                    v * c0
+                } else if c0 == 1.0 {
+                    v
+                } else {
+                    -v
+                };
+                zr.set(i, s);
+            }
+            for &(x, ck) in &rest {
+                for i in r.clone() {
+                    zr.set(i, zr.get(i) + ck * x.get(i));
+                }
+            }
+        });
+        sys::SUN_SUCCESS
+    })
+}
+
+unsafe extern "C" fn scale_add_multi(
+    nvec: c_int,
+    a: *mut f64,
+    x: sys::N_Vector,
+    ys: *mut sys::N_Vector,
+    zs: *mut sys::N_Vector,
+) -> sys::SUNErrCode {
+    // SAFETY: see above; `a`, `ys` and `zs` hold `nvec` entries.
+    no_unwind(|| unsafe {
+        let (ys, zs) = (list(nvec, ys), list(nvec, zs));
+        if ys.is_empty() {
+            return sys::SUN_ERR_ARG_OUTOFRANGE;
+        }
+        let a = std::slice::from_raw_parts(a, ys.len());
+        // SUNDIALS' own sequence: `z_k = a_k x + y_k` for each k in turn (the serial
+        // vector's linear sum with b = 1 computes exactly that in every one of its cases).
+        let (xr, ch) = view(x);
+        let terms: Vec<(f64, Raw, Raw)> = (0..ys.len())
+            .map(|k| (a[k], data(ys[k]), data(zs[k])))
+            .collect();
+        ch.for_each(|r| {
+            for &(ak, y, z) in &terms {
+                for i in r.clone() {
+                    z.set(i, ak * xr.get(i) + y.get(i));
+                }
+            }
+        });
+        sys::SUN_SUCCESS
+    })
+}
+
+unsafe extern "C" fn dot_prod_multi(
+    nvec: c_int,
+    x: sys::N_Vector,
+    ys: *mut sys::N_Vector,
+    dots: *mut f64,
+) -> sys::SUNErrCode {
+    // SAFETY: see above; `ys` and `dots` hold `nvec` entries; the vectors are only read.
+    no_unwind(|| unsafe {
+        let ys = list(nvec, ys);
+        if ys.is_empty() {
+            return sys::SUN_ERR_ARG_OUTOFRANGE;
+        }
+        let (xr, ch) = view(x);
+        let yr: Vec<Raw> = ys.iter().map(|&y| data(y)).collect();
+        // Each dot product is `N_VDotProd`'s: per chunk in entry order, then in chunk order.
+        let p = ch.partials(|_, r| {
+            yr.iter()
+                .map(|y| {
+                    let mut s = 0.0;
+                    for i in r.clone() {
+                        s += xr.get(i) * y.get(i);
+                    }
+                    s
+                })
+                .collect::<Vec<f64>>()
+        });
+        let d = p.fold_each(ys.len(), |a, b| a + b);
+        std::slice::from_raw_parts_mut(dots, ys.len()).copy_from_slice(&d);
+        sys::SUN_SUCCESS
+    })
+}

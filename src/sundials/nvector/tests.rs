@@ -1,0 +1,414 @@
+//! The Rust vector against SUNDIALS' serial vector, op by op through SUNDIALS' generic
+//! `N_V*` entry points, on random data: element-wise results and fused operations with the
+//! serial vector's bits (the serial vector runs SUNDIALS' unfused sequences); reductions
+//! with its bits on one chunk, within round-off on many; all bit-identical on 1, 2 and 3
+//! threads.
+
+use super::new;
+use std::ffi::c_int;
+use std::ptr;
+use sundials_sys as sys;
+
+/// A SUNDIALS context for the test's vectors (its default error handler prints).
+struct Ctx(sys::SUNContext);
+
+impl Ctx {
+    fn new() -> Self {
+        let mut raw: sys::SUNContext = ptr::null_mut();
+        // SAFETY: `raw` is a valid place for the new context.
+        let flag = unsafe { sys::SUNContext_Create(sys::SUN_COMM_NULL, &mut raw) };
+        assert_eq!(flag, 0);
+        Ctx(raw)
+    }
+}
+
+impl Drop for Ctx {
+    fn drop(&mut self) {
+        // SAFETY: the context is live; every vector made in it is dropped first (`Vecs`
+        // borrows it).
+        unsafe { sys::SUNContext_Free(&mut self.0) };
+    }
+}
+
+/// A vector owned by a test, of either kind.
+struct V {
+    raw: sys::N_Vector,
+    len: usize,
+}
+
+impl V {
+    /// Ours, with `chunk` entries per chunk, holding `values`.
+    fn ours(ctx: &Ctx, values: &[f64], chunk: usize) -> Self {
+        // SAFETY: the context is live.
+        let raw = unsafe { new(ctx.0, values.len(), chunk) };
+        assert!(!raw.is_null());
+        let mut v = V {
+            raw,
+            len: values.len(),
+        };
+        v.set(values);
+        v
+    }
+
+    /// SUNDIALS' serial vector holding `values`.
+    fn serial(ctx: &Ctx, values: &[f64]) -> Self {
+        // SAFETY: the context is live.
+        let raw = unsafe { sys::N_VNew_Serial(values.len() as sys::sunindextype, ctx.0) };
+        assert!(!raw.is_null());
+        let mut v = V {
+            raw,
+            len: values.len(),
+        };
+        v.set(values);
+        v
+    }
+
+    fn set(&mut self, values: &[f64]) {
+        // SAFETY: a live vector of `len` contiguous values, borrowed mutably.
+        unsafe {
+            std::slice::from_raw_parts_mut(sys::N_VGetArrayPointer(self.raw), self.len)
+                .copy_from_slice(values)
+        }
+    }
+
+    fn bits(&self) -> Vec<u64> {
+        // SAFETY: as in `set`, read only.
+        let s = unsafe { std::slice::from_raw_parts(sys::N_VGetArrayPointer(self.raw), self.len) };
+        s.iter().map(|x| x.to_bits()).collect()
+    }
+}
+
+impl Drop for V {
+    fn drop(&mut self) {
+        // SAFETY: the vector is live and owned only here.
+        unsafe { sys::N_VDestroy(self.raw) };
+    }
+}
+
+/// `n` pseudo-random numbers in [-1, 1) from `seed` (a 64-bit LCG's top bits), with
+/// exact zeros and ones sprinkled in so that the special cases of the ops are met.
+fn random(n: usize, seed: u64) -> Vec<f64> {
+    let mut s = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    (0..n)
+        .map(|i| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            match i % 97 {
+                13 => 0.0,
+                41 => 1.0,
+                _ => ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0,
+            }
+        })
+        .collect()
+}
+
+const N: usize = 5000;
+
+/// A closure over raw SUNDIALS pointers, moved to a pool thread while its caller waits.
+struct Moved<F>(F);
+
+// SAFETY: the caller blocks in `install` until the closure has run, so the vectors and
+// context it points to are used by one thread at a time.
+unsafe impl<F> Send for Moved<F> {}
+
+impl<F: FnOnce() -> T, T> Moved<F> {
+    fn call(self) -> T {
+        (self.0)()
+    }
+}
+
+/// Runs `f` on a pool of `threads` threads.
+fn on<T: Send>(threads: usize, f: impl FnOnce() -> T) -> T {
+    let f = Moved(f);
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("thread pool")
+        .install(move || f.call())
+}
+
+/// The inputs of one comparison: three random vectors and a positive weight vector.
+fn inputs() -> [Vec<f64>; 4] {
+    let w: Vec<f64> = random(N, 4).iter().map(|v| 0.5 + v.abs()).collect();
+    [random(N, 1), random(N, 2), random(N, 3), w]
+}
+
+/// N_VLinearSum's cases: every pair of special and ordinary coefficients.
+const AB: [(f64, f64); 10] = [
+    (1.0, 1.0),
+    (1.0, -1.0),
+    (-1.0, 1.0),
+    (1.0, 0.3),
+    (0.3, 1.0),
+    (-1.0, 0.3),
+    (0.3, -1.0),
+    (0.3, 0.3),
+    (0.3, -0.3),
+    (0.3, 0.7),
+];
+
+/// The element-wise operations by number: the simple ones, then N_VLinearSum for each of
+/// [`AB`] into z, in place into x and in place into y.
+const ELEMENT_OPS: usize = 12 + 3 * AB.len();
+
+/// Runs element-wise operation `k` on `[x, y, z]`; its name.
+fn element_op(k: usize, v: [sys::N_Vector; 3]) -> &'static str {
+    let [x, y, z] = v;
+    // SAFETY: the vectors are live, of one length and kind.
+    unsafe {
+        match k {
+            0 => sys::N_VConst(0.25, z),
+            1 => sys::N_VProd(x, y, z),
+            2 => sys::N_VDiv(x, y, z),
+            3 => sys::N_VAbs(x, z),
+            4 => sys::N_VInv(x, z),
+            5 => sys::N_VAddConst(x, 0.3, z),
+            6 => sys::N_VCompare(0.5, x, z),
+            7 => sys::N_VScale(0.7, x, z),
+            8 => sys::N_VScale(1.0, x, z),
+            9 => sys::N_VScale(-1.0, x, z),
+            10 => sys::N_VScale(-1.0, x, x),
+            11 => sys::N_VProd(x, y, x),
+            _ => {
+                let (a, b) = AB[(k - 12) / 3];
+                let out = [z, x, y][(k - 12) % 3];
+                sys::N_VLinearSum(a, x, b, y, out);
+                return "linearsum";
+            }
+        }
+    }
+    [
+        "const",
+        "prod",
+        "div",
+        "abs",
+        "inv",
+        "addconst",
+        "compare",
+        "scale",
+        "scale 1",
+        "scale -1",
+        "scale in place",
+        "prod in place",
+    ][k]
+}
+
+#[test]
+fn element_wise_ops_give_the_serial_vectors_bits_on_any_thread_count() {
+    let ctx = Ctx::new();
+    let [x, y, z, _] = inputs();
+    for k in 0..ELEMENT_OPS {
+        let serial = [
+            V::serial(&ctx, &x),
+            V::serial(&ctx, &y),
+            V::serial(&ctx, &z),
+        ];
+        element_op(k, [serial[0].raw, serial[1].raw, serial[2].raw]);
+        let want: Vec<Vec<u64>> = serial.iter().map(V::bits).collect();
+        for threads in [1, 2, 3] {
+            let ours = [
+                V::ours(&ctx, &x, 256),
+                V::ours(&ctx, &y, 256),
+                V::ours(&ctx, &z, 256),
+            ];
+            let name = on(threads, || {
+                element_op(k, [ours[0].raw, ours[1].raw, ours[2].raw])
+            });
+            let got: Vec<Vec<u64>> = ours.iter().map(V::bits).collect();
+            assert!(got == want, "{name} (op {k}) on {threads} threads");
+        }
+    }
+}
+
+/// Every reduction of the vectors `[x, y, w]` (and the boolean ones' output vector).
+fn reductions(v: &[sys::N_Vector; 4]) -> Vec<f64> {
+    let [x, y, w, out] = *v;
+    // SAFETY: the vectors are live, of one length and kind.
+    unsafe {
+        vec![
+            sys::N_VDotProd(x, y),
+            sys::N_VMaxNorm(x),
+            sys::N_VWrmsNorm(x, w),
+            sys::N_VWrmsNormMask(x, w, y),
+            sys::N_VMin(x),
+            sys::N_VWL2Norm(x, w),
+            sys::N_VL1Norm(x),
+            sys::N_VMinQuotient(x, y),
+            f64::from(sys::N_VInvTest(x, out)),
+            f64::from(sys::N_VInvTest(w, out)),
+            f64::from(sys::N_VConstrMask(y, x, out)),
+        ]
+    }
+}
+
+/// The reductions of `inputs()` on our vectors of `chunk` entries per chunk, on `threads`.
+fn ours_reduced(ctx: &Ctx, chunk: usize, threads: usize) -> (Vec<f64>, Vec<u64>) {
+    let [x, y, _, w] = inputs();
+    let cmask: Vec<f64> = y.iter().map(|v| (v * 2.5).round()).collect();
+    let v = [
+        V::ours(ctx, &x, chunk),
+        V::ours(ctx, &cmask, chunk),
+        V::ours(ctx, &w, chunk),
+    ];
+    let out = V::ours(ctx, &vec![0.0; N], chunk);
+    let r = on(threads, || {
+        reductions(&[v[0].raw, v[1].raw, v[2].raw, out.raw])
+    });
+    (r, out.bits())
+}
+
+#[test]
+fn reductions_match_the_serial_vector_and_are_bit_identical_on_any_thread_count() {
+    let ctx = Ctx::new();
+    let [x, y, _, w] = inputs();
+    // A constraint vector: entries in {-2, -1, 0, 1, 2}, so the mask has work to do.
+    let cmask: Vec<f64> = y.iter().map(|v| (v * 2.5).round()).collect();
+    let serial = [
+        V::serial(&ctx, &x),
+        V::serial(&ctx, &cmask),
+        V::serial(&ctx, &w),
+    ];
+    let out = V::serial(&ctx, &vec![0.0; N]);
+    let want = reductions(&[serial[0].raw, serial[1].raw, serial[2].raw, out.raw]);
+    assert_eq!(want[8], 0.0, "x has zeros: the inverse test fails");
+    assert_eq!(want[9], 1.0, "w has none");
+    assert_eq!(want[10], 0.0, "some constraints are violated");
+    // One chunk: the serial vector's bits, on any thread count.
+    for threads in [1, 2, 3] {
+        let (got, mask) = ours_reduced(&ctx, N, threads);
+        let same = got
+            .iter()
+            .zip(&want)
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+        assert!(same, "one chunk, {threads} threads: {got:?} vs {want:?}");
+        assert_eq!(mask, out.bits());
+    }
+    // Many chunks (20, in parallel): equal within round-off, and the same bits on 1, 2, 3.
+    let (one, mask) = ours_reduced(&ctx, 250, 1);
+    for (k, (a, b)) in one.iter().zip(&want).enumerate() {
+        assert!(
+            (a - b).abs() <= 1e-12 * b.abs().max(1.0),
+            "reduction {k}: {a} vs {b}"
+        );
+    }
+    assert_eq!(mask, out.bits());
+    for threads in [2, 3] {
+        let (got, _) = ours_reduced(&ctx, 250, threads);
+        let same = got
+            .iter()
+            .zip(&one)
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+        assert!(same, "{threads} threads: {got:?} vs {one:?}");
+    }
+}
+
+#[test]
+fn the_minimum_keeps_the_serial_semantics_across_chunks() {
+    let ctx = Ctx::new();
+    // The minimum in a later chunk, and a NaN that is not the first entry (skipped, as
+    // the serial vector's `<` skips it); then a NaN first entry (kept, as there).
+    let mut x = random(1000, 9);
+    x[700] = -3.0;
+    x[300] = f64::NAN;
+    let min = |v: &V| -> f64 {
+        // SAFETY: a live vector.
+        unsafe { sys::N_VMin(v.raw) }
+    };
+    assert_eq!(min(&V::serial(&ctx, &x)), -3.0);
+    assert_eq!(min(&V::ours(&ctx, &x, 100)), -3.0);
+    x[0] = f64::NAN;
+    assert!(min(&V::serial(&ctx, &x)).is_nan());
+    assert!(min(&V::ours(&ctx, &x, 100)).is_nan());
+}
+
+/// The fused operations on our vectors or the serial ones (which run SUNDIALS' unfused
+/// sequences), into fresh outputs; the outputs' bits and the dot products.
+fn fused(make: &dyn Fn(&[f64]) -> V) -> (Vec<Vec<u64>>, Vec<f64>) {
+    let xs: Vec<V> = (0..5).map(|k| make(&random(N, 10 + k))).collect();
+    let zs: Vec<V> = (0..3).map(|k| make(&random(N, 20 + k))).collect();
+    let mut raw: Vec<sys::N_Vector> = xs.iter().map(|v| v.raw).collect();
+    let mut c = [0.7, 1.0, -1.0, 0.3, -2.5];
+    let mut dots = [0.0; 4];
+    let (mut y3, mut z3): (Vec<_>, Vec<_>) =
+        (raw[1..4].to_vec(), zs.iter().map(|v| v.raw).collect());
+    // SAFETY: live vectors of one length and kind; the arrays hold `nvec` entries.
+    unsafe {
+        let n = |k: usize| k as c_int;
+        sys::N_VLinearCombination(n(5), c.as_mut_ptr(), raw.as_mut_ptr(), zs[0].raw);
+        // In place: z = x_0 is also the output, with c_0 = 1 and c_0 != 1.
+        sys::N_VLinearCombination(n(3), c[1..].as_mut_ptr(), raw.as_mut_ptr(), xs[0].raw);
+        sys::N_VLinearCombination(n(3), c.as_mut_ptr(), raw[1..].as_mut_ptr(), xs[1].raw);
+        // The output is also a later term: SUNDIALS' sequence reads it as updated.
+        let mut with_z = vec![raw[2], raw[3], raw[4]];
+        sys::N_VLinearCombination(n(3), c.as_mut_ptr(), with_z.as_mut_ptr(), xs[3].raw);
+        sys::N_VScaleAddMulti(
+            n(3),
+            c.as_mut_ptr(),
+            raw[4],
+            y3.as_mut_ptr(),
+            z3.as_mut_ptr(),
+        );
+        sys::N_VScaleAddMulti(
+            n(3),
+            c[2..].as_mut_ptr(),
+            raw[0],
+            y3.as_mut_ptr(),
+            y3.as_mut_ptr(),
+        );
+        sys::N_VDotProdMulti(n(4), raw[0], raw[1..].as_mut_ptr(), dots.as_mut_ptr());
+    }
+    let bits = xs.iter().chain(&zs).map(V::bits).collect();
+    (bits, dots.to_vec())
+}
+
+#[test]
+fn fused_ops_give_the_bits_of_sundials_unfused_sequences() {
+    let ctx = Ctx::new();
+    let (want, want_dots) = fused(&|v| V::serial(&ctx, v));
+    for threads in [1, 2, 3] {
+        let (got, dots) = on(threads, || fused(&|v| V::ours(&ctx, v, N)));
+        assert!(got == want, "{threads} threads");
+        assert_eq!(dots, want_dots);
+        let (got, dots) = on(threads, || fused(&|v| V::ours(&ctx, v, 300)));
+        assert!(got == want, "{threads} threads, many chunks");
+        for (a, b) in dots.iter().zip(&want_dots) {
+            assert!((a - b).abs() <= 1e-12 * b.abs().max(1.0), "{a} vs {b}");
+        }
+    }
+}
+
+#[test]
+fn clones_keep_length_and_chunks_and_array_pointers_can_be_replaced() {
+    let ctx = Ctx::new();
+    let x = random(1000, 5);
+    let v = V::ours(&ctx, &x, 100);
+    // SAFETY: live vectors; the replaced array outlives the vector's use of it, and is
+    // unset before the vector is destroyed.
+    unsafe {
+        let c = V {
+            raw: sys::N_VClone(v.raw),
+            len: 1000,
+        };
+        assert_eq!(sys::N_VGetLength(c.raw), 1000);
+        assert_eq!(
+            sys::N_VGetVectorID(c.raw),
+            sys::N_Vector_ID_SUNDIALS_NVEC_CUSTOM
+        );
+        sys::N_VScale(2.0, v.raw, c.raw);
+        assert_eq!(sys::N_VL1Norm(c.raw), 2.0 * sys::N_VL1Norm(v.raw));
+        let (mut lrw, mut liw) = (0, 0);
+        sys::N_VSpace(c.raw, &mut lrw, &mut liw);
+        assert_eq!(lrw, 1000);
+        let e = sys::N_VCloneEmpty(v.raw);
+        assert!(sys::N_VGetArrayPointer(e).is_null());
+        let mut other = vec![1.0; 1000];
+        sys::N_VSetArrayPointer(other.as_mut_ptr(), e);
+        sys::N_VConst(3.0, e);
+        sys::N_VSetArrayPointer(ptr::null_mut(), e);
+        sys::N_VDestroy(e);
+        assert!(other.iter().all(|&v| v == 3.0));
+    }
+}
