@@ -1,5 +1,6 @@
 //! Solver comparison: CPU seconds, steps and final-state error against a tight reference,
-//! for CVODE with each linear solver and RK4 at its largest stable step.
+//! for CVODE with each linear solver and RK4 at its largest stable step, and the cost of a
+//! CVODE step in RHS evaluations (`rhs_equivalents_per_step` of `summary.json`).
 //!
 //! `cargo bench --bench solvers -- SCENE [--set KEY=VALUE]... [--rtols 1e-4,1e-6]
 //! [--linear faer,gmres,dense] [--no-rk4] [--out DIR]`. Prints a markdown table and, with
@@ -76,12 +77,12 @@ fn main() {
         });
     }
     let mut md = format!(
-        "# Solvers on `{name}`\n\nWritten by `{command}`, one run of each setting on this machine. Error: max over particles at t_end = {t_end} against CVODE (faer) at rtol {REFERENCE_RTOL:e} ({:.1} CPU s); `atol = 1e-3 rtol`. The split is RHS / Jacobian / factorisation / solve wall seconds. One-minute load average at the start: {} (2 cores).\n\n",
+        "# Solvers on `{name}`\n\nWritten by `{command}`, one run of each setting on this machine. Error: max over particles at t_end = {t_end} against CVODE (faer) at rtol {REFERENCE_RTOL:e} ({:.1} CPU s); `atol = 1e-3 rtol`. The split is RHS / Jacobian / factorisation / solve wall seconds; RHS-equivalents per step is the wall time per step over the mean time of one RHS. One-minute load average at the start: {} (2 cores).\n\n",
         reference.cpu_s,
         load.map_or("unknown".into(), |l| format!("{l:.1}"))
     );
-    writeln!(md, "| {name} ({} particles, t = {t_end}) | CPU s | steps | RHS evals | factorisations | max err x | max err T | RHS / Jac / factor / solve s |", model.particles()).unwrap();
-    writeln!(md, "|---|---|---|---|---|---|---|---|").unwrap();
+    writeln!(md, "| {name} ({} particles, t = {t_end}) | CPU s | steps | RHS evals | factorisations | max err x | max err T | RHS / Jac / factor / solve s | RHS-equivalents / step |", model.particles()).unwrap();
+    writeln!(md, "|---|---|---|---|---|---|---|---|---|").unwrap();
     for s in settings {
         match solve(&sc, &s) {
             Ok(r) => {
@@ -97,9 +98,13 @@ fn main() {
                         t.solve_s + t.jtimes_s
                     ),
                 };
+                let per_step = r
+                    .report
+                    .rhs_equivalents_per_step()
+                    .map_or("-".into(), |v| format!("{v:.1}"));
                 writeln!(
                     md,
-                    "| {} | {:.2} | {} | {} | {} | {:.1e} | {:.1e} | {} |",
+                    "| {} | {:.2} | {} | {} | {} | {:.1e} | {:.1e} | {} | {} |",
                     s.label(),
                     r.cpu_s,
                     r.counters.steps,
@@ -107,11 +112,12 @@ fn main() {
                     t.map_or("-".into(), |t| t.factorisations.to_string()),
                     e[0],
                     e[2],
-                    split
+                    split,
+                    per_step
                 )
                 .unwrap();
             }
-            Err(e) => writeln!(md, "| {} | failed: {e} | | | | | | |", s.label()).unwrap(),
+            Err(e) => writeln!(md, "| {} | failed: {e} | | | | | | | |", s.label()).unwrap(),
         }
     }
     print!("{md}");

@@ -163,6 +163,10 @@ fn run_writes_scene_trace_snapshots_and_summary() {
     let Some(SolverReport::Rk4 { steps, .. }) = summary.solver else {
         panic!("an RK4 run reports RK4: {:?}", summary.solver)
     };
+    // RK4's step is four RHS evaluations by construction: no cost per step is reported.
+    let raw: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(raw["solver"].get("rhs_equivalents_per_step").is_none());
     assert_eq!(steps as f64, rows[5][12]);
     let inv = summary.invariants.expect("invariants");
     assert_eq!(inv.energy_initial, rows[0][2]);
@@ -192,6 +196,55 @@ fn run_writes_scene_trace_snapshots_and_summary() {
         assert_eq!(a[..14], b[..14]);
         assert_eq!(a[15..18], b[15..18]);
     }
+}
+
+/// A CVODE run reports the wall time of a step in RHS evaluations: a finite number at
+/// least its RHS evaluations per step (their time is part of the step's), from the
+/// integrator's wall time and the RHS time it reports beside it.
+#[test]
+fn a_cvode_summary_reports_the_cost_of_a_step_in_rhs_evaluations() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let scene_path = dir.path().join("outputs.json");
+    std::fs::write(&scene_path, SCENE).unwrap();
+    let out = dir.path().join("run");
+    let o = demix(&[
+        "run",
+        scene_path.to_str().unwrap(),
+        "--set",
+        "solver.method=cvode",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    let raw: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let solver = &raw["solver"];
+    assert_eq!(solver["method"], "cvode");
+    let per_step = solver["rhs_equivalents_per_step"]
+        .as_f64()
+        .expect("rhs_equivalents_per_step is a number");
+    let stats = &solver["statistics"];
+    let num = |v: &serde_json::Value| v.as_f64().unwrap();
+    let steps = num(&stats["steps"]);
+    let calls = num(&stats["rhs_evals"]) + num(&stats["lin_rhs_evals"]);
+    assert!(steps > 0.0);
+    assert!(
+        per_step.is_finite() && per_step >= calls / steps,
+        "{per_step} vs {calls} / {steps}"
+    );
+    let wall = num(&solver["integrator_wall_s"]);
+    let rhs_s = num(&solver["timing"]["rhs_s"]);
+    let want = (wall / steps) / (rhs_s / calls);
+    assert!(
+        (per_step - want).abs() <= 1e-12 * want,
+        "{per_step} vs {want}"
+    );
+    let summary: Summary = serde_json::from_str(&text).unwrap();
+    assert_eq!(
+        summary.solver.and_then(|s| s.rhs_equivalents_per_step()),
+        Some(per_step)
+    );
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! The integrator of a run: RK4, CVODE or IDA behind one interface.
 
-use crate::app::summary::{Reach, SolverReport};
+use crate::app::summary::{rhs_equivalents_per_step, Reach, SolverReport};
 use crate::error::{Error, Integrator, Refusal, SolverError};
 use crate::integrate::implicit::{Algebra, DaeModel, ModelProblem};
 use crate::integrate::rk4::Rk4;
@@ -214,19 +214,32 @@ impl Stepper {
                 steps: rk.stats.steps,
                 rhs_evals: rk.stats.rhs_evals,
             },
-            Stepper::Ida(ida) => SolverReport::Ida {
-                linear: LinearSpec::Faer,
-                rtol: sv.rtol,
-                atol: sv.absolute_tolerance(),
-                max_order: sv.max_order,
-                statistics: ida.stats(),
-                timing: ida.problem().timing(),
-                jacobian_nnz: ida.problem().pattern().nnz(),
-            },
+            Stepper::Ida(ida) => {
+                let (s, timing) = (ida.stats(), ida.problem().timing());
+                let wall = ida.wall_seconds();
+                SolverReport::Ida {
+                    linear: LinearSpec::Faer,
+                    rtol: sv.rtol,
+                    atol: sv.absolute_tolerance(),
+                    max_order: sv.max_order,
+                    statistics: s,
+                    timing,
+                    jacobian_nnz: ida.problem().pattern().nnz(),
+                    integrator_wall_s: Some(wall),
+                    rhs_equivalents_per_step: rhs_equivalents_per_step(
+                        wall,
+                        s.steps,
+                        timing.rhs_s,
+                        s.rhs_evals,
+                    ),
+                }
+            }
             Stepper::Cvode(cv) => {
                 let p = cv.problem();
                 let s = cv.stats();
                 let gmres = matches!(sv.linear, LinearSpec::Gmres | LinearSpec::GmresFft);
+                let wall = cv.wall_seconds();
+                let rhs_calls = s.rhs_evals + s.lin_rhs_evals;
                 SolverReport::Cvode {
                     linear: sv.linear,
                     rtol: sv.rtol,
@@ -239,6 +252,13 @@ impl Stepper {
                     timing: p.timing,
                     jacobian_nnz: p.pattern().map(|q| q.nnz()),
                     jacobian_reach: Reach::of(p.model().terms().surface_tension),
+                    integrator_wall_s: Some(wall),
+                    rhs_equivalents_per_step: rhs_equivalents_per_step(
+                        wall,
+                        s.steps,
+                        p.timing.rhs_s,
+                        rhs_calls,
+                    ),
                 }
             }
         }

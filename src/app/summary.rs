@@ -262,6 +262,12 @@ pub enum SolverReport {
         jacobian_nnz: Option<usize>,
         /// The Jacobian's reach.
         jacobian_reach: Reach,
+        /// Wall seconds inside CVODE's calls (stepping and its callbacks; not the outputs).
+        #[serde(default)]
+        integrator_wall_s: Option<f64>,
+        /// The cost of a step in RHS evaluations ([`rhs_equivalents_per_step`]).
+        #[serde(default)]
+        rhs_equivalents_per_step: Option<f64>,
     },
     /// IDA (fixed-temperature baths).
     Ida {
@@ -279,10 +285,52 @@ pub enum SolverReport {
         timing: Timing,
         /// Non-zeros of the Jacobian's pattern.
         jacobian_nnz: usize,
+        /// Wall seconds inside IDA's calls (stepping and its callbacks; not the outputs).
+        #[serde(default)]
+        integrator_wall_s: Option<f64>,
+        /// The cost of a step in residual (RHS) evaluations ([`rhs_equivalents_per_step`]).
+        #[serde(default)]
+        rhs_equivalents_per_step: Option<f64>,
     },
 }
 
+/// The wall time of an implicit integration per step, in units of one RHS evaluation of
+/// the same run: `(wall_s / steps) / (rhs_s / rhs_calls)`, with `wall_s` the wall time
+/// inside the integrator's calls, `rhs_s` the wall time of all its RHS evaluations and
+/// `rhs_calls` their number (CVODE's RHS evaluations plus those of its difference-quotient
+/// `J v`; IDA's residual evaluations), so the RHS time is the mean over the whole run at
+/// this size. At least the RHS evaluations per step; what lies above is the linear algebra
+/// and the integrator's own vector work. `None` without steps or RHS time.
+pub fn rhs_equivalents_per_step(
+    wall_s: f64,
+    steps: u64,
+    rhs_s: f64,
+    rhs_calls: u64,
+) -> Option<f64> {
+    if steps == 0 || rhs_calls == 0 || rhs_s <= 0.0 {
+        return None;
+    }
+    let v = (wall_s / steps as f64) / (rhs_s / rhs_calls as f64);
+    v.is_finite().then_some(v)
+}
+
 impl SolverReport {
+    /// The cost of a step in RHS evaluations (none for RK4, whose step is four by
+    /// construction, nor for a summary written before it was reported).
+    pub fn rhs_equivalents_per_step(&self) -> Option<f64> {
+        match self {
+            SolverReport::Rk4 { .. } => None,
+            SolverReport::Cvode {
+                rhs_equivalents_per_step,
+                ..
+            }
+            | SolverReport::Ida {
+                rhs_equivalents_per_step,
+                ..
+            } => *rhs_equivalents_per_step,
+        }
+    }
+
     /// The time split of an implicit solver (none for RK4).
     pub fn timing(&self) -> Option<&Timing> {
         match self {
