@@ -87,6 +87,41 @@ fn fft_preconditioner_inverts_the_newton_matrix_of_a_uniform_state() {
     }
 }
 
+/// The single-precision solve is the double-precision one to single-precision rounding,
+/// and exact on the lattice means (the conserved mass and energy): its x and U means are
+/// the double solve's to double rounding.
+#[test]
+fn single_precision_fft_solves_agree_and_keep_the_means_exact() {
+    use demix::newton::circulant::Precision;
+    let sc = scene(&["surface_tension=1", "initial.noise=0.2"]);
+    let model = sc.model();
+    let y = sc.initial_state();
+    let gamma = 1e3;
+    let mut double = FftPreconditioner::with_precision(&model, Precision::Double);
+    let mut single = FftPreconditioner::with_precision(&model, Precision::Single);
+    double.set_up(&model, &y, gamma).unwrap();
+    single.set_up(&model, &y, gamma).unwrap();
+    // A residual with a large mean in both fields, where single rounding would show.
+    let r: Vec<f64> = random(y.len(), 5)
+        .iter()
+        .enumerate()
+        .map(|(k, v)| v + if k % 2 == 0 { 3.0 } else { -7.0 })
+        .collect();
+    let (mut zd, mut zs) = (vec![0.0; r.len()], vec![0.0; r.len()]);
+    double.solve(&r, &mut zd);
+    single.solve(&r, &mut zs);
+    let e = rel_err(&zs, &zd);
+    assert!(e < 1e-5 && e > 0.0, "single vs double: {e}");
+    for field in 0..2 {
+        let mean = |z: &[f64]| z.iter().skip(field).step_by(2).sum::<f64>() / (z.len() / 2) as f64;
+        let (md, ms) = (mean(&zd), mean(&zs));
+        assert!(
+            (md - ms).abs() <= 1e-13 * md.abs(),
+            "field {field}: mean {ms} vs {md}"
+        );
+    }
+}
+
 /// On a phase-separated state the averaged operator is only an approximation (the
 /// coefficients differ between the phases and across interfaces): it must still remove
 /// most of the stiff part, i.e. `P^-1 M` is two orders of magnitude closer to the identity

@@ -2,7 +2,7 @@
 //! Newton-system linear algebra (faer sparse LU, or a faer-factored preconditioner for
 //! GMRES), with the time each part takes.
 
-use crate::newton::circulant::FftPreconditioner;
+use crate::newton::circulant::{FftPreconditioner, Precision};
 use crate::newton::jacobian::JacScratch;
 use crate::newton::linsolve::{LuFailure, SparseLu};
 use crate::newton::pattern::Pattern;
@@ -89,7 +89,11 @@ impl ModelProblem {
     pub fn new(model: Model, algebra: Algebra) -> Result<Self, String> {
         let (mut assembled, mut lu, mut prec, mut fft) = (None, None, None, None);
         match algebra {
-            Algebra::GmresFft => fft = Some(FftPreconditioner::new(&model)),
+            // Single-precision solves: faster, with the same GMRES iterations, mass and
+            // energy on a 512x512 quench (the conserved mode is kept exact).
+            Algebra::GmresFft => {
+                fft = Some(FftPreconditioner::with_precision(&model, Precision::Single))
+            }
             _ => {
                 let p = Pattern::new(&model);
                 if algebra == Algebra::GmresLu {

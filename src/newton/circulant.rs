@@ -13,6 +13,14 @@
 //! real field is Hermitian, so the two are separated at `k` and `-k` and recombined after
 //! the solve (the result is again Hermitian, so its inverse transform is `w_x + i w_U`).
 //! Bath heat unknowns are passed through unchanged (the identity block).
+//!
+//! The symbol and its inverse are always formed in double precision; the solves may run
+//! in single precision ([`Precision::Single`]: half the memory traffic and twice the SIMD
+//! width of the transforms). A single-precision solve then has its lattice means (the
+//! `k = 0` mode, which carries the conserved mass and energy) replaced by the exact ones,
+//! computed in double precision from the means of `r`: the preconditioner stays exact on
+//! the conserved mode, as in double precision, and only the other modes carry the
+//! single-precision rounding.
 
 use crate::error::Unphysical;
 use crate::newton::jacobian::JacScratch;
@@ -21,8 +29,8 @@ use crate::physics::lattice::Offset;
 use crate::physics::model::Model;
 use nalgebra::Matrix2;
 use rayon::prelude::*;
-use rustfft::num_complex::Complex64 as C;
-use rustfft::{Fft, FftPlanner};
+use rustfft::num_complex::{Complex, Complex32, Complex64 as C};
+use rustfft::{Fft, FftNum, FftPlanner};
 use std::sync::Arc;
 
 /// Parallel work items of one transform pass (a fixed split: FFT lines are independent,
@@ -32,34 +40,55 @@ const TASKS: usize = 16;
 /// Entries per parallel chunk of the element-wise passes.
 const ELEMS: usize = 4096;
 
-/// `P^-1` for `P = I - gamma J_avg` on an `n^D` periodic lattice.
-pub struct Circulant {
+/// The precision of the preconditioner's solves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Precision {
+    /// Transforms and the per-wavevector solve in `f64`.
+    Double,
+    /// Transforms and the per-wavevector solve in `f32`, the conserved mode exact.
+    Single,
+}
+
+/// A real type the transforms run in.
+pub trait Real: FftNum {
+    /// `v` rounded to this type.
+    fn of(v: f64) -> Self;
+    /// This value in `f64`.
+    fn wide(self) -> f64;
+}
+
+impl Real for f64 {
+    fn of(v: f64) -> Self {
+        v
+    }
+    fn wide(self) -> f64 {
+        self
+    }
+}
+
+impl Real for f32 {
+    fn of(v: f64) -> Self {
+        v as f32
+    }
+    fn wide(self) -> f64 {
+        f64::from(self)
+    }
+}
+
+/// The FFTs of an `n^dim` lattice in one precision: plans, rustfft's scratch per task, and
+/// the buffer a strided axis is gathered into.
+struct Transforms<T: Real> {
     n: usize,
     dim: usize,
     len: usize,
-    fwd: Arc<dyn Fft<f64>>,
-    inv: Arc<dyn Fft<f64>>,
-    /// Per task: rustfft's scratch.
-    fft_scratch: Vec<Vec<C>>,
-    /// The field with a strided axis gathered into contiguous lines.
-    lines: Vec<C>,
-    /// The packed field and its transform.
-    z: Vec<C>,
-    w: Vec<C>,
-    /// `S(k)` per wavevector: rows `(x, U)` of the equations, columns `(x, U)` of the
-    /// unknowns (stored column-major, `[xx, Ux, xU, UU]` like the blocks).
-    symbol: Vec<Matrix2<C>>,
-    /// `(I - gamma S(k))^-1` per wavevector.
-    inverse: Vec<Matrix2<C>>,
-    gamma: f64,
-    /// Wavevectors where `I - gamma S(k)` was too close to singular and the identity was
-    /// used instead (reported; a growing mode with `gamma lambda` near 1).
-    pub singular_modes: usize,
+    fwd: Arc<dyn Fft<T>>,
+    inv: Arc<dyn Fft<T>>,
+    scratch: Vec<Vec<Complex<T>>>,
+    lines: Vec<Complex<T>>,
 }
 
-impl Circulant {
-    /// Plans the FFTs of an `n^dim` lattice (`dim` 2 or 3). Allocates all memory once.
-    pub fn new(n: usize, dim: usize) -> Self {
+impl<T: Real> Transforms<T> {
+    fn new(n: usize, dim: usize) -> Self {
         let mut planner = FftPlanner::new();
         let fwd = planner.plan_fft_forward(n);
         let inv = planner.plan_fft_inverse(n);
@@ -67,144 +96,36 @@ impl Circulant {
         let scratch = fwd
             .get_inplace_scratch_len()
             .max(inv.get_inplace_scratch_len());
-        Circulant {
+        let zero = Complex::new(T::of(0.0), T::of(0.0));
+        Transforms {
             n,
             dim,
             len,
             fwd,
             inv,
-            fft_scratch: vec![vec![C::default(); scratch]; TASKS],
-            lines: vec![C::default(); len],
-            z: vec![C::default(); len],
-            w: vec![C::default(); len],
-            symbol: vec![Matrix2::zeros(); len],
-            inverse: vec![Matrix2::zeros(); len],
-            gamma: f64::NAN,
-            singular_modes: 0,
+            scratch: vec![vec![zero; scratch]; TASKS],
+            lines: vec![zero; len],
         }
-    }
-
-    /// Sets the symbol from averaged blocks `blocks[s]` at lattice offsets `offsets[s]`
-    /// (reduced modulo `n`): `S(k) = sum_s B_s e^{+i k.o_s}`, itself an unnormalised
-    /// inverse FFT of the blocks placed on the lattice.
-    pub fn set_blocks(&mut self, offsets: &[Offset], blocks: &[[f64; 4]]) {
-        let n = self.n as i64;
-        for q in 0..4 {
-            self.z.iter_mut().for_each(|c| *c = C::default());
-            for (o, b) in offsets.iter().zip(blocks) {
-                let w = |k: i64| k.rem_euclid(n) as usize;
-                let idx = w(o[0]) + self.n * (w(o[1]) + self.n * w(o[2]));
-                self.z[idx].re += b[q];
-            }
-            let mut z = std::mem::take(&mut self.z);
-            self.transform(&mut z, false);
-            for (s, v) in self.symbol.iter_mut().zip(&z) {
-                s[q] = *v;
-            }
-            self.z = z;
-        }
-        self.gamma = f64::NAN;
-    }
-
-    /// Forms `(I - gamma S(k))^-1` for every wavevector (`O(N)`, no FFT).
-    pub fn set_gamma(&mut self, gamma: f64) {
-        self.gamma = gamma;
-        let mut singular = 0;
-        let one = C::new(1.0, 0.0);
-        for (s, inv) in self.symbol.iter().zip(self.inverse.iter_mut()) {
-            let m = Matrix2::new(
-                one - s.m11 * gamma,
-                -s.m12 * gamma,
-                -s.m21 * gamma,
-                one - s.m22 * gamma,
-            );
-            let det = m.determinant();
-            let scale = m.iter().fold(0.0f64, |a, z| a.max(z.norm()));
-            if det.norm() > 1e-12 * scale * scale {
-                // The adjugate over the determinant.
-                let r = det.inv();
-                *inv = Matrix2::new(m.m22 * r, -m.m12 * r, -m.m21 * r, m.m11 * r);
-            } else {
-                singular += 1;
-                *inv = Matrix2::identity();
-            }
-        }
-        self.singular_modes = singular;
-    }
-
-    /// The `gamma` of the current inverse (NaN before the first [`Circulant::set_gamma`]).
-    pub fn gamma(&self) -> f64 {
-        self.gamma
-    }
-
-    /// `out = P^-1 r` for the first `2 N` unknowns; the rest (bath heats) are copied.
-    pub fn solve(&mut self, r: &[f64], out: &mut [f64]) {
-        let len = self.len;
-        self.z
-            .par_chunks_mut(ELEMS)
-            .zip(r[..2 * len].par_chunks(2 * ELEMS))
-            .for_each(|(z, r)| {
-                for (z, r) in z.iter_mut().zip(r.chunks_exact(2)) {
-                    *z = C::new(r[0], r[1]);
-                }
-            });
-        let mut z = std::mem::take(&mut self.z);
-        self.transform(&mut z, true);
-        let n = self.n;
-        let three = self.dim == 3;
-        let inverse = &self.inverse;
-        let zr = &z;
-        self.w.par_chunks_mut(ELEMS).enumerate().for_each(|(c, w)| {
-            for (q, wk) in w.iter_mut().enumerate() {
-                let k = c * ELEMS + q;
-                let (kx, ky, kz) = (k % n, (k / n) % n, k / (n * n));
-                let mz = if three { (n - kz) % n } else { 0 };
-                let mk = (n - kx) % n + n * ((n - ky) % n + n * mz);
-                let (zk, zm) = (zr[k], zr[mk].conj());
-                // The transforms of the real fields x and U, separated.
-                let xh = (zk + zm) * 0.5;
-                let uh = (zk - zm) * C::new(0.0, -0.5);
-                let m = &inverse[k];
-                let wx = m.m11 * xh + m.m12 * uh;
-                let wu = m.m21 * xh + m.m22 * uh;
-                *wk = wx + C::new(0.0, 1.0) * wu;
-            }
-        });
-        self.z = z;
-        let mut w = std::mem::take(&mut self.w);
-        self.transform(&mut w, false);
-        let scale = 1.0 / len as f64;
-        out[..2 * len]
-            .par_chunks_mut(2 * ELEMS)
-            .zip(w.par_chunks(ELEMS))
-            .for_each(|(o, w)| {
-                for (o, v) in o.chunks_exact_mut(2).zip(w) {
-                    o[0] = v.re * scale;
-                    o[1] = v.im * scale;
-                }
-            });
-        self.w = w;
-        out[2 * len..].copy_from_slice(&r[2 * len..]);
     }
 
     /// In-place multidimensional FFT (unnormalised), forward (`e^{-i}`) or inverse: along
     /// each axis, the lines are made contiguous (a parallel gather), transformed in
     /// parallel, and gathered back.
-    fn transform(&mut self, data: &mut [C], forward: bool) {
+    fn transform(&mut self, data: &mut [Complex<T>], forward: bool) {
         let fft = if forward { &self.fwd } else { &self.inv };
         let n = self.n;
         let per_task = (self.len / n).div_ceil(TASKS) * n;
-        let lines_fft = |buf: &mut [C], scratch: &mut [Vec<C>]| {
+        let lines_fft = |buf: &mut [Complex<T>], scratch: &mut [Vec<Complex<T>>]| {
             buf.par_chunks_mut(per_task)
                 .zip(scratch.par_iter_mut())
                 .for_each(|(b, s)| fft.process_with_scratch(b, s));
         };
         // Axis 0 is contiguous: every run of n is one line.
-        lines_fft(data, &mut self.fft_scratch);
+        lines_fft(data, &mut self.scratch);
         for axis in 1..self.dim {
             let st = n.pow(axis as u32);
             // Element idx = outer (n st) + m st + inner lies on line outer st + inner at m.
-            let src: &[C] = data;
+            let src: &[Complex<T>] = data;
             self.lines
                 .par_chunks_mut(n)
                 .enumerate()
@@ -214,7 +135,7 @@ impl Circulant {
                         *o = src[base + m * st];
                     }
                 });
-            lines_fft(&mut self.lines, &mut self.fft_scratch);
+            lines_fft(&mut self.lines, &mut self.scratch);
             let lines = &self.lines;
             // Row r = outer n + m of `data` holds entry m of the st lines outer st + inner.
             data.par_chunks_mut(st).enumerate().for_each(|(r, row)| {
@@ -225,6 +146,252 @@ impl Circulant {
             });
         }
     }
+}
+
+/// The buffers of one precision's solves: the packed field, its transform, and the
+/// inverse symbol per wavevector (the last two empty for the double-precision transforms
+/// of single-precision solves, which only transform the blocks).
+struct Solver<T: Real> {
+    fft: Transforms<T>,
+    z: Vec<Complex<T>>,
+    w: Vec<Complex<T>>,
+    inverse: Vec<Matrix2<Complex<T>>>,
+}
+
+impl<T: Real> Solver<T> {
+    fn new(n: usize, dim: usize, solves: bool) -> Self {
+        let fft = Transforms::new(n, dim);
+        let zero = Complex::new(T::of(0.0), T::of(0.0));
+        let len = fft.len;
+        let m = if solves { len } else { 0 };
+        Solver {
+            fft,
+            z: vec![zero; len],
+            w: vec![zero; m],
+            inverse: vec![Matrix2::from_element(zero); m],
+        }
+    }
+
+    /// `out = P^-1 r` for the first `2 N` unknowns; `mean`: the exact lattice means of the
+    /// result (then put in place of the computed ones).
+    fn solve(&mut self, r: &[f64], out: &mut [f64], mean: Option<[f64; 2]>) {
+        let len = self.fft.len;
+        self.z
+            .par_chunks_mut(ELEMS)
+            .zip(r[..2 * len].par_chunks(2 * ELEMS))
+            .for_each(|(z, r)| {
+                for (z, r) in z.iter_mut().zip(r.chunks_exact(2)) {
+                    *z = Complex::new(T::of(r[0]), T::of(r[1]));
+                }
+            });
+        let mut z = std::mem::take(&mut self.z);
+        self.fft.transform(&mut z, true);
+        let n = self.fft.n;
+        let three = self.fft.dim == 3;
+        let inverse = &self.inverse;
+        let zr = &z;
+        let (half, i, mhalf) = (
+            T::of(0.5),
+            Complex::new(T::of(0.0), T::of(1.0)),
+            Complex::new(T::of(0.0), T::of(-0.5)),
+        );
+        self.w.par_chunks_mut(ELEMS).enumerate().for_each(|(c, w)| {
+            for (q, wk) in w.iter_mut().enumerate() {
+                let k = c * ELEMS + q;
+                let (kx, ky, kz) = (k % n, (k / n) % n, k / (n * n));
+                let mz = if three { (n - kz) % n } else { 0 };
+                let mk = (n - kx) % n + n * ((n - ky) % n + n * mz);
+                let (zk, zm) = (zr[k], zr[mk].conj());
+                // The transforms of the real fields x and U, separated.
+                let xh = (zk + zm) * half;
+                let uh = (zk - zm) * mhalf;
+                let m = &inverse[k];
+                let wx = m.m11 * xh + m.m12 * uh;
+                let wu = m.m21 * xh + m.m22 * uh;
+                *wk = wx + i * wu;
+            }
+        });
+        self.z = z;
+        let mut w = std::mem::take(&mut self.w);
+        self.fft.transform(&mut w, false);
+        let scale = 1.0 / len as f64;
+        // The computed means, per chunk in order, then in chunk order.
+        let shift = mean.map_or([0.0; 2], |m| {
+            let sums = w
+                .par_chunks(ELEMS)
+                .map(|w| {
+                    w.iter()
+                        .fold([0.0; 2], |[a, b], v| [a + v.re.wide(), b + v.im.wide()])
+                })
+                .collect::<Vec<[f64; 2]>>()
+                .into_iter()
+                .fold([0.0; 2], |[a, b], [c, d]| [a + c, b + d]);
+            [
+                m[0] - sums[0] * scale * scale,
+                m[1] - sums[1] * scale * scale,
+            ]
+        });
+        out[..2 * len]
+            .par_chunks_mut(2 * ELEMS)
+            .zip(w.par_chunks(ELEMS))
+            .for_each(|(o, w)| {
+                for (o, v) in o.chunks_exact_mut(2).zip(w) {
+                    o[0] = v.re.wide() * scale + shift[0];
+                    o[1] = v.im.wide() * scale + shift[1];
+                }
+            });
+        self.w = w;
+        out[2 * len..].copy_from_slice(&r[2 * len..]);
+    }
+}
+
+/// `P^-1` for `P = I - gamma J_avg` on an `n^D` periodic lattice.
+pub struct Circulant {
+    len: usize,
+    /// `(I - gamma S(0))^-1`, for the exact means of single-precision solves.
+    inverse0: Matrix2<C>,
+    /// The double-precision transforms (the symbol's, and the solves' in double).
+    double: Solver<f64>,
+    /// The single-precision solves ([`Precision::Single`]).
+    single: Option<Solver<f32>>,
+    /// `S(k)` per wavevector: rows `(x, U)` of the equations, columns `(x, U)` of the
+    /// unknowns (stored column-major, `[xx, Ux, xU, UU]` like the blocks).
+    symbol: Vec<Matrix2<C>>,
+    gamma: f64,
+    /// Wavevectors where `I - gamma S(k)` was too close to singular and the identity was
+    /// used instead (reported; a growing mode with `gamma lambda` near 1).
+    pub singular_modes: usize,
+}
+
+impl Circulant {
+    /// Plans the FFTs of an `n^dim` lattice (`dim` 2 or 3), the solves in `precision`.
+    /// Allocates all memory once.
+    pub fn new(n: usize, dim: usize, precision: Precision) -> Self {
+        let single = precision == Precision::Single;
+        let double = Solver::new(n, dim, !single);
+        Circulant {
+            len: double.fft.len,
+            inverse0: Matrix2::identity(),
+            double,
+            single: single.then(|| Solver::new(n, dim, true)),
+            symbol: vec![Matrix2::zeros(); n.pow(dim as u32)],
+            gamma: f64::NAN,
+            singular_modes: 0,
+        }
+    }
+
+    /// Sets the symbol from averaged blocks `blocks[s]` at lattice offsets `offsets[s]`
+    /// (reduced modulo `n`): `S(k) = sum_s B_s e^{+i k.o_s}`, itself an unnormalised
+    /// inverse FFT of the blocks placed on the lattice.
+    pub fn set_blocks(&mut self, offsets: &[Offset], blocks: &[[f64; 4]]) {
+        let n = self.double.fft.n as i64;
+        let d = &mut self.double;
+        for q in 0..4 {
+            d.z.par_iter_mut().for_each(|c| *c = C::default());
+            for (o, b) in offsets.iter().zip(blocks) {
+                let w = |k: i64| k.rem_euclid(n) as usize;
+                let idx = w(o[0]) + d.fft.n * (w(o[1]) + d.fft.n * w(o[2]));
+                d.z[idx].re += b[q];
+            }
+            let mut z = std::mem::take(&mut d.z);
+            d.fft.transform(&mut z, false);
+            self.symbol
+                .par_iter_mut()
+                .zip(z.par_iter())
+                .for_each(|(s, v)| s[q] = *v);
+            d.z = z;
+        }
+        self.gamma = f64::NAN;
+    }
+
+    /// Forms `(I - gamma S(k))^-1` for every wavevector (`O(N)`, no FFT), in double
+    /// precision, in parallel (each wavevector on its own: the same bits for any number of
+    /// threads); stored rounded to single precision for single-precision solves.
+    pub fn set_gamma(&mut self, gamma: f64) {
+        self.gamma = gamma;
+        self.inverse0 = inverse_of(&self.symbol[0], gamma).unwrap_or_else(Matrix2::identity);
+        let symbol = self.symbol.par_chunks(ELEMS);
+        self.singular_modes = match self.single.as_mut() {
+            None => symbol
+                .zip(self.double.inverse.par_chunks_mut(ELEMS))
+                .map(|(s, inv)| invert(s, inv, gamma, |m| m))
+                .sum(),
+            Some(single) => symbol
+                .zip(single.inverse.par_chunks_mut(ELEMS))
+                .map(|(s, inv)| {
+                    let narrow = |z: C| Complex32::new(z.re as f32, z.im as f32);
+                    invert(s, inv, gamma, |m| m.map(narrow))
+                })
+                .sum(),
+        };
+    }
+
+    /// The `gamma` of the current inverse (NaN before the first [`Circulant::set_gamma`]).
+    pub fn gamma(&self) -> f64 {
+        self.gamma
+    }
+
+    /// `out = P^-1 r` for the first `2 N` unknowns; the rest (bath heats) are copied.
+    pub fn solve(&mut self, r: &[f64], out: &mut [f64]) {
+        let Some(single) = self.single.as_mut() else {
+            self.double.solve(r, out, None);
+            return;
+        };
+        // The exact means of the result: the k = 0 inverse applied to the means of r.
+        let len = self.len;
+        let sums = r[..2 * len]
+            .par_chunks(2 * ELEMS)
+            .map(|r| {
+                r.chunks_exact(2)
+                    .fold([0.0; 2], |[a, b], v| [a + v[0], b + v[1]])
+            })
+            .collect::<Vec<[f64; 2]>>()
+            .into_iter()
+            .fold([0.0; 2], |[a, b], [c, d]| [a + c, b + d]);
+        let (rx, ru) = (sums[0] / len as f64, sums[1] / len as f64);
+        let m0 = &self.inverse0;
+        let mean = [
+            m0.m11.re * rx + m0.m12.re * ru,
+            m0.m21.re * rx + m0.m22.re * ru,
+        ];
+        single.solve(r, out, Some(mean));
+    }
+}
+
+/// `(I - gamma S)^-1` by the adjugate, or `None` where `I - gamma S` is too close to
+/// singular.
+fn inverse_of(s: &Matrix2<C>, gamma: f64) -> Option<Matrix2<C>> {
+    let one = C::new(1.0, 0.0);
+    let m = Matrix2::new(
+        one - s.m11 * gamma,
+        -s.m12 * gamma,
+        -s.m21 * gamma,
+        one - s.m22 * gamma,
+    );
+    let det = m.determinant();
+    let scale = m.iter().fold(0.0f64, |a, z| a.max(z.norm()));
+    (det.norm() > 1e-12 * scale * scale).then(|| {
+        let r = det.inv();
+        Matrix2::new(m.m22 * r, -m.m12 * r, -m.m21 * r, m.m11 * r)
+    })
+}
+
+/// `inverse[k] = store((I - gamma symbol[k])^-1)`, the identity where that is singular;
+/// the number of singular wavevectors.
+fn invert<T: Real>(
+    symbol: &[Matrix2<C>],
+    inverse: &mut [Matrix2<Complex<T>>],
+    gamma: f64,
+    store: impl Fn(Matrix2<C>) -> Matrix2<Complex<T>>,
+) -> usize {
+    let mut singular = 0;
+    for (s, inv) in symbol.iter().zip(inverse.iter_mut()) {
+        *inv = store(inverse_of(s, gamma).unwrap_or_else(|| {
+            singular += 1;
+            Matrix2::identity()
+        }));
+    }
+    singular
 }
 
 /// The FFT preconditioner of a model, set up in one place: its stencil, the
@@ -243,15 +410,20 @@ pub struct FftPreconditioner {
 }
 
 impl FftPreconditioner {
-    /// The preconditioner of `model` (its stencil reaches `2h` with surface tension): all
-    /// memory allocated once, the FFTs planned.
+    /// The preconditioner of `model` (its stencil reaches `2h` with surface tension), its
+    /// solves in double precision: all memory allocated once, the FFTs planned.
     pub fn new(model: &Model) -> Self {
+        Self::with_precision(model, Precision::Double)
+    }
+
+    /// As [`FftPreconditioner::new`], the solves in `precision`.
+    pub fn with_precision(model: &Model, precision: Precision) -> Self {
         let stencil = Stencil::new(model);
         let lat = model.lattice();
         FftPreconditioner {
             scratch: JacScratch::averaging(model, &stencil),
             blocks: vec![[0.0; 4]; stencil.slots()],
-            circulant: Circulant::new(lat.n, lat.dim),
+            circulant: Circulant::new(lat.n, lat.dim, precision),
             stencil,
         }
     }
