@@ -63,20 +63,25 @@ fn floats_are_written_in_round_trip_form() {
     }
 }
 
+/// Runs [`SCENE`] with `sets` (`--set` overrides) into `dir/run`; that directory.
+fn run_scene(dir: &Path, sets: &[&str]) -> std::path::PathBuf {
+    let scene_path = dir.join("outputs.json");
+    std::fs::write(&scene_path, SCENE).unwrap();
+    let out = dir.join("run");
+    let mut args = vec!["run", scene_path.to_str().unwrap()];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    args.extend(["--out", out.to_str().unwrap(), "--quiet"]);
+    let o = demix(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    out
+}
+
 #[test]
 fn run_writes_scene_trace_snapshots_and_summary() {
     let dir = tempfile::TempDir::new().unwrap();
-    let scene_path = dir.path().join("outputs.json");
-    std::fs::write(&scene_path, SCENE).unwrap();
-    let out = dir.path().join("run");
-    let o = demix(&[
-        "run",
-        scene_path.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = run_scene(dir.path(), &[]);
 
     // scene.json: the resolved scene, which validates and carries the step used.
     let resolved = std::fs::read_to_string(out.join("scene.json")).unwrap();
@@ -204,19 +209,7 @@ fn run_writes_scene_trace_snapshots_and_summary() {
 #[test]
 fn a_cvode_summary_reports_the_cost_of_a_step_in_rhs_evaluations() {
     let dir = tempfile::TempDir::new().unwrap();
-    let scene_path = dir.path().join("outputs.json");
-    std::fs::write(&scene_path, SCENE).unwrap();
-    let out = dir.path().join("run");
-    let o = demix(&[
-        "run",
-        scene_path.to_str().unwrap(),
-        "--set",
-        "solver.method=cvode",
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = run_scene(dir.path(), &["solver.method=cvode"]);
     let text = std::fs::read_to_string(out.join("summary.json")).unwrap();
     let raw: serde_json::Value = serde_json::from_str(&text).unwrap();
     let solver = &raw["solver"];

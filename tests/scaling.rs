@@ -35,6 +35,15 @@ fn fft_inverse(model: &Model, y: &[f64], gamma: f64) -> FftPreconditioner {
     c
 }
 
+/// `f` on a pool of `threads` threads.
+fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
 fn rel_err(a: &[f64], b: &[f64]) -> f64 {
     let num = a
         .iter()
@@ -235,11 +244,7 @@ fn parallel_kernels_are_bit_identical_for_any_thread_count() {
     let model = sc.model();
     let y0 = sc.initial_state();
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        on_threads(threads, || {
             let mut s = model.scratch();
             let mut dy = vec![0.0; y0.len()];
             model.rhs(&y0, &mut dy, &mut s).unwrap();
@@ -290,11 +295,7 @@ fn ida_runs_are_bit_identical_for_any_thread_count() {
     assert!(model.len() > 3 * 2 * demix::physics::reduce::CHUNK);
     let y0 = demix::app::run::start_state(&sc, &model, None).unwrap();
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        on_threads(threads, || {
             let mut y = y0.clone();
             let mut st = Stepper::new(&sc, &model, &y, 0.0).unwrap();
             st.advance(&model, &mut y, 0.0, 5.0).unwrap();

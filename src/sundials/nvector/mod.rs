@@ -36,7 +36,9 @@ pub(super) struct Content {
     chunks: Chunks,
 }
 
-/// A new vector of `len` zeros in `ctx`, `chunk` entries per chunk; null if memory failed.
+/// A new vector of `len` zeros in `ctx`, `chunk` entries per chunk; null if SUNDIALS could
+/// not make its shell or `len` is past any allocation (a failed allocation of the values
+/// aborts, as Rust's allocations do: it never unwinds).
 ///
 /// # Safety
 /// `ctx` must be a live SUNDIALS context.
@@ -45,19 +47,22 @@ pub(super) unsafe fn new(ctx: sys::SUNContext, len: usize, chunk: usize) -> sys:
     unsafe { make(ctx, Chunks::new(len, chunk), true) }
 }
 
-/// A vector with `chunks` in `ctx`, owning zeroed values if `with_data`; null if memory
-/// failed.
+/// A vector with `chunks` in `ctx`, owning zeroed values if `with_data`; null as for
+/// [`new`].
 ///
 /// # Safety
 /// `ctx` must be a live SUNDIALS context.
 unsafe fn make(ctx: sys::SUNContext, chunks: Chunks, with_data: bool) -> sys::N_Vector {
-    let mut buf = Vec::new();
-    if with_data {
-        if buf.try_reserve_exact(chunks.len()).is_err() {
-            return ptr::null_mut();
-        }
-        buf.resize(chunks.len(), 0.0);
+    if chunks.len() > isize::MAX as usize / std::mem::size_of::<f64>() {
+        return ptr::null_mut();
     }
+    // Zeroed memory straight from the allocator: pages a vector never uses (the Krylov
+    // vectors past GMRES's last iteration, say) are never touched, as with `malloc`.
+    let mut buf = if with_data {
+        vec![0.0; chunks.len()]
+    } else {
+        Vec::new()
+    };
     let data = if with_data {
         buf.as_mut_ptr()
     } else {
