@@ -35,6 +35,15 @@ fn fft_inverse(model: &Model, y: &[f64], gamma: f64) -> FftPreconditioner {
     c
 }
 
+/// `f` on a pool of `threads` threads.
+fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
 fn rel_err(a: &[f64], b: &[f64]) -> f64 {
     let num = a
         .iter()
@@ -84,6 +93,41 @@ fn fft_preconditioner_inverts_the_newton_matrix_of_a_uniform_state() {
             );
             assert_eq!(c.singular_modes(), 0);
         }
+    }
+}
+
+/// The single-precision solve is the double-precision one to single-precision rounding,
+/// and exact on the lattice means (the conserved mass and energy): its x and U means are
+/// the double solve's to double rounding.
+#[test]
+fn single_precision_fft_solves_agree_and_keep_the_means_exact() {
+    use demix::newton::circulant::Precision;
+    let sc = scene(&["surface_tension=1", "initial.noise=0.2"]);
+    let model = sc.model();
+    let y = sc.initial_state();
+    let gamma = 1e3;
+    let mut double = FftPreconditioner::with_precision(&model, Precision::Double);
+    let mut single = FftPreconditioner::with_precision(&model, Precision::Single);
+    double.set_up(&model, &y, gamma).unwrap();
+    single.set_up(&model, &y, gamma).unwrap();
+    // A residual with a large mean in both fields, where single rounding would show.
+    let r: Vec<f64> = random(y.len(), 5)
+        .iter()
+        .enumerate()
+        .map(|(k, v)| v + if k % 2 == 0 { 3.0 } else { -7.0 })
+        .collect();
+    let (mut zd, mut zs) = (vec![0.0; r.len()], vec![0.0; r.len()]);
+    double.solve(&r, &mut zd);
+    single.solve(&r, &mut zs);
+    let e = rel_err(&zs, &zd);
+    assert!(e < 1e-5 && e > 0.0, "single vs double: {e}");
+    for field in 0..2 {
+        let mean = |z: &[f64]| z.iter().skip(field).step_by(2).sum::<f64>() / (z.len() / 2) as f64;
+        let (md, ms) = (mean(&zd), mean(&zs));
+        assert!(
+            (md - ms).abs() <= 1e-13 * md.abs(),
+            "field {field}: mean {ms} vs {md}"
+        );
     }
 }
 
@@ -200,11 +244,7 @@ fn parallel_kernels_are_bit_identical_for_any_thread_count() {
     let model = sc.model();
     let y0 = sc.initial_state();
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        on_threads(threads, || {
             let mut s = model.scratch();
             let mut dy = vec![0.0; y0.len()];
             model.rhs(&y0, &mut dy, &mut s).unwrap();
@@ -234,5 +274,37 @@ fn parallel_kernels_are_bit_identical_for_any_thread_count() {
         {
             assert!(one[k] == other[k], "{name} differs on {threads} threads");
         }
+    }
+}
+
+/// IDA (a fixed bath) gives the same bits on 1, 2 and 3 threads too: its state is several
+/// chunks of the vector operations, which then run in parallel.
+#[test]
+fn ida_runs_are_bit_identical_for_any_thread_count() {
+    let bath = r#"baths=[{"name": "cold", "shape": {"line": {"orientation": "horizontal", "at": 112}}, "temperature": 0.5, "mode": "fixed"}]"#;
+    let sc = scene(&[
+        bath,
+        "initial.temperature=1.0",
+        "surface_tension=0",
+        "lattice.particles_per_side=40",
+        "lattice.box=225",
+        "run.t_end=5",
+    ]);
+    assert_eq!(sc.scene().solver.method, demix::scene::Method::Ida);
+    let model = sc.model();
+    assert!(model.len() > 3 * 2 * demix::physics::reduce::CHUNK);
+    let y0 = demix::app::run::start_state(&sc, &model, None).unwrap();
+    let run = |threads: usize| {
+        on_threads(threads, || {
+            let mut y = y0.clone();
+            let mut st = Stepper::new(&sc, &model, &y, 0.0).unwrap();
+            st.advance(&model, &mut y, 0.0, 5.0).unwrap();
+            y.iter().map(|x| x.to_bits()).collect::<Vec<u64>>()
+        })
+    };
+    let one = run(1);
+    assert!(one != y0.iter().map(|x| x.to_bits()).collect::<Vec<u64>>());
+    for threads in [2, 3] {
+        assert!(run(threads) == one, "IDA run differs on {threads} threads");
     }
 }
