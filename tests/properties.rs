@@ -26,6 +26,17 @@ use serde_json::json;
 /// Cases per property: the file runs in about a second in release.
 const CASES: u32 = 1000;
 
+/// The cases are drawn from a fixed seed, so CI tests the same 1000 scenes every time and
+/// a failure reproduces; `PROPTEST_RNG_SEED` does not override it (change it here to
+/// explore other cases).
+fn config() -> ProptestConfig {
+    ProptestConfig {
+        cases: CASES,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x5eed_2026),
+        ..ProptestConfig::default()
+    }
+}
+
 /// One random scene and state.
 #[derive(Clone, Debug)]
 struct Case {
@@ -295,7 +306,7 @@ const GENERAL: Terms = Terms {
 };
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(CASES))]
+    #![proptest_config(config())]
 
     /// The model's RHS is MODEL.md section 5, and it conserves energy and `mass_a`.
     #[test]
