@@ -89,38 +89,6 @@ pub fn run_scene(dir: &Path) -> Result<ValidScene, Error> {
         .map_err(|error| refuse(AnalysisProblem::Scene { path, error }))
 }
 
-/// The `t` column of the trace at `path`, one entry per data row (= output index).
-pub fn trace_times(path: &Path) -> Result<Vec<f64>, Error> {
-    let problem = |message: String| {
-        refuse(AnalysisProblem::Trace {
-            path: path.to_path_buf(),
-            message,
-        })
-    };
-    // Flexible: a row cut short by a crash still has its time first.
-    let mut rdr = csv::ReaderBuilder::new()
-        .flexible(true)
-        .from_path(path)
-        .map_err(|e| problem(e.to_string()))?;
-    let col = rdr
-        .headers()
-        .map_err(|e| problem(e.to_string()))?
-        .iter()
-        .position(|h| h == "t")
-        .ok_or_else(|| problem("no column `t`".into()))?;
-    let mut times = Vec::new();
-    for (row, rec) in rdr.records().enumerate() {
-        let rec = rec.map_err(|e| problem(e.to_string()))?;
-        let t = rec
-            .get(col)
-            .and_then(|v| v.parse::<f64>().ok())
-            .filter(|t| t.is_finite())
-            .ok_or_else(|| problem(format!("data row {}: bad `t`", row + 1)))?;
-        times.push(t);
-    }
-    Ok(times)
-}
-
 /// The snapshots `NNNN.csv`, `NNNN.npy` or `NNNN.vti` in `dir/snapshots`, by output
 /// index. A run writes one format, but a directory may hold another's files for an index
 /// too (a CSV converted, an older run resumed): a binary snapshot is taken over a CSV one
@@ -174,7 +142,7 @@ pub fn measure(dir: &Path) -> Result<Vec<SnapshotStructure>, Error> {
             message: "no such file".into(),
         }));
     }
-    let times = trace_times(&trace)?;
+    let times = curves::trace_times(&trace)?;
     let model = scene.model();
     let mut scratch = model.scratch();
     let mut out = Vec::new();

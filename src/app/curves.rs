@@ -120,10 +120,14 @@ fn trace_problem(path: &Path, message: String) -> Error {
     }))
 }
 
+/// A CSV file's columns: per column, its numbers per data row (`None`: an empty cell).
+type Columns = Vec<Vec<Option<f64>>>;
+
 /// The named columns of a CSV file, as numbers per data row (`None`: empty cell, or no
-/// such column in the header). A cell that is neither empty nor a finite number is an
-/// error naming the file, row and column.
-pub fn csv_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<Option<f64>>>, Error> {
+/// such column in the header), and whether the header has each. A cell that is neither
+/// empty nor a finite number is an error naming the file, row and column.
+fn csv_columns(path: &Path, names: &[&str]) -> Result<(Vec<bool>, Columns), Error> {
+    // Flexible: a row cut short by a crash still has its time first.
     let mut rdr = csv::ReaderBuilder::new()
         .flexible(true)
         .from_path(path)
@@ -156,16 +160,27 @@ pub fn csv_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<Option<f64>>>,
             out[c].push(v);
         }
     }
-    Ok(out)
+    Ok((at.iter().map(Option::is_some).collect(), out))
 }
 
-/// Whether the CSV file at `path` has a column `name` in its header.
-fn has_column(path: &Path, name: &str) -> Result<bool, Error> {
-    let mut rdr = csv::Reader::from_path(path).map_err(|e| trace_problem(path, e.to_string()))?;
-    let header = rdr
-        .headers()
-        .map_err(|e| trace_problem(path, e.to_string()))?;
-    Ok(header.iter().any(|h| h == name))
+/// The times of a trace's `t` column, one per data row: every row must have one.
+fn times(path: &Path, present: bool, column: &[Option<f64>]) -> Result<Vec<f64>, Error> {
+    if !present {
+        return Err(trace_problem(path, "no column `t`".into()));
+    }
+    column
+        .iter()
+        .enumerate()
+        .map(|(row, v)| {
+            v.ok_or_else(|| trace_problem(path, format!("data row {}: bad `t`", row + 1)))
+        })
+        .collect()
+}
+
+/// The `t` column of the trace at `path`, one entry per data row (= output index).
+pub fn trace_times(path: &Path) -> Result<Vec<f64>, Error> {
+    let (present, cols) = csv_columns(path, &["t"])?;
+    times(path, present[0], &cols[0])
 }
 
 /// The run's own `structure.csv` at `path` (`t,k,S,count`), by output time.
@@ -190,15 +205,9 @@ pub fn from_trace(trace: &Path, dim: usize) -> Result<(Curves, bool), Error> {
         return Err(trace_problem(trace, "no such file".into()));
     }
     let names = ["t", "entropy", "L1", "L2", "interface_density", "domains"];
-    let cols = csv_columns(trace, &names)?;
-    let t: Vec<f64> = cols[0]
-        .iter()
-        .enumerate()
-        .map(|(row, v)| {
-            v.ok_or_else(|| trace_problem(trace, format!("data row {}: bad `t`", row + 1)))
-        })
-        .collect::<Result<_, _>>()?;
-    let own = has_column(trace, "L1")?;
+    let (present, cols) = csv_columns(trace, &names)?;
+    let t = times(trace, present[0], &cols[0])?;
+    let own = present[2];
     let exact = |c: &Vec<Option<f64>>| c.iter().map(|v| v.map(Estimate::exact)).collect();
     let curves = Curves {
         dim,

@@ -39,11 +39,11 @@ impl Coarsening {
     /// The observables of the field `x` (one mass fraction per particle of `lattice`) at
     /// the mean temperature `t_mean`.
     pub fn of(lattice: &Lattice, fluid: &Fluid, x: &[f64], t_mean: f64) -> Coarsening {
-        let below = fluid.coexistence(t_mean).is_some();
+        let gap = fluid.coexistence(t_mean);
         Coarsening {
             structure: structure_factor(lattice, x),
-            interface_density: interface_density(fluid, x, t_mean),
-            domains: below.then(|| count_domains(lattice, x)),
+            interface_density: gap.and_then(|g| in_gap(g, x)),
+            domains: gap.map(|_| count_domains(lattice, x)),
         }
     }
 
@@ -57,7 +57,11 @@ impl Coarsening {
 /// at temperature `t` (`|x - 1/2| < (x_l - x_d) / 4`); `None` at or above `T_c`, or for
 /// no particles.
 pub fn interface_density(fluid: &Fluid, x: &[f64], t: f64) -> Option<f64> {
-    let (xd, xl) = fluid.coexistence(t)?;
+    in_gap(fluid.coexistence(t)?, x)
+}
+
+/// The fraction of `x` in the middle half of the gap `(x_d, x_l)`; `None` for no `x`.
+fn in_gap((xd, xl): (f64, f64), x: &[f64]) -> Option<f64> {
     if x.is_empty() {
         return None;
     }
