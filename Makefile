@@ -2,19 +2,25 @@
 CARGO ?= cargo
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 STAMP := $(shell date +%Y%m%d-%H%M%S)
+# The MPI the `mpi` feature builds against: MPICH's compiler wrapper, whatever `mpicc` the
+# system's alternatives name (another MPI may be installed beside it). Set MPICC to build
+# against a cluster's own MPI.
+export MPICC ?= $(shell command -v mpicc.mpich 2>/dev/null || echo mpicc)
 
 .PHONY: deps build run test lint bench scaling-report targets-report mutants clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font; tests/snapshot_formats.rs loads
 # npy snapshots with NumPy (the system python3's, where apt installs it, or the first
-# python3 on PATH).
+# python3 on PATH); the `mpi` feature builds against MPICH (libmpich-dev) and the tests
+# launch ranks with its mpiexec.
 deps:
 	@if ! command -v cmake >/dev/null 2>&1 || ! { ldconfig -p 2>/dev/null | grep -q libclang || ls /usr/lib/llvm-*/lib/libclang*.so* >/dev/null 2>&1; } \
 		|| ! pkg-config --exists fontconfig 2>/dev/null || ! ls /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf >/dev/null 2>&1 \
-		|| ! { python3 -c 'import numpy' || /usr/bin/python3 -c 'import numpy'; } >/dev/null 2>&1; then \
-		echo "installing cmake, libclang, fontconfig, a font and NumPy (needed to build SUNDIALS, draw plots and test npy snapshots)"; \
-		$(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq cmake libclang-dev clang pkg-config libfontconfig1-dev fonts-dejavu-core python3-numpy >/dev/null; \
+		|| ! { python3 -c 'import numpy' || /usr/bin/python3 -c 'import numpy'; } >/dev/null 2>&1 \
+		|| ! command -v mpicc.mpich >/dev/null 2>&1 || ! command -v mpiexec.mpich >/dev/null 2>&1; then \
+		echo "installing cmake, libclang, fontconfig, a font, NumPy and MPICH (needed to build SUNDIALS, draw plots, test npy snapshots and run on MPI)"; \
+		$(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq cmake libclang-dev clang pkg-config libfontconfig1-dev fonts-dejavu-core python3-numpy libmpich-dev mpich >/dev/null; \
 	fi
 
 build: deps
@@ -27,6 +33,7 @@ run: build
 lint: deps
 	$(CARGO) fmt --check
 	$(CARGO) clippy --release --all-targets -- -D warnings
+	$(CARGO) clippy --release --lib --no-default-features -- -D warnings
 
 test: lint
 	$(CARGO) test --release

@@ -7,6 +7,8 @@
 //!
 //! - [`number`]: numbers as text, in shortest round-trip form;
 //! - [`stats`]: means, standard errors and straight-line fits of the study commands;
+//! - [`parallel`]: the communicator of a run (one process, or MPI's world) and the split
+//!   of the lattice into slabs;
 //! - [`sundials`]: the safe wrapper of CVODE and IDA, the only module with `unsafe`;
 //! - [`error`]: typed errors, each with the exit status the command line gives it;
 //! - [`physics`]: MODEL.md sections 2-6 (kernel, lattice, thermodynamics, pair fluxes,
@@ -96,6 +98,7 @@ pub mod integrate;
 pub mod io;
 pub mod newton;
 pub mod number;
+pub mod parallel;
 pub mod physics;
 pub mod scene;
 pub mod stats;

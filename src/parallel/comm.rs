@@ -1,0 +1,420 @@
+//! The communicator of a run: one process, or MPI's world.
+//!
+//! Every collective is called by every rank in the same order (MPI's rule); the one-rank
+//! world implements each as the copy it reduces to, so a distributed code path run on one
+//! process needs no MPI at all. Counts are in `f64` entries.
+
+use std::fmt;
+
+/// Environment variables that MPI launchers set in the processes they start: MPICH's
+/// Hydra and Slurm's PMI (`PMI_RANK`), PMIx launchers (`PMIX_RANK`), Open MPI
+/// (`OMPI_COMM_WORLD_RANK`). A process that sees none of them was not started by a
+/// launcher and runs alone, without initialising MPI.
+pub const LAUNCHER_VARIABLES: [&str; 3] = ["PMI_RANK", "PMIX_RANK", "OMPI_COMM_WORLD_RANK"];
+
+/// True when an MPI launcher started this process (one of [`LAUNCHER_VARIABLES`] is set).
+pub fn launched_by_mpi() -> bool {
+    LAUNCHER_VARIABLES
+        .iter()
+        .any(|v| std::env::var_os(v).is_some())
+}
+
+/// Why a distributed world could not be made.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum WorldError {
+    /// Started by an MPI launcher, but this demix was built without the `mpi` feature.
+    NoMpiSupport,
+    /// MPI was already initialised in this process (a second world).
+    AlreadyInitialised,
+}
+
+impl fmt::Display for WorldError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            WorldError::NoMpiSupport => write!(
+                f,
+                "this demix was built without MPI support (the `mpi` cargo feature), so it \
+                 cannot run distributed under an MPI launcher; rebuild with the default \
+                 features, or run it without mpiexec"
+            ),
+            WorldError::AlreadyInitialised => {
+                write!(f, "MPI was already initialised in this process")
+            }
+        }
+    }
+}
+
+impl std::error::Error for WorldError {}
+
+/// The processes of a run and the collectives between them.
+pub struct World {
+    inner: Inner,
+}
+
+enum Inner {
+    /// One process, no MPI.
+    Alone,
+    /// MPI's world communicator; the universe finalises MPI when the world is dropped.
+    #[cfg(feature = "mpi")]
+    Mpi {
+        comm: mpi::topology::SimpleCommunicator,
+        _universe: mpi::environment::Universe,
+    },
+}
+
+impl fmt::Debug for World {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "World {{ rank: {}, size: {} }}",
+            self.rank(),
+            self.size()
+        )
+    }
+}
+
+impl World {
+    /// The world of a process running alone.
+    pub fn alone() -> Self {
+        World {
+            inner: Inner::Alone,
+        }
+    }
+
+    /// The world of this process: MPI's when an MPI launcher started it (see
+    /// [`launched_by_mpi`]), alone otherwise. Fails when launched by MPI but built without
+    /// MPI support.
+    pub fn from_environment() -> Result<Self, WorldError> {
+        if launched_by_mpi() {
+            Self::mpi()
+        } else {
+            Ok(Self::alone())
+        }
+    }
+
+    /// MPI's world communicator (initialising MPI).
+    #[cfg(feature = "mpi")]
+    pub fn mpi() -> Result<Self, WorldError> {
+        let universe = mpi::initialize().ok_or(WorldError::AlreadyInitialised)?;
+        let comm = universe.world();
+        Ok(World {
+            inner: Inner::Mpi {
+                comm,
+                _universe: universe,
+            },
+        })
+    }
+
+    /// Without the `mpi` feature there is no MPI world.
+    #[cfg(not(feature = "mpi"))]
+    pub fn mpi() -> Result<Self, WorldError> {
+        Err(WorldError::NoMpiSupport)
+    }
+
+    /// True for a world made through MPI (even of one rank).
+    pub fn is_mpi(&self) -> bool {
+        !matches!(self.inner, Inner::Alone)
+    }
+
+    /// This process's rank, `0..size`.
+    pub fn rank(&self) -> usize {
+        match &self.inner {
+            Inner::Alone => 0,
+            #[cfg(feature = "mpi")]
+            Inner::Mpi { comm, .. } => {
+                use mpi::traits::Communicator;
+                comm.rank() as usize
+            }
+        }
+    }
+
+    /// Number of ranks.
+    pub fn size(&self) -> usize {
+        match &self.inner {
+            Inner::Alone => 1,
+            #[cfg(feature = "mpi")]
+            Inner::Mpi { comm, .. } => {
+                use mpi::traits::Communicator;
+                comm.size() as usize
+            }
+        }
+    }
+
+    /// True on rank 0, the rank that writes shared files.
+    pub fn is_root(&self) -> bool {
+        self.rank() == 0
+    }
+
+    /// Waits until every rank has called it.
+    pub fn barrier(&self) {
+        match &self.inner {
+            Inner::Alone => {}
+            #[cfg(feature = "mpi")]
+            Inner::Mpi { comm, .. } => {
+                use mpi::traits::CommunicatorCollectives;
+                comm.barrier()
+            }
+        }
+    }
+
+    /// Every rank's `local` (the same length on each), concatenated in rank order, on every
+    /// rank.
+    pub fn all_gather(&self, local: &[f64]) -> Vec<f64> {
+        match &self.inner {
+            Inner::Alone => local.to_vec(),
+            #[cfg(feature = "mpi")]
+            Inner::Mpi { comm, .. } => {
+                use mpi::traits::CommunicatorCollectives;
+                let mut out = vec![0.0; local.len() * self.size()];
+                comm.all_gather_into(local, &mut out[..]);
+                out
+            }
+        }
+    }
+
+    /// Every rank's `local` (of any length), in rank order, on every rank: the lengths
+    /// first, then the values.
+    pub fn all_gather_varcount(&self, local: &[f64]) -> Vec<Vec<f64>> {
+        match &self.inner {
+            Inner::Alone => vec![local.to_vec()],
+            #[cfg(feature = "mpi")]
+            Inner::Mpi { comm, .. } => {
+                use mpi::datatype::PartitionMut;
+                use mpi::traits::CommunicatorCollectives;
+                let counts = self.counts_of(local.len());
+                let displs = displacements(&counts);
+                let total: usize = counts.iter().map(|&c| c as usize).sum();
+                let mut flat = vec![0.0; total];
+                {
+                    let mut part = PartitionMut::new(&mut flat[..], &counts[..], &displs[..]);
+                    comm.all_gather_varcount_into(local, &mut part);
+                }
+                split(&flat, &counts)
+            }
+        }
+    }
+
+    /// The largest of every rank's `v`, on every rank (agreement on a flag or a size).
+    pub fn all_max(&self, v: f64) -> f64 {
+        self.all_gather(&[v])
+            .into_iter()
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// The sum of every rank's `v`, added in rank order, on every rank.
+    pub fn all_sum(&self, v: f64) -> f64 {
+        let all = self.all_gather(&[v]);
+        let mut it = all.into_iter();
+        let first = it.next().unwrap_or(0.0);
+        it.fold(first, |a, b| a + b)
+    }
+
+    /// True on every rank if any rank passes true.
+    pub fn any(&self, flag: bool) -> bool {
+        self.all_max(if flag { 1.0 } else { 0.0 }) > 0.0
+    }
+
+    /// The all-to-all exchange: rank `r` sends `send[send_displs[q]..][..send_counts[q]]`
+    /// to each rank `q` and receives rank `q`'s part for it into `recv` at the matching
+    /// place of `recv_counts` (packed in rank order). On one rank, a copy.
+    pub fn all_to_all(
+        &self,
+        send: &[f64],
+        send_counts: &[usize],
+        recv: &mut [f64],
+        recv_counts: &[usize],
+    ) {
+        match &self.inner {
+            Inner::Alone => {
+                debug_assert_eq!(send_counts, recv_counts);
+                let n = send_counts[0];
+                recv[..n].copy_from_slice(&send[..n]);
+            }
+            #[cfg(feature = "mpi")]
+            Inner::Mpi { comm, .. } => {
+                use mpi::datatype::{Partition, PartitionMut};
+                use mpi::traits::CommunicatorCollectives;
+                let sc: Vec<mpi::Count> = send_counts.iter().map(|&c| count(c)).collect();
+                let rc: Vec<mpi::Count> = recv_counts.iter().map(|&c| count(c)).collect();
+                let (sd, rd) = (displacements(&sc), displacements(&rc));
+                let part = Partition::new(send, &sc[..], &sd[..]);
+                let mut rpart = PartitionMut::new(recv, &rc[..], &rd[..]);
+                comm.all_to_all_varcount_into(&part, &mut rpart);
+            }
+        }
+    }
+
+    /// Sends `send` to rank `dest` and receives `recv.len()` values from rank `source`, at
+    /// once (the halo swap; deadlock-free for any ring). On one rank `dest` and `source`
+    /// are this rank and it is a copy.
+    pub fn send_receive(&self, send: &[f64], dest: usize, recv: &mut [f64], source: usize) {
+        match &self.inner {
+            Inner::Alone => {
+                debug_assert_eq!((dest, source), (0, 0));
+                recv.copy_from_slice(send);
+            }
+            #[cfg(feature = "mpi")]
+            Inner::Mpi { comm, .. } => {
+                use mpi::point_to_point::send_receive_into;
+                use mpi::traits::Communicator;
+                let d = comm.process_at_rank(dest as mpi::Rank);
+                let s = comm.process_at_rank(source as mpi::Rank);
+                send_receive_into(send, &d, recv, &s);
+            }
+        }
+    }
+
+    /// `data` of rank `root`, on every rank (every rank passes a buffer of the same
+    /// length).
+    pub fn broadcast(&self, data: &mut [f64], root: usize) {
+        match &self.inner {
+            Inner::Alone => debug_assert!(root == 0 && data.len() < usize::MAX),
+            #[cfg(feature = "mpi")]
+            Inner::Mpi { comm, .. } => {
+                use mpi::traits::{Communicator, Root};
+                comm.process_at_rank(root as mpi::Rank).broadcast_into(data);
+            }
+        }
+    }
+
+    /// `bytes` of rank `root` (of any length there), on every rank: the length first,
+    /// then the bytes (a scene, a checkpoint's header).
+    pub fn broadcast_bytes(&self, bytes: &mut Vec<u8>, root: usize) {
+        match &self.inner {
+            Inner::Alone => debug_assert!(root == 0 && bytes.len() < usize::MAX),
+            #[cfg(feature = "mpi")]
+            Inner::Mpi { comm, .. } => {
+                use mpi::traits::{Communicator, Root};
+                let p = comm.process_at_rank(root as mpi::Rank);
+                let mut len = bytes.len() as u64;
+                p.broadcast_into(&mut len);
+                bytes.resize(len as usize, 0);
+                p.broadcast_into(&mut bytes[..]);
+            }
+        }
+    }
+
+    /// Every rank's `local`, concatenated in rank order, on rank `root` (`None` on the
+    /// others).
+    pub fn gather(&self, local: &[f64], root: usize) -> Option<Vec<f64>> {
+        match &self.inner {
+            Inner::Alone => (root == 0).then(|| local.to_vec()),
+            #[cfg(feature = "mpi")]
+            Inner::Mpi { comm, .. } => {
+                use mpi::datatype::PartitionMut;
+                use mpi::traits::{Communicator, Root};
+                let counts = self.counts_of(local.len());
+                let p = comm.process_at_rank(root as mpi::Rank);
+                if self.rank() == root {
+                    let displs = displacements(&counts);
+                    let total: usize = counts.iter().map(|&c| c as usize).sum();
+                    let mut flat = vec![0.0; total];
+                    {
+                        let mut part = PartitionMut::new(&mut flat[..], &counts[..], &displs[..]);
+                        p.gather_varcount_into_root(local, &mut part);
+                    }
+                    Some(flat)
+                } else {
+                    p.gather_varcount_into(local);
+                    None
+                }
+            }
+        }
+    }
+
+    /// Rank `root`'s `all` cut into consecutive parts of `counts[r]` values, part `r` to
+    /// rank `r` (each rank passes the same `counts`; only the root's `all` is read).
+    pub fn scatter(&self, all: &[f64], counts: &[usize], root: usize) -> Vec<f64> {
+        match &self.inner {
+            Inner::Alone => {
+                debug_assert_eq!(root, 0);
+                all[..counts[0]].to_vec()
+            }
+            #[cfg(feature = "mpi")]
+            Inner::Mpi { comm, .. } => {
+                use mpi::datatype::Partition;
+                use mpi::traits::{Communicator, Root};
+                let c: Vec<mpi::Count> = counts.iter().map(|&c| count(c)).collect();
+                let mut out = vec![0.0; counts[self.rank()]];
+                let p = comm.process_at_rank(root as mpi::Rank);
+                if self.rank() == root {
+                    let d = displacements(&c);
+                    let part = Partition::new(all, &c[..], &d[..]);
+                    p.scatter_varcount_into_root(&part, &mut out[..]);
+                } else {
+                    p.scatter_varcount_into(&mut out[..]);
+                }
+                out
+            }
+        }
+    }
+
+    /// Every rank's count of `len` entries, in rank order.
+    #[cfg(feature = "mpi")]
+    fn counts_of(&self, len: usize) -> Vec<mpi::Count> {
+        self.all_gather(&[len as f64])
+            .into_iter()
+            .map(|c| count(c as usize))
+            .collect()
+    }
+}
+
+/// An entry count as MPI's `int`; a slab larger than MPI can address in one message is a
+/// bug of the decomposition (refused up front), hence the panic.
+#[cfg(feature = "mpi")]
+fn count(c: usize) -> mpi::Count {
+    mpi::Count::try_from(c).expect("an MPI message of at most 2^31 - 1 values")
+}
+
+/// Offsets of consecutive parts of the given counts.
+#[cfg(feature = "mpi")]
+fn displacements(counts: &[mpi::Count]) -> Vec<mpi::Count> {
+    counts
+        .iter()
+        .scan(0, |acc, &c| {
+            let d = *acc;
+            *acc += c;
+            Some(d)
+        })
+        .collect()
+}
+
+/// `flat` cut into consecutive parts of `counts`.
+#[cfg(feature = "mpi")]
+fn split(flat: &[f64], counts: &[mpi::Count]) -> Vec<Vec<f64>> {
+    let mut at = 0;
+    counts
+        .iter()
+        .map(|&c| {
+            let part = flat[at..at + c as usize].to_vec();
+            at += c as usize;
+            part
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_process_collectives_are_copies() {
+        let w = World::alone();
+        assert_eq!(
+            (w.rank(), w.size(), w.is_root(), w.is_mpi()),
+            (0, 1, true, false)
+        );
+        assert_eq!(w.all_gather(&[1.0, 2.0]), vec![1.0, 2.0]);
+        assert_eq!(w.all_gather_varcount(&[3.0]), vec![vec![3.0]]);
+        assert_eq!(w.all_sum(2.5), 2.5);
+        assert!(w.any(true) && !w.any(false));
+        let mut r = [0.0; 2];
+        w.send_receive(&[4.0, 5.0], 0, &mut r, 0);
+        assert_eq!(r, [4.0, 5.0]);
+        let mut t = [0.0; 3];
+        w.all_to_all(&[1.0, 2.0, 3.0], &[3], &mut t, &[3]);
+        assert_eq!(t, [1.0, 2.0, 3.0]);
+        assert_eq!(w.gather(&[7.0], 0), Some(vec![7.0]));
+        assert_eq!(w.scatter(&[1.0, 2.0], &[2], 0), vec![1.0, 2.0]);
+    }
+}

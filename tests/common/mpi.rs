@@ -1,0 +1,79 @@
+//! Running a test's work on several MPI ranks.
+//!
+//! A test that needs ranks starts its own test binary under the MPI launcher
+//! ([`on_ranks`]), asking it to run one `#[ignore]`d worker test; the worker finds its
+//! rank through `demix::parallel::comm::World::from_environment` and asserts there. The
+//! launcher is `DEMIX_MPIEXEC` if set, else MPICH's `mpiexec.mpich` (the MPI `make deps`
+//! installs and `make` builds against), else `mpiexec`.
+
+use std::path::Path;
+use std::process::Command;
+
+/// The MPI launcher: `DEMIX_MPIEXEC`, `mpiexec.mpich` or `mpiexec`.
+pub fn launcher() -> String {
+    if let Ok(l) = std::env::var("DEMIX_MPIEXEC") {
+        return l;
+    }
+    let on_path = |name: &str| {
+        std::env::var_os("PATH")
+            .map(|p| std::env::split_paths(&p).any(|d| d.join(name).is_file()))
+            .unwrap_or(false)
+    };
+    if on_path("mpiexec.mpich") {
+        "mpiexec.mpich".into()
+    } else {
+        "mpiexec".into()
+    }
+}
+
+/// A command running `program args` on `ranks` MPI ranks.
+pub fn mpiexec(ranks: usize, program: &Path) -> Command {
+    let mut c = Command::new(launcher());
+    c.arg("-n").arg(ranks.to_string()).arg(program);
+    c
+}
+
+/// Runs the ignored worker test `worker` of this test binary on `ranks` ranks and fails
+/// unless every rank passed it.
+pub fn on_ranks(ranks: usize, worker: &str) {
+    let exe = std::env::current_exe().expect("the test binary");
+    let out = mpiexec(ranks, &exe)
+        .args([
+            worker,
+            "--exact",
+            "--ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env("DEMIX_TEST_RANKS", ranks.to_string())
+        .output()
+        .unwrap_or_else(|e| {
+            panic!(
+                "cannot start the MPI launcher `{}`: {e} (make deps installs MPICH)",
+                launcher()
+            )
+        });
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        out.status.success(),
+        "{worker} on {ranks} ranks failed:\n{text}"
+    );
+    // Each rank's test harness reports its one test passed.
+    let passed = text.matches("test result: ok. 1 passed").count();
+    assert_eq!(
+        passed, ranks,
+        "{worker}: {passed} of {ranks} ranks ran the worker:\n{text}"
+    );
+}
+
+/// The number of ranks the driving test asked for (in a worker).
+pub fn asked_ranks() -> usize {
+    std::env::var("DEMIX_TEST_RANKS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .expect("a worker started by on_ranks")
+}
