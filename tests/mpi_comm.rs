@@ -51,6 +51,8 @@ fn worker_collectives() {
     let mut got = [0.0; 3];
     w.send_receive(&[value(r, 0); 3], next, &mut got, prev);
     assert_eq!(got, [value(prev, 0); 3]);
+    let t = w.traffic();
+    assert_eq!((t.halo_messages, t.halo_values), (1, 3));
 
     // All-to-all: rank r sends q + 1 copies of value(r, q) to rank q.
     let send_counts: Vec<usize> = (0..n).map(|q| q + 1).collect();
@@ -60,6 +62,9 @@ fn worker_collectives() {
     w.all_to_all(&send, &send_counts, &mut recv, &recv_counts);
     let want: Vec<f64> = (0..n).flat_map(|q| vec![value(q, r); r + 1]).collect();
     assert_eq!(recv, want);
+    // Sent to the others: q + 1 values to each rank q but this one.
+    let sent: usize = (0..n).filter(|&q| q != r).map(|q| q + 1).sum();
+    assert_eq!(w.traffic().transpose_values, sent as u64);
 
     // Broadcasts, gather and scatter through rank 0.
     let mut b = if r == 0 { vec![1.5, 2.5] } else { vec![0.0; 2] };

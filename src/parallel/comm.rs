@@ -49,7 +49,63 @@ impl std::error::Error for WorldError {}
 /// The processes of a run and the collectives between them.
 pub struct World {
     inner: Inner,
+    traffic: Counters,
 }
+
+/// What a rank has sent so far, by kind of exchange (values are `f64` entries; a rank's
+/// part kept for itself is not counted): the measured volumes a scaling projection starts
+/// from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Traffic {
+    /// Halo swaps ([`World::send_receive`]).
+    pub halo_messages: u64,
+    /// Values sent in halo swaps.
+    pub halo_values: u64,
+    /// All-to-all transposes ([`World::all_to_all`]).
+    pub transposes: u64,
+    /// Values sent to other ranks in transposes.
+    pub transpose_values: u64,
+    /// All-gathers ([`World::all_gather`] and its kin: every reduction is one).
+    pub all_gathers: u64,
+    /// Values this rank contributed to all-gathers.
+    pub all_gather_values: u64,
+    /// Gathers, scatters and broadcasts through a root (outputs, start-up).
+    pub rooted: u64,
+    /// Values sent in them by this rank (the root's broadcasts and scatters included).
+    pub rooted_values: u64,
+}
+
+/// [`Traffic`]'s counters, atomic so a `&World` may be shared.
+#[derive(Debug, Default)]
+struct Counters([std::sync::atomic::AtomicU64; 8]);
+
+impl Counters {
+    fn add(&self, message: usize, values: usize) {
+        use std::sync::atomic::Ordering::Relaxed;
+        self.0[message].fetch_add(1, Relaxed);
+        self.0[message + 1].fetch_add(values as u64, Relaxed);
+    }
+
+    fn get(&self) -> Traffic {
+        use std::sync::atomic::Ordering::Relaxed;
+        let v: Vec<u64> = self.0.iter().map(|c| c.load(Relaxed)).collect();
+        Traffic {
+            halo_messages: v[0],
+            halo_values: v[1],
+            transposes: v[2],
+            transpose_values: v[3],
+            all_gathers: v[4],
+            all_gather_values: v[5],
+            rooted: v[6],
+            rooted_values: v[7],
+        }
+    }
+}
+
+const HALO: usize = 0;
+const TRANSPOSE: usize = 2;
+const ALL_GATHER: usize = 4;
+const ROOTED: usize = 6;
 
 enum Inner {
     /// One process, no MPI.
@@ -78,6 +134,7 @@ impl World {
     pub fn alone() -> Self {
         World {
             inner: Inner::Alone,
+            traffic: Counters::default(),
         }
     }
 
@@ -102,6 +159,7 @@ impl World {
                 comm,
                 _universe: universe,
             },
+            traffic: Counters::default(),
         })
     }
 
@@ -109,6 +167,11 @@ impl World {
     #[cfg(not(feature = "mpi"))]
     pub fn mpi() -> Result<Self, WorldError> {
         Err(WorldError::NoMpiSupport)
+    }
+
+    /// What this rank has sent so far.
+    pub fn traffic(&self) -> Traffic {
+        self.traffic.get()
     }
 
     /// True for a world made through MPI (even of one rank).
@@ -160,6 +223,7 @@ impl World {
     /// Every rank's `local` (the same length on each), concatenated in rank order, on every
     /// rank.
     pub fn all_gather(&self, local: &[f64]) -> Vec<f64> {
+        self.traffic.add(ALL_GATHER, local.len());
         match &self.inner {
             Inner::Alone => local.to_vec(),
             #[cfg(feature = "mpi")]
@@ -175,6 +239,7 @@ impl World {
     /// Every rank's `local` (of any length), in rank order, on every rank: the lengths
     /// first, then the values.
     pub fn all_gather_varcount(&self, local: &[f64]) -> Vec<Vec<f64>> {
+        self.traffic.add(ALL_GATHER, local.len());
         match &self.inner {
             Inner::Alone => vec![local.to_vec()],
             #[cfg(feature = "mpi")]
@@ -224,6 +289,9 @@ impl World {
         recv: &mut [f64],
         recv_counts: &[usize],
     ) {
+        let own = send_counts.get(self.rank()).copied().unwrap_or(0);
+        self.traffic
+            .add(TRANSPOSE, send_counts.iter().sum::<usize>() - own);
         match &self.inner {
             Inner::Alone => {
                 debug_assert_eq!(send_counts, recv_counts);
@@ -248,6 +316,7 @@ impl World {
     /// once (the halo swap; deadlock-free for any ring). On one rank `dest` and `source`
     /// are this rank and it is a copy.
     pub fn send_receive(&self, send: &[f64], dest: usize, recv: &mut [f64], source: usize) {
+        self.traffic.add(HALO, send.len());
         match &self.inner {
             Inner::Alone => {
                 debug_assert_eq!((dest, source), (0, 0));
@@ -267,6 +336,7 @@ impl World {
     /// `data` of rank `root`, on every rank (every rank passes a buffer of the same
     /// length).
     pub fn broadcast(&self, data: &mut [f64], root: usize) {
+        self.rooted(root, data.len());
         match &self.inner {
             Inner::Alone => debug_assert!(root == 0 && data.len() < usize::MAX),
             #[cfg(feature = "mpi")]
@@ -279,7 +349,10 @@ impl World {
 
     /// `bytes` of rank `root` (of any length there), on every rank: the length first,
     /// then the bytes (a scene, a checkpoint's header).
+    // Resized on the other ranks (not in a build without MPI).
+    #[cfg_attr(not(feature = "mpi"), allow(clippy::ptr_arg))]
     pub fn broadcast_bytes(&self, bytes: &mut Vec<u8>, root: usize) {
+        self.rooted(root, bytes.len().div_ceil(8));
         match &self.inner {
             Inner::Alone => debug_assert!(root == 0 && bytes.len() < usize::MAX),
             #[cfg(feature = "mpi")]
@@ -297,6 +370,8 @@ impl World {
     /// Every rank's `local`, concatenated in rank order, on rank `root` (`None` on the
     /// others).
     pub fn gather(&self, local: &[f64], root: usize) -> Option<Vec<f64>> {
+        self.traffic
+            .add(ROOTED, if self.rank() == root { 0 } else { local.len() });
         match &self.inner {
             Inner::Alone => (root == 0).then(|| local.to_vec()),
             #[cfg(feature = "mpi")]
@@ -325,6 +400,7 @@ impl World {
     /// Rank `root`'s `all` cut into consecutive parts of `counts[r]` values, part `r` to
     /// rank `r` (each rank passes the same `counts`; only the root's `all` is read).
     pub fn scatter(&self, all: &[f64], counts: &[usize], root: usize) -> Vec<f64> {
+        self.rooted(root, counts.iter().sum::<usize>() - counts[self.rank()]);
         match &self.inner {
             Inner::Alone => {
                 debug_assert_eq!(root, 0);
@@ -347,6 +423,12 @@ impl World {
                 out
             }
         }
+    }
+
+    /// Counts one rooted collective; only the root sends `values`.
+    fn rooted(&self, root: usize, values: usize) {
+        self.traffic
+            .add(ROOTED, if self.rank() == root { values } else { 0 });
     }
 
     /// Every rank's count of `len` entries, in rank order.
@@ -416,5 +498,10 @@ mod tests {
         assert_eq!(t, [1.0, 2.0, 3.0]);
         assert_eq!(w.gather(&[7.0], 0), Some(vec![7.0]));
         assert_eq!(w.scatter(&[1.0, 2.0], &[2], 0), vec![1.0, 2.0]);
+        // One rank sends nothing to another: only the swaps (to itself) and gathers count.
+        let t = w.traffic();
+        assert_eq!((t.halo_messages, t.halo_values), (1, 2));
+        assert_eq!((t.transposes, t.transpose_values), (1, 0));
+        assert_eq!(t.rooted_values, 0);
     }
 }
