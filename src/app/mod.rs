@@ -10,6 +10,7 @@ pub mod ensemble;
 pub mod ensemble_report;
 pub mod figures;
 pub mod memory;
+pub mod projection;
 pub mod relaxation;
 pub mod reproduce;
 pub mod run;
