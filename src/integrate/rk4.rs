@@ -30,7 +30,16 @@ pub struct Rk4 {
 impl Rk4 {
     /// RK4 for `model` with a step of at most `dt`.
     pub fn new(model: &Model, dt: f64) -> Self {
-        let n = model.len();
+        Self::with_scratch(model.len(), model.scratch(), dt)
+    }
+
+    /// RK4 for a state of `n` values whose `dy/dt` the caller evaluates (the `_with`
+    /// methods), with a step of at most `dt`.
+    pub fn of_len(n: usize, dt: f64) -> Self {
+        Self::with_scratch(n, Scratch { points: Vec::new() }, dt)
+    }
+
+    fn with_scratch(n: usize, scratch: Scratch, dt: f64) -> Self {
         Rk4 {
             dt,
             k1: vec![0.0; n],
@@ -38,7 +47,7 @@ impl Rk4 {
             k3: vec![0.0; n],
             k4: vec![0.0; n],
             tmp: vec![0.0; n],
-            scratch: model.scratch(),
+            scratch,
             stats: Stats::default(),
         }
     }
@@ -75,6 +84,24 @@ impl Rk4 {
         first: u64,
         pause: &mut dyn FnMut() -> bool,
     ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
+        let mut s = std::mem::replace(&mut self.scratch, Scratch { points: Vec::new() });
+        let r = self.advance_from_with(y, t0, t1, first, pause, &mut |y, dy| {
+            model.rhs(y, dy, &mut s)
+        });
+        self.scratch = s;
+        r
+    }
+
+    /// As [`Rk4::advance_from`], with `dy/dt` evaluated by `rhs` (a distributed model's).
+    pub fn advance_from_with(
+        &mut self,
+        y: &mut [f64],
+        t0: f64,
+        t1: f64,
+        first: u64,
+        pause: &mut dyn FnMut() -> bool,
+        rhs: &mut impl FnMut(&[f64], &mut [f64]) -> Result<(), Unphysical>,
+    ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
         let span = t1 - t0;
         if span <= 0.0 {
             return Ok(None);
@@ -83,7 +110,7 @@ impl Rk4 {
         let h = span / steps as f64;
         for k in first..steps {
             let t = t0 + h * k as f64;
-            self.step(model, y, h).map_err(|e| (e, t))?;
+            self.step_with(y, h, rhs).map_err(|e| (e, t))?;
             if k + 1 < steps && pause() {
                 return Ok(Some((t0 + h * (k + 1) as f64, k + 1)));
             }
@@ -93,20 +120,32 @@ impl Rk4 {
 
     /// One step of size `h`; `y` is unchanged when a stage is unphysical.
     pub fn step(&mut self, model: &Model, y: &mut [f64], h: f64) -> Result<(), Unphysical> {
-        let s = &mut self.scratch;
-        model.rhs(y, &mut self.k1, s)?;
+        let mut s = std::mem::replace(&mut self.scratch, Scratch { points: Vec::new() });
+        let r = self.step_with(y, h, &mut |y, dy| model.rhs(y, dy, &mut s));
+        self.scratch = s;
+        r
+    }
+
+    /// As [`Rk4::step`], with `dy/dt` evaluated by `rhs`.
+    pub fn step_with(
+        &mut self,
+        y: &mut [f64],
+        h: f64,
+        rhs: &mut impl FnMut(&[f64], &mut [f64]) -> Result<(), Unphysical>,
+    ) -> Result<(), Unphysical> {
+        rhs(y, &mut self.k1)?;
         for ((t, &y), &k) in self.tmp.iter_mut().zip(y.iter()).zip(&self.k1) {
             *t = y + 0.5 * h * k;
         }
-        model.rhs(&self.tmp, &mut self.k2, s)?;
+        rhs(&self.tmp, &mut self.k2)?;
         for ((t, &y), &k) in self.tmp.iter_mut().zip(y.iter()).zip(&self.k2) {
             *t = y + 0.5 * h * k;
         }
-        model.rhs(&self.tmp, &mut self.k3, s)?;
+        rhs(&self.tmp, &mut self.k3)?;
         for ((t, &y), &k) in self.tmp.iter_mut().zip(y.iter()).zip(&self.k3) {
             *t = y + h * k;
         }
-        model.rhs(&self.tmp, &mut self.k4, s)?;
+        rhs(&self.tmp, &mut self.k4)?;
         self.stats.rhs_evals += 4;
         let h6 = h / 6.0;
         for (i, yi) in y.iter_mut().enumerate() {

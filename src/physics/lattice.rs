@@ -4,6 +4,7 @@
 //! index `i = i_x + n i_y (+ n^2 i_z)`. Distances are minimum-image. The graph holds the
 //! ordered pairs `i != j` with `r_ij < h`, in compressed rows, built once per run.
 
+use crate::parallel::slabs::Slabs;
 use crate::physics::kernel::Lucy;
 use nalgebra::Vector3;
 
@@ -165,6 +166,63 @@ impl OffsetWeights {
     pub fn f_sum(&self) -> f64 {
         self.f_sum
     }
+
+    /// The halo a slab needs: the largest `|offset|` along the lattice's last axis (the
+    /// split axis of [`Slabs`]), in layers.
+    pub fn halo(&self, dim: usize) -> usize {
+        self.offsets
+            .iter()
+            .map(|o| o[dim - 1].unsigned_abs() as usize)
+            .max()
+            .unwrap_or(0)
+    }
+}
+
+/// Where rank `rank`'s particles sit in its extended array: `halo` ghost layers (the
+/// layers before its slab, periodically), its `layers` owned layers, `halo` ghost layers
+/// after. Extended index `e` holds layer `e / layer_len` of that sequence.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SlabGeometry {
+    /// The owned particles' global indices.
+    pub owned: std::ops::Range<usize>,
+    /// Owned layers.
+    pub layers: usize,
+    /// Ghost layers on each side.
+    pub halo: usize,
+    /// Particles per layer.
+    pub layer_len: usize,
+}
+
+impl SlabGeometry {
+    /// Rank `rank`'s part of `slabs` with `halo` ghost layers on each side.
+    pub fn of(slabs: &Slabs, rank: usize, halo: usize) -> Self {
+        SlabGeometry {
+            owned: slabs.particles(rank),
+            layers: slabs.layers(rank).len(),
+            halo,
+            layer_len: slabs.layer_len,
+        }
+    }
+
+    /// The whole lattice as one slab without ghosts (the serial model).
+    pub fn whole(lattice: &Lattice) -> Self {
+        SlabGeometry {
+            owned: 0..lattice.len(),
+            layers: lattice.n,
+            halo: 0,
+            layer_len: lattice.len() / lattice.n.max(1),
+        }
+    }
+
+    /// Extended index of the first owned particle: `halo layer_len`.
+    pub fn offset(&self) -> usize {
+        self.halo * self.layer_len
+    }
+
+    /// Particles in the extended array.
+    pub fn extended_len(&self) -> usize {
+        (self.layers + 2 * self.halo) * self.layer_len
+    }
 }
 
 /// The fixed neighbour graph: every particle's neighbours in one offset order, and the
@@ -193,6 +251,38 @@ impl Graph {
         for i in 0..n_t {
             for o in weights.offsets() {
                 cols.push(lattice.neighbour(i, o) as u32);
+            }
+        }
+        Graph { weights, cols }
+    }
+
+    /// The graph of the particles rank `rank` of `slabs` owns, on its extended array: the
+    /// `halo` layers before its slab, its own layers, the `halo` layers after it (wrapped
+    /// periodically; see [`SlabGeometry`]). Row `i` is owned particle `i` (global index
+    /// `slabs.particles(rank).start + i`); its neighbours, in the offsets' order, index the
+    /// extended array. Requires `halo` at least [`OffsetWeights::halo`] and at most the
+    /// rank's layer count.
+    pub fn slab(lattice: &Lattice, kernel: &Lucy, geometry: &SlabGeometry) -> Self {
+        let weights = OffsetWeights::new(lattice, kernel);
+        let g = geometry;
+        let (n, ll) = (lattice.n as i64, g.layer_len);
+        let owned = g.owned.len();
+        let mut cols = Vec::with_capacity(owned * weights.per());
+        let last = lattice.dim - 1;
+        for i in 0..owned {
+            let mut c = lattice.coords(g.owned.start + i).map(|v| v as i64);
+            // The split axis in extended-array layers, the others as they are.
+            c[last] = (i / ll) as i64 + g.halo as i64;
+            for o in weights.offsets() {
+                let at = Offset::from(c) + o;
+                let layer = at[last];
+                debug_assert!(layer >= 0 && (layer as usize) < g.layers + 2 * g.halo);
+                let w = |k: i64| k.rem_euclid(n) as usize;
+                let in_layer = match lattice.dim {
+                    2 => w(at[0]),
+                    _ => w(at[0]) + lattice.n * w(at[1]),
+                };
+                cols.push((layer as usize * ll + in_layer) as u32);
             }
         }
         Graph { weights, cols }

@@ -20,7 +20,7 @@
 use crate::error::Unphysical;
 use crate::physics::bath::add_bath_terms;
 use crate::physics::kernel::Lucy;
-use crate::physics::lattice::{Graph, Lattice};
+use crate::physics::lattice::{Graph, Lattice, SlabGeometry};
 use crate::physics::pair::pair_flux;
 use crate::physics::reduce::CHUNK;
 use crate::physics::surface;
@@ -90,6 +90,7 @@ pub fn par_particles(out: &mut [f64], row: impl Fn(usize) -> [f64; 2] + Sync) {
 }
 
 type RhsFn = fn(&Model, &[f64], &mut [f64], &mut Scratch) -> Result<(), Unphysical>;
+type FluxFn = fn(&Model, &mut [f64], &Scratch);
 
 /// The discrete system of one scene.
 #[derive(Clone, Debug)]
@@ -103,7 +104,12 @@ pub struct Model {
     mu_hat_coef: f64,
     terms: Terms,
     rhs_fn: RhsFn,
+    flux_fn: FluxFn,
     baths: Vec<HeldBath>,
+    /// Where the particles the model's rows are for sit among the points it reads: the
+    /// whole lattice without ghosts for the serial model, a slab between its ghost layers
+    /// for a rank's.
+    geometry: SlabGeometry,
 }
 
 impl Model {
@@ -115,8 +121,51 @@ impl Model {
     /// The model with the given terms compiled in, whatever the coefficients (a term whose
     /// coefficient is zero then contributes zeros: the general form, for cross-checks).
     pub fn with_terms(p: &Params, terms: Terms) -> Self {
+        let graph = Graph::new(&p.lattice, &p.kernel);
+        Self::assemble(
+            p,
+            terms,
+            graph,
+            SlabGeometry::whole(&p.lattice),
+            p.baths.clone(),
+        )
+    }
+
+    /// The model of the particles one rank owns (`geometry`, from
+    /// [`SlabGeometry::of`] with at least [`crate::physics::lattice::OffsetWeights::halo`]
+    /// ghost layers). Its state is the rank's extended array, `[ghosts | owned | ghosts]`
+    /// interleaved (`2 geometry.extended_len()` values), and its rows are the owned
+    /// particles': each bit-identical to the serial model's row of the same particle once
+    /// the ghosts hold their owners' values (and, with surface tension, their `mu_hat`:
+    /// see [`Model::fluxes`]). A bath keeps its owned members, as owned indices, in order;
+    /// its heat row is then this rank's share.
+    pub fn slab(p: &Params, geometry: SlabGeometry) -> Self {
+        let graph = Graph::slab(&p.lattice, &p.kernel, &geometry);
+        let owned = &geometry.owned;
+        let baths = p
+            .baths
+            .iter()
+            .map(|b| HeldBath {
+                members: b
+                    .members
+                    .iter()
+                    .filter(|&&i| owned.contains(&(i as usize)))
+                    .map(|&i| (i as usize - owned.start) as u32)
+                    .collect(),
+                ..b.clone()
+            })
+            .collect();
+        Self::assemble(p, Terms::of(p), graph, geometry, baths)
+    }
+
+    fn assemble(
+        p: &Params,
+        terms: Terms,
+        graph: Graph,
+        geometry: SlabGeometry,
+        baths: Vec<HeldBath>,
+    ) -> Self {
         let (lattice, kernel, fluid) = (p.lattice, p.kernel, p.fluid);
-        let graph = Graph::new(&lattice, &kernel);
         Model {
             fluid,
             lattice,
@@ -126,8 +175,16 @@ impl Model {
             mu_hat_coef: surface::mu_hat_coefficient(&fluid, &kernel, p.surface_tension),
             terms,
             rhs_fn: by_terms!(terms, rhs_impl),
-            baths: p.baths.clone(),
+            flux_fn: by_terms!(terms, flux_impl),
+            baths,
+            geometry,
         }
+    }
+
+    /// Where the model's own particles sit among the points it reads (the whole lattice,
+    /// no ghosts, for the serial model).
+    pub fn geometry(&self) -> &SlabGeometry {
+        &self.geometry
     }
 
     /// The baths (empty for a scene without them: then no bath code runs).
@@ -150,9 +207,14 @@ impl Model {
         self.graph.is_empty()
     }
 
-    /// Number of particles.
+    /// Number of particles (the owned ones of a slab's model).
     pub fn particles(&self) -> usize {
         self.graph.len()
+    }
+
+    /// Number of points the model reads: its particles and, for a slab, the ghosts.
+    pub fn extended_len(&self) -> usize {
+        self.geometry.extended_len()
     }
 
     /// The terms this model carries.
@@ -193,7 +255,7 @@ impl Model {
     /// Fresh scratch memory for this model.
     pub fn scratch(&self) -> Scratch {
         Scratch {
-            points: vec![Point::default(); self.particles()],
+            points: vec![Point::default(); self.extended_len()],
         }
     }
 
@@ -202,7 +264,15 @@ impl Model {
         (self.rhs_fn)(self, y, dy, s)
     }
 
-    /// Fills `s.points` from `y`: the per-particle pass, then `mu_hat` if surface tension.
+    /// The pair sums of the state last passed to [`Model::thermo_pass`] into `dy` (the
+    /// model's rows, then its baths' heat rows): the second half of [`Model::rhs`]. A slab's
+    /// model reads the ghosts' `mu_hat` from `s`, so its caller sets them between the two.
+    pub fn fluxes(&self, dy: &mut [f64], s: &Scratch) {
+        (self.flux_fn)(self, dy, s)
+    }
+
+    /// Fills `s.points` from `y` (every point the model reads, ghosts included): the
+    /// per-particle pass, then `mu_hat` of the model's own particles if surface tension.
     /// Both run in parallel over fixed particle chunks.
     pub fn thermo_pass(&self, y: &[f64], s: &mut Scratch) -> Result<(), Unphysical> {
         let physical = s.points.par_chunks_mut(CHUNK).enumerate().all(|(c, pts)| {
@@ -221,7 +291,14 @@ impl Model {
             return Err(self.first_unphysical(y));
         }
         if self.terms.surface_tension {
-            surface::mu_hat_pass(&self.graph, self.mu_hat_coef, y, &mut s.points);
+            let (off, n) = (self.geometry.offset(), self.particles());
+            surface::mu_hat_pass(
+                &self.graph,
+                self.mu_hat_coef,
+                y,
+                &mut s.points,
+                off..off + n,
+            );
         }
         Ok(())
     }
@@ -232,10 +309,10 @@ impl Model {
         Point::new(&self.fluid, &self.transport, x, u)
     }
 
-    /// The lowest-index unphysical particle of `y` (the error the parallel pass reports,
-    /// whichever chunk found one first).
+    /// The lowest-index unphysical point of `y` (the error the parallel pass reports,
+    /// whichever chunk found one first): an extended-array index for a slab's model.
     fn first_unphysical(&self, y: &[f64]) -> Unphysical {
-        (0..self.particles())
+        (0..self.extended_len())
             .find_map(|i| {
                 let (x, u) = (y[2 * i], y[2 * i + 1]);
                 match self.point(x, u) {
@@ -266,12 +343,19 @@ fn rhs_impl<const ST: bool, const SR: bool>(
     s: &mut Scratch,
 ) -> Result<(), Unphysical> {
     m.thermo_pass(y, s)?;
+    flux_impl::<ST, SR>(m, dy, s);
+    Ok(())
+}
+
+#[inline(always)]
+fn flux_impl<const ST: bool, const SR: bool>(m: &Model, dy: &mut [f64], s: &Scratch) {
     let g = &m.graph;
     let inv_mass = 1.0 / m.fluid.n_mol();
+    let off = m.geometry.offset();
     let pts = &s.points;
     let n2 = 2 * g.len();
     par_particles(&mut dy[..n2], |i| {
-        let pi = &pts[i];
+        let pi = &pts[off + i];
         let (mut jsum, mut usum) = (0.0, 0.0);
         for (&j, &kk) in g.neighbours(i).iter().zip(g.k()) {
             let pj = &pts[j as usize];
@@ -281,6 +365,5 @@ fn rhs_impl<const ST: bool, const SR: bool>(
         }
         [jsum * inv_mass, usum]
     });
-    add_bath_terms(&m.baths, pts, dy);
-    Ok(())
+    add_bath_terms(&m.baths, &pts[off..off + g.len()], dy);
 }

@@ -30,16 +30,25 @@ pub fn mu_hat_coefficient(fluid: &Fluid, kernel: &Lucy, q: f64) -> f64 {
     -fluid.n_mol() * c
 }
 
-/// Sets `points[i].mu_hat = coef * sum_k F_ik (x_i - x_k)` from the interleaved state `y`,
-/// in parallel over fixed particle chunks.
-pub fn mu_hat_pass(graph: &Graph, coef: f64, y: &[f64], points: &mut [Point]) {
-    points
+/// Sets `points[rows.start + i].mu_hat = coef * sum_k F_ik (x_i - x_k)` for each row `i` of
+/// `graph` from the interleaved state `y` (of all the `points`, which the graph's
+/// neighbours index; `rows` are the graph's own particles among them), in parallel over
+/// fixed particle chunks.
+pub fn mu_hat_pass(
+    graph: &Graph,
+    coef: f64,
+    y: &[f64],
+    points: &mut [Point],
+    rows: std::ops::Range<usize>,
+) {
+    let off = rows.start;
+    points[rows]
         .par_chunks_mut(CHUNK)
         .enumerate()
         .for_each(|(c, pts)| {
             for (k, p) in pts.iter_mut().enumerate() {
                 let i = c * CHUNK + k;
-                let xi = y[2 * i];
+                let xi = y[2 * (off + i)];
                 let mut acc = 0.0;
                 for (&j, &f) in graph.neighbours(i).iter().zip(graph.f()) {
                     acc += f * (xi - y[2 * j as usize]);
