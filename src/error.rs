@@ -625,6 +625,63 @@ impl fmt::Display for StudyProblem {
     }
 }
 
+/// Why a run cannot be distributed over the ranks it was started on.
+#[derive(Clone, Debug, PartialEq)]
+pub enum DistributedProblem {
+    /// Some rank would own fewer lattice layers than the halo the kernel needs.
+    ThinSlab {
+        /// Ranks the run was started on.
+        ranks: usize,
+        /// The lattice side (layers along the split axis).
+        side: usize,
+        /// Ghost layers each rank needs on each side.
+        halo: usize,
+        /// The most ranks this lattice allows (`side / halo`).
+        max_ranks: usize,
+    },
+    /// The scene's integrator does not run distributed (yet).
+    Method {
+        /// Ranks the run was started on.
+        ranks: usize,
+        /// The integrator asked for, as the scene names it.
+        method: String,
+        /// What does run distributed, or what the method needs.
+        allowed: String,
+    },
+    /// Launched by an MPI launcher, but there is no MPI world (its reason).
+    NoWorld(String),
+    /// Another rank failed; it reports why.
+    OtherRank,
+}
+
+impl fmt::Display for DistributedProblem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DistributedProblem::ThinSlab {
+                ranks,
+                side,
+                halo,
+                max_ranks,
+            } => write!(
+                f,
+                "cannot split a lattice of side {side} over {ranks} ranks: each rank needs at                  least {halo} layers (the kernel's reach, its halo), so allowed: at most                  {max_ranks} ranks for this lattice"
+            ),
+            DistributedProblem::Method {
+                ranks,
+                method,
+                allowed,
+            } => write!(
+                f,
+                "solver {method} does not run on {ranks} ranks; allowed: {allowed}"
+            ),
+            DistributedProblem::NoWorld(why) => write!(f, "{why}"),
+            DistributedProblem::OtherRank => {
+                write!(f, "another rank of this run failed (rank 0 says why)")
+            }
+        }
+    }
+}
+
 /// Which command refuses an existing output directory (the advice differs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OutputOf {
@@ -681,6 +738,8 @@ pub enum Refusal {
     Analysis(AnalysisProblem),
     /// The directory of a study of many runs cannot be used.
     Study(StudyProblem),
+    /// The run cannot be distributed over its ranks.
+    Distributed(DistributedProblem),
 }
 
 impl fmt::Display for Refusal {
@@ -723,6 +782,7 @@ impl fmt::Display for Refusal {
             Refusal::Resume(problem) => write!(f, "{problem}"),
             Refusal::Analysis(problem) => write!(f, "{problem}"),
             Refusal::Study(problem) => write!(f, "{problem}"),
+            Refusal::Distributed(problem) => write!(f, "{problem}"),
         }
     }
 }

@@ -20,6 +20,8 @@
 //!   the physics' parameters;
 //! - [`io`]: atomic files, trace, snapshots, pictures, checkpoints;
 //! - [`integrate`]: RK4 and its stability limit, the model packaged for CVODE and IDA;
+//! - [`distributed`]: the model split into slabs over the ranks of a run, its halo
+//!   exchanges, and RK4 on it, equal to the serial run bit for bit;
 //! - [`app`]: a run and its typed summaries, its analysis (`S(k)`, domain sizes), the
 //!   accuracy study, the paper's reproduction, the scaling report, and the studies of many
 //!   runs (coarsening ensembles, relaxation against the distance to `T_c`).
@@ -93,6 +95,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod app;
+pub mod distributed;
 pub mod error;
 pub mod integrate;
 pub mod io;

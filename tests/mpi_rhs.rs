@@ -1,0 +1,138 @@
+//! The distributed `dy/dt` on 1, 2 and 3 MPI ranks: each rank's rows are the serial
+//! model's rows of its particles, bit for bit (2D with surface tension, Soret and a penalty
+//! bath, on a side 3 does not divide; 3D on a side of 10), and a lattice too thin for the
+//! ranks is refused by name.
+
+mod common;
+
+use common::mpi::{asked_ranks, on_ranks};
+use demix::distributed::SlabModel;
+use demix::error::DistributedProblem;
+use demix::parallel::comm::World;
+use demix::physics::initial::{initial_state, Energy, Initial};
+use demix::physics::kernel::Lucy;
+use demix::physics::lattice::Lattice;
+use demix::physics::model::{HeldBath, Model};
+use demix::physics::thermo::Fluid;
+use demix::physics::{Params, Transport};
+
+#[test]
+fn distributed_rhs_equals_serial_rows_on_1_2_and_3_ranks() {
+    for ranks in 1..=3 {
+        on_ranks(ranks, "worker_rhs");
+    }
+}
+
+/// A scene of side `n` in `dim` dimensions with surface tension `q`, Soret, a penalty
+/// bath on every seventh particle, and a state far from uniform in `x` and `T`.
+fn case(dim: usize, n: usize, q: f64) -> (Params, Vec<f64>) {
+    let lattice = Lattice {
+        dim,
+        n,
+        side: 5.0 * n as f64,
+    };
+    let kernel = Lucy::new(dim, 2.5 * lattice.spacing());
+    let n0 = 0.3;
+    let fluid = Fluid::new(dim, n0, 1.0, 0.0, n0 * lattice.volume(), 0.06);
+    let bath = HeldBath {
+        name: "hot".into(),
+        members: (0..lattice.len() as u32).step_by(7).collect(),
+        target: 0.9,
+        rate: 0.01,
+        fixed: false,
+    };
+    let params = Params {
+        lattice,
+        kernel,
+        fluid,
+        transport: Transport {
+            diffusion: 0.01,
+            soret: 0.002,
+            conductivity: 0.45,
+        },
+        surface_tension: q,
+        baths: vec![bath],
+    };
+    let init = Initial {
+        mass_fraction: 0.5,
+        energy: Energy::Temperature(0.6),
+        noise: 0.2,
+        seed: 3,
+        stripes: None,
+    };
+    let mut y = initial_state(&lattice, &fluid, &init, 1);
+    // Temperatures varying from particle to particle, so heat flows too.
+    for i in 0..lattice.len() {
+        let t = 0.6 * (1.0 + 0.1 * ((i * 37 % 11) as f64 / 11.0 - 0.5));
+        y[2 * i + 1] = fluid.energy(y[2 * i], t);
+    }
+    y[2 * lattice.len()] = 0.25;
+    (params, y)
+}
+
+#[test]
+#[ignore = "an MPI worker: run by distributed_rhs_equals_serial_rows_on_1_2_and_3_ranks"]
+fn worker_rhs() {
+    let w = World::from_environment().expect("an MPI world");
+    assert_eq!(w.size(), asked_ranks());
+    for (dim, n, q) in [(2, 17, 1.0), (2, 17, 0.0), (3, 10, 1.0)] {
+        let (p, y) = case(dim, n, q);
+        let serial = Model::new(&p);
+        let mut dy = vec![0.0; serial.len()];
+        serial
+            .rhs(&y, &mut dy, &mut serial.scratch())
+            .expect("physical");
+        let mut slab = SlabModel::new(&w, &p).expect("thick enough slabs");
+        let mine = slab.slab_of(&y);
+        let mut dmine = vec![f64::NAN; slab.len()];
+        slab.rhs(&mine, &mut dmine).expect("physical");
+        let o = slab.geometry().owned.clone();
+        let want: Vec<f64> = dy[2 * o.start..2 * o.end]
+            .iter()
+            .chain(&dy[2 * p.lattice.len()..])
+            .copied()
+            .collect();
+        for (k, (a, b)) in dmine.iter().zip(&want).enumerate() {
+            assert_eq!(
+                a.to_bits(),
+                b.to_bits(),
+                "dim {dim} n {n} q {q} rank {} entry {k}: {a:e} != {b:e}",
+                w.rank()
+            );
+        }
+        // The bath's heat row is the sum over members on every rank; nonzero here.
+        assert!(want[want.len() - 1] != 0.0);
+        // The global state comes back whole on rank 0.
+        let back = slab.gather(&mine);
+        if w.is_root() {
+            assert_eq!(back.as_deref(), Some(&y[..]));
+        }
+
+        // An unphysical particle on the last rank: every rank reports it, by global index.
+        let mut bad = y.clone();
+        let last = p.lattice.len() - 3;
+        bad[2 * last] = 1.5;
+        let mine = slab.slab_of(&bad);
+        let e = slab.rhs(&mine, &mut dmine).expect_err("x > 1");
+        assert_eq!((e.particle, e.x), (last, 1.5));
+    }
+
+    // Side 5 with a halo of 2 layers: 2 ranks at most.
+    let (p, _) = case(2, 5, 1.0);
+    match SlabModel::new(&w, &p) {
+        Ok(_) => assert!(w.size() <= 2),
+        Err(e) => {
+            assert_eq!(w.size(), 3);
+            assert_eq!(
+                e,
+                DistributedProblem::ThinSlab {
+                    ranks: 3,
+                    side: 5,
+                    halo: 2,
+                    max_ranks: 2
+                }
+            );
+        }
+    }
+    w.barrier();
+}
