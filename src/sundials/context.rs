@@ -4,6 +4,7 @@
 
 use super::callbacks::err_handler;
 use super::flags::{check, created, SetupError};
+use super::nvector::Slab;
 use super::slices::{slice, slice_mut};
 use std::ffi::c_void;
 use std::ptr;
@@ -62,16 +63,22 @@ pub(super) struct Vector {
 
 impl Vector {
     /// A new vector holding a copy of `values`, its operations over chunks of `chunk`
-    /// entries.
-    pub(super) fn from_slice(
+    /// entries, this rank's part of `slab` if given.
+    ///
+    /// # Safety
+    /// The world of `slab` must outlive the vector and its clones, and `slab` be made for
+    /// `values.len()` local entries.
+    pub(super) unsafe fn from_slice(
         ctx: &Context,
         values: &[f64],
         chunk: usize,
+        slab: Option<Slab>,
     ) -> Result<Self, SetupError> {
         let len = values.len();
-        // SAFETY: `ctx` is live; a non-null result is a fresh vector of length `len`.
+        // SAFETY: `ctx` is live; the slab's world outlives the vector (the caller's
+        // promise); a non-null result is a fresh vector of `len` local entries.
         let raw = created(
-            unsafe { super::nvector::new(ctx.raw(), len, chunk) },
+            unsafe { super::nvector::new(ctx.raw(), len, chunk, slab) },
             "creating an N_Vector",
         )?;
         let mut v = Vector { raw, len };

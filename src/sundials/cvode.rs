@@ -4,6 +4,7 @@ use super::callbacks::{jac_cb, jtimes_cb, jtsetup_cb, psetup_cb, psolve_cb, rhs_
 use super::flags::{check, cvode_flag_name, Failure, Integrator, SetupError};
 use super::handle::{Api, Call, Engine, Handle};
 use super::{linear, Linear, Options, Problem, Stats};
+use crate::parallel::comm::World;
 use std::ffi::{c_int, c_void};
 use sundials_sys as sys;
 
@@ -74,7 +75,11 @@ impl Engine for CvodeEngine {
 }
 
 /// CVODE with its context, vectors, matrix and linear solver, all freed on drop.
-pub type Cvode<P> = Handle<CvodeEngine, P>;
+pub type Cvode<P> = Handle<'static, CvodeEngine, P>;
+
+/// CVODE on one rank's slab of a state distributed over the ranks of a [`World`] borrowed
+/// for `'w` ([`DistributedCvode::distributed`]).
+pub type DistributedCvode<'w, P> = Handle<'w, CvodeEngine, P>;
 
 impl<P: Problem> Cvode<P> {
     /// CVODE (BDF, Newton) for `problem` from `(t0, y0)`, with the Jacobian pattern
@@ -89,6 +94,46 @@ impl<P: Problem> Cvode<P> {
         linear: Linear,
         opts: &Options,
     ) -> Result<Self, SetupError> {
+        Handle::make(problem, t0, y0, (col_ptr, row_idx), linear, opts, None)
+    }
+}
+
+impl<'w, P: Problem> DistributedCvode<'w, P> {
+    /// CVODE for `problem` from `(t0, y0)` where `y0` (and `opts.atol`) are this rank's
+    /// slab of a global state distributed over `world`, whose ranks all call this at once,
+    /// in rank order of their slabs. The problem's callbacks see this rank's slab only
+    /// (its right-hand side fetches whatever halo it needs itself); the vectors' reductions
+    /// (norms, dot products) combine across the ranks, so CVODE's decisions are the same
+    /// on every rank. Only [`Linear::Gmres`] works on a distributed state (the matrix-based
+    /// solvers need the whole Newton matrix on one process).
+    pub fn distributed(
+        problem: P,
+        world: &'w World,
+        t0: f64,
+        y0: &[f64],
+        linear: Linear,
+        opts: &Options,
+    ) -> Result<Self, SetupError> {
+        if !matches!(linear, Linear::Gmres { .. }) {
+            return Err(SetupError::Distributed {
+                what: "a matrix-based linear solver (Custom or Dense; GMRES does)",
+            });
+        }
+        Handle::make(problem, t0, y0, (&[], &[]), linear, opts, Some(world))
+    }
+}
+
+impl<'w, P: Problem> Handle<'w, CvodeEngine, P> {
+    /// CVODE as in [`Cvode::new`], on a slab of `world`'s distributed state if given.
+    fn make(
+        problem: P,
+        t0: f64,
+        y0: &[f64],
+        (col_ptr, row_idx): (&[usize], &[usize]),
+        linear: Linear,
+        opts: &Options,
+        world: Option<&'w World>,
+    ) -> Result<Self, SetupError> {
         let n = y0.len();
         let pattern_ok = match linear {
             Linear::Custom => col_ptr.len() == n + 1,
@@ -101,7 +146,8 @@ impl<P: Problem> Cvode<P> {
         }
         let pattern = (col_ptr, row_idx);
         let start = (t0, y0, None);
-        let mut cv = Handle::create(problem, pattern, linear, start, &[&opts.atol], opts.chunk)?;
+        let atol: [&[f64]; 1] = [&opts.atol];
+        let mut cv = Handle::create(problem, pattern, linear, start, &atol, opts.chunk, world)?;
         let (mem, y, _) = cv.raw();
         // SAFETY: `mem` is CVODE's fresh memory and `y` a live vector of length n; the
         // callback's user data is set in `configure`, before CVODE calls it.

@@ -72,6 +72,11 @@ pub enum SetupError {
     },
     /// IDA found no consistent initial values.
     InitialValues(Failure),
+    /// A set-up that cannot run on a state distributed over ranks.
+    Distributed {
+        /// What is not supported, e.g. the linear solver asked for.
+        what: &'static str,
+    },
 }
 
 impl fmt::Display for SetupError {
@@ -82,6 +87,9 @@ impl fmt::Display for SetupError {
             SetupError::Call { call, flag } => write!(f, "{call} failed with flag {flag}"),
             SetupError::InitialValues(e) => {
                 write!(f, "IDA's consistent initial values failed: {e}")
+            }
+            SetupError::Distributed { what } => {
+                write!(f, "{what} cannot run on a distributed state")
             }
         }
     }

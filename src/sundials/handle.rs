@@ -5,7 +5,9 @@
 use super::callbacks::Shared;
 use super::context::{Context, LinSolver, Matrix, Vector};
 use super::flags::{check, created, Failure, Integrator, SetupError};
+use super::nvector::Slab;
 use super::{Linear, OneStep, Options, Stats};
+use crate::parallel::comm::World;
 use std::ffi::{c_int, c_long, c_void};
 use std::marker::PhantomData;
 use sundials_sys as sys;
@@ -66,7 +68,12 @@ impl Drop for Memory {
 
 /// A SUNDIALS integrator ([`Cvode`](super::Cvode) or [`Ida`](super::Ida)) on the problem
 /// `P`, with its context, vectors, matrix and linear solver, all freed on drop.
-pub struct Handle<E: Engine, P> {
+///
+/// Its state is either the whole vector (`'w` is then `'static`), or this rank's slab of a
+/// global vector distributed over a [`World`] borrowed for `'w`
+/// ([`DistributedCvode`](super::DistributedCvode)): the problem's callbacks then see the
+/// local slab only, and the vectors' reductions combine across the world's ranks.
+pub struct Handle<'w, E: Engine, P> {
     // The fields drop in this order: the integrator memory first (it refers to the solver,
     // the matrix and the vectors), the context after every object made in it, and the
     // callbacks' state last (the context's error handler and the solver point into it).
@@ -80,19 +87,25 @@ pub struct Handle<E: Engine, P> {
     kept: Vec<Vector>,
     /// Entries per chunk of the vector operations.
     chunk: usize,
+    /// The global vector the state is a slab of, if distributed.
+    slab: Option<Slab>,
     /// Wall seconds spent in the integrator's calls.
     wall_s: f64,
     ctx: Context,
     shared: Box<Shared<P>>,
     t: f64,
     engine: PhantomData<E>,
+    /// The world the vectors' slab refers to outlives the handle.
+    world: PhantomData<&'w World>,
 }
 
-impl<E: Engine, P> Handle<E, P> {
+impl<'w, E: Engine, P> Handle<'w, E, P> {
     /// A new integrator memory for `problem` from `(t0, y0)`, with the pattern and linear
     /// solver kind the callbacks need, before any SUNDIALS call but `create`. `yp0` is
     /// IDA's `y'`; `kept` the values of the set-up vectors, the tolerances first; `chunk`
-    /// the entries per chunk of the vector operations.
+    /// the entries per chunk of the vector operations; `world` the world whose ranks hold
+    /// the slabs of a distributed state (every rank then calls this at once, with its own
+    /// slab), if any.
     pub(super) fn create(
         problem: P,
         (col_ptr, row_idx): (&[usize], &[usize]),
@@ -100,20 +113,24 @@ impl<E: Engine, P> Handle<E, P> {
         (t0, y0, yp0): (f64, &[f64], Option<&[f64]>),
         kept: &[&[f64]],
         chunk: usize,
+        world: Option<&'w World>,
     ) -> Result<Self, SetupError> {
         let api = E::API;
         let n = y0.len();
+        let slab = world.map(|w| Slab::new(w, n));
         let mut shared = Box::new(Shared::new(problem, col_ptr, row_idx, linear, n));
         // SAFETY: the `Shared` lives in a heap allocation that does not move and is
         // dropped after the context (field order of `Handle`).
         let ctx = unsafe { Context::new::<P>(shared.as_user_data())? };
-        let y = Vector::from_slice(&ctx, y0, chunk)?;
-        let yp = yp0
-            .map(|v| Vector::from_slice(&ctx, v, chunk))
-            .transpose()?;
+        // SAFETY: the slab's world is borrowed for the handle's life, which owns the
+        // vectors and (through the integrator and solver) every clone of them; the slab
+        // was made for `n` local entries, the length of every vector here.
+        let vector = |v: &[f64]| unsafe { Vector::from_slice(&ctx, v, chunk, slab) };
+        let y = vector(y0)?;
+        let yp = yp0.map(vector).transpose()?;
         let kept = kept
             .iter()
-            .map(|v| Vector::from_slice(&ctx, v, chunk))
+            .map(|v| vector(v))
             .collect::<Result<Vec<_>, _>>()?;
         let c = &api.create;
         // SAFETY: `ctx` is live; a non-null result is a fresh memory, owned at once.
@@ -129,11 +146,13 @@ impl<E: Engine, P> Handle<E, P> {
             yp,
             kept,
             chunk,
+            slab,
             wall_s: 0.0,
             ctx,
             shared,
             t: t0,
             engine: PhantomData,
+            world: PhantomData,
         })
     }
 
@@ -260,7 +279,9 @@ impl<E: Engine, P> Handle<E, P> {
             t,
             detail,
         };
-        let mut tmp = Vector::from_slice(&self.ctx, out, self.chunk).map_err(|_| {
+        // SAFETY: the slab is the state's, whose world outlives the handle and so `tmp`.
+        let tmp = unsafe { Vector::from_slice(&self.ctx, out, self.chunk, self.slab) };
+        let mut tmp = tmp.map_err(|_| {
             fail(
                 api.mem_fail,
                 "MEM_FAIL",
@@ -288,7 +309,13 @@ impl<E: Engine, P> Handle<E, P> {
         self.t
     }
 
-    /// The current state.
+    /// The global length of the state: the sum of every rank's slab, or the state's length
+    /// if not distributed.
+    pub fn global_len(&self) -> usize {
+        self.slab.map_or(self.shared.n, |s| s.global_len())
+    }
+
+    /// The current state (this rank's slab of it, if distributed).
     pub fn y(&self) -> &[f64] {
         self.y.as_slice()
     }
@@ -337,7 +364,7 @@ impl<E: Engine, P> Handle<E, P> {
     }
 }
 
-impl<E: Engine, P> OneStep for Handle<E, P> {
+impl<E: Engine, P> OneStep for Handle<'_, E, P> {
     fn time(&self) -> f64 {
         self.t()
     }

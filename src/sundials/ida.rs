@@ -75,7 +75,7 @@ impl Engine for IdaEngine {
 
 /// IDA with the problem's sparse direct solver, its context, vectors, matrix and linear
 /// solver, all freed on drop.
-pub type Ida<P> = Handle<IdaEngine, P>;
+pub type Ida<P> = Handle<'static, IdaEngine, P>;
 
 /// The index of the differential id among the kept vectors (after the tolerances).
 const ID: usize = 1;
@@ -114,7 +114,15 @@ impl<P: DaeProblem> Ida<P> {
         let pattern = (col_ptr, row_idx);
         let start = (t0, y0, Some(yp0));
         let kept: [&[f64]; 2] = [&opts.atol, &id];
-        let mut ida = Handle::create(problem, pattern, Linear::Custom, start, &kept, opts.chunk)?;
+        let mut ida = Handle::create(
+            problem,
+            pattern,
+            Linear::Custom,
+            start,
+            &kept,
+            opts.chunk,
+            None,
+        )?;
         let (mem, y, yp) = ida.raw();
         // SAFETY: `mem` is IDA's fresh memory, `y` and `yp` live vectors of length n; the
         // callback's user data is set in `configure`, before IDA calls it.

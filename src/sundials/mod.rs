@@ -36,7 +36,7 @@ mod linear;
 mod nvector;
 mod slices;
 
-pub use cvode::{Cvode, CvodeEngine};
+pub use cvode::{Cvode, CvodeEngine, DistributedCvode};
 pub use flags::{Failure, Integrator, SetupError};
 #[doc(hidden)]
 pub use handle::{Api, Call};

@@ -78,10 +78,10 @@ impl Chunks {
 
 /// Per-chunk partial results of a reduction, in chunk order.
 ///
-/// [`Partials::fold`] is the only place where partials become a result. A distributed
-/// version keeps whole chunks on each process, numbered globally: it gathers every
-/// process's partials in global chunk order before the same fold, so its results are
-/// bit-identical for any number of processes as well as threads.
+/// [`Partials::fold`] is the only place where a rank's partials become its result; a slab
+/// of a global vector then combines the ranks' results in rank order by the same operation
+/// (the parent module), so its reductions are bit-identical for any number of threads at
+/// a fixed number of ranks.
 #[derive(Clone, Debug, PartialEq)]
 pub(super) struct Partials<T>(Vec<T>);
 

@@ -11,6 +11,14 @@
 //! vector's bits when the vector is one chunk. The fused operations give the bits of the
 //! unfused sequences SUNDIALS would otherwise run (the serial vector leaves them off).
 //!
+//! A vector may be one rank's slab of a global vector ([`Slab`]): its entries are the
+//! slab's, element-wise operations are unchanged, and every reduction is first folded over
+//! the local chunks as above, then combined across the ranks through the
+//! [`World`]: every rank's folded value is gathered in rank order and folded the same way
+//! (so the result is the same on every rank, and deterministic for a fixed rank count).
+//! `N_VGetLength` is then the global length, `N_VGetLocalLength` the local one. SUNDIALS
+//! sees no communicator (its context keeps the null one): all communication is here.
+//!
 //! No operation can unwind into C: each runs inside [`no_unwind`], which aborts the
 //! process on a panic (a bug; the operations index nothing and allocate only partials).
 
@@ -19,6 +27,7 @@ mod ops;
 #[cfg(test)]
 mod tests;
 
+use crate::parallel::comm::World;
 use chunks::Chunks;
 use std::ffi::c_int;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -32,27 +41,129 @@ pub(super) struct Content {
     _owned: Vec<f64>,
     /// The values: `buf`'s, or those set by `N_VSetArrayPointer` (null if none).
     data: *mut f64,
-    /// The chunks of its entries.
+    /// The chunks of its (local) entries.
     chunks: Chunks,
+    /// The global vector this one is a slab of, if any.
+    slab: Option<Slab>,
 }
 
-/// A new vector of `len` zeros in `ctx`, `chunk` entries per chunk; null if SUNDIALS could
-/// not make its shell or `len` is past any allocation (a failed allocation of the values
-/// aborts, as Rust's allocations do: it never unwinds).
+/// How a vector is one rank's slab of a global vector: the world its reductions are
+/// combined over, its global length and the global index of its first entry.
+#[derive(Clone, Copy, Debug)]
+pub(in crate::sundials) struct Slab {
+    /// The world, which outlives every vector of the slab (the promise of [`new`]).
+    world: *const World,
+    /// The global length: the sum of every rank's local length.
+    global: usize,
+    /// The global index of this rank's first entry.
+    offset: usize,
+}
+
+impl Slab {
+    /// The slab of `local` entries of this rank of `world`: a collective call (every rank
+    /// calls it, in the same order as the world's other collectives).
+    pub(in crate::sundials) fn new(world: &World, local: usize) -> Self {
+        let lens = world.all_gather(&[local as f64]);
+        let r = world.rank();
+        let count = |l: &[f64]| l.iter().map(|&v| v as usize).sum::<usize>();
+        Slab {
+            world,
+            global: count(&lens),
+            offset: count(&lens[..r]),
+        }
+    }
+
+    /// The global length.
+    pub(in crate::sundials) fn global_len(&self) -> usize {
+        self.global
+    }
+}
+
+impl Content {
+    /// True when this rank holds the global vector's first entry (always, if not a slab).
+    fn holds_first(&self) -> bool {
+        self.slab.map_or(true, |s| s.offset == 0) && self.chunks.len() > 0
+    }
+
+    /// The global length (the local one if not a slab).
+    fn global_len(&self) -> usize {
+        self.slab.map_or(self.chunks.len(), |s| s.global)
+    }
+
+    /// Every rank's `local` (the same count on each), concatenated in rank order; `None`
+    /// when the vector is not a slab (its values are then the only ones).
+    ///
+    /// # Safety
+    /// The slab's world must be live (the promise of [`new`]).
+    unsafe fn gathered(&self, local: &[f64]) -> Option<Vec<f64>> {
+        // SAFETY: the caller's promise.
+        self.slab.map(|s| unsafe { (*s.world).all_gather(local) })
+    }
+
+    /// `local`, each position combined with every rank's in rank order by `f` (rank 0's
+    /// value, then `f(combined, next rank's)`): the same on every rank. Unchanged when the
+    /// vector is not a slab.
+    ///
+    /// # Safety
+    /// As for [`Content::gathered`].
+    unsafe fn across(&self, local: &mut [f64], f: impl Fn(f64, f64) -> f64) {
+        // SAFETY: the caller's promise.
+        let Some(all) = (unsafe { self.gathered(local) }) else {
+            return;
+        };
+        let k = local.len();
+        if k == 0 {
+            return;
+        }
+        local.copy_from_slice(&all[..k]);
+        for rank in all.chunks_exact(k).skip(1) {
+            for (a, &b) in local.iter_mut().zip(rank) {
+                *a = f(*a, b);
+            }
+        }
+    }
+
+    /// One value combined across the ranks as by [`Content::across`].
+    ///
+    /// # Safety
+    /// As for [`Content::gathered`].
+    unsafe fn across1(&self, local: f64, f: impl Fn(f64, f64) -> f64) -> f64 {
+        let mut v = [local];
+        // SAFETY: the caller's promise.
+        unsafe { self.across(&mut v, f) };
+        v[0]
+    }
+}
+
+/// A new vector of `len` zeros in `ctx`, `chunk` entries per chunk, one rank's part of
+/// `slab` if given; null if SUNDIALS could not make its shell or `len` is past any
+/// allocation (a failed allocation of the values aborts, as Rust's allocations do: it
+/// never unwinds).
 ///
 /// # Safety
-/// `ctx` must be a live SUNDIALS context.
-pub(super) unsafe fn new(ctx: sys::SUNContext, len: usize, chunk: usize) -> sys::N_Vector {
+/// `ctx` must be a live SUNDIALS context; the world of `slab` must outlive the vector and
+/// every clone of it, and `slab` be made for `len` local entries.
+pub(super) unsafe fn new(
+    ctx: sys::SUNContext,
+    len: usize,
+    chunk: usize,
+    slab: Option<Slab>,
+) -> sys::N_Vector {
     // SAFETY: the caller's promise.
-    unsafe { make(ctx, Chunks::new(len, chunk), true) }
+    unsafe { make(ctx, Chunks::new(len, chunk), slab, true) }
 }
 
-/// A vector with `chunks` in `ctx`, owning zeroed values if `with_data`; null as for
-/// [`new`].
+/// A vector with `chunks` in `ctx`, a part of `slab` if given, owning zeroed values if
+/// `with_data`; null as for [`new`].
 ///
 /// # Safety
-/// `ctx` must be a live SUNDIALS context.
-unsafe fn make(ctx: sys::SUNContext, chunks: Chunks, with_data: bool) -> sys::N_Vector {
+/// As for [`new`].
+unsafe fn make(
+    ctx: sys::SUNContext,
+    chunks: Chunks,
+    slab: Option<Slab>,
+    with_data: bool,
+) -> sys::N_Vector {
     if chunks.len() > isize::MAX as usize / std::mem::size_of::<f64>() {
         return ptr::null_mut();
     }
@@ -80,6 +191,7 @@ unsafe fn make(ctx: sys::SUNContext, chunks: Chunks, with_data: bool) -> sys::N_
             _owned: buf,
             data,
             chunks,
+            slab,
         });
         (*v).content = Box::into_raw(content).cast();
         v
@@ -117,7 +229,7 @@ fn install(ops: &mut sys::_generic_N_Vector_Ops) {
     ops.nvgetarraypointer = Some(array_pointer);
     ops.nvsetarraypointer = Some(set_array_pointer);
     ops.nvgetlength = Some(length);
-    ops.nvgetlocallength = Some(length);
+    ops.nvgetlocallength = Some(local_length);
     ops::install(ops);
 }
 
@@ -125,14 +237,18 @@ unsafe extern "C" fn vector_id(_v: sys::N_Vector) -> sys::N_Vector_ID {
     sys::N_Vector_ID_SUNDIALS_NVEC_CUSTOM
 }
 
-/// A new vector like `w` (length, chunks, context), with its own values, or none.
+/// A new vector like `w` (length, chunks, slab, context), with its own values, or none.
 ///
 /// # Safety
 /// `w` must be a live vector made here.
 unsafe fn clone_of(w: sys::N_Vector, with_data: bool) -> sys::N_Vector {
     no_unwind(|| {
-        // SAFETY: `w` is live and made here; its context outlives it.
-        unsafe { make((*w).sunctx, content(w).chunks, with_data) }
+        // SAFETY: `w` is live and made here; its context outlives it, and its slab's world
+        // outlives `w`'s clones (the promise of `new`).
+        unsafe {
+            let c = content(w);
+            make((*w).sunctx, c.chunks, c.slab, with_data)
+        }
     })
 }
 
@@ -190,7 +306,14 @@ unsafe extern "C" fn set_array_pointer(data: *mut f64, v: sys::N_Vector) {
     }
 }
 
+/// The global length (the local one for a vector that is not a slab).
 unsafe extern "C" fn length(v: sys::N_Vector) -> sys::sunindextype {
+    // SAFETY: as in `space`.
+    unsafe { content(v).global_len() as sys::sunindextype }
+}
+
+/// This rank's number of entries.
+unsafe extern "C" fn local_length(v: sys::N_Vector) -> sys::sunindextype {
     // SAFETY: as in `space`.
     unsafe { content(v).chunks.len() as sys::sunindextype }
 }

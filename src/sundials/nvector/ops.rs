@@ -1,6 +1,6 @@
 //! The vector operations: element-wise over the fixed chunks in parallel, reductions by
-//! per-chunk partials combined in chunk order (see the parent module for the arithmetic
-//! they keep). Every operation reads and writes entry `i` of each vector only while
+//! per-chunk partials combined in chunk order, then across the ranks in rank order for a
+//! slab of a global vector (see the parent module for the arithmetic they keep). Every operation reads and writes entry `i` of each vector only while
 //! computing entry `i`, through raw pointers, so vectors may be the same one (as SUNDIALS
 //! allows: `z = x` and so on) without a Rust reference to aliased memory.
 
@@ -137,8 +137,11 @@ pub(super) fn install(ops: &mut sys::_generic_N_Vector_Ops) {
     ops.nvdotprodmulti = Some(dot_prod_multi);
 }
 
-// Every operation below is called by SUNDIALS with live vectors made here, of one length
-// and chunk size: that is what each `SAFETY` comment relies on.
+// Every operation below is called by SUNDIALS with live vectors made here, of one length,
+// chunk size and slab, whose slab's world is live (the promise of `new`): that is what
+// each `SAFETY` comment relies on. Every rank calls the same reductions in the same order
+// (SUNDIALS' control flow depends only on their results, the same on every rank), so the
+// collectives inside them match.
 
 unsafe extern "C" fn linear_sum(
     a: f64,
@@ -274,7 +277,8 @@ unsafe extern "C" fn dot_prod(x: sys::N_Vector, y: sys::N_Vector) -> f64 {
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
         let yr = data(y);
-        sum(ch, |i| xr.get(i) * yr.get(i))
+        let s = sum(ch, |i| xr.get(i) * yr.get(i));
+        content(x).across1(s, |a, b| a + b)
     })
 }
 
@@ -292,11 +296,14 @@ unsafe extern "C" fn max_norm(x: sys::N_Vector) -> f64 {
             }
             m
         });
-        p.fold(|a, b| if b > a { b } else { a }).unwrap_or(0.0)
+        let larger = |a: f64, b: f64| if b > a { b } else { a };
+        let m = p.fold(larger).unwrap_or(0.0);
+        content(x).across1(m, larger)
     })
 }
 
-/// The sum of `(x_i w_i)^2` over the entries where `keep(i)`.
+/// The sum of `(x_i w_i)^2` over the entries where `keep(i)`, over every rank, and the
+/// global length.
 ///
 /// # Safety
 /// As for the operations; `keep` must be sound to call for every entry.
@@ -317,7 +324,8 @@ unsafe fn weighted_squares(
                 0.0
             }
         });
-        (s, ch.len())
+        let c = content(x);
+        (c.across1(s, |a, b| a + b), c.global_len())
     }
 }
 
@@ -347,7 +355,8 @@ unsafe extern "C" fn l1_norm(x: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector is only read.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
-        sum(ch, |i| xr.get(i).abs())
+        let s = sum(ch, |i| xr.get(i).abs());
+        content(x).across1(s, |a, b| a + b)
     })
 }
 
@@ -356,9 +365,15 @@ unsafe extern "C" fn min(x: sys::N_Vector) -> f64 {
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
         // The serial vector starts from the first entry and keeps the first of equal
-        // minima: so does chunk 0, and later chunks start above every entry.
+        // minima: so does chunk 0 of the rank holding the global first entry, and every
+        // other chunk starts above every entry.
+        let first = content(x).holds_first();
         let p = ch.partials(|c, r| {
-            let mut m = if c == 0 { xr.get(0) } else { f64::INFINITY };
+            let mut m = if c == 0 && first {
+                xr.get(0)
+            } else {
+                f64::INFINITY
+            };
             for i in r {
                 let v = xr.get(i);
                 if v < m {
@@ -367,8 +382,9 @@ unsafe extern "C" fn min(x: sys::N_Vector) -> f64 {
             }
             m
         });
-        p.fold(|a, b| if b < a { b } else { a })
-            .unwrap_or(f64::INFINITY)
+        let smaller = |a: f64, b: f64| if b < a { b } else { a };
+        let m = p.fold(smaller).unwrap_or(f64::INFINITY);
+        content(x).across1(m, smaller)
     })
 }
 
@@ -389,7 +405,9 @@ unsafe extern "C" fn inv_test(x: sys::N_Vector, z: sys::N_Vector) -> c_int {
             }
             no_zero
         });
-        boolean(p.fold(|a, b| a && b).unwrap_or(true))
+        let local = p.fold(|a, b| a && b).unwrap_or(true);
+        let all = content(x).across1(f64::from(u8::from(local)), f64::min);
+        boolean(all == 1.0)
     })
 }
 
@@ -414,7 +432,9 @@ unsafe extern "C" fn constr_mask(c: sys::N_Vector, x: sys::N_Vector, m: sys::N_V
             }
             violated
         });
-        boolean(!p.fold(|a, b| a || b).unwrap_or(false))
+        let local = p.fold(|a, b| a || b).unwrap_or(false);
+        let any = content(x).across1(f64::from(u8::from(local)), f64::max);
+        boolean(any == 0.0)
     })
 }
 
@@ -447,7 +467,20 @@ unsafe extern "C" fn min_quotient(num: sys::N_Vector, denom: sys::N_Vector) -> f
             (Some(a), Some(b)) => Some(sun_min(a, b)),
             (a, b) => a.or(b),
         });
-        folded.flatten().unwrap_or(f64::MAX)
+        let local = folded.flatten();
+        // Across the ranks as `(has a quotient, its value)`, folded as the chunks are.
+        let mine = [f64::from(u8::from(local.is_some())), local.unwrap_or(0.0)];
+        let c = content(num);
+        let Some(all) = c.gathered(&mine) else {
+            return local.unwrap_or(f64::MAX);
+        };
+        all.chunks_exact(2)
+            .map(|p| (p[0] == 1.0).then_some(p[1]))
+            .fold(None, |a: Option<f64>, b| match (a, b) {
+                (Some(a), Some(b)) => Some(sun_min(a, b)),
+                (a, b) => a.or(b),
+            })
+            .unwrap_or(f64::MAX)
     })
 }
 
@@ -561,7 +594,8 @@ unsafe extern "C" fn dot_prod_multi(
                 })
                 .collect::<Vec<f64>>()
         });
-        let d = p.fold_each(ys.len(), |a, b| a + b);
+        let mut d = p.fold_each(ys.len(), |a, b| a + b);
+        content(x).across(&mut d, |a, b| a + b);
         std::slice::from_raw_parts_mut(dots, ys.len()).copy_from_slice(&d);
         sys::SUN_SUCCESS
     })

@@ -2,9 +2,12 @@
 //! `N_V*` entry points, on random data: element-wise results and fused operations with the
 //! serial vector's bits (the serial vector runs SUNDIALS' unfused sequences); reductions
 //! with its bits on one chunk, within round-off on many; all bit-identical on 1, 2 and 3
-//! threads.
+//! threads. Then slabs of a global vector on 1, 2 and 3 MPI ranks against the serial
+//! vector of the whole: element-wise results with its bits, reductions within round-off
+//! and bit-identical on 1, 2 and 3 threads at a fixed rank count.
 
-use super::new;
+use super::{new, Slab};
+use crate::parallel::comm::World;
 use std::ffi::c_int;
 use std::ptr;
 use sundials_sys as sys;
@@ -39,8 +42,13 @@ struct V {
 impl V {
     /// Ours, with `chunk` entries per chunk, holding `values`.
     fn ours(ctx: &Ctx, values: &[f64], chunk: usize) -> Self {
-        // SAFETY: the context is live.
-        let raw = unsafe { new(ctx.0, values.len(), chunk) };
+        Self::part(ctx, values, chunk, None)
+    }
+
+    /// Ours, holding `values`, this rank's part of `slab` if given.
+    fn part(ctx: &Ctx, values: &[f64], chunk: usize, slab: Option<Slab>) -> Self {
+        // SAFETY: the context is live; the slab's world (a worker's) outlives its vectors.
+        let raw = unsafe { new(ctx.0, values.len(), chunk, slab) };
         assert!(!raw.is_null());
         let mut v = V {
             raw,
@@ -246,14 +254,16 @@ fn reductions(v: &[sys::N_Vector; 4]) -> Vec<f64> {
 
 /// The reductions of `inputs()` on our vectors of `chunk` entries per chunk, on `threads`.
 fn ours_reduced(ctx: &Ctx, chunk: usize, threads: usize) -> (Vec<f64>, Vec<u64>) {
+    reduced(&|v| V::ours(ctx, v, chunk), threads)
+}
+
+/// The reductions of `inputs()` on the vectors `make` makes of the whole inputs, on
+/// `threads`, and the bits of the boolean reductions' output.
+fn reduced(make: &dyn Fn(&[f64]) -> V, threads: usize) -> (Vec<f64>, Vec<u64>) {
     let [x, y, _, w] = inputs();
     let cmask: Vec<f64> = y.iter().map(|v| (v * 2.5).round()).collect();
-    let v = [
-        V::ours(ctx, &x, chunk),
-        V::ours(ctx, &cmask, chunk),
-        V::ours(ctx, &w, chunk),
-    ];
-    let out = V::ours(ctx, &vec![0.0; N], chunk);
+    let v = [make(&x), make(&cmask), make(&w)];
+    let out = make(&vec![0.0; N]);
     let r = on(threads, || {
         reductions(&[v[0].raw, v[1].raw, v[2].raw, out.raw])
     });
@@ -411,4 +421,128 @@ fn clones_keep_length_and_chunks_and_array_pointers_can_be_replaced() {
         sys::N_VDestroy(e);
         assert!(other.iter().all(|&v| v == 3.0));
     }
+}
+
+/// The launcher of MPI workers that the integration tests use, shared with them.
+#[path = "../../../tests/common/mpi.rs"]
+#[allow(dead_code)]
+mod mpi;
+
+#[test]
+fn slabs_of_a_global_vector_on_1_2_and_3_ranks() {
+    for ranks in 1..=3 {
+        mpi::on_ranks(ranks, "sundials::nvector::tests::worker_slabs");
+    }
+}
+
+#[test]
+#[ignore = "an MPI worker: run by slabs_of_a_global_vector_on_1_2_and_3_ranks under mpiexec"]
+fn worker_slabs() {
+    let world = World::from_environment().expect("an MPI world");
+    let (r, p) = (world.rank(), world.size());
+    assert_eq!(p, mpi::asked_ranks(), "a different MPI than the build's");
+    // Unequal parts that end mid-chunk.
+    let part = N * r / p..N * (r + 1) / p;
+    let ctx = Ctx::new();
+    let slab = Slab::new(&world, part.len());
+    let local = |v: &[f64], chunk: usize| V::part(&ctx, &v[part.clone()], chunk, Some(slab));
+    let mine = |bits: &[u64]| bits[part.clone()].to_vec();
+
+    // Lengths: global and local, kept by a clone.
+    let x = random(N, 5);
+    let v = local(&x, 100);
+    // SAFETY: live vectors of this test.
+    unsafe {
+        assert_eq!(sys::N_VGetLength(v.raw), N as sys::sunindextype);
+        assert_eq!(
+            sys::N_VGetLocalLength(v.raw),
+            part.len() as sys::sunindextype
+        );
+        let c = V {
+            raw: sys::N_VClone(v.raw),
+            len: part.len(),
+        };
+        assert_eq!(sys::N_VGetLength(c.raw), N as sys::sunindextype);
+        sys::N_VAbs(v.raw, c.raw);
+        let l1 = x.iter().map(|v| v.abs()).sum::<f64>();
+        assert!((sys::N_VL1Norm(c.raw) - l1).abs() < 1e-12 * l1);
+    }
+
+    // Element-wise: the serial vector's bits on this rank's entries, on any thread count.
+    let [x, y, z, _] = inputs();
+    for k in 0..ELEMENT_OPS {
+        let serial = [
+            V::serial(&ctx, &x),
+            V::serial(&ctx, &y),
+            V::serial(&ctx, &z),
+        ];
+        element_op(k, [serial[0].raw, serial[1].raw, serial[2].raw]);
+        let want: Vec<Vec<u64>> = serial.iter().map(|v| mine(&v.bits())).collect();
+        for threads in [1, 2, 3] {
+            let ours = [local(&x, 256), local(&y, 256), local(&z, 256)];
+            let name = on(threads, || {
+                element_op(k, [ours[0].raw, ours[1].raw, ours[2].raw])
+            });
+            let got: Vec<Vec<u64>> = ours.iter().map(V::bits).collect();
+            assert!(
+                got == want,
+                "{name} (op {k}) on rank {r} of {p}, {threads} threads"
+            );
+        }
+    }
+
+    // Reductions: the serial vector's within round-off, the same on every rank, and the
+    // same bits on 1, 2 and 3 threads.
+    let (want, want_mask) = reduced(&|v| V::serial(&ctx, v), 1);
+    let (one, mask) = reduced(&|v| local(v, 250), 1);
+    for (k, (a, b)) in one.iter().zip(&want).enumerate() {
+        assert!(
+            (a - b).abs() <= 1e-12 * b.abs().max(1.0),
+            "reduction {k} on {p} ranks: {a} vs {b}"
+        );
+    }
+    assert_eq!(mask, mine(&want_mask));
+    let everywhere = world.all_gather(&one);
+    for rank in everywhere.chunks_exact(one.len()) {
+        assert!(rank
+            .iter()
+            .zip(&one)
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
+    }
+    for threads in [2, 3] {
+        let (got, _) = reduced(&|v| local(v, 250), threads);
+        let same = got
+            .iter()
+            .zip(&one)
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+        assert!(same, "{threads} threads: {got:?} vs {one:?}");
+    }
+
+    // The minimum's serial semantics across ranks: a NaN first entry (on rank 0) is the
+    // result; a NaN first entry of a later rank is skipped; the minimum on the last rank.
+    let mut x = random(N, 9);
+    x[N - 3] = -3.0;
+    for q in 1..p {
+        x[N * q / p] = f64::NAN;
+    }
+    let min = |v: &V| -> f64 {
+        // SAFETY: a live vector.
+        unsafe { sys::N_VMin(v.raw) }
+    };
+    assert_eq!(min(&local(&x, 100)), -3.0);
+    x[0] = f64::NAN;
+    assert!(min(&local(&x, 100)).is_nan());
+
+    // The fused operations: the serial bits on this rank's entries, dot products within
+    // round-off.
+    let (want, want_dots) = fused(&|v| V::serial(&ctx, v));
+    let want: Vec<Vec<u64>> = want.iter().map(|b| mine(b)).collect();
+    for threads in [1, 2, 3] {
+        let (got, dots) = on(threads, || fused(&|v| local(v, 300)));
+        assert!(got == want, "{threads} threads");
+        for (a, b) in dots.iter().zip(&want_dots) {
+            assert!((a - b).abs() <= 1e-12 * b.abs().max(1.0), "{a} vs {b}");
+        }
+    }
+    world.barrier();
 }
