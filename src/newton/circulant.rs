@@ -360,7 +360,7 @@ impl Circulant {
 
 /// `(I - gamma S)^-1` by the adjugate, or `None` where `I - gamma S` is too close to
 /// singular.
-fn inverse_of(s: &Matrix2<C>, gamma: f64) -> Option<Matrix2<C>> {
+pub(super) fn inverse_of(s: &Matrix2<C>, gamma: f64) -> Option<Matrix2<C>> {
     let one = C::new(1.0, 0.0);
     let m = Matrix2::new(
         one - s.m11 * gamma,
@@ -378,7 +378,7 @@ fn inverse_of(s: &Matrix2<C>, gamma: f64) -> Option<Matrix2<C>> {
 
 /// `inverse[k] = store((I - gamma symbol[k])^-1)`, the identity where that is singular;
 /// the number of singular wavevectors.
-fn invert<T: Real>(
+pub(super) fn invert<T: Real>(
     symbol: &[Matrix2<C>],
     inverse: &mut [Matrix2<Complex<T>>],
     gamma: f64,

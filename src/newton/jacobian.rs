@@ -192,12 +192,31 @@ impl Model {
     /// The lattice average over row particles of the Jacobian's 2x2 blocks at `y`, per slot
     /// of `stencil`, into `out` (the frozen-coefficient operator; baths left out). Needs no
     /// per-particle storage: the scalable preconditioner's set-up. Thread-count independent
-    /// (chunk sums added in chunk order).
+    /// (chunk sums added in chunk order). It is [`Model::block_sums`] over every particle,
+    /// scaled by [`Model::scale_block_sums`].
     pub fn averaged_blocks(
         &self,
         y: &[f64],
         stencil: &Stencil,
         s: &mut JacScratch,
+        out: &mut [[f64; 4]],
+    ) -> Result<(), Unphysical> {
+        self.block_sums(y, stencil, s, 0..self.particles(), out)?;
+        self.scale_block_sums(out);
+        Ok(())
+    }
+
+    /// The sums over the row particles `rows` of the Jacobian's 2x2 blocks at `y`, per slot
+    /// of `stencil`, into `out`, unscaled: summed per fixed chunk of particles in particle
+    /// order, the chunks' sums added in chunk order. A rank holding a slab of particles
+    /// sums its own; the ranks' sums added in rank order and scaled by
+    /// [`Model::scale_block_sums`] are the lattice average to round-off.
+    pub fn block_sums(
+        &self,
+        y: &[f64],
+        stencil: &Stencil,
+        s: &mut JacScratch,
+        rows: std::ops::Range<usize>,
         out: &mut [[f64; 4]],
     ) -> Result<(), Unphysical> {
         self.thermo_pass(y, &mut s.eval)?;
@@ -209,6 +228,7 @@ impl Model {
             slots * n_t.div_ceil(CHUNK),
             "averaging scratch"
         );
+        let rows = rows.start.min(n_t)..rows.end.min(n_t);
         let f = self.blocks_fn();
         let (pts, derivs) = (&s.eval.points, &s.derivs);
         let (g, coef) = (self.graph(), self.mu_hat_coefficient());
@@ -217,7 +237,8 @@ impl Model {
             .enumerate()
             .for_each(|(c, blocks)| {
                 blocks.iter_mut().for_each(|b| *b = [0.0; 4]);
-                for i in c * CHUNK..((c + 1) * CHUNK).min(n_t) {
+                let lo = (c * CHUNK).max(rows.start);
+                for i in lo..((c + 1) * CHUNK).min(rows.end) {
                     let row = Row {
                         weights: g.weights(),
                         mu_hat_coef: coef,
@@ -234,15 +255,20 @@ impl Model {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// Block sums over every particle ([`Model::block_sums`]) made the lattice average:
+    /// the x rows divided by the mass, everything by the number of particles.
+    pub fn scale_block_sums(&self, out: &mut [[f64; 4]]) {
         let inv_mass = 1.0 / self.fluid().n_mol();
-        let w = 1.0 / n_t as f64;
+        let w = 1.0 / self.particles() as f64;
         for o in out.iter_mut() {
             o[0] *= inv_mass * w;
             o[1] *= w;
             o[2] *= inv_mass * w;
             o[3] *= w;
         }
-        Ok(())
     }
 
     fn blocks_fn(&self) -> BlocksFn {

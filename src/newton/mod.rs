@@ -5,3 +5,4 @@ pub mod circulant;
 pub mod jacobian;
 pub mod linsolve;
 pub mod pattern;
+pub mod slab_fft;
