@@ -9,6 +9,8 @@
 //! one run.
 
 use demix::app::study::{rk4_dt_max, solve, state_error, Setting};
+use demix::newton::circulant::Precision;
+use demix::newton::slab_fft::transpose_volume;
 use demix::scene::{self, LinearSpec};
 use std::fmt::Write as _;
 
@@ -52,6 +54,16 @@ fn main() {
     let model = sc.model();
     let t_end = *sc.output_times().last().unwrap();
     eprintln!("{name}: {} particles, t_end {t_end}", model.particles());
+    let lat = model.lattice();
+    for ranks in [2, 4].into_iter().filter(|&r| r <= lat.n) {
+        let volume = |p| transpose_volume(lat.n, lat.dim, ranks, p);
+        eprintln!(
+            "slab FFT preconditioner on {ranks} ranks: f64 values sent per rank per solve \
+             {:?} (double), {:?} (single)",
+            volume(Precision::Double),
+            volume(Precision::Single)
+        );
+    }
     let load = demix::app::child::load_average();
     let reference = solve(
         &sc,

@@ -229,7 +229,7 @@ impl<T: Wire> SlabFft<T> {
 
     /// The transform of slab `z` into the transposed layout `t` (`forward`: `e^{-i}`,
     /// else the unnormalised inverse); `z` is overwritten.
-    fn to_columns(
+    fn columns_of(
         &mut self,
         world: &World,
         z: &mut [Complex<T>],
@@ -270,8 +270,8 @@ impl<T: Wire> SlabFft<T> {
     }
 
     /// The transform of the transposed layout `t` back into slab `z`, as
-    /// [`SlabFft::to_columns`] backwards; `t` is overwritten.
-    fn to_slabs(
+    /// [`SlabFft::columns_of`] backwards; `t` is overwritten.
+    fn slabs_of(
         &mut self,
         world: &World,
         t: &mut [Complex<T>],
@@ -359,7 +359,7 @@ impl<T: Wire> SlabSolver<T> {
                 }
             });
         let (mut z, mut t) = (std::mem::take(&mut self.z), std::mem::take(&mut self.t));
-        self.fft.to_columns(world, &mut z, &mut t, true);
+        self.fft.columns_of(world, &mut z, &mut t, true);
         let (half, i, mhalf) = (
             T::of(0.5),
             Complex::new(T::of(0.0), T::of(1.0)),
@@ -378,7 +378,7 @@ impl<T: Wire> SlabSolver<T> {
             }
         });
         let mut w = std::mem::take(&mut self.w);
-        self.fft.to_slabs(world, &mut w, &mut z, false);
+        self.fft.slabs_of(world, &mut w, &mut z, false);
         self.w = w;
         self.t = t;
         let scale = 1.0 / global as f64;
@@ -521,7 +521,7 @@ impl<'w> SlabCirculant<'w> {
                 s0[q] += b[q];
             }
             let (mut z, mut t) = (std::mem::take(&mut d.z), std::mem::take(&mut d.t));
-            d.fft.to_columns(self.world, &mut z, &mut t, false);
+            d.fft.columns_of(self.world, &mut z, &mut t, false);
             self.symbol
                 .par_iter_mut()
                 .zip(t.par_iter())

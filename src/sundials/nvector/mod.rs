@@ -82,7 +82,7 @@ impl Slab {
 impl Content {
     /// True when this rank holds the global vector's first entry (always, if not a slab).
     fn holds_first(&self) -> bool {
-        self.slab.map_or(true, |s| s.offset == 0) && self.chunks.len() > 0
+        self.slab.is_none_or(|s| s.offset == 0) && self.chunks.len() > 0
     }
 
     /// The global length (the local one if not a slab).
