@@ -979,6 +979,18 @@ pub enum ReportProblem {
         /// The peak memory seen, in bytes.
         peak: f64,
     },
+    /// A child run of a report failed.
+    Child {
+        /// The run.
+        what: String,
+        /// Its exit status.
+        status: String,
+    },
+    /// A child run's summary lacks what the report reads.
+    Missing {
+        /// What is missing, and where.
+        what: String,
+    },
 }
 
 impl fmt::Display for ReportProblem {
@@ -995,6 +1007,8 @@ impl fmt::Display for ReportProblem {
             ReportProblem::Probe { what, status, peak } => {
                 write!(f, "{what}: {status}, peak memory {peak} B")
             }
+            ReportProblem::Child { what, status } => write!(f, "{what} failed: {status}"),
+            ReportProblem::Missing { what } => write!(f, "no {what}"),
         }
     }
 }

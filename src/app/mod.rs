@@ -5,6 +5,7 @@
 pub mod analyze;
 pub mod batch;
 pub mod child;
+pub mod cluster;
 pub mod curves;
 pub mod ensemble;
 pub mod ensemble_report;
