@@ -664,7 +664,9 @@ impl fmt::Display for DistributedProblem {
                 max_ranks,
             } => write!(
                 f,
-                "cannot split a lattice of side {side} over {ranks} ranks: each rank needs at                  least {halo} layers (the kernel's reach, its halo), so allowed: at most                  {max_ranks} ranks for this lattice"
+                "cannot split a lattice of side {side} over {ranks} ranks: each rank needs at \
+                 least {halo} layers (the kernel's reach, its halo), so allowed: at most \
+                 {max_ranks} ranks for this lattice"
             ),
             DistributedProblem::Method {
                 ranks,

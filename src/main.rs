@@ -7,14 +7,15 @@ use clap::{Args, Parser, Subcommand};
 use demix::app::memory::MemoryEstimate;
 use demix::app::summary::Derived;
 use demix::app::{analyze, ensemble, relaxation, reproduce, run, study};
-use demix::error::{Error, OutputOf, Refusal, SceneError};
+use demix::error::{DistributedProblem, Error, OutputOf, Refusal, SceneError};
 use demix::io::atomic::{writable_dir, write_atomic};
 use demix::number::fmt_f64;
+use demix::parallel::comm::World;
 use demix::physics::thermo::Fluid;
 use demix::scene::{self, ValidScene};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 /// Demixing of a van der Waals binary mixture by diffusion, in a thermodynamically
@@ -306,7 +307,10 @@ fn main() -> ExitCode {
     match execute(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("demix: error: {e}");
+            // Rank 0 of a distributed run speaks for all.
+            if !NOT_ROOT.load(Ordering::Relaxed) {
+                eprintln!("demix: error: {e}");
+            }
             ExitCode::from(e.exit_code() as u8)
         }
     }
@@ -337,7 +341,19 @@ fn json_number(v: f64) -> String {
     serde_json::Value::from(v).to_string()
 }
 
+/// Set on the ranks other than 0 of a distributed run: they print nothing.
+static NOT_ROOT: AtomicBool = AtomicBool::new(false);
+
+/// The world of a run: MPI's under an MPI launcher, else this process alone.
+fn world() -> Result<World, Error> {
+    let w = World::from_environment()
+        .map_err(|e| Refusal::Distributed(DistributedProblem::NoWorld(e.to_string())))?;
+    NOT_ROOT.store(!w.is_root(), Ordering::Relaxed);
+    Ok(w)
+}
+
 fn run_command(a: RunArgs) -> Result<(), Error> {
+    let world = world()?;
     let sc = a.output.scene.load()?;
     let out = a
         .output
@@ -350,8 +366,8 @@ fn run_command(a: RunArgs) -> Result<(), Error> {
         quiet: a.quiet,
         interrupt: Some(interrupt_flag()?),
     };
-    let summary = run::run(sc, &opts)?;
-    if let (false, Some(inv)) = (a.quiet, &summary.invariants) {
+    let summary = run::run_on(&world, sc, &opts)?;
+    if let (false, true, Some(inv)) = (a.quiet, world.is_root(), &summary.invariants) {
         eprintln!(
             "demix: done: {} (energy drift {}, entropy {} -> {})",
             out.display(),
@@ -364,8 +380,9 @@ fn run_command(a: RunArgs) -> Result<(), Error> {
 }
 
 fn resume_command(dir: &Path, quiet: bool) -> Result<(), Error> {
-    let summary = run::resume(dir, quiet, Some(interrupt_flag()?))?;
-    if let (false, Some(inv)) = (quiet, &summary.invariants) {
+    let world = world()?;
+    let summary = run::resume_on(&world, dir, quiet, Some(interrupt_flag()?))?;
+    if let (false, true, Some(inv)) = (quiet, world.is_root(), &summary.invariants) {
         eprintln!(
             "demix: done: {} (energy drift {})",
             dir.display(),

@@ -2,8 +2,9 @@
 
 use crate::app::memory::MemoryEstimate;
 use crate::app::stepper::Interval;
-use crate::app::summary::{Derived, Summary};
-use crate::error::{Error, OutputOf, Refusal, ResumeProblem, SceneError};
+use crate::app::summary::{Derived, SolverReport, Summary};
+use crate::distributed::{SlabModel, SlabRk4};
+use crate::error::{DistributedProblem, Error, OutputOf, Refusal, ResumeProblem, SceneError};
 use crate::integrate::stability::{noisy_uniform, Spectral, StartSpectrum};
 use crate::io::atomic::{refuse_non_directory, refuse_unwritable, writable_dir, write_json};
 use crate::io::checkpoint::{self, Checkpoint, History};
@@ -12,6 +13,7 @@ use crate::io::snapshot::{self, read_snapshot, Format};
 use crate::io::structure::StructureLog;
 use crate::io::trace::{Counters, Trace};
 use crate::number::fmt_f64;
+use crate::parallel::comm::World;
 use crate::physics::domains::Coarsening;
 use crate::physics::model::Model;
 use crate::physics::observe::Observables;
@@ -177,26 +179,23 @@ fn rk4_step(scene: &ValidScene, spectral: &Spectral, opts: &RunOptions) -> Resul
     Ok(dt)
 }
 
-/// Runs a scene, writing every output into `opts.out`. Returns the summary.
-pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
-    refuse_existing(&opts.out, opts.force)?;
-    // Before the work, without creating it: an `--out` that cannot be written.
-    refuse_unwritable(&opts.out)?;
-    MemoryEstimate::of(&scene).refuse_if_too_big()?;
-    let model = scene.model();
-    let y = start_state(&scene, &model, opts.init.as_deref())?;
-    // The symbol when the run starts from the scene's own state and that is uniform up to
-    // its noise; power iteration from a snapshot or a non-uniform start.
+/// The spectrum of a run's start and its step: the symbol when the run starts from the
+/// scene's own state and that is uniform up to its noise; power iteration from a snapshot
+/// or a non-uniform start.
+fn start_step(
+    scene: &ValidScene,
+    model: &Model,
+    y: &[f64],
+    opts: &RunOptions,
+) -> Result<(StartSpectrum, f64), Error> {
     let spectrum = match scene.uniform_start().filter(|_| opts.init.is_none()) {
         Some(init) => noisy_uniform(&scene.physics(), &init),
-        None => StartSpectrum::measured(&model, &y, POWER_ITERATIONS),
+        None => StartSpectrum::measured(model, y, POWER_ITERATIONS),
     }
     .map_err(Refusal::Stability)?;
     let spectral = spectrum.spectral;
     let dt = if scene.scene().solver.method == Method::Rk4 {
-        let dt = rk4_step(&scene, &spectral, opts)?;
-        scene = scene.with_dt(dt)?;
-        dt
+        rk4_step(scene, &spectral, opts)?
     } else {
         scene
             .scene()
@@ -204,13 +203,64 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
             .dt
             .unwrap_or(DEFAULT_DT_FRACTION * spectral.rk4_dt_max)
     };
-    let info = Derived::new(&scene, &spectrum);
+    Ok((spectrum, dt))
+}
+
+/// Runs a scene, writing every output into `opts.out`. Returns the summary.
+pub fn run(scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
+    run_on(&World::alone(), scene, opts)
+}
+
+/// [`run`] on the ranks of `world`: an RK4 run under an MPI launcher is distributed over
+/// them (bit for bit the serial run), other methods are refused on more than one rank.
+/// Every rank reads the same scene; rank 0 writes every output from the state gathered at
+/// output times. Collective.
+pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
+    let dist = distributed(world, &scene)?;
+    let root = world.is_root();
+    agree(
+        world,
+        if root {
+            // Before the work, without creating it: an `--out` that cannot be written.
+            refuse_existing(&opts.out, opts.force).and_then(|_| refuse_unwritable(&opts.out))
+        } else {
+            Ok(())
+        },
+    )?;
+    agree(world, MemoryEstimate::of(&scene).refuse_if_too_big())?;
+    let model = scene.model();
+    let y = agree(world, start_state(&scene, &model, opts.init.as_deref()))?;
+    // The step from rank 0's estimate (power iteration on the whole state where needed).
+    let found = if root {
+        start_step(&scene, &model, &y, opts).map(Some)
+    } else {
+        Ok(None)
+    };
+    let found = agree(world, found)?;
+    let mut dt = [found.as_ref().map_or(0.0, |f| f.1)];
+    world.broadcast(&mut dt, 0);
+    let dt = dt[0];
+    if scene.scene().solver.method == Method::Rk4 {
+        scene = scene.with_dt(dt)?;
+    }
+    let info = found.map(|(spectrum, _)| Derived::new(&scene, &spectrum));
     // Set up the integrator before touching the directory: a failure leaves it as it was.
-    let stepper = Stepper::new(&scene, &model, &y, dt)?;
-    prepare_dir(&opts.out, opts.force)?;
+    let engine = agree(world, Engine::new(world, dist, &scene, &model, 0.0, &y, dt))?;
     let scene_json = serde_json::to_string_pretty(scene.scene()).expect("scene serialises") + "\n";
-    crate::io::atomic::write_atomic(&opts.out.join("scene.json"), scene_json.as_bytes())?;
-    write_json(&opts.out.join("derived.json"), &info)?;
+    agree(
+        world,
+        match &info {
+            Some(info) => prepare_dir(&opts.out, opts.force)
+                .and_then(|_| {
+                    crate::io::atomic::write_atomic(
+                        &opts.out.join("scene.json"),
+                        scene_json.as_bytes(),
+                    )
+                })
+                .and_then(|_| write_json(&opts.out.join("derived.json"), info)),
+            None => Ok(()),
+        },
+    )?;
     let start = Checkpoint {
         format: 0,
         scene_digest: checkpoint::digest(&scene_json),
@@ -228,7 +278,110 @@ pub fn run(mut scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
         trace: Trace::new(&bath_names(&model)),
         structure: StructureLog::default(),
     };
-    Driver::new(&scene, &model, stepper, start, logs, opts).run(Some(info))
+    Driver::new(world, &scene, &model, engine, start, logs, opts).run(info)
+}
+
+/// Whether a run on `world` is distributed: an RK4 run under an MPI launcher, even on one
+/// rank. Other methods run serially on one rank and are refused on more.
+fn distributed(world: &World, scene: &ValidScene) -> Result<bool, Error> {
+    if !world.is_mpi() {
+        return Ok(false);
+    }
+    let ranks = world.size();
+    let sv = &scene.scene().solver;
+    let (method, allowed) = match sv.method {
+        Method::Rk4 => return Ok(true),
+        _ if ranks == 1 => return Ok(false),
+        Method::Cvode => {
+            let linear = serde_json::to_value(sv.linear).expect("a linear solver name");
+            let linear = linear.as_str().unwrap_or("?").to_string();
+            (
+                format!("cvode with solver.linear = {linear}"),
+                "solver.method = rk4 on many ranks; CVODE runs distributed only with \
+                 solver.linear = gmres_fft (not in this build yet; faer and dense factor the \
+                 whole Jacobian on one process), so run CVODE without mpiexec or with -n 1"
+                    .to_string(),
+            )
+        }
+        Method::Ida => (
+            "ida (fixed-temperature baths)".to_string(),
+            "one process: IDA holds fixed baths as algebraic constraints solved by a sparse \
+             LU of the whole Jacobian; run without mpiexec (or with -n 1), or make the baths \
+             penalty baths (fixed = false) and use solver.method = rk4"
+                .to_string(),
+        ),
+    };
+    Err(Refusal::Distributed(DistributedProblem::Method {
+        ranks,
+        method,
+        allowed,
+    })
+    .into())
+}
+
+/// `r` if every rank of `world` succeeded; else this rank's error, or
+/// [`DistributedProblem::OtherRank`] on a rank that succeeded. Collective (nothing on one
+/// process outside MPI).
+fn agree<T>(world: &World, r: Result<T, Error>) -> Result<T, Error> {
+    if !world.is_mpi() || !world.any(r.is_err()) {
+        return r;
+    }
+    r.and(Err(
+        Refusal::Distributed(DistributedProblem::OtherRank).into()
+    ))
+}
+
+/// The integrator of a run and where its state lives.
+enum Engine<'w> {
+    /// One process: the state is the driver's.
+    Serial(Stepper),
+    /// RK4 on the slabs of the world's ranks: each holds its slab, the driver's state is
+    /// gathered on rank 0 after each pass.
+    Slabs(Box<SlabRk4<'w>>),
+}
+
+impl<'w> Engine<'w> {
+    /// The scene's integrator from `(t0, y0)`, on the slabs when `dist`.
+    fn new(
+        world: &'w World,
+        dist: bool,
+        scene: &ValidScene,
+        model: &Model,
+        t0: f64,
+        y0: &[f64],
+        dt: f64,
+    ) -> Result<Self, Error> {
+        if dist {
+            let m = SlabModel::new(world, &scene.physics()).map_err(Refusal::Distributed)?;
+            Ok(Engine::Slabs(Box::new(SlabRk4::new(m, y0, dt))))
+        } else {
+            Stepper::new_at(scene, model, t0, y0, dt).map(Engine::Serial)
+        }
+    }
+
+    fn counters(&self) -> Counters {
+        match self {
+            Engine::Serial(s) => s.counters(),
+            Engine::Slabs(r) => Counters {
+                steps: r.stats().steps,
+                rhs_evals: r.stats().rhs_evals,
+                last_step: r.dt(),
+                last_order: 4,
+                ..Default::default()
+            },
+        }
+    }
+
+    fn report(&self, scene: &ValidScene) -> SolverReport {
+        match self {
+            Engine::Serial(s) => s.report(scene),
+            Engine::Slabs(r) => SolverReport::Rk4 {
+                dt: r.dt(),
+                steps: r.stats().steps,
+                rhs_evals: r.stats().rhs_evals,
+            },
+        }
+    }
 }
 
 fn bath_names(model: &Model) -> Vec<String> {
@@ -241,6 +394,41 @@ pub fn resume(
     quiet: bool,
     interrupt: Option<Arc<AtomicBool>>,
 ) -> Result<Summary, Error> {
+    resume_on(&World::alone(), dir, quiet, interrupt)
+}
+
+/// [`resume`] on the ranks of `world`, distributed as [`run_on`] (on any number of ranks,
+/// whatever the run was started on: the checkpoint holds the global state). Collective.
+pub fn resume_on(
+    world: &World,
+    dir: &Path,
+    quiet: bool,
+    interrupt: Option<Arc<AtomicBool>>,
+) -> Result<Summary, Error> {
+    let read = read_resume(dir);
+    let (scene, model, cp, logs, info) = agree(world, read)?;
+    let dist = distributed(world, &scene)?;
+    // Everything is checked: from here on the directory may change.
+    let dt = scene.scene().solver.dt.unwrap_or(0.0);
+    let engine = agree(
+        world,
+        Engine::new(world, dist, &scene, &model, cp.t, &cp.y, dt),
+    )?;
+    let opts = RunOptions {
+        out: dir.to_path_buf(),
+        force: true,
+        init: None,
+        quiet,
+        interrupt,
+    };
+    Driver::new(world, &scene, &model, engine, cp, logs, &opts).run(info)
+}
+
+type Resumed = (ValidScene, Model, Checkpoint, Logs, Option<Derived>);
+
+/// What resuming the run in `dir` starts from: its scene, model, checkpoint, logs and
+/// derived parameters.
+fn read_resume(dir: &Path) -> Result<Resumed, Error> {
     let scene_text = std::fs::read_to_string(dir.join("scene.json")).map_err(|error| {
         Refusal::Resume(ResumeProblem::NoScene {
             dir: dir.to_path_buf(),
@@ -262,17 +450,7 @@ pub fn resume(
     let info: Option<Derived> = std::fs::read_to_string(dir.join("derived.json"))
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok());
-    // Everything is checked: from here on the directory may change.
-    let dt = scene.scene().solver.dt.unwrap_or(0.0);
-    let stepper = Stepper::new_at(&scene, &model, cp.t, &cp.y, dt)?;
-    let opts = RunOptions {
-        out: dir.to_path_buf(),
-        force: true,
-        init: None,
-        quiet,
-        interrupt,
-    };
-    Driver::new(&scene, &model, stepper, cp, logs, &opts).run(info)
+    Ok((scene, model, cp, logs, info))
 }
 
 /// The files a run appends to at every output: `trace.csv` and `structure.csv`, each with
@@ -293,10 +471,11 @@ enum Pass {
 /// The output loop shared by [`run`] and [`resume`]: from the state of a checkpoint to
 /// `t_end`, writing the trace, snapshots and checkpoints.
 struct Driver<'a> {
+    world: &'a World,
     scene: &'a ValidScene,
     model: &'a Model,
     opts: &'a RunOptions,
-    stepper: Stepper,
+    engine: Engine<'a>,
     /// Where the run is; its `work` is that of the earlier segments of a resumed run.
     at: Checkpoint,
     logs: Logs,
@@ -310,18 +489,20 @@ struct Driver<'a> {
 
 impl<'a> Driver<'a> {
     fn new(
+        world: &'a World,
         scene: &'a ValidScene,
         model: &'a Model,
-        stepper: Stepper,
+        engine: Engine<'a>,
         at: Checkpoint,
         logs: Logs,
         opts: &'a RunOptions,
     ) -> Self {
         Driver {
+            world,
             scene,
             model,
             opts,
-            stepper,
+            engine,
             at,
             logs,
             scratch: model.scratch(),
@@ -329,7 +510,7 @@ impl<'a> Driver<'a> {
             cpu0: cpu_time::ProcessTime::now(),
             wall0: Instant::now(),
             last_checkpoint: Instant::now(),
-            bar: progress_bar(opts.quiet),
+            bar: progress_bar(opts.quiet || !world.is_root()),
         }
     }
 
@@ -338,16 +519,17 @@ impl<'a> Driver<'a> {
     fn run(mut self, info: Option<Derived>) -> Result<Summary, Error> {
         let failure = self.outputs()?;
         self.bar.finish_and_clear();
-        let summary = Summary::new(
+        let mut summary = Summary::new(
             info,
             self.model,
             &self.at.y,
             &self.at.history,
-            self.stepper.report(self.scene),
+            self.engine.report(self.scene),
             self.at.t,
             failure.as_ref(),
         );
-        if !matches!(failure, Some(Error::Interrupted { .. })) {
+        summary.ranks = self.world.size();
+        if self.world.is_root() && !matches!(failure, Some(Error::Interrupted { .. })) {
             write_json(&self.opts.out.join("summary.json"), &summary)?;
         }
         match failure {
@@ -364,7 +546,12 @@ impl<'a> Driver<'a> {
                 match self.advance() {
                     Err(e) => return Ok(Some(e)),
                     Ok(Pass::Paused) => {
-                        self.save(&self.counters())?;
+                        let saved = if self.world.is_root() {
+                            self.save(&self.counters())
+                        } else {
+                            Ok(())
+                        };
+                        agree(self.world, saved)?;
                         if self.interrupted() {
                             return Ok(Some(self.interruption()));
                         }
@@ -392,10 +579,23 @@ impl<'a> Driver<'a> {
         };
         let every_s = self.scene.scene().run.checkpoint_seconds;
         let (flag, since) = (self.opts.interrupt.clone(), self.last_checkpoint);
-        let mut pause = || is_set(&flag) || since.elapsed().as_secs_f64() > every_s;
-        let paused = self
-            .stepper
-            .advance_pausable(self.model, &mut self.at.y, span, &mut pause)?;
+        let world = self.world;
+        // Every rank pauses when any would: the same steps on each.
+        // Rank 0 times the checkpoints (it writes them).
+        let timed = || world.is_root() && since.elapsed().as_secs_f64() > every_s;
+        let mut pause = || world.any(is_set(&flag) || timed());
+        let paused = match &mut self.engine {
+            Engine::Serial(stepper) => {
+                stepper.advance_pausable(self.model, &mut self.at.y, span, &mut pause)?
+            }
+            Engine::Slabs(rk) => {
+                let r = rk.advance_from(span.t0, span.t1, span.first, &mut pause);
+                if let Some(y) = rk.gather() {
+                    self.at.y = y;
+                }
+                r.map_err(|(what, t)| Error::Unphysical { what, t })?
+            }
+        };
         Ok(match paused {
             Some((t, step)) => {
                 self.at.t = t;
@@ -411,9 +611,21 @@ impl<'a> Driver<'a> {
         })
     }
 
-    /// Writes the output at the current time: its trace row, its snapshot if one is due,
-    /// and a checkpoint if one is due. The inner error: the state is unphysical.
+    /// Writes the output at the current time on rank 0 (the state is gathered there): its
+    /// trace row, its snapshot if one is due, and a checkpoint if one is due. The inner
+    /// error: the state is unphysical. Collective: every rank returns rank 0's outcome.
     fn output(&mut self) -> Result<Result<(), crate::error::Unphysical>, Error> {
+        let k = self.at.next_output;
+        let r = if self.world.is_root() {
+            self.write_output()
+        } else {
+            self.at.next_output = k + 1;
+            Ok(Ok(()))
+        };
+        agree_output(self.world, r)
+    }
+
+    fn write_output(&mut self) -> Result<Result<(), crate::error::Unphysical>, Error> {
         let (model, k) = (self.model, self.at.next_output);
         let obs = match model.observe(&self.at.y, &mut self.scratch) {
             Ok(o) => o,
@@ -461,7 +673,7 @@ impl<'a> Driver<'a> {
         Counters {
             cpu_s: self.cpu0.elapsed().as_secs_f64(),
             wall_s: self.wall0.elapsed().as_secs_f64(),
-            ..self.stepper.counters()
+            ..self.engine.counters()
         }
         .after(&self.at.work)
     }
@@ -479,8 +691,9 @@ impl<'a> Driver<'a> {
         Ok(())
     }
 
+    /// Whether any rank was interrupted (collective).
     fn interrupted(&self) -> bool {
-        is_set(&self.opts.interrupt)
+        self.world.any(is_set(&self.opts.interrupt))
     }
 
     fn interruption(&self) -> Error {
@@ -488,6 +701,36 @@ impl<'a> Driver<'a> {
             t: self.at.t,
             dir: self.opts.out.clone(),
         }
+    }
+}
+
+/// Rank 0's outcome of an output on every rank (on other ranks, `r` is ignored): the same
+/// unphysical particle, or [`DistributedProblem::OtherRank`] for rank 0's failure.
+/// Collective (nothing on one process outside MPI).
+fn agree_output(
+    world: &World,
+    r: Result<Result<(), crate::error::Unphysical>, Error>,
+) -> Result<Result<(), crate::error::Unphysical>, Error> {
+    if !world.is_mpi() {
+        return r;
+    }
+    let mut code = match &r {
+        Ok(Ok(())) => [0.0; 4],
+        Ok(Err(u)) => [1.0, u.particle as f64, u.x, u.temperature],
+        Err(_) => [2.0, 0.0, 0.0, 0.0],
+    };
+    world.broadcast(&mut code, 0);
+    if world.is_root() {
+        return r;
+    }
+    match code[0] as u8 {
+        0 => Ok(Ok(())),
+        1 => Ok(Err(crate::error::Unphysical {
+            particle: code[1] as usize,
+            x: code[2],
+            temperature: code[3],
+        })),
+        _ => Err(Refusal::Distributed(DistributedProblem::OtherRank).into()),
     }
 }
 

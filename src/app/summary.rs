@@ -518,6 +518,13 @@ pub struct Summary {
     /// The final state against equilibrium.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub equilibrium: Option<Equilibrium>,
+    /// The processes the run's last segment ran on (1 without an MPI launcher).
+    #[serde(default = "one_rank")]
+    pub ranks: usize,
+}
+
+fn one_rank() -> usize {
+    1
 }
 
 impl Summary {
@@ -547,6 +554,7 @@ impl Summary {
                 solver: None,
                 invariants: None,
                 equilibrium: None,
+                ranks: 1,
             };
         };
         // With baths the energy changes by the heat they put in: the drift is the balance error.
@@ -580,6 +588,7 @@ impl Summary {
             solver: Some(solver),
             invariants: Some(invariants),
             equilibrium: Some(Equilibrium::check(model, y, last)),
+            ranks: 1,
         }
     }
 

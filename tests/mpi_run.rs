@@ -1,0 +1,246 @@
+//! `demix run` under `mpiexec -n N`: RK4 distributed over 1, 2 and 3 ranks writes the
+//! serial run's trace, structure, snapshots and checkpoint state bit for bit (2D with
+//! surface tension on a side 3 does not divide, and 3D); a run stopped on 2 ranks and
+//! resumed on 3 ends as the uninterrupted serial run; a lattice too thin for the ranks and
+//! CVODE on more than one rank are refused by name.
+
+mod common;
+
+use common::mpi::mpiexec;
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// 17 x 17 with surface tension (q = 1), 10 steps of RK4 to 5 outputs.
+const TWO_D: &[&str] = &[
+    "quickstart",
+    "--set",
+    "lattice.particles_per_side=17",
+    "--set",
+    "lattice.box=95.625",
+    "--set",
+    "solver.method=rk4",
+    "--set",
+    "solver.dt=10",
+    "--set",
+    "run.t_end=100",
+    "--set",
+    "run.outputs=5",
+    "--set",
+    "run.snapshots=2",
+];
+
+/// 10^3 with surface tension (q = 0.5), 5 steps of RK4 to 5 outputs.
+const THREE_D: &[&str] = &[
+    "coarsening_64cube",
+    "--set",
+    "lattice.particles_per_side=10",
+    "--set",
+    "lattice.box=56.25",
+    "--set",
+    "solver.method=rk4",
+    "--set",
+    "solver.dt=10",
+    "--set",
+    "run.t_end=50",
+    "--set",
+    "run.outputs=5",
+    "--set",
+    "run.spacing=linear",
+    "--set",
+    "run.snapshots=1",
+];
+
+fn demix() -> &'static Path {
+    Path::new(env!("CARGO_BIN_EXE_demix"))
+}
+
+/// `demix run SCENE --out out --quiet`, serial (`ranks` = 0) or on `ranks` MPI ranks of
+/// one thread each.
+fn run_cmd(ranks: usize, scene: &[&str], out: &Path) -> Command {
+    let mut c = if ranks == 0 {
+        Command::new(demix())
+    } else {
+        let mut c = mpiexec(ranks, demix());
+        c.args(["--threads", "1"]);
+        c
+    };
+    c.arg("run")
+        .args(scene)
+        .arg("--out")
+        .arg(out)
+        .arg("--quiet");
+    c
+}
+
+fn ok(o: Output) {
+    assert!(
+        o.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// The trace without its timing columns.
+fn trace_without_timing(out: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+    let head: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let keep: Vec<usize> = (0..head.len())
+        .filter(|&k| head[k] != "cpu_s" && head[k] != "wall_s")
+        .collect();
+    text.lines()
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            keep.iter().map(|&k| f[k]).collect::<Vec<_>>().join(",")
+        })
+        .collect()
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// The run in `b` wrote what the serial run in `a` wrote: trace (but its timings),
+/// structure, the final snapshot, the checkpoint's state and position.
+fn same_run(a: &Path, b: &Path, last_snapshot: &str) {
+    let (ta, tb) = (trace_without_timing(a), trace_without_timing(b));
+    assert!(ta.len() > 2);
+    assert_eq!(ta, tb, "trace.csv of {}", b.display());
+    for f in ["structure.csv", last_snapshot] {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+            "{f} of {}",
+            b.display()
+        );
+    }
+    let (ca, cb) = (
+        json(&a.join("checkpoint.json")),
+        json(&b.join("checkpoint.json")),
+    );
+    for key in ["y", "t", "next_output", "history", "trace_rows"] {
+        assert_eq!(ca[key], cb[key], "checkpoint {key} of {}", b.display());
+    }
+}
+
+fn ranks_of(out: &Path) -> u64 {
+    json(&out.join("summary.json"))["ranks"].as_u64().unwrap()
+}
+
+#[test]
+fn rk4_on_1_2_and_3_ranks_is_the_serial_run_in_2d_and_3d() {
+    let dir = tempfile::TempDir::new().unwrap();
+    for (name, scene, last) in [
+        ("2d", TWO_D, "snapshots/0005.csv"),
+        ("3d", THREE_D, "snapshots/0005.csv"),
+    ] {
+        let serial = dir.path().join(format!("{name}-serial"));
+        ok(run_cmd(0, scene, &serial).output().unwrap());
+        assert_eq!(ranks_of(&serial), 1);
+        for ranks in 1..=3 {
+            let out = dir.path().join(format!("{name}-{ranks}"));
+            ok(run_cmd(ranks, scene, &out).output().unwrap());
+            same_run(&serial, &out, last);
+            assert_eq!(ranks_of(&out), ranks as u64);
+        }
+    }
+}
+
+fn rows(out: &Path) -> usize {
+    std::fs::read_to_string(out.join("trace.csv"))
+        .map(|t| t.lines().count().saturating_sub(1))
+        .unwrap_or(0)
+}
+
+#[test]
+fn stopped_on_2_ranks_and_resumed_on_3_is_the_uninterrupted_serial_run() {
+    // 40 outputs one step apart.
+    let mut scene = TWO_D.to_vec();
+    scene.extend(["--set", "run.t_end=400", "--set", "run.outputs=40"]);
+    let dir = tempfile::TempDir::new().unwrap();
+    let (a, b) = (dir.path().join("serial"), dir.path().join("stopped"));
+    ok(run_cmd(0, &scene, &a).output().unwrap());
+    // Both ranks on one core: slow enough to be stopped between outputs.
+    let mut c = Command::new("taskset");
+    c.args(["-c", "0"])
+        .arg(common::mpi::launcher())
+        .args(["-n", "2"]);
+    c.arg(demix()).args(["--threads", "1", "run"]).args(&scene);
+    let child = c
+        .arg("--out")
+        .arg(&b)
+        .arg("--quiet")
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while rows(&b) < 3 {
+        assert!(t0.elapsed() < Duration::from_secs(60), "no outputs");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // The launcher passes SIGINT on to both ranks.
+    let sent = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(rows(&b) < 41, "stopped before the end");
+    assert!(!b.join("summary.json").exists());
+    let mut c = mpiexec(3, demix());
+    c.args(["--threads", "1", "resume"]).arg(&b).arg("--quiet");
+    ok(c.output().unwrap());
+    same_run(&a, &b, "snapshots/0040.csv");
+    assert_eq!(ranks_of(&b), 3);
+}
+
+#[test]
+fn thin_slabs_and_cvode_on_many_ranks_are_refused_by_name() {
+    let dir = tempfile::TempDir::new().unwrap();
+    // Side 8 with h = 3.5 spacings: 3 ghost layers, so at most 2 ranks.
+    let out = dir.path().join("thin");
+    let mut scene = TWO_D.to_vec();
+    scene.extend([
+        "--set",
+        "lattice.particles_per_side=8",
+        "--set",
+        "lattice.box=45",
+        "--set",
+        "lattice.overlap=3.5",
+    ]);
+    let o = run_cmd(3, &scene, &out).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("side 8 over 3 ranks") && err.contains("at most 2 ranks"),
+        "{err}"
+    );
+    assert_eq!(
+        err.matches("demix: error").count(),
+        1,
+        "rank 0 alone: {err}"
+    );
+    assert!(!out.exists(), "nothing written");
+    // The same lattice runs on 2.
+    ok(run_cmd(2, &scene, &dir.path().join("two"))
+        .output()
+        .unwrap());
+
+    // CVODE (the scene's own solver) on 2 ranks.
+    let out = dir.path().join("cvode");
+    let mut scene = TWO_D[..5].to_vec();
+    scene.extend(["--set", "run.t_end=10"]);
+    let o = run_cmd(2, &scene, &out).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("solver cvode with solver.linear =")
+            && err.contains("2 ranks")
+            && err.contains("gmres_fft"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing written");
+}
