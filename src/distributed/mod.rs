@@ -14,8 +14,10 @@
 //! order from the same values, so it is the serial row bit for bit, whichever rank
 //! computes it and however many ranks there are: RK4 on the slabs is the serial run.
 
+pub mod cvode;
 pub mod rk4;
 pub mod slab_model;
 
+pub use cvode::{slab_cvode, SlabProblem};
 pub use rk4::SlabRk4;
 pub use slab_model::SlabModel;

@@ -1,0 +1,213 @@
+//! CVODE with `gmres_fft` on the slabs: the distributed model's `dy/dt`, SPGMR on the
+//! distributed vectors (reductions across the ranks), CVODE's difference-quotient `J v`,
+//! and the slab-distributed FFT block-circulant preconditioner.
+//!
+//! CVODE's vector on rank `r` is its particles' `x, U`; the baths' heat unknowns, which
+//! every rank of the slab model holds, are counted once: they are part of rank 0's vector
+//! only, and broadcast from it before each evaluation (every rank computes the same heat
+//! rows). The preconditioner's averaged blocks are each rank's block sums over its own
+//! particles added in rank order; the sums are taken on the serial model at the gathered
+//! state (the slab model's halo reaches `h`, the blocks of a model with surface tension
+//! reach `2h`), so its set-up gathers the state on every rank: memory of the whole state
+//! per rank during a set-up, as the serial set-up.
+
+use crate::distributed::slab_model::SlabModel;
+use crate::newton::circulant::Precision;
+use crate::newton::jacobian::JacScratch;
+use crate::newton::pattern::Stencil;
+use crate::newton::slab_fft::SlabCirculant;
+use crate::physics::model::Model;
+use crate::sundials::{DistributedCvode, Flow, Linear, NewtonMatrix, Options, Problem, SetupError};
+
+/// One rank's CVODE problem: the slab model, the preconditioner and their buffers.
+pub struct SlabProblem<'w> {
+    model: SlabModel<'w>,
+    /// The serial model, for the block sums of the preconditioner's set-up.
+    whole: Model,
+    stencil: Stencil,
+    scratch: JacScratch,
+    sums: Vec<[f64; 4]>,
+    fft: SlabCirculant<'w>,
+    /// The slab model's state (`x, U` of the owned particles, then every bath's heat).
+    y: Vec<f64>,
+    dy: Vec<f64>,
+    /// The gathered global state of a set-up.
+    whole_y: Vec<f64>,
+    /// Heat unknowns (baths).
+    heats: usize,
+}
+
+impl<'w> SlabProblem<'w> {
+    /// The problem of `model` (this rank's slab of `whole`), its preconditioner's solves
+    /// in single precision as the serial `gmres_fft`'s.
+    pub fn new(model: SlabModel<'w>, whole: Model) -> Self {
+        let stencil = Stencil::new(&whole);
+        let lat = whole.lattice();
+        let fft = SlabCirculant::new(model.world(), lat.n, lat.dim, Precision::Single);
+        let heats = whole.len() - 2 * whole.particles();
+        SlabProblem {
+            scratch: JacScratch::averaging(&whole, &stencil),
+            sums: vec![[0.0; 4]; stencil.slots()],
+            y: vec![0.0; model.len()],
+            dy: vec![0.0; model.len()],
+            whole_y: vec![0.0; whole.len()],
+            stencil,
+            fft,
+            model,
+            whole,
+            heats,
+        }
+    }
+
+    /// Particles' unknowns on this rank.
+    fn owned(&self) -> usize {
+        self.model.len() - self.heats
+    }
+
+    /// True on the rank whose CVODE vector holds the heats.
+    fn holds_heats(&self) -> bool {
+        self.model.world().is_root()
+    }
+
+    /// This rank's CVODE vector of the global state `y` (the serial layout).
+    pub fn vector_of(&self, y: &[f64]) -> Vec<f64> {
+        let mut v = self.model.slab_of(y);
+        if !self.holds_heats() {
+            v.truncate(self.owned());
+        }
+        v
+    }
+
+    /// The global state (the serial layout) on every rank from every rank's CVODE
+    /// vector `v`. Collective.
+    pub fn global_state(&self, v: &[f64]) -> Vec<f64> {
+        let n = self.owned();
+        let world = self.model.world();
+        let mut all = world.all_gather_varcount(&v[..n]).concat();
+        let mut heats = if self.holds_heats() {
+            v[n..].to_vec()
+        } else {
+            vec![0.0; self.heats]
+        };
+        if self.heats > 0 {
+            world.broadcast(&mut heats, 0);
+        }
+        all.extend_from_slice(&heats);
+        all
+    }
+
+    /// The slab model's state from CVODE's vector `v`: the heats broadcast from rank 0.
+    fn load(&mut self, v: &[f64]) {
+        let n = self.owned();
+        self.y[..n].copy_from_slice(&v[..n]);
+        if self.heats > 0 {
+            if self.holds_heats() {
+                self.y[n..].copy_from_slice(&v[n..]);
+            }
+            self.model.world().broadcast(&mut self.y[n..], 0);
+        }
+    }
+}
+
+impl NewtonMatrix for SlabProblem<'_> {
+    fn matrix_setup(&mut self, _m: &[f64]) -> Flow {
+        Flow::Fatal("the distributed problem is matrix-free".into())
+    }
+    fn matrix_solve(&mut self, _x: &mut [f64]) -> Flow {
+        Flow::Fatal("the distributed problem is matrix-free".into())
+    }
+}
+
+impl Problem for SlabProblem<'_> {
+    fn rhs(&mut self, t: f64, y: &[f64], ydot: &mut [f64]) -> Flow {
+        self.load(y);
+        let mut dy = std::mem::take(&mut self.dy);
+        let r = self.model.rhs(&self.y, &mut dy);
+        ydot.copy_from_slice(&dy[..ydot.len()]);
+        self.dy = dy;
+        match r {
+            Ok(()) => Flow::Ok,
+            Err(e) => Flow::Recoverable(format!("{e} at t = {t}")),
+        }
+    }
+
+    fn jacobian(&mut self, _t: f64, _y: &[f64], _values: &mut [f64]) -> Flow {
+        Flow::Fatal("the distributed problem is matrix-free".into())
+    }
+
+    fn jtimes_setup(&mut self, _t: f64, _y: &[f64]) -> Flow {
+        Flow::Fatal("the distributed problem takes CVODE's difference-quotient J v".into())
+    }
+
+    fn jtimes(&mut self, _v: &[f64], _jv: &mut [f64]) -> Flow {
+        Flow::Fatal("the distributed problem takes CVODE's difference-quotient J v".into())
+    }
+
+    fn prec_setup(&mut self, _t: f64, y: &[f64], jok: bool, gamma: f64) -> Result<bool, Flow> {
+        let recompute = !jok || self.fft.gamma().is_nan();
+        if recompute {
+            self.load(y);
+            let n = self.owned();
+            let world = self.model.world();
+            let parts = world.all_gather_varcount(&self.y[..n]);
+            let mut at = 0;
+            for p in parts {
+                self.whole_y[at..at + p.len()].copy_from_slice(&p);
+                at += p.len();
+            }
+            self.whole_y[at..].copy_from_slice(&self.y[n..]);
+            let rows = self.fft.particles();
+            let r = self.whole.block_sums(
+                &self.whole_y,
+                &self.stencil,
+                &mut self.scratch,
+                rows,
+                &mut self.sums,
+            );
+            // Every rank agrees on an unphysical state (each sees the whole state).
+            if let Err(e) = r {
+                return Err(Flow::Recoverable(e.to_string()));
+            }
+            let mut avg = self.fft.combine_sums(&self.sums);
+            self.whole.scale_block_sums(&mut avg);
+            self.fft.set_blocks(self.stencil.offsets(), &avg);
+        }
+        // Forming the inverse for a new gamma is O(N): always use the current gamma.
+        self.fft.set_gamma(gamma);
+        Ok(recompute)
+    }
+
+    fn prec_solve(&mut self, r: &[f64], z: &mut [f64]) -> Flow {
+        self.fft.solve(r, z);
+        Flow::Ok
+    }
+}
+
+/// CVODE with `gmres_fft` (SPGMR of Krylov dimension `max_krylov`, difference-quotient
+/// `J v`, the slab FFT preconditioner) on `problem`'s rank from the global state `y0` at
+/// `t0`, with the global options `opts` (their tolerances cut to this rank's vector).
+/// Every rank calls it at once.
+pub fn slab_cvode<'w>(
+    problem: SlabProblem<'w>,
+    t0: f64,
+    y0: &[f64],
+    max_krylov: usize,
+    opts: &Options,
+) -> Result<DistributedCvode<'w, SlabProblem<'w>>, SetupError> {
+    if y0.len() != problem.whole.len() || opts.atol.len() != y0.len() {
+        return Err(SetupError::Lengths {
+            what: "global state or tolerance",
+        });
+    }
+    let world = problem.model.world();
+    let v0 = problem.vector_of(y0);
+    let local = Options {
+        atol: problem.vector_of(&opts.atol),
+        ..opts.clone()
+    };
+    let linear = Linear::Gmres {
+        max_krylov,
+        analytic_jv: false,
+    };
+    DistributedCvode::distributed(problem, world, t0, &v0, linear, &local)
+}
