@@ -21,7 +21,9 @@
 //! - [`io`]: atomic files, trace, snapshots, pictures, checkpoints;
 //! - [`integrate`]: RK4 and its stability limit, the model packaged for CVODE and IDA;
 //! - [`distributed`]: the model split into slabs over the ranks of a run, its halo
-//!   exchanges, and RK4 on it, equal to the serial run bit for bit;
+//!   exchanges, RK4 on it, equal to the serial run bit for bit, and CVODE with
+//!   `gmres_fft` on it (distributed vectors, the slab FFT preconditioner), within its
+//!   tolerance of the serial run;
 //! - [`app`]: a run and its typed summaries, its analysis (`S(k)`, domain sizes), the
 //!   accuracy study, the paper's reproduction, the scaling report, and the studies of many
 //!   runs (coarsening ensembles, relaxation against the distance to `T_c`).

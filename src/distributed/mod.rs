@@ -1,5 +1,6 @@
 //! Distributed runs: the model of a run split into slabs over the ranks of a
-//! [`World`](crate::parallel::comm::World), and RK4 on it.
+//! [`World`](crate::parallel::comm::World), RK4 on it, and CVODE with `gmres_fft` on it
+//! ([`cvode`]: the distributed vectors and the slab FFT preconditioner).
 //!
 //! Rank `r` owns the particles of its slab ([`crate::parallel::slabs::Slabs`]) and its
 //! state is theirs, interleaved `x, U` as in the serial state, followed by the baths' heat

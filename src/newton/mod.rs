@@ -1,5 +1,6 @@
 //! The Newton systems of the implicit integrators: the Jacobian's fixed pattern and its
-//! analytic values, faer's sparse LU, and the FFT block-circulant preconditioner.
+//! analytic values, faer's sparse LU, and the FFT block-circulant preconditioner, serial
+//! ([`circulant`]) or on a lattice distributed in slabs ([`slab_fft`]).
 
 pub mod circulant;
 pub mod jacobian;

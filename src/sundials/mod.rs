@@ -19,7 +19,11 @@
 //! - [`Linear::Gmres`]: SUNDIALS SPGMR with the problem's `J v` and left preconditioner.
 //!
 //! The vectors are an N_Vector implemented in Rust (`nvector`): their operations run over
-//! fixed chunks of entries on rayon, bit-identical for any number of threads.
+//! fixed chunks of entries on rayon, bit-identical for any number of threads. A
+//! [`DistributedCvode`] holds one rank's slab of a state distributed over the ranks of a
+//! borrowed [`World`](crate::parallel::comm::World): its vectors' reductions combine across
+//! the ranks in rank order (deterministic for a fixed rank count), its callbacks see the
+//! local slab, and SUNDIALS (built without MPI) keeps its null communicator.
 //!
 //! Files: `handle` (what CVODE and IDA share), `cvode` and `ida` (what differs),
 //! `context` (the owned SUNDIALS objects), `nvector` (the vectors), `callbacks` (the
