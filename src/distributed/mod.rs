@@ -1,5 +1,6 @@
 //! Distributed runs: the model of a run split into slabs over the ranks of a
-//! [`World`](crate::parallel::comm::World), and RK4 on it.
+//! [`World`](crate::parallel::comm::World), RK4 on it, and CVODE with `gmres_fft` on it
+//! ([`cvode`]: the distributed vectors and the slab FFT preconditioner).
 //!
 //! Rank `r` owns the particles of its slab ([`crate::parallel::slabs::Slabs`]) and its
 //! state is theirs, interleaved `x, U` as in the serial state, followed by the baths' heat
@@ -14,8 +15,10 @@
 //! order from the same values, so it is the serial row bit for bit, whichever rank
 //! computes it and however many ranks there are: RK4 on the slabs is the serial run.
 
+pub mod cvode;
 pub mod rk4;
 pub mod slab_model;
 
+pub use cvode::{slab_cvode, SlabProblem};
 pub use rk4::SlabRk4;
 pub use slab_model::SlabModel;
