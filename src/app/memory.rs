@@ -122,6 +122,14 @@ pub fn available_bytes() -> Option<u64> {
     Some(kb * 1024)
 }
 
+/// This process's peak resident set so far (`VmHWM` of `/proc/self/status`), in bytes.
+pub fn peak_resident_bytes() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = text.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

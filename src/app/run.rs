@@ -2,8 +2,8 @@
 
 use crate::app::memory::MemoryEstimate;
 use crate::app::stepper::Interval;
-use crate::app::summary::{Derived, SolverReport, Summary};
-use crate::distributed::{SlabModel, SlabRk4};
+use crate::app::summary::{Derived, DistributedReport, RankReport, SolverReport, Summary};
+use crate::distributed::{slab_cvode, SlabModel, SlabProblem, SlabRk4};
 use crate::error::{DistributedProblem, Error, OutputOf, Refusal, ResumeProblem, SceneError};
 use crate::integrate::stability::{noisy_uniform, Spectral, StartSpectrum};
 use crate::io::atomic::{refuse_non_directory, refuse_unwritable, writable_dir, write_json};
@@ -17,7 +17,8 @@ use crate::parallel::comm::World;
 use crate::physics::domains::Coarsening;
 use crate::physics::model::Model;
 use crate::physics::observe::Observables;
-use crate::scene::{Method, SnapshotFormat, ValidScene};
+use crate::scene::{LinearSpec, Method, SnapshotFormat, ValidScene};
+use crate::sundials::DistributedCvode;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -281,8 +282,9 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
     Driver::new(world, &scene, &model, engine, start, logs, opts).run(info)
 }
 
-/// Whether a run on `world` is distributed: an RK4 run under an MPI launcher, even on one
-/// rank. Other methods run serially on one rank and are refused on more.
+/// Whether a run on `world` is distributed: an RK4 run, or a CVODE run with `gmres_fft`,
+/// under an MPI launcher, even on one rank. Other methods run serially on one rank and are
+/// refused on more.
 fn distributed(world: &World, scene: &ValidScene) -> Result<bool, Error> {
     if !world.is_mpi() {
         return Ok(false);
@@ -291,15 +293,16 @@ fn distributed(world: &World, scene: &ValidScene) -> Result<bool, Error> {
     let sv = &scene.scene().solver;
     let (method, allowed) = match sv.method {
         Method::Rk4 => return Ok(true),
+        Method::Cvode if sv.linear == LinearSpec::GmresFft => return Ok(true),
         _ if ranks == 1 => return Ok(false),
         Method::Cvode => {
             let linear = serde_json::to_value(sv.linear).expect("a linear solver name");
             let linear = linear.as_str().unwrap_or("?").to_string();
             (
                 format!("cvode with solver.linear = {linear}"),
-                "solver.method = rk4 on many ranks; CVODE runs distributed only with \
-                 solver.linear = gmres_fft (not in this build yet; faer and dense factor the \
-                 whole Jacobian on one process), so run CVODE without mpiexec or with -n 1"
+                "solver.linear = gmres_fft (the matrix-free solver with the distributed FFT \
+                 preconditioner) or solver.method = rk4 on many ranks; faer and dense factor \
+                 the whole Jacobian on one process, so run them without mpiexec or with -n 1"
                     .to_string(),
             )
         }
@@ -307,7 +310,8 @@ fn distributed(world: &World, scene: &ValidScene) -> Result<bool, Error> {
             "ida (fixed-temperature baths)".to_string(),
             "one process: IDA holds fixed baths as algebraic constraints solved by a sparse \
              LU of the whole Jacobian; run without mpiexec (or with -n 1), or make the baths \
-             penalty baths (fixed = false) and use solver.method = rk4"
+             penalty baths (fixed = false) and use solver.method = rk4 or cvode with \
+             solver.linear = gmres_fft"
                 .to_string(),
         ),
     };
@@ -338,6 +342,9 @@ enum Engine<'w> {
     /// RK4 on the slabs of the world's ranks: each holds its slab, the driver's state is
     /// gathered on rank 0 after each pass.
     Slabs(Box<SlabRk4<'w>>),
+    /// CVODE with `gmres_fft` on the slabs: each rank's CVODE vector is its slab, the
+    /// driver's state is gathered on rank 0 after each pass.
+    SlabCvode(Box<DistributedCvode<'w, SlabProblem<'w>>>),
 }
 
 impl<'w> Engine<'w> {
@@ -353,7 +360,18 @@ impl<'w> Engine<'w> {
     ) -> Result<Self, Error> {
         if dist {
             let m = SlabModel::new(world, &scene.physics()).map_err(Refusal::Distributed)?;
-            Ok(Engine::Slabs(Box::new(SlabRk4::new(m, y0, dt))))
+            if scene.scene().solver.method == Method::Rk4 {
+                return Ok(Engine::Slabs(Box::new(SlabRk4::new(m, y0, dt))));
+            }
+            let opts = crate::app::stepper::solver_options(scene, model, y0);
+            let problem = SlabProblem::new(m, model.clone());
+            let cv = slab_cvode(problem, t0, y0, scene.scene().solver.krylov_dim, &opts).map_err(
+                |e| crate::error::SolverError::Setup {
+                    solver: crate::error::Integrator::Cvode,
+                    message: e,
+                },
+            )?;
+            Ok(Engine::SlabCvode(Box::new(cv)))
         } else {
             Stepper::new_at(scene, model, t0, y0, dt).map(Engine::Serial)
         }
@@ -369,6 +387,31 @@ impl<'w> Engine<'w> {
                 last_order: 4,
                 ..Default::default()
             },
+            Engine::SlabCvode(cv) => {
+                let s = cv.stats();
+                Counters {
+                    steps: s.steps,
+                    rhs_evals: s.rhs_evals + s.lin_rhs_evals,
+                    jac_evals: s.jac_evals + s.prec_evals,
+                    lin_setups: s.lin_setups,
+                    newton_iters: s.newton_iters,
+                    newton_conv_fails: s.newton_conv_fails,
+                    err_test_fails: s.err_test_fails,
+                    lin_iters: s.lin_iters,
+                    last_step: s.last_step,
+                    last_order: s.last_order,
+                    ..Default::default()
+                }
+            }
+        }
+    }
+
+    /// The halo layers of a distributed engine.
+    fn halo_layers(&self) -> Option<usize> {
+        match self {
+            Engine::Serial(_) => None,
+            Engine::Slabs(r) => Some(r.model().geometry().halo),
+            Engine::SlabCvode(cv) => Some(cv.problem().model().geometry().halo),
         }
     }
 
@@ -380,6 +423,34 @@ impl<'w> Engine<'w> {
                 steps: r.stats().steps,
                 rhs_evals: r.stats().rhs_evals,
             },
+            Engine::SlabCvode(cv) => {
+                let sv = &scene.scene().solver;
+                let (s, timing) = (cv.stats(), cv.problem().timing);
+                let wall = cv.wall_seconds();
+                SolverReport::Cvode {
+                    linear: sv.linear,
+                    rtol: sv.rtol,
+                    atol: sv.absolute_tolerance(),
+                    max_order: sv.max_order,
+                    statistics: s,
+                    algebra: crate::integrate::implicit::Algebra::GmresFft,
+                    gmres_iterations_per_newton: Some(
+                        s.lin_iters as f64 / s.newton_iters.max(1) as f64,
+                    ),
+                    timing,
+                    jacobian_nnz: None,
+                    jacobian_reach: crate::app::summary::Reach::of(
+                        scene.physics().surface_tension > 0.0,
+                    ),
+                    integrator_wall_s: Some(wall),
+                    rhs_equivalents_per_step: crate::app::summary::rhs_equivalents_per_step(
+                        wall,
+                        s.steps,
+                        timing.rhs_s,
+                        s.rhs_evals + s.lin_rhs_evals,
+                    ),
+                }
+            }
         }
     }
 }
@@ -529,6 +600,24 @@ impl<'a> Driver<'a> {
             failure.as_ref(),
         );
         summary.ranks = self.world.size();
+        // Collective: every rank's exchanges, memory and time to rank 0.
+        if let Some(halo_layers) = self.engine.halo_layers() {
+            let mine = RankReport {
+                traffic: self.world.traffic(),
+                peak_bytes: crate::app::memory::peak_resident_bytes().unwrap_or(0.0),
+                cpu_s: self.cpu0.elapsed().as_secs_f64(),
+            };
+            if let Some(all) = self.world.gather(&mine.to_values(), 0) {
+                summary.distributed = Some(DistributedReport {
+                    ranks: self.world.size(),
+                    halo_layers,
+                    per_rank: all
+                        .chunks_exact(RankReport::VALUES)
+                        .map(RankReport::from_values)
+                        .collect(),
+                });
+            }
+        }
         if self.world.is_root() && !matches!(failure, Some(Error::Interrupted { .. })) {
             write_json(&self.opts.out.join("summary.json"), &summary)?;
         }
@@ -594,6 +683,48 @@ impl<'a> Driver<'a> {
                     self.at.y = y;
                 }
                 r.map_err(|(what, t)| Error::Unphysical { what, t })?
+            }
+            Engine::SlabCvode(cv) => {
+                // Every rank steps alike: CVODE's decisions come from reductions over all
+                // ranks, and the pause is agreed.
+                let mut local = vec![0.0; cv.y().len()];
+                let mut paused = None;
+                let mut failed = None;
+                while cv.t() < span.t1 {
+                    match cv.step(span.t1) {
+                        Ok(t) if t < span.t1 && pause() => {
+                            local.copy_from_slice(cv.y());
+                            paused = Some((t, 0));
+                            break;
+                        }
+                        Ok(_) => {}
+                        Err(f) => {
+                            failed = Some(f);
+                            break;
+                        }
+                    }
+                }
+                if paused.is_none() && failed.is_none() {
+                    if let Err(f) = cv.interpolate(span.t1, &mut local) {
+                        failed = Some(f);
+                    }
+                } else if failed.is_some() {
+                    local.copy_from_slice(cv.y());
+                }
+                let all = cv.problem().global_state(&local);
+                if self.world.is_root() {
+                    self.at.y = all;
+                }
+                if let Some(f) = failed {
+                    return Err(crate::error::SolverError::Stopped {
+                        solver: f.integrator,
+                        t: f.t,
+                        flag: f.flag,
+                        detail: f.detail,
+                    }
+                    .into());
+                }
+                paused
             }
         };
         Ok(match paused {

@@ -297,7 +297,7 @@ fn step_until(
 }
 
 /// The settings CVODE and IDA share, from the scene.
-fn solver_options(scene: &ValidScene, model: &Model, y0: &[f64]) -> Options {
+pub(crate) fn solver_options(scene: &ValidScene, model: &Model, y0: &[f64]) -> Options {
     let sv = &scene.scene().solver;
     Options {
         rtol: sv.rtol,

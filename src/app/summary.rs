@@ -521,10 +521,79 @@ pub struct Summary {
     /// The processes the run's last segment ran on (1 without an MPI launcher).
     #[serde(default = "one_rank")]
     pub ranks: usize,
+    /// A distributed run's decomposition and what each rank sent, used and spent (absent
+    /// for a serial run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distributed: Option<DistributedReport>,
 }
 
 fn one_rank() -> usize {
     1
+}
+
+/// A distributed run's decomposition, and each rank's exchanges, memory and time.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct DistributedReport {
+    /// Ranks of the run's last segment.
+    pub ranks: usize,
+    /// Ghost layers on each side of a slab.
+    pub halo_layers: usize,
+    /// Per rank, in rank order.
+    pub per_rank: Vec<RankReport>,
+}
+
+/// One rank of a distributed run (its last segment).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct RankReport {
+    /// What the rank sent, by kind of exchange.
+    pub traffic: crate::parallel::comm::Traffic,
+    /// Its peak resident set (`VmHWM`), bytes; 0 where unreadable.
+    pub peak_bytes: f64,
+    /// Its CPU seconds (user and system, all threads).
+    pub cpu_s: f64,
+}
+
+impl RankReport {
+    /// The values a rank sends to rank 0 for the report.
+    pub const VALUES: usize = 10;
+
+    /// This rank's report as [`RankReport::VALUES`] numbers.
+    pub fn to_values(&self) -> Vec<f64> {
+        let t = &self.traffic;
+        [
+            t.halo_messages,
+            t.halo_values,
+            t.transposes,
+            t.transpose_values,
+            t.all_gathers,
+            t.all_gather_values,
+            t.rooted,
+            t.rooted_values,
+        ]
+        .iter()
+        .map(|&v| v as f64)
+        .chain([self.peak_bytes, self.cpu_s])
+        .collect()
+    }
+
+    /// The report of [`RankReport::to_values`]'s numbers.
+    pub fn from_values(v: &[f64]) -> Self {
+        let c = |k: usize| v[k] as u64;
+        RankReport {
+            traffic: crate::parallel::comm::Traffic {
+                halo_messages: c(0),
+                halo_values: c(1),
+                transposes: c(2),
+                transpose_values: c(3),
+                all_gathers: c(4),
+                all_gather_values: c(5),
+                rooted: c(6),
+                rooted_values: c(7),
+            },
+            peak_bytes: v[8],
+            cpu_s: v[9],
+        }
+    }
 }
 
 impl Summary {
@@ -555,6 +624,7 @@ impl Summary {
                 invariants: None,
                 equilibrium: None,
                 ranks: 1,
+                distributed: None,
             };
         };
         // With baths the energy changes by the heat they put in: the drift is the balance error.
@@ -589,6 +659,7 @@ impl Summary {
             invariants: Some(invariants),
             equilibrium: Some(Equilibrium::check(model, y, last)),
             ranks: 1,
+            distributed: None,
         }
     }
 

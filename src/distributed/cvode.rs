@@ -12,6 +12,7 @@
 //! per rank during a set-up, as the serial set-up.
 
 use crate::distributed::slab_model::SlabModel;
+use crate::integrate::implicit::Timing;
 use crate::newton::circulant::Precision;
 use crate::newton::jacobian::JacScratch;
 use crate::newton::pattern::Stencil;
@@ -35,6 +36,8 @@ pub struct SlabProblem<'w> {
     whole_y: Vec<f64>,
     /// Heat unknowns (baths).
     heats: usize,
+    /// Seconds in this rank's evaluations and preconditioner work.
+    pub timing: Timing,
 }
 
 impl<'w> SlabProblem<'w> {
@@ -56,7 +59,13 @@ impl<'w> SlabProblem<'w> {
             model,
             whole,
             heats,
+            timing: Timing::default(),
         }
+    }
+
+    /// The slab model.
+    pub fn model(&self) -> &SlabModel<'w> {
+        &self.model
     }
 
     /// Particles' unknowns on this rank.
@@ -96,6 +105,19 @@ impl<'w> SlabProblem<'w> {
         all
     }
 
+    /// `dy/dt` of CVODE's vector `y` into `ydot`.
+    fn rhs_untimed(&mut self, t: f64, y: &[f64], ydot: &mut [f64]) -> Flow {
+        self.load(y);
+        let mut dy = std::mem::take(&mut self.dy);
+        let r = self.model.rhs(&self.y, &mut dy);
+        ydot.copy_from_slice(&dy[..ydot.len()]);
+        self.dy = dy;
+        match r {
+            Ok(()) => Flow::Ok,
+            Err(e) => Flow::Recoverable(format!("{e} at t = {t}")),
+        }
+    }
+
     /// The slab model's state from CVODE's vector `v`: the heats broadcast from rank 0.
     fn load(&mut self, v: &[f64]) {
         let n = self.owned();
@@ -120,15 +142,10 @@ impl NewtonMatrix for SlabProblem<'_> {
 
 impl Problem for SlabProblem<'_> {
     fn rhs(&mut self, t: f64, y: &[f64], ydot: &mut [f64]) -> Flow {
-        self.load(y);
-        let mut dy = std::mem::take(&mut self.dy);
-        let r = self.model.rhs(&self.y, &mut dy);
-        ydot.copy_from_slice(&dy[..ydot.len()]);
-        self.dy = dy;
-        match r {
-            Ok(()) => Flow::Ok,
-            Err(e) => Flow::Recoverable(format!("{e} at t = {t}")),
-        }
+        let t0 = std::time::Instant::now();
+        let flow = self.rhs_untimed(t, y, ydot);
+        self.timing.rhs_s += t0.elapsed().as_secs_f64();
+        flow
     }
 
     fn jacobian(&mut self, _t: f64, _y: &[f64], _values: &mut [f64]) -> Flow {
@@ -178,7 +195,10 @@ impl Problem for SlabProblem<'_> {
     }
 
     fn prec_solve(&mut self, r: &[f64], z: &mut [f64]) -> Flow {
+        let t0 = std::time::Instant::now();
         self.fft.solve(r, z);
+        self.timing.solve_s += t0.elapsed().as_secs_f64();
+        self.timing.solves += 1;
         Flow::Ok
     }
 }

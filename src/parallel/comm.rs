@@ -55,7 +55,7 @@ pub struct World {
 /// What a rank has sent so far, by kind of exchange (values are `f64` entries; a rank's
 /// part kept for itself is not counted): the measured volumes a scaling projection starts
 /// from.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Traffic {
     /// Halo swaps ([`World::send_receive`]).
     pub halo_messages: u64,

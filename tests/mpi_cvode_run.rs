@@ -1,0 +1,133 @@
+//! `demix run` with CVODE and `gmres_fft` under `mpiexec -n N`: on 1, 2 and 3 ranks the
+//! run follows the serial run within its tolerance (state within 1e-8 relative at rtol
+//! 1e-10, the same steps, GMRES iterations per step within one), and its summary reports
+//! what each rank sent.
+
+mod common;
+
+use common::mpi::mpiexec;
+use std::path::Path;
+use std::process::Command;
+
+/// 17 x 17 (3 does not divide it) with surface tension, CVODE `gmres_fft` at rtol 1e-10.
+const SCENE: &[&str] = &[
+    "e3",
+    "--set",
+    "lattice.particles_per_side=17",
+    "--set",
+    "lattice.box=95.625",
+    "--set",
+    "surface_tension=1",
+    "--set",
+    "solver.linear=gmres_fft",
+    "--set",
+    "solver.rtol=1e-10",
+    "--set",
+    "run.t_end=20000",
+    "--set",
+    "run.outputs=4",
+    "--set",
+    "run.snapshots=1",
+];
+
+fn demix() -> &'static Path {
+    Path::new(env!("CARGO_BIN_EXE_demix"))
+}
+
+/// The run into `out`: serial (`ranks` = 0) or on `ranks` ranks of one thread each.
+fn run(ranks: usize, out: &Path) {
+    let mut c = if ranks == 0 {
+        Command::new(demix())
+    } else {
+        let mut c = mpiexec(ranks, demix());
+        c.env("RAYON_NUM_THREADS", "1");
+        c
+    };
+    let o = c
+        .arg("run")
+        .args(SCENE)
+        .arg("--out")
+        .arg(out)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{ranks} ranks: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// The largest difference of the checkpoints' states, relative to the largest magnitude
+/// of the same kind of unknown (x or U).
+fn state_difference(a: &Path, b: &Path) -> f64 {
+    let y = |p: &Path| -> Vec<f64> {
+        json(&p.join("checkpoint.json"))["y"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect()
+    };
+    let (ya, yb) = (y(a), y(b));
+    assert_eq!(ya.len(), yb.len());
+    let mut worst = 0.0f64;
+    for parity in 0..2 {
+        let scale = ya
+            .iter()
+            .skip(parity)
+            .step_by(2)
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        for k in (parity..ya.len()).step_by(2) {
+            worst = worst.max((ya[k] - yb[k]).abs() / scale);
+        }
+    }
+    worst
+}
+
+#[test]
+fn gmres_fft_on_1_2_and_3_ranks_follows_the_serial_run() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let serial = dir.path().join("serial");
+    run(0, &serial);
+    let s = json(&serial.join("summary.json"));
+    assert!(
+        s.get("distributed").is_none(),
+        "a serial run has no ranks' report"
+    );
+    let stat = |v: &serde_json::Value, k: &str| v["solver"]["statistics"][k].as_f64().unwrap();
+    let per_step = |v: &serde_json::Value| stat(v, "lin_iters") / stat(v, "steps");
+    for ranks in 1..=3 {
+        let out = dir.path().join(format!("ranks-{ranks}"));
+        run(ranks, &out);
+        let d = json(&out.join("summary.json"));
+        assert_eq!(d["ranks"], ranks);
+        let diff = state_difference(&serial, &out);
+        assert!(diff < 1e-8, "{ranks} ranks: state differs by {diff:e}");
+        let (ns, nd) = (stat(&s, "steps"), stat(&d, "steps"));
+        assert!(
+            (ns - nd).abs() <= 1.0 + 0.01 * ns,
+            "steps {ns} serial, {nd} on {ranks}"
+        );
+        let (gs, gd) = (per_step(&s), per_step(&d));
+        assert!(
+            (gs - gd).abs() <= 1.0,
+            "GMRES iterations per step {gs} serial, {gd} on {ranks}"
+        );
+        // Every rank reports; halos always move (to itself on one rank), transposes
+        // only between ranks.
+        let per_rank = d["distributed"]["per_rank"].as_array().unwrap();
+        assert_eq!(per_rank.len(), ranks);
+        for r in per_rank {
+            let t = &r["traffic"];
+            assert!(t["halo_values"].as_u64().unwrap() > 0);
+            assert_eq!(t["transpose_values"].as_u64().unwrap() > 0, ranks > 1);
+            assert!(r["peak_bytes"].as_f64().unwrap() > 0.0);
+        }
+        assert!(d["distributed"]["halo_layers"].as_u64().unwrap() >= 2);
+    }
+}
