@@ -7,7 +7,7 @@ STAMP := $(shell date +%Y%m%d-%H%M%S)
 # against a cluster's own MPI.
 export MPICC ?= $(shell command -v mpicc.mpich 2>/dev/null || echo mpicc)
 
-.PHONY: deps build run test lint bench scaling-report targets-report mutants clean
+.PHONY: deps build run test lint bench scaling-report targets-report cluster-report mutants clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font; tests/snapshot_formats.rs loads
@@ -53,6 +53,11 @@ scaling-report: build
 # smoke run on small lattices.
 targets-report: build
 	./target/release/demix targets-report --out docs/targets
+
+# docs/cluster/ (cluster.md, cluster.json): strong scaling from 1 to 2 MPI ranks, the
+# exchange volumes per step, and the projected time per step on a cluster (a few minutes).
+cluster-report: build
+	./target/release/demix cluster-report --out docs/cluster
 
 # Mutation testing of the physics (RHS, pair fluxes, thermodynamics, kernel, Jacobian)
 # against the tests that measure it; results in mutants.out/. Hours for every mutant on

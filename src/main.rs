@@ -260,6 +260,10 @@ enum Command {
     /// thermal-pattern scenes with fixed and penalty baths), each measured from outside;
     /// writes targets.md and targets.csv.
     TargetsReport(TargetsReportArgs),
+    /// Strong scaling from one to two MPI ranks, the exchange volumes per step measured on
+    /// two, and the projected time per step of 256^3 and 512^3 runs on 64 and 512 ranks of
+    /// a cluster; writes cluster.md and cluster.json.
+    ClusterReport(ClusterReportArgs),
     /// Coarsening observables of a run recomputed from its snapshots: structure.csv (S(k)
     /// in shells), domains.csv (k1, k2, L1, L2, interface density, domains per snapshot)
     /// and domains.png in RUN_DIR/analysis/, with coarsening.png, collapse.png and (for a
@@ -325,6 +329,7 @@ fn execute(cmd: Command) -> Result<(), Error> {
         Command::Reproduce(a) => reproduce_command(a),
         Command::ScalingReport(a) => scaling_report_command(a),
         Command::TargetsReport(a) => targets_report_command(a),
+        Command::ClusterReport(a) => cluster_report_command(a),
         Command::Analyze(a) => analyze_command(&a),
         Command::Ensemble(a) => ensemble_command(a),
         Command::Relaxation(a) => relaxation_command(a),
@@ -680,6 +685,45 @@ struct TargetsReportArgs {
     /// Small lattices and short horizons: a smoke run of the report.
     #[arg(long)]
     quick: bool,
+}
+
+/// The options of `demix cluster-report`.
+#[derive(Args)]
+struct ClusterReportArgs {
+    /// Output directory.
+    #[arg(long, default_value = "docs/cluster")]
+    out: PathBuf,
+    /// The MPI launcher (default: `mpiexec.mpich` if on PATH, else `mpiexec`).
+    #[arg(long)]
+    launcher: Option<String>,
+    /// A small lattice and a short horizon: a smoke run of the report.
+    #[arg(long)]
+    quick: bool,
+}
+
+/// `demix cluster-report`: strong scaling on this machine and the cluster projection.
+fn cluster_report_command(a: ClusterReportArgs) -> Result<(), Error> {
+    let exe = std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?;
+    let on_path = |name: &str| {
+        std::env::var_os("PATH")
+            .map(|p| std::env::split_paths(&p).any(|d| d.join(name).is_file()))
+            .unwrap_or(false)
+    };
+    let launcher = a.launcher.unwrap_or_else(|| {
+        if on_path("mpiexec.mpich") {
+            "mpiexec.mpich".into()
+        } else {
+            "mpiexec".into()
+        }
+    });
+    let opts = demix::app::cluster::ClusterOptions {
+        demix: exe,
+        launcher,
+        out: a.out,
+        quick: a.quick,
+    };
+    say!("{}", demix::app::cluster::report(&opts)?);
+    Ok(())
 }
 
 /// `demix targets-report`: the headline runs, measured.

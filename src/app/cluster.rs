@@ -183,6 +183,7 @@ pub fn report(o: &ClusterOptions) -> Result<String, Error> {
         transposes: per_rank_max(&two, "transposes")? / steps,
         transpose_values: per_rank_max(&two, "transpose_values")? / steps,
         reductions: per_rank_max(&two, "all_gathers")? / steps,
+        all_gather_values: per_rank_max(&two, "all_gather_values")? / steps,
         compute_s_per_particle: one.wall()? / one.steps()? / particles,
     };
     let net = Network::HDR_100;
@@ -213,23 +214,24 @@ pub fn report(o: &ClusterOptions) -> Result<String, Error> {
         let (w, s) = (r.wall()?, r.steps()?);
         writeln!(md, "| {} | {} | {:.2} | {:.4} |", r.label, s, w, w / s).unwrap();
     }
-    let speedup = (one.wall()? / one.steps()?) / (two.wall()? / two.steps()?);
-    let vs_threads = (two.wall()? / two.steps()?) / (threads.wall()? / threads.steps()?);
-    writeln!(md, "\n- Two ranks of one thread take {:.2} times less per step than one rank of one thread (strong-scaling efficiency {:.0} %).", speedup, 50.0 * speedup).unwrap();
+    let per_step = |r: &Run| -> Result<f64, Error> { Ok(r.wall()? / r.steps()?) };
+    let speedup = per_step(&one)? / per_step(&two)?;
+    let vs_threads = per_step(&two)? / per_step(&threads)?;
+    writeln!(md, "\n- Per step, two ranks of one thread each took {:.2} times the time of one rank of one thread: a speedup of {speedup:.2} (strong-scaling efficiency {:.0} %).", 1.0 / speedup, 50.0 * speedup).unwrap();
     writeln!(
         md,
-        "- Two ranks take {vs_threads:.2} times the time per step of one process on two threads."
+        "- Two ranks took {vs_threads:.2} times the time per step of one process on two threads."
     )
     .unwrap();
     writeln!(md, "- Steps: {} on one rank, {} on two (CVODE's reductions are folded per rank, so the runs agree within the tolerance, not to the bit).\n", one.steps()?, two.steps()?).unwrap();
 
     md.push_str("## Measured exchanges per step and per rank (two ranks)\n\n");
-    writeln!(md, "| halo messages | halo values | transposes | transpose values | reductions |\n|---|---|---|---|---|\n| {:.1} | {:.0} | {:.1} | {:.0} | {:.1} |\n", m.halo_messages, m.halo_values, m.transposes, m.transpose_values, m.reductions).unwrap();
+    writeln!(md, "| halo messages | halo values | transposes | transpose values | reductions | all-gathered values |\n|---|---|---|---|---|---|\n| {:.1} | {:.0} | {:.1} | {:.0} | {:.1} | {:.0} |\n", m.halo_messages, m.halo_values, m.transposes, m.transpose_values, m.reductions, m.all_gather_values).unwrap();
     writeln!(md, "Halo width {} layers; one value is 8 bytes. Compute per particle per step (one rank, one thread): {:.3e} s.\n", halo_layers, m.compute_s_per_particle).unwrap();
 
     md.push_str("## Projected time per step on a cluster\n\n");
     writeln!(md, "Network model: {}. Parts added without overlap (see `src/app/projection.rs`). Slabs allow at most n / {} ranks (the halo comes from one neighbour); past that the row is for pencils, which demix does not implement.\n", net.name, halo_layers).unwrap();
-    md.push_str("| lattice | ranks | cut | compute s | halo s | transpose s | reduction s | total s | communication | limit |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str("| lattice | ranks | cut | compute s | halo s | transpose s | reduction s | gathered state s | total s | communication | limit |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     for p in &projections {
         let cut = match p.cut {
             Cut::Slabs => "slabs".to_string(),
@@ -237,7 +239,7 @@ pub fn report(o: &ClusterOptions) -> Result<String, Error> {
         };
         writeln!(
             md,
-            "| {}^3 | {} | {} | {:.3} | {:.3} | {:.3} | {:.4} | {:.3} | {:.0} % | {} |",
+            "| {}^3 | {} | {} | {:.3} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} | {:.1} % | {} |",
             p.side,
             p.ranks,
             cut,
@@ -245,6 +247,7 @@ pub fn report(o: &ClusterOptions) -> Result<String, Error> {
             p.halo_s,
             p.transpose_s,
             p.reduction_s,
+            p.gather_s,
             p.total_s(),
             100.0 * p.communication_fraction(),
             p.limit()

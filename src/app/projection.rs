@@ -15,6 +15,9 @@
 //!   all-to-all among all `P` ranks per transpose, pencils two, among `p1` and `p2` ranks;
 //! - **reductions** (an all-gather of a few values each): latency-bound, `ceil(log2 P)`
 //!   message latencies each;
+//! - **gathered state**: what the all-gathers carry beyond a few values (the
+//!   preconditioner's set-up gathers the whole state on every rank) is received by every
+//!   rank from all the others: per step `g N` values, `g` from the measured run;
 //! - **compute**: the one-rank time per particle per step times `N / P` (the work is
 //!   per particle).
 //!
@@ -69,6 +72,8 @@ pub struct PerStep {
     pub transpose_values: f64,
     /// Reductions (all-gathers) per step.
     pub reductions: f64,
+    /// Values a rank contributed to all-gathers, per step.
+    pub all_gather_values: f64,
     /// Compute seconds per particle per step, from the one-rank run.
     pub compute_s_per_particle: f64,
 }
@@ -103,14 +108,16 @@ pub struct Projection {
     pub halo_s: f64,
     /// Transpose seconds.
     pub transpose_s: f64,
-    /// Reduction seconds.
+    /// Reduction seconds (latency).
     pub reduction_s: f64,
+    /// Seconds receiving the gathered state.
+    pub gather_s: f64,
 }
 
 impl Projection {
     /// Seconds per step: the parts added.
     pub fn total_s(&self) -> f64 {
-        self.compute_s + self.halo_s + self.transpose_s + self.reduction_s
+        self.compute_s + self.halo_s + self.transpose_s + self.reduction_s + self.gather_s
     }
 
     /// The part that costs most after compute, by name.
@@ -119,6 +126,7 @@ impl Projection {
             (self.halo_s, "halo exchanges"),
             (self.transpose_s, "the transposes' all-to-all"),
             (self.reduction_s, "the reductions' latency"),
+            (self.gather_s, "the preconditioner set-up's gathered state"),
         ];
         parts
             .iter()
@@ -190,6 +198,12 @@ pub fn project(m: &PerStep, net: &Network, side: usize, ranks: usize) -> Project
         halo_s,
         transpose_s,
         reduction_s: m.reductions * net.latency_s * p.log2().ceil(),
+        // Every rank receives every rank's part: g N values, g = values sent per rank per
+        // particle of its share in the measured run.
+        gather_s: net.time(
+            0.0,
+            m.all_gather_values * pm / measured_particles * particles,
+        ),
     }
 }
 
@@ -209,6 +223,7 @@ mod tests {
             // Each transpose sends half of a rank's 32^3 / 2 complex values (2 each).
             transpose_values: 6.0 * 0.5 * 16384.0 * 2.0,
             reductions: 40.0,
+            all_gather_values: 0.0,
             compute_s_per_particle: 1e-6,
         }
     }
@@ -242,6 +257,22 @@ mod tests {
         let c = m.transpose_values / (16384.0 * 0.5);
         let want = c * (262144.0 / 8.0) * (7.0 / 8.0);
         assert!((p.transpose_s - want).abs() < 1e-6 * want);
+    }
+
+    #[test]
+    fn a_gathered_state_is_received_whole_by_every_rank() {
+        let mut m = measured();
+        // One value per particle of a rank's share per step: N values received per step.
+        m.all_gather_values = 16384.0;
+        let net = Network {
+            latency_s: 0.0,
+            bandwidth: 8.0,
+            name: "one value per second",
+        };
+        for (side, ranks) in [(32, 2), (64, 8), (64, 64)] {
+            let p = project(&m, &net, side, ranks);
+            assert!((p.gather_s - (side as f64).powi(3)).abs() < 1e-6);
+        }
     }
 
     #[test]
