@@ -1,5 +1,6 @@
-//! The distributed `dy/dt` on 1, 2 and 3 MPI ranks: each rank's rows are the serial
-//! model's rows of its particles, bit for bit (2D with surface tension, Soret and a penalty
+//! The distributed `dy/dt` and observables on 1, 2 and 3 MPI ranks: each rank's rows are
+//! the serial model's rows of its particles, and the reduced observables the serial ones,
+//! bit for bit (2D with surface tension, Soret and a penalty
 //! bath, on a side 3 does not divide; 3D on a side of 10), and a lattice too thin for the
 //! ranks is refused by name.
 
@@ -102,6 +103,38 @@ fn worker_rhs() {
         }
         // The bath's heat row is the sum over members on every rank; nonzero here.
         assert!(want[want.len() - 1] != 0.0);
+        // The observables, reduced per layer over the ranks, are the serial model's; and
+        // those are the sums of the state computed here.
+        let want = serial.observe(&y, &mut serial.scratch()).expect("physical");
+        let got = slab.observe(&mine).expect("physical");
+        for (name, a, b) in [
+            ("entropy", got.entropy, want.entropy),
+            ("energy", got.energy, want.energy),
+            ("surface", got.surface_energy, want.surface_energy),
+            ("mass", got.mass_a, want.mass_a),
+            ("T mean", got.t_mean, want.t_mean),
+            ("x max", got.x_max, want.x_max),
+            ("mu total min", got.mu_total_min, want.mu_total_min),
+            (
+                "production",
+                got.entropy_production,
+                want.entropy_production,
+            ),
+        ] {
+            assert_eq!(
+                a.to_bits(),
+                b.to_bits(),
+                "{name} dim {dim} q {q}: {a:e} {b:e}"
+            );
+        }
+        let n_t = p.lattice.len();
+        let mass: f64 = (0..n_t).map(|i| y[2 * i]).sum();
+        let u: f64 = (0..n_t).map(|i| y[2 * i + 1]).sum();
+        assert!((want.mass_a - mass).abs() < 1e-12 * mass);
+        assert!((want.internal_energy - u).abs() < 1e-12 * u.abs());
+        let x_max = (0..n_t).map(|i| y[2 * i]).fold(f64::MIN, f64::max);
+        assert_eq!(want.x_max, x_max);
+        assert_eq!(want.surface_energy > 0.0, q > 0.0);
         // The global state comes back whole on rank 0.
         let back = slab.gather(&mine);
         if w.is_root() {

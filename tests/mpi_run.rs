@@ -187,7 +187,11 @@ fn stopped_on_2_ranks_and_resumed_on_3_is_the_uninterrupted_serial_run() {
     assert!(sent.success());
     let o = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(130), "{err}");
+    // Rank 0 says it stopped (each rank exits with 130; MPICH's launcher, itself
+    // interrupted, does not always pass that status on).
+    assert!(err.contains("interrupted at t ="), "{err}");
+    assert!(err.contains("demix resume"), "{err}");
+    assert_ne!(o.status.code(), Some(1), "{err}");
     assert!(rows(&b) < 41, "stopped before the end");
     assert!(!b.join("summary.json").exists());
     let mut c = mpiexec(3, demix());

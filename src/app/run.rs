@@ -616,8 +616,16 @@ impl<'a> Driver<'a> {
     /// error: the state is unphysical. Collective: every rank returns rank 0's outcome.
     fn output(&mut self) -> Result<Result<(), crate::error::Unphysical>, Error> {
         let k = self.at.next_output;
+        // On the slabs, the observables are reduced over the ranks.
+        let obs = match &mut self.engine {
+            Engine::Slabs(rk) => match rk.observe() {
+                Ok(o) => Some(o),
+                Err(what) => return Ok(Err(what)),
+            },
+            Engine::Serial(_) => None,
+        };
         let r = if self.world.is_root() {
-            self.write_output()
+            self.write_output(obs)
         } else {
             self.at.next_output = k + 1;
             Ok(Ok(()))
@@ -625,9 +633,12 @@ impl<'a> Driver<'a> {
         agree_output(self.world, r)
     }
 
-    fn write_output(&mut self) -> Result<Result<(), crate::error::Unphysical>, Error> {
+    fn write_output(
+        &mut self,
+        obs: Option<Observables>,
+    ) -> Result<Result<(), crate::error::Unphysical>, Error> {
         let (model, k) = (self.model, self.at.next_output);
-        let obs = match model.observe(&self.at.y, &mut self.scratch) {
+        let obs = match obs.map_or_else(|| model.observe(&self.at.y, &mut self.scratch), Ok) {
             Ok(o) => o,
             Err(what) => return Ok(Err(what)),
         };

@@ -61,6 +61,11 @@ impl<'w> SlabRk4<'w> {
             })
     }
 
+    /// The observables of the global state (collective; the same on every rank).
+    pub fn observe(&mut self) -> Result<crate::physics::observe::Observables, Unphysical> {
+        self.model.observe(&self.y)
+    }
+
     /// The global state on rank 0 (`None` on the others). Collective.
     pub fn gather(&self) -> Option<Vec<f64>> {
         self.model.gather(&self.y)

@@ -6,6 +6,7 @@ use crate::parallel::comm::World;
 use crate::parallel::slabs::Slabs;
 use crate::physics::lattice::{OffsetWeights, SlabGeometry};
 use crate::physics::model::{Model, Point, Scratch};
+use crate::physics::observe::{LayerSum, Observables};
 use crate::physics::Params;
 
 /// Values one evaluation of `dy/dt` sends to each neighbouring rank.
@@ -146,6 +147,38 @@ impl<'w> SlabModel<'w> {
     /// pair fluxes. Collective; every rank returns the same result (on an unphysical state,
     /// the serial model's error: the lowest unphysical particle, by global index).
     pub fn rhs(&mut self, y: &[f64], dy: &mut [f64]) -> Result<(), Unphysical> {
+        self.points(y)?;
+        self.local.fluxes(dy, &self.scratch);
+        self.fold_bath_heats(dy);
+        Ok(())
+    }
+
+    /// The [`Observables`] of the global state whose part on this rank is `y`: every
+    /// rank's per-layer sums folded in layer order, as the serial model folds them (the
+    /// same bits for any number of ranks). Collective; every rank returns the same result.
+    pub fn observe(&mut self, y: &[f64]) -> Result<Observables, Unphysical> {
+        self.points(y)?;
+        let sums = self.local.layer_sums(&self.y_ext, &self.scratch);
+        let flat: Vec<f64> = sums.layers.iter().flatten().copied().collect();
+        let all: Vec<f64> = self.world.all_gather_varcount(&flat).concat();
+        let layers: Vec<LayerSum> = all
+            .chunks_exact(7)
+            .map(|c| c.try_into().expect("7 sums per layer"))
+            .collect();
+        let every = self.world.all_gather(&sums.lows);
+        let mut lows = [f64::INFINITY; 8];
+        for rank in every.chunks_exact(8) {
+            for (lo, &v) in lows.iter_mut().zip(rank) {
+                *lo = lo.min(v);
+            }
+        }
+        Ok(Observables::fold(&self.local, &layers, &lows))
+    }
+
+    /// The points of `y` and its ghosts in the scratch, their `mu_hat` too: the halo
+    /// exchange, the thermodynamics agreed physical by every rank, `mu_hat` and its
+    /// exchange. Collective.
+    fn points(&mut self, y: &[f64]) -> Result<(), Unphysical> {
         let off = self.geometry.offset();
         let n = self.geometry.owned.len();
         self.y_ext[2 * off..2 * (off + n)].copy_from_slice(&y[..2 * n]);
@@ -157,8 +190,6 @@ impl<'w> SlabModel<'w> {
         if self.local.terms().surface_tension {
             self.exchange_mu_hat();
         }
-        self.local.fluxes(dy, &self.scratch);
-        self.fold_bath_heats(dy);
         Ok(())
     }
 

@@ -2,6 +2,12 @@
 //! entropy `S = sum_i S(x_i, U_i)`, mass `sum_i x_i`, and the entropy production
 //! `dS/dt = (1/2) sum over ordered pairs (J XJ + Q XQ)` (MODEL.md sections 3-5), summed
 //! with compensation so that they are reported to better than their drift.
+//!
+//! Each sum is taken per lattice layer (the split axis of a distributed run: rows in 2D,
+//! planes in 3D), each layer's particles in index order, then the layers' partial sums
+//! are folded in layer order ([`LayerSums`], [`Observables::fold`]): a rank computes its
+//! slab's layers, and the fold of every rank's layers gives the same bits whatever the
+//! number of ranks, the serial model's included.
 
 use crate::error::Unphysical;
 use crate::physics::lattice::Graph;
@@ -46,6 +52,27 @@ pub struct Observables {
     pub entropy_production: f64,
 }
 
+/// The sums of [`Observables`] over one layer of particles, in [`LayerSums::NAMES`] order.
+pub type LayerSum = [f64; 7];
+
+/// The per-layer partial sums and the extremes of a model's particles: what a rank
+/// contributes to the [`Observables`] of the whole lattice.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LayerSums {
+    /// One entry per owned layer, in layer order.
+    pub layers: Vec<LayerSum>,
+    /// `[T_min, -T_max, x_min, -x_max, mu_min, -mu_max, (mu + mu_hat)_min,
+    /// -(mu + mu_hat)_max]`: each the smallest over the particles.
+    pub lows: [f64; 8],
+}
+
+impl LayerSums {
+    /// What each layer entry holds: `sum U`, `sum |U|`, `sum S`, `sum x`, `sum T`,
+    /// `sum_i sum_j F_ij (x_i - x_j)^2` (each row in graph order), and
+    /// `sum over ordered pairs (J XJ + Q XQ)`.
+    pub const NAMES: [&'static str; 7] = ["U", "|U|", "S", "x", "T", "F dx^2", "J XJ + Q XQ"];
+}
+
 /// `dS/dt = (1/2) sum over ordered pairs (J XJ + Q XQ)` of the points, each row summed in
 /// graph order and the rows with compensation.
 fn production<const ST: bool, const SR: bool>(g: &Graph, points: &[Point]) -> f64 {
@@ -63,7 +90,97 @@ fn production<const ST: bool, const SR: bool>(g: &Graph, points: &[Point]) -> f6
     0.5 * sum.value()
 }
 
+/// The [`LayerSums`] of the model's particles (`y` and `pts` hold every point it reads).
+fn layer_sums<const ST: bool, const SR: bool>(m: &Model, y: &[f64], pts: &[Point]) -> LayerSums {
+    let (g, f) = (m.graph(), m.fluid());
+    let geo = m.geometry();
+    let off = geo.offset();
+    let mut lows = [f64::INFINITY; 8];
+    let mut layers = Vec::with_capacity(geo.layers);
+    for l in 0..geo.layers {
+        let mut sums = [Sum::default(); 7];
+        for i in l * geo.layer_len..(l + 1) * geo.layer_len {
+            let p = &pts[off + i];
+            let (x, u) = (y[2 * (off + i)], y[2 * (off + i) + 1]);
+            sums[0].add(u);
+            sums[1].add(u.abs());
+            sums[2].add(f.entropy_xt(x, p.t));
+            sums[3].add(x);
+            sums[4].add(p.t);
+            let mu = p.mu_t * p.t;
+            let at = [p.t, -p.t, x, -x, mu, -mu, mu + p.mu_hat, -(mu + p.mu_hat)];
+            for (lo, v) in lows.iter_mut().zip(at) {
+                *lo = lo.min(v);
+            }
+            let (mut st, mut prod) = (0.0, 0.0);
+            for ((&j, &k), &fm) in g.neighbours(i).iter().zip(g.k()).zip(g.f()) {
+                let j = j as usize;
+                if ST {
+                    let d = x - y[2 * j];
+                    st += fm * d * d;
+                }
+                let pf = pair_flux::<ST, SR>(p, &pts[j], k);
+                prod += pf.j * pf.xj + pf.q * pf.xq;
+            }
+            sums[5].add(st);
+            sums[6].add(prod);
+        }
+        layers.push(sums.map(|s| s.value()));
+    }
+    LayerSums { layers, lows }
+}
+
+impl Observables {
+    /// The observables of the whole lattice from the layers' sums (every layer once, in
+    /// layer order) and the lowest `lows` of [`LayerSums`], for a model `m` of any part
+    /// of it (its constants are the whole lattice's).
+    pub fn fold<'a>(
+        m: &Model,
+        layers: impl IntoIterator<Item = &'a LayerSum>,
+        lows: &[f64; 8],
+    ) -> Self {
+        let mut tot = [Sum::default(); 7];
+        for l in layers {
+            for (t, &v) in tot.iter_mut().zip(l) {
+                t.add(v);
+            }
+        }
+        let [u, u_abs, ent, mass, tsum, st, prod] = tot.map(|t| t.value());
+        // -(N0^2 c / 4) = N0 * mu_hat_coef / 4.
+        let surface_energy = if m.terms().surface_tension {
+            0.25 * m.fluid().n_mol() * m.mu_hat_coefficient() * st
+        } else {
+            0.0
+        };
+        Observables {
+            entropy: ent,
+            energy: u + surface_energy,
+            internal_energy: u,
+            surface_energy,
+            energy_scale: u_abs + surface_energy,
+            mass_a: mass,
+            t_mean: tsum / m.lattice().len() as f64,
+            t_min: lows[0],
+            t_max: -lows[1],
+            x_min: lows[2],
+            x_max: -lows[3],
+            mu_min: lows[4],
+            mu_max: -lows[5],
+            mu_total_min: lows[6],
+            mu_total_max: -lows[7],
+            entropy_production: 0.5 * prod,
+        }
+    }
+}
+
 impl Model {
+    /// The per-layer sums and extremes of the model's particles at the state `y` last
+    /// passed to [`Model::thermo_pass`] (with a slab's ghosts' `mu_hat` filled).
+    pub fn layer_sums(&self, y: &[f64], s: &Scratch) -> LayerSums {
+        let f: fn(&Model, &[f64], &[Point]) -> LayerSums = by_terms!(self.terms(), layer_sums);
+        f(self, y, &s.points)
+    }
+
     /// Total entropy production `dS/dt = (1/2) sum over ordered pairs (J XJ + Q XQ)`
     /// at the state last passed to [`Model::thermo_pass`] (MODEL.md section 5).
     pub fn entropy_production(&self, s: &Scratch) -> f64 {
@@ -71,52 +188,11 @@ impl Model {
         f(self.graph(), &s.points)
     }
 
-    /// Everything the trace reports about state `y`.
+    /// Everything the trace reports about state `y`, summed per layer and folded in layer
+    /// order (the scheme of a distributed run, so both give the same bits).
     pub fn observe(&self, y: &[f64], s: &mut Scratch) -> Result<Observables, Unphysical> {
         self.thermo_pass(y, s)?;
-        let f = self.fluid();
-        let mut u = Sum::default();
-        let mut u_abs = Sum::default();
-        let mut ent = Sum::default();
-        let mut mass = Sum::default();
-        let mut tsum = Sum::default();
-        let mut o = Observables {
-            t_min: f64::INFINITY,
-            t_max: f64::NEG_INFINITY,
-            x_min: f64::INFINITY,
-            x_max: f64::NEG_INFINITY,
-            mu_min: f64::INFINITY,
-            mu_max: f64::NEG_INFINITY,
-            mu_total_min: f64::INFINITY,
-            mu_total_max: f64::NEG_INFINITY,
-            ..Default::default()
-        };
-        for (i, p) in s.points.iter().enumerate() {
-            let x = y[2 * i];
-            let ui = y[2 * i + 1];
-            u.add(ui);
-            u_abs.add(ui.abs());
-            ent.add(f.entropy_xt(x, p.t));
-            mass.add(x);
-            tsum.add(p.t);
-            let mu = p.mu_t * p.t;
-            o.t_min = o.t_min.min(p.t);
-            o.t_max = o.t_max.max(p.t);
-            o.x_min = o.x_min.min(x);
-            o.x_max = o.x_max.max(x);
-            o.mu_min = o.mu_min.min(mu);
-            o.mu_max = o.mu_max.max(mu);
-            o.mu_total_min = o.mu_total_min.min(mu + p.mu_hat);
-            o.mu_total_max = o.mu_total_max.max(mu + p.mu_hat);
-        }
-        o.surface_energy = self.surface_energy(y);
-        o.internal_energy = u.value();
-        o.energy_scale = u_abs.value() + o.surface_energy;
-        o.energy = o.internal_energy + o.surface_energy;
-        o.entropy = ent.value();
-        o.mass_a = mass.value();
-        o.t_mean = tsum.value() / self.particles() as f64;
-        o.entropy_production = self.entropy_production(s);
-        Ok(o)
+        let sums = self.layer_sums(y, s);
+        Ok(Observables::fold(self, &sums.layers, &sums.lows))
     }
 }
