@@ -1,6 +1,6 @@
 //! `demix run` under `mpiexec -n N`: RK4 distributed over 1, 2 and 3 ranks writes the
 //! serial run's trace, structure, snapshots and checkpoint state bit for bit (2D with
-//! surface tension on a side 3 does not divide, and 3D); a run stopped on 2 ranks and
+//! surface tension on a side 3 does not divide, with penalty baths, and 3D); a run stopped on 2 ranks and
 //! resumed on 3 ends as the uninterrupted serial run; a lattice too thin for the ranks and
 //! CVODE on more than one rank are refused by name.
 
@@ -50,6 +50,22 @@ const THREE_D: &[&str] = &[
     "--set",
     "run.snapshots=1",
 ];
+
+/// 17 x 17 with surface tension and two penalty baths, 10 steps of RK4 to 5 outputs.
+const BATHS: &str = r#"{
+  "name": "baths",
+  "lattice": { "dim": 2, "particles_per_side": 17, "box": 95.625, "overlap": 2.5 },
+  "surface_tension": 1,
+  "initial": { "mass_fraction": 0.5, "temperature": 1.3, "noise": 0.002, "seed": 1 },
+  "baths": [
+    { "name": "cold", "shape": { "line": { "orientation": "horizontal", "at": 40 } },
+      "temperature": 0.5, "mode": "penalty" },
+    { "name": "hot", "shape": { "line": { "orientation": "horizontal", "at": 0 } },
+      "temperature": 1.3, "mode": "penalty" }
+  ],
+  "run": { "t_end": 20, "outputs": 5, "snapshots": 2 },
+  "solver": { "method": "rk4", "dt": 2 }
+}"#;
 
 fn demix() -> &'static Path {
     Path::new(env!("CARGO_BIN_EXE_demix"))
@@ -131,9 +147,14 @@ fn ranks_of(out: &Path) -> u64 {
 #[test]
 fn rk4_on_1_2_and_3_ranks_is_the_serial_run_in_2d_and_3d() {
     let dir = tempfile::TempDir::new().unwrap();
+    // Two penalty baths (rows 7 and 0): their heat is folded in member order over ranks.
+    let baths = dir.path().join("baths.json");
+    std::fs::write(&baths, BATHS).unwrap();
+    let baths = [baths.to_str().unwrap()];
     for (name, scene, last) in [
         ("2d", TWO_D, "snapshots/0005.csv"),
         ("3d", THREE_D, "snapshots/0005.csv"),
+        ("baths", &baths[..], "snapshots/0005.csv"),
     ] {
         let serial = dir.path().join(format!("{name}-serial"));
         ok(run_cmd(0, scene, &serial).output().unwrap());
