@@ -327,12 +327,14 @@ impl Model {
             .expect("an unphysical particle exists when the pass failed")
     }
 
-    /// Surface energy `E_st = -(N0^2 c / 4) sum_i sum_j F_ij (x_i - x_j)^2` (0 if `q = 0`).
+    /// Surface energy `E_st = -(N0^2 c / 4) sum_i sum_j F_ij (x_i - x_j)^2` (0 if `q = 0`),
+    /// the sum over `i` taken over the model's own particles (a slab's share of it).
     pub fn surface_energy(&self, y: &[f64]) -> f64 {
         if !self.terms.surface_tension {
             return 0.0;
         }
-        surface::surface_energy(&self.graph, self.fluid.n_mol(), self.mu_hat_coef, y)
+        let (g, off) = (&self.graph, self.geometry.offset());
+        surface::surface_energy(g, self.fluid.n_mol(), self.mu_hat_coef, y, off)
     }
 }
 

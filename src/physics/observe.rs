@@ -75,10 +75,10 @@ impl LayerSums {
 
 /// `dS/dt = (1/2) sum over ordered pairs (J XJ + Q XQ)` of the points, each row summed in
 /// graph order and the rows with compensation.
-fn production<const ST: bool, const SR: bool>(g: &Graph, points: &[Point]) -> f64 {
+fn production<const ST: bool, const SR: bool>(g: &Graph, points: &[Point], off: usize) -> f64 {
     let mut sum = Sum::default();
     for i in 0..g.len() {
-        let pi = &points[i];
+        let pi = &points[off + i];
         let mut row = 0.0;
         for (&j, &k) in g.neighbours(i).iter().zip(g.k()) {
             let pj = &points[j as usize];
@@ -182,10 +182,11 @@ impl Model {
     }
 
     /// Total entropy production `dS/dt = (1/2) sum over ordered pairs (J XJ + Q XQ)`
-    /// at the state last passed to [`Model::thermo_pass`] (MODEL.md section 5).
+    /// at the state last passed to [`Model::thermo_pass`] (MODEL.md section 5), the pairs
+    /// of the model's own particles (a slab's share of it).
     pub fn entropy_production(&self, s: &Scratch) -> f64 {
-        let f: fn(&Graph, &[Point]) -> f64 = by_terms!(self.terms(), production);
-        f(self.graph(), &s.points)
+        let f: fn(&Graph, &[Point], usize) -> f64 = by_terms!(self.terms(), production);
+        f(self.graph(), &s.points, self.geometry().offset())
     }
 
     /// Everything the trace reports about state `y`, summed per layer and folded in layer

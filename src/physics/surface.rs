@@ -58,11 +58,12 @@ pub fn mu_hat_pass(
         });
 }
 
-/// `E_st = -(N0^2 c / 4) sum_i sum_j F_ij (x_i - x_j)^2 = (N0 coef / 4) sum ...` at `y`.
-pub fn surface_energy(graph: &Graph, n_mol: f64, coef: f64, y: &[f64]) -> f64 {
+/// `E_st = -(N0^2 c / 4) sum_i sum_j F_ij (x_i - x_j)^2 = (N0 coef / 4) sum ...` at `y`,
+/// `i` over the graph's rows, which are the points from `off` on in `y`.
+pub fn surface_energy(graph: &Graph, n_mol: f64, coef: f64, y: &[f64], off: usize) -> f64 {
     let mut sum = Sum::default();
     for i in 0..graph.len() {
-        let xi = y[2 * i];
+        let xi = y[2 * (off + i)];
         let mut row = 0.0;
         for (&j, &f) in graph.neighbours(i).iter().zip(graph.f()) {
             let d = xi - y[2 * j as usize];
