@@ -1,8 +1,8 @@
 //! `demix run` under `mpiexec -n N`: RK4 distributed over 1, 2 and 3 ranks writes the
 //! serial run's trace, structure, snapshots and checkpoint state bit for bit (2D with
-//! surface tension on a side 3 does not divide, with penalty baths, and 3D); a run stopped on 2 ranks and
-//! resumed on 3 ends as the uninterrupted serial run; a lattice too thin for the ranks and
-//! CVODE on more than one rank are refused by name.
+//! surface tension on a side 3 does not divide, with penalty baths, and 3D); a run
+//! stopped on 2 ranks and resumed on 3 ends as the uninterrupted serial run; a lattice too thin for the ranks and
+//! CVODE with a direct solver on more than one rank are refused by name.
 
 mod common;
 
@@ -254,15 +254,15 @@ fn thin_slabs_and_cvode_on_many_ranks_are_refused_by_name() {
         .output()
         .unwrap());
 
-    // CVODE (the scene's own solver) on 2 ranks.
+    // CVODE with faer's LU (the whole Jacobian on one process) on 2 ranks.
     let out = dir.path().join("cvode");
     let mut scene = TWO_D[..5].to_vec();
-    scene.extend(["--set", "run.t_end=10"]);
+    scene.extend(["--set", "run.t_end=10", "--set", "solver.linear=faer"]);
     let o = run_cmd(2, &scene, &out).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("solver cvode with solver.linear =")
+        err.contains("solver cvode with solver.linear = faer")
             && err.contains("2 ranks")
             && err.contains("gmres_fft"),
         "{err}"

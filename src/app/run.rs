@@ -753,7 +753,9 @@ impl<'a> Driver<'a> {
                 Ok(o) => Some(o),
                 Err(what) => return Ok(Err(what)),
             },
-            Engine::Serial(_) => None,
+            // CVODE's state at the output is interpolated into the gathered state: rank 0
+            // observes it whole.
+            Engine::Serial(_) | Engine::SlabCvode(_) => None,
         };
         let r = if self.world.is_root() {
             self.write_output(obs)
