@@ -72,7 +72,7 @@ fn scene(quick: bool) -> (&'static str, Vec<String>) {
     let (n, l, t) = if quick {
         (12, 67.5, 200.0)
     } else {
-        (48, 270.0, 2000.0)
+        (48, 270.0, 10000.0)
     };
     (
         "coarsening_64cube",
@@ -223,8 +223,24 @@ pub fn report(o: &ClusterOptions) -> Result<String, Error> {
         "- Two ranks took {vs_threads:.2} times the time per step of one process on two threads."
     )
     .unwrap();
-    writeln!(md, "- Steps: {} on one rank, {} on two (CVODE's reductions are folded per rank, so the runs agree within the tolerance, not to the bit).\n", one.steps()?, two.steps()?).unwrap();
+    writeln!(md, "- Steps: {} on one rank, {} on two (CVODE's reductions are folded per rank, so the runs agree within the tolerance, not to the bit).", one.steps()?, two.steps()?).unwrap();
 
+    let peak = |r: &Run| -> f64 {
+        r.summary["distributed"]["per_rank"]
+            .as_array()
+            .map(|v| {
+                v.iter()
+                    .filter_map(|p| p["peak_bytes"].as_f64())
+                    .fold(0.0, f64::max)
+            })
+            .unwrap_or(0.0)
+    };
+    let (p1, p2) = (peak(&one), peak(&two));
+    writeln!(md, "- Peak memory per rank: {:.0} MB on one rank, at most {:.0} MB on each of two ({:.2} of the one-rank peak).", p1 / 1e6, p2 / 1e6, p2 / p1).unwrap();
+    if p2 > 0.75 * p1 {
+        md.push_str("- Each rank still holds the whole model and state (the set-up, the preconditioner's block sums and rank 0's writers use them), so two ranks do not halve the memory per rank; the projection below is of time, not of memory.\n");
+    }
+    md.push('\n');
     md.push_str("## Measured exchanges per step and per rank (two ranks)\n\n");
     writeln!(md, "| halo messages | halo values | transposes | transpose values | reductions | all-gathered values |\n|---|---|---|---|---|---|\n| {:.1} | {:.0} | {:.1} | {:.0} | {:.1} | {:.0} |\n", m.halo_messages, m.halo_values, m.transposes, m.transpose_values, m.reductions, m.all_gather_values).unwrap();
     writeln!(md, "Halo width {} layers; one value is 8 bytes. Compute per particle per step (one rank, one thread): {:.3e} s.\n", halo_layers, m.compute_s_per_particle).unwrap();

@@ -42,7 +42,7 @@ impl Network {
     pub const HDR_100: Network = Network {
         latency_s: 1.5e-6,
         bandwidth: 12.5e9,
-        name: "100 Gb/s InfiniBand-class: 1.5 us latency, 12.5 GB/s per rank, one rank per node",
+        name: "100 Gb/s InfiniBand-class: 1.5 us latency, 12.5 GB/s per rank (one rank per node, computing at one core of this machine)",
     };
 
     /// Seconds to send `messages` messages carrying `values` f64 values in all.
