@@ -62,11 +62,12 @@ pub fn on_ranks(ranks: usize, worker: &str) {
         out.status.success(),
         "{worker} on {ranks} ranks failed:\n{text}"
     );
-    // Each rank's test harness reports its one test passed.
-    let passed = text.matches("test result: ok. 1 passed").count();
-    assert_eq!(
-        passed, ranks,
-        "{worker}: {passed} of {ranks} ranks ran the worker:\n{text}"
+    // The ranks' outputs interleave, so their reports cannot be counted; every rank
+    // asserts its rank count (a launcher of another MPI starts singletons, which fail
+    // that), and the launcher fails if any rank did. Here: the worker exists and ran.
+    assert!(
+        text.contains("1 passed") && !text.contains(" 0 passed"),
+        "{worker}: the worker did not run on {ranks} ranks:\n{text}"
     );
 }
 
