@@ -706,6 +706,8 @@ pub enum Refusal {
         particles: u64,
         /// Neighbours per particle.
         neighbours: u64,
+        /// Ranks of the run on this machine, each holding the whole model (1 serially).
+        ranks_here: usize,
     },
     /// The output directory (`--out`) cannot be created or written, or is not a directory.
     OutputDir {
@@ -752,15 +754,26 @@ impl fmt::Display for Refusal {
                 available,
                 particles,
                 neighbours,
-            } => write!(
-                f,
-                "the scene needs at least {:.1} GB of memory ({particles} particles with \
-                 {neighbours} neighbours each; `demix check` itemises it) and this machine \
-                 has {:.1} GB available; allowed: a scene that fits (fewer particles, a smaller \
-                 lattice.overlap, or solver.linear = gmres_fft)",
-                *needs as f64 / 1e9,
-                *available as f64 / 1e9
-            ),
+                ranks_here,
+            } => {
+                let ranks = if *ranks_here > 1 {
+                    format!(
+                        " for its {ranks_here} ranks on this machine (each rank holds the whole \
+                         model)"
+                    )
+                } else {
+                    String::new()
+                };
+                write!(
+                    f,
+                    "the scene needs at least {:.1} GB of memory{ranks} ({particles} particles \
+                     with {neighbours} neighbours each; `demix check` itemises it) and this \
+                     machine has {:.1} GB available; allowed: a scene that fits (fewer \
+                     particles, a smaller lattice.overlap, or solver.linear = gmres_fft)",
+                    *needs as f64 / 1e9,
+                    *available as f64 / 1e9
+                )
+            }
             Refusal::OutputDir { dir, error } => write!(
                 f,
                 "`--out` = {}: {error}; allowed: a directory demix can create and write",

@@ -269,3 +269,63 @@ fn thin_slabs_and_cvode_on_many_ranks_are_refused_by_name() {
     );
     assert!(!out.exists(), "nothing written");
 }
+
+#[test]
+fn a_lattice_that_fits_one_rank_but_not_two_on_this_machine_is_refused() {
+    use demix::app::memory::{available_bytes, MemoryEstimate};
+    let Some(available) = available_bytes() else {
+        return; // No /proc/meminfo: nothing is refused, nothing to test.
+    };
+    // A 2D lattice whose estimate is about 3/4 of the memory available now (the side, up
+    // to the largest allowed, then the kernel's reach): one rank fits, two on this
+    // machine (each holding the whole model) need half as much again as there is.
+    let sets = |n: usize, overlap: f64| {
+        vec![
+            format!("lattice.particles_per_side={n}"),
+            format!("lattice.box={}", n as f64 * 5.625),
+            format!("lattice.overlap={overlap}"),
+        ]
+    };
+    let estimate = |n: usize, overlap: f64| {
+        let text = demix::scene::load_text("quickstart").unwrap();
+        let mut s = sets(n, overlap);
+        s.extend(["solver.method=rk4".to_string(), "solver.dt=10".to_string()]);
+        let sc = demix::scene::parse(&text, &s).unwrap().validate().unwrap();
+        MemoryEstimate::of(&sc).total_bytes
+    };
+    let target = available * 3 / 4;
+    let (mut n, mut overlap) = (64, 2.5);
+    while n < 4096 && estimate(2 * n, overlap) < target {
+        n *= 2;
+    }
+    if estimate(n, overlap) < target {
+        while overlap < 40.0 && estimate(n, overlap + 0.5) < target {
+            overlap += 0.5;
+        }
+    }
+    let one = estimate(n, overlap);
+    if !(one < available && 2 * one > available) {
+        return; // This machine's memory is out of the lattices' range.
+    }
+    let dir = tempfile::TempDir::new().unwrap();
+    let out = dir.path().join("big");
+    let sets = sets(n, overlap);
+    let mut scene = vec![
+        "quickstart",
+        "--set",
+        "solver.method=rk4",
+        "--set",
+        "solver.dt=10",
+    ];
+    for s in &sets {
+        scene.extend(["--set", s.as_str()]);
+    }
+    let o = run_cmd(2, &scene, &out).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("for its 2 ranks on this machine") && err.contains("GB available"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing written");
+}

@@ -101,12 +101,20 @@ impl MemoryEstimate {
     /// available (`MemAvailable` of `/proc/meminfo`; nothing is refused where it cannot be
     /// read).
     pub fn refuse_if_too_big(&self) -> Result<(), Error> {
+        self.refuse_if_too_big_for(1)
+    }
+
+    /// As [`MemoryEstimate::refuse_if_too_big`] for `ranks_here` ranks of a distributed run
+    /// on this machine, each of which holds the whole model and state today.
+    pub fn refuse_if_too_big_for(&self, ranks_here: usize) -> Result<(), Error> {
+        let needs = self.total_bytes.saturating_mul(ranks_here.max(1) as u64);
         match available_bytes() {
-            Some(available) if self.total_bytes > available => Err(Refusal::TooBig {
-                needs: self.total_bytes,
+            Some(available) if needs > available => Err(Refusal::TooBig {
+                needs,
                 available,
                 particles: self.particles,
                 neighbours: self.neighbours,
+                ranks_here,
             }
             .into()),
             _ => Ok(()),

@@ -228,7 +228,10 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
             Ok(())
         },
     )?;
-    agree(world, MemoryEstimate::of(&scene).refuse_if_too_big())?;
+    agree(
+        world,
+        MemoryEstimate::of(&scene).refuse_if_too_big_for(world.ranks_here()),
+    )?;
     let model = scene.model();
     let y = agree(world, start_state(&scene, &model, opts.init.as_deref()))?;
     // The step from rank 0's estimate (power iteration on the whole state where needed).
@@ -476,7 +479,7 @@ pub fn resume_on(
     quiet: bool,
     interrupt: Option<Arc<AtomicBool>>,
 ) -> Result<Summary, Error> {
-    let read = read_resume(dir);
+    let read = read_resume(dir, world.ranks_here());
     let (scene, model, cp, logs, info) = agree(world, read)?;
     let dist = distributed(world, &scene)?;
     // Everything is checked: from here on the directory may change.
@@ -498,8 +501,8 @@ pub fn resume_on(
 type Resumed = (ValidScene, Model, Checkpoint, Logs, Option<Derived>);
 
 /// What resuming the run in `dir` starts from: its scene, model, checkpoint, logs and
-/// derived parameters.
-fn read_resume(dir: &Path) -> Result<Resumed, Error> {
+/// derived parameters; refused if the machine cannot hold it for `ranks_here` ranks.
+fn read_resume(dir: &Path, ranks_here: usize) -> Result<Resumed, Error> {
     let scene_text = std::fs::read_to_string(dir.join("scene.json")).map_err(|error| {
         Refusal::Resume(ResumeProblem::NoScene {
             dir: dir.to_path_buf(),
@@ -507,7 +510,7 @@ fn read_resume(dir: &Path) -> Result<Resumed, Error> {
         })
     })?;
     let scene = crate::scene::parse(&scene_text, &[])?.validate()?;
-    MemoryEstimate::of(&scene).refuse_if_too_big()?;
+    MemoryEstimate::of(&scene).refuse_if_too_big_for(ranks_here)?;
     let model = scene.model();
     let cp = Checkpoint::read(dir, &scene_text, &model)?;
     if cp.next_output > scene.output_times().len() {

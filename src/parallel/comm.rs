@@ -50,6 +50,8 @@ impl std::error::Error for WorldError {}
 pub struct World {
     inner: Inner,
     traffic: Counters,
+    /// Ranks on this machine (sharing its memory), this one included.
+    ranks_here: usize,
 }
 
 /// What a rank has sent so far, by kind of exchange (values are `f64` entries; a rank's
@@ -135,6 +137,7 @@ impl World {
         World {
             inner: Inner::Alone,
             traffic: Counters::default(),
+            ranks_here: 1,
         }
     }
 
@@ -154,12 +157,17 @@ impl World {
     pub fn mpi() -> Result<Self, WorldError> {
         let universe = mpi::initialize().ok_or(WorldError::AlreadyInitialised)?;
         let comm = universe.world();
+        let ranks_here = {
+            use mpi::traits::Communicator;
+            comm.split_shared(comm.rank()).size() as usize
+        };
         Ok(World {
             inner: Inner::Mpi {
                 comm,
                 _universe: universe,
             },
             traffic: Counters::default(),
+            ranks_here,
         })
     }
 
@@ -167,6 +175,11 @@ impl World {
     #[cfg(not(feature = "mpi"))]
     pub fn mpi() -> Result<Self, WorldError> {
         Err(WorldError::NoMpiSupport)
+    }
+
+    /// The ranks on this machine, sharing its memory (MPI's shared-memory split; 1 alone).
+    pub fn ranks_here(&self) -> usize {
+        self.ranks_here
     }
 
     /// What this rank has sent so far.
