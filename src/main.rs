@@ -693,7 +693,8 @@ struct ClusterReportArgs {
     /// Output directory.
     #[arg(long, default_value = "docs/cluster")]
     out: PathBuf,
-    /// The MPI launcher (default: `mpiexec.mpich` if on PATH, else `mpiexec`).
+    /// The MPI launcher (default: `DEMIX_MPIEXEC`, else `mpiexec.mpich` if on PATH, else
+    /// `mpiexec`).
     #[arg(long)]
     launcher: Option<String>,
     /// A small lattice and a short horizon: a smoke run of the report.
@@ -704,18 +705,7 @@ struct ClusterReportArgs {
 /// `demix cluster-report`: strong scaling on this machine and the cluster projection.
 fn cluster_report_command(a: ClusterReportArgs) -> Result<(), Error> {
     let exe = std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?;
-    let on_path = |name: &str| {
-        std::env::var_os("PATH")
-            .map(|p| std::env::split_paths(&p).any(|d| d.join(name).is_file()))
-            .unwrap_or(false)
-    };
-    let launcher = a.launcher.unwrap_or_else(|| {
-        if on_path("mpiexec.mpich") {
-            "mpiexec.mpich".into()
-        } else {
-            "mpiexec".into()
-        }
-    });
+    let launcher = a.launcher.unwrap_or_else(demix::parallel::comm::launcher);
     let opts = demix::app::cluster::ClusterOptions {
         demix: exe,
         launcher,

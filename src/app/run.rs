@@ -390,22 +390,7 @@ impl<'w> Engine<'w> {
                 last_order: 4,
                 ..Default::default()
             },
-            Engine::SlabCvode(cv) => {
-                let s = cv.stats();
-                Counters {
-                    steps: s.steps,
-                    rhs_evals: s.rhs_evals + s.lin_rhs_evals,
-                    jac_evals: s.jac_evals + s.prec_evals,
-                    lin_setups: s.lin_setups,
-                    newton_iters: s.newton_iters,
-                    newton_conv_fails: s.newton_conv_fails,
-                    err_test_fails: s.err_test_fails,
-                    lin_iters: s.lin_iters,
-                    last_step: s.last_step,
-                    last_order: s.last_order,
-                    ..Default::default()
-                }
-            }
+            Engine::SlabCvode(cv) => crate::app::stepper::cvode_counters(&cv.stats()),
         }
     }
 
@@ -719,13 +704,7 @@ impl<'a> Driver<'a> {
                     self.at.y = all;
                 }
                 if let Some(f) = failed {
-                    return Err(crate::error::SolverError::Stopped {
-                        solver: f.integrator,
-                        t: f.t,
-                        flag: f.flag,
-                        detail: f.detail,
-                    }
-                    .into());
+                    return Err(crate::app::stepper::stopped(f));
                 }
                 paused
             }

@@ -186,22 +186,7 @@ impl Stepper {
                     ..Default::default()
                 }
             }
-            Stepper::Cvode(cv) => {
-                let s = cv.stats();
-                Counters {
-                    steps: s.steps,
-                    rhs_evals: s.rhs_evals + s.lin_rhs_evals,
-                    jac_evals: s.jac_evals + s.prec_evals,
-                    lin_setups: s.lin_setups,
-                    newton_iters: s.newton_iters,
-                    newton_conv_fails: s.newton_conv_fails,
-                    err_test_fails: s.err_test_fails,
-                    lin_iters: s.lin_iters,
-                    last_step: s.last_step,
-                    last_order: s.last_order,
-                    ..Default::default()
-                }
-            }
+            Stepper::Cvode(cv) => cvode_counters(&cv.stats()),
         }
     }
 
@@ -265,8 +250,26 @@ impl Stepper {
     }
 }
 
+/// CVODE's statistics as the trace's counters (difference-quotient `J v` calls counted
+/// as right-hand sides, preconditioner set-ups as Jacobians).
+pub(crate) fn cvode_counters(s: &crate::sundials::Stats) -> Counters {
+    Counters {
+        steps: s.steps,
+        rhs_evals: s.rhs_evals + s.lin_rhs_evals,
+        jac_evals: s.jac_evals + s.prec_evals,
+        lin_setups: s.lin_setups,
+        newton_iters: s.newton_iters,
+        newton_conv_fails: s.newton_conv_fails,
+        err_test_fails: s.err_test_fails,
+        lin_iters: s.lin_iters,
+        last_step: s.last_step,
+        last_order: s.last_order,
+        ..Default::default()
+    }
+}
+
 /// A SUNDIALS failure as the run's error, naming the solver.
-fn stopped(f: Failure) -> Error {
+pub(crate) fn stopped(f: Failure) -> Error {
     SolverError::Stopped {
         solver: f.integrator,
         t: f.t,

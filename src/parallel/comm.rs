@@ -19,6 +19,18 @@ pub fn launched_by_mpi() -> bool {
         .any(|v| std::env::var_os(v).is_some())
 }
 
+/// The MPI launcher to start ranks with: `DEMIX_MPIEXEC` if set, else MPICH's
+/// `mpiexec.mpich` if on `PATH` (the MPI `make` builds against), else `mpiexec`.
+pub fn launcher() -> String {
+    if let Ok(l) = std::env::var("DEMIX_MPIEXEC") {
+        return l;
+    }
+    let on_path = std::env::var_os("PATH")
+        .map(|p| std::env::split_paths(&p).any(|d| d.join("mpiexec.mpich").is_file()))
+        .unwrap_or(false);
+    if on_path { "mpiexec.mpich" } else { "mpiexec" }.into()
+}
+
 /// Why a distributed world could not be made.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum WorldError {

@@ -3,7 +3,8 @@
 //! A test that needs ranks starts its own test binary under the MPI launcher
 //! ([`on_ranks`]), asking it to run one `#[ignore]`d worker test; the worker finds its
 //! rank through `demix::parallel::comm::World::from_environment` and asserts there. The
-//! launcher is `DEMIX_MPIEXEC` if set, else MPICH's `mpiexec.mpich` (the MPI `make deps`
+//! launcher (the same rule as `demix::parallel::comm::launcher`, which this file cannot
+//! name: the vector tests include it into the library) is `DEMIX_MPIEXEC` if set, else MPICH's `mpiexec.mpich` (the MPI `make deps`
 //! installs and `make` builds against), else `mpiexec`.
 
 use std::path::Path;
