@@ -196,9 +196,11 @@ impl<T: Real> Solver<T> {
             Complex::new(T::of(0.0), T::of(-0.5)),
         );
         self.w.par_chunks_mut(ELEMS).enumerate().for_each(|(c, w)| {
+            // The wavevector's components, advanced with k (no division per entry).
+            let k0 = c * ELEMS;
+            let (mut kx, mut ky, mut kz) = (k0 % n, (k0 / n) % n, k0 / (n * n));
             for (q, wk) in w.iter_mut().enumerate() {
-                let k = c * ELEMS + q;
-                let (kx, ky, kz) = (k % n, (k / n) % n, k / (n * n));
+                let k = k0 + q;
                 let mz = if three { (n - kz) % n } else { 0 };
                 let mk = (n - kx) % n + n * ((n - ky) % n + n * mz);
                 let (zk, zm) = (zr[k], zr[mk].conj());
@@ -209,6 +211,15 @@ impl<T: Real> Solver<T> {
                 let wx = m.m11 * xh + m.m12 * uh;
                 let wu = m.m21 * xh + m.m22 * uh;
                 *wk = wx + i * wu;
+                kx += 1;
+                if kx == n {
+                    kx = 0;
+                    ky += 1;
+                    if ky == n {
+                        ky = 0;
+                        kz += 1;
+                    }
+                }
             }
         });
         self.z = z;
