@@ -7,7 +7,7 @@ STAMP := $(shell date +%Y%m%d-%H%M%S)
 # against a cluster's own MPI.
 export MPICC ?= $(shell command -v mpicc.mpich 2>/dev/null || echo mpicc)
 
-.PHONY: deps build run test lint bench scaling-report targets-report cluster-report mutants clean
+.PHONY: deps build run test lint bench scaling-report targets-report targets-large-report cluster-report mutants clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font; tests/snapshot_formats.rs loads
@@ -53,6 +53,11 @@ scaling-report: build
 # smoke run on small lattices.
 targets-report: build
 	./target/release/demix targets-report --out docs/targets
+
+# docs/targets-large/: the throughput targets (issue 14), a 1024x1024 coarsening run to
+# t = 1e7 and a 128^3 run to t = 1e6, measured from outside (about an hour).
+targets-large-report: build
+	./target/release/demix targets-report --large --out docs/targets-large
 
 # docs/cluster/ (cluster.md, cluster.json): strong scaling from 1 to 2 MPI ranks, the
 # exchange volumes per step, and the projected time per step on a cluster (a few minutes).

@@ -685,6 +685,10 @@ struct TargetsReportArgs {
     /// Small lattices and short horizons: a smoke run of the report.
     #[arg(long)]
     quick: bool,
+    /// The throughput targets instead: a 1024x1024 coarsening run to t = 1e7 and a 128^3
+    /// run to t = 1e6 (about an hour on 2 cores; default output docs/targets-large).
+    #[arg(long)]
+    large: bool,
 }
 
 /// The options of `demix cluster-report`.
@@ -719,10 +723,16 @@ fn cluster_report_command(a: ClusterReportArgs) -> Result<(), Error> {
 /// `demix targets-report`: the headline runs, measured.
 fn targets_report_command(a: TargetsReportArgs) -> Result<(), Error> {
     let exe = std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?;
+    let out = if a.large && a.out == Path::new("docs/targets") {
+        PathBuf::from("docs/targets-large")
+    } else {
+        a.out
+    };
     let opts = demix::app::targets::TargetOptions {
         demix: exe,
-        out: a.out,
+        out,
         quick: a.quick,
+        large: a.large,
     };
     say!("{}", demix::app::targets::report(&opts)?);
     Ok(())

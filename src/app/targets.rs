@@ -22,6 +22,9 @@ pub struct TargetOptions {
     pub out: PathBuf,
     /// Small lattices and short horizons (a smoke run of the report itself).
     pub quick: bool,
+    /// The throughput targets (1024x1024 to t = 1e7, 128^3 to t = 1e6) instead of the
+    /// headline runs and the crossover.
+    pub large: bool,
 }
 
 /// One headline run.
@@ -63,6 +66,17 @@ impl Row {
     /// Wall seconds per time unit between the first and last outputs.
     fn rate(&self) -> f64 {
         (self.last.1 - self.first.1) / (self.last.0 - self.first.0)
+    }
+
+    /// CVODE's wall time per step in right-hand-side evaluations.
+    fn rhs_equivalents(&self) -> Option<f64> {
+        match self.summary.solver.as_ref() {
+            Some(SolverReport::Cvode {
+                rhs_equivalents_per_step,
+                ..
+            }) => *rhs_equivalents_per_step,
+            _ => None,
+        }
     }
 
     /// The solver's label and its step count.
@@ -136,10 +150,6 @@ fn targets(quick: bool) -> Result<Vec<Target>, Error> {
             format!("run.outputs=[100,{t_rk4}]"),
             "run.snapshots=1".to_string(),
         ]
-    };
-    let with = |mut a: Vec<String>, b: Vec<String>| {
-        a.extend(b);
-        a
     };
     let mut v = vec![
         Target {
@@ -220,6 +230,43 @@ fn targets(quick: bool) -> Result<Vec<Target>, Error> {
         }
     }
     Ok(v)
+}
+
+/// The throughput targets: the coarsening scenes on lattices 16 and 8 times as large
+/// (same spacing, so the same physics per particle), to long horizons.
+fn large_targets(quick: bool) -> Vec<Target> {
+    let (n2, t2, n3, t3) = if quick {
+        (64, 1e5, 16, 1e4)
+    } else {
+        (1024, 1e7, 128, 1e6)
+    };
+    let (l2, l3) = (n2 as f64 * 5.625, n3 as f64 * 5.625);
+    vec![
+        Target {
+            id: "coarsening_1024",
+            what: format!(
+                "`coarsening_256` on {n2}x{n2}, L = {l2}, T_init 0.6, q = 1, to t = {t2:e}"
+            ),
+            scene: "coarsening_256",
+            sets: with(lattice(true, n2, l2), vec![format!("run.t_end={t2}")]),
+            extrapolate_to: None,
+        },
+        Target {
+            id: "coarsening_128cube",
+            what: format!(
+                "`coarsening_64cube` on {n3}^3, L = {l3}, T_init 0.6, q = 0.5, to t = {t3:e}"
+            ),
+            scene: "coarsening_64cube",
+            sets: with(lattice(true, n3, l3), vec![format!("run.t_end={t3}")]),
+            extrapolate_to: None,
+        },
+    ]
+}
+
+/// `a` then `b`.
+fn with(mut a: Vec<String>, b: Vec<String>) -> Vec<String> {
+    a.extend(b);
+    a
 }
 
 /// The lattice sides of the `auto` crossover runs.
@@ -386,6 +433,21 @@ fn sentences(rows: &[Row]) -> String {
             .unwrap();
         }
     }
+    for id in ["coarsening_1024", "coarsening_128cube"] {
+        if let Some(r) = by(id) {
+            let (_, steps, _) = r.solver();
+            writeln!(
+                s,
+                "- `{id}`: {:.0} s wall ({:.1} min), CPU / wall {:.2}, {steps} steps, {} RHS-equivalents per step, peak {:.2} GB.",
+                r.wall_s(),
+                r.wall_s() / 60.0,
+                r.outside.cpu_s / r.outside.wall_s,
+                r.rhs_equivalents().map_or("-".into(), |e| format!("{e:.2}")),
+                r.outside.peak_bytes / 1e9,
+            )
+            .unwrap();
+        }
+    }
     for fig in ["fig11", "fig12"] {
         let (f, p) = (by(&format!("{fig}_fixed")), by(&format!("{fig}_penalty")));
         if let (Some(f), Some(p)) = (f, p) {
@@ -415,21 +477,24 @@ fn last_step(r: &Row) -> f64 {
 }
 
 /// `targets.md`: the command, the table and the sentences.
-fn markdown(rows: &[Row], quick: bool, load: [Option<f64>; 2]) -> String {
+fn markdown(rows: &[Row], opts: &TargetOptions, load: [Option<f64>; 2]) -> String {
     let mut md = format!(
-        "# The targets, measured\n\nWritten by `demix targets-report{}` (`make targets-report`): each run is a child `demix run` of a shipped scene, measured from outside on this machine, one run each. Wall: spawn to exit (RK4 rows: extrapolated, the short run's wall time plus its rate between its first and last output times the rest of the horizon). CPU: user and system time of the child (all threads), sampled every 20 ms; for the RK4 rows, of the short run. Peak: the child's peak resident set (`VmHWM`). The machine's one-minute load average was {} at the start and {} at the end (2 cores; above 2, other work shared them).\n\n",
-        if quick { " --quick" } else { "" },
+        "# The {}targets, measured\n\nWritten by `demix targets-report{}{}` (`make targets-{}report`): each run is a child `demix run` of a shipped scene, measured from outside on this machine, one run each. Wall: spawn to exit (RK4 rows: extrapolated, the short run's wall time plus its rate between its first and last output times the rest of the horizon). CPU: user and system time of the child (all threads), sampled every 20 ms; for the RK4 rows, of the short run. Peak: the child's peak resident set (`VmHWM`). The machine's one-minute load average was {} at the start and {} at the end (2 cores; above 2, other work shared them).\n\n",
+        if opts.large { "throughput " } else { "" },
+        if opts.large { " --large" } else { "" },
+        if opts.quick { " --quick" } else { "" },
+        if opts.large { "large-" } else { "" },
         fmt_load(load[0]),
         fmt_load(load[1]),
     );
-    md.push_str("| run | integrator | wall s | CPU s | CPU / wall | peak MB | steps | GMRES iterations per Newton | mass drift | energy drift |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str("| run | integrator | wall s | CPU s | CPU / wall | peak MB | steps | GMRES iterations per Newton | RHS-equivalents per step | mass drift | energy drift |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     for r in rows {
         let (solver, steps, gmres) = r.solver();
         let inv = r.summary.invariants.as_ref();
         let ext = r.target.extrapolate_to.is_some();
         writeln!(
             md,
-            "| {} | {solver} | {}{:.1} | {:.1} | {:.2} | {:.0} | {steps}{} | {} | {} | {} |",
+            "| {} | {solver} | {}{:.1} | {:.1} | {:.2} | {:.0} | {steps}{} | {} | {} | {} | {} |",
             r.target.what,
             if ext { "~" } else { "" },
             r.wall_s(),
@@ -438,6 +503,8 @@ fn markdown(rows: &[Row], quick: bool, load: [Option<f64>; 2]) -> String {
             r.outside.peak_bytes / 1e6,
             if ext { " (measured)" } else { "" },
             gmres.map_or("-".into(), |g| format!("{g:.2}")),
+            r.rhs_equivalents()
+                .map_or("-".into(), |e| format!("{e:.2}")),
             inv.map_or("-".into(), |i| format!("{:.1e}", i.mass_a_drift_relative)),
             inv.map_or("-".into(), |i| format!("{:.1e}", i.energy_drift_relative)),
         )
@@ -456,20 +523,21 @@ fn fmt_load(l: Option<f64>) -> String {
 /// `targets.csv`: one row per run, the numbers of the table unrounded.
 fn csv_text(rows: &[Row]) -> String {
     let mut s = String::from(
-        "id,wall_s,extrapolated,cpu_s,peak_bytes,steps,gmres_per_newton,mass_drift,energy_drift\n",
+        "id,wall_s,extrapolated,cpu_s,peak_bytes,steps,gmres_per_newton,rhs_equivalents_per_step,mass_drift,energy_drift\n",
     );
     for r in rows {
         let (_, steps, gmres) = r.solver();
         let inv = r.summary.invariants.as_ref();
         writeln!(
             s,
-            "{},{},{},{},{},{steps},{},{},{}",
+            "{},{},{},{},{},{steps},{},{},{},{}",
             r.target.id,
             r.wall_s(),
             r.target.extrapolate_to.is_some(),
             r.outside.cpu_s,
             r.outside.peak_bytes,
             gmres.map_or(String::new(), |g| g.to_string()),
+            r.rhs_equivalents().map_or(String::new(), |e| e.to_string()),
             inv.map_or(String::new(), |i| i.mass_a_drift_relative.to_string()),
             inv.map_or(String::new(), |i| i.energy_drift_relative.to_string()),
         )
@@ -484,15 +552,26 @@ pub fn report(opts: &TargetOptions) -> Result<String, Error> {
     let scratch = std::env::temp_dir().join(format!("demix-targets-{}", std::process::id()));
     let load_start = load_average();
     let mut rows = Vec::new();
-    for t in targets(opts.quick)? {
+    let list = if opts.large {
+        large_targets(opts.quick)
+    } else {
+        targets(opts.quick)?
+    };
+    for t in list {
         rows.push(measure(&opts.demix, t, &scratch)?);
     }
-    let cross = crossover(&opts.demix, &scratch)?;
+    let cross = if opts.large {
+        None
+    } else {
+        Some(crossover(&opts.demix, &scratch)?)
+    };
     std::fs::remove_dir_all(&scratch)
         .map_err(|e| Error::io(format!("removing {}", scratch.display()), e))?;
-    let mut md = markdown(&rows, opts.quick, [load_start, load_average()]);
-    md.push('\n');
-    md.push_str(&crossover_markdown(&cross));
+    let mut md = markdown(&rows, opts, [load_start, load_average()]);
+    if let Some(cross) = cross {
+        md.push('\n');
+        md.push_str(&crossover_markdown(&cross));
+    }
     write_atomic(&opts.out.join("targets.md"), md.as_bytes())?;
     write_atomic(&opts.out.join("targets.csv"), csv_text(&rows).as_bytes())?;
     Ok(md)
