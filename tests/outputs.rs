@@ -233,6 +233,25 @@ fn a_cvode_summary_reports_the_cost_of_a_step_in_rhs_evaluations() {
         (per_step - want).abs() <= 1e-12 * want,
         "{per_step} vs {want}"
     );
+    // The integrator's vector work: every step predicts and takes at least one norm, and
+    // the vector operations, RHS evaluations and preconditioner solves are disjoint parts
+    // of the integrator's wall time.
+    let timing = &solver["timing"];
+    let (ops, vector_s) = (num(&timing["vector_ops"]), num(&timing["vector_s"]));
+    assert!(
+        ops >= 2.0 * steps,
+        "{ops} vector operations in {steps} steps"
+    );
+    let parts = vector_s
+        + rhs_s
+        + ["solve_s", "jacobian_s", "factor_s", "jtimes_s"]
+            .iter()
+            .map(|k| num(&timing[*k]))
+            .sum::<f64>();
+    assert!(
+        vector_s > 0.0 && parts <= wall * (1.0 + 1e-9),
+        "vector {vector_s} s, parts {parts} s, integrator {wall} s"
+    );
     let summary: Summary = serde_json::from_str(&text).unwrap();
     assert_eq!(
         summary.solver.and_then(|s| s.rhs_equivalents_per_step()),

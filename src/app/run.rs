@@ -414,6 +414,7 @@ impl<'w> Engine<'w> {
             Engine::SlabCvode(cv) => {
                 let sv = &scene.scene().solver;
                 let (s, timing) = (cv.stats(), cv.problem().timing);
+                let timing = timing.with_vector_work(cv.vector_work());
                 let wall = cv.wall_seconds();
                 SolverReport::Cvode {
                     linear: sv.linear,

@@ -201,6 +201,7 @@ impl Stepper {
             },
             Stepper::Ida(ida) => {
                 let (s, timing) = (ida.stats(), ida.problem().timing());
+                let timing = timing.with_vector_work(ida.vector_work());
                 let wall = ida.wall_seconds();
                 SolverReport::Ida {
                     linear: LinearSpec::Faer,
@@ -234,7 +235,7 @@ impl Stepper {
                     algebra: p.algebra(),
                     gmres_iterations_per_newton: gmres
                         .then(|| s.lin_iters as f64 / s.newton_iters.max(1) as f64),
-                    timing: p.timing,
+                    timing: p.timing.with_vector_work(cv.vector_work()),
                     jacobian_nnz: p.pattern().map(|q| q.nnz()),
                     jacobian_reach: Reach::of(p.model().terms().surface_tension),
                     integrator_wall_s: Some(wall),

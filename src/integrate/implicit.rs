@@ -27,6 +27,25 @@ pub struct Timing {
     pub factorisations: u64,
     /// Linear solves.
     pub solves: u64,
+    /// Seconds in the integrator's vector operations (SUNDIALS' own work on its vectors:
+    /// predictions, corrections, norms, GMRES's orthogonalisation), filled in by the
+    /// report from the vectors' counters.
+    #[serde(default)]
+    pub vector_s: f64,
+    /// The integrator's vector operations.
+    #[serde(default)]
+    pub vector_ops: u64,
+}
+
+impl Timing {
+    /// This timing with the vector work `(operations, seconds)` of the integrator.
+    pub fn with_vector_work(self, (ops, s): (u64, f64)) -> Self {
+        Timing {
+            vector_s: s,
+            vector_ops: ops,
+            ..self
+        }
+    }
 }
 
 fn secs(d: Duration) -> f64 {

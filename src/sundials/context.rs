@@ -4,10 +4,11 @@
 
 use super::callbacks::err_handler;
 use super::flags::{check, created, SetupError};
-use super::nvector::Slab;
+use super::nvector::{Slab, VectorWork};
 use super::slices::{slice, slice_mut};
 use std::ffi::c_void;
 use std::ptr;
+use std::sync::Arc;
 use sundials_sys as sys;
 
 /// A SUNDIALS context whose error messages go to the callbacks' shared state, not stderr.
@@ -63,7 +64,7 @@ pub(super) struct Vector {
 
 impl Vector {
     /// A new vector holding a copy of `values`, its operations over chunks of `chunk`
-    /// entries, this rank's part of `slab` if given.
+    /// entries (counted, with its clones', in `work`), this rank's part of `slab` if given.
     ///
     /// # Safety
     /// The world of `slab` must outlive the vector and its clones, and `slab` be made for
@@ -73,12 +74,13 @@ impl Vector {
         values: &[f64],
         chunk: usize,
         slab: Option<Slab>,
+        work: &Arc<VectorWork>,
     ) -> Result<Self, SetupError> {
         let len = values.len();
         // SAFETY: `ctx` is live; the slab's world outlives the vector (the caller's
         // promise); a non-null result is a fresh vector of `len` local entries.
         let raw = created(
-            unsafe { super::nvector::new(ctx.raw(), len, chunk, slab) },
+            unsafe { super::nvector::new(ctx.raw(), len, chunk, slab, work) },
             "creating an N_Vector",
         )?;
         let mut v = Vector { raw, len };

@@ -5,11 +5,12 @@
 use super::callbacks::Shared;
 use super::context::{Context, LinSolver, Matrix, Vector};
 use super::flags::{check, created, Failure, Integrator, SetupError};
-use super::nvector::Slab;
+use super::nvector::{Slab, VectorWork};
 use super::{Linear, OneStep, Options, Stats};
 use crate::parallel::comm::World;
 use std::ffi::{c_int, c_long, c_void};
 use std::marker::PhantomData;
+use std::sync::Arc;
 use sundials_sys as sys;
 
 /// A SUNDIALS entry point and its name (for the set-up error).
@@ -89,6 +90,8 @@ pub struct Handle<'w, E: Engine, P> {
     chunk: usize,
     /// The global vector the state is a slab of, if distributed.
     slab: Option<Slab>,
+    /// The work of every vector of the handle and of the integrator's clones of them.
+    work: Arc<VectorWork>,
     /// Wall seconds spent in the integrator's calls.
     wall_s: f64,
     ctx: Context,
@@ -125,7 +128,8 @@ impl<'w, E: Engine, P> Handle<'w, E, P> {
         // SAFETY: the slab's world is borrowed for the handle's life, which owns the
         // vectors and (through the integrator and solver) every clone of them; the slab
         // was made for `n` local entries, the length of every vector here.
-        let vector = |v: &[f64]| unsafe { Vector::from_slice(&ctx, v, chunk, slab) };
+        let work = Arc::new(VectorWork::default());
+        let vector = |v: &[f64]| unsafe { Vector::from_slice(&ctx, v, chunk, slab, &work) };
         let y = vector(y0)?;
         let yp = yp0.map(vector).transpose()?;
         let kept = kept
@@ -147,6 +151,7 @@ impl<'w, E: Engine, P> Handle<'w, E, P> {
             kept,
             chunk,
             slab,
+            work,
             wall_s: 0.0,
             ctx,
             shared,
@@ -280,7 +285,7 @@ impl<'w, E: Engine, P> Handle<'w, E, P> {
             detail,
         };
         // SAFETY: the slab is the state's, whose world outlives the handle and so `tmp`.
-        let tmp = unsafe { Vector::from_slice(&self.ctx, out, self.chunk, self.slab) };
+        let tmp = unsafe { Vector::from_slice(&self.ctx, out, self.chunk, self.slab, &self.work) };
         let mut tmp = tmp.map_err(|_| {
             fail(
                 api.mem_fail,
@@ -302,6 +307,12 @@ impl<'w, E: Engine, P> Handle<'w, E, P> {
     /// not interpolation).
     pub fn wall_seconds(&self) -> f64 {
         self.wall_s
+    }
+
+    /// The vector operations the integrator ran so far (its state's, its clones' and the
+    /// interpolations'), and the wall seconds inside them.
+    pub fn vector_work(&self) -> (u64, f64) {
+        (self.work.calls(), self.work.seconds())
     }
 
     /// The current time.

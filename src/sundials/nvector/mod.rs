@@ -32,7 +32,36 @@ use chunks::Chunks;
 use std::ffi::c_int;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::ptr;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
 use sundials_sys as sys;
+
+/// The work of a family of vectors (one integrator's, which CVODE and IDA make by cloning
+/// its state vector): how many operations they ran and the wall time inside them.
+#[derive(Debug, Default)]
+pub struct VectorWork {
+    calls: AtomicU64,
+    nanos: AtomicU64,
+}
+
+impl VectorWork {
+    /// Operations run so far.
+    pub fn calls(&self) -> u64 {
+        self.calls.load(Ordering::Relaxed)
+    }
+
+    /// Wall seconds inside them so far.
+    pub fn seconds(&self) -> f64 {
+        self.nanos.load(Ordering::Relaxed) as f64 * 1e-9
+    }
+
+    fn add(&self, since: Instant) {
+        let ns = u64::try_from(since.elapsed().as_nanos()).unwrap_or(u64::MAX);
+        self.calls.fetch_add(1, Ordering::Relaxed);
+        self.nanos.fetch_add(ns, Ordering::Relaxed);
+    }
+}
 
 /// A vector's content.
 pub(super) struct Content {
@@ -45,6 +74,8 @@ pub(super) struct Content {
     chunks: Chunks,
     /// The global vector this one is a slab of, if any.
     slab: Option<Slab>,
+    /// The work counters it shares with its family.
+    work: Arc<VectorWork>,
 }
 
 /// How a vector is one rank's slab of a global vector: the world its reductions are
@@ -136,7 +167,7 @@ impl Content {
 }
 
 /// A new vector of `len` zeros in `ctx`, `chunk` entries per chunk, one rank's part of
-/// `slab` if given; null if SUNDIALS could not make its shell or `len` is past any
+/// `slab` if given, its operations (and its clones') counted in `work`; null if SUNDIALS could not make its shell or `len` is past any
 /// allocation (a failed allocation of the values aborts, as Rust's allocations do: it
 /// never unwinds).
 ///
@@ -148,9 +179,10 @@ pub(super) unsafe fn new(
     len: usize,
     chunk: usize,
     slab: Option<Slab>,
+    work: &Arc<VectorWork>,
 ) -> sys::N_Vector {
     // SAFETY: the caller's promise.
-    unsafe { make(ctx, Chunks::new(len, chunk), slab, true) }
+    unsafe { make(ctx, Chunks::new(len, chunk), slab, work.clone(), true) }
 }
 
 /// A vector with `chunks` in `ctx`, a part of `slab` if given, owning zeroed values if
@@ -162,6 +194,7 @@ unsafe fn make(
     ctx: sys::SUNContext,
     chunks: Chunks,
     slab: Option<Slab>,
+    work: Arc<VectorWork>,
     with_data: bool,
 ) -> sys::N_Vector {
     if chunks.len() > isize::MAX as usize / std::mem::size_of::<f64>() {
@@ -192,6 +225,7 @@ unsafe fn make(
             data,
             chunks,
             slab,
+            work,
         });
         (*v).content = Box::into_raw(content).cast();
         v
@@ -206,6 +240,33 @@ fn no_unwind<T>(f: impl FnOnce() -> T) -> T {
             eprintln!("demix: a panic in an N_Vector operation (a bug); aborting");
             std::process::abort()
         }
+    }
+}
+
+/// Counts one operation of `v`'s family and its wall time, from its start to the guard's
+/// drop.
+pub(super) struct Counted<'a> {
+    work: &'a VectorWork,
+    t0: Instant,
+}
+
+impl Counted<'_> {
+    /// Starts counting an operation on `v`.
+    ///
+    /// # Safety
+    /// `v` must be a live vector made here, live until the guard drops.
+    pub(super) unsafe fn start<'a>(v: sys::N_Vector) -> Counted<'a> {
+        Counted {
+            // SAFETY: the caller's promise.
+            work: &unsafe { content(v) }.work,
+            t0: Instant::now(),
+        }
+    }
+}
+
+impl Drop for Counted<'_> {
+    fn drop(&mut self) {
+        self.work.add(self.t0);
     }
 }
 
@@ -247,7 +308,7 @@ unsafe fn clone_of(w: sys::N_Vector, with_data: bool) -> sys::N_Vector {
         // outlives `w`'s clones (the promise of `new`).
         unsafe {
             let c = content(w);
-            make((*w).sunctx, c.chunks, c.slab, with_data)
+            make((*w).sunctx, c.chunks, c.slab, c.work.clone(), with_data)
         }
     })
 }

@@ -5,7 +5,7 @@
 //! allows: `z = x` and so on) without a Rust reference to aliased memory.
 
 use super::chunks::Chunks;
-use super::{boolean, content, no_unwind};
+use super::{boolean, content, no_unwind, Counted};
 use std::ffi::c_int;
 use sundials_sys as sys;
 
@@ -150,6 +150,8 @@ unsafe extern "C" fn linear_sum(
     y: sys::N_Vector,
     z: sys::N_Vector,
 ) {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     no_unwind(|| {
         // SAFETY: see above; entries are read and written through `Raw` only.
         unsafe {
@@ -186,6 +188,8 @@ unsafe extern "C" fn linear_sum(
 }
 
 unsafe extern "C" fn constant(c: f64, z: sys::N_Vector) {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(z) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (zr, ch) = view(z);
@@ -194,6 +198,8 @@ unsafe extern "C" fn constant(c: f64, z: sys::N_Vector) {
 }
 
 unsafe extern "C" fn prod(x: sys::N_Vector, y: sys::N_Vector, z: sys::N_Vector) {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -202,6 +208,8 @@ unsafe extern "C" fn prod(x: sys::N_Vector, y: sys::N_Vector, z: sys::N_Vector) 
 }
 
 unsafe extern "C" fn div(x: sys::N_Vector, y: sys::N_Vector, z: sys::N_Vector) {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -231,11 +239,15 @@ unsafe fn scale_into(c: f64, x: sys::N_Vector, z: sys::N_Vector) {
 }
 
 unsafe extern "C" fn scale(c: f64, x: sys::N_Vector, z: sys::N_Vector) {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe { scale_into(c, x, z) })
 }
 
 unsafe extern "C" fn abs(x: sys::N_Vector, z: sys::N_Vector) {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -244,6 +256,8 @@ unsafe extern "C" fn abs(x: sys::N_Vector, z: sys::N_Vector) {
 }
 
 unsafe extern "C" fn inv(x: sys::N_Vector, z: sys::N_Vector) {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -252,6 +266,8 @@ unsafe extern "C" fn inv(x: sys::N_Vector, z: sys::N_Vector) {
 }
 
 unsafe extern "C" fn add_const(x: sys::N_Vector, b: f64, z: sys::N_Vector) {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -260,6 +276,8 @@ unsafe extern "C" fn add_const(x: sys::N_Vector, b: f64, z: sys::N_Vector) {
 }
 
 unsafe extern "C" fn compare(c: f64, x: sys::N_Vector, z: sys::N_Vector) {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -273,6 +291,8 @@ unsafe extern "C" fn compare(c: f64, x: sys::N_Vector, z: sys::N_Vector) {
 }
 
 unsafe extern "C" fn dot_prod(x: sys::N_Vector, y: sys::N_Vector) -> f64 {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above; the vectors are only read.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -283,6 +303,8 @@ unsafe extern "C" fn dot_prod(x: sys::N_Vector, y: sys::N_Vector) -> f64 {
 }
 
 unsafe extern "C" fn max_norm(x: sys::N_Vector) -> f64 {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above; the vector is only read.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -330,6 +352,8 @@ unsafe fn weighted_squares(
 }
 
 unsafe extern "C" fn wrms_norm(x: sys::N_Vector, w: sys::N_Vector) -> f64 {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (s, n) = weighted_squares(x, w, |_| true);
@@ -338,6 +362,8 @@ unsafe extern "C" fn wrms_norm(x: sys::N_Vector, w: sys::N_Vector) -> f64 {
 }
 
 unsafe extern "C" fn wrms_norm_mask(x: sys::N_Vector, w: sys::N_Vector, id: sys::N_Vector) -> f64 {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let idr = data(id);
@@ -347,11 +373,15 @@ unsafe extern "C" fn wrms_norm_mask(x: sys::N_Vector, w: sys::N_Vector, id: sys:
 }
 
 unsafe extern "C" fn wl2_norm(x: sys::N_Vector, w: sys::N_Vector) -> f64 {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe { weighted_squares(x, w, |_| true).0.sqrt() })
 }
 
 unsafe extern "C" fn l1_norm(x: sys::N_Vector) -> f64 {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above; the vector is only read.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -361,6 +391,8 @@ unsafe extern "C" fn l1_norm(x: sys::N_Vector) -> f64 {
 }
 
 unsafe extern "C" fn min(x: sys::N_Vector) -> f64 {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above; the vector is only read.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -389,6 +421,8 @@ unsafe extern "C" fn min(x: sys::N_Vector) -> f64 {
 }
 
 unsafe extern "C" fn inv_test(x: sys::N_Vector, z: sys::N_Vector) -> c_int {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -412,6 +446,8 @@ unsafe extern "C" fn inv_test(x: sys::N_Vector, z: sys::N_Vector) -> c_int {
 }
 
 unsafe extern "C" fn constr_mask(c: sys::N_Vector, x: sys::N_Vector, m: sys::N_Vector) -> c_int {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(c) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -448,6 +484,8 @@ fn sun_min(a: f64, b: f64) -> f64 {
 }
 
 unsafe extern "C" fn min_quotient(num: sys::N_Vector, denom: sys::N_Vector) -> f64 {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(num) };
     // SAFETY: see above; the vectors are only read.
     no_unwind(|| unsafe {
         let (nr, ch) = view(num);
@@ -490,6 +528,8 @@ unsafe extern "C" fn linear_combination(
     xs: *mut sys::N_Vector,
     z: sys::N_Vector,
 ) -> sys::SUNErrCode {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(z) };
     // SAFETY: see above; `c` and `xs` hold `nvec` entries.
     no_unwind(|| unsafe {
         let xs = list(nvec, xs);
@@ -544,6 +584,8 @@ unsafe extern "C" fn scale_add_multi(
     ys: *mut sys::N_Vector,
     zs: *mut sys::N_Vector,
 ) -> sys::SUNErrCode {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above; `a`, `ys` and `zs` hold `nvec` entries.
     no_unwind(|| unsafe {
         let (ys, zs) = (list(nvec, ys), list(nvec, zs));
@@ -574,6 +616,8 @@ unsafe extern "C" fn dot_prod_multi(
     ys: *mut sys::N_Vector,
     dots: *mut f64,
 ) -> sys::SUNErrCode {
+    // SAFETY: see above; the vector outlives the call.
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above; `ys` and `dots` hold `nvec` entries; the vectors are only read.
     no_unwind(|| unsafe {
         let ys = list(nvec, ys);

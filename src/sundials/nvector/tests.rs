@@ -48,7 +48,8 @@ impl V {
     /// Ours, holding `values`, this rank's part of `slab` if given.
     fn part(ctx: &Ctx, values: &[f64], chunk: usize, slab: Option<Slab>) -> Self {
         // SAFETY: the context is live; the slab's world (a worker's) outlives its vectors.
-        let raw = unsafe { new(ctx.0, values.len(), chunk, slab) };
+        let work = std::sync::Arc::new(super::VectorWork::default());
+        let raw = unsafe { new(ctx.0, values.len(), chunk, slab, &work) };
         assert!(!raw.is_null());
         let mut v = V {
             raw,
