@@ -12,6 +12,7 @@
 use super::{f64s_le, read_bytes, state_of, write_f64s_le, Fields};
 use crate::error::{Error, SnapshotProblem};
 use crate::io::atomic::write_atomic_with;
+use crate::parallel::comm::World;
 use crate::physics::lattice::Lattice;
 use crate::physics::thermo::Fluid;
 use std::path::Path;
@@ -58,6 +59,78 @@ pub fn write(path: &Path, fields: &Fields) -> Result<(), Error> {
         w.write_all(&header(&shape(&fields.lattice, fields.width)))?;
         write_f64s_le(w, fields.values.iter().copied())
     })
+}
+
+/// Writes the npy snapshot of a lattice whose particles are split over the ranks of
+/// `world`: rank `r`'s `values` are the channels (`width` each, particle-major) of its
+/// particles from particle `first` on, the ranks' particles together every particle once.
+/// The file is the one [`write`] writes of the whole `Fields`, byte for byte, and is as
+/// atomic: rank 0 makes it under a temporary name beside `path` (the header, and the full
+/// length), every rank writes its values at their offset and syncs them, and once every
+/// rank has, rank 0 syncs and renames it into place. Collective: every rank returns the
+/// same result (an error on any rank is an error on every rank, and leaves no file at
+/// `path`).
+pub fn write_parallel(
+    world: &World,
+    path: &Path,
+    lattice: &Lattice,
+    width: usize,
+    first: usize,
+    values: &[f64],
+) -> Result<(), Error> {
+    use std::os::unix::fs::FileExt;
+    let header = header(&shape(lattice, width));
+    let tmp = path.with_extension("npy.part");
+    let what = || format!("writing {}", path.display());
+    let agree = |r: std::io::Result<()>| -> Result<(), Error> {
+        let failed = world.any(r.is_err());
+        match r {
+            Err(e) => Err(Error::io(what(), e)),
+            Ok(()) if failed => Err(Error::io(
+                what(),
+                std::io::Error::other("another rank could not write its part"),
+            )),
+            Ok(()) => Ok(()),
+        }
+    };
+    let total = (header.len() + 8 * width * lattice.len()) as u64;
+    agree(if world.is_root() {
+        std::fs::File::create(&tmp).and_then(|f| {
+            f.write_all_at(&header, 0)?;
+            f.set_len(total)
+        })
+    } else {
+        Ok(())
+    })?;
+    let offset = (header.len() + 8 * width * first) as u64;
+    let mine = std::fs::OpenOptions::new()
+        .write(true)
+        .open(&tmp)
+        .and_then(|f| {
+            let mut bytes = Vec::with_capacity(8 * values.len());
+            for v in values {
+                bytes.extend(v.to_le_bytes());
+            }
+            f.write_all_at(&bytes, offset)?;
+            f.sync_data()
+        });
+    let wrote = agree(mine);
+    let placed = agree(if world.is_root() {
+        wrote
+            .as_ref()
+            .map_err(|_| std::io::Error::other("not written"))
+            .and(
+                std::fs::File::open(&tmp)
+                    .and_then(|f| f.sync_all())
+                    .and_then(|_| std::fs::rename(&tmp, path)),
+            )
+    } else {
+        Ok(())
+    });
+    if (wrote.is_err() || placed.is_err()) && world.is_root() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    wrote.and(placed)
 }
 
 /// What an npy header declares.
