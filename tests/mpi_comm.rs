@@ -53,6 +53,8 @@ fn worker_collectives() {
     assert_eq!(got, [value(prev, 0); 3]);
     let t = w.traffic();
     assert_eq!((t.halo_messages, t.halo_values), (1, 3));
+    // The swap's wall time is counted, and only the swap's.
+    assert!(t.halo_s > 0.0 && t.transpose_s == 0.0, "{t:?}");
 
     // All-to-all: rank r sends q + 1 copies of value(r, q) to rank q.
     let send_counts: Vec<usize> = (0..n).map(|q| q + 1).collect();
@@ -64,7 +66,9 @@ fn worker_collectives() {
     assert_eq!(recv, want);
     // Sent to the others: q + 1 values to each rank q but this one.
     let sent: usize = (0..n).filter(|&q| q != r).map(|q| q + 1).sum();
-    assert_eq!(w.traffic().transpose_values, sent as u64);
+    let t = w.traffic();
+    assert_eq!(t.transpose_values, sent as u64);
+    assert!(t.transpose_s > 0.0, "{t:?}");
 
     // Broadcasts, gather and scatter through rank 0.
     let mut b = if r == 0 { vec![1.5, 2.5] } else { vec![0.0; 2] };

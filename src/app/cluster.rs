@@ -244,6 +244,12 @@ pub fn report(o: &ClusterOptions) -> Result<String, Error> {
     md.push_str("## Measured exchanges per step and per rank (two ranks)\n\n");
     writeln!(md, "| halo messages | halo values | transposes | transpose values | reductions | all-gathered values |\n|---|---|---|---|---|---|\n| {:.1} | {:.0} | {:.1} | {:.0} | {:.1} | {:.0} |\n", m.halo_messages, m.halo_values, m.transposes, m.transpose_values, m.reductions, m.all_gather_values).unwrap();
     writeln!(md, "Halo width {} layers; one value is 8 bytes. Compute per particle per step (one rank, one thread): {:.3e} s.\n", halo_layers, m.compute_s_per_particle).unwrap();
+    let (halo_s, transpose_s) = (
+        per_rank_max(&two, "halo_s")? / steps,
+        per_rank_max(&two, "transpose_s")? / steps,
+    );
+    let step_s = per_step(&two)?;
+    writeln!(md, "Measured wall time per step inside the exchanges (the slowest rank; waiting for the other rank included): halo swaps {:.2e} s ({:.1} % of the step), transposes {:.2e} s ({:.1} %). Overlapping the halo swap with the interior's work could hide at most the halo's share here.\n", halo_s, 100.0 * halo_s / step_s, transpose_s, 100.0 * transpose_s / step_s).unwrap();
 
     md.push_str("## Projected time per step on a cluster\n\n");
     writeln!(md, "Network model: {}. Parts added without overlap (see `src/app/projection.rs`). Slabs allow at most n / {} ranks (the halo comes from one neighbour); past that the row is for pencils, which demix does not implement.\n", net.name, halo_layers).unwrap();

@@ -555,7 +555,7 @@ pub struct RankReport {
 
 impl RankReport {
     /// The values a rank sends to rank 0 for the report.
-    pub const VALUES: usize = 10;
+    pub const VALUES: usize = 12;
 
     /// This rank's report as [`RankReport::VALUES`] numbers.
     pub fn to_values(&self) -> Vec<f64> {
@@ -572,7 +572,7 @@ impl RankReport {
         ]
         .iter()
         .map(|&v| v as f64)
-        .chain([self.peak_bytes, self.cpu_s])
+        .chain([self.peak_bytes, self.cpu_s, t.halo_s, t.transpose_s])
         .collect()
     }
 
@@ -589,6 +589,8 @@ impl RankReport {
                 all_gather_values: c(5),
                 rooted: c(6),
                 rooted_values: c(7),
+                halo_s: v[10],
+                transpose_s: v[11],
             },
             peak_bytes: v[8],
             cpu_s: v[9],

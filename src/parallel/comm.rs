@@ -69,7 +69,7 @@ pub struct World {
 /// What a rank has sent so far, by kind of exchange (values are `f64` entries; a rank's
 /// part kept for itself is not counted): the measured volumes a scaling projection starts
 /// from.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Traffic {
     /// Halo swaps ([`World::send_receive`]).
     pub halo_messages: u64,
@@ -87,13 +87,29 @@ pub struct Traffic {
     pub rooted: u64,
     /// Values sent in them by this rank (the root's broadcasts and scatters included).
     pub rooted_values: u64,
+    /// Wall seconds inside the halo swaps (sending, receiving, and waiting for the
+    /// neighbour: what overlapping the swap with the interior's work could hide).
+    #[serde(default)]
+    pub halo_s: f64,
+    /// Wall seconds inside the transposes.
+    #[serde(default)]
+    pub transpose_s: f64,
 }
 
 /// [`Traffic`]'s counters, atomic so a `&World` may be shared.
 #[derive(Debug, Default)]
-struct Counters([std::sync::atomic::AtomicU64; 8]);
+struct Counters(
+    [std::sync::atomic::AtomicU64; 8],
+    [std::sync::atomic::AtomicU64; 2],
+);
 
 impl Counters {
+    /// Adds the wall time since `t0` to the halo's (`0`) or the transposes' (`1`).
+    fn time(&self, kind: usize, t0: std::time::Instant) {
+        let ns = u64::try_from(t0.elapsed().as_nanos()).unwrap_or(u64::MAX);
+        self.1[kind].fetch_add(ns, std::sync::atomic::Ordering::Relaxed);
+    }
+
     fn add(&self, message: usize, values: usize) {
         use std::sync::atomic::Ordering::Relaxed;
         self.0[message].fetch_add(1, Relaxed);
@@ -112,6 +128,8 @@ impl Counters {
             all_gather_values: v[5],
             rooted: v[6],
             rooted_values: v[7],
+            halo_s: self.1[0].load(Relaxed) as f64 * 1e-9,
+            transpose_s: self.1[1].load(Relaxed) as f64 * 1e-9,
         }
     }
 }
@@ -317,6 +335,7 @@ impl World {
         let own = send_counts.get(self.rank()).copied().unwrap_or(0);
         self.traffic
             .add(TRANSPOSE, send_counts.iter().sum::<usize>() - own);
+        let t0 = std::time::Instant::now();
         match &self.inner {
             Inner::Alone => {
                 debug_assert_eq!(send_counts, recv_counts);
@@ -335,6 +354,7 @@ impl World {
                 comm.all_to_all_varcount_into(&part, &mut rpart);
             }
         }
+        self.traffic.time(1, t0);
     }
 
     /// Sends `send` to rank `dest` and receives `recv.len()` values from rank `source`, at
@@ -342,6 +362,7 @@ impl World {
     /// are this rank and it is a copy.
     pub fn send_receive(&self, send: &[f64], dest: usize, recv: &mut [f64], source: usize) {
         self.traffic.add(HALO, send.len());
+        let t0 = std::time::Instant::now();
         match &self.inner {
             Inner::Alone => {
                 debug_assert_eq!((dest, source), (0, 0));
@@ -356,6 +377,7 @@ impl World {
                 send_receive_into(send, &d, recv, &s);
             }
         }
+        self.traffic.time(0, t0);
     }
 
     /// `data` of rank `root`, on every rank (every rank passes a buffer of the same
