@@ -512,7 +512,67 @@ fn markdown(rows: &[Row], opts: &TargetOptions, load: [Option<f64>; 2]) -> Strin
     }
     md.push('\n');
     md.push_str(&sentences(rows));
+    let split = step_split(rows);
+    if !split.is_empty() {
+        md.push_str("\n## Where a step goes\n\nIn RHS-equivalents per step (a part's wall seconds per step over the run's mean time of one RHS; the parts are timed inside the integrator's calls, the rest is the integrator's own bookkeeping):\n\n");
+        md.push_str(&split);
+    }
     md
+}
+
+/// Where the implicit runs' steps go, in RHS-equivalents per step: the RHS evaluations,
+/// the preconditioner or factorisation work, the integrator's vector operations, and the
+/// rest (CVODE's and IDA's own bookkeeping), from each run's reported timing.
+fn step_split(rows: &[Row]) -> String {
+    let mut md = String::from("| run | RHS | preconditioner or LU | vector operations | vector operations per step | rest | total |\n|---|---|---|---|---|---|---|\n");
+    let mut any = false;
+    for r in rows {
+        let Some(solver) = r.summary.solver.as_ref() else {
+            continue;
+        };
+        let (Some(t), Some(total)) = (solver.timing(), r.rhs_equivalents()) else {
+            continue;
+        };
+        let (_, steps, _) = r.solver();
+        if t.vector_ops == 0 || steps == 0 {
+            continue;
+        }
+        // A part's share: its seconds over the integrator's, times the whole step's cost.
+        let rhs = total * t.rhs_s;
+        let prec = total * (t.jacobian_s + t.factor_s + t.solve_s + t.jtimes_s);
+        let vec = total * t.vector_s;
+        let Some(wall) = integrator_wall(solver) else {
+            continue;
+        };
+        let (rhs, prec, vec) = (rhs / wall, prec / wall, vec / wall);
+        any = true;
+        writeln!(
+            md,
+            "| {} | {rhs:.2} | {prec:.2} | {vec:.2} | {:.0} | {:.2} | {total:.2} |",
+            r.target.id,
+            t.vector_ops as f64 / steps as f64,
+            total - rhs - prec - vec,
+        )
+        .unwrap();
+    }
+    if any {
+        md
+    } else {
+        String::new()
+    }
+}
+
+/// The wall seconds inside an implicit integrator's calls.
+fn integrator_wall(s: &SolverReport) -> Option<f64> {
+    match s {
+        SolverReport::Cvode {
+            integrator_wall_s, ..
+        }
+        | SolverReport::Ida {
+            integrator_wall_s, ..
+        } => *integrator_wall_s,
+        SolverReport::Rk4 { .. } => None,
+    }
 }
 
 /// A load average, or `unknown`.

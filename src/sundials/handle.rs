@@ -284,8 +284,11 @@ impl<'w, E: Engine, P> Handle<'w, E, P> {
             t,
             detail,
         };
+        // Its own counter: the integrator's vector work is that of its calls (an
+        // interpolation is not one of them; see `wall_seconds`).
+        let uncounted = Arc::new(VectorWork::default());
         // SAFETY: the slab is the state's, whose world outlives the handle and so `tmp`.
-        let tmp = unsafe { Vector::from_slice(&self.ctx, out, self.chunk, self.slab, &self.work) };
+        let tmp = unsafe { Vector::from_slice(&self.ctx, out, self.chunk, self.slab, &uncounted) };
         let mut tmp = tmp.map_err(|_| {
             fail(
                 api.mem_fail,
@@ -309,8 +312,8 @@ impl<'w, E: Engine, P> Handle<'w, E, P> {
         self.wall_s
     }
 
-    /// The vector operations the integrator ran so far (its state's, its clones' and the
-    /// interpolations'), and the wall seconds inside them.
+    /// The vector operations the integrator ran so far (on its state and its clones of it;
+    /// not the interpolations'), and the wall seconds inside them.
     pub fn vector_work(&self) -> (u64, f64) {
         (self.work.calls(), self.work.seconds())
     }
