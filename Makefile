@@ -55,7 +55,7 @@ targets-report: build
 	./target/release/demix targets-report --out docs/targets
 
 # docs/targets-large/: the throughput targets (issue 14), a 1024x1024 coarsening run to
-# t = 1e7 and a 128^3 run to t = 1e6, measured from outside (about an hour).
+# t = 1e7 and a 128^3 run to t = 1e6, measured from outside (about two hours).
 targets-large-report: build
 	./target/release/demix targets-report --large --out docs/targets-large
 

@@ -686,7 +686,7 @@ struct TargetsReportArgs {
     #[arg(long)]
     quick: bool,
     /// The throughput targets instead: a 1024x1024 coarsening run to t = 1e7 and a 128^3
-    /// run to t = 1e6 (about an hour on 2 cores; default output docs/targets-large).
+    /// run to t = 1e6 (about two hours on 2 cores; default output docs/targets-large).
     #[arg(long)]
     large: bool,
 }
