@@ -71,7 +71,7 @@ fn case(world: &World, extra: &[&str], t_end: f64) {
     let ss = serial.stats();
 
     let slab = SlabModel::new(world, &sc.physics()).expect("thick enough slabs");
-    let problem = SlabProblem::new(slab, model.clone());
+    let problem = SlabProblem::new(slab);
     let mut cv = slab_cvode(problem, 0.0, &y0, KRYLOV, &opts).expect("set up");
     cv.advance(t_end).expect("distributed CVODE");
     let ds = cv.stats();

@@ -2,13 +2,18 @@
 //! the serial model's rows of its particles, and the reduced observables the serial ones,
 //! bit for bit (2D with surface tension, Soret and a penalty
 //! bath, on a side 3 does not divide; 3D on a side of 10), and a lattice too thin for the
-//! ranks is refused by name.
+//! ranks is refused by name. The preconditioner's block sums of each rank's rows, from its
+//! slab and halo alone, combined in rank order, are the serial lattice average to
+//! round-off.
 
 mod common;
 
 use common::mpi::{asked_ranks, on_ranks};
 use demix::distributed::SlabModel;
 use demix::error::DistributedProblem;
+use demix::newton::circulant::Precision;
+use demix::newton::jacobian::{JacScratch, Stencil};
+use demix::newton::slab_fft::SlabCirculant;
 use demix::parallel::comm::World;
 use demix::physics::initial::{initial_state, Energy, Initial};
 use demix::physics::kernel::Lucy;
@@ -21,6 +26,13 @@ use demix::physics::{Params, Transport};
 fn distributed_rhs_equals_serial_rows_on_1_2_and_3_ranks() {
     for ranks in 1..=3 {
         on_ranks(ranks, "worker_rhs");
+    }
+}
+
+#[test]
+fn distributed_block_sums_are_the_serial_average_on_1_2_and_3_ranks() {
+    for ranks in 1..=3 {
+        on_ranks(ranks, "worker_block_sums");
     }
 }
 
@@ -166,6 +178,62 @@ fn worker_rhs() {
                 }
             );
         }
+    }
+    w.barrier();
+}
+
+#[test]
+#[ignore = "an MPI worker: run by distributed_block_sums_are_the_serial_average_on_1_2_and_3_ranks"]
+fn worker_block_sums() {
+    let w = World::from_environment().expect("an MPI world");
+    assert_eq!(w.size(), asked_ranks());
+    for (dim, n, q) in [(2, 17, 1.0), (2, 17, 0.0), (3, 10, 1.0)] {
+        let (p, y) = case(dim, n, q);
+        // The serial average over the whole lattice, and its 2h slots with q > 0.
+        let serial = Model::new(&p);
+        let st = Stencil::new(&serial);
+        assert_eq!(st.reaches_2h(), q > 0.0);
+        let mut want = vec![[0.0; 4]; st.slots()];
+        let mut s = JacScratch::averaging(&serial, &st);
+        serial
+            .averaged_blocks(&y, &st, &mut s, &mut want)
+            .expect("physical");
+        // Each rank's own rows from its slab and ghosts, combined in rank order.
+        let mut slab = SlabModel::new(&w, &p).expect("thick enough slabs");
+        let local_st = Stencil::new(slab.local());
+        assert_eq!(local_st.offsets(), st.offsets());
+        let mut ls = JacScratch::averaging_of_points(slab.local(), &local_st);
+        let mut sums = vec![[f64::NAN; 4]; st.slots()];
+        let mine = slab.slab_of(&y);
+        slab.block_sums(&mine, &local_st, &mut ls, &mut sums)
+            .expect("physical");
+        let fft = SlabCirculant::new(&w, n, dim, Precision::Double);
+        let mut got = fft.combine_sums(&sums);
+        slab.local().scale_block_sums(&mut got);
+        let scale = want.iter().flatten().fold(0.0f64, |m, b| m.max(b.abs()));
+        assert!(scale > 0.0);
+        for (k, (a, b)) in got.iter().zip(&want).enumerate() {
+            for c in 0..4 {
+                assert!(
+                    (a[c] - b[c]).abs() <= 1e-13 * scale,
+                    "dim {dim} q {q} rank {} slot {k}: {a:?} {b:?}",
+                    w.rank()
+                );
+            }
+        }
+        // A slot beyond h is nonzero with surface tension (the 2h reach is there).
+        if q > 0.0 {
+            let far = (0..st.slots()).find(|&k| !st.is_full(k)).expect("2h slots");
+            assert!(want[far].iter().any(|v| *v != 0.0));
+        }
+        // An unphysical particle on the last rank: every rank reports it, by global index.
+        let mut bad = y.clone();
+        let last = p.lattice.len() - 3;
+        bad[2 * last] = 1.5;
+        let e = slab
+            .block_sums(&slab.slab_of(&bad), &local_st, &mut ls, &mut sums)
+            .expect_err("x > 1");
+        assert_eq!((e.particle, e.x), (last, 1.5));
     }
     w.barrier();
 }

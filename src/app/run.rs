@@ -367,7 +367,7 @@ impl<'w> Engine<'w> {
                 return Ok(Engine::Slabs(Box::new(SlabRk4::new(m, y0, dt))));
             }
             let opts = crate::app::stepper::solver_options(scene, model, y0);
-            let problem = SlabProblem::new(m, model.clone());
+            let problem = SlabProblem::new(m);
             let cv = slab_cvode(problem, t0, y0, scene.scene().solver.krylov_dim, &opts).map_err(
                 |e| crate::error::SolverError::Setup {
                     solver: crate::error::Integrator::Cvode,

@@ -6,10 +6,9 @@
 //! every rank of the slab model holds, are counted once: they are part of rank 0's vector
 //! only, and broadcast from it before each evaluation (every rank computes the same heat
 //! rows). The preconditioner's averaged blocks are each rank's block sums over its own
-//! particles added in rank order; the sums are taken on the serial model at the gathered
-//! state (the slab model's halo reaches `h`, the blocks of a model with surface tension
-//! reach `2h`), so its set-up gathers the state on every rank: memory of the whole state
-//! per rank during a set-up, as the serial set-up.
+//! particles ([`SlabModel::block_sums`]: the halo of `dy/dt`, as a row's blocks read the
+//! points within `h` only; the slots at `2h` of surface tension are kernel weights) added
+//! in rank order. No rank holds more than its slab and ghost layers.
 
 use crate::distributed::slab_model::SlabModel;
 use crate::integrate::implicit::Timing;
@@ -17,14 +16,11 @@ use crate::newton::circulant::Precision;
 use crate::newton::jacobian::JacScratch;
 use crate::newton::pattern::Stencil;
 use crate::newton::slab_fft::SlabCirculant;
-use crate::physics::model::Model;
 use crate::sundials::{DistributedCvode, Flow, Linear, NewtonMatrix, Options, Problem, SetupError};
 
 /// One rank's CVODE problem: the slab model, the preconditioner and their buffers.
 pub struct SlabProblem<'w> {
     model: SlabModel<'w>,
-    /// The serial model, for the block sums of the preconditioner's set-up.
-    whole: Model,
     stencil: Stencil,
     scratch: JacScratch,
     sums: Vec<[f64; 4]>,
@@ -32,8 +28,6 @@ pub struct SlabProblem<'w> {
     /// The slab model's state (`x, U` of the owned particles, then every bath's heat).
     y: Vec<f64>,
     dy: Vec<f64>,
-    /// The gathered global state of a set-up.
-    whole_y: Vec<f64>,
     /// Heat unknowns (baths).
     heats: usize,
     /// Seconds in this rank's evaluations and preconditioner work.
@@ -41,23 +35,22 @@ pub struct SlabProblem<'w> {
 }
 
 impl<'w> SlabProblem<'w> {
-    /// The problem of `model` (this rank's slab of `whole`), its preconditioner's solves
-    /// in single precision as the serial `gmres_fft`'s.
-    pub fn new(model: SlabModel<'w>, whole: Model) -> Self {
-        let stencil = Stencil::new(&whole);
-        let lat = whole.lattice();
+    /// The problem of this rank's slab `model`, its preconditioner's solves in single
+    /// precision as the serial `gmres_fft`'s.
+    pub fn new(model: SlabModel<'w>) -> Self {
+        let local = model.local();
+        let stencil = Stencil::new(local);
+        let lat = local.lattice();
         let fft = SlabCirculant::new(model.world(), lat.n, lat.dim, Precision::Single);
-        let heats = whole.len() - 2 * whole.particles();
+        let heats = local.baths().len();
         SlabProblem {
-            scratch: JacScratch::averaging(&whole, &stencil),
+            scratch: JacScratch::averaging_of_points(local, &stencil),
             sums: vec![[0.0; 4]; stencil.slots()],
             y: vec![0.0; model.len()],
             dy: vec![0.0; model.len()],
-            whole_y: vec![0.0; whole.len()],
             stencil,
             fft,
             model,
-            whole,
             heats,
             timing: Timing::default(),
         }
@@ -66,6 +59,12 @@ impl<'w> SlabProblem<'w> {
     /// The slab model.
     pub fn model(&self) -> &SlabModel<'w> {
         &self.model
+    }
+
+    /// Length of the global state (the serial layout): every particle's `x, U`, then the
+    /// baths' heats.
+    pub fn global_len(&self) -> usize {
+        2 * self.model.local().lattice().len() + self.heats
     }
 
     /// Particles' unknowns on this rank.
@@ -164,29 +163,13 @@ impl Problem for SlabProblem<'_> {
         let recompute = !jok || self.fft.gamma().is_nan();
         if recompute {
             self.load(y);
-            let n = self.owned();
-            let world = self.model.world();
-            let parts = world.all_gather_varcount(&self.y[..n]);
-            let mut at = 0;
-            for p in parts {
-                self.whole_y[at..at + p.len()].copy_from_slice(&p);
-                at += p.len();
-            }
-            self.whole_y[at..].copy_from_slice(&self.y[n..]);
-            let rows = self.fft.particles();
-            let r = self.whole.block_sums(
-                &self.whole_y,
-                &self.stencil,
-                &mut self.scratch,
-                rows,
-                &mut self.sums,
-            );
-            // Every rank agrees on an unphysical state (each sees the whole state).
-            if let Err(e) = r {
+            let (st, sc) = (&self.stencil, &mut self.scratch);
+            // Every rank agrees on an unphysical state (the slab model's agreement).
+            if let Err(e) = self.model.block_sums(&self.y, st, sc, &mut self.sums) {
                 return Err(Flow::Recoverable(e.to_string()));
             }
             let mut avg = self.fft.combine_sums(&self.sums);
-            self.whole.scale_block_sums(&mut avg);
+            self.model.local().scale_block_sums(&mut avg);
             self.fft.set_blocks(self.stencil.offsets(), &avg);
         }
         // Forming the inverse for a new gamma is O(N): always use the current gamma.
@@ -214,7 +197,7 @@ pub fn slab_cvode<'w>(
     max_krylov: usize,
     opts: &Options,
 ) -> Result<DistributedCvode<'w, SlabProblem<'w>>, SetupError> {
-    if y0.len() != problem.whole.len() || opts.atol.len() != y0.len() {
+    if y0.len() != problem.global_len() || opts.atol.len() != y0.len() {
         return Err(SetupError::Lengths {
             what: "global state or tolerance",
         });

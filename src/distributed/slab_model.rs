@@ -2,6 +2,7 @@
 //! whether a state is physical.
 
 use crate::error::{DistributedProblem, Unphysical};
+use crate::newton::jacobian::{JacScratch, Stencil};
 use crate::parallel::comm::World;
 use crate::parallel::slabs::Slabs;
 use crate::physics::lattice::{OffsetWeights, SlabGeometry};
@@ -150,6 +151,26 @@ impl<'w> SlabModel<'w> {
         self.points(y)?;
         self.local.fluxes(dy, &self.scratch);
         self.fold_bath_heats(dy);
+        Ok(())
+    }
+
+    /// The sums of the Jacobian's 2x2 blocks of this rank's rows at its state `y`, per slot
+    /// of `stencil`, into `out` (unscaled: [`Model::block_sums`] over the owned particles),
+    /// with `s` from [`JacScratch::averaging_of_points`] of [`SlabModel::local`]. The same
+    /// exchanges as [`SlabModel::rhs`] (the state's halo, and `mu_hat`'s with surface
+    /// tension), then the points' derivatives of the owned and ghost particles: a row's
+    /// blocks read nothing beyond `h`. Collective; every rank returns the same result.
+    pub fn block_sums(
+        &mut self,
+        y: &[f64],
+        stencil: &Stencil,
+        s: &mut JacScratch,
+        out: &mut [[f64; 4]],
+    ) -> Result<(), Unphysical> {
+        self.points(y)?;
+        let rows = 0..self.local.particles();
+        let pts = &self.scratch.points;
+        (self.local).block_sums_of_points(&self.y_ext, pts, stencil, s, rows, out);
         Ok(())
     }
 

@@ -80,10 +80,19 @@ impl JacScratch {
         s
     }
 
+    /// Scratch for [`Model::block_sums_of_points`] on `stencil`, whose caller holds the
+    /// points (a slab's model: its ghosts' `mu_hat` come from the neighbouring ranks): no
+    /// evaluation scratch of its own.
+    pub fn averaging_of_points(model: &Model, stencil: &Stencil) -> Self {
+        let mut s = Self::averaging(model, stencil);
+        s.eval.points = Vec::new();
+        s
+    }
+
     fn bare(model: &Model) -> Self {
         JacScratch {
             eval: model.scratch(),
-            derivs: vec![PointDerivs::default(); model.particles()],
+            derivs: vec![PointDerivs::default(); model.extended_len()],
             bsr: Vec::new(),
             bath: model
                 .baths()
@@ -140,7 +149,7 @@ impl Model {
         s: &mut JacScratch,
     ) -> Result<(), Unphysical> {
         self.thermo_pass(y, &mut s.eval)?;
-        self.point_derivs(y, s);
+        self.point_derivs(y, &s.eval.points, &mut s.derivs);
         let slots = stencil.slots();
         assert_eq!(
             s.bsr.len(),
@@ -220,7 +229,30 @@ impl Model {
         out: &mut [[f64; 4]],
     ) -> Result<(), Unphysical> {
         self.thermo_pass(y, &mut s.eval)?;
-        self.point_derivs(y, s);
+        let pts = std::mem::take(&mut s.eval.points);
+        self.block_sums_of_points(y, &pts, stencil, s, rows, out);
+        s.eval.points = pts;
+        Ok(())
+    }
+
+    /// [`Model::block_sums`] from the points `pts` of `y` already evaluated (every point the
+    /// model reads, with `mu_hat` under surface tension: [`Model::thermo_pass`], and for a
+    /// slab's model its ghosts' `mu_hat` from their owners). `y` and `pts` are the
+    /// model's extended arrays; `rows` index its own particles (`0..particles()`: all of
+    /// a slab's rows). Row `i`'s blocks read the points and their derivatives at `i` and
+    /// at its neighbours within `h` only: the slots within `2h` of surface tension are
+    /// reached through the kernel weights of `mu_hat` (per offset), not through any
+    /// state beyond `h`. So a slab needs no halo beyond its `dy/dt`'s.
+    pub fn block_sums_of_points(
+        &self,
+        y: &[f64],
+        pts: &[Point],
+        stencil: &Stencil,
+        s: &mut JacScratch,
+        rows: std::ops::Range<usize>,
+        out: &mut [[f64; 4]],
+    ) {
+        self.point_derivs(y, pts, &mut s.derivs);
         let slots = stencil.slots();
         let n_t = self.particles();
         assert_eq!(
@@ -230,8 +262,9 @@ impl Model {
         );
         let rows = rows.start.min(n_t)..rows.end.min(n_t);
         let f = self.blocks_fn();
-        let (pts, derivs) = (&s.eval.points, &s.derivs);
+        let derivs = &s.derivs;
         let (g, coef) = (self.graph(), self.mu_hat_coefficient());
+        let off = self.geometry().offset();
         s.partial
             .par_chunks_mut(slots)
             .enumerate()
@@ -244,7 +277,7 @@ impl Model {
                         mu_hat_coef: coef,
                         neighbours: g.neighbours(i),
                     };
-                    f(&row, i, stencil, pts, derivs, blocks);
+                    f(&row, off + i, stencil, pts, derivs, blocks);
                 }
             });
         out.iter_mut().for_each(|b| *b = [0.0; 4]);
@@ -255,14 +288,14 @@ impl Model {
                 }
             }
         }
-        Ok(())
     }
 
     /// Block sums over every particle ([`Model::block_sums`]) made the lattice average:
-    /// the x rows divided by the mass, everything by the number of particles.
+    /// the x rows divided by the mass, everything by the number of particles of the
+    /// lattice (all of them, for a slab's model too).
     pub fn scale_block_sums(&self, out: &mut [[f64; 4]]) {
         let inv_mass = 1.0 / self.fluid().n_mol();
-        let w = 1.0 / self.particles() as f64;
+        let w = 1.0 / self.lattice().len() as f64;
         for o in out.iter_mut() {
             o[0] *= inv_mass * w;
             o[1] *= w;
@@ -275,12 +308,12 @@ impl Model {
         by_terms!(self.terms(), particle_blocks)
     }
 
-    /// The points' derivatives with respect to `(x_i, U_i)` at `y` (whose points
-    /// `s.eval` holds), in parallel over fixed particle chunks.
-    fn point_derivs(&self, y: &[f64], s: &mut JacScratch) {
+    /// The derivatives with respect to `(x_i, U_i)` of the points `pts` of `y` (every
+    /// point the model reads, ghosts included) into `derivs`, in parallel over fixed
+    /// chunks.
+    fn point_derivs(&self, y: &[f64], pts: &[Point], derivs: &mut [PointDerivs]) {
         let (f, tr) = (self.fluid(), self.transport());
-        let pts = &s.eval.points;
-        s.derivs
+        derivs
             .par_chunks_mut(CHUNK)
             .enumerate()
             .for_each(|(c, chunk)| {
