@@ -1,7 +1,8 @@
 //! `demix run` with CVODE and `gmres_fft` under `mpiexec -n N`: on 1, 2 and 3 ranks the
 //! run follows the serial run within its tolerance (state within 1e-8 relative at rtol
-//! 1e-10, the same steps, GMRES iterations per step within one), and its summary reports
-//! what each rank sent.
+//! 1e-10, the same steps, GMRES iterations per step within one), its observables (reduced
+//! over the ranks) and snapshot (gathered on rank 0) follow the serial ones, and its
+//! summary reports what each rank sent.
 
 mod common;
 
@@ -89,6 +90,28 @@ fn state_difference(a: &Path, b: &Path) -> f64 {
     worst
 }
 
+/// Column `name` of `trace.csv` in `out`, per output.
+fn trace_column(out: &Path, name: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let k = head
+        .iter()
+        .position(|h| *h == name)
+        .expect("a trace column");
+    lines
+        .map(|l| l.split(',').nth(k).unwrap().parse().unwrap())
+        .collect()
+}
+
+/// The snapshot `snapshots/0004.csv` of `out`: its rows of numbers.
+fn snapshot_rows(out: &Path) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(out.join("snapshots/0004.csv")).unwrap();
+    text.lines()
+        .filter_map(|l| l.split(',').map(|v| v.trim().parse().ok()).collect())
+        .collect()
+}
+
 #[test]
 fn gmres_fft_on_1_2_and_3_ranks_follows_the_serial_run() {
     let dir = tempfile::TempDir::new().unwrap();
@@ -108,6 +131,38 @@ fn gmres_fft_on_1_2_and_3_ranks_follows_the_serial_run() {
         assert_eq!(d["ranks"], ranks);
         let diff = state_difference(&serial, &out);
         assert!(diff < 1e-8, "{ranks} ranks: state differs by {diff:e}");
+        // The observables at every output, from the slabs, and the last snapshot's
+        // fields (mu_hat with surface tension), gathered from the slabs.
+        for name in [
+            "entropy",
+            "energy",
+            "mass_a",
+            "T_max",
+            "x_max",
+            "surface_energy",
+        ] {
+            let (a, b) = (trace_column(&serial, name), trace_column(&out, name));
+            assert_eq!(a.len(), 5, "{name}");
+            assert_eq!(a.len(), b.len(), "{name}");
+            for (x, y) in a.iter().zip(&b) {
+                assert!(
+                    (x - y).abs() <= 1e-8 * x.abs().max(1e-12),
+                    "{name}: {x} {y}"
+                );
+            }
+        }
+        let (sa, sb) = (snapshot_rows(&serial), snapshot_rows(&out));
+        assert_eq!(sa.len(), 17 * 17);
+        assert_eq!(sa.len(), sb.len());
+        // Per column, relative to its largest magnitude (mu_hat has zeros).
+        for c in 0..sa[0].len() {
+            let scale = sa.iter().fold(0.0f64, |m, r| m.max(r[c].abs()));
+            for (ra, rb) in sa.iter().zip(&sb) {
+                assert_eq!(ra.len(), rb.len());
+                let (x, y) = (ra[c], rb[c]);
+                assert!((x - y).abs() <= 1e-7 * scale, "column {c}: {ra:?} {rb:?}");
+            }
+        }
         let (ns, nd) = (stat(&s, "steps"), stat(&d, "steps"));
         assert!(
             (ns - nd).abs() <= 1.0 + 0.01 * ns,

@@ -1,8 +1,10 @@
 //! `demix run` under `mpiexec -n N`: RK4 distributed over 1, 2 and 3 ranks writes the
 //! serial run's trace, structure, snapshots and checkpoint state bit for bit (2D with
 //! surface tension on a side 3 does not divide, with penalty baths, and 3D); a run
-//! stopped on 2 ranks and resumed on 3 ends as the uninterrupted serial run; a lattice too thin for the ranks and
-//! CVODE with a direct solver on more than one rank are refused by name.
+//! stopped on 2 ranks and resumed on 3 ends as the uninterrupted serial run; a run from a
+//! snapshot, whose step comes from power iteration on the slabs, is the serial run too; a
+//! lattice too thin for the ranks and CVODE with a direct solver on more than one rank are
+//! refused by name.
 
 mod common;
 
@@ -165,6 +167,55 @@ fn rk4_on_1_2_and_3_ranks_is_the_serial_run_in_2d_and_3d() {
             same_run(&serial, &out, last);
             assert_eq!(ranks_of(&out), ranks as u64);
         }
+    }
+}
+
+#[test]
+fn rk4_from_a_snapshot_on_2_and_3_ranks_takes_the_serial_step_and_is_the_serial_run() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let first = dir.path().join("first");
+    ok(run_cmd(0, TWO_D, &first).output().unwrap());
+    let init = first.join("snapshots/0005.csv");
+    // Without solver.dt: the step is 0.8 of the limit power iteration finds at the
+    // snapshot's (non-uniform) state.
+    let free: Vec<&str> = TWO_D
+        .iter()
+        .copied()
+        .filter(|a| !a.starts_with("solver.dt"))
+        .collect();
+    let free: Vec<&str> = free
+        .iter()
+        .enumerate()
+        .filter(|&(k, a)| !(*a == "--set" && free.get(k + 1) == Some(&"--set")))
+        .map(|(_, a)| *a)
+        .collect();
+    assert_eq!(free.len(), TWO_D.len() - 2);
+    let from = |ranks: usize, out: &Path| {
+        let mut c = run_cmd(ranks, &free, out);
+        c.arg("--init").arg(&init);
+        ok(c.output().unwrap());
+    };
+    let serial = dir.path().join("serial");
+    from(0, &serial);
+    let spectral = |out: &Path| json(&out.join("derived.json"));
+    let s = spectral(&serial);
+    let dt = s["rk4_dt_max"].as_f64().expect("a step limit");
+    assert!(dt > 0.0 && dt.is_finite());
+    assert!(s["power_iterations"].as_u64().unwrap() > 20, "{s}");
+    for ranks in [2, 3] {
+        let out = dir.path().join(format!("ranks-{ranks}"));
+        from(ranks, &out);
+        let d = spectral(&out);
+        for key in ["rk4_dt_max", "spectral_radius", "power_iterations"] {
+            assert_eq!(d[key], s[key], "{key} on {ranks} ranks");
+        }
+        // The rates from the lattice-averaged blocks, summed per rank: to round-off.
+        for key in ["fastest_decay", "slowest_decay"] {
+            let (a, b) = (&d["lattice_spectrum"][key], &s["lattice_spectrum"][key]);
+            let (a, b) = (a.as_f64().unwrap(), b.as_f64().unwrap());
+            assert!((a - b).abs() <= 1e-10 * b.abs(), "{key}: {a} {b}");
+        }
+        same_run(&serial, &out, "snapshots/0005.csv");
     }
 }
 

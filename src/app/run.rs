@@ -9,14 +9,17 @@ use crate::integrate::stability::{noisy_uniform, Spectral, StartSpectrum};
 use crate::io::atomic::{refuse_non_directory, refuse_unwritable, writable_dir, write_json};
 use crate::io::checkpoint::{self, Checkpoint, History};
 use crate::io::picture::write_field_png;
-use crate::io::snapshot::{self, read_snapshot, Format};
+use crate::io::snapshot::{self, read_snapshot, Fields, Format};
 use crate::io::structure::StructureLog;
 use crate::io::trace::{Counters, Trace};
 use crate::number::fmt_f64;
 use crate::parallel::comm::World;
 use crate::physics::domains::Coarsening;
-use crate::physics::model::Model;
+use crate::physics::lattice::Lattice;
+use crate::physics::model::{physical_state, HeldBath, Model};
 use crate::physics::observe::Observables;
+use crate::physics::thermo::Fluid;
+use crate::physics::{Params, Transport};
 use crate::scene::{LinearSpec, Method, SnapshotFormat, ValidScene};
 use crate::sundials::DistributedCvode;
 use std::path::{Path, PathBuf};
@@ -54,27 +57,45 @@ pub fn start_state(
     model: &Model,
     init: Option<&Path>,
 ) -> Result<Vec<f64>, Error> {
+    let (lat, fl, tr) = (model.lattice(), model.fluid(), model.transport());
+    start_from(scene, lat, fl, tr, model.baths(), init)
+}
+
+/// [`start_state`] from the scene's physics `p` alone (no model: a distributed run's).
+pub fn start_state_of(
+    scene: &ValidScene,
+    p: &Params,
+    init: Option<&Path>,
+) -> Result<Vec<f64>, Error> {
+    start_from(scene, &p.lattice, &p.fluid, &p.transport, &p.baths, init)
+}
+
+fn start_from(
+    scene: &ValidScene,
+    lat: &Lattice,
+    fl: &Fluid,
+    tr: &Transport,
+    baths: &[HeldBath],
+    init: Option<&Path>,
+) -> Result<Vec<f64>, Error> {
     let y = match init {
-        Some(p) => {
-            let mut y = read_snapshot(p, model.lattice(), model.fluid())?;
-            y.resize(model.len(), 0.0); // the baths' heat counts from this start
+        Some(path) => {
+            let mut y = read_snapshot(path, lat, fl)?;
+            // The baths' heat counts from this start.
+            y.resize(2 * lat.len() + baths.len(), 0.0);
             y
         }
         None => scene.initial_state(),
     };
     let mut y = y;
     // A fixed bath holds its particles at T* from the start.
-    let fl = *model.fluid();
-    for bath in model.baths().iter().filter(|b| b.fixed) {
+    for bath in baths.iter().filter(|b| b.fixed) {
         for &i in &bath.members {
             let i = i as usize;
             y[2 * i + 1] = fl.energy(y[2 * i], bath.target);
         }
     }
-    let mut s = model.scratch();
-    model
-        .thermo_pass(&y, &mut s)
-        .map_err(Refusal::InitialState)?;
+    physical_state(fl, tr, &y, lat.len()).map_err(Refusal::InitialState)?;
     Ok(y)
 }
 
@@ -182,18 +203,32 @@ fn rk4_step(scene: &ValidScene, spectral: &Spectral, opts: &RunOptions) -> Resul
 
 /// The spectrum of a run's start and its step: the symbol when the run starts from the
 /// scene's own state and that is uniform up to its noise; power iteration from a snapshot
-/// or a non-uniform start.
+/// or a non-uniform start, on the serial `model` or, distributed, on this rank's `slab`
+/// (collective then). `None` on the ranks other than 0 (rank 0 decides the step).
 fn start_step(
     scene: &ValidScene,
-    model: &Model,
+    model: Option<&Model>,
+    slab: Option<&mut SlabModel>,
     y: &[f64],
     opts: &RunOptions,
-) -> Result<(StartSpectrum, f64), Error> {
-    let spectrum = match scene.uniform_start().filter(|_| opts.init.is_none()) {
-        Some(init) => noisy_uniform(&scene.physics(), &init),
-        None => StartSpectrum::measured(model, y, POWER_ITERATIONS),
+    root: bool,
+) -> Result<Option<(StartSpectrum, f64)>, Error> {
+    let spectrum = match (scene.uniform_start().filter(|_| opts.init.is_none()), slab) {
+        (Some(_), _) if !root => return Ok(None),
+        (Some(init), _) => noisy_uniform(&scene.physics(), &init),
+        (None, Some(slab)) => {
+            let mine = slab.slab_of(y);
+            crate::distributed::spectrum::measured(slab, &mine, POWER_ITERATIONS)
+        }
+        (None, None) => {
+            let model = model.expect("a serial run holds its model");
+            StartSpectrum::measured(model, y, POWER_ITERATIONS)
+        }
     }
     .map_err(Refusal::Stability)?;
+    if !root {
+        return Ok(None);
+    }
     let spectral = spectrum.spectral;
     let dt = if scene.scene().solver.method == Method::Rk4 {
         rk4_step(scene, &spectral, opts)?
@@ -204,7 +239,22 @@ fn start_step(
             .dt
             .unwrap_or(DEFAULT_DT_FRACTION * spectral.rk4_dt_max)
     };
-    Ok((spectrum, dt))
+    Ok(Some((spectrum, dt)))
+}
+
+/// What a rank holds of the physics: the serial model, or for a distributed run its
+/// slab's model only (no rank builds the whole model). Collective when `dist`.
+fn held<'w>(
+    world: &'w World,
+    dist: bool,
+    scene: &ValidScene,
+    p: &Params,
+) -> Result<(Option<Model>, Option<SlabModel<'w>>), Error> {
+    if !dist {
+        return Ok((Some(scene.model()), None));
+    }
+    let slab = SlabModel::new(world, p).map_err(|e| Error::from(Refusal::Distributed(e)));
+    Ok((None, Some(agree(world, slab)?)))
 }
 
 /// Runs a scene, writing every output into `opts.out`. Returns the summary.
@@ -232,14 +282,12 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
         world,
         MemoryEstimate::of(&scene).refuse_if_too_big_for(world.ranks_here()),
     )?;
-    let model = scene.model();
-    let y = agree(world, start_state(&scene, &model, opts.init.as_deref()))?;
-    // The step from rank 0's estimate (power iteration on the whole state where needed).
-    let found = if root {
-        start_step(&scene, &model, &y, opts).map(Some)
-    } else {
-        Ok(None)
-    };
+    let p = scene.physics();
+    let (model, mut slab) = held(world, dist, &scene, &p)?;
+    let y = agree(world, start_state_of(&scene, &p, opts.init.as_deref()))?;
+    // The step from rank 0's estimate (power iteration where needed: on the slabs when
+    // distributed).
+    let found = start_step(&scene, model.as_ref(), slab.as_mut(), &y, opts, root);
     let found = agree(world, found)?;
     let mut dt = [found.as_ref().map_or(0.0, |f| f.1)];
     world.broadcast(&mut dt, 0);
@@ -249,7 +297,10 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
     }
     let info = found.map(|(spectrum, _)| Derived::new(&scene, &spectrum));
     // Set up the integrator before touching the directory: a failure leaves it as it was.
-    let engine = agree(world, Engine::new(world, dist, &scene, &model, 0.0, &y, dt))?;
+    let engine = agree(
+        world,
+        Engine::new(slab, &scene, model.as_ref(), 0.0, &y, dt),
+    )?;
     let scene_json = serde_json::to_string_pretty(scene.scene()).expect("scene serialises") + "\n";
     agree(
         world,
@@ -279,10 +330,10 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
         checksum: String::new(),
     };
     let logs = Logs {
-        trace: Trace::new(&bath_names(&model)),
+        trace: Trace::new(&bath_names(&p)),
         structure: StructureLog::default(),
     };
-    Driver::new(world, &scene, &model, engine, start, logs, opts).run(info)
+    Driver::new(world, &scene, model.as_ref(), engine, start, logs, opts).run(info)
 }
 
 /// Whether a run on `world` is distributed: an RK4 run, or a CVODE run with `gmres_fft`,
@@ -346,27 +397,27 @@ enum Engine<'w> {
     /// gathered on rank 0 after each pass.
     Slabs(Box<SlabRk4<'w>>),
     /// CVODE with `gmres_fft` on the slabs: each rank's CVODE vector is its slab, the
-    /// driver's state is gathered on rank 0 after each pass.
-    SlabCvode(Box<DistributedCvode<'w, SlabProblem<'w>>>),
+    /// driver's state is gathered on rank 0 after each pass; with this rank's vector at
+    /// the end of the last pass (the output's or the pause's state).
+    SlabCvode(Box<DistributedCvode<'w, SlabProblem<'w>>>, Vec<f64>),
 }
 
 impl<'w> Engine<'w> {
-    /// The scene's integrator from `(t0, y0)`, on the slabs when `dist`.
+    /// The scene's integrator from `(t0, y0)`: on the slabs of `slab` when distributed,
+    /// else on the serial `model`.
     fn new(
-        world: &'w World,
-        dist: bool,
+        slab: Option<SlabModel<'w>>,
         scene: &ValidScene,
-        model: &Model,
+        model: Option<&Model>,
         t0: f64,
         y0: &[f64],
         dt: f64,
     ) -> Result<Self, Error> {
-        if dist {
-            let m = SlabModel::new(world, &scene.physics()).map_err(Refusal::Distributed)?;
+        if let Some(m) = slab {
             if scene.scene().solver.method == Method::Rk4 {
                 return Ok(Engine::Slabs(Box::new(SlabRk4::new(m, y0, dt))));
             }
-            let opts = crate::app::stepper::solver_options(scene, model, y0);
+            let opts = crate::app::stepper::solver_options_of(scene, &scene.physics(), y0);
             let problem = SlabProblem::new(m);
             let cv = slab_cvode(problem, t0, y0, scene.scene().solver.krylov_dim, &opts).map_err(
                 |e| crate::error::SolverError::Setup {
@@ -374,8 +425,10 @@ impl<'w> Engine<'w> {
                     message: e,
                 },
             )?;
-            Ok(Engine::SlabCvode(Box::new(cv)))
+            let at = cv.y().to_vec();
+            Ok(Engine::SlabCvode(Box::new(cv), at))
         } else {
+            let model = model.expect("a serial run holds its model");
             Stepper::new_at(scene, model, t0, y0, dt).map(Engine::Serial)
         }
     }
@@ -390,7 +443,7 @@ impl<'w> Engine<'w> {
                 last_order: 4,
                 ..Default::default()
             },
-            Engine::SlabCvode(cv) => crate::app::stepper::cvode_counters(&cv.stats()),
+            Engine::SlabCvode(cv, _) => crate::app::stepper::cvode_counters(&cv.stats()),
         }
     }
 
@@ -399,7 +452,7 @@ impl<'w> Engine<'w> {
         match self {
             Engine::Serial(_) => None,
             Engine::Slabs(r) => Some(r.model().geometry().halo),
-            Engine::SlabCvode(cv) => Some(cv.problem().model().geometry().halo),
+            Engine::SlabCvode(cv, _) => Some(cv.problem().model().geometry().halo),
         }
     }
 
@@ -411,7 +464,7 @@ impl<'w> Engine<'w> {
                 steps: r.stats().steps,
                 rhs_evals: r.stats().rhs_evals,
             },
-            Engine::SlabCvode(cv) => {
+            Engine::SlabCvode(cv, _) => {
                 let sv = &scene.scene().solver;
                 let (s, timing) = (cv.stats(), cv.problem().timing);
                 let wall = cv.wall_seconds();
@@ -443,8 +496,8 @@ impl<'w> Engine<'w> {
     }
 }
 
-fn bath_names(model: &Model) -> Vec<String> {
-    model.baths().iter().map(|b| b.name.clone()).collect()
+fn bath_names(p: &Params) -> Vec<String> {
+    p.baths.iter().map(|b| b.name.clone()).collect()
 }
 
 /// Continues the run in `dir` from its checkpoint.
@@ -465,13 +518,15 @@ pub fn resume_on(
     interrupt: Option<Arc<AtomicBool>>,
 ) -> Result<Summary, Error> {
     let read = read_resume(dir, world.ranks_here());
-    let (scene, model, cp, logs, info) = agree(world, read)?;
+    let (scene, cp, logs, info) = agree(world, read)?;
     let dist = distributed(world, &scene)?;
+    let p = scene.physics();
+    let (model, slab) = held(world, dist, &scene, &p)?;
     // Everything is checked: from here on the directory may change.
     let dt = scene.scene().solver.dt.unwrap_or(0.0);
     let engine = agree(
         world,
-        Engine::new(world, dist, &scene, &model, cp.t, &cp.y, dt),
+        Engine::new(slab, &scene, model.as_ref(), cp.t, &cp.y, dt),
     )?;
     let opts = RunOptions {
         out: dir.to_path_buf(),
@@ -480,13 +535,13 @@ pub fn resume_on(
         quiet,
         interrupt,
     };
-    Driver::new(world, &scene, &model, engine, cp, logs, &opts).run(info)
+    Driver::new(world, &scene, model.as_ref(), engine, cp, logs, &opts).run(info)
 }
 
-type Resumed = (ValidScene, Model, Checkpoint, Logs, Option<Derived>);
+type Resumed = (ValidScene, Checkpoint, Logs, Option<Derived>);
 
-/// What resuming the run in `dir` starts from: its scene, model, checkpoint, logs and
-/// derived parameters; refused if the machine cannot hold it for `ranks_here` ranks.
+/// What resuming the run in `dir` starts from: its scene, checkpoint, logs and derived
+/// parameters; refused if the machine cannot hold it for `ranks_here` ranks.
 fn read_resume(dir: &Path, ranks_here: usize) -> Result<Resumed, Error> {
     let scene_text = std::fs::read_to_string(dir.join("scene.json")).map_err(|error| {
         Refusal::Resume(ResumeProblem::NoScene {
@@ -496,20 +551,20 @@ fn read_resume(dir: &Path, ranks_here: usize) -> Result<Resumed, Error> {
     })?;
     let scene = crate::scene::parse(&scene_text, &[])?.validate()?;
     MemoryEstimate::of(&scene).refuse_if_too_big_for(ranks_here)?;
-    let model = scene.model();
-    let cp = Checkpoint::read(dir, &scene_text, &model)?;
+    let p = scene.physics();
+    let cp = Checkpoint::read(dir, &scene_text, &p)?;
     if cp.next_output > scene.output_times().len() {
         return Err(Refusal::Resume(ResumeProblem::Complete(dir.to_path_buf())).into());
     }
     let logs = Logs {
-        trace: Trace::read(&dir.join("trace.csv"), cp.trace_rows, &bath_names(&model))?,
+        trace: Trace::read(&dir.join("trace.csv"), cp.trace_rows, &bath_names(&p))?,
         structure: StructureLog::read(&dir.join("structure.csv"), cp.trace_rows)?,
     };
     // An unreadable derived.json is not worth refusing the resume for: the summary says null.
     let info: Option<Derived> = std::fs::read_to_string(dir.join("derived.json"))
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok());
-    Ok((scene, model, cp, logs, info))
+    Ok((scene, cp, logs, info))
 }
 
 /// The files a run appends to at every output: `trace.csv` and `structure.csv`, each with
@@ -532,13 +587,16 @@ enum Pass {
 struct Driver<'a> {
     world: &'a World,
     scene: &'a ValidScene,
-    model: &'a Model,
+    /// The serial model (`None` for a distributed run: each rank holds its slab's).
+    model: Option<&'a Model>,
+    /// The scene's physics.
+    p: Params,
     opts: &'a RunOptions,
     engine: Engine<'a>,
     /// Where the run is; its `work` is that of the earlier segments of a resumed run.
     at: Checkpoint,
     logs: Logs,
-    scratch: crate::physics::model::Scratch,
+    scratch: Option<crate::physics::model::Scratch>,
     times: Vec<f64>,
     cpu0: cpu_time::ProcessTime,
     wall0: Instant,
@@ -550,7 +608,7 @@ impl<'a> Driver<'a> {
     fn new(
         world: &'a World,
         scene: &'a ValidScene,
-        model: &'a Model,
+        model: Option<&'a Model>,
         engine: Engine<'a>,
         at: Checkpoint,
         logs: Logs,
@@ -560,11 +618,12 @@ impl<'a> Driver<'a> {
             world,
             scene,
             model,
+            p: scene.physics(),
             opts,
             engine,
             at,
             logs,
-            scratch: model.scratch(),
+            scratch: model.map(Model::scratch),
             times: scene.output_times().to_vec(),
             cpu0: cpu_time::ProcessTime::now(),
             wall0: Instant::now(),
@@ -580,7 +639,7 @@ impl<'a> Driver<'a> {
         self.bar.finish_and_clear();
         let mut summary = Summary::new(
             info,
-            self.model,
+            &self.p,
             &self.at.y,
             &self.at.history,
             self.engine.report(self.scene),
@@ -663,7 +722,8 @@ impl<'a> Driver<'a> {
         let mut pause = || world.any(is_set(&flag) || timed());
         let paused = match &mut self.engine {
             Engine::Serial(stepper) => {
-                stepper.advance_pausable(self.model, &mut self.at.y, span, &mut pause)?
+                let model = self.model.expect("a serial run holds its model");
+                stepper.advance_pausable(model, &mut self.at.y, span, &mut pause)?
             }
             Engine::Slabs(rk) => {
                 let r = rk.advance_from(span.t0, span.t1, span.first, &mut pause);
@@ -672,10 +732,9 @@ impl<'a> Driver<'a> {
                 }
                 r.map_err(|(what, t)| Error::Unphysical { what, t })?
             }
-            Engine::SlabCvode(cv) => {
+            Engine::SlabCvode(cv, local) => {
                 // Every rank steps alike: CVODE's decisions come from reductions over all
                 // ranks, and the pause is agreed.
-                let mut local = vec![0.0; cv.y().len()];
                 let mut paused = None;
                 let mut failed = None;
                 while cv.t() < span.t1 {
@@ -693,14 +752,13 @@ impl<'a> Driver<'a> {
                     }
                 }
                 if paused.is_none() && failed.is_none() {
-                    if let Err(f) = cv.interpolate(span.t1, &mut local) {
+                    if let Err(f) = cv.interpolate(span.t1, local) {
                         failed = Some(f);
                     }
                 } else if failed.is_some() {
                     local.copy_from_slice(cv.y());
                 }
-                let all = cv.problem().global_state(&local);
-                if self.world.is_root() {
+                if let Some(all) = cv.problem().gather(local) {
                     self.at.y = all;
                 }
                 if let Some(f) = failed {
@@ -729,18 +787,33 @@ impl<'a> Driver<'a> {
     /// error: the state is unphysical. Collective: every rank returns rank 0's outcome.
     fn output(&mut self) -> Result<Result<(), crate::error::Unphysical>, Error> {
         let k = self.at.next_output;
-        // On the slabs, the observables are reduced over the ranks.
-        let obs = match &mut self.engine {
-            Engine::Slabs(rk) => match rk.observe() {
-                Ok(o) => Some(o),
-                Err(what) => return Ok(Err(what)),
-            },
-            // CVODE's state at the output is interpolated into the gathered state: rank 0
-            // observes it whole.
-            Engine::Serial(_) | Engine::SlabCvode(_) => None,
+        // On the slabs, the observables are reduced over the ranks, and a snapshot's
+        // fields gathered on rank 0 (no rank holds the whole model).
+        let snapshot = self.scene.snapshot_indices().contains(&k);
+        let observed = match &mut self.engine {
+            Engine::Slabs(rk) => rk.observe().and_then(|o| {
+                let fields = if snapshot { rk.fields()? } else { None };
+                Ok((Some(o), fields))
+            }),
+            Engine::SlabCvode(cv, local) => {
+                let problem = cv.problem_mut();
+                problem.observe(local).and_then(|o| {
+                    let fields = if snapshot {
+                        problem.fields(local)?
+                    } else {
+                        None
+                    };
+                    Ok((Some(o), fields))
+                })
+            }
+            Engine::Serial(_) => Ok((None, None)),
+        };
+        let (obs, fields) = match observed {
+            Ok(of) => of,
+            Err(what) => return Ok(Err(what)),
         };
         let r = if self.world.is_root() {
-            self.write_output(obs)
+            self.write_output(obs, fields)
         } else {
             self.at.next_output = k + 1;
             Ok(Ok(()))
@@ -748,32 +821,43 @@ impl<'a> Driver<'a> {
         agree_output(self.world, r)
     }
 
+    /// Rank 0's part of [`Driver::output`]: the observables `obs` and the snapshot's
+    /// `fields` of a distributed run, computed here from the serial model otherwise.
     fn write_output(
         &mut self,
         obs: Option<Observables>,
+        fields: Option<Fields>,
     ) -> Result<Result<(), crate::error::Unphysical>, Error> {
-        let (model, k) = (self.model, self.at.next_output);
-        let obs = match obs.map_or_else(|| model.observe(&self.at.y, &mut self.scratch), Ok) {
-            Ok(o) => o,
-            Err(what) => return Ok(Err(what)),
+        let k = self.at.next_output;
+        let obs = match obs {
+            Some(o) => o,
+            None => {
+                let model = self.model.expect("a serial run holds its model");
+                let scratch = self.scratch.as_mut().expect("with its scratch");
+                match model.observe(&self.at.y, scratch) {
+                    Ok(o) => o,
+                    Err(what) => return Ok(Err(what)),
+                }
+            }
         };
         let c = self.counters();
         let t = self.at.t;
-        let x: Vec<f64> = self.at.y[..model.state_len()]
-            .iter()
-            .step_by(2)
-            .copied()
-            .collect();
-        let co = Coarsening::of(model.lattice(), model.fluid(), &x, obs.t_mean);
+        let n2 = 2 * self.p.lattice.len();
+        let x: Vec<f64> = self.at.y[..n2].iter().step_by(2).copied().collect();
+        let co = Coarsening::of(&self.p.lattice, &self.p.fluid, &x, obs.t_mean);
         let out = &self.opts.out;
         self.logs.structure.push(t, &co.structure);
         self.logs.structure.write(&out.join("structure.csv"))?;
-        let heats = &self.at.y[model.state_len()..];
+        let heats = &self.at.y[n2..];
         self.logs.trace.push(t, &obs, &co, &c, heats);
         self.logs.trace.write(&out.join("trace.csv"))?;
         self.at.history.push(&obs);
         if self.scene.snapshot_indices().contains(&k) {
-            write_snapshot(&self.opts.out, k, self.scene, model, &self.at.y, &obs)?;
+            let fields = match fields {
+                Some(f) => f,
+                None => Fields::of(self.model.expect("a serial model"), &self.at.y)?,
+            };
+            write_snapshot(&self.opts.out, k, self.scene, &fields, &obs)?;
         }
         self.at.next_output = k + 1;
         let every = self.scene.scene().run.checkpoint_outputs;
@@ -876,13 +960,12 @@ fn progress_bar(quiet: bool) -> indicatif::ProgressBar {
     bar
 }
 
-/// Writes snapshot `k` in the scene's format, and its pictures.
+/// Writes snapshot `k` of `fields` in the scene's format, and its pictures.
 fn write_snapshot(
     dir: &Path,
     k: usize,
     scene: &ValidScene,
-    model: &Model,
-    y: &[f64],
+    fields: &Fields,
     obs: &Observables,
 ) -> Result<(), Error> {
     let snaps = dir.join("snapshots");
@@ -892,17 +975,16 @@ fn write_snapshot(
         // `auto` is resolved at validation.
         SnapshotFormat::Csv | SnapshotFormat::Auto => Format::Csv,
     };
-    snapshot::write_snapshot(&snaps, k, format, model, y, scene.output_times())?;
+    snapshot::write_fields(&snaps, k, format, fields, scene.output_times())?;
     let base = snaps.join(format!("{k:04}"));
-    let x: Vec<f64> = y[..model.state_len()].iter().step_by(2).copied().collect();
-    write_field_png(&base.with_extension("png"), model, &x, 0.0, 1.0)?;
+    let lat = &fields.lattice;
+    let x: Vec<f64> = fields.channel(0).collect();
+    write_field_png(&base.with_extension("png"), lat, &x, 0.0, 1.0)?;
     // The temperature field is worth a picture when it is not uniform to the eye.
     if obs.t_max - obs.t_min > 1e-3 * obs.t_mean {
-        let mut s = model.scratch();
-        model.thermo_pass(y, &mut s).map_err(Error::SnapshotState)?;
-        let t: Vec<f64> = s.points.iter().map(|p| p.t).collect();
+        let t: Vec<f64> = fields.channel(2).collect();
         let path = dir.join("snapshots").join(format!("{k:04}_T.png"));
-        write_field_png(&path, model, &t, obs.t_min, obs.t_max)?;
+        write_field_png(&path, lat, &t, obs.t_min, obs.t_max)?;
     }
     Ok(())
 }

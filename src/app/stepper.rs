@@ -6,6 +6,8 @@ use crate::integrate::implicit::{Algebra, DaeModel, ModelProblem};
 use crate::integrate::rk4::Rk4;
 use crate::io::trace::Counters;
 use crate::physics::model::Model;
+use crate::physics::thermo::Fluid;
+use crate::physics::Params;
 use crate::scene::{LinearSpec, Method, ValidScene};
 use crate::sundials::{Cvode, Failure, Ida, Linear, OneStep, Options};
 
@@ -301,10 +303,22 @@ fn step_until(
 
 /// The settings CVODE and IDA share, from the scene.
 pub(crate) fn solver_options(scene: &ValidScene, model: &Model, y0: &[f64]) -> Options {
+    let sizes: Vec<usize> = model.baths().iter().map(|b| b.members.len()).collect();
+    options_with(scene, model.fluid(), &sizes, y0)
+}
+
+/// [`solver_options`] from the scene's physics `p` (no model: a distributed run's).
+pub(crate) fn solver_options_of(scene: &ValidScene, p: &Params, y0: &[f64]) -> Options {
+    let sizes: Vec<usize> = p.baths.iter().map(|b| b.members.len()).collect();
+    options_with(scene, &p.fluid, &sizes, y0)
+}
+
+/// The options of the fluid `f` whose baths hold `bath_sizes` particles, from `y0`.
+fn options_with(scene: &ValidScene, f: &Fluid, bath_sizes: &[usize], y0: &[f64]) -> Options {
     let sv = &scene.scene().solver;
     Options {
         rtol: sv.rtol,
-        atol: absolute_tolerances(model, y0, sv.absolute_tolerance()),
+        atol: tolerances(f, bath_sizes, y0, sv.absolute_tolerance()),
         max_order: sv.max_order,
         max_steps: sv.max_steps,
         initial_step: sv.initial_step,
@@ -318,8 +332,14 @@ pub(crate) fn solver_options(scene: &ValidScene, model: &Model, y0: &[f64]) -> O
 /// CVODE's absolute tolerances: `atol` for each x, `atol N0 T` for each U, with `T` the
 /// mean initial temperature, so a user gives one number for a state of mixed scales.
 pub fn absolute_tolerances(model: &Model, y0: &[f64], atol: f64) -> Vec<f64> {
-    let f = model.fluid();
-    let n = model.particles();
+    let sizes: Vec<usize> = model.baths().iter().map(|b| b.members.len()).collect();
+    tolerances(model.fluid(), &sizes, y0, atol)
+}
+
+/// [`absolute_tolerances`] of the fluid `f` whose baths hold `bath_sizes` particles (the
+/// state `y0` their particles' values, then the baths' heats).
+fn tolerances(f: &Fluid, bath_sizes: &[usize], y0: &[f64], atol: f64) -> Vec<f64> {
+    let n = (y0.len() - bath_sizes.len()) / 2;
     let t_mean = (0..n)
         .map(|i| f.temperature(y0[2 * i], y0[2 * i + 1]))
         .sum::<f64>()
@@ -335,10 +355,9 @@ pub fn absolute_tolerances(model: &Model, y0: &[f64], atol: f64) -> Vec<f64> {
         .collect();
     // A bath's heat is O(N0 T) per held particle.
     v.extend(
-        model
-            .baths()
+        bath_sizes
             .iter()
-            .map(|b| atol * f.n_mol() * t_mean * b.members.len() as f64),
+            .map(|&m| atol * f.n_mol() * t_mean * m as f64),
     );
     v
 }

@@ -7,9 +7,10 @@ use crate::integrate::implicit::{Algebra, Timing};
 use crate::integrate::stability::{Estimate, LatticeSpectrum, StartSpectrum};
 use crate::io::checkpoint::History;
 use crate::physics::lattice::OffsetWeights;
-use crate::physics::model::Model;
 use crate::physics::model::Terms;
 use crate::physics::observe::Observables;
+use crate::physics::thermo::Fluid;
+use crate::physics::Params;
 use crate::scene::{LinearSpec, ValidScene};
 use crate::sundials::Stats;
 use serde::{Deserialize, Serialize};
@@ -438,10 +439,10 @@ pub struct Equilibrium {
 }
 
 impl Equilibrium {
-    /// Uniformity of `T` and `mu + mu_hat` of state `y` with observables `o`, and, below
+    /// Uniformity of `T` and `mu + mu_hat` of the particles' state `y` (interleaved `x, U`,
+    /// no heats) of fluid `fl` with observables `o`, and, below
     /// `T_c`, the two phases against the coexistence curve at the mean temperature.
-    pub fn check(model: &Model, y: &[f64], o: &Observables) -> Self {
-        let fl = model.fluid();
+    pub fn check(fl: &Fluid, y: &[f64], o: &Observables) -> Self {
         let mut v = Equilibrium {
             t_mean: o.t_mean,
             t_spread: o.t_max - o.t_min,
@@ -461,7 +462,7 @@ impl Equilibrium {
         // The coexistence curve is symmetric about 1/2 (see Fluid::coexistence): split there.
         let split = 0.5 * (xd + xl);
         let (mut nl, mut sl, mut nd, mut sd) = (0usize, 0.0, 0usize, 0.0);
-        for xi in y[..model.state_len()].iter().step_by(2) {
+        for xi in y.iter().step_by(2) {
             if *xi > split {
                 nl += 1;
                 sl += xi;
@@ -601,7 +602,7 @@ impl Summary {
     /// `h`, stopped by `failure` if any.
     pub(crate) fn new(
         derived: Option<Derived>,
-        model: &Model,
+        p: &Params,
         y: &[f64],
         h: &History,
         solver: SolverReport,
@@ -628,7 +629,8 @@ impl Summary {
             };
         };
         // With baths the energy changes by the heat they put in: the drift is the balance error.
-        let heats = &y[model.state_len()..];
+        let n2 = 2 * p.lattice.len();
+        let heats = &y[n2..];
         let heat: f64 = heats.iter().sum();
         let energy_drift = (last.energy - first.energy - heat) / first.energy_scale;
         let mass_drift = (last.mass_a - first.mass_a) / first.mass_a;
@@ -636,8 +638,8 @@ impl Summary {
             energy_initial: first.energy,
             energy_final: last.energy,
             energy_drift_relative: energy_drift,
-            bath_heat: model
-                .baths()
+            bath_heat: p
+                .baths
                 .iter()
                 .zip(heats)
                 .map(|(b, q)| (b.name.clone(), *q))
@@ -657,7 +659,7 @@ impl Summary {
             derived,
             solver: Some(solver),
             invariants: Some(invariants),
-            equilibrium: Some(Equilibrium::check(model, y, last)),
+            equilibrium: Some(Equilibrium::check(&p.fluid, &y[..n2], last)),
             ranks: 1,
             distributed: None,
         }

@@ -11,11 +11,14 @@
 //! in rank order. No rank holds more than its slab and ghost layers.
 
 use crate::distributed::slab_model::SlabModel;
+use crate::error::Unphysical;
 use crate::integrate::implicit::Timing;
+use crate::io::snapshot::Fields;
 use crate::newton::circulant::Precision;
 use crate::newton::jacobian::JacScratch;
 use crate::newton::pattern::Stencil;
 use crate::newton::slab_fft::SlabCirculant;
+use crate::physics::observe::Observables;
 use crate::sundials::{DistributedCvode, Flow, Linear, NewtonMatrix, Options, Problem, SetupError};
 
 /// One rank's CVODE problem: the slab model, the preconditioner and their buffers.
@@ -101,6 +104,40 @@ impl<'w> SlabProblem<'w> {
             world.broadcast(&mut heats, 0);
         }
         all.extend_from_slice(&heats);
+        all
+    }
+
+    /// The observables of the global state whose part is this rank's CVODE vector `v`
+    /// ([`SlabModel::observe`]). Collective.
+    pub fn observe(&mut self, v: &[f64]) -> Result<Observables, Unphysical> {
+        self.load(v);
+        self.model.observe(&self.y)
+    }
+
+    /// The snapshot fields of the global state whose part is this rank's CVODE vector `v`,
+    /// on rank 0 ([`SlabModel::fields`]). Collective.
+    pub fn fields(&mut self, v: &[f64]) -> Result<Option<Fields>, Unphysical> {
+        self.load(v);
+        self.model.fields(&self.y)
+    }
+
+    /// The global state on rank 0 (`None` on the others) from every rank's CVODE vector
+    /// `v`. Collective.
+    pub fn gather(&self, v: &[f64]) -> Option<Vec<f64>> {
+        let n = self.owned();
+        let world = self.model.world();
+        let mut all = world.gather(&v[..n], 0);
+        let mut heats = if self.holds_heats() {
+            v[n..].to_vec()
+        } else {
+            vec![0.0; self.heats]
+        };
+        if self.heats > 0 {
+            world.broadcast(&mut heats, 0);
+        }
+        if let Some(all) = all.as_mut() {
+            all.extend_from_slice(&heats);
+        }
         all
     }
 

@@ -18,6 +18,7 @@
 pub mod cvode;
 pub mod rk4;
 pub mod slab_model;
+pub mod spectrum;
 
 pub use cvode::{slab_cvode, SlabProblem};
 pub use rk4::SlabRk4;

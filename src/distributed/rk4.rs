@@ -66,6 +66,12 @@ impl<'w> SlabRk4<'w> {
         self.model.observe(&self.y)
     }
 
+    /// The snapshot fields of the global state on rank 0 ([`SlabModel::fields`]).
+    /// Collective.
+    pub fn fields(&mut self) -> Result<Option<crate::io::snapshot::Fields>, Unphysical> {
+        self.model.fields(&self.y)
+    }
+
     /// The global state on rank 0 (`None` on the others). Collective.
     pub fn gather(&self) -> Option<Vec<f64>> {
         self.model.gather(&self.y)

@@ -2,6 +2,7 @@
 //! whether a state is physical.
 
 use crate::error::{DistributedProblem, Unphysical};
+use crate::io::snapshot::Fields;
 use crate::newton::jacobian::{JacScratch, Stencil};
 use crate::parallel::comm::World;
 use crate::parallel::slabs::Slabs;
@@ -172,6 +173,20 @@ impl<'w> SlabModel<'w> {
         let pts = &self.scratch.points;
         (self.local).block_sums_of_points(&self.y_ext, pts, stencil, s, rows, out);
         Ok(())
+    }
+
+    /// The snapshot fields of the global state whose part on this rank is `y`, on rank 0
+    /// (`None` on the others): each rank's own particles' channels, `mu_hat` from its
+    /// slab and halo, gathered in rank order. Collective; every rank returns the same
+    /// result.
+    pub fn fields(&mut self, y: &[f64]) -> Result<Option<Fields>, Unphysical> {
+        self.points(y)?;
+        let (off, n) = (self.geometry.offset(), self.geometry.owned.len());
+        let st = self.local.terms().surface_tension;
+        let pts = &self.scratch.points[off..off + n];
+        let mine = Fields::values(self.local.fluid(), st, &y[..2 * n], pts);
+        let all = self.world.gather(&mine, 0);
+        Ok(all.map(|v| Fields::new(*self.local.lattice(), st, v)))
     }
 
     /// The [`Observables`] of the global state whose part on this rank is `y`: every

@@ -57,8 +57,9 @@ pub struct Spectral {
 }
 
 impl Spectral {
-    /// The step limit of spectral radius `rho` (infinite for `rho = 0`).
-    fn of(rho: f64, iterations: usize, converged_to: f64, method: Estimate) -> Self {
+    /// The step limit of spectral radius `rho` (infinite for `rho = 0`), found by
+    /// `method` in `iterations` to a last relative change `converged_to`.
+    pub fn of(rho: f64, iterations: usize, converged_to: f64, method: Estimate) -> Self {
         let rk4_dt_max = if rho > 0.0 {
             RK4_REAL_STABILITY / rho
         } else {

@@ -9,8 +9,9 @@
 use crate::error::{CheckpointProblem, Error, Refusal, ResumeProblem};
 use crate::io::atomic::write_atomic;
 use crate::io::trace::Counters;
-use crate::physics::model::Model;
+use crate::physics::model::physical_state;
 use crate::physics::observe::Observables;
+use crate::physics::Params;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -109,9 +110,10 @@ impl Checkpoint {
     }
 
     /// Reads and checks the checkpoint of `dir` against its `scene.json` text and the
-    /// scene's model: its integrity, its scene, its length, and a physical state.
-    pub fn read(dir: &Path, scene_text: &str, model: &Model) -> Result<Self, Error> {
-        let unknowns = model.len();
+    /// scene's physics `p`: its integrity, its scene, its length, and a physical state.
+    pub fn read(dir: &Path, scene_text: &str, p: &Params) -> Result<Self, Error> {
+        let particles = p.lattice.len();
+        let unknowns = 2 * particles + p.baths.len();
         let path = dir.join(FILE);
         let refuse = |problem| {
             Error::Refused(Refusal::Resume(ResumeProblem::Checkpoint {
@@ -141,8 +143,7 @@ impl Checkpoint {
                 expected: unknowns,
             }));
         }
-        model
-            .thermo_pass(&c.y, &mut model.scratch())
+        physical_state(&p.fluid, &p.transport, &c.y, particles)
             .map_err(|e| refuse(CheckpointProblem::Unphysical(e)))?;
         Ok(c)
     }

@@ -2,19 +2,18 @@
 
 use crate::error::Error;
 use crate::io::atomic::write_atomic;
-use crate::physics::model::Model;
+use crate::physics::lattice::Lattice;
 use std::path::Path;
 
 /// Writes a grey-scale PNG of a field on the lattice (the mid-plane slice in 3D), mapping
 /// `lo` to black and `hi` to white, `y` pointing up, enlarged to at least 256 pixels.
 pub fn write_field_png(
     path: &Path,
-    model: &Model,
+    lat: &Lattice,
     field: &[f64],
     lo: f64,
     hi: f64,
 ) -> Result<(), Error> {
-    let lat = model.lattice();
     let n = lat.n;
     let zoom = 256_usize.div_ceil(n).max(1);
     let side = n * zoom;

@@ -338,6 +338,26 @@ impl Model {
     }
 }
 
+/// Whether every particle of the state `y` (interleaved `x, U`; any heats after its
+/// `2 n` particle values are not read) is physical for `fluid`, `tr`: else the lowest
+/// unphysical particle, as [`Model::thermo_pass`] reports it. Needs no model: what a run
+/// checks of a whole state it only writes (a distributed run's rank 0).
+pub fn physical_state(
+    fluid: &Fluid,
+    tr: &Transport,
+    y: &[f64],
+    n: usize,
+) -> Result<(), Unphysical> {
+    match (0..n).find(|&i| Point::new(fluid, tr, y[2 * i], y[2 * i + 1]).is_none()) {
+        None => Ok(()),
+        Some(i) => Err(Unphysical {
+            particle: i,
+            x: y[2 * i],
+            temperature: fluid.temperature(y[2 * i], y[2 * i + 1]),
+        }),
+    }
+}
+
 fn rhs_impl<const ST: bool, const SR: bool>(
     m: &Model,
     y: &[f64],

@@ -28,7 +28,7 @@ pub mod vti;
 use crate::error::{Error, Refusal, SnapshotProblem};
 use crate::io::atomic::write_json;
 use crate::physics::lattice::Lattice;
-use crate::physics::model::Model;
+use crate::physics::model::{Model, Point};
 use crate::physics::thermo::Fluid;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -82,24 +82,37 @@ pub struct Fields {
 impl Fields {
     /// `x`, `U`, `T`, `mu` (and `mu_hat` with surface tension) of every particle of `y`.
     pub fn of(model: &Model, y: &[f64]) -> Result<Fields, Error> {
-        let fl = model.fluid();
         let mut s = model.scratch();
         model.thermo_pass(y, &mut s).map_err(Error::SnapshotState)?;
         let st = model.terms().surface_tension;
-        let width = if st { 5 } else { 4 };
-        let mut values = Vec::with_capacity(width * s.points.len());
-        for (i, p) in s.points.iter().enumerate() {
+        let values = Self::values(model.fluid(), st, y, &s.points);
+        Ok(Self::new(*model.lattice(), st, values))
+    }
+
+    /// The fields of `lattice` from their `values` ([`Fields::values`] of every particle,
+    /// in particle order), with `mu_hat` if `surface_tension`.
+    pub fn new(lattice: Lattice, surface_tension: bool, values: Vec<f64>) -> Fields {
+        Fields {
+            lattice,
+            width: if surface_tension { 5 } else { 4 },
+            values,
+        }
+    }
+
+    /// The channels, particle-major, of the particles whose state is `y` (interleaved `x,
+    /// U`) and whose thermodynamics are `points` (with `mu_hat` if `surface_tension`): a
+    /// slab's share of [`Fields::of`].
+    pub fn values(fl: &Fluid, surface_tension: bool, y: &[f64], points: &[Point]) -> Vec<f64> {
+        let width = if surface_tension { 5 } else { 4 };
+        let mut values = Vec::with_capacity(width * points.len());
+        for (i, p) in points.iter().enumerate() {
             let x = y[2 * i];
             values.extend([x, y[2 * i + 1], p.t, fl.mu(x, p.t)]);
-            if st {
+            if surface_tension {
                 values.push(p.mu_hat);
             }
         }
-        Ok(Fields {
-            lattice: *model.lattice(),
-            width,
-            values,
-        })
+        values
     }
 
     /// The channel names.
@@ -155,16 +168,27 @@ pub fn write_snapshot(
     y: &[f64],
     outputs: &[f64],
 ) -> Result<PathBuf, Error> {
-    let fields = Fields::of(model, y)?;
+    write_fields(snapshots, k, format, &Fields::of(model, y)?, outputs)
+}
+
+/// Writes `fields` as snapshot `k` of a run whose output times are `outputs` in `format`
+/// into `snapshots` (and the format's side files); returns its path.
+pub fn write_fields(
+    snapshots: &Path,
+    k: usize,
+    format: Format,
+    fields: &Fields,
+    outputs: &[f64],
+) -> Result<PathBuf, Error> {
     let path = snapshot_path(snapshots, k, format);
     match format {
-        Format::Csv => csv::write(&path, &fields)?,
+        Format::Csv => csv::write(&path, fields)?,
         Format::Npy => {
-            npy::write(&path, &fields)?;
-            write_json(&snapshots.join(npy::FIELDS_FILE), &Layout::of(&fields))?;
+            npy::write(&path, fields)?;
+            write_json(&snapshots.join(npy::FIELDS_FILE), &Layout::of(fields))?;
         }
         Format::Vti => {
-            vti::write(&path, &fields, output_time(k, outputs))?;
+            vti::write(&path, fields, output_time(k, outputs))?;
             vti::write_pvd(snapshots, k, outputs)?;
         }
     }
