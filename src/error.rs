@@ -706,7 +706,7 @@ pub enum Refusal {
         particles: u64,
         /// Neighbours per particle.
         neighbours: u64,
-        /// Ranks of the run on this machine, each holding the whole model (1 serially).
+        /// Ranks of the run on this machine, each holding its slab (1 serially).
         ranks_here: usize,
     },
     /// The output directory (`--out`) cannot be created or written, or is not a directory.
@@ -758,8 +758,8 @@ impl fmt::Display for Refusal {
             } => {
                 let ranks = if *ranks_here > 1 {
                     format!(
-                        " for its {ranks_here} ranks on this machine (each rank holds the whole \
-                         model)"
+                        " for its {ranks_here} ranks on this machine (each rank holds its slab, \
+                         rank 0 the whole state besides)"
                     )
                 } else {
                     String::new()

@@ -322,14 +322,15 @@ fn thin_slabs_and_cvode_on_many_ranks_are_refused_by_name() {
 }
 
 #[test]
-fn a_lattice_that_fits_one_rank_but_not_two_on_this_machine_is_refused() {
+fn a_lattice_whose_two_slabs_do_not_fit_this_machine_is_refused() {
     use demix::app::memory::{available_bytes, MemoryEstimate};
     let Some(available) = available_bytes() else {
         return; // No /proc/meminfo: nothing is refused, nothing to test.
     };
-    // A 2D lattice whose estimate is about 3/4 of the memory available now (the side, up
-    // to the largest allowed, then the kernel's reach): one rank fits, two on this
-    // machine (each holding the whole model) need half as much again as there is.
+    // A 2D lattice (the side, up to the largest allowed, then the kernel's reach) whose
+    // two ranks on this machine need more than is available though one rank's slab
+    // alone would fit: the refusal counts every rank here (each its slab, rank 0 the
+    // whole state besides), not one rank's share.
     let sets = |n: usize, overlap: f64| {
         vec![
             format!("lattice.particles_per_side={n}"),
@@ -342,22 +343,28 @@ fn a_lattice_that_fits_one_rank_but_not_two_on_this_machine_is_refused() {
         let mut s = sets(n, overlap);
         s.extend(["solver.method=rk4".to_string(), "solver.dt=10".to_string()]);
         let sc = demix::scene::parse(&text, &s).unwrap().validate().unwrap();
-        MemoryEstimate::of(&sc).total_bytes
+        MemoryEstimate::distributed(&sc, 2)
     };
-    let target = available * 3 / 4;
     let (mut n, mut overlap) = (64, 2.5);
-    while n < 4096 && estimate(2 * n, overlap) < target {
+    while n < 4096 && estimate(n, overlap).on_machine(2) < available {
         n *= 2;
     }
-    if estimate(n, overlap) < target {
-        while overlap < 40.0 && estimate(n, overlap + 0.5) < target {
-            overlap += 0.5;
-        }
+    while overlap < 40.0 && estimate(n, overlap).on_machine(2) < available {
+        overlap += 0.5;
     }
-    let one = estimate(n, overlap);
-    if !(one < available && 2 * one > available) {
+    let e = estimate(n, overlap);
+    if !(e.on_machine(2) > available && e.total_bytes < available) {
         return; // This machine's memory is out of the lattices' range.
     }
+    // Each rank holds well under the whole run's estimate.
+    let whole = {
+        let text = demix::scene::load_text("quickstart").unwrap();
+        let mut s = sets(n, overlap);
+        s.extend(["solver.method=rk4".to_string(), "solver.dt=10".to_string()]);
+        let sc = demix::scene::parse(&text, &s).unwrap().validate().unwrap();
+        MemoryEstimate::of(&sc).total_bytes
+    };
+    assert!(2 * e.total_bytes < whole, "{e:?} against {whole}");
     let dir = tempfile::TempDir::new().unwrap();
     let out = dir.path().join("big");
     let sets = sets(n, overlap);

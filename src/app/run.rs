@@ -280,7 +280,8 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
     )?;
     agree(
         world,
-        MemoryEstimate::of(&scene).refuse_if_too_big_for(world.ranks_here()),
+        MemoryEstimate::for_run(&scene, dist, world.size())
+            .refuse_if_too_big_for(world.ranks_here()),
     )?;
     let p = scene.physics();
     let (model, mut slab) = held(world, dist, &scene, &p)?;
@@ -301,6 +302,8 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
         world,
         Engine::new(slab, &scene, model.as_ref(), 0.0, &y, dt),
     )?;
+    // Rank 0 alone keeps the whole state (it writes the outputs).
+    let y = if dist && !root { Vec::new() } else { y };
     let scene_json = serde_json::to_string_pretty(scene.scene()).expect("scene serialises") + "\n";
     agree(
         world,
@@ -517,9 +520,11 @@ pub fn resume_on(
     quiet: bool,
     interrupt: Option<Arc<AtomicBool>>,
 ) -> Result<Summary, Error> {
-    let read = read_resume(dir, world.ranks_here());
-    let (scene, cp, logs, info) = agree(world, read)?;
+    let read = read_resume(dir);
+    let (scene, mut cp, logs, info) = agree(world, read)?;
     let dist = distributed(world, &scene)?;
+    let estimate = MemoryEstimate::for_run(&scene, dist, world.size());
+    agree(world, estimate.refuse_if_too_big_for(world.ranks_here()))?;
     let p = scene.physics();
     let (model, slab) = held(world, dist, &scene, &p)?;
     // Everything is checked: from here on the directory may change.
@@ -528,6 +533,9 @@ pub fn resume_on(
         world,
         Engine::new(slab, &scene, model.as_ref(), cp.t, &cp.y, dt),
     )?;
+    if dist && !world.is_root() {
+        cp.y = Vec::new();
+    }
     let opts = RunOptions {
         out: dir.to_path_buf(),
         force: true,
@@ -541,8 +549,8 @@ pub fn resume_on(
 type Resumed = (ValidScene, Checkpoint, Logs, Option<Derived>);
 
 /// What resuming the run in `dir` starts from: its scene, checkpoint, logs and derived
-/// parameters; refused if the machine cannot hold it for `ranks_here` ranks.
-fn read_resume(dir: &Path, ranks_here: usize) -> Result<Resumed, Error> {
+/// parameters.
+fn read_resume(dir: &Path) -> Result<Resumed, Error> {
     let scene_text = std::fs::read_to_string(dir.join("scene.json")).map_err(|error| {
         Refusal::Resume(ResumeProblem::NoScene {
             dir: dir.to_path_buf(),
@@ -550,7 +558,6 @@ fn read_resume(dir: &Path, ranks_here: usize) -> Result<Resumed, Error> {
         })
     })?;
     let scene = crate::scene::parse(&scene_text, &[])?.validate()?;
-    MemoryEstimate::of(&scene).refuse_if_too_big_for(ranks_here)?;
     let p = scene.physics();
     let cp = Checkpoint::read(dir, &scene_text, &p)?;
     if cp.next_output > scene.output_times().len() {

@@ -629,7 +629,8 @@ impl Summary {
             };
         };
         // With baths the energy changes by the heat they put in: the drift is the balance error.
-        let n2 = 2 * p.lattice.len();
+        // A distributed run's ranks but 0 hold no state: their summary has no heats.
+        let n2 = (2 * p.lattice.len()).min(y.len());
         let heats = &y[n2..];
         let heat: f64 = heats.iter().sum();
         let energy_drift = (last.energy - first.energy - heat) / first.energy_scale;
