@@ -238,7 +238,7 @@ pub fn report(o: &ClusterOptions) -> Result<String, Error> {
     let (p1, p2) = (peak(&one), peak(&two));
     writeln!(md, "- Peak memory per rank: {:.0} MB on one rank, at most {:.0} MB on each of two ({:.2} of the one-rank peak).", p1 / 1e6, p2 / 1e6, p2 / p1).unwrap();
     if p2 > 0.75 * p1 {
-        md.push_str("- Each rank still holds the whole model and state (the set-up, the preconditioner's block sums and rank 0's writers use them), so two ranks do not halve the memory per rank; the projection below is of time, not of memory.\n");
+        md.push_str("- Each rank holds the model of its slab only, but not everything shrinks with the ranks: a process's fixed part (the program, MPI's buffers), the ghost layers, and rank 0's whole state and snapshot fields at outputs; at this size two ranks do not halve the memory per rank.\n");
     }
     md.push('\n');
     md.push_str("## Measured exchanges per step and per rank (two ranks)\n\n");

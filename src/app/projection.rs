@@ -15,9 +15,10 @@
 //!   all-to-all among all `P` ranks per transpose, pencils two, among `p1` and `p2` ranks;
 //! - **reductions** (an all-gather of a few values each): latency-bound, `ceil(log2 P)`
 //!   message latencies each;
-//! - **gathered state**: what the all-gathers carry beyond a few values (the
-//!   preconditioner's set-up gathers the whole state on every rank) is received by every
-//!   rank from all the others: per step `g N` values, `g` from the measured run;
+//! - **gathered state**: what the all-gathers carry beyond a few values (per-layer
+//!   observables at outputs; runs before the set-up was distributed gathered the whole
+//!   state on every rank) is received by every rank from all the others: per step `g N`
+//!   values, `g` from the measured run;
 //! - **compute**: the one-rank time per particle per step times `N / P` (the work is
 //!   per particle).
 //!
