@@ -1086,7 +1086,7 @@ fn check_prints_the_memory_estimate() {
     assert_eq!((m.particles, m.neighbours), (64, 20));
     assert_eq!(
         m.total_bytes,
-        m.model_bytes + m.integrator_bytes + m.newton_bytes
+        m.model_bytes + m.integrator_bytes + m.newton_bytes + m.output_bytes
     );
     assert!(m.total_bytes >= 64 * 176, "{m:?}");
 }
