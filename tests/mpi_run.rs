@@ -1,8 +1,10 @@
 //! `demix run` under `mpiexec -n N`: RK4 distributed over 1, 2 and 3 ranks writes the
 //! serial run's trace, structure, snapshots and checkpoint state bit for bit (2D with
 //! surface tension on a side 3 does not divide, with penalty baths, and 3D); a run
-//! stopped on 2 ranks and resumed on 3 ends as the uninterrupted serial run; a lattice too thin for the ranks and
-//! CVODE with a direct solver on more than one rank are refused by name.
+//! stopped on 2 ranks and resumed on 3 ends as the uninterrupted serial run; a run from a
+//! snapshot, whose step comes from power iteration on the slabs, is the serial run too; a
+//! lattice too thin for the ranks and CVODE with a direct solver on more than one rank are
+//! refused by name.
 
 mod common;
 
@@ -168,6 +170,55 @@ fn rk4_on_1_2_and_3_ranks_is_the_serial_run_in_2d_and_3d() {
     }
 }
 
+#[test]
+fn rk4_from_a_snapshot_on_2_and_3_ranks_takes_the_serial_step_and_is_the_serial_run() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let first = dir.path().join("first");
+    ok(run_cmd(0, TWO_D, &first).output().unwrap());
+    let init = first.join("snapshots/0005.csv");
+    // Without solver.dt: the step is 0.8 of the limit power iteration finds at the
+    // snapshot's (non-uniform) state.
+    let free: Vec<&str> = TWO_D
+        .iter()
+        .copied()
+        .filter(|a| !a.starts_with("solver.dt"))
+        .collect();
+    let free: Vec<&str> = free
+        .iter()
+        .enumerate()
+        .filter(|&(k, a)| !(*a == "--set" && free.get(k + 1) == Some(&"--set")))
+        .map(|(_, a)| *a)
+        .collect();
+    assert_eq!(free.len(), TWO_D.len() - 2);
+    let from = |ranks: usize, out: &Path| {
+        let mut c = run_cmd(ranks, &free, out);
+        c.arg("--init").arg(&init);
+        ok(c.output().unwrap());
+    };
+    let serial = dir.path().join("serial");
+    from(0, &serial);
+    let spectral = |out: &Path| json(&out.join("derived.json"));
+    let s = spectral(&serial);
+    let dt = s["rk4_dt_max"].as_f64().expect("a step limit");
+    assert!(dt > 0.0 && dt.is_finite());
+    assert!(s["power_iterations"].as_u64().unwrap() > 20, "{s}");
+    for ranks in [2, 3] {
+        let out = dir.path().join(format!("ranks-{ranks}"));
+        from(ranks, &out);
+        let d = spectral(&out);
+        for key in ["rk4_dt_max", "spectral_radius", "power_iterations"] {
+            assert_eq!(d[key], s[key], "{key} on {ranks} ranks");
+        }
+        // The rates from the lattice-averaged blocks, summed per rank: to round-off.
+        for key in ["fastest_decay", "slowest_decay"] {
+            let (a, b) = (&d["lattice_spectrum"][key], &s["lattice_spectrum"][key]);
+            let (a, b) = (a.as_f64().unwrap(), b.as_f64().unwrap());
+            assert!((a - b).abs() <= 1e-10 * b.abs(), "{key}: {a} {b}");
+        }
+        same_run(&serial, &out, "snapshots/0005.csv");
+    }
+}
+
 fn rows(out: &Path) -> usize {
     std::fs::read_to_string(out.join("trace.csv"))
         .map(|t| t.lines().count().saturating_sub(1))
@@ -271,14 +322,15 @@ fn thin_slabs_and_cvode_on_many_ranks_are_refused_by_name() {
 }
 
 #[test]
-fn a_lattice_that_fits_one_rank_but_not_two_on_this_machine_is_refused() {
+fn a_lattice_whose_two_slabs_do_not_fit_this_machine_is_refused() {
     use demix::app::memory::{available_bytes, MemoryEstimate};
     let Some(available) = available_bytes() else {
         return; // No /proc/meminfo: nothing is refused, nothing to test.
     };
-    // A 2D lattice whose estimate is about 3/4 of the memory available now (the side, up
-    // to the largest allowed, then the kernel's reach): one rank fits, two on this
-    // machine (each holding the whole model) need half as much again as there is.
+    // A 2D lattice (the side, up to the largest allowed, then the kernel's reach) whose
+    // two ranks on this machine need more than is available though one rank's slab
+    // alone would fit: the refusal counts every rank here (each its slab, rank 0 the
+    // whole state besides), not one rank's share.
     let sets = |n: usize, overlap: f64| {
         vec![
             format!("lattice.particles_per_side={n}"),
@@ -291,22 +343,28 @@ fn a_lattice_that_fits_one_rank_but_not_two_on_this_machine_is_refused() {
         let mut s = sets(n, overlap);
         s.extend(["solver.method=rk4".to_string(), "solver.dt=10".to_string()]);
         let sc = demix::scene::parse(&text, &s).unwrap().validate().unwrap();
-        MemoryEstimate::of(&sc).total_bytes
+        MemoryEstimate::distributed(&sc, 2)
     };
-    let target = available * 3 / 4;
     let (mut n, mut overlap) = (64, 2.5);
-    while n < 4096 && estimate(2 * n, overlap) < target {
+    while n < 4096 && estimate(n, overlap).on_machine(2) < available {
         n *= 2;
     }
-    if estimate(n, overlap) < target {
-        while overlap < 40.0 && estimate(n, overlap + 0.5) < target {
-            overlap += 0.5;
-        }
+    while overlap < 40.0 && estimate(n, overlap).on_machine(2) < available {
+        overlap += 0.5;
     }
-    let one = estimate(n, overlap);
-    if !(one < available && 2 * one > available) {
+    let e = estimate(n, overlap);
+    if !(e.on_machine(2) > available && e.total_bytes < available) {
         return; // This machine's memory is out of the lattices' range.
     }
+    // Each rank holds well under the whole run's estimate.
+    let whole = {
+        let text = demix::scene::load_text("quickstart").unwrap();
+        let mut s = sets(n, overlap);
+        s.extend(["solver.method=rk4".to_string(), "solver.dt=10".to_string()]);
+        let sc = demix::scene::parse(&text, &s).unwrap().validate().unwrap();
+        MemoryEstimate::of(&sc).total_bytes
+    };
+    assert!(2 * e.total_bytes < whole, "{e:?} against {whole}");
     let dir = tempfile::TempDir::new().unwrap();
     let out = dir.path().join("big");
     let sets = sets(n, overlap);
