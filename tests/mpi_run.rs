@@ -153,10 +153,19 @@ fn rk4_on_1_2_and_3_ranks_is_the_serial_run_in_2d_and_3d() {
     let baths = dir.path().join("baths.json");
     std::fs::write(&baths, BATHS).unwrap();
     let baths = [baths.to_str().unwrap()];
+    // npy snapshots, which the ranks write in parallel, each its slab at its offset.
+    let npy = |scene: &[&'static str]| {
+        let mut v = scene.to_vec();
+        v.extend(["--set", "run.snapshot_format=npy"]);
+        v
+    };
+    let (two_d_npy, three_d_npy) = (npy(TWO_D), npy(THREE_D));
     for (name, scene, last) in [
         ("2d", TWO_D, "snapshots/0005.csv"),
         ("3d", THREE_D, "snapshots/0005.csv"),
         ("baths", &baths[..], "snapshots/0005.csv"),
+        ("2d-npy", &two_d_npy[..], "snapshots/0005.npy"),
+        ("3d-npy", &three_d_npy[..], "snapshots/0005.npy"),
     ] {
         let serial = dir.path().join(format!("{name}-serial"));
         ok(run_cmd(0, scene, &serial).output().unwrap());
@@ -166,6 +175,30 @@ fn rk4_on_1_2_and_3_ranks_is_the_serial_run_in_2d_and_3d() {
             ok(run_cmd(ranks, scene, &out).output().unwrap());
             same_run(&serial, &out, last);
             assert_eq!(ranks_of(&out), ranks as u64);
+            if last.ends_with(".npy") {
+                // Every snapshot, the layout beside them and the pictures: the same files.
+                let names = |d: &Path| {
+                    let mut v: Vec<_> = std::fs::read_dir(d.join("snapshots"))
+                        .unwrap()
+                        .map(|e| e.unwrap().file_name())
+                        .collect();
+                    v.sort();
+                    v
+                };
+                assert_eq!(names(&serial), names(&out), "{}", out.display());
+                for f in names(&serial) {
+                    let f = Path::new("snapshots").join(f);
+                    let (a, b) = (serial.join(&f), out.join(&f));
+                    assert_eq!(
+                        std::fs::read(a).unwrap(),
+                        std::fs::read(&b).unwrap(),
+                        "{} of {}",
+                        f.display(),
+                        out.display()
+                    );
+                }
+                assert!(!out.join("snapshots/0005.npy.part").exists());
+            }
         }
     }
 }

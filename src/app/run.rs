@@ -9,7 +9,7 @@ use crate::integrate::stability::{noisy_uniform, Spectral, StartSpectrum};
 use crate::io::atomic::{refuse_non_directory, refuse_unwritable, writable_dir, write_json};
 use crate::io::checkpoint::{self, Checkpoint, History};
 use crate::io::picture::write_field_png;
-use crate::io::snapshot::{self, read_snapshot, Fields, Format};
+use crate::io::snapshot::{self, npy, read_snapshot, Fields, Format};
 use crate::io::structure::StructureLog;
 use crate::io::trace::{Counters, Trace};
 use crate::number::fmt_f64;
@@ -797,28 +797,56 @@ impl<'a> Driver<'a> {
         let k = self.at.next_output;
         // On the slabs, the observables are reduced over the ranks, and a snapshot's
         // fields gathered on rank 0 (no rank holds the whole model).
+        // An npy snapshot of a distributed run is written by every rank at its offset.
         let snapshot = self.scene.snapshot_indices().contains(&k);
+        let parallel = snapshot_format(self.scene) == Format::Npy;
         let observed = match &mut self.engine {
             Engine::Slabs(rk) => rk.observe().and_then(|o| {
-                let fields = if snapshot { rk.fields()? } else { None };
+                let fields = match (snapshot, parallel) {
+                    (false, _) => Snap::None,
+                    (true, false) => Snap::Whole(rk.fields()?),
+                    (true, true) => Snap::Own(rk.own_fields()?),
+                };
                 Ok((Some(o), fields))
             }),
             Engine::SlabCvode(cv, local) => {
                 let problem = cv.problem_mut();
                 problem.observe(local).and_then(|o| {
-                    let fields = if snapshot {
-                        problem.fields(local)?
-                    } else {
-                        None
+                    let fields = match (snapshot, parallel) {
+                        (false, _) => Snap::None,
+                        (true, false) => Snap::Whole(problem.fields(local)?),
+                        (true, true) => Snap::Own(problem.own_fields(local)?),
                     };
                     Ok((Some(o), fields))
                 })
             }
-            Engine::Serial(_) => Ok((None, None)),
+            Engine::Serial(_) => Ok((None, Snap::None)),
         };
-        let (obs, fields) = match observed {
+        let (obs, snap) = match observed {
             Ok(of) => of,
             Err(what) => return Ok(Err(what)),
+        };
+        let fields = match snap {
+            Snap::None => None,
+            Snap::Whole(f) => f.map(Taken::Fields),
+            Snap::Own((first, mine)) => {
+                let snaps = self.opts.out.join("snapshots");
+                let path = snapshot::snapshot_path(&snaps, k, Format::Npy);
+                let lat = &self.p.lattice;
+                let width = if self.p.surface_tension > 0.0 { 5 } else { 4 };
+                npy::write_parallel(self.world, &path, lat, width, first, &mine)?;
+                // The pictures' x and T, on rank 0.
+                let xt: Vec<f64> = mine
+                    .chunks_exact(width)
+                    .flat_map(|c| [c[0], c[2]])
+                    .collect();
+                drop(mine);
+                self.world.gather(&xt, 0).map(|xt| Taken::Written {
+                    x: xt.iter().step_by(2).copied().collect(),
+                    t: xt.iter().skip(1).step_by(2).copied().collect(),
+                    width,
+                })
+            }
         };
         let r = if self.world.is_root() {
             self.write_output(obs, fields)
@@ -834,7 +862,7 @@ impl<'a> Driver<'a> {
     fn write_output(
         &mut self,
         obs: Option<Observables>,
-        fields: Option<Fields>,
+        fields: Option<Taken>,
     ) -> Result<Result<(), crate::error::Unphysical>, Error> {
         let k = self.at.next_output;
         let obs = match obs {
@@ -861,11 +889,20 @@ impl<'a> Driver<'a> {
         self.logs.trace.write(&out.join("trace.csv"))?;
         self.at.history.push(&obs);
         if self.scene.snapshot_indices().contains(&k) {
-            let fields = match fields {
-                Some(f) => f,
-                None => Fields::of(self.model.expect("a serial model"), &self.at.y)?,
-            };
-            write_snapshot(&self.opts.out, k, self.scene, &fields, &obs)?;
+            let lat = &self.p.lattice;
+            match fields {
+                Some(Taken::Fields(f)) => write_snapshot(&self.opts.out, k, self.scene, &f, &obs)?,
+                Some(Taken::Written { x, t, width }) => {
+                    let snaps = self.opts.out.join("snapshots");
+                    let layout = snapshot::Layout::of_lattice(lat, width);
+                    write_json(&snaps.join(npy::FIELDS_FILE), &layout)?;
+                    write_pictures(&self.opts.out, k, lat, &x, &t, &obs)?;
+                }
+                None => {
+                    let f = Fields::of(self.model.expect("a serial model"), &self.at.y)?;
+                    write_snapshot(&self.opts.out, k, self.scene, &f, &obs)?;
+                }
+            }
         }
         self.at.next_output = k + 1;
         let every = self.scene.scene().run.checkpoint_outputs;
@@ -977,22 +1014,60 @@ fn write_snapshot(
     obs: &Observables,
 ) -> Result<(), Error> {
     let snaps = dir.join("snapshots");
-    let format = match scene.scene().run.snapshot_format {
-        SnapshotFormat::Npy => Format::Npy,
-        SnapshotFormat::Vti => Format::Vti,
-        // `auto` is resolved at validation.
-        SnapshotFormat::Csv | SnapshotFormat::Auto => Format::Csv,
-    };
+    let format = snapshot_format(scene);
     snapshot::write_fields(&snaps, k, format, fields, scene.output_times())?;
-    let base = snaps.join(format!("{k:04}"));
-    let lat = &fields.lattice;
     let x: Vec<f64> = fields.channel(0).collect();
-    write_field_png(&base.with_extension("png"), lat, &x, 0.0, 1.0)?;
-    // The temperature field is worth a picture when it is not uniform to the eye.
+    let t: Vec<f64> = fields.channel(2).collect();
+    write_pictures(dir, k, &fields.lattice, &x, &t, obs)
+}
+
+/// The pictures of snapshot `k`: `x`, and `T` when it is not uniform to the eye.
+fn write_pictures(
+    dir: &Path,
+    k: usize,
+    lat: &Lattice,
+    x: &[f64],
+    t: &[f64],
+    obs: &Observables,
+) -> Result<(), Error> {
+    let snaps = dir.join("snapshots");
+    let base = snaps.join(format!("{k:04}"));
+    write_field_png(&base.with_extension("png"), lat, x, 0.0, 1.0)?;
     if obs.t_max - obs.t_min > 1e-3 * obs.t_mean {
-        let t: Vec<f64> = fields.channel(2).collect();
-        let path = dir.join("snapshots").join(format!("{k:04}_T.png"));
-        write_field_png(&path, lat, &t, obs.t_min, obs.t_max)?;
+        let path = snaps.join(format!("{k:04}_T.png"));
+        write_field_png(&path, lat, t, obs.t_min, obs.t_max)?;
     }
     Ok(())
+}
+
+/// The format of a scene's snapshots (`auto` is resolved at validation).
+fn snapshot_format(scene: &ValidScene) -> Format {
+    match scene.scene().run.snapshot_format {
+        SnapshotFormat::Npy => Format::Npy,
+        SnapshotFormat::Vti => Format::Vti,
+        SnapshotFormat::Csv | SnapshotFormat::Auto => Format::Csv,
+    }
+}
+
+/// A snapshot's part taken on each rank at an output of a distributed run.
+enum Snap {
+    /// No snapshot is due.
+    None,
+    /// The fields gathered on rank 0 (`None` on the others).
+    Whole(Option<Fields>),
+    /// This rank's first particle and its particles' channels.
+    Own((usize, Vec<f64>)),
+}
+
+/// What rank 0's writer gets of a due snapshot of a distributed run.
+enum Taken {
+    /// The whole fields, for rank 0 to write.
+    Fields(Fields),
+    /// The npy the ranks wrote at their offsets, with `width` channels: `x` and `T` of
+    /// every particle, for the pictures.
+    Written {
+        x: Vec<f64>,
+        t: Vec<f64>,
+        width: usize,
+    },
 }

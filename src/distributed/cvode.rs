@@ -121,6 +121,13 @@ impl<'w> SlabProblem<'w> {
         self.model.fields(&self.y)
     }
 
+    /// This rank's share of [`SlabProblem::fields`] ([`SlabModel::own_fields`]).
+    /// Collective.
+    pub fn own_fields(&mut self, v: &[f64]) -> Result<(usize, Vec<f64>), Unphysical> {
+        self.load(v);
+        self.model.own_fields(&self.y)
+    }
+
     /// The global state on rank 0 (`None` on the others) from every rank's CVODE vector
     /// `v`. Collective.
     pub fn gather(&self, v: &[f64]) -> Option<Vec<f64>> {

@@ -72,6 +72,11 @@ impl<'w> SlabRk4<'w> {
         self.model.fields(&self.y)
     }
 
+    /// This rank's share of the snapshot fields ([`SlabModel::own_fields`]). Collective.
+    pub fn own_fields(&mut self) -> Result<(usize, Vec<f64>), Unphysical> {
+        self.model.own_fields(&self.y)
+    }
+
     /// The global state on rank 0 (`None` on the others). Collective.
     pub fn gather(&self) -> Option<Vec<f64>> {
         self.model.gather(&self.y)

@@ -180,13 +180,22 @@ impl<'w> SlabModel<'w> {
     /// slab and halo, gathered in rank order. Collective; every rank returns the same
     /// result.
     pub fn fields(&mut self, y: &[f64]) -> Result<Option<Fields>, Unphysical> {
+        let (_, mine) = self.own_fields(y)?;
+        let all = self.world.gather(&mine, 0);
+        let st = self.local.terms().surface_tension;
+        Ok(all.map(|v| Fields::new(*self.local.lattice(), st, v)))
+    }
+
+    /// This rank's share of [`SlabModel::fields`]: the global index of its first particle
+    /// and its particles' channels, particle-major (for a snapshot each rank writes at its
+    /// offset). Collective; every rank returns the same result.
+    pub fn own_fields(&mut self, y: &[f64]) -> Result<(usize, Vec<f64>), Unphysical> {
         self.points(y)?;
         let (off, n) = (self.geometry.offset(), self.geometry.owned.len());
         let st = self.local.terms().surface_tension;
         let pts = &self.scratch.points[off..off + n];
         let mine = Fields::values(self.local.fluid(), st, &y[..2 * n], pts);
-        let all = self.world.gather(&mine, 0);
-        Ok(all.map(|v| Fields::new(*self.local.lattice(), st, v)))
+        Ok((self.geometry.owned.start, mine))
     }
 
     /// The [`Observables`] of the global state whose part on this rank is `y`: every

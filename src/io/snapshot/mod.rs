@@ -219,7 +219,11 @@ pub struct Layout {
 impl Layout {
     /// The layout of `fields` as an npy array.
     pub fn of(fields: &Fields) -> Layout {
-        let lat = &fields.lattice;
+        Layout::of_lattice(&fields.lattice, fields.width)
+    }
+
+    /// The layout of an npy snapshot of `lattice` with `width` channels.
+    pub fn of_lattice(lat: &Lattice, width: usize) -> Layout {
         let (axes, index): (&[&str], &str) = if lat.dim == 3 {
             (&["iz", "iy", "ix", "channel"], "ix + n iy + n^2 iz")
         } else {
@@ -227,8 +231,8 @@ impl Layout {
         };
         Layout {
             axes: axes.iter().map(|a| a.to_string()).collect(),
-            channels: fields.channels().iter().map(|c| c.to_string()).collect(),
-            shape: npy::shape(lat, fields.width),
+            channels: CHANNELS[..width].iter().map(|c| c.to_string()).collect(),
+            shape: npy::shape(lat, width),
             dtype: npy::DESCR.into(),
             side: lat.side,
             spacing: lat.spacing(),
