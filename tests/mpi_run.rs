@@ -175,6 +175,15 @@ fn rk4_on_1_2_and_3_ranks_is_the_serial_run_in_2d_and_3d() {
             ok(run_cmd(ranks, scene, &out).output().unwrap());
             same_run(&serial, &out, last);
             assert_eq!(ranks_of(&out), ranks as u64);
+            // The memory estimate is one rank's: smaller than the serial run's from 2 on.
+            let est =
+                |d: &Path| json(&d.join("summary.json"))["derived"]["memory_estimate"].clone();
+            let (one, mine) = (est(&serial), est(&out));
+            assert_eq!(mine["ranks"], ranks as u64);
+            if ranks > 1 {
+                let total = |e: &serde_json::Value| e["total_bytes"].as_u64().unwrap();
+                assert!(total(&mine) < total(&one), "{mine} against {one}");
+            }
             if last.ends_with(".npy") {
                 // Every snapshot, the layout beside them and the pictures: the same files.
                 let names = |d: &Path| {

@@ -296,7 +296,14 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
     if scene.scene().solver.method == Method::Rk4 {
         scene = scene.with_dt(dt)?;
     }
-    let info = found.map(|(spectrum, _)| Derived::new(&scene, &spectrum));
+    let info = found.map(|(spectrum, _)| {
+        let mut d = Derived::new(&scene, &spectrum);
+        if dist {
+            // One rank's share (rank 0's whole state counted in `root_bytes`).
+            d.memory_estimate = Some(MemoryEstimate::distributed(&scene, world.size()));
+        }
+        d
+    });
     // Set up the integrator before touching the directory: a failure leaves it as it was.
     let engine = agree(
         world,
