@@ -75,35 +75,37 @@ fn case(world: &World, extra: &[&str], t_end: f64) {
     let mut cv = slab_cvode(problem, 0.0, &y0, KRYLOV, &opts).expect("set up");
     cv.advance(t_end).expect("distributed CVODE");
     let ds = cv.stats();
-    let all = cv.problem().global_state(cv.y());
-    assert_eq!(all.len(), y0.len());
-    let want = serial.y();
-    // Per kind of unknown (x, U), relative to its scale.
-    let mut worst: f64 = 0.0;
-    for q in 0..2 {
-        let scale = want
-            .iter()
-            .skip(q)
-            .step_by(2)
-            .fold(0.0f64, |m, v| m.max(v.abs()));
-        for (a, b) in all.iter().zip(want).skip(q).step_by(2) {
-            worst = worst.max((a - b).abs() / scale);
-        }
-    }
     let per_step = |s: &demix::sundials::Stats| s.lin_iters as f64 / s.steps as f64;
-    eprintln!(
-        "{extra:?} on {p} ranks: worst relative difference {worst:e}; steps {} vs {}; GMRES iterations \
-         per step {:.3} vs {:.3}",
-        ds.steps,
-        ss.steps,
-        per_step(&ds),
-        per_step(&ss)
-    );
-    assert!(worst < 1e-8, "{p} ranks: {worst:e}");
+    // The state, gathered on rank 0, against the serial run's.
+    if let Some(all) = cv.problem().gather(cv.y()) {
+        assert_eq!(all.len(), y0.len());
+        let want = serial.y();
+        // Per kind of unknown (x, U), relative to its scale.
+        let mut worst: f64 = 0.0;
+        for q in 0..2 {
+            let scale = want
+                .iter()
+                .skip(q)
+                .step_by(2)
+                .fold(0.0f64, |m, v| m.max(v.abs()));
+            for (a, b) in all.iter().zip(want).skip(q).step_by(2) {
+                worst = worst.max((a - b).abs() / scale);
+            }
+        }
+        eprintln!(
+            "{extra:?} on {p} ranks: worst relative difference {worst:e}; steps {} vs {}; GMRES \
+             iterations per step {:.3} vs {:.3}",
+            ds.steps,
+            ss.steps,
+            per_step(&ds),
+            per_step(&ss)
+        );
+        assert!(worst < 1e-8, "{p} ranks: {worst:e}");
+        assert_eq!(all.len() - 2 * model.particles(), model.baths().len());
+    }
     assert!(ds.steps.abs_diff(ss.steps) <= 1, "{ds:?} vs {ss:?}");
     assert!(
         (per_step(&ds) - per_step(&ss)).abs() <= 1.0,
         "{ds:?} vs {ss:?}"
     );
-    assert_eq!(all.len() - 2 * model.particles(), model.baths().len());
 }

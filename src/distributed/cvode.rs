@@ -89,24 +89,6 @@ impl<'w> SlabProblem<'w> {
         v
     }
 
-    /// The global state (the serial layout) on every rank from every rank's CVODE
-    /// vector `v`. Collective.
-    pub fn global_state(&self, v: &[f64]) -> Vec<f64> {
-        let n = self.owned();
-        let world = self.model.world();
-        let mut all = world.all_gather_varcount(&v[..n]).concat();
-        let mut heats = if self.holds_heats() {
-            v[n..].to_vec()
-        } else {
-            vec![0.0; self.heats]
-        };
-        if self.heats > 0 {
-            world.broadcast(&mut heats, 0);
-        }
-        all.extend_from_slice(&heats);
-        all
-    }
-
     /// The observables of the global state whose part is this rank's CVODE vector `v`
     /// ([`SlabModel::observe`]). Collective.
     pub fn observe(&mut self, v: &[f64]) -> Result<Observables, Unphysical> {
@@ -133,17 +115,10 @@ impl<'w> SlabProblem<'w> {
     pub fn gather(&self, v: &[f64]) -> Option<Vec<f64>> {
         let n = self.owned();
         let world = self.model.world();
+        // The heats are rank 0's unknowns: it appends its own.
         let mut all = world.gather(&v[..n], 0);
-        let mut heats = if self.holds_heats() {
-            v[n..].to_vec()
-        } else {
-            vec![0.0; self.heats]
-        };
-        if self.heats > 0 {
-            world.broadcast(&mut heats, 0);
-        }
         if let Some(all) = all.as_mut() {
-            all.extend_from_slice(&heats);
+            all.extend_from_slice(&v[n..]);
         }
         all
     }
