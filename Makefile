@@ -7,7 +7,7 @@ STAMP := $(shell date +%Y%m%d-%H%M%S)
 # against a cluster's own MPI.
 export MPICC ?= $(shell command -v mpicc.mpich 2>/dev/null || echo mpicc)
 
-.PHONY: deps build run test lint bench scaling-report targets-report targets-large-report cluster-report mutants clean
+.PHONY: deps build run test lint bench scaling-report targets-report targets-large-report cluster-report tolerance-report mutants clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font; tests/snapshot_formats.rs loads
@@ -58,6 +58,13 @@ targets-report: build
 # t = 1e7 and a 128^3 run to t = 1e6, measured from outside (about two hours).
 targets-large-report: build
 	./target/release/demix targets-report --large --out docs/targets-large
+
+# docs/tolerance-256/ (tolerance.md, tolerance.csv): the 256x256 coarsening run to t = 1e7
+# at four tolerances, each held against the tightest: steps, time, L1(t) and its exponent
+# (about ten minutes; the runs themselves stay in docs/tolerance-256/rtol-*, not committed).
+tolerance-report: build
+	./target/release/demix tolerance coarsening_ensemble --rtols 1e-4,1e-5,1e-6,1e-7 \
+		--set run.snapshots=0 --out docs/tolerance-256 --quiet
 
 # docs/cluster/ (cluster.md, cluster.json): strong scaling from 1 to 2 MPI ranks, the
 # exchange volumes per step, and the projected time per step on a cluster (a few minutes).

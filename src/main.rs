@@ -6,7 +6,7 @@
 use clap::{Args, Parser, Subcommand};
 use demix::app::memory::MemoryEstimate;
 use demix::app::summary::Derived;
-use demix::app::{analyze, ensemble, relaxation, reproduce, run, study};
+use demix::app::{analyze, ensemble, relaxation, reproduce, run, study, tolerance};
 use demix::error::{DistributedProblem, Error, OutputOf, Refusal, SceneError};
 use demix::io::atomic::{writable_dir, write_atomic};
 use demix::number::fmt_f64;
@@ -217,6 +217,38 @@ struct RelaxationArgs {
     quiet: bool,
 }
 
+/// `demix tolerance`.
+#[derive(Args)]
+struct ToleranceArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Relative tolerances, comma-separated, at least two; each a run in DIR/rtol-<rtol>,
+    /// the tightest the reference.
+    #[arg(long, value_delimiter = ',', required = true)]
+    rtols: Vec<f64>,
+    /// The study directory; the same command again completes an interrupted study.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Fit window: the outputs where the reference's L1 lies in [LO, HI] (default:
+    /// between 3 kernel radii and a tenth of the box).
+    #[arg(
+        long,
+        value_name = "LO,HI",
+        value_delimiter = ',',
+        conflicts_with = "window_t"
+    )]
+    window_l: Option<Vec<f64>>,
+    /// Fit window: the outputs with t in [T0, T1].
+    #[arg(long, value_name = "T0,T1", value_delimiter = ',')]
+    window_t: Option<Vec<f64>>,
+    /// Replace study outputs that would change (the runs are kept).
+    #[arg(long)]
+    force: bool,
+    /// No progress lines.
+    #[arg(long)]
+    quiet: bool,
+}
+
 /// `demix thermo`.
 #[derive(Args)]
 struct ThermoArgs {
@@ -277,6 +309,11 @@ enum Command {
     /// child run; the relaxation time of each run's entropy in relaxation.csv,
     /// relaxation.md (with tau ~ (T_c - T)^(-z nu)) and relaxation.png; resumable.
     Relaxation(RelaxationArgs),
+    /// What the tolerance costs a coarsening study and what it changes: the scene at
+    /// several rtols, one child run at a time, each held against the tightest (steps, wall
+    /// and CPU time, energy drift, the deviation of L1(t), the exponent of L1 ~ t^a);
+    /// tolerance.csv and tolerance.md; resumable.
+    Tolerance(ToleranceArgs),
     /// List the built-in scenes.
     Scenes,
     /// Coexistence and spinodal curves as CSV on stdout.
@@ -333,6 +370,7 @@ fn execute(cmd: Command) -> Result<(), Error> {
         Command::Analyze(a) => analyze_command(&a),
         Command::Ensemble(a) => ensemble_command(a),
         Command::Relaxation(a) => relaxation_command(a),
+        Command::Tolerance(a) => tolerance_command(a),
         Command::Scenes => {
             scenes_command();
             Ok(())
@@ -571,6 +609,33 @@ fn ensemble_command(a: EnsembleArgs) -> Result<(), Error> {
     let result = ensemble::ensemble(&sc, &opts)?;
     eprintln!("demix: {}", result.summary(&a.out));
     say!("{}", result.fit.map_err(Error::from)?.summary());
+    Ok(())
+}
+
+fn tolerance_command(a: ToleranceArgs) -> Result<(), Error> {
+    let sc = a.scene.load()?;
+    let window = demix::app::ensemble_report::Window::from_flags(
+        a.window_l.as_deref(),
+        a.window_t.as_deref(),
+    )?;
+    let opts = tolerance::ToleranceOptions {
+        demix: std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?,
+        out: a.out.clone(),
+        rtols: a.rtols,
+        window,
+        force: a.force,
+        quiet: a.quiet,
+        command: command_line(),
+        interrupt: Some(interrupt_flag()?),
+    };
+    let study = tolerance::study(&sc, &opts)?;
+    say_raw!("{}", tolerance::csv_text(&study));
+    eprintln!(
+        "demix: tolerance study of {} runs in {}: {}",
+        study.points.len(),
+        a.out.display(),
+        study.files.join(", ")
+    );
     Ok(())
 }
 

@@ -20,3 +20,4 @@ pub mod stepper;
 pub mod study;
 pub mod summary;
 pub mod targets;
+pub mod tolerance;
