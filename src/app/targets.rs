@@ -606,6 +606,14 @@ fn csv_text(rows: &[Row]) -> String {
     s
 }
 
+/// Writes `targets.md` and `targets.csv` into `opts.out`, made again if it went missing
+/// since the report began.
+fn write_report(opts: &TargetOptions, md: &str, rows: &[Row]) -> Result<(), Error> {
+    crate::io::atomic::writable_dir(&opts.out)?;
+    write_atomic(&opts.out.join("targets.md"), md.as_bytes())?;
+    write_atomic(&opts.out.join("targets.csv"), csv_text(rows).as_bytes())
+}
+
 /// Runs every target and writes the report; returns its markdown.
 pub fn report(opts: &TargetOptions) -> Result<String, Error> {
     crate::io::atomic::writable_dir(&opts.out)?;
@@ -617,22 +625,34 @@ pub fn report(opts: &TargetOptions) -> Result<String, Error> {
     } else {
         targets(opts.quick)?
     };
+    let total = list.len();
     for t in list {
         rows.push(measure(&opts.demix, t, &scratch)?);
+        // Each row is on disk as soon as it is measured, so a report of hours that fails
+        // or is stopped later keeps what it measured.
+        if rows.len() < total {
+            let mut md = markdown(&rows, opts, [load_start, load_average()]);
+            md.push_str(&format!(
+                "\n**Partial**: {} of {total} runs measured so far; the report is complete when \
+                 this line is gone.\n",
+                rows.len()
+            ));
+            write_report(opts, &md, &rows)?;
+        }
     }
     let cross = if opts.large {
         None
     } else {
         Some(crossover(&opts.demix, &scratch)?)
     };
-    std::fs::remove_dir_all(&scratch)
-        .map_err(|e| Error::io(format!("removing {}", scratch.display()), e))?;
     let mut md = markdown(&rows, opts, [load_start, load_average()]);
     if let Some(cross) = cross {
         md.push('\n');
         md.push_str(&crossover_markdown(&cross));
     }
-    write_atomic(&opts.out.join("targets.md"), md.as_bytes())?;
-    write_atomic(&opts.out.join("targets.csv"), csv_text(&rows).as_bytes())?;
+    write_report(opts, &md, &rows)?;
+    // The runs' directories go only once the report is written.
+    std::fs::remove_dir_all(&scratch)
+        .map_err(|e| Error::io(format!("removing {}", scratch.display()), e))?;
     Ok(md)
 }
