@@ -61,7 +61,7 @@ targets-large-report: build
 
 # docs/tolerance-256/ (tolerance.md, tolerance.csv): the 256x256 coarsening run to t = 1e7
 # at four tolerances, each held against the tightest: steps, time, L1(t) and its exponent
-# (about ten minutes; the runs themselves stay in docs/tolerance-256/rtol-*, not committed).
+# (about seven minutes; the runs themselves stay in docs/tolerance-256/rtol-*, not committed).
 tolerance-report: build
 	./target/release/demix tolerance coarsening_ensemble --rtols 1e-4,1e-5,1e-6,1e-7 \
 		--set run.snapshots=0 --out docs/tolerance-256 --quiet

@@ -389,18 +389,22 @@ pub fn markdown(scene: &ValidScene, study: &Study, command: &str) -> String {
         r.rtol
     );
     let atol = if scene_gives_atol(study) {
-        format!("fixed at {:e}, as the scene gives it", r.atol)
+        format!("fixed at {}, as the scene gives it", tol(r.atol))
     } else {
         "following rtol (1e-3 rtol)".to_string()
     };
     let n_side = lat.n;
     let _ = writeln!(
         s,
-        "- Scene: {n_side}^{} particles, box side {}, {:?} with its linear solver `{}`, to t = \
+        "- Scene: {n_side}^{} particles, box side {}, {} with its linear solver `{}`, to t = \
          {}; atol {atol}.",
         lat.dim,
         sig(lat.side, 5),
-        sc.solver.method,
+        if sc.solver.method == Method::Ida {
+            "IDA"
+        } else {
+            "CVODE"
+        },
         serde_json::to_value(sc.solver.linear)
             .ok()
             .and_then(|v| v.as_str().map(str::to_string))
@@ -424,9 +428,9 @@ pub fn markdown(scene: &ValidScene, study: &Study, command: &str) -> String {
     for p in order {
         let _ = writeln!(
             s,
-            "| {:e} | {:e} | {} | {} | {} | {} | {:.1e} | {:.1e} | {:.1e} | {}{} | {} | {} |",
-            p.rtol,
-            p.atol,
+            "| {} | {} | {} | {} | {} | {} | {:.1e} | {:.1e} | {:.1e} | {}{} | {} | {} |",
+            tol(p.rtol),
+            tol(p.atol),
             p.steps,
             sig(p.wall_s, 3),
             sig(p.wall_s / r.wall_s, 3),
@@ -468,6 +472,13 @@ pub fn markdown(scene: &ValidScene, study: &Study, command: &str) -> String {
         s.push('\n');
     }
     s
+}
+
+/// A tolerance in scientific notation to 12 significant digits (`1e-7`, not the product's
+/// `1.0000000000000001e-7`).
+fn tol(v: f64) -> String {
+    let rounded: f64 = format!("{v:.11e}").parse().unwrap_or(v);
+    format!("{rounded:e}")
 }
 
 /// Whether the runs' `atol` stayed fixed (the scene gives it) rather than following `rtol`.
