@@ -7,9 +7,8 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 fn collect(dir: &Path, base: &Path, out: &mut Vec<(String, PathBuf)>) {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
+    let entries = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("reading the scene directory {}: {e}", dir.display()));
     for entry in entries.flatten() {
         let path = entry.path();
         if path.is_dir() {
@@ -48,10 +47,19 @@ fn natural_key(name: &str) -> Vec<(String, u64)> {
 }
 
 fn main() {
-    let base = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/scenes");
+    // The manifest's directory as cargo gives it to this run, not as it was when this
+    // script was compiled (`env!`): a checkout moved or copied with its `target/` reruns
+    // the old script binary, which must read the scenes of where it now stands.
+    let manifest = std::env::var("CARGO_MANIFEST_DIR").expect("CARGO_MANIFEST_DIR");
+    let base = Path::new(&manifest).join("data/scenes");
     println!("cargo:rerun-if-changed=data/scenes");
     let mut scenes = Vec::new();
     collect(&base, &base, &mut scenes);
+    assert!(
+        !scenes.is_empty(),
+        "no scene under {}: the built-in catalogue would be empty",
+        base.display()
+    );
     // Natural order, so that e2 comes before e10.
     scenes.sort_by_key(|(name, _)| natural_key(name));
     let mut code = String::from("/// Built-in scenes: `(name, JSON text)`, sorted by name.\n");

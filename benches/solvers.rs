@@ -11,6 +11,7 @@
 use demix::app::study::{rk4_dt_max, solve, state_error, Setting};
 use demix::newton::circulant::Precision;
 use demix::newton::slab_fft::transpose_volume;
+use demix::parallel::blocks::Blocks;
 use demix::scene::{self, LinearSpec};
 use std::fmt::Write as _;
 
@@ -56,7 +57,7 @@ fn main() {
     eprintln!("{name}: {} particles, t_end {t_end}", model.particles());
     let lat = model.lattice();
     for ranks in [2, 4].into_iter().filter(|&r| r <= lat.n) {
-        let volume = |p| transpose_volume(lat.n, lat.dim, ranks, p);
+        let volume = |p| transpose_volume(&Blocks::slabs(lat.n, lat.dim, ranks), p);
         eprintln!(
             "slab FFT preconditioner on {ranks} ranks: f64 values sent per rank per solve \
              {:?} (double), {:?} (single)",

@@ -628,15 +628,18 @@ impl fmt::Display for StudyProblem {
 /// Why a run cannot be distributed over the ranks it was started on.
 #[derive(Clone, Debug, PartialEq)]
 pub enum DistributedProblem {
-    /// Some rank would own fewer lattice layers than the halo the kernel needs.
+    /// No cut of the lattice over the ranks gives every rank the halo the kernel needs
+    /// along each cut axis (slabs; in 3D pencils too).
     ThinSlab {
         /// Ranks the run was started on.
         ranks: usize,
-        /// The lattice side (layers along the split axis).
+        /// The lattice side.
         side: usize,
-        /// Ghost layers each rank needs on each side.
+        /// Space dimension.
+        dim: usize,
+        /// Ghost layers each rank needs on each side of a cut axis.
         halo: usize,
-        /// The most ranks this lattice allows (`side / halo`).
+        /// The most ranks this lattice allows (`side / halo`, squared in 3D).
         max_ranks: usize,
     },
     /// The scene's integrator does not run distributed (yet).
@@ -660,14 +663,26 @@ impl fmt::Display for DistributedProblem {
             DistributedProblem::ThinSlab {
                 ranks,
                 side,
+                dim,
                 halo,
                 max_ranks,
-            } => write!(
-                f,
-                "cannot split a lattice of side {side} over {ranks} ranks: each rank needs at \
-                 least {halo} layers (the kernel's reach, its halo), so allowed: at most \
-                 {max_ranks} ranks for this lattice"
-            ),
+            } => {
+                let per_axis = side / halo.max(&1);
+                write!(
+                    f,
+                    "cannot split a lattice of side {side} over {ranks} ranks: each rank needs \
+                     at least {halo} layers (the kernel's reach, its halo) along each axis it \
+                     is cut along, so allowed: at most {per_axis} ranks as slabs"
+                )?;
+                if *dim == 3 {
+                    write!(
+                        f,
+                        ", or as pencils a product of two factors each at most {per_axis} \
+                         (at most {max_ranks} ranks for this lattice)"
+                    )?;
+                }
+                Ok(())
+            }
             DistributedProblem::Method {
                 ranks,
                 method,

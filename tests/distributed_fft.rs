@@ -1,6 +1,7 @@
-//! The slab-distributed FFT block-circulant preconditioner on 1, 2 and 3 MPI ranks against
+//! The distributed FFT block-circulant preconditioner on 1, 2, 3 and 4 MPI ranks against
 //! the serial `Circulant`: random blocks on 2D and 3D lattices whose side 3 does not
-//! divide (odd and even), and the averaged blocks of a model summed per rank.
+//! divide (odd and even), on every cut of the ranks (slabs; in 3D every pencil grid,
+//! `2 x 2` on 4 ranks among them), and the averaged blocks of a model summed per rank.
 
 mod common;
 
@@ -10,6 +11,7 @@ use demix::newton::circulant::{Circulant, FftPreconditioner, Precision};
 use demix::newton::jacobian::JacScratch;
 use demix::newton::pattern::Stencil;
 use demix::newton::slab_fft::SlabCirculant;
+use demix::parallel::blocks::Blocks;
 use demix::parallel::comm::World;
 use demix::physics::lattice::Offset;
 
@@ -58,14 +60,14 @@ fn relative(a: &[f64], b: &[f64]) -> f64 {
 }
 
 #[test]
-fn slab_preconditioner_solves_as_the_serial_one_on_1_2_and_3_ranks() {
-    for ranks in 1..=3 {
+fn distributed_preconditioner_solves_as_the_serial_one_on_1_to_4_ranks() {
+    for ranks in 1..=4 {
         on_ranks(ranks, "worker_slab_fft");
     }
 }
 
 #[test]
-#[ignore = "an MPI worker: run by slab_preconditioner_solves_as_the_serial_one_on_1_2_and_3_ranks"]
+#[ignore = "an MPI worker: run by distributed_preconditioner_solves_as_the_serial_one_on_1_to_4_ranks"]
 fn worker_slab_fft() {
     let world = World::from_environment().expect("an MPI world");
     let p = world.size();
@@ -82,22 +84,31 @@ fn worker_slab_fft() {
             let mut want = vec![0.0; r.len()];
             serial.solve(&r, &mut want);
 
-            let mut slab = SlabCirculant::new(&world, n, dim, precision);
+            // Slabs, and in 3D every grid rows x layers of the ranks (rows > 1: pencils).
+            let grids = (1..=p).filter(|&rows| p % rows == 0 && (dim == 3 || rows == 1));
+            for rows in grids {
+            let cut = Blocks {
+                n,
+                dim,
+                rows,
+                layers: p / rows,
+            };
+            let mut slab = SlabCirculant::new(&world, &cut, precision);
             slab.set_blocks(&offsets, &blocks);
             slab.set_gamma(0.8);
             assert_eq!(slab.singular_modes, serial.singular_modes);
-            let mine = slab.particles();
-            let mut local = r[2 * mine.start..2 * mine.end].to_vec();
+            let mut local = cut.part_of(world.rank(), &r[..2 * len], 2);
             local.extend_from_slice(&[7.0, 8.0]);
             let mut out = vec![0.0; local.len()];
             slab.solve(&local, &mut out);
             assert_eq!(&out[out.len() - 2..], &[7.0, 8.0], "heats copied");
             out.truncate(out.len() - 2);
-            let all = world.all_gather_varcount(&out).concat();
+            let all = cut.to_global(&world.all_gather_varcount(&out).concat(), 2);
             assert_eq!(all.len(), 2 * len);
             let e = relative(&all, &want[..2 * len]);
-            eprintln!("{n}^{dim}, {precision:?}, {p} ranks: {e:e}");
-            assert!(e < tol, "{n}^{dim}, {precision:?}, {p} ranks: {e:e}");
+            let what = format!("{n}^{dim}, {precision:?}, {rows} x {} ranks", p / rows);
+            eprintln!("{what}: {e:e}");
+            assert!(e < tol, "{what}: {e:e}");
             if precision == Precision::Single {
                 // The conserved mode exact: the means of x and U as the serial ones.
                 let mean =
@@ -109,6 +120,7 @@ fn worker_slab_fft() {
                         "mean {q}: {a} {b}"
                     );
                 }
+            }
             }
         }
     }
@@ -122,10 +134,12 @@ fn worker_slab_fft() {
     pre.set_up(&model, &y, 50.0).expect("set up");
     let st = Stencil::new(&model);
     let mut scratch = JacScratch::averaging(&model, &st);
-    let mut slab = SlabCirculant::new(&world, 10, 2, Precision::Double);
+    let cut = Blocks::slabs(10, 2, p);
+    let mut slab = SlabCirculant::new(&world, &cut, Precision::Double);
     let mut sums = vec![[0.0; 4]; st.slots()];
+    let mine = cut.runs(world.rank()).remove(0);
     model
-        .block_sums(&y, &st, &mut scratch, slab.particles(), &mut sums)
+        .block_sums(&y, &st, &mut scratch, mine.clone(), &mut sums)
         .expect("block sums");
     let mut avg = slab.combine_sums(&sums);
     model.scale_block_sums(&mut avg);
@@ -146,7 +160,6 @@ fn worker_slab_fft() {
     let r = random(y.len(), 99);
     let mut want = vec![0.0; y.len()];
     pre.solve(&r, &mut want);
-    let mine = slab.particles();
     let local = r[2 * mine.start..2 * mine.end].to_vec();
     let mut out = vec![0.0; local.len()];
     slab.solve(&local, &mut out);

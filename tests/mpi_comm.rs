@@ -5,7 +5,7 @@ mod common;
 
 use common::mpi::{asked_ranks, on_ranks};
 use demix::parallel::comm::World;
-use demix::parallel::slabs::Slabs;
+use demix::parallel::blocks::Blocks;
 
 #[test]
 fn collectives_on_1_2_and_3_ranks() {
@@ -46,8 +46,8 @@ fn worker_collectives() {
     assert!(!w.any(false));
 
     // The ring swap: send to the next rank, receive from the one before.
-    let s = Slabs::of_lattice(7, 2, n);
-    let (prev, next) = s.neighbours(r);
+    let s = Blocks::slabs(7, 2, n);
+    let (prev, next) = s.layer_neighbours(r);
     let mut got = [0.0; 3];
     w.send_receive(&[value(r, 0); 3], next, &mut got, prev);
     assert_eq!(got, [value(prev, 0); 3]);

@@ -1,5 +1,6 @@
-//! `demix run` with CVODE and `gmres_fft` under `mpiexec -n N`: on 1, 2 and 3 ranks the
-//! run follows the serial run within its tolerance (state within 1e-8 relative at rtol
+//! `demix run` with CVODE and `gmres_fft` under `mpiexec -n N`: on 1, 2 and 3 ranks (2D
+//! slabs), and on 4 ranks in 3D (2 x 2 pencils, the preconditioner's two transposes each
+//! within a group of ranks), the run follows the serial run within its tolerance (state within 1e-8 relative at rtol
 //! 1e-10, the same steps, GMRES iterations per step within one), its observables (reduced
 //! over the ranks) and snapshot (gathered on rank 0) follow the serial ones, and its
 //! summary reports what each rank sent.
@@ -31,12 +32,36 @@ const SCENE: &[&str] = &[
     "run.snapshots=1",
 ];
 
+/// 7^3 with surface tension, CVODE `gmres_fft` at rtol 1e-10: 2 x 2 pencils on 4 ranks.
+const PENCILS: &[&str] = &[
+    "coarsening_64cube",
+    "--set",
+    "lattice.particles_per_side=7",
+    "--set",
+    "lattice.box=39.375",
+    "--set",
+    "solver.method=cvode",
+    "--set",
+    "solver.linear=gmres_fft",
+    "--set",
+    "solver.rtol=1e-10",
+    "--set",
+    "run.t_end=2000",
+    "--set",
+    "run.outputs=4",
+    "--set",
+    "run.spacing=linear",
+    "--set",
+    "run.snapshots=1",
+];
+
 fn demix() -> &'static Path {
     Path::new(env!("CARGO_BIN_EXE_demix"))
 }
 
-/// The run into `out`: serial (`ranks` = 0) or on `ranks` ranks of one thread each.
-fn run(ranks: usize, out: &Path) {
+/// The run of `scene` into `out`: serial (`ranks` = 0) or on `ranks` ranks of one thread
+/// each.
+fn run(scene: &[&str], ranks: usize, out: &Path) {
     let mut c = if ranks == 0 {
         Command::new(demix())
     } else {
@@ -46,7 +71,7 @@ fn run(ranks: usize, out: &Path) {
     };
     let o = c
         .arg("run")
-        .args(SCENE)
+        .args(scene)
         .arg("--out")
         .arg(out)
         .arg("--quiet")
@@ -114,9 +139,20 @@ fn snapshot_rows(out: &Path) -> Vec<Vec<f64>> {
 
 #[test]
 fn gmres_fft_on_1_2_and_3_ranks_follows_the_serial_run() {
+    follows_the_serial_run(SCENE, 17 * 17, &[1, 2, 3], [1, 0]);
+}
+
+#[test]
+fn gmres_fft_on_2_by_2_pencils_follows_the_serial_run() {
+    follows_the_serial_run(PENCILS, 7 * 7 * 7, &[4], [2, 2]);
+}
+
+/// `scene` of `particles` on each of `counts` ranks against its serial run; the cut of
+/// `grid[0] x grid[1]` ranks (`[1, 0]`: slabs of every count).
+fn follows_the_serial_run(scene: &[&str], particles: usize, counts: &[usize], grid: [usize; 2]) {
     let dir = tempfile::TempDir::new().unwrap();
     let serial = dir.path().join("serial");
-    run(0, &serial);
+    run(scene, 0, &serial);
     let s = json(&serial.join("summary.json"));
     assert!(
         s.get("distributed").is_none(),
@@ -124,11 +160,13 @@ fn gmres_fft_on_1_2_and_3_ranks_follows_the_serial_run() {
     );
     let stat = |v: &serde_json::Value, k: &str| v["solver"]["statistics"][k].as_f64().unwrap();
     let per_step = |v: &serde_json::Value| stat(v, "lin_iters") / stat(v, "steps");
-    for ranks in 1..=3 {
+    for &ranks in counts {
         let out = dir.path().join(format!("ranks-{ranks}"));
-        run(ranks, &out);
+        run(scene, ranks, &out);
         let d = json(&out.join("summary.json"));
         assert_eq!(d["ranks"], ranks);
+        let want = if grid[1] == 0 { [1, ranks] } else { grid };
+        assert_eq!(d["distributed"]["grid"], serde_json::json!(want));
         let diff = state_difference(&serial, &out);
         assert!(diff < 1e-8, "{ranks} ranks: state differs by {diff:e}");
         // The observables at every output, from the slabs, and the last snapshot's
@@ -152,7 +190,7 @@ fn gmres_fft_on_1_2_and_3_ranks_follows_the_serial_run() {
             }
         }
         let (sa, sb) = (snapshot_rows(&serial), snapshot_rows(&out));
-        assert_eq!(sa.len(), 17 * 17);
+        assert_eq!(sa.len(), particles);
         assert_eq!(sa.len(), sb.len());
         // Per column, relative to its largest magnitude (mu_hat has zeros).
         for c in 0..sa[0].len() {

@@ -1,8 +1,8 @@
-//! The distributed `dy/dt` and observables on 1, 2 and 3 MPI ranks: each rank's rows are
-//! the serial model's rows of its particles, and the reduced observables the serial ones,
-//! bit for bit (2D with surface tension, Soret and a penalty
-//! bath, on a side 3 does not divide; 3D on a side of 10), and a lattice too thin for the
-//! ranks is refused by name. The preconditioner's block sums of each rank's rows, from its
+//! The distributed `dy/dt` and observables on 1 to 4 MPI ranks: each rank's rows are the
+//! serial model's rows of its particles, and the reduced observables the serial ones, bit
+//! for bit (2D with surface tension, Soret and a penalty bath, on a side 3 does not
+//! divide; 3D on sides of 10, slabs, and of 7 and 5, which 4 ranks cut into 2 x 2
+//! pencils), and a lattice too thin for any cut of the ranks is refused by name. The preconditioner's block sums of each rank's rows, from its
 //! slab and halo alone, combined in rank order, are the serial lattice average to
 //! round-off.
 
@@ -23,15 +23,15 @@ use demix::physics::thermo::Fluid;
 use demix::physics::{Params, Transport};
 
 #[test]
-fn distributed_rhs_equals_serial_rows_on_1_2_and_3_ranks() {
-    for ranks in 1..=3 {
+fn distributed_rhs_equals_serial_rows_on_1_to_4_ranks() {
+    for ranks in 1..=4 {
         on_ranks(ranks, "worker_rhs");
     }
 }
 
 #[test]
-fn distributed_block_sums_are_the_serial_average_on_1_2_and_3_ranks() {
-    for ranks in 1..=3 {
+fn distributed_block_sums_are_the_serial_average_on_1_to_4_ranks() {
+    for ranks in 1..=4 {
         on_ranks(ranks, "worker_block_sums");
     }
 }
@@ -84,27 +84,29 @@ fn case(dim: usize, n: usize, q: f64) -> (Params, Vec<f64>) {
 }
 
 #[test]
-#[ignore = "an MPI worker: run by distributed_rhs_equals_serial_rows_on_1_2_and_3_ranks"]
+#[ignore = "an MPI worker: run by distributed_rhs_equals_serial_rows_on_1_to_4_ranks"]
 fn worker_rhs() {
     let w = World::from_environment().expect("an MPI world");
     assert_eq!(w.size(), asked_ranks());
-    for (dim, n, q) in [(2, 17, 1.0), (2, 17, 0.0), (3, 10, 1.0)] {
+    for (dim, n, q) in [(2, 17, 1.0), (2, 17, 0.0), (3, 10, 1.0), (3, 7, 1.0), (3, 5, 0.0)] {
+        if dim == 3 && n == 5 && w.size() == 3 {
+            continue; // refused below
+        }
         let (p, y) = case(dim, n, q);
         let serial = Model::new(&p);
         let mut dy = vec![0.0; serial.len()];
         serial
             .rhs(&y, &mut dy, &mut serial.scratch())
             .expect("physical");
-        let mut slab = SlabModel::new(&w, &p).expect("thick enough slabs");
+        let mut slab = SlabModel::new(&w, &p).expect("thick enough blocks");
+        // 4 ranks take pencils where slabs would be too thin (sides 7 and 5).
+        let cut = *slab.blocks();
+        assert_eq!(cut.is_pencils(), dim == 3 && n < 10 && w.size() == 4, "{cut:?}");
         let mine = slab.slab_of(&y);
         let mut dmine = vec![f64::NAN; slab.len()];
         slab.rhs(&mine, &mut dmine).expect("physical");
-        let o = slab.geometry().owned.clone();
-        let want: Vec<f64> = dy[2 * o.start..2 * o.end]
-            .iter()
-            .chain(&dy[2 * p.lattice.len()..])
-            .copied()
-            .collect();
+        let mut want = cut.part_of(w.rank(), &dy[..2 * p.lattice.len()], 2);
+        want.extend_from_slice(&dy[2 * p.lattice.len()..]);
         for (k, (a, b)) in dmine.iter().zip(&want).enumerate() {
             assert_eq!(
                 a.to_bits(),
@@ -162,32 +164,39 @@ fn worker_rhs() {
         assert_eq!((e.particle, e.x), (last, 1.5));
     }
 
-    // Side 5 with a halo of 2 layers: 2 ranks at most.
-    let (p, _) = case(2, 5, 1.0);
-    match SlabModel::new(&w, &p) {
-        Ok(_) => assert!(w.size() <= 2),
-        Err(e) => {
-            assert_eq!(w.size(), 3);
-            assert_eq!(
-                e,
-                DistributedProblem::ThinSlab {
-                    ranks: 3,
-                    side: 5,
-                    halo: 2,
-                    max_ranks: 2
-                }
-            );
+    // Side 5 with a halo of 2 layers: 2 ranks at most in 2D; in 3D 2, or 4 as pencils.
+    for (dim, max_ranks) in [(2, 2), (3, 4)] {
+        let (p, _) = case(dim, 5, 1.0);
+        let fits = w.size() <= 2 || (dim == 3 && w.size() == 4);
+        match SlabModel::new(&w, &p) {
+            Ok(_) => assert!(fits, "dim {dim} on {}", w.size()),
+            Err(e) => {
+                assert!(!fits, "dim {dim} on {}: {e}", w.size());
+                assert_eq!(
+                    e,
+                    DistributedProblem::ThinSlab {
+                        ranks: w.size(),
+                        side: 5,
+                        dim,
+                        halo: 2,
+                        max_ranks
+                    }
+                );
+            }
         }
     }
     w.barrier();
 }
 
 #[test]
-#[ignore = "an MPI worker: run by distributed_block_sums_are_the_serial_average_on_1_2_and_3_ranks"]
+#[ignore = "an MPI worker: run by distributed_block_sums_are_the_serial_average_on_1_to_4_ranks"]
 fn worker_block_sums() {
     let w = World::from_environment().expect("an MPI world");
     assert_eq!(w.size(), asked_ranks());
-    for (dim, n, q) in [(2, 17, 1.0), (2, 17, 0.0), (3, 10, 1.0)] {
+    for (dim, n, q) in [(2, 17, 1.0), (2, 17, 0.0), (3, 10, 1.0), (3, 7, 1.0), (3, 5, 0.0)] {
+        if dim == 3 && n == 5 && w.size() == 3 {
+            continue; // refused below
+        }
         let (p, y) = case(dim, n, q);
         // The serial average over the whole lattice, and its 2h slots with q > 0.
         let serial = Model::new(&p);
@@ -199,7 +208,7 @@ fn worker_block_sums() {
             .averaged_blocks(&y, &st, &mut s, &mut want)
             .expect("physical");
         // Each rank's own rows from its slab and ghosts, combined in rank order.
-        let mut slab = SlabModel::new(&w, &p).expect("thick enough slabs");
+        let mut slab = SlabModel::new(&w, &p).expect("thick enough blocks");
         let local_st = Stencil::new(slab.local());
         assert_eq!(local_st.offsets(), st.offsets());
         let mut ls = JacScratch::averaging_of_points(slab.local(), &local_st);
@@ -207,7 +216,7 @@ fn worker_block_sums() {
         let mine = slab.slab_of(&y);
         slab.block_sums(&mine, &local_st, &mut ls, &mut sums)
             .expect("physical");
-        let fft = SlabCirculant::new(&w, n, dim, Precision::Double);
+        let fft = SlabCirculant::new(&w, slab.blocks(), Precision::Double);
         let mut got = fft.combine_sums(&sums);
         slab.local().scale_block_sums(&mut got);
         let scale = want.iter().flatten().fold(0.0f64, |m, b| m.max(b.abs()));

@@ -53,6 +53,30 @@ const THREE_D: &[&str] = &[
     "run.snapshots=1",
 ];
 
+/// 7^3 with surface tension (q = 0.5), 5 steps of RK4 to 5 outputs: slabs on up to 3
+/// ranks, 2 x 2 pencils on 4 (slabs of one plane are thinner than the halo).
+const PENCILS: &[&str] = &[
+    "coarsening_64cube",
+    "--set",
+    "lattice.particles_per_side=7",
+    "--set",
+    "lattice.box=39.375",
+    "--set",
+    "solver.method=rk4",
+    "--set",
+    "solver.dt=10",
+    "--set",
+    "run.t_end=50",
+    "--set",
+    "run.outputs=5",
+    "--set",
+    "run.spacing=linear",
+    "--set",
+    "run.snapshots=2",
+    "--set",
+    "run.snapshot_format=npy",
+];
+
 /// 17 x 17 with surface tension and two penalty baths, 10 steps of RK4 to 5 outputs.
 const BATHS: &str = r#"{
   "name": "baths",
@@ -147,7 +171,7 @@ fn ranks_of(out: &Path) -> u64 {
 }
 
 #[test]
-fn rk4_on_1_2_and_3_ranks_is_the_serial_run_in_2d_and_3d() {
+fn rk4_on_1_to_4_ranks_is_the_serial_run_in_2d_and_3d_on_slabs_and_pencils() {
     let dir = tempfile::TempDir::new().unwrap();
     // Two penalty baths (rows 7 and 0): their heat is folded in member order over ranks.
     let baths = dir.path().join("baths.json");
@@ -160,21 +184,27 @@ fn rk4_on_1_2_and_3_ranks_is_the_serial_run_in_2d_and_3d() {
         v
     };
     let (two_d_npy, three_d_npy) = (npy(TWO_D), npy(THREE_D));
-    for (name, scene, last) in [
-        ("2d", TWO_D, "snapshots/0005.csv"),
-        ("3d", THREE_D, "snapshots/0005.csv"),
-        ("baths", &baths[..], "snapshots/0005.csv"),
-        ("2d-npy", &two_d_npy[..], "snapshots/0005.npy"),
-        ("3d-npy", &three_d_npy[..], "snapshots/0005.npy"),
+    let (slabs, pencils) = (&[1, 2, 3][..], &[4][..]);
+    for (name, scene, last, counts) in [
+        ("2d", TWO_D, "snapshots/0005.csv", slabs),
+        ("3d", THREE_D, "snapshots/0005.csv", slabs),
+        ("baths", &baths[..], "snapshots/0005.csv", slabs),
+        ("2d-npy", &two_d_npy[..], "snapshots/0005.npy", slabs),
+        ("3d-npy", &three_d_npy[..], "snapshots/0005.npy", slabs),
+        ("3d-pencils", PENCILS, "snapshots/0005.npy", pencils),
     ] {
         let serial = dir.path().join(format!("{name}-serial"));
         ok(run_cmd(0, scene, &serial).output().unwrap());
         assert_eq!(ranks_of(&serial), 1);
-        for ranks in 1..=3 {
+        for &ranks in counts {
             let out = dir.path().join(format!("{name}-{ranks}"));
             ok(run_cmd(ranks, scene, &out).output().unwrap());
             same_run(&serial, &out, last);
             assert_eq!(ranks_of(&out), ranks as u64);
+            // The cut: slabs, and pencils 2 x 2 on 4 ranks.
+            let grid = json(&out.join("summary.json"))["distributed"]["grid"].clone();
+            let want = if ranks == 4 { [2, 2] } else { [1, ranks] };
+            assert_eq!(grid, serde_json::json!(want), "{name} on {ranks}");
             // The memory estimate is one rank's: smaller than the serial run's from 2 on.
             let est =
                 |d: &Path| json(&d.join("summary.json"))["derived"]["memory_estimate"].clone();

@@ -7,12 +7,12 @@ use common::mpi::{asked_ranks, on_ranks};
 use demix::io::snapshot::npy;
 use demix::io::snapshot::Fields;
 use demix::parallel::comm::World;
-use demix::parallel::slabs::Slabs;
+use demix::parallel::blocks::Blocks;
 use demix::physics::lattice::Lattice;
 
 #[test]
-fn parallel_npy_snapshots_on_1_2_and_3_ranks() {
-    for ranks in 1..=3 {
+fn parallel_npy_snapshots_on_1_to_4_ranks() {
+    for ranks in 1..=4 {
         on_ranks(ranks, "worker_parallel_npy");
     }
 }
@@ -23,7 +23,7 @@ fn value(i: usize, c: usize) -> f64 {
 }
 
 #[test]
-#[ignore = "an MPI worker: run by parallel_npy_snapshots_on_1_2_and_3_ranks under mpiexec"]
+#[ignore = "an MPI worker: run by parallel_npy_snapshots_on_1_to_4_ranks under mpiexec"]
 fn worker_parallel_npy() {
     let w = World::from_environment().expect("an MPI world");
     assert_eq!(w.size(), asked_ranks());
@@ -43,13 +43,20 @@ fn worker_parallel_npy() {
             n,
             side: n as f64,
         };
-        let mine = Slabs::of_lattice(n, dim, w.size()).particles(w.rank());
-        let values: Vec<f64> = mine
-            .clone()
+        // Slabs, and in 3D on an even number of ranks pencils (one run per row).
+        let rows = if dim == 3 && w.size() % 2 == 0 { 2 } else { 1 };
+        let cut = Blocks {
+            n,
+            dim,
+            rows,
+            layers: w.size() / rows,
+        };
+        let runs = cut.runs(w.rank());
+        let values: Vec<f64> = (runs.iter().cloned().flatten())
             .flat_map(|i| (0..width).map(move |c| value(i, c)))
             .collect();
         let path = dir.join(format!("{dim}d.npy"));
-        npy::write_parallel(&w, &path, &lattice, width, mine.start, &values).unwrap();
+        npy::write_parallel(&w, &path, &lattice, width, &runs, &values).unwrap();
         if w.is_root() {
             let whole = Fields {
                 lattice,
@@ -77,9 +84,9 @@ fn worker_parallel_npy() {
         n: 7,
         side: 7.0,
     };
-    let mine = Slabs::of_lattice(7, 2, w.size()).particles(w.rank());
-    let values = vec![1.0; 4 * mine.len()];
-    let r = npy::write_parallel(&w, &missing, &lattice, 4, mine.start, &values);
+    let runs = Blocks::slabs(7, 2, w.size()).runs(w.rank());
+    let values = vec![1.0; 4 * runs[0].len()];
+    let r = npy::write_parallel(&w, &missing, &lattice, 4, &runs, &values);
     assert!(r.is_err(), "rank {}: {r:?}", w.rank());
     assert!(!missing.exists());
     w.barrier();

@@ -14,6 +14,7 @@ use crate::app::projection::{project, slab_limit, Cut, Network, PerStep, Project
 use crate::error::{Error, ReportProblem};
 use crate::io::atomic::write_atomic;
 use serde_json::Value;
+use crate::parallel::blocks::Blocks;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -252,12 +253,12 @@ pub fn report(o: &ClusterOptions) -> Result<String, Error> {
     writeln!(md, "Measured wall time per step inside the exchanges (the slowest rank; waiting for the other rank included): halo swaps {:.2e} s ({:.1} % of the step), transposes {:.2e} s ({:.1} %). Overlapping the halo swap with the interior's work could hide at most the halo's share here.\n", halo_s, 100.0 * halo_s / step_s, transpose_s, 100.0 * transpose_s / step_s).unwrap();
 
     md.push_str("## Projected time per step on a cluster\n\n");
-    writeln!(md, "Network model: {}. Parts added without overlap (see `src/app/projection.rs`). Slabs allow at most n / {} ranks (the halo comes from one neighbour); past that the row is for pencils, which demix does not implement.\n", net.name, halo_layers).unwrap();
+    writeln!(md, "Network model: {}. Parts added without overlap (see `src/app/projection.rs`). Slabs allow at most n / {h} ranks (the halo comes from the nearest neighbour only); past that a run takes pencils, a grid p1 x p2 of the last two axes, each part at least {h} thick.\n", net.name, h = halo_layers).unwrap();
     md.push_str("| lattice | ranks | cut | compute s | halo s | transpose s | reduction s | gathered state s | total s | communication | limit |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     for p in &projections {
         let cut = match p.cut {
             Cut::Slabs => "slabs".to_string(),
-            Cut::Pencils { p1, p2 } => format!("pencils {p1}x{p2} (not implemented)"),
+            Cut::Pencils { p1, p2 } => format!("pencils {p1}x{p2}"),
         };
         writeln!(
             md,
@@ -280,8 +281,9 @@ pub fn report(o: &ClusterOptions) -> Result<String, Error> {
     for &n in &PROJECTED_SIDES {
         writeln!(
             md,
-            "- {n}^3: slabs reach at most {} ranks.",
-            slab_limit(n, halo_layers)
+            "- {n}^3: slabs reach at most {} ranks, pencils {}.",
+            slab_limit(n, halo_layers),
+            Blocks::max_ranks(n, 3, halo_layers)
         )
         .unwrap();
     }

@@ -17,7 +17,8 @@
 //! whole state when every rank runs on it).
 
 use crate::error::{Error, Refusal};
-use crate::physics::lattice::OffsetWeights;
+use crate::parallel::blocks::Blocks;
+use crate::physics::lattice::{BlockGeometry, OffsetWeights};
 use crate::scene::{LinearSpec, Method, ValidScene};
 
 /// Bytes of one unknown pair `(x_i, U_i)` in one vector.
@@ -185,9 +186,9 @@ impl MemoryEstimate {
     }
 
     /// The estimate of one rank of `scene` distributed over `ranks` ranks (RK4 or CVODE
-    /// with `gmres_fft`; the rank with the thickest slab): its slab's model (graph, state
-    /// and `dy/dt` of its own particles; the extended state and points of its particles
-    /// and ghost layers), the integrator's vectors and the preconditioner of its own
+    /// with `gmres_fft`; the rank with the largest block, slab or pencil): its block's
+    /// model (graph, state and `dy/dt` of its own particles; the extended state and points
+    /// of its particles and ghosts), the integrator's vectors and the preconditioner of its own
     /// particles (the set-up's points and derivatives on the ghosts too), and in
     /// [`MemoryEstimate::root_bytes`] what rank 0 holds besides: the whole state and a
     /// snapshot's fields.
@@ -197,10 +198,14 @@ impl MemoryEstimate {
         let particles = n.pow(dim as u32);
         let ranks = ranks.max(1);
         let p = scene.physics();
-        let halo = OffsetWeights::new(&p.lattice, &p.kernel).halo(dim) as u64;
-        let layer = particles / n.max(1);
-        let owned = n.div_ceil(ranks as u64) * layer;
-        let extended = owned + 2 * halo * layer;
+        let halo = OffsetWeights::new(&p.lattice, &p.kernel).halo(dim);
+        // The cut the run would take (slabs while they fit, else pencils); past any cut
+        // (the run is refused for it), slabs as if they fitted.
+        let nn = n as usize;
+        let blocks = Blocks::choose(nn, dim, ranks, halo).unwrap_or(Blocks::slabs(nn, dim, ranks));
+        // Rank 0's block is the largest: the first parts take the extra indices.
+        let g = BlockGeometry::of(&blocks, 0, halo);
+        let (owned, extended) = (g.owned_len() as u64, g.extended_len() as u64);
         let pp = PerParticle::of(scene);
         let model = (2 * PAIR + pp.graph) * owned + (PAIR + POINT) * extended;
         // The slab problem's state and dy/dt (CVODE's), the power iteration's vectors.

@@ -25,7 +25,9 @@
 //! The parts are added, not overlapped: the projection is the time of a step in which no
 //! exchange hides behind computation. A slab decomposition needs at least `w` layers per
 //! rank (the halo must come from one neighbour), so it stops at `P = n / w`; past that the
-//! projection is of pencils, which the code does not implement (it says so).
+//! projection is of the pencils a run then takes (up to `P = (n / w)^2`).
+
+use crate::parallel::blocks::Blocks;
 
 /// A network: the latency of one message and the bandwidth of one rank's link.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
@@ -158,8 +160,9 @@ pub fn pencil_grid(ranks: usize) -> (usize, usize) {
     (p1.max(1), ranks / p1.max(1))
 }
 
-/// The time of a step of side `side` on `ranks` ranks over `net`, from `m`: slabs while
-/// they fit ([`slab_limit`]), pencils past that.
+/// The time of a step of side `side` on `ranks` ranks over `net`, from `m`: on the cut a
+/// run takes ([`Blocks::choose`]: slabs while they fit, pencils past that), or for a rank
+/// count no cut allows, the pencil grid nearest to square ([`pencil_grid`]).
 pub fn project(m: &PerStep, net: &Network, side: usize, ranks: usize) -> Projection {
     let d = m.dim as i32;
     let particles = (side as f64).powi(d);
@@ -170,11 +173,16 @@ pub fn project(m: &PerStep, net: &Network, side: usize, ranks: usize) -> Project
     let c = m.transpose_values / ((measured_particles / pm) * (pm - 1.0) / pm);
     let share = particles / p;
     let face = (side as f64 / m.side as f64).powi(d - 1);
-    let cut = if ranks <= slab_limit(side, m.halo_layers) {
-        Cut::Slabs
-    } else {
-        let (p1, p2) = pencil_grid(ranks);
-        Cut::Pencils { p1, p2 }
+    let cut = match Blocks::choose(side, m.dim, ranks, m.halo_layers) {
+        Some(b) if !b.is_pencils() => Cut::Slabs,
+        Some(b) => Cut::Pencils {
+            p1: b.rows,
+            p2: b.layers,
+        },
+        None => {
+            let (p1, p2) = pencil_grid(ranks);
+            Cut::Pencils { p1, p2 }
+        }
     };
     let (halo_s, transpose_s) = match cut {
         Cut::Slabs => (

@@ -457,12 +457,12 @@ impl<'w> Engine<'w> {
         }
     }
 
-    /// The halo layers of a distributed engine.
-    fn halo_layers(&self) -> Option<usize> {
+    /// The model of a distributed engine's rank.
+    fn slab_model(&self) -> Option<&SlabModel<'w>> {
         match self {
             Engine::Serial(_) => None,
-            Engine::Slabs(r) => Some(r.model().geometry().halo),
-            Engine::SlabCvode(cv, _) => Some(cv.problem().model().geometry().halo),
+            Engine::Slabs(r) => Some(r.model()),
+            Engine::SlabCvode(cv, _) => Some(cv.problem().model()),
         }
     }
 
@@ -663,7 +663,9 @@ impl<'a> Driver<'a> {
         );
         summary.ranks = self.world.size();
         // Collective: every rank's exchanges, memory and time to rank 0.
-        if let Some(halo_layers) = self.engine.halo_layers() {
+        if let Some((halo_layers, blocks)) = (self.engine.slab_model())
+            .map(|m| (m.geometry().halo, *m.blocks()))
+        {
             let mine = RankReport {
                 traffic: self.world.traffic(),
                 peak_bytes: crate::app::memory::peak_resident_bytes().unwrap_or(0.0),
@@ -673,6 +675,7 @@ impl<'a> Driver<'a> {
                 summary.distributed = Some(DistributedReport {
                     ranks: self.world.size(),
                     halo_layers,
+                    grid: [blocks.rows, blocks.layers],
                     per_rank: all
                         .chunks_exact(RankReport::VALUES)
                         .map(RankReport::from_values)
@@ -836,19 +839,23 @@ impl<'a> Driver<'a> {
         let fields = match snap {
             Snap::None => None,
             Snap::Whole(f) => f.map(Taken::Fields),
-            Snap::Own((first, mine)) => {
+            Snap::Own((runs, mine)) => {
                 let snaps = self.opts.out.join("snapshots");
                 let path = snapshot::snapshot_path(&snaps, k, Format::Npy);
                 let lat = &self.p.lattice;
                 let width = if self.p.surface_tension > 0.0 { 5 } else { 4 };
-                npy::write_parallel(self.world, &path, lat, width, first, &mine)?;
+                npy::write_parallel(self.world, &path, lat, width, &runs, &mine)?;
+                let blocks = *(self.engine.slab_model())
+                    .expect("a distributed engine")
+                    .blocks();
                 // The pictures' x and T, on rank 0.
                 let xt: Vec<f64> = mine
                     .chunks_exact(width)
                     .flat_map(|c| [c[0], c[2]])
                     .collect();
                 drop(mine);
-                self.world.gather(&xt, 0).map(|xt| Taken::Written {
+                let xt = self.world.gather(&xt, 0).map(|xt| blocks.to_global(&xt, 2));
+                xt.map(|xt| Taken::Written {
                     x: xt.iter().step_by(2).copied().collect(),
                     t: xt.iter().skip(1).step_by(2).copied().collect(),
                     width,
@@ -1062,8 +1069,9 @@ enum Snap {
     None,
     /// The fields gathered on rank 0 (`None` on the others).
     Whole(Option<Fields>),
-    /// This rank's first particle and its particles' channels.
-    Own((usize, Vec<f64>)),
+    /// This rank's runs of particles (global indices, in its local order) and its
+    /// particles' channels, in that order.
+    Own((Vec<std::ops::Range<usize>>, Vec<f64>)),
 }
 
 /// What rank 0's writer gets of a due snapshot of a distributed run.

@@ -538,8 +538,11 @@ fn one_rank() -> usize {
 pub struct DistributedReport {
     /// Ranks of the run's last segment.
     pub ranks: usize,
-    /// Ghost layers on each side of a slab.
+    /// Ghost layers on each side of a block, along each axis it is cut along.
     pub halo_layers: usize,
+    /// The cut: parts along the middle axis (1 for slabs) and along the last axis.
+    #[serde(default)]
+    pub grid: [usize; 2],
     /// Per rank, in rank order.
     pub per_rank: Vec<RankReport>,
 }

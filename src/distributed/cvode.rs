@@ -43,8 +43,7 @@ impl<'w> SlabProblem<'w> {
     pub fn new(model: SlabModel<'w>) -> Self {
         let local = model.local();
         let stencil = Stencil::new(local);
-        let lat = local.lattice();
-        let fft = SlabCirculant::new(model.world(), lat.n, lat.dim, Precision::Single);
+        let fft = SlabCirculant::new(model.world(), model.blocks(), Precision::Single);
         let heats = local.baths().len();
         SlabProblem {
             scratch: JacScratch::averaging_of_points(local, &stencil),
@@ -105,7 +104,10 @@ impl<'w> SlabProblem<'w> {
 
     /// This rank's share of [`SlabProblem::fields`] ([`SlabModel::own_fields`]).
     /// Collective.
-    pub fn own_fields(&mut self, v: &[f64]) -> Result<(usize, Vec<f64>), Unphysical> {
+    pub fn own_fields(
+        &mut self,
+        v: &[f64],
+    ) -> Result<(Vec<std::ops::Range<usize>>, Vec<f64>), Unphysical> {
         self.load(v);
         self.model.own_fields(&self.y)
     }
@@ -114,9 +116,8 @@ impl<'w> SlabProblem<'w> {
     /// `v`. Collective.
     pub fn gather(&self, v: &[f64]) -> Option<Vec<f64>> {
         let n = self.owned();
-        let world = self.model.world();
         // The heats are rank 0's unknowns: it appends its own.
-        let mut all = world.gather(&v[..n], 0);
+        let mut all = self.model.gather_particles(&v[..n], 2);
         if let Some(all) = all.as_mut() {
             all.extend_from_slice(&v[n..]);
         }

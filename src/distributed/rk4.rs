@@ -73,7 +73,7 @@ impl<'w> SlabRk4<'w> {
     }
 
     /// This rank's share of the snapshot fields ([`SlabModel::own_fields`]). Collective.
-    pub fn own_fields(&mut self) -> Result<(usize, Vec<f64>), Unphysical> {
+    pub fn own_fields(&mut self) -> Result<(Vec<std::ops::Range<usize>>, Vec<f64>), Unphysical> {
         self.model.own_fields(&self.y)
     }
 

@@ -1,17 +1,17 @@
-//! The model of one rank's slab, its halo exchanges, and the agreement of all ranks on
-//! whether a state is physical.
+//! The model of one rank's block (a slab, or a pencil), its halo exchanges, and the
+//! agreement of all ranks on whether a state is physical.
 
 use crate::error::{DistributedProblem, Unphysical};
 use crate::io::snapshot::Fields;
 use crate::newton::jacobian::{JacScratch, Stencil};
 use crate::parallel::comm::World;
-use crate::parallel::slabs::Slabs;
-use crate::physics::lattice::{OffsetWeights, SlabGeometry};
+use crate::parallel::blocks::Blocks;
+use crate::physics::lattice::{BlockGeometry, OffsetWeights};
 use crate::physics::model::{Model, Point, Scratch};
-use crate::physics::observe::{LayerSum, Observables};
+use crate::physics::observe::{Observables, RowSum};
 use crate::physics::Params;
 
-/// Values one evaluation of `dy/dt` sends to each neighbouring rank.
+/// Values one evaluation of `dy/dt` sends in its halo swaps.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct HaloVolume {
     /// `x, U` values of the state's halo.
@@ -20,20 +20,33 @@ pub struct HaloVolume {
     pub mu_hat: usize,
 }
 
-/// One rank's part of the discrete system: its slab's model between ghost layers, the
-/// halo buffers, and the world it exchanges them over.
+/// One swap of a halo exchange: the points this rank sends to `to` (extended indices, in
+/// the order of the receiver's ghost piece) and the ghost piece it receives from `from`.
+#[derive(Clone, Debug)]
+struct Swap {
+    to: usize,
+    send: Vec<u32>,
+    from: usize,
+    recv: std::ops::Range<usize>,
+}
+
+/// One rank's part of the discrete system: its block's model with its ghosts, the halo
+/// swaps and buffers, and the world it exchanges them over.
 #[derive(Debug)]
 pub struct SlabModel<'w> {
     world: &'w World,
-    slabs: Slabs,
-    geometry: SlabGeometry,
+    blocks: Blocks,
+    geometry: BlockGeometry,
     local: Model,
     scratch: Scratch,
-    /// The extended state `[ghosts | owned | ghosts]`, interleaved.
+    /// The extended state `[owned | ghosts]`, interleaved.
     y_ext: Vec<f64>,
-    /// `mu_hat` of `halo` layers, sent and received.
-    mu_send: Vec<f64>,
-    mu_recv: Vec<f64>,
+    /// The halo's swaps in order: along the middle axis first (pencils), then along the
+    /// last axis, whose ghost layers then carry the corners.
+    swaps: Vec<Swap>,
+    /// Values sent and received in one swap.
+    send: Vec<f64>,
+    recv: Vec<f64>,
     /// Per bath: the position in its global member list of each owned member.
     bath_positions: Vec<Vec<f64>>,
     /// Per bath: its global member count.
@@ -41,41 +54,43 @@ pub struct SlabModel<'w> {
 }
 
 impl<'w> SlabModel<'w> {
-    /// This rank's part of the physics `p` split over the ranks of `world`; refused when a
-    /// rank would own fewer layers than the kernel's halo.
+    /// This rank's part of the physics `p` cut over the ranks of `world`
+    /// ([`Blocks::choose`]: slabs, or in 3D pencils past what slabs allow); refused when no
+    /// cut gives every rank the kernel's halo along each cut axis.
     pub fn new(world: &'w World, p: &Params) -> Result<Self, DistributedProblem> {
         let (ranks, lat) = (world.size(), p.lattice);
         let halo = OffsetWeights::new(&lat, &p.kernel).halo(lat.dim);
-        let slabs = Slabs::of_lattice(lat.n, lat.dim, ranks);
-        if ranks > lat.n || slabs.thinnest() < halo {
+        let Some(blocks) = Blocks::choose(lat.n, lat.dim, ranks, halo) else {
             return Err(DistributedProblem::ThinSlab {
                 ranks,
                 side: lat.n,
+                dim: lat.dim,
                 halo,
-                max_ranks: lat.n / halo.max(1),
+                max_ranks: Blocks::max_ranks(lat.n, lat.dim, halo),
             });
-        }
-        let geometry = SlabGeometry::of(&slabs, world.rank(), halo);
+        };
+        let geometry = BlockGeometry::of(&blocks, world.rank(), halo);
         let local = Model::slab(p, geometry.clone());
-        let owned = &geometry.owned;
         let bath_positions = p
             .baths
             .iter()
             .map(|b| {
                 (b.members.iter().enumerate())
-                    .filter(|(_, &i)| owned.contains(&(i as usize)))
+                    .filter(|(_, &i)| geometry.local(i as usize).is_some())
                     .map(|(m, _)| m as f64)
                     .collect()
             })
             .collect();
-        let halo_len = halo * geometry.layer_len;
+        let swaps = swaps(&blocks, world.rank(), &geometry);
+        let most = swaps.iter().map(|s| s.send.len()).max().unwrap_or(0);
         Ok(SlabModel {
             world,
-            slabs,
+            blocks,
             scratch: local.scratch(),
             y_ext: vec![0.0; 2 * geometry.extended_len()],
-            mu_send: vec![0.0; halo_len],
-            mu_recv: vec![0.0; halo_len],
+            swaps,
+            send: vec![0.0; 2 * most],
+            recv: vec![0.0; 2 * most],
             bath_positions,
             bath_sizes: p.baths.iter().map(|b| b.members.len()).collect(),
             geometry,
@@ -88,13 +103,13 @@ impl<'w> SlabModel<'w> {
         self.world
     }
 
-    /// The split of the lattice among the ranks.
-    pub fn slabs(&self) -> &Slabs {
-        &self.slabs
+    /// The cut of the lattice among the ranks.
+    pub fn blocks(&self) -> &Blocks {
+        &self.blocks
     }
 
-    /// This rank's owned particles and ghost layers.
-    pub fn geometry(&self) -> &SlabGeometry {
+    /// This rank's owned particles and ghosts.
+    pub fn geometry(&self) -> &BlockGeometry {
         &self.geometry
     }
 
@@ -113,13 +128,15 @@ impl<'w> SlabModel<'w> {
         self.local.is_empty()
     }
 
-    /// What each evaluation sends to each of the two neighbouring ranks.
+    /// What one evaluation sends to other ranks, in all its swaps (a rank's swap with
+    /// itself, along an axis it holds whole, counted too: on a cluster it is a
+    /// neighbour's).
     pub fn halo_volume(&self) -> HaloVolume {
-        let layer = self.geometry.halo * self.geometry.layer_len;
+        let points: usize = self.swaps.iter().map(|s| s.send.len()).sum();
         HaloVolume {
-            state: 2 * layer,
+            state: 2 * points,
             mu_hat: if self.local.terms().surface_tension {
-                layer
+                points
             } else {
                 0
             },
@@ -127,10 +144,9 @@ impl<'w> SlabModel<'w> {
     }
 
     /// This rank's part of the global state `y` (the serial layout): its particles' values
-    /// and every bath's heat.
+    /// in its local order and every bath's heat.
     pub fn slab_of(&self, y: &[f64]) -> Vec<f64> {
-        let o = &self.geometry.owned;
-        let mut v = y[2 * o.start..2 * o.end].to_vec();
+        let mut v = self.blocks.part_of(self.world.rank(), y, 2);
         v.extend_from_slice(&y[2 * self.local.lattice().len()..]);
         v
     }
@@ -139,9 +155,16 @@ impl<'w> SlabModel<'w> {
     /// the others. Collective.
     pub fn gather(&self, y: &[f64]) -> Option<Vec<f64>> {
         let n2 = self.local.state_len();
-        let mut all = self.world.gather(&y[..n2], 0)?;
+        let mut all = self.gather_particles(&y[..n2], 2)?;
         all.extend_from_slice(&y[n2..]);
         Some(all)
+    }
+
+    /// Every rank's per-particle values `mine` (`width` each, in its local order) in global
+    /// order on rank 0; `None` on the others. Collective.
+    pub fn gather_particles(&self, mine: &[f64], width: usize) -> Option<Vec<f64>> {
+        let all = self.world.gather(mine, 0)?;
+        Some(self.blocks.to_global(&all, width))
     }
 
     /// `dy/dt` of this rank's state `y` into `dy` (both [`SlabModel::len`] long): the halo
@@ -181,35 +204,43 @@ impl<'w> SlabModel<'w> {
     /// result.
     pub fn fields(&mut self, y: &[f64]) -> Result<Option<Fields>, Unphysical> {
         let (_, mine) = self.own_fields(y)?;
-        let all = self.world.gather(&mine, 0);
         let st = self.local.terms().surface_tension;
+        let width = Fields::width_of(st);
+        let all = self.gather_particles(&mine, width);
         Ok(all.map(|v| Fields::new(*self.local.lattice(), st, v)))
     }
 
-    /// This rank's share of [`SlabModel::fields`]: the global index of its first particle
-    /// and its particles' channels, particle-major (for a snapshot each rank writes at its
-    /// offset). Collective; every rank returns the same result.
-    pub fn own_fields(&mut self, y: &[f64]) -> Result<(usize, Vec<f64>), Unphysical> {
+    /// This rank's share of [`SlabModel::fields`]: the runs of global particle indices it
+    /// owns, in its local order, and its particles' channels, particle-major in that order
+    /// (for a snapshot each rank writes at its runs' offsets). Collective; every rank
+    /// returns the same result.
+    pub fn own_fields(
+        &mut self,
+        y: &[f64],
+    ) -> Result<(Vec<std::ops::Range<usize>>, Vec<f64>), Unphysical> {
         self.points(y)?;
-        let (off, n) = (self.geometry.offset(), self.geometry.owned.len());
+        let n = self.geometry.owned_len();
         let st = self.local.terms().surface_tension;
-        let pts = &self.scratch.points[off..off + n];
+        let pts = &self.scratch.points[..n];
         let mine = Fields::values(self.local.fluid(), st, &y[..2 * n], pts);
-        Ok((self.geometry.owned.start, mine))
+        Ok((self.blocks.runs(self.world.rank()), mine))
     }
 
     /// The [`Observables`] of the global state whose part on this rank is `y`: every
-    /// rank's per-layer sums folded in layer order, as the serial model folds them (the
-    /// same bits for any number of ranks). Collective; every rank returns the same result.
+    /// rank's per-row sums folded in global row order, as the serial model folds them (the
+    /// same bits for any number of ranks and any cut). Collective; every rank returns the
+    /// same result.
     pub fn observe(&mut self, y: &[f64]) -> Result<Observables, Unphysical> {
         self.points(y)?;
-        let sums = self.local.layer_sums(&self.y_ext, &self.scratch);
-        let flat: Vec<f64> = sums.layers.iter().flatten().copied().collect();
-        let all: Vec<f64> = self.world.all_gather_varcount(&flat).concat();
-        let layers: Vec<LayerSum> = all
-            .chunks_exact(7)
-            .map(|c| c.try_into().expect("7 sums per layer"))
-            .collect();
+        let sums = self.local.row_sums(&self.y_ext, &self.scratch);
+        let flat: Vec<f64> = sums.rows.iter().flatten().copied().collect();
+        let b = &self.blocks;
+        let mut rows = vec![[0.0; 7]; b.middle() * b.n];
+        for (r, part) in self.world.all_gather_varcount(&flat).iter().enumerate() {
+            for (id, sum) in b.row_ids(r).into_iter().zip(part.chunks_exact(7)) {
+                rows[id] = <RowSum>::try_from(sum).expect("7 sums per row");
+            }
+        }
         let every = self.world.all_gather(&sums.lows);
         let mut lows = [f64::INFINITY; 8];
         for rank in every.chunks_exact(8) {
@@ -217,16 +248,15 @@ impl<'w> SlabModel<'w> {
                 *lo = lo.min(v);
             }
         }
-        Ok(Observables::fold(&self.local, &layers, &lows))
+        Ok(Observables::fold(&self.local, &rows, &lows))
     }
 
     /// The points of `y` and its ghosts in the scratch, their `mu_hat` too: the halo
     /// exchange, the thermodynamics agreed physical by every rank, `mu_hat` and its
     /// exchange. Collective.
     fn points(&mut self, y: &[f64]) -> Result<(), Unphysical> {
-        let off = self.geometry.offset();
-        let n = self.geometry.owned.len();
-        self.y_ext[2 * off..2 * (off + n)].copy_from_slice(&y[..2 * n]);
+        let n = self.geometry.owned_len();
+        self.y_ext[..2 * n].copy_from_slice(&y[..2 * n]);
         self.exchange_state();
         let local = self.local.thermo_pass(&self.y_ext, &mut self.scratch);
         if self.world.any(local.is_err()) {
@@ -238,56 +268,46 @@ impl<'w> SlabModel<'w> {
         Ok(())
     }
 
-    /// Fills the ghost layers of `y_ext` from the neighbouring ranks: my first `halo`
-    /// layers to the previous rank (its upper ghosts), my last to the next (its lower).
+    /// Fills the ghosts of `y_ext` from their owners, swap by swap.
     fn exchange_state(&mut self) {
-        let g = &self.geometry;
-        let (prev, next) = self.slabs.neighbours(self.world.rank());
-        let len = 2 * g.halo * g.layer_len;
-        if len == 0 {
-            return;
+        for s in &self.swaps {
+            let (send, recv) = (&mut self.send[..2 * s.send.len()], &mut self.recv);
+            for (o, &e) in send.chunks_exact_mut(2).zip(&s.send) {
+                o.copy_from_slice(&self.y_ext[2 * e as usize..2 * e as usize + 2]);
+            }
+            let got = &mut recv[..2 * s.recv.len()];
+            self.world.send_receive(send, s.to, got, s.from);
+            self.y_ext[2 * s.recv.start..2 * s.recv.end].copy_from_slice(got);
         }
-        let (off, n) = (2 * g.offset(), 2 * g.owned.len());
-        // Lower ghosts | owned | upper ghosts.
-        let (lower, rest) = self.y_ext.split_at_mut(off);
-        let (owned, upper) = rest.split_at_mut(n);
-        self.world.send_receive(&owned[..len], prev, upper, next);
-        self.world
-            .send_receive(&owned[n - len..], next, lower, prev);
     }
 
-    /// Fills the ghosts' `mu_hat` from the neighbouring ranks, as [`Self::exchange_state`].
+    /// Fills the ghosts' `mu_hat` from their owners, as [`Self::exchange_state`].
     fn exchange_mu_hat(&mut self) {
-        let g = &self.geometry;
-        let (prev, next) = self.slabs.neighbours(self.world.rank());
-        let len = g.halo * g.layer_len;
-        if len == 0 {
-            return;
-        }
-        let (off, n) = (g.offset(), g.owned.len());
         let pts = &mut self.scratch.points;
-        pack(&pts[off..off + len], &mut self.mu_send);
-        self.world
-            .send_receive(&self.mu_send, prev, &mut self.mu_recv, next);
-        unpack(&self.mu_recv, &mut pts[off + n..off + n + len]);
-        pack(&pts[off + n - len..off + n], &mut self.mu_send);
-        self.world
-            .send_receive(&self.mu_send, next, &mut self.mu_recv, prev);
-        unpack(&self.mu_recv, &mut pts[..len]);
+        for s in &self.swaps {
+            let send = &mut self.send[..s.send.len()];
+            for (o, &e) in send.iter_mut().zip(&s.send) {
+                *o = pts[e as usize].mu_hat;
+            }
+            let got = &mut self.recv[..s.recv.len()];
+            self.world.send_receive(send, s.to, got, s.from);
+            for (p, &v) in pts[s.recv.clone()].iter_mut().zip(got.iter()) {
+                p.mu_hat = v;
+            }
+        }
     }
 
     /// The heat rows of the baths: every member's `bath_i` gathered, folded in member order
     /// as the serial model sums them (a rank's own share is not the serial sum's prefix).
     fn fold_bath_heats(&self, dy: &mut [f64]) {
         let n2 = self.local.state_len();
-        let off = self.geometry.offset();
         for (b, bath) in self.local.baths().iter().enumerate() {
             if bath.fixed {
                 continue;
             }
             let mut mine = Vec::with_capacity(2 * bath.members.len());
             for (&i, &pos) in bath.members.iter().zip(&self.bath_positions[b]) {
-                let t = self.scratch.points[off + i as usize].t;
+                let t = self.scratch.points[i as usize].t;
                 mine.extend([pos, bath.rate * (bath.target - t)]);
             }
             let mut all = vec![0.0; self.bath_sizes[b]];
@@ -309,13 +329,16 @@ impl<'w> SlabModel<'w> {
     fn first_unphysical(&self) -> Unphysical {
         let g = &self.geometry;
         let (fl, tr) = (self.local.fluid(), self.local.transport());
-        let y = &self.y_ext[2 * g.offset()..2 * (g.offset() + g.owned.len())];
-        let mine = (0..g.owned.len()).find_map(|i| {
-            let (x, u) = (y[2 * i], y[2 * i + 1]);
-            Point::new(fl, tr, x, u)
-                .is_none()
-                .then(|| [(g.owned.start + i) as f64, x, fl.temperature(x, u)])
-        });
+        let y = &self.y_ext[..2 * g.owned_len()];
+        // The lowest global index this rank owns (not its first in local order).
+        let mine = (0..g.owned_len())
+            .filter_map(|i| {
+                let (x, u) = (y[2 * i], y[2 * i + 1]);
+                Point::new(fl, tr, x, u)
+                    .is_none()
+                    .then(|| [g.global(i) as f64, x, fl.temperature(x, u)])
+            })
+            .min_by(|a, b| a[0].total_cmp(&b[0]));
         let all = self
             .world
             .all_gather(&mine.unwrap_or([f64::INFINITY, 0.0, 0.0]));
@@ -331,14 +354,46 @@ impl<'w> SlabModel<'w> {
     }
 }
 
-fn pack(points: &[Point], out: &mut [f64]) {
-    for (o, p) in out.iter_mut().zip(points) {
-        *o = p.mu_hat;
+/// The halo swaps of rank `rank`'s block `g`: along the middle axis first (pencils only),
+/// each of its first and last `row_halo` rows of every owned layer to the neighbour before
+/// and after; then along the last axis, its first and last `halo` layers, their ghost
+/// rows included, so that the neighbours' corners are filled. Each swap sends what the
+/// receiver's ghost piece holds, in its order (the receiver's block spans the same rows,
+/// or the same layers, as this one).
+fn swaps(blocks: &Blocks, rank: usize, g: &BlockGeometry) -> Vec<Swap> {
+    let (nb, nc) = (g.rows.len() as i64, g.layers.len() as i64);
+    let (rh, h) = (g.row_halo as i64, g.halo as i64);
+    let [rows_before, rows_after, layers_before, layers_after] = g.pieces();
+    let mut out = Vec::new();
+    if rh > 0 {
+        let (prev, next) = blocks.row_neighbours(rank);
+        out.push(Swap {
+            to: prev,
+            send: g.points_of(0..rh, 0..nc),
+            from: next,
+            recv: rows_after,
+        });
+        out.push(Swap {
+            to: next,
+            send: g.points_of(nb - rh..nb, 0..nc),
+            from: prev,
+            recv: rows_before,
+        });
     }
-}
-
-fn unpack(values: &[f64], points: &mut [Point]) {
-    for (p, &v) in points.iter_mut().zip(values) {
-        p.mu_hat = v;
+    if h > 0 {
+        let (prev, next) = blocks.layer_neighbours(rank);
+        out.push(Swap {
+            to: prev,
+            send: g.points_of(-rh..nb + rh, 0..h),
+            from: next,
+            recv: layers_after,
+        });
+        out.push(Swap {
+            to: next,
+            send: g.points_of(-rh..nb + rh, nc - h..nc),
+            from: prev,
+            recv: layers_before,
+        });
     }
+    out
 }

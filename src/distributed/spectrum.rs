@@ -1,7 +1,7 @@
 //! The spectrum of a distributed run's start state when it is not uniform (a snapshot, a
 //! striped start): power iteration on the slab model's `dy/dt` for RK4's step limit, and
 //! the lattice-averaged blocks from each rank's block sums for the rates. No rank holds
-//! more than its slab.
+//! more than its block (rank 0 gathers one vector for the norm, as for its outputs).
 
 use crate::distributed::slab_model::SlabModel;
 use crate::error::Unphysical;
@@ -35,22 +35,24 @@ fn spectral_radius(
     max_iter: usize,
 ) -> Result<Spectral, Unphysical> {
     let n = slab.len();
-    let world = slab.world();
-    let o = slab.geometry().owned.clone();
-    let n2 = 2 * o.len();
+    let (world, blocks) = (slab.world(), *slab.blocks());
+    let g = slab.geometry().clone();
+    let n2 = 2 * g.owned_len();
     let all2 = 2 * slab.local().lattice().len();
     let heats = n - n2;
     let n_mol = slab.local().fluid().n_mol();
     let scale: Vec<f64> = (0..n)
         .map(|k| if k % 2 == 0 && k < n2 { 1.0 } else { n_mol })
         .collect();
-    // The serial start vector's entries of this rank's unknowns.
+    // The serial start vector's entries of this rank's unknowns, in its local order.
     let mut rng = SplitMix64::new(0x5eed);
-    let mut v = Vec::with_capacity(n);
+    let mut v = vec![0.0; n];
     for k in 0..all2 + heats {
         let r = rng.symmetric();
-        if (2 * o.start..2 * o.end).contains(&k) || k >= all2 {
-            v.push(r);
+        if k >= all2 {
+            v[n2 + k - all2] = r;
+        } else if let Some(l) = g.local(k / 2) {
+            v[2 * l + k % 2] = r;
         }
     }
     // The norm is the serial one bit for bit (so that a run's step is the serial run's):
@@ -58,7 +60,7 @@ fn spectral_radius(
     // iteration sums it, then broadcast. O(N) on rank 0, as its outputs.
     let normalise = |v: &mut [f64]| -> f64 {
         let mut norm = [0.0];
-        if let Some(mut all) = world.gather(&v[..n2], 0) {
+        if let Some(mut all) = world.gather(&v[..n2], 0).map(|a| blocks.to_global(&a, 2)) {
             all.extend_from_slice(&v[n2..]);
             norm[0] = all.iter().map(|a| a * a).sum::<f64>().sqrt();
         }

@@ -264,7 +264,6 @@ impl Model {
         let f = self.blocks_fn();
         let derivs = &s.derivs;
         let (g, coef) = (self.graph(), self.mu_hat_coefficient());
-        let off = self.geometry().offset();
         s.partial
             .par_chunks_mut(slots)
             .enumerate()
@@ -277,7 +276,7 @@ impl Model {
                         mu_hat_coef: coef,
                         neighbours: g.neighbours(i),
                     };
-                    f(&row, off + i, stencil, pts, derivs, blocks);
+                    f(&row, i, stencil, pts, derivs, blocks);
                 }
             });
         out.iter_mut().for_each(|b| *b = [0.0; 4]);

@@ -1,15 +1,22 @@
 //! The block-circulant preconditioner of [`super::circulant`] on a lattice distributed in
-//! slabs: each rank holds its layers along the last axis (rows `iy` in 2D, planes `iz`
-//! in 3D, as [`Slabs`] cuts them) and solves `P z = r` for its own particles.
+//! blocks ([`Blocks`]: slabs, or pencils): each rank holds its block and solves `P z = r`
+//! for its own particles.
 //!
-//! A transform runs the 1D FFTs along the axes a rank holds whole (those within its
-//! layers), then an all-to-all transpose ([`World::all_to_all`]) after which each rank
-//! holds whole lines along the last axis for its share of *columns* (the index along the
-//! axis before the last: `ix` in 2D, `iy` in 3D), and runs their FFTs. The columns are
-//! shared out in pairs `{c, n - c}`, so that every wavevector `k` a rank holds has its
-//! partner `-k` on the same rank: the two real fields `(x, U)` travel as one complex field
-//! and are separated at `k` and `-k` as in the serial solve, with no further exchange.
-//! The per-wavevector 2x2 inverse symbols are held in that transposed layout; the
+//! The transform sees the lattice as three axes `(a, b, c)`: `(ix, iy, iz)` in 3D, and in
+//! 2D `(1, ix, iy)` (a first axis of one entry). A rank holds every `a` of its rows `b`
+//! and layers `c`. It runs the FFTs along `a`; transposes within its *row group* (the
+//! ranks holding the same layers) so that it holds whole lines along `b` for its share of
+//! the `a` columns; runs their FFTs; transposes within its *layer group* (the ranks
+//! holding the same share of `a` columns) so that it holds whole lines along `c` for its
+//! share of the `b` columns; and runs theirs. With slabs (one part along `b`) the first
+//! transpose is a reordering within the rank, and the second the one all-to-all over
+//! every rank ([`World::all_to_all`]; a group's transpose is one too, with nothing sent
+//! outside the group).
+//!
+//! Columns are shared out in pairs `{p, n - p}`, so that every wavevector `k` a rank holds
+//! has its partner `-k` on the same rank: the two real fields `(x, U)` travel as one
+//! complex field and are separated at `k` and `-k` as in the serial solve, with no further
+//! exchange. The per-wavevector 2x2 inverse symbols are held in the final layout; the
 //! inverse transform runs the same steps backwards.
 //!
 //! The symbol comes from the same lattice-averaged blocks as the serial one (every rank
@@ -22,7 +29,7 @@
 
 use super::circulant::{inverse_of, invert, Precision, Real};
 use crate::parallel::comm::World;
-use crate::parallel::slabs::Slabs;
+use crate::parallel::blocks::{split, Blocks};
 use crate::physics::lattice::Offset;
 use nalgebra::Matrix2;
 use rayon::prelude::*;
@@ -70,78 +77,114 @@ impl Wire for f32 {
     }
 }
 
-/// Who holds what: every rank's layers (the slab layout) and columns (the transposed
-/// layout), for a lattice of side `n` in `dim` dimensions.
+/// Indices `0..len` shared out among `parts` in pairs `{p, len - p}`, each pair to the part
+/// whose even share of the indices holds the pair's middle: each part's indices,
+/// ascending, and each index's position among its part's.
+fn paired(len: usize, parts: usize) -> (Vec<Vec<usize>>, Vec<usize>) {
+    let mut columns = vec![Vec::new(); parts];
+    let mut before = 0;
+    for p in 0..=len / 2 {
+        let pair: &[usize] = if p == 0 || 2 * p == len {
+            &[p]
+        } else {
+            &[p, len - p]
+        };
+        let owner = ((2 * before + pair.len()) * parts / (2 * len)).min(parts - 1);
+        columns[owner].extend_from_slice(pair);
+        before += pair.len();
+    }
+    let mut position = vec![0; len];
+    for cols in columns.iter_mut() {
+        cols.sort_unstable();
+        for (k, &c) in cols.iter().enumerate() {
+            position[c] = k;
+        }
+    }
+    (columns, position)
+}
+
+/// Who holds what, on the axes `(a, b, c)` of the transform: every part's rows `b` and
+/// layers `c` (the block layout), its `a` columns (after the first transpose, within a
+/// row group) and its `b` columns (after the second, within a layer group).
 #[derive(Clone, Debug)]
 struct Layout {
+    /// Extents of `a` and `b`; `c`'s is `n`.
+    e0: usize,
+    e1: usize,
     n: usize,
-    /// Entries per layer: `n^(dim-1)`.
-    plane: usize,
-    /// Entries per column within a layer: 1 in 2D, `n` in 3D (the `ix` of a column `iy`).
-    inner: usize,
-    rank: usize,
+    /// This rank's parts along `b` and `c`.
+    ib: usize,
+    ic: usize,
+    /// Every part's rows, and every part's layers.
+    rows: Vec<Range<usize>>,
     layers: Vec<Range<usize>>,
-    /// Each rank's columns, ascending.
-    columns: Vec<Vec<usize>>,
-    /// The position of each column among its owner's.
-    position: Vec<usize>,
+    /// The `a` columns of each part along `b` (its share of its row group's), and each
+    /// column's position among its part's.
+    acols: Vec<Vec<usize>>,
+    apos: Vec<usize>,
+    /// The `b` columns of each part along `c`, and their positions.
+    bcols: Vec<Vec<usize>>,
+    bpos: Vec<usize>,
+    /// The blocks, for the ranks of a group and the local index of a particle.
+    blocks: Blocks,
+    rank: usize,
 }
 
 impl Layout {
-    fn new(n: usize, dim: usize, ranks: usize, rank: usize) -> Self {
-        let slabs = Slabs::of_lattice(n, dim, ranks);
-        let layers = (0..ranks).map(|r| slabs.layers(r)).collect();
-        // Pairs {p, n - p} for p = 0..=n/2, each to the rank whose share of the n columns
-        // holds the pair's middle.
-        let mut columns = vec![Vec::new(); ranks];
-        let mut before = 0;
-        for p in 0..=n / 2 {
-            let pair: &[usize] = if p == 0 || 2 * p == n {
-                &[p]
-            } else {
-                &[p, n - p]
-            };
-            let owner = ((2 * before + pair.len()) * ranks / (2 * n)).min(ranks - 1);
-            columns[owner].extend_from_slice(pair);
-            before += pair.len();
-        }
-        let mut position = vec![0; n];
-        for cols in columns.iter_mut() {
-            cols.sort_unstable();
-            for (k, &c) in cols.iter().enumerate() {
-                position[c] = k;
-            }
-        }
+    fn new(blocks: &Blocks, rank: usize) -> Self {
+        let n = blocks.n;
+        let (e0, e1) = if blocks.dim == 3 { (n, n) } else { (1, n) };
+        let (pb, pc) = (blocks.rows, blocks.layers);
+        let (acols, apos) = paired(e0, pb);
+        let (bcols, bpos) = paired(e1, pc);
+        let (ib, ic) = blocks.coords(rank);
         Layout {
+            e0,
+            e1,
             n,
-            plane: n.pow(dim as u32 - 1),
-            inner: n.pow(dim as u32 - 2),
+            ib,
+            ic,
+            rows: (0..pb).map(|k| split(e1, pb, k)).collect(),
+            layers: (0..pc).map(|k| split(n, pc, k)).collect(),
+            acols,
+            apos,
+            bcols,
+            bpos,
+            blocks: *blocks,
             rank,
-            layers,
-            columns,
-            position,
         }
     }
 
-    /// Entries of rank `r`'s slab.
-    fn slab_len(&self, r: usize) -> usize {
-        self.layers[r].len() * self.plane
+    /// Entries of the block layout `z`: `a + e0 (b + |rows| c)`, `b, c` local.
+    fn z_len(&self) -> usize {
+        self.e0 * self.rows[self.ib].len() * self.layers[self.ic].len()
     }
 
-    /// Entries of rank `r`'s transposed layout.
-    fn transposed_len(&self, r: usize) -> usize {
-        self.columns[r].len() * self.inner * self.n
+    /// Entries after the first transpose `t1`: `(apos + |acols| c) e1 + b`, `c` local.
+    fn t1_len(&self) -> usize {
+        self.acols[self.ib].len() * self.layers[self.ic].len() * self.e1
     }
 
-    /// Complex values rank `from`'s slab sends to rank `to`'s transposed layout.
-    fn block(&self, from: usize, to: usize) -> usize {
-        self.layers[from].len() * self.columns[to].len() * self.inner
+    /// Entries of the final layout `t`: `(bpos |acols| + apos) n + c`.
+    fn t_len(&self) -> usize {
+        self.bcols[self.ic].len() * self.acols[self.ib].len() * self.n
     }
 
-    /// The index in the transposed layout of (local column position, entry within the
-    /// column, layer).
-    fn at(&self, cpos: usize, a: usize, layer: usize) -> usize {
-        (cpos * self.inner + a) * self.n + layer
+    /// The index in the final layout of (`b` column position, `a` column position, `c`).
+    fn at(&self, bpos: usize, apos: usize, c: usize) -> usize {
+        (bpos * self.acols[self.ib].len() + apos) * self.n + c
+    }
+
+    /// Complex values the first transpose moves from part `from` to part `to` of a row
+    /// group (forward; backward the other way).
+    fn first_block(&self, from: usize, to: usize) -> usize {
+        self.layers[self.ic].len() * self.rows[from].len() * self.acols[to].len()
+    }
+
+    /// Complex values the second transpose moves from part `from` to part `to` of a layer
+    /// group.
+    fn second_block(&self, from: usize, to: usize) -> usize {
+        self.layers[from].len() * self.acols[self.ib].len() * self.bcols[to].len()
     }
 }
 
@@ -151,8 +194,8 @@ struct SlabFft<T: Wire> {
     fwd: Arc<dyn Fft<T>>,
     inv: Arc<dyn Fft<T>>,
     scratch: usize,
-    /// The strided in-plane axis of 3D, gathered into lines.
-    lines: Vec<Complex<T>>,
+    /// The layout after the first transpose.
+    t1: Vec<Complex<T>>,
     send: Vec<f64>,
     recv: Vec<f64>,
 }
@@ -166,16 +209,18 @@ impl<T: Wire> SlabFft<T> {
             .get_inplace_scratch_len()
             .max(inv.get_inplace_scratch_len());
         let zero = Complex::new(T::of(0.0), T::of(0.0));
-        let r = lay.rank;
-        let words = |k: usize| k * T::WORDS;
-        let ranks = lay.layers.len();
-        let most = (0..ranks)
-            .map(|q| lay.block(r, q).max(lay.block(q, r)))
+        let (pb, pc) = (lay.rows.len(), lay.layers.len());
+        let first = (0..pb)
+            .map(|q| lay.first_block(lay.ib, q).max(lay.first_block(q, lay.ib)))
             .sum::<usize>();
+        let second = (0..pc)
+            .map(|q| lay.second_block(lay.ic, q).max(lay.second_block(q, lay.ic)))
+            .sum::<usize>();
+        let most = T::WORDS * if pb > 1 { first.max(second) } else { second };
         SlabFft {
-            lines: vec![zero; if lay.inner > 1 { lay.slab_len(r) } else { 0 }],
-            send: vec![0.0; words(most)],
-            recv: vec![0.0; words(most)],
+            t1: vec![zero; lay.t1_len()],
+            send: vec![0.0; most],
+            recv: vec![0.0; most],
             lay,
             fwd,
             inv,
@@ -183,52 +228,172 @@ impl<T: Wire> SlabFft<T> {
         }
     }
 
-    /// FFTs of the contiguous lines of `n` in `data`, in parallel.
-    fn lines_fft(&self, data: &mut [Complex<T>], forward: bool) {
+    /// FFTs of the contiguous lines of `len` (the lattice side, or 1: nothing) in `data`,
+    /// in parallel.
+    fn lines_fft(&self, data: &mut [Complex<T>], len: usize, forward: bool) {
+        if len == 1 {
+            return;
+        }
         let fft = if forward { &self.fwd } else { &self.inv };
-        let n = self.lay.n;
         let zero = Complex::new(T::of(0.0), T::of(0.0));
-        let per = (ELEMS / n).max(1) * n;
+        let per = (ELEMS / len).max(1) * len;
         data.par_chunks_mut(per).for_each_init(
             || vec![zero; self.scratch],
             |s, c| fft.process_with_scratch(c, s),
         );
     }
 
-    /// The in-plane FFTs of this rank's slab `z`: along axis 0, and in 3D along axis 1.
-    fn in_plane(&mut self, z: &mut [Complex<T>], forward: bool) {
-        self.lines_fft(z, forward);
-        if self.lay.inner == 1 {
+    /// The first transpose, `z` into `self.t1` (`back`: `self.t1` into `z`).
+    fn first(&mut self, world: &World, z: &mut [Complex<T>], back: bool) {
+        let SlabFft {
+            lay,
+            t1,
+            send,
+            recv,
+            ..
+        } = self;
+        let lay: &Layout = lay;
+        let (e0, e1, w) = (lay.e0, lay.e1, T::WORDS);
+        let (ib, nc) = (lay.ib, lay.layers[lay.ic].len());
+        let pb = lay.rows.len();
+        if pb == 1 {
+            // One part along `b`: every `a` column is here, so a reordering of each layer.
+            if e0 == 1 {
+                if back {
+                    z.copy_from_slice(t1);
+                } else {
+                    t1.copy_from_slice(z);
+                }
+                return;
+            }
+            let plane = e0 * e1;
+            t1.par_chunks_mut(plane)
+                .zip(z.par_chunks_mut(plane))
+                .for_each(|(t, z)| {
+                    for a in 0..e0 {
+                        for b in 0..e1 {
+                            if back {
+                                z[a + e0 * b] = t[a * e1 + b];
+                            } else {
+                                t[a * e1 + b] = z[a + e0 * b];
+                            }
+                        }
+                    }
+                });
             return;
         }
-        let (n, plane) = (self.lay.n, self.lay.plane);
-        let mut lines = std::mem::take(&mut self.lines);
-        // Line (layer, ix) holds entries ix + n m of the layer, m = 0..n.
-        lines
-            .par_chunks_mut(plane)
-            .zip(z.par_chunks(plane))
-            .for_each(|(out, layer)| {
-                for (ix, line) in out.chunks_exact_mut(n).enumerate() {
-                    for (m, o) in line.iter_mut().enumerate() {
-                        *o = layer[ix + n * m];
-                    }
+        let members: Vec<usize> = (0..pb).map(|q| lay.blocks.rank_at(q, lay.ic)).collect();
+        let (nb, na) = (lay.rows[ib].len(), lay.acols[ib].len());
+        let mine: Vec<usize> = (0..pb).map(|q| w * lay.first_block(ib, q)).collect();
+        let theirs: Vec<usize> = (0..pb).map(|q| w * lay.first_block(q, ib)).collect();
+        // This block's side: for each part q, q's `a` columns of every row and layer here;
+        // the columns' side: for each part q, this part's columns of q's rows.
+        let z_at = |q: usize| {
+            (0..nc).flat_map(move |c| {
+                (0..nb).flat_map(move |b| lay.acols[q].iter().map(move |&a| a + e0 * (b + nb * c)))
+            })
+        };
+        let t1_at = |q: usize| {
+            (0..nc).flat_map(move |c| {
+                lay.rows[q]
+                    .clone()
+                    .flat_map(move |b| (0..na).map(move |apos| (apos + na * c) * e1 + b))
+            })
+        };
+        let mut at = 0;
+        for q in 0..pb {
+            if back {
+                for i in t1_at(q) {
+                    T::put(t1[i], &mut send[at..at + w]);
+                    at += w;
                 }
-            });
-        self.lines_fft(&mut lines, forward);
-        z.par_chunks_mut(plane)
-            .zip(lines.par_chunks(plane))
-            .for_each(|(layer, lines)| {
-                for (ix, line) in lines.chunks_exact(n).enumerate() {
-                    for (m, v) in line.iter().enumerate() {
-                        layer[ix + n * m] = *v;
-                    }
+            } else {
+                for i in z_at(q) {
+                    T::put(z[i], &mut send[at..at + w]);
+                    at += w;
                 }
-            });
-        self.lines = lines;
+            }
+        }
+        let (sc, rc) = if back { (&theirs, &mine) } else { (&mine, &theirs) };
+        exchange(world, &members, send, sc, recv, rc);
+        let mut at = 0;
+        for q in 0..pb {
+            if back {
+                for i in z_at(q) {
+                    z[i] = T::get(&recv[at..at + w]);
+                    at += w;
+                }
+            } else {
+                for i in t1_at(q) {
+                    t1[i] = T::get(&recv[at..at + w]);
+                    at += w;
+                }
+            }
+        }
     }
 
-    /// The transform of slab `z` into the transposed layout `t` (`forward`: `e^{-i}`,
-    /// else the unnormalised inverse); `z` is overwritten.
+    /// The second transpose, `self.t1` into `t` (`back`: `t` into `self.t1`).
+    fn second(&mut self, world: &World, t: &mut [Complex<T>], back: bool) {
+        let SlabFft {
+            lay,
+            t1,
+            send,
+            recv,
+            ..
+        } = self;
+        let lay: &Layout = lay;
+        let (e1, n, w) = (lay.e1, lay.n, T::WORDS);
+        let (ic, pc) = (lay.ic, lay.layers.len());
+        let (na, nbc, nc) = (lay.acols[lay.ib].len(), lay.bcols[ic].len(), lay.layers[ic].len());
+        let members: Vec<usize> = (0..pc).map(|q| lay.blocks.rank_at(lay.ib, q)).collect();
+        let mine: Vec<usize> = (0..pc).map(|q| w * lay.second_block(ic, q)).collect();
+        let theirs: Vec<usize> = (0..pc).map(|q| w * lay.second_block(q, ic)).collect();
+        // The lines along `b` here: for each part q, q's `b` columns of every layer here;
+        // the lines along `c`: for each part q, this part's columns of q's layers.
+        let t1_at = |q: usize| {
+            (0..nc).flat_map(move |c| {
+                (0..na).flat_map(move |apos| lay.bcols[q].iter().map(move |&b| (apos + na * c) * e1 + b))
+            })
+        };
+        let t_at = |q: usize| {
+            lay.layers[q].clone().flat_map(move |c| {
+                (0..na).flat_map(move |apos| (0..nbc).map(move |bpos| (bpos * na + apos) * n + c))
+            })
+        };
+        let mut at = 0;
+        for q in 0..pc {
+            if back {
+                for i in t_at(q) {
+                    T::put(t[i], &mut send[at..at + w]);
+                    at += w;
+                }
+            } else {
+                for i in t1_at(q) {
+                    T::put(t1[i], &mut send[at..at + w]);
+                    at += w;
+                }
+            }
+        }
+        let (sc, rc) = if back { (&theirs, &mine) } else { (&mine, &theirs) };
+        exchange(world, &members, send, sc, recv, rc);
+        let mut at = 0;
+        for q in 0..pc {
+            if back {
+                for i in t1_at(q) {
+                    t1[i] = T::get(&recv[at..at + w]);
+                    at += w;
+                }
+            } else {
+                for i in t_at(q) {
+                    t[i] = T::get(&recv[at..at + w]);
+                    at += w;
+                }
+            }
+        }
+    }
+
+    /// The transform of block `z` into the final layout `t` (`forward`: `e^{-i}`, else the
+    /// unnormalised inverse); `z` is overwritten.
     fn columns_of(
         &mut self,
         world: &World,
@@ -236,40 +401,17 @@ impl<T: Wire> SlabFft<T> {
         t: &mut [Complex<T>],
         forward: bool,
     ) {
-        self.in_plane(z, forward);
-        let lay = &self.lay;
-        let (r, ranks, w) = (lay.rank, lay.layers.len(), T::WORDS);
-        let mut at = 0;
-        for q in 0..ranks {
-            for l in 0..lay.layers[r].len() {
-                for &c in &lay.columns[q] {
-                    let base = l * lay.plane + lay.inner * c;
-                    for a in 0..lay.inner {
-                        T::put(z[base + a], &mut self.send[at..at + w]);
-                        at += w;
-                    }
-                }
-            }
-        }
-        let sc: Vec<usize> = (0..ranks).map(|q| lay.block(r, q) * w).collect();
-        let rc: Vec<usize> = (0..ranks).map(|q| lay.block(q, r) * w).collect();
-        world.all_to_all(&self.send, &sc, &mut self.recv, &rc);
-        let mut at = 0;
-        for q in 0..ranks {
-            let first = lay.layers[q].start;
-            for l in 0..lay.layers[q].len() {
-                for cpos in 0..lay.columns[r].len() {
-                    for a in 0..lay.inner {
-                        t[lay.at(cpos, a, first + l)] = T::get(&self.recv[at..at + w]);
-                        at += w;
-                    }
-                }
-            }
-        }
-        self.lines_fft(t, forward);
+        let (e0, e1, n) = (self.lay.e0, self.lay.e1, self.lay.n);
+        self.lines_fft(z, e0, forward);
+        self.first(world, z, false);
+        let mut t1 = std::mem::take(&mut self.t1);
+        self.lines_fft(&mut t1, e1, forward);
+        self.t1 = t1;
+        self.second(world, t, false);
+        self.lines_fft(t, n, forward);
     }
 
-    /// The transform of the transposed layout `t` back into slab `z`, as
+    /// The transform of the final layout `t` back into block `z`, as
     /// [`SlabFft::columns_of`] backwards; `t` is overwritten.
     fn slabs_of(
         &mut self,
@@ -278,41 +420,39 @@ impl<T: Wire> SlabFft<T> {
         z: &mut [Complex<T>],
         forward: bool,
     ) {
-        self.lines_fft(t, forward);
-        let lay = &self.lay;
-        let (r, ranks, w) = (lay.rank, lay.layers.len(), T::WORDS);
-        let mut at = 0;
-        for q in 0..ranks {
-            for layer in lay.layers[q].clone() {
-                for cpos in 0..lay.columns[r].len() {
-                    for a in 0..lay.inner {
-                        T::put(t[lay.at(cpos, a, layer)], &mut self.send[at..at + w]);
-                        at += w;
-                    }
-                }
-            }
-        }
-        let sc: Vec<usize> = (0..ranks).map(|q| lay.block(q, r) * w).collect();
-        let rc: Vec<usize> = (0..ranks).map(|q| lay.block(r, q) * w).collect();
-        world.all_to_all(&self.send, &sc, &mut self.recv, &rc);
-        let mut at = 0;
-        for q in 0..ranks {
-            for l in 0..lay.layers[r].len() {
-                for &c in &lay.columns[q] {
-                    let base = l * lay.plane + lay.inner * c;
-                    for a in 0..lay.inner {
-                        z[base + a] = T::get(&self.recv[at..at + w]);
-                        at += w;
-                    }
-                }
-            }
-        }
-        self.in_plane(z, forward);
+        let (e0, e1, n) = (self.lay.e0, self.lay.e1, self.lay.n);
+        self.lines_fft(t, n, forward);
+        self.second(world, t, true);
+        let mut t1 = std::mem::take(&mut self.t1);
+        self.lines_fft(&mut t1, e1, forward);
+        self.t1 = t1;
+        self.first(world, z, true);
+        self.lines_fft(z, e0, forward);
     }
 }
 
-/// The buffers of one precision's solves: the slab field, its transform in the
-/// transposed layout, the solved transform, and the inverse symbol per wavevector held.
+/// The all-to-all of `send` into `recv` within a group: the ranks `members` (ascending, so
+/// that a group's parts are packed in rank order), `sc[k]` words to member `k` and `rc[k]`
+/// from it; nothing to or from the ranks outside it.
+fn exchange(
+    world: &World,
+    members: &[usize],
+    send: &[f64],
+    sc: &[usize],
+    recv: &mut [f64],
+    rc: &[usize],
+) {
+    let ranks = world.size();
+    let (mut s, mut r) = (vec![0; ranks], vec![0; ranks]);
+    for (k, &m) in members.iter().enumerate() {
+        s[m] = sc[k];
+        r[m] = rc[k];
+    }
+    world.all_to_all(send, &s, recv, &r);
+}
+
+/// The buffers of one precision's solves: the block's field, its transform in the final
+/// layout, the solved transform, and the inverse symbol per wavevector held.
 struct SlabSolver<T: Wire> {
     fft: SlabFft<T>,
     z: Vec<Complex<T>>,
@@ -326,7 +466,7 @@ impl<T: Wire> SlabSolver<T> {
     /// double-precision transforms of single-precision solves only transform the blocks).
     fn new(lay: Layout, solves: bool) -> Self {
         let zero = Complex::new(T::of(0.0), T::of(0.0));
-        let (s, t) = (lay.slab_len(lay.rank), lay.transposed_len(lay.rank));
+        let (s, t) = (lay.z_len(), lay.t_len());
         let m = if solves { t } else { 0 };
         SlabSolver {
             fft: SlabFft::new(lay),
@@ -440,30 +580,32 @@ pub struct SlabCirculant<'w> {
 }
 
 impl<'w> SlabCirculant<'w> {
-    /// Plans the distributed FFTs of an `n^dim` lattice (`dim` 2 or 3) cut into slabs over
-    /// `world`'s ranks (every rank calls this at once), the solves in `precision`.
-    pub fn new(world: &'w World, n: usize, dim: usize, precision: Precision) -> Self {
-        let lay = Layout::new(n, dim, world.size(), world.rank());
+    /// Plans the distributed FFTs of a lattice cut into `blocks` over `world`'s ranks
+    /// (every rank calls this at once), the solves in `precision`.
+    pub fn new(world: &'w World, blocks: &Blocks, precision: Precision) -> Self {
+        assert_eq!(blocks.ranks(), world.size(), "one block per rank");
+        let lay = Layout::new(blocks, world.rank());
         let single = precision == Precision::Single;
-        let r = lay.rank;
-        let mut partner = vec![0; lay.transposed_len(r)];
-        for (cpos, &c) in lay.columns[r].iter().enumerate() {
-            let cm = lay.position[(n - c) % n];
-            for a in 0..lay.inner {
-                let am = (lay.inner - a) % lay.inner;
-                for l in 0..n {
-                    partner[lay.at(cpos, a, l)] = lay.at(cm, am, (n - l) % n);
+        let (n, e0, e1) = (lay.n, lay.e0, lay.e1);
+        let mut partner = vec![0; lay.t_len()];
+        let (acols, bcols) = (&lay.acols[lay.ib], &lay.bcols[lay.ic]);
+        for (bpos, &b) in bcols.iter().enumerate() {
+            let bm = lay.bpos[(e1 - b) % e1];
+            for (apos, &a) in acols.iter().enumerate() {
+                let am = lay.apos[(e0 - a) % e0];
+                for c in 0..n {
+                    partner[lay.at(bpos, apos, c)] = lay.at(bm, am, (n - c) % n);
                 }
             }
         }
         SlabCirculant {
             world,
-            global: n.pow(dim as u32),
+            global: n.pow(blocks.dim as u32),
             inverse0: Matrix2::identity(),
             symbol0: Matrix2::zeros(),
             double: SlabSolver::new(lay.clone(), !single),
             single: single.then(|| SlabSolver::new(lay.clone(), true)),
-            symbol: vec![Matrix2::zeros(); lay.transposed_len(r)],
+            symbol: vec![Matrix2::zeros(); lay.t_len()],
             partner,
             lay,
             gamma: f64::NAN,
@@ -471,11 +613,10 @@ impl<'w> SlabCirculant<'w> {
         }
     }
 
-    /// This rank's particles (global indices): its slab's `2 N_local` unknowns come first
-    /// in the vectors it solves for.
-    pub fn particles(&self) -> Range<usize> {
-        let l = &self.lay.layers[self.lay.rank];
-        l.start * self.lay.plane..l.end * self.lay.plane
+    /// The cut of the lattice: rank `r`'s particles, in its local order, are the `2
+    /// N_local` unknowns that come first in the vectors it solves for.
+    pub fn blocks(&self) -> &Blocks {
+        &self.lay.blocks
     }
 
     /// Every rank's partial block sums (per slot, e.g. [`Model::block_sums`] over its own
@@ -506,7 +647,7 @@ impl<'w> SlabCirculant<'w> {
     /// distributed FFT of the blocks placed on the lattice.
     pub fn set_blocks(&mut self, offsets: &[Offset], blocks: &[[f64; 4]]) {
         let n = self.lay.n as i64;
-        let mine = self.particles();
+        let (cut, rank) = (self.lay.blocks, self.lay.rank);
         let d = &mut self.double;
         let mut s0 = [0.0; 4];
         for q in 0..4 {
@@ -515,8 +656,8 @@ impl<'w> SlabCirculant<'w> {
                 let w = |k: i64| k.rem_euclid(n) as usize;
                 let nn = self.lay.n;
                 let idx = w(o[0]) + nn * (w(o[1]) + nn * w(o[2]));
-                if mine.contains(&idx) {
-                    d.z[idx - mine.start].re += b[q];
+                if let Some(local) = cut.local(rank, idx) {
+                    d.z[local].re += b[q];
                 }
                 s0[q] += b[q];
             }
@@ -575,7 +716,7 @@ impl<'w> SlabCirculant<'w> {
             self.double.solve(world, partner, global, r, out, None);
             return;
         };
-        let len = self.lay.slab_len(self.lay.rank);
+        let len = self.lay.z_len();
         let local = r[..2 * len]
             .chunks_exact(2)
             .fold([0.0; 2], |[a, b], v| [a + v[0], b + v[1]]);
@@ -600,32 +741,33 @@ impl<'w> SlabCirculant<'w> {
     }
 }
 
-/// `f64` values each rank sends per solve of the distributed preconditioner on an `n^dim`
-/// lattice over `ranks` ranks in `precision` (both transposes, a rank's part for itself
-/// excluded), in rank order: for a bench to print.
-pub fn transpose_volume(n: usize, dim: usize, ranks: usize, precision: Precision) -> Vec<usize> {
+/// `f64` values each rank sends per solve of the distributed preconditioner on a lattice
+/// cut into `blocks`, in `precision` (both transposes of both transforms, a rank's part for
+/// itself excluded), in rank order: for a bench to print.
+pub fn transpose_volume(blocks: &Blocks, precision: Precision) -> Vec<usize> {
     let words = match precision {
         Precision::Double => f64::WORDS,
         Precision::Single => f32::WORDS,
     };
-    (0..ranks)
-        .map(|r| sent_per_solve(&Layout::new(n, dim, ranks, r), words))
+    (0..blocks.ranks())
+        .map(|r| sent_per_solve(&Layout::new(blocks, r), words))
         .collect()
 }
 
-/// Values rank `lay.rank` sends per solve, `words` per complex value.
+/// Values rank `lay.rank` sends per solve, `words` per complex value: each transpose out
+/// and back, within its groups.
 fn sent_per_solve(lay: &Layout, words: usize) -> usize {
-    let r = lay.rank;
-    let ranks = lay.layers.len();
-    let out: usize = (0..ranks)
-        .filter(|&q| q != r)
-        .map(|q| lay.block(r, q))
+    let (ib, ic) = (lay.ib, lay.ic);
+    let (pb, pc) = (lay.rows.len(), lay.layers.len());
+    let first: usize = (0..pb)
+        .filter(|&q| q != ib)
+        .map(|q| lay.first_block(ib, q) + lay.first_block(q, ib))
         .sum();
-    let back: usize = (0..ranks)
-        .filter(|&q| q != r)
-        .map(|q| lay.block(q, r))
+    let second: usize = (0..pc)
+        .filter(|&q| q != ic)
+        .map(|q| lay.second_block(ic, q) + lay.second_block(q, ic))
         .sum();
-    (out + back) * words
+    (first + second) * words
 }
 
 #[cfg(test)]
@@ -634,29 +776,55 @@ mod tests {
 
     #[test]
     fn columns_pair_every_wavevector_with_its_partner_and_share_out_evenly() {
-        for (n, ranks) in [(10, 3), (7, 2), (8, 3), (5, 1), (4, 3)] {
-            let lays: Vec<Layout> = (0..ranks).map(|r| Layout::new(n, 2, ranks, r)).collect();
-            let mut all: Vec<usize> = lays[0].columns.concat();
+        for (n, parts) in [(10, 3), (7, 2), (8, 3), (5, 1), (4, 3)] {
+            let (columns, position) = paired(n, parts);
+            let mut all: Vec<usize> = columns.concat();
             all.sort_unstable();
-            assert_eq!(all, (0..n).collect::<Vec<_>>(), "n {n}, {ranks} ranks");
-            for cols in &lays[0].columns {
-                for &c in cols {
+            assert_eq!(all, (0..n).collect::<Vec<_>>(), "n {n}, {parts} parts");
+            for cols in &columns {
+                for (k, &c) in cols.iter().enumerate() {
                     assert!(cols.contains(&((n - c) % n)), "n {n}: {c} without -{c}");
+                    assert_eq!(position[c], k);
                 }
-                assert!(cols.len() <= n.div_ceil(ranks) + 1, "n {n}: {cols:?}");
+                assert!(cols.len() <= n.div_ceil(parts) + 1, "n {n}: {cols:?}");
             }
         }
     }
 
     #[test]
     fn one_rank_volume_is_nothing_and_single_precision_halves_it() {
-        assert_eq!(transpose_volume(16, 2, 1, Precision::Double), vec![0]);
-        let d = transpose_volume(16, 3, 2, Precision::Double);
-        let s = transpose_volume(16, 3, 2, Precision::Single);
+        let one = Blocks::slabs(16, 2, 1);
+        assert_eq!(transpose_volume(&one, Precision::Double), vec![0]);
+        let two = Blocks::slabs(16, 3, 2);
+        let d = transpose_volume(&two, Precision::Double);
+        let s = transpose_volume(&two, Precision::Single);
         // Rank 0 (8 planes, 9 columns) sends the 8 x 16 entries of each of rank 1's 7
         // columns of its planes, then the 16 x 8 entries of each of its own 9 columns
         // that lie in rank 1's planes: 2048 complex values, 2 words each.
         assert_eq!(d[0], 2 * 8 * 8 * 16 * 2);
         assert_eq!(s[0] * 2, d[0]);
+    }
+
+    #[test]
+    fn pencils_send_within_their_groups_only() {
+        // 8^3 on 2 x 2 pencils: rank 0 holds rows 0..4 of layers 0..4. Its first
+        // transpose sends rank 1 (same layers) its 4 x 4 rows x layers of rank 1's `a`
+        // columns (4 of 8: pairs {3, 5}, {4}, and... as `paired` shares them) and gets
+        // back as many; its second sends rank 2 (same columns) its share of rank 2's `b`
+        // columns. Rank 3 (neither group) gets nothing from it.
+        let b = Blocks {
+            n: 8,
+            dim: 3,
+            rows: 2,
+            layers: 2,
+        };
+        let lay = Layout::new(&b, 0);
+        let (a0, a1) = (lay.acols[0].len(), lay.acols[1].len());
+        let (b0, b1) = (lay.bcols[0].len(), lay.bcols[1].len());
+        assert_eq!(a0 + a1, 8);
+        assert_eq!(lay.first_block(0, 1), 4 * 4 * a1);
+        assert_eq!(lay.second_block(0, 1), 4 * a0 * b1);
+        let words = transpose_volume(&b, Precision::Double)[0];
+        assert_eq!(words, 2 * (4 * 4 * a1 + 4 * 4 * a0 + 4 * a0 * b1 + 4 * a0 * b0));
     }
 }

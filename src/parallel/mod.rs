@@ -1,5 +1,5 @@
-//! Runs over many processes: the communicator ([`comm`]) and the split of the periodic
-//! lattice into slabs ([`slabs`]).
+//! Runs over many processes: the communicator ([`comm`]) and the cut of the periodic
+//! lattice into one block per rank, slabs or pencils ([`blocks`]).
 //!
 //! Nothing here knows the physics. A [`comm::World`] is either the one process of a plain
 //! `demix run` (every collective is a copy) or, with the `mpi` feature and a launch by an
@@ -8,5 +8,5 @@
 //! order (so that every rank folds the same partials in the same order and reductions are
 //! deterministic), all-to-all transposes, the halo swap with a neighbour, and broadcasts.
 
+pub mod blocks;
 pub mod comm;
-pub mod slabs;

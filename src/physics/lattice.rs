@@ -4,7 +4,7 @@
 //! index `i = i_x + n i_y (+ n^2 i_z)`. Distances are minimum-image. The graph holds the
 //! ordered pairs `i != j` with `r_ij < h`, in compressed rows, built once per run.
 
-use crate::parallel::slabs::Slabs;
+use crate::parallel::blocks::Blocks;
 use crate::physics::kernel::Lucy;
 use nalgebra::Vector3;
 
@@ -167,8 +167,9 @@ impl OffsetWeights {
         self.f_sum
     }
 
-    /// The halo a slab needs: the largest `|offset|` along the lattice's last axis (the
-    /// split axis of [`Slabs`]), in layers.
+    /// The halo a block needs along each cut axis: the largest `|offset|` along the
+    /// lattice's last axis (the same along the middle axis, by the kernel's symmetry), in
+    /// layers.
     pub fn halo(&self, dim: usize) -> usize {
         self.offsets
             .iter()
@@ -178,50 +179,179 @@ impl OffsetWeights {
     }
 }
 
-/// Where rank `rank`'s particles sit in its extended array: `halo` ghost layers (the
-/// layers before its slab, periodically), its `layers` owned layers, `halo` ghost layers
-/// after. Extended index `e` holds layer `e / layer_len` of that sequence.
+/// Where a rank's particles and their ghosts sit in its extended array.
+///
+/// A block owns the rows `rows` (the middle axis; `0..1` in 2D) of the layers `layers`
+/// (the last axis), every row whole along the first axis. Its extended array holds, in
+/// this order: the owned particles in local order (`ix` fastest, then rows, then layers);
+/// the `row_halo` ghost rows before its rows and the `row_halo` after, for each owned
+/// layer (pencils only; 0 when the rows are the whole middle axis, which then wraps
+/// within the block); the `halo` ghost layers before its layers and the `halo` after,
+/// each spanning the rows and their ghost rows (so the corners of pencils). Each ghost
+/// piece lists its points with `ix` fastest, then its rows, then its layers. The serial
+/// model is one block of the whole lattice without ghosts.
 #[derive(Clone, Debug, PartialEq, Eq)]
-pub struct SlabGeometry {
-    /// The owned particles' global indices.
-    pub owned: std::ops::Range<usize>,
-    /// Owned layers.
-    pub layers: usize,
+pub struct BlockGeometry {
+    /// The lattice side (particles per row).
+    pub n: usize,
+    /// The lattice's extent along the middle axis: `n` in 3D, 1 in 2D.
+    pub middle: usize,
+    /// Owned rows (middle-axis indices).
+    pub rows: std::ops::Range<usize>,
+    /// Owned layers (last-axis indices).
+    pub layers: std::ops::Range<usize>,
+    /// Ghost rows on each side (pencils only).
+    pub row_halo: usize,
     /// Ghost layers on each side.
     pub halo: usize,
-    /// Particles per layer.
-    pub layer_len: usize,
 }
 
-impl SlabGeometry {
-    /// Rank `rank`'s part of `slabs` with `halo` ghost layers on each side.
-    pub fn of(slabs: &Slabs, rank: usize, halo: usize) -> Self {
-        SlabGeometry {
-            owned: slabs.particles(rank),
-            layers: slabs.layers(rank).len(),
+/// A point of a block's extended array by its coordinates relative to the block's first
+/// owned particle: `a` along the first axis (`0..n`), `b` rows and `c` layers from the
+/// first owned ones (negative before them).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Relative {
+    /// Along the first axis, `0..n`.
+    pub a: usize,
+    /// Rows from the first owned row.
+    pub b: i64,
+    /// Layers from the first owned layer.
+    pub c: i64,
+}
+
+impl BlockGeometry {
+    /// Rank `rank`'s block of `blocks` with `halo` ghosts on each side of every cut axis.
+    pub fn of(blocks: &Blocks, rank: usize, halo: usize) -> Self {
+        BlockGeometry {
+            n: blocks.n,
+            middle: blocks.middle(),
+            rows: blocks.row_range(rank),
+            layers: blocks.layer_range(rank),
+            row_halo: if blocks.rows > 1 { halo } else { 0 },
             halo,
-            layer_len: slabs.layer_len,
         }
     }
 
-    /// The whole lattice as one slab without ghosts (the serial model).
+    /// The whole lattice as one block without ghosts (the serial model).
     pub fn whole(lattice: &Lattice) -> Self {
-        SlabGeometry {
-            owned: 0..lattice.len(),
-            layers: lattice.n,
+        let middle = if lattice.dim == 3 { lattice.n } else { 1 };
+        BlockGeometry {
+            n: lattice.n,
+            middle,
+            rows: 0..middle,
+            layers: 0..lattice.n,
+            row_halo: 0,
             halo: 0,
-            layer_len: lattice.len() / lattice.n.max(1),
         }
     }
 
-    /// Extended index of the first owned particle: `halo layer_len`.
-    pub fn offset(&self) -> usize {
-        self.halo * self.layer_len
+    /// Owned particles.
+    pub fn owned_len(&self) -> usize {
+        self.n * self.rows.len() * self.layers.len()
+    }
+
+    /// Owned rows (of `n` particles each), in local order.
+    pub fn owned_rows(&self) -> usize {
+        self.rows.len() * self.layers.len()
+    }
+
+    /// Rows of the ghost layers: the owned rows and the ghost rows on both sides.
+    fn wide_rows(&self) -> usize {
+        self.rows.len() + 2 * self.row_halo
     }
 
     /// Particles in the extended array.
     pub fn extended_len(&self) -> usize {
-        (self.layers + 2 * self.halo) * self.layer_len
+        let (n, layers) = (self.n, self.layers.len());
+        self.owned_len() + 2 * n * self.row_halo * layers + 2 * n * self.wide_rows() * self.halo
+    }
+
+    /// Where the ghost pieces start: rows before, rows after, layers before, layers after.
+    fn piece_starts(&self) -> [usize; 4] {
+        let row_piece = self.n * self.row_halo * self.layers.len();
+        let layer_piece = self.n * self.wide_rows() * self.halo;
+        let o = self.owned_len();
+        [o, o + row_piece, o + 2 * row_piece, o + 2 * row_piece + layer_piece]
+    }
+
+    /// The extended index of the point at `p` (rows within `row_halo` and layers within
+    /// `halo` of the owned ones).
+    pub fn extended(&self, p: Relative) -> usize {
+        let (n, nb, nc) = (self.n, self.rows.len() as i64, self.layers.len() as i64);
+        let (rh, h) = (self.row_halo as i64, self.halo as i64);
+        debug_assert!(p.a < n && p.b >= -rh && p.b < nb + rh && p.c >= -h && p.c < nc + h);
+        let [rows_before, rows_after, layers_before, layers_after] = self.piece_starts();
+        let wide = self.wide_rows() as i64;
+        let at = |base: usize, row: i64, rows: i64, layer: i64| {
+            base + p.a + n * (row + rows * layer) as usize
+        };
+        if p.c < 0 {
+            at(layers_before, p.b + rh, wide, p.c + h)
+        } else if p.c >= nc {
+            at(layers_after, p.b + rh, wide, p.c - nc)
+        } else if p.b < 0 {
+            at(rows_before, p.b + rh, rh, p.c)
+        } else if p.b >= nb {
+            at(rows_after, p.b - nb, rh, p.c)
+        } else {
+            at(0, p.b, nb, p.c)
+        }
+    }
+
+    /// The relative coordinates of owned particle `local`.
+    pub fn relative(&self, local: usize) -> Relative {
+        let (a, rest) = (local % self.n, local / self.n);
+        let nb = self.rows.len();
+        Relative {
+            a,
+            b: (rest % nb) as i64,
+            c: (rest / nb) as i64,
+        }
+    }
+
+    /// The global index of owned particle `local`.
+    pub fn global(&self, local: usize) -> usize {
+        let p = self.relative(local);
+        let (b, c) = (
+            self.rows.start + p.b as usize,
+            self.layers.start + p.c as usize,
+        );
+        p.a + self.n * (b + self.middle * c)
+    }
+
+    /// The local index of global particle `global`, if the block owns it.
+    pub fn local(&self, global: usize) -> Option<usize> {
+        let (a, rest) = (global % self.n, global / self.n);
+        let (b, c) = (rest % self.middle, rest / self.middle);
+        (self.rows.contains(&b) && self.layers.contains(&c)).then(|| {
+            a + self.n * ((b - self.rows.start) + self.rows.len() * (c - self.layers.start))
+        })
+    }
+
+    /// The extended indices of the points at rows `b` and layers `c` (relative), every
+    /// `ix` of each, layers outermost, then rows: what a neighbour's ghost piece holds, in
+    /// its order.
+    pub fn points_of(
+        &self,
+        b: std::ops::Range<i64>,
+        c: std::ops::Range<i64>,
+    ) -> Vec<u32> {
+        let mut out = Vec::with_capacity(self.n * (b.end - b.start).max(0) as usize * (c.end - c.start).max(0) as usize);
+        for c in c {
+            for b in b.clone() {
+                for a in 0..self.n {
+                    out.push(self.extended(Relative { a, b, c }) as u32);
+                }
+            }
+        }
+        out
+    }
+
+    /// The ghost pieces' extended ranges: rows before, rows after, layers before, layers
+    /// after.
+    pub fn pieces(&self) -> [std::ops::Range<usize>; 4] {
+        let s = self.piece_starts();
+        [s[0]..s[1], s[1]..s[2], s[2]..s[3], s[3]..self.extended_len()]
     }
 }
 
@@ -256,33 +386,32 @@ impl Graph {
         Graph { weights, cols }
     }
 
-    /// The graph of the particles rank `rank` of `slabs` owns, on its extended array: the
-    /// `halo` layers before its slab, its own layers, the `halo` layers after it (wrapped
-    /// periodically; see [`SlabGeometry`]). Row `i` is owned particle `i` (global index
-    /// `slabs.particles(rank).start + i`); its neighbours, in the offsets' order, index the
-    /// extended array. Requires `halo` at least [`OffsetWeights::halo`] and at most the
-    /// rank's layer count.
-    pub fn slab(lattice: &Lattice, kernel: &Lucy, geometry: &SlabGeometry) -> Self {
+    /// The graph of a block's owned particles on its extended array ([`BlockGeometry`]):
+    /// row `i` is owned particle `i` (local order); its neighbours, in the offsets' order,
+    /// index the extended array. An axis the block holds whole (the first always, the
+    /// middle one of slabs, every axis of the serial whole) wraps within the block.
+    /// Requires ghosts at least [`OffsetWeights::halo`] deep along each cut axis.
+    pub fn block(lattice: &Lattice, kernel: &Lucy, geometry: &BlockGeometry) -> Self {
         let weights = OffsetWeights::new(lattice, kernel);
         let g = geometry;
-        let (n, ll) = (lattice.n as i64, g.layer_len);
-        let owned = g.owned.len();
+        let owned = g.owned_len();
         let mut cols = Vec::with_capacity(owned * weights.per());
-        let last = lattice.dim - 1;
+        let (n, dim) = (lattice.n as i64, lattice.dim);
+        // Along an axis held whole, a relative coordinate wraps into the axis.
+        let wrap = |k: i64, whole: bool, len: i64| if whole { k.rem_euclid(len) } else { k };
+        let rows_whole = g.rows.len() == g.middle;
+        let layers_whole = g.halo == 0;
         for i in 0..owned {
-            let mut c = lattice.coords(g.owned.start + i).map(|v| v as i64);
-            // The split axis in extended-array layers, the others as they are.
-            c[last] = (i / ll) as i64 + g.halo as i64;
+            let p = g.relative(i);
             for o in weights.offsets() {
-                let at = Offset::from(c) + o;
-                let layer = at[last];
-                debug_assert!(layer >= 0 && (layer as usize) < g.layers + 2 * g.halo);
-                let w = |k: i64| k.rem_euclid(n) as usize;
-                let in_layer = match lattice.dim {
-                    2 => w(at[0]),
-                    _ => w(at[0]) + lattice.n * w(at[1]),
+                // The middle axis is 1 in 3D; in 2D the last axis is 1 and there is none.
+                let (ob, oc) = if dim == 3 { (o[1], o[2]) } else { (0, o[1]) };
+                let at = Relative {
+                    a: (p.a as i64 + o[0]).rem_euclid(n) as usize,
+                    b: wrap(p.b + ob, rows_whole, g.middle as i64),
+                    c: wrap(p.c + oc, layers_whole, n),
                 };
-                cols.push((layer as usize * ll + in_layer) as u32);
+                cols.push(g.extended(at) as u32);
             }
         }
         Graph { weights, cols }

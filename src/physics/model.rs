@@ -20,7 +20,7 @@
 use crate::error::Unphysical;
 use crate::physics::bath::add_bath_terms;
 use crate::physics::kernel::Lucy;
-use crate::physics::lattice::{Graph, Lattice, SlabGeometry};
+use crate::physics::lattice::{BlockGeometry, Graph, Lattice};
 use crate::physics::pair::pair_flux;
 use crate::physics::reduce::CHUNK;
 use crate::physics::surface;
@@ -107,9 +107,9 @@ pub struct Model {
     flux_fn: FluxFn,
     baths: Vec<HeldBath>,
     /// Where the particles the model's rows are for sit among the points it reads: the
-    /// whole lattice without ghosts for the serial model, a slab between its ghost layers
-    /// for a rank's.
-    geometry: SlabGeometry,
+    /// whole lattice without ghosts for the serial model, a rank's block (its particles
+    /// first, then its ghosts) for a rank's.
+    geometry: BlockGeometry,
 }
 
 impl Model {
@@ -126,31 +126,27 @@ impl Model {
             p,
             terms,
             graph,
-            SlabGeometry::whole(&p.lattice),
+            BlockGeometry::whole(&p.lattice),
             p.baths.clone(),
         )
     }
 
     /// The model of the particles one rank owns (`geometry`, from
-    /// [`SlabGeometry::of`] with at least [`crate::physics::lattice::OffsetWeights::halo`]
-    /// ghost layers). Its state is the rank's extended array, `[ghosts | owned | ghosts]`
-    /// interleaved (`2 geometry.extended_len()` values), and its rows are the owned
+    /// [`BlockGeometry::of`] with at least [`crate::physics::lattice::OffsetWeights::halo`]
+    /// ghosts along each cut axis). Its state is the rank's extended array, `[owned |
+    /// ghosts]` interleaved (`2 geometry.extended_len()` values), and its rows are the owned
     /// particles': each bit-identical to the serial model's row of the same particle once
     /// the ghosts hold their owners' values (and, with surface tension, their `mu_hat`:
     /// see [`Model::fluxes`]). A bath keeps its owned members, as owned indices, in order;
     /// its heat row is then this rank's share.
-    pub fn slab(p: &Params, geometry: SlabGeometry) -> Self {
-        let graph = Graph::slab(&p.lattice, &p.kernel, &geometry);
-        let owned = &geometry.owned;
+    pub fn slab(p: &Params, geometry: BlockGeometry) -> Self {
+        let graph = Graph::block(&p.lattice, &p.kernel, &geometry);
         let baths = p
             .baths
             .iter()
             .map(|b| HeldBath {
-                members: b
-                    .members
-                    .iter()
-                    .filter(|&&i| owned.contains(&(i as usize)))
-                    .map(|&i| (i as usize - owned.start) as u32)
+                members: (b.members.iter())
+                    .filter_map(|&i| geometry.local(i as usize).map(|l| l as u32))
                     .collect(),
                 ..b.clone()
             })
@@ -162,7 +158,7 @@ impl Model {
         p: &Params,
         terms: Terms,
         graph: Graph,
-        geometry: SlabGeometry,
+        geometry: BlockGeometry,
         baths: Vec<HeldBath>,
     ) -> Self {
         let (lattice, kernel, fluid) = (p.lattice, p.kernel, p.fluid);
@@ -183,7 +179,7 @@ impl Model {
 
     /// Where the model's own particles sit among the points it reads (the whole lattice,
     /// no ghosts, for the serial model).
-    pub fn geometry(&self) -> &SlabGeometry {
+    pub fn geometry(&self) -> &BlockGeometry {
         &self.geometry
     }
 
@@ -291,14 +287,8 @@ impl Model {
             return Err(self.first_unphysical(y));
         }
         if self.terms.surface_tension {
-            let (off, n) = (self.geometry.offset(), self.particles());
-            surface::mu_hat_pass(
-                &self.graph,
-                self.mu_hat_coef,
-                y,
-                &mut s.points,
-                off..off + n,
-            );
+            let n = self.particles();
+            surface::mu_hat_pass(&self.graph, self.mu_hat_coef, y, &mut s.points[..n]);
         }
         Ok(())
     }
@@ -333,8 +323,7 @@ impl Model {
         if !self.terms.surface_tension {
             return 0.0;
         }
-        let (g, off) = (&self.graph, self.geometry.offset());
-        surface::surface_energy(g, self.fluid.n_mol(), self.mu_hat_coef, y, off)
+        surface::surface_energy(&self.graph, self.fluid.n_mol(), self.mu_hat_coef, y)
     }
 }
 
@@ -373,11 +362,10 @@ fn rhs_impl<const ST: bool, const SR: bool>(
 fn flux_impl<const ST: bool, const SR: bool>(m: &Model, dy: &mut [f64], s: &Scratch) {
     let g = &m.graph;
     let inv_mass = 1.0 / m.fluid.n_mol();
-    let off = m.geometry.offset();
     let pts = &s.points;
     let n2 = 2 * g.len();
     par_particles(&mut dy[..n2], |i| {
-        let pi = &pts[off + i];
+        let pi = &pts[i];
         let (mut jsum, mut usum) = (0.0, 0.0);
         for (&j, &kk) in g.neighbours(i).iter().zip(g.k()) {
             let pj = &pts[j as usize];
@@ -387,5 +375,5 @@ fn flux_impl<const ST: bool, const SR: bool>(m: &Model, dy: &mut [f64], s: &Scra
         }
         [jsum * inv_mass, usum]
     });
-    add_bath_terms(&m.baths, &pts[off..off + g.len()], dy);
+    add_bath_terms(&m.baths, &pts[..g.len()], dy);
 }

@@ -3,11 +3,11 @@
 //! `dS/dt = (1/2) sum over ordered pairs (J XJ + Q XQ)` (MODEL.md sections 3-5), summed
 //! with compensation so that they are reported to better than their drift.
 //!
-//! Each sum is taken per lattice layer (the split axis of a distributed run: rows in 2D,
-//! planes in 3D), each layer's particles in index order, then the layers' partial sums
-//! are folded in layer order ([`LayerSums`], [`Observables::fold`]): a rank computes its
-//! slab's layers, and the fold of every rank's layers gives the same bits whatever the
-//! number of ranks, the serial model's included.
+//! Each sum is taken per lattice row (the `n` particles along the first axis, which no
+//! distributed run cuts), each row's particles in index order, then the rows' partial
+//! sums are folded in global row order ([`RowSums`], [`Observables::fold`]): a rank
+//! computes its block's rows, and the fold of every rank's rows gives the same bits
+//! whatever the number of ranks and the cut, the serial model's included.
 
 use crate::error::Unphysical;
 use crate::physics::lattice::Graph;
@@ -52,22 +52,22 @@ pub struct Observables {
     pub entropy_production: f64,
 }
 
-/// The sums of [`Observables`] over one layer of particles, in [`LayerSums::NAMES`] order.
-pub type LayerSum = [f64; 7];
+/// The sums of [`Observables`] over one row of particles, in [`RowSums::NAMES`] order.
+pub type RowSum = [f64; 7];
 
-/// The per-layer partial sums and the extremes of a model's particles: what a rank
+/// The per-row partial sums and the extremes of a model's particles: what a rank
 /// contributes to the [`Observables`] of the whole lattice.
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct LayerSums {
-    /// One entry per owned layer, in layer order.
-    pub layers: Vec<LayerSum>,
+pub struct RowSums {
+    /// One entry per owned row, in the model's local order.
+    pub rows: Vec<RowSum>,
     /// `[T_min, -T_max, x_min, -x_max, mu_min, -mu_max, (mu + mu_hat)_min,
     /// -(mu + mu_hat)_max]`: each the smallest over the particles.
     pub lows: [f64; 8],
 }
 
-impl LayerSums {
-    /// What each layer entry holds: `sum U`, `sum |U|`, `sum S`, `sum x`, `sum T`,
+impl RowSums {
+    /// What each row entry holds: `sum U`, `sum |U|`, `sum S`, `sum x`, `sum T`,
     /// `sum_i sum_j F_ij (x_i - x_j)^2` (each row in graph order), and
     /// `sum over ordered pairs (J XJ + Q XQ)`.
     pub const NAMES: [&'static str; 7] = ["U", "|U|", "S", "x", "T", "F dx^2", "J XJ + Q XQ"];
@@ -75,10 +75,10 @@ impl LayerSums {
 
 /// `dS/dt = (1/2) sum over ordered pairs (J XJ + Q XQ)` of the points, each row summed in
 /// graph order and the rows with compensation.
-fn production<const ST: bool, const SR: bool>(g: &Graph, points: &[Point], off: usize) -> f64 {
+fn production<const ST: bool, const SR: bool>(g: &Graph, points: &[Point]) -> f64 {
     let mut sum = Sum::default();
     for i in 0..g.len() {
-        let pi = &points[off + i];
+        let pi = &points[i];
         let mut row = 0.0;
         for (&j, &k) in g.neighbours(i).iter().zip(g.k()) {
             let pj = &points[j as usize];
@@ -90,18 +90,17 @@ fn production<const ST: bool, const SR: bool>(g: &Graph, points: &[Point], off: 
     0.5 * sum.value()
 }
 
-/// The [`LayerSums`] of the model's particles (`y` and `pts` hold every point it reads).
-fn layer_sums<const ST: bool, const SR: bool>(m: &Model, y: &[f64], pts: &[Point]) -> LayerSums {
+/// The [`RowSums`] of the model's particles (`y` and `pts` hold every point it reads).
+fn row_sums<const ST: bool, const SR: bool>(m: &Model, y: &[f64], pts: &[Point]) -> RowSums {
     let (g, f) = (m.graph(), m.fluid());
     let geo = m.geometry();
-    let off = geo.offset();
     let mut lows = [f64::INFINITY; 8];
-    let mut layers = Vec::with_capacity(geo.layers);
-    for l in 0..geo.layers {
+    let mut rows = Vec::with_capacity(geo.owned_rows());
+    for l in 0..geo.owned_rows() {
         let mut sums = [Sum::default(); 7];
-        for i in l * geo.layer_len..(l + 1) * geo.layer_len {
-            let p = &pts[off + i];
-            let (x, u) = (y[2 * (off + i)], y[2 * (off + i) + 1]);
+        for i in l * geo.n..(l + 1) * geo.n {
+            let p = &pts[i];
+            let (x, u) = (y[2 * i], y[2 * i + 1]);
             sums[0].add(u);
             sums[1].add(u.abs());
             sums[2].add(f.entropy_xt(x, p.t));
@@ -125,22 +124,22 @@ fn layer_sums<const ST: bool, const SR: bool>(m: &Model, y: &[f64], pts: &[Point
             sums[5].add(st);
             sums[6].add(prod);
         }
-        layers.push(sums.map(|s| s.value()));
+        rows.push(sums.map(|s| s.value()));
     }
-    LayerSums { layers, lows }
+    RowSums { rows, lows }
 }
 
 impl Observables {
-    /// The observables of the whole lattice from the layers' sums (every layer once, in
-    /// layer order) and the lowest `lows` of [`LayerSums`], for a model `m` of any part
+    /// The observables of the whole lattice from the rows' sums (every row once, in
+    /// global row order) and the lowest `lows` of [`RowSums`], for a model `m` of any part
     /// of it (its constants are the whole lattice's).
     pub fn fold<'a>(
         m: &Model,
-        layers: impl IntoIterator<Item = &'a LayerSum>,
+        rows: impl IntoIterator<Item = &'a RowSum>,
         lows: &[f64; 8],
     ) -> Self {
         let mut tot = [Sum::default(); 7];
-        for l in layers {
+        for l in rows {
             for (t, &v) in tot.iter_mut().zip(l) {
                 t.add(v);
             }
@@ -174,10 +173,10 @@ impl Observables {
 }
 
 impl Model {
-    /// The per-layer sums and extremes of the model's particles at the state `y` last
+    /// The per-row sums and extremes of the model's particles at the state `y` last
     /// passed to [`Model::thermo_pass`] (with a slab's ghosts' `mu_hat` filled).
-    pub fn layer_sums(&self, y: &[f64], s: &Scratch) -> LayerSums {
-        let f: fn(&Model, &[f64], &[Point]) -> LayerSums = by_terms!(self.terms(), layer_sums);
+    pub fn row_sums(&self, y: &[f64], s: &Scratch) -> RowSums {
+        let f: fn(&Model, &[f64], &[Point]) -> RowSums = by_terms!(self.terms(), row_sums);
         f(self, y, &s.points)
     }
 
@@ -185,15 +184,15 @@ impl Model {
     /// at the state last passed to [`Model::thermo_pass`] (MODEL.md section 5), the pairs
     /// of the model's own particles (a slab's share of it).
     pub fn entropy_production(&self, s: &Scratch) -> f64 {
-        let f: fn(&Graph, &[Point], usize) -> f64 = by_terms!(self.terms(), production);
-        f(self.graph(), &s.points, self.geometry().offset())
+        let f: fn(&Graph, &[Point]) -> f64 = by_terms!(self.terms(), production);
+        f(self.graph(), &s.points)
     }
 
-    /// Everything the trace reports about state `y`, summed per layer and folded in layer
+    /// Everything the trace reports about state `y`, summed per row and folded in row
     /// order (the scheme of a distributed run, so both give the same bits).
     pub fn observe(&self, y: &[f64], s: &mut Scratch) -> Result<Observables, Unphysical> {
         self.thermo_pass(y, s)?;
-        let sums = self.layer_sums(y, s);
-        Ok(Observables::fold(self, &sums.layers, &sums.lows))
+        let sums = self.row_sums(y, s);
+        Ok(Observables::fold(self, &sums.rows, &sums.lows))
     }
 }

@@ -30,25 +30,23 @@ pub fn mu_hat_coefficient(fluid: &Fluid, kernel: &Lucy, q: f64) -> f64 {
     -fluid.n_mol() * c
 }
 
-/// Sets `points[rows.start + i].mu_hat = coef * sum_k F_ik (x_i - x_k)` for each row `i` of
-/// `graph` from the interleaved state `y` (of all the `points`, which the graph's
-/// neighbours index; `rows` are the graph's own particles among them), in parallel over
-/// fixed particle chunks.
+/// Sets `points[i].mu_hat = coef * sum_k F_ik (x_i - x_k)` for each row `i` of `graph`
+/// from the interleaved state `y` (of every point the graph's neighbours index; the
+/// graph's own particles come first, and `points` are theirs), in parallel over fixed
+/// particle chunks.
 pub fn mu_hat_pass(
     graph: &Graph,
     coef: f64,
     y: &[f64],
     points: &mut [Point],
-    rows: std::ops::Range<usize>,
 ) {
-    let off = rows.start;
-    points[rows]
+    points
         .par_chunks_mut(CHUNK)
         .enumerate()
         .for_each(|(c, pts)| {
             for (k, p) in pts.iter_mut().enumerate() {
                 let i = c * CHUNK + k;
-                let xi = y[2 * (off + i)];
+                let xi = y[2 * i];
                 let mut acc = 0.0;
                 for (&j, &f) in graph.neighbours(i).iter().zip(graph.f()) {
                     acc += f * (xi - y[2 * j as usize]);
@@ -59,11 +57,11 @@ pub fn mu_hat_pass(
 }
 
 /// `E_st = -(N0^2 c / 4) sum_i sum_j F_ij (x_i - x_j)^2 = (N0 coef / 4) sum ...` at `y`,
-/// `i` over the graph's rows, which are the points from `off` on in `y`.
-pub fn surface_energy(graph: &Graph, n_mol: f64, coef: f64, y: &[f64], off: usize) -> f64 {
+/// `i` over the graph's rows, which are the first points of `y`.
+pub fn surface_energy(graph: &Graph, n_mol: f64, coef: f64, y: &[f64]) -> f64 {
     let mut sum = Sum::default();
     for i in 0..graph.len() {
-        let xi = y[2 * (off + i)];
+        let xi = y[2 * i];
         let mut row = 0.0;
         for (&j, &f) in graph.neighbours(i).iter().zip(graph.f()) {
             let d = xi - y[2 * j as usize];

@@ -94,16 +94,25 @@ impl Fields {
     pub fn new(lattice: Lattice, surface_tension: bool, values: Vec<f64>) -> Fields {
         Fields {
             lattice,
-            width: if surface_tension { 5 } else { 4 },
+            width: Self::width_of(surface_tension),
             values,
+        }
+    }
+
+    /// Channels per particle: 4, or 5 with `mu_hat` if `surface_tension`.
+    pub fn width_of(surface_tension: bool) -> usize {
+        if surface_tension {
+            5
+        } else {
+            4
         }
     }
 
     /// The channels, particle-major, of the particles whose state is `y` (interleaved `x,
     /// U`) and whose thermodynamics are `points` (with `mu_hat` if `surface_tension`): a
-    /// slab's share of [`Fields::of`].
+    /// block's share of [`Fields::of`].
     pub fn values(fl: &Fluid, surface_tension: bool, y: &[f64], points: &[Point]) -> Vec<f64> {
-        let width = if surface_tension { 5 } else { 4 };
+        let width = Self::width_of(surface_tension);
         let mut values = Vec::with_capacity(width * points.len());
         for (i, p) in points.iter().enumerate() {
             let x = y[2 * i];

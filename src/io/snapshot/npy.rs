@@ -63,7 +63,8 @@ pub fn write(path: &Path, fields: &Fields) -> Result<(), Error> {
 
 /// Writes the npy snapshot of a lattice whose particles are split over the ranks of
 /// `world`: rank `r`'s `values` are the channels (`width` each, particle-major) of its
-/// particles from particle `first` on, the ranks' particles together every particle once.
+/// particles, the runs of global indices `runs` one after the other (one run for a slab,
+/// one per row for a pencil), the ranks' particles together every particle once.
 /// The file is the one [`write`] writes of the whole `Fields`, byte for byte, and is as
 /// atomic: rank 0 makes it under a temporary name beside `path` (the header, and the full
 /// length), every rank writes its values at their offset and syncs them, and once every
@@ -75,7 +76,7 @@ pub fn write_parallel(
     path: &Path,
     lattice: &Lattice,
     width: usize,
-    first: usize,
+    runs: &[std::ops::Range<usize>],
     values: &[f64],
 ) -> Result<(), Error> {
     use std::os::unix::fs::FileExt;
@@ -102,16 +103,21 @@ pub fn write_parallel(
     } else {
         Ok(())
     })?;
-    let offset = (header.len() + 8 * width * first) as u64;
     let mine = std::fs::OpenOptions::new()
         .write(true)
         .open(&tmp)
         .and_then(|f| {
-            let mut bytes = Vec::with_capacity(8 * values.len());
-            for v in values {
-                bytes.extend(v.to_le_bytes());
+            let mut at = 0;
+            for run in runs {
+                let len = width * run.len();
+                let mut bytes = Vec::with_capacity(8 * len);
+                for v in &values[at..at + len] {
+                    bytes.extend(v.to_le_bytes());
+                }
+                let offset = (header.len() + 8 * width * run.start) as u64;
+                f.write_all_at(&bytes, offset)?;
+                at += len;
             }
-            f.write_all_at(&bytes, offset)?;
             f.sync_data()
         });
     let wrote = agree(mine);
