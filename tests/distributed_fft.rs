@@ -87,40 +87,40 @@ fn worker_slab_fft() {
             // Slabs, and in 3D every grid rows x layers of the ranks (rows > 1: pencils).
             let grids = (1..=p).filter(|&rows| p % rows == 0 && (dim == 3 || rows == 1));
             for rows in grids {
-            let cut = Blocks {
-                n,
-                dim,
-                rows,
-                layers: p / rows,
-            };
-            let mut slab = SlabCirculant::new(&world, &cut, precision);
-            slab.set_blocks(&offsets, &blocks);
-            slab.set_gamma(0.8);
-            assert_eq!(slab.singular_modes, serial.singular_modes);
-            let mut local = cut.part_of(world.rank(), &r[..2 * len], 2);
-            local.extend_from_slice(&[7.0, 8.0]);
-            let mut out = vec![0.0; local.len()];
-            slab.solve(&local, &mut out);
-            assert_eq!(&out[out.len() - 2..], &[7.0, 8.0], "heats copied");
-            out.truncate(out.len() - 2);
-            let all = cut.to_global(&world.all_gather_varcount(&out).concat(), 2);
-            assert_eq!(all.len(), 2 * len);
-            let e = relative(&all, &want[..2 * len]);
-            let what = format!("{n}^{dim}, {precision:?}, {rows} x {} ranks", p / rows);
-            eprintln!("{what}: {e:e}");
-            assert!(e < tol, "{what}: {e:e}");
-            if precision == Precision::Single {
-                // The conserved mode exact: the means of x and U as the serial ones.
-                let mean =
-                    |v: &[f64], q: usize| v.iter().skip(q).step_by(2).sum::<f64>() / len as f64;
-                for q in 0..2 {
-                    let (a, b) = (mean(&all, q), mean(&want[..2 * len], q));
-                    assert!(
-                        (a - b).abs() < 1e-12 * b.abs().max(1e-3),
-                        "mean {q}: {a} {b}"
-                    );
+                let cut = Blocks {
+                    n,
+                    dim,
+                    rows,
+                    layers: p / rows,
+                };
+                let mut slab = SlabCirculant::new(&world, &cut, precision);
+                slab.set_blocks(&offsets, &blocks);
+                slab.set_gamma(0.8);
+                assert_eq!(slab.singular_modes, serial.singular_modes);
+                let mut local = cut.part_of(world.rank(), &r[..2 * len], 2);
+                local.extend_from_slice(&[7.0, 8.0]);
+                let mut out = vec![0.0; local.len()];
+                slab.solve(&local, &mut out);
+                assert_eq!(&out[out.len() - 2..], &[7.0, 8.0], "heats copied");
+                out.truncate(out.len() - 2);
+                let all = cut.to_global(&world.all_gather_varcount(&out).concat(), 2);
+                assert_eq!(all.len(), 2 * len);
+                let e = relative(&all, &want[..2 * len]);
+                let what = format!("{n}^{dim}, {precision:?}, {rows} x {} ranks", p / rows);
+                eprintln!("{what}: {e:e}");
+                assert!(e < tol, "{what}: {e:e}");
+                if precision == Precision::Single {
+                    // The conserved mode exact: the means of x and U as the serial ones.
+                    let mean =
+                        |v: &[f64], q: usize| v.iter().skip(q).step_by(2).sum::<f64>() / len as f64;
+                    for q in 0..2 {
+                        let (a, b) = (mean(&all, q), mean(&want[..2 * len], q));
+                        assert!(
+                            (a - b).abs() < 1e-12 * b.abs().max(1e-3),
+                            "mean {q}: {a} {b}"
+                        );
+                    }
                 }
-            }
             }
         }
     }

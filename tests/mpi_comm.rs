@@ -4,8 +4,8 @@
 mod common;
 
 use common::mpi::{asked_ranks, on_ranks};
-use demix::parallel::comm::World;
 use demix::parallel::blocks::Blocks;
+use demix::parallel::comm::World;
 
 #[test]
 fn collectives_on_1_2_and_3_ranks() {

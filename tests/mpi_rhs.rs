@@ -88,7 +88,13 @@ fn case(dim: usize, n: usize, q: f64) -> (Params, Vec<f64>) {
 fn worker_rhs() {
     let w = World::from_environment().expect("an MPI world");
     assert_eq!(w.size(), asked_ranks());
-    for (dim, n, q) in [(2, 17, 1.0), (2, 17, 0.0), (3, 10, 1.0), (3, 7, 1.0), (3, 5, 0.0)] {
+    for (dim, n, q) in [
+        (2, 17, 1.0),
+        (2, 17, 0.0),
+        (3, 10, 1.0),
+        (3, 7, 1.0),
+        (3, 5, 0.0),
+    ] {
         if dim == 3 && n == 5 && w.size() == 3 {
             continue; // refused below
         }
@@ -101,7 +107,11 @@ fn worker_rhs() {
         let mut slab = SlabModel::new(&w, &p).expect("thick enough blocks");
         // 4 ranks take pencils where slabs would be too thin (sides 7 and 5).
         let cut = *slab.blocks();
-        assert_eq!(cut.is_pencils(), dim == 3 && n < 10 && w.size() == 4, "{cut:?}");
+        assert_eq!(
+            cut.is_pencils(),
+            dim == 3 && n < 10 && w.size() == 4,
+            "{cut:?}"
+        );
         let mine = slab.slab_of(&y);
         let mut dmine = vec![f64::NAN; slab.len()];
         slab.rhs(&mine, &mut dmine).expect("physical");
@@ -193,7 +203,13 @@ fn worker_rhs() {
 fn worker_block_sums() {
     let w = World::from_environment().expect("an MPI world");
     assert_eq!(w.size(), asked_ranks());
-    for (dim, n, q) in [(2, 17, 1.0), (2, 17, 0.0), (3, 10, 1.0), (3, 7, 1.0), (3, 5, 0.0)] {
+    for (dim, n, q) in [
+        (2, 17, 1.0),
+        (2, 17, 0.0),
+        (3, 10, 1.0),
+        (3, 7, 1.0),
+        (3, 5, 0.0),
+    ] {
         if dim == 3 && n == 5 && w.size() == 3 {
             continue; // refused below
         }

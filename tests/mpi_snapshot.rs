@@ -6,8 +6,8 @@ mod common;
 use common::mpi::{asked_ranks, on_ranks};
 use demix::io::snapshot::npy;
 use demix::io::snapshot::Fields;
-use demix::parallel::comm::World;
 use demix::parallel::blocks::Blocks;
+use demix::parallel::comm::World;
 use demix::physics::lattice::Lattice;
 
 #[test]

@@ -663,8 +663,8 @@ impl<'a> Driver<'a> {
         );
         summary.ranks = self.world.size();
         // Collective: every rank's exchanges, memory and time to rank 0.
-        if let Some((halo_layers, blocks)) = (self.engine.slab_model())
-            .map(|m| (m.geometry().halo, *m.blocks()))
+        if let Some((halo_layers, blocks)) =
+            (self.engine.slab_model()).map(|m| (m.geometry().halo, *m.blocks()))
         {
             let mine = RankReport {
                 traffic: self.world.traffic(),

@@ -4,8 +4,8 @@
 use crate::error::{DistributedProblem, Unphysical};
 use crate::io::snapshot::Fields;
 use crate::newton::jacobian::{JacScratch, Stencil};
-use crate::parallel::comm::World;
 use crate::parallel::blocks::Blocks;
+use crate::parallel::comm::World;
 use crate::physics::lattice::{BlockGeometry, OffsetWeights};
 use crate::physics::model::{Model, Point, Scratch};
 use crate::physics::observe::{Observables, RowSum};

@@ -28,8 +28,8 @@
 //! half the volume of double precision's.
 
 use super::circulant::{inverse_of, invert, Precision, Real};
-use crate::parallel::comm::World;
 use crate::parallel::blocks::{split, Blocks};
+use crate::parallel::comm::World;
 use crate::physics::lattice::Offset;
 use nalgebra::Matrix2;
 use rayon::prelude::*;
@@ -314,7 +314,11 @@ impl<T: Wire> SlabFft<T> {
                 }
             }
         }
-        let (sc, rc) = if back { (&theirs, &mine) } else { (&mine, &theirs) };
+        let (sc, rc) = if back {
+            (&theirs, &mine)
+        } else {
+            (&mine, &theirs)
+        };
         exchange(world, &members, send, sc, recv, rc);
         let mut at = 0;
         for q in 0..pb {
@@ -344,7 +348,11 @@ impl<T: Wire> SlabFft<T> {
         let lay: &Layout = lay;
         let (e1, n, w) = (lay.e1, lay.n, T::WORDS);
         let (ic, pc) = (lay.ic, lay.layers.len());
-        let (na, nbc, nc) = (lay.acols[lay.ib].len(), lay.bcols[ic].len(), lay.layers[ic].len());
+        let (na, nbc, nc) = (
+            lay.acols[lay.ib].len(),
+            lay.bcols[ic].len(),
+            lay.layers[ic].len(),
+        );
         let members: Vec<usize> = (0..pc).map(|q| lay.blocks.rank_at(lay.ib, q)).collect();
         let mine: Vec<usize> = (0..pc).map(|q| w * lay.second_block(ic, q)).collect();
         let theirs: Vec<usize> = (0..pc).map(|q| w * lay.second_block(q, ic)).collect();
@@ -352,7 +360,9 @@ impl<T: Wire> SlabFft<T> {
         // the lines along `c`: for each part q, this part's columns of q's layers.
         let t1_at = |q: usize| {
             (0..nc).flat_map(move |c| {
-                (0..na).flat_map(move |apos| lay.bcols[q].iter().map(move |&b| (apos + na * c) * e1 + b))
+                (0..na).flat_map(move |apos| {
+                    lay.bcols[q].iter().map(move |&b| (apos + na * c) * e1 + b)
+                })
             })
         };
         let t_at = |q: usize| {
@@ -374,7 +384,11 @@ impl<T: Wire> SlabFft<T> {
                 }
             }
         }
-        let (sc, rc) = if back { (&theirs, &mine) } else { (&mine, &theirs) };
+        let (sc, rc) = if back {
+            (&theirs, &mine)
+        } else {
+            (&mine, &theirs)
+        };
         exchange(world, &members, send, sc, recv, rc);
         let mut at = 0;
         for q in 0..pc {
@@ -807,11 +821,12 @@ mod tests {
 
     #[test]
     fn pencils_send_within_their_groups_only() {
-        // 8^3 on 2 x 2 pencils: rank 0 holds rows 0..4 of layers 0..4. Its first
-        // transpose sends rank 1 (same layers) its 4 x 4 rows x layers of rank 1's `a`
-        // columns (4 of 8: pairs {3, 5}, {4}, and... as `paired` shares them) and gets
-        // back as many; its second sends rank 2 (same columns) its share of rank 2's `b`
-        // columns. Rank 3 (neither group) gets nothing from it.
+        // 8^3 on 2 x 2 pencils: rank 0 holds rows 0..4 of layers 0..4; the 8 columns of
+        // each axis are shared as {0, 1, 7} and {2, 3, 4, 5, 6}. Its first transpose is
+        // with rank 1 (the same layers): out, its 4 rows x 4 layers of rank 1's 5 `a`
+        // columns (80 values); back, rank 1's 4 x 4 of its own 3 (48). Its second is with
+        // rank 2 (the same `a` columns): out, 4 layers x its 3 `a` columns x rank 2's 5 `b`
+        // columns (60); back, 4 x 3 x its own 3 (36). Rank 3 is in neither group.
         let b = Blocks {
             n: 8,
             dim: 3,
@@ -819,12 +834,15 @@ mod tests {
             layers: 2,
         };
         let lay = Layout::new(&b, 0);
-        let (a0, a1) = (lay.acols[0].len(), lay.acols[1].len());
-        let (b0, b1) = (lay.bcols[0].len(), lay.bcols[1].len());
-        assert_eq!(a0 + a1, 8);
-        assert_eq!(lay.first_block(0, 1), 4 * 4 * a1);
-        assert_eq!(lay.second_block(0, 1), 4 * a0 * b1);
-        let words = transpose_volume(&b, Precision::Double)[0];
-        assert_eq!(words, 2 * (4 * 4 * a1 + 4 * 4 * a0 + 4 * a0 * b1 + 4 * a0 * b0));
+        assert_eq!(
+            (lay.acols[0].clone(), lay.bcols[0].clone()),
+            (vec![0, 1, 7], vec![0, 1, 7])
+        );
+        assert_eq!(lay.first_block(0, 1), 80);
+        assert_eq!(lay.second_block(0, 1), 60);
+        assert_eq!(
+            transpose_volume(&b, Precision::Double)[0],
+            2 * (80 + 48 + 60 + 36)
+        );
     }
 }

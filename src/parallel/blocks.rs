@@ -331,6 +331,7 @@ mod tests {
         assert_eq!((b.rows, b.layers, b.thinnest()), (2, 2, 3));
         assert_eq!(b.row_neighbours(0), (1, 1));
         assert_eq!(b.layer_neighbours(1), (3, 3));
-        assert_eq!(b.runs(1).len(), 3 * 4);
+        // Rank 1: rows 4..7 of layers 0..4, the rows of a layer one run.
+        assert_eq!(b.runs(1), vec![28..49, 77..98, 126..147, 175..196]);
     }
 }

@@ -271,7 +271,12 @@ impl BlockGeometry {
         let row_piece = self.n * self.row_halo * self.layers.len();
         let layer_piece = self.n * self.wide_rows() * self.halo;
         let o = self.owned_len();
-        [o, o + row_piece, o + 2 * row_piece, o + 2 * row_piece + layer_piece]
+        [
+            o,
+            o + row_piece,
+            o + 2 * row_piece,
+            o + 2 * row_piece + layer_piece,
+        ]
     }
 
     /// The extended index of the point at `p` (rows within `row_halo` and layers within
@@ -331,12 +336,10 @@ impl BlockGeometry {
     /// The extended indices of the points at rows `b` and layers `c` (relative), every
     /// `ix` of each, layers outermost, then rows: what a neighbour's ghost piece holds, in
     /// its order.
-    pub fn points_of(
-        &self,
-        b: std::ops::Range<i64>,
-        c: std::ops::Range<i64>,
-    ) -> Vec<u32> {
-        let mut out = Vec::with_capacity(self.n * (b.end - b.start).max(0) as usize * (c.end - c.start).max(0) as usize);
+    pub fn points_of(&self, b: std::ops::Range<i64>, c: std::ops::Range<i64>) -> Vec<u32> {
+        let mut out = Vec::with_capacity(
+            self.n * (b.end - b.start).max(0) as usize * (c.end - c.start).max(0) as usize,
+        );
         for c in c {
             for b in b.clone() {
                 for a in 0..self.n {
@@ -351,7 +354,12 @@ impl BlockGeometry {
     /// after.
     pub fn pieces(&self) -> [std::ops::Range<usize>; 4] {
         let s = self.piece_starts();
-        [s[0]..s[1], s[1]..s[2], s[2]..s[3], s[3]..self.extended_len()]
+        [
+            s[0]..s[1],
+            s[1]..s[2],
+            s[2]..s[3],
+            s[3]..self.extended_len(),
+        ]
     }
 }
 

@@ -34,12 +34,7 @@ pub fn mu_hat_coefficient(fluid: &Fluid, kernel: &Lucy, q: f64) -> f64 {
 /// from the interleaved state `y` (of every point the graph's neighbours index; the
 /// graph's own particles come first, and `points` are theirs), in parallel over fixed
 /// particle chunks.
-pub fn mu_hat_pass(
-    graph: &Graph,
-    coef: f64,
-    y: &[f64],
-    points: &mut [Point],
-) {
+pub fn mu_hat_pass(graph: &Graph, coef: f64, y: &[f64], points: &mut [Point]) {
     points
         .par_chunks_mut(CHUNK)
         .enumerate()
