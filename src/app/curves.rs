@@ -177,6 +177,26 @@ fn times(path: &Path, present: bool, column: &[Option<f64>]) -> Result<Vec<f64>,
         .collect()
 }
 
+/// The named columns of the trace at `path`, one entry per data row: every row must have
+/// a finite number in each (else an error naming the row and the column).
+pub fn trace_numbers(path: &Path, names: &[&'static str]) -> Result<Vec<Vec<f64>>, Error> {
+    let (present, cols) = csv_columns(path, names)?;
+    (names.iter().zip(present).zip(cols))
+        .map(|((name, present), col)| {
+            if !present {
+                return Err(trace_problem(path, format!("no column `{name}`")));
+            }
+            (col.iter().enumerate())
+                .map(|(row, v)| {
+                    v.ok_or_else(|| {
+                        trace_problem(path, format!("data row {}: bad `{name}`", row + 1))
+                    })
+                })
+                .collect()
+        })
+        .collect()
+}
+
 /// The `t` column of the trace at `path`, one entry per data row (= output index).
 pub fn trace_times(path: &Path) -> Result<Vec<f64>, Error> {
     let (present, cols) = csv_columns(path, &["t"])?;

@@ -356,32 +356,15 @@ fn crossover_markdown(rows: &[Crossover]) -> String {
 /// `(t, wall_s)` of the first and last rows of the trace in `dir`.
 fn trace_ends(dir: &Path) -> Result<(TraceRow, TraceRow), Error> {
     let path = dir.join("trace.csv");
-    let problem = |p: SnapshotProblem| Error::ReadBack {
-        path: path.clone(),
-        problem: p,
-    };
-    let csv = |e: csv::Error| problem(SnapshotProblem::Csv(e.to_string()));
-    let mut r = csv::Reader::from_path(&path).map_err(csv)?;
-    let header = r.headers().map_err(csv)?.clone();
-    let col = |name: &'static str| {
-        header
-            .iter()
-            .position(|h| h == name)
-            .ok_or(problem(SnapshotProblem::NoColumn(name)))
-    };
-    let (ct, cw) = (col("t")?, col("wall_s")?);
-    let mut rows = Vec::new();
-    for rec in r.records() {
-        let rec = rec.map_err(csv)?;
-        let num = |k: usize| rec[k].parse::<f64>().unwrap_or(f64::NAN);
-        rows.push((num(ct), num(cw)));
+    let cols = crate::app::curves::trace_numbers(&path, &["t", "wall_s"])?;
+    let (t, w) = (&cols[0], &cols[1]);
+    if t.len() < 2 {
+        return Err(Error::ReadBack {
+            path,
+            problem: SnapshotProblem::Csv("fewer than two rows".to_string()),
+        });
     }
-    match (rows.first(), rows.last()) {
-        (Some(a), Some(b)) if rows.len() >= 2 => Ok((*a, *b)),
-        _ => Err(problem(SnapshotProblem::Csv(
-            "fewer than two rows".to_string(),
-        ))),
-    }
+    Ok(((t[0], w[0]), (t[t.len() - 1], w[w.len() - 1])))
 }
 
 /// `demix run SCENE --quiet --out DIR --set S...`.

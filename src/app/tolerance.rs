@@ -193,24 +193,14 @@ fn jobs(scene: &ValidScene, rtols: &[f64]) -> Result<Vec<Job>, SceneError> {
 /// The wall and CPU seconds in the last row of a run's `trace.csv`.
 fn last_times(dir: &Path) -> Result<(f64, f64), Error> {
     let path = dir.join("trace.csv");
-    let problem = |p: SnapshotProblem| Error::ReadBack {
-        path: path.clone(),
-        problem: p,
-    };
-    let csv = |e: csv::Error| problem(SnapshotProblem::Csv(e.to_string()));
-    let mut r = csv::Reader::from_path(&path).map_err(csv)?;
-    let header = r.headers().map_err(csv)?.clone();
-    let col = |name: &'static str| {
-        (header.iter().position(|h| h == name)).ok_or(problem(SnapshotProblem::NoColumn(name)))
-    };
-    let (cw, cc) = (col("wall_s")?, col("cpu_s")?);
-    let last = r
-        .records()
-        .last()
-        .ok_or_else(|| problem(SnapshotProblem::Csv("no rows".into())))?
-        .map_err(csv)?;
-    let num = |k: usize| last[k].parse::<f64>().unwrap_or(f64::NAN);
-    Ok((num(cw), num(cc)))
+    let cols = crate::app::curves::trace_numbers(&path, &["wall_s", "cpu_s"])?;
+    match (cols[0].last(), cols[1].last()) {
+        (Some(&w), Some(&c)) => Ok((w, c)),
+        _ => Err(Error::ReadBack {
+            path,
+            problem: SnapshotProblem::Csv("no rows".into()),
+        }),
+    }
 }
 
 /// Steps of an implicit run's summary.
