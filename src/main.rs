@@ -172,8 +172,21 @@ struct EnsembleArgs {
     /// The ensemble directory; the same command again completes an interrupted ensemble.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
-    /// Fit window: the outputs where the mean L1 lies in [LO, HI] (default: between 3
-    /// kernel radii and a tenth of the box).
+    #[command(flatten)]
+    window: WindowArgs,
+    /// Replace ensemble outputs that would change (the seed runs are kept).
+    #[arg(long)]
+    force: bool,
+    /// No progress lines.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// The fit window of `demix ensemble` and `demix tolerance`.
+#[derive(Args)]
+struct WindowArgs {
+    /// Fit window: the outputs where L1 (the ensemble's mean; the reference run's) lies in
+    /// [LO, HI] (default: between 3 kernel radii and a tenth of the box).
     #[arg(
         long,
         value_name = "LO,HI",
@@ -184,12 +197,16 @@ struct EnsembleArgs {
     /// Fit window: the outputs with t in [T0, T1].
     #[arg(long, value_name = "T0,T1", value_delimiter = ',')]
     window_t: Option<Vec<f64>>,
-    /// Replace ensemble outputs that would change (the seed runs are kept).
-    #[arg(long)]
-    force: bool,
-    /// No progress lines.
-    #[arg(long)]
-    quiet: bool,
+}
+
+impl WindowArgs {
+    /// The window the flags ask for (refused by name when malformed).
+    fn window(&self) -> Result<demix::app::ensemble_report::Window, Error> {
+        Ok(demix::app::ensemble_report::Window::from_flags(
+            self.window_l.as_deref(),
+            self.window_t.as_deref(),
+        )?)
+    }
 }
 
 /// `demix relaxation`.
@@ -229,18 +246,8 @@ struct ToleranceArgs {
     /// The study directory; the same command again completes an interrupted study.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
-    /// Fit window: the outputs where the reference's L1 lies in [LO, HI] (default:
-    /// between 3 kernel radii and a tenth of the box).
-    #[arg(
-        long,
-        value_name = "LO,HI",
-        value_delimiter = ',',
-        conflicts_with = "window_t"
-    )]
-    window_l: Option<Vec<f64>>,
-    /// Fit window: the outputs with t in [T0, T1].
-    #[arg(long, value_name = "T0,T1", value_delimiter = ',')]
-    window_t: Option<Vec<f64>>,
+    #[command(flatten)]
+    window: WindowArgs,
     /// Replace study outputs that would change (the runs are kept).
     #[arg(long)]
     force: bool,
@@ -590,10 +597,7 @@ fn command_line() -> String {
 
 fn ensemble_command(a: EnsembleArgs) -> Result<(), Error> {
     let sc = a.scene.load()?;
-    let window = demix::app::ensemble_report::Window::from_flags(
-        a.window_l.as_deref(),
-        a.window_t.as_deref(),
-    )?;
+    let window = a.window.window()?;
     let opts = ensemble::EnsembleOptions {
         demix: std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?,
         out: a.out.clone(),
@@ -614,10 +618,7 @@ fn ensemble_command(a: EnsembleArgs) -> Result<(), Error> {
 
 fn tolerance_command(a: ToleranceArgs) -> Result<(), Error> {
     let sc = a.scene.load()?;
-    let window = demix::app::ensemble_report::Window::from_flags(
-        a.window_l.as_deref(),
-        a.window_t.as_deref(),
-    )?;
+    let window = a.window.window()?;
     let opts = tolerance::ToleranceOptions {
         demix: std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?,
         out: a.out.clone(),
