@@ -2,23 +2,16 @@
 //! and fits against numbers computed here from the runs' own files, resumption, and every
 //! bad argument refused by name.
 
+mod common;
+
+use common::cli::{close, log_slope, ok, run};
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 fn demix() -> Command {
     Command::new(env!("CARGO_BIN_EXE_demix"))
-}
-
-fn run<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Output {
-    demix().args(args).output().expect("demix runs")
-}
-
-fn ok(out: &Output) -> String {
-    let err = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert!(out.status.success(), "{err}");
-    err
 }
 
 /// The quickstart on 16 x 16 to t = 20000 with 20 log-spaced outputs.
@@ -79,13 +72,6 @@ fn mean_se(v: &[f64]) -> (f64, f64) {
     (m, (var / n).sqrt())
 }
 
-fn close(a: f64, b: f64, what: &str) {
-    assert!(
-        (a - b).abs() <= 1e-12 * b.abs().max(1e-300) + 1e-300,
-        "{what}: {a} vs {b}"
-    );
-}
-
 /// Width and height of a PNG file.
 fn png_size(path: &Path) -> (u32, u32) {
     let png = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -94,17 +80,6 @@ fn png_size(path: &Path) -> (u32, u32) {
         u32::from_be_bytes(png[16..20].try_into().unwrap()),
         u32::from_be_bytes(png[20..24].try_into().unwrap()),
     )
-}
-
-/// The slope of the least-squares line through `(ln t, ln l)`.
-fn log_slope(t: &[f64], l: &[f64]) -> f64 {
-    let x: Vec<f64> = t.iter().map(|v| v.ln()).collect();
-    let y: Vec<f64> = l.iter().map(|v| v.ln()).collect();
-    let n = x.len() as f64;
-    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
-    let sxy: f64 = x.iter().zip(&y).map(|(a, b)| (a - mx) * (b - my)).sum();
-    let sxx: f64 = x.iter().map(|a| (a - mx).powi(2)).sum();
-    sxy / sxx
 }
 
 #[test]
@@ -358,14 +333,10 @@ fn an_interrupted_ensemble_resumes_and_a_finished_one_does_nothing() {
     );
 }
 
+/// Refused by name, and with the exit status of a refusal.
 fn assert_refused(args: &[&str], names: &[&str]) {
-    let out = run(args);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-    for n in names {
-        assert!(err.contains(n), "{args:?} names {n}: {err}");
-    }
-    assert!(!err.contains("panicked"), "{err}");
+    let out = common::cli::refused(args, names);
+    assert_eq!(out.status.code(), Some(2), "{args:?}");
 }
 
 #[test]

@@ -3,21 +3,10 @@
 //! tolerances the runs used, a second call that runs nothing, and bad arguments refused by
 //! name.
 
+mod common;
+
+use common::cli::{close, log_slope, ok, refused, run};
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_demix"))
-        .args(args)
-        .output()
-        .expect("demix runs")
-}
-
-fn ok(out: &Output) -> String {
-    let err = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert!(out.status.success(), "{err}");
-    err
-}
 
 /// The quickstart on 16 x 16 to t = 20000 with 20 log-spaced outputs.
 const SMALL: &[&str] = &[
@@ -75,16 +64,6 @@ fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).expect("read")).expect("json")
 }
 
-/// The least-squares slope of `ln l` against `ln t`, written out here.
-fn log_slope(t: &[f64], l: &[f64]) -> f64 {
-    let (x, y): (Vec<f64>, Vec<f64>) = t.iter().zip(l).map(|(a, b)| (a.ln(), b.ln())).unzip();
-    let n = x.len() as f64;
-    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
-    let sxy: f64 = x.iter().zip(&y).map(|(a, b)| (a - mx) * (b - my)).sum();
-    let sxx: f64 = x.iter().map(|a| (a - mx).powi(2)).sum();
-    sxy / sxx
-}
-
 /// A run's trace columns `t` and `L1` (`None` where the cell is empty).
 fn l1_of(dir: &Path) -> (Vec<f64>, Vec<Option<f64>>) {
     let r = rows(&dir.join("trace.csv"));
@@ -94,13 +73,6 @@ fn l1_of(dir: &Path) -> (Vec<f64>, Vec<Option<f64>>) {
         .map(|m| (!m["L1"].is_empty()).then(|| num(&m["L1"])))
         .collect();
     (t, l)
-}
-
-fn close(a: f64, b: f64, what: &str) {
-    assert!(
-        (a - b).abs() <= 1e-12 * b.abs().max(1e-300) || a == b,
-        "{what}: {a} against {b}"
-    );
 }
 
 #[test]
@@ -218,16 +190,6 @@ fn a_tolerance_the_scene_gives_stays_fixed() {
     assert!(md.contains("fixed at 1e-10, as the scene gives it"), "{md}");
 }
 
-fn assert_refused(a: &[&str], names: &[&str]) {
-    let out = run(a);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "accepted: {a:?}");
-    assert!(!err.contains("panicked"), "{err}");
-    for n in names {
-        assert!(err.contains(n), "{a:?}: `{n}` not in {err}");
-    }
-}
-
 #[test]
 fn bad_arguments_are_refused_by_name_and_nothing_is_run() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -239,29 +201,29 @@ fn bad_arguments_are_refused_by_name_and_nothing_is_run() {
         v.extend_from_slice(&w);
         v
     };
-    assert_refused(
+    refused(
         &args(SMALL, o, &with("1e-6")),
         &["`--rtols` = 1e-6", "two or more"],
     );
-    assert_refused(
+    refused(
         &args(SMALL, o, &with("1e-6,1e-6")),
         &["`--rtols[1]` = 1e-6", "not given before"],
     );
-    assert_refused(
+    refused(
         &args(SMALL, o, &with("0,1e-6")),
         &["`--rtols[0]` = 0", "(0, 1)"],
     );
-    assert_refused(
+    refused(
         &args(SMALL, o, &with("1e-6,2")),
         &["`--rtols[1]` = 2", "(0, 1)"],
     );
     let mut rk4 = SMALL.to_vec();
     rk4.extend_from_slice(&["--set", "solver.method=rk4"]);
-    assert_refused(
+    refused(
         &args(&rk4, o, &with("1e-4,1e-6")),
         &["`solver.method` = rk4", "cvode or ida"],
     );
-    assert_refused(
+    refused(
         &args(
             SMALL,
             o,

@@ -6,6 +6,7 @@ use demix::physics::model::Model;
 use demix::physics::observe::Observables;
 use demix::scene::{self, ValidScene};
 
+pub mod cli;
 pub mod mpi;
 
 /// A small 2D scene (16x16, L = 90, so N0 = 9.49 as in E1-E4) with `overrides` applied.
