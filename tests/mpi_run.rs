@@ -299,17 +299,28 @@ fn rows(out: &Path) -> usize {
 
 #[test]
 fn stopped_on_2_ranks_and_resumed_on_3_is_the_uninterrupted_serial_run() {
-    // 40 outputs one step apart.
-    let mut scene = TWO_D.to_vec();
+    stopped_and_resumed(TWO_D, 2, 3, "snapshots/0040.csv");
+}
+
+#[test]
+fn stopped_on_pencils_and_resumed_on_slabs_is_the_uninterrupted_serial_run() {
+    // 7^3: 2 x 2 pencils on 4 ranks, slabs on 3.
+    stopped_and_resumed(PENCILS, 4, 3, "snapshots/0040.npy");
+}
+
+/// `scene` to 40 outputs one step apart, stopped by SIGINT on `first` ranks after a few
+/// outputs and resumed on `then` ranks: the serial run, its last snapshot `last` too.
+fn stopped_and_resumed(scene: &[&str], first: usize, then: usize, last: &str) {
+    let mut scene = scene.to_vec();
     scene.extend(["--set", "run.t_end=400", "--set", "run.outputs=40"]);
     let dir = tempfile::TempDir::new().unwrap();
     let (a, b) = (dir.path().join("serial"), dir.path().join("stopped"));
     ok(run_cmd(0, &scene, &a).output().unwrap());
-    // Both ranks on one core: slow enough to be stopped between outputs.
+    // Every rank on one core: slow enough to be stopped between outputs.
     let mut c = Command::new("taskset");
     c.args(["-c", "0"])
         .arg(common::mpi::launcher())
-        .args(["-n", "2"]);
+        .args(["-n", &first.to_string()]);
     c.arg(demix()).args(["--threads", "1", "run"]).args(&scene);
     let child = c
         .arg("--out")
@@ -323,7 +334,7 @@ fn stopped_on_2_ranks_and_resumed_on_3_is_the_uninterrupted_serial_run() {
         assert!(t0.elapsed() < Duration::from_secs(60), "no outputs");
         std::thread::sleep(Duration::from_millis(5));
     }
-    // The launcher passes SIGINT on to both ranks.
+    // The launcher passes SIGINT on to every rank.
     let sent = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
@@ -338,11 +349,11 @@ fn stopped_on_2_ranks_and_resumed_on_3_is_the_uninterrupted_serial_run() {
     assert_ne!(o.status.code(), Some(1), "{err}");
     assert!(rows(&b) < 41, "stopped before the end");
     assert!(!b.join("summary.json").exists());
-    let mut c = mpiexec(3, demix());
+    let mut c = mpiexec(then, demix());
     c.args(["--threads", "1", "resume"]).arg(&b).arg("--quiet");
     ok(c.output().unwrap());
-    same_run(&a, &b, "snapshots/0040.csv");
-    assert_eq!(ranks_of(&b), 3);
+    same_run(&a, &b, last);
+    assert_eq!(ranks_of(&b), then as u64);
 }
 
 #[test]
