@@ -191,8 +191,11 @@ pub fn project(m: &PerStep, net: &Network, side: usize, ranks: usize) -> Project
         ),
         Cut::Pencils { p1, p2 } => {
             let (a, b) = (p1 as f64, p2 as f64);
-            // Four faces, each 1/p1 or 1/p2 of a slab's; twice the messages.
-            let values = m.halo_values * face * (1.0 / a + 1.0 / b);
+            // Four faces, each 1/p2 (the ghost rows of every layer) or 1/p1 (the ghost
+            // layers) of a slab's, the ghost layers wider by the ghost rows (the corners:
+            // 2 w / n of a slab's face); twice the messages.
+            let corners = 2.0 * m.halo_layers as f64 / side as f64;
+            let values = m.halo_values * face * (1.0 / a + 1.0 / b + corners);
             let halo = net.time(2.0 * m.halo_messages, values);
             // Two all-to-alls per transpose, among p1 and among p2 ranks.
             let vol = c * share * ((a - 1.0) / a + (b - 1.0) / b);
@@ -281,6 +284,36 @@ mod tests {
         for (side, ranks) in [(32, 2), (64, 8), (64, 64)] {
             let p = project(&m, &net, side, ranks);
             assert!((p.gather_s - (side as f64).powi(3)).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn the_pencil_halo_is_what_the_blocks_swap() {
+        use crate::physics::lattice::BlockGeometry;
+        let m = measured();
+        let net = Network {
+            latency_s: 0.0,
+            bandwidth: 8.0,
+            name: "one value per second",
+        };
+        // The measured run's swaps: two faces of 2 x 32^2 points per evaluation.
+        let slab = BlockGeometry::of(&Blocks::slabs(32, 3, 2), 0, 2);
+        let slab_points: usize = slab.pieces().iter().map(|r| r.len()).sum();
+        assert_eq!(slab_points, 2 * 2 * 32 * 32);
+        for (side, ranks, grid) in [(256, 512, (16, 32)), (64, 64, (8, 8))] {
+            let p = project(&m, &net, side, ranks);
+            assert_eq!(
+                p.cut,
+                Cut::Pencils {
+                    p1: grid.0,
+                    p2: grid.1
+                }
+            );
+            let b = Blocks::choose(side, 3, ranks, 2).expect("a cut");
+            let g = BlockGeometry::of(&b, 0, 2);
+            let points: usize = g.pieces().iter().map(|r| r.len()).sum();
+            let want = m.halo_values * points as f64 / slab_points as f64;
+            assert!((p.halo_s - want).abs() < 1e-9 * want, "{side} on {ranks}");
         }
     }
 
