@@ -300,39 +300,14 @@ impl<T: Wire> SlabFft<T> {
                     .flat_map(move |b| (0..na).map(move |apos| (apos + na * c) * e1 + b))
             })
         };
-        let mut at = 0;
-        for q in 0..pb {
-            if back {
-                for i in t1_at(q) {
-                    T::put(t1[i], &mut send[at..at + w]);
-                    at += w;
-                }
-            } else {
-                for i in z_at(q) {
-                    T::put(z[i], &mut send[at..at + w]);
-                    at += w;
-                }
-            }
-        }
-        let (sc, rc) = if back {
-            (&theirs, &mine)
+        let group = (world, &members[..]);
+        let buffers = (&mut send[..], &mut recv[..]);
+        if back {
+            let to = (&mut z[..], z_at, &mine[..]);
+            transpose(group, (&t1[..], t1_at, &theirs[..]), to, buffers);
         } else {
-            (&mine, &theirs)
-        };
-        exchange(world, &members, send, sc, recv, rc);
-        let mut at = 0;
-        for q in 0..pb {
-            if back {
-                for i in z_at(q) {
-                    z[i] = T::get(&recv[at..at + w]);
-                    at += w;
-                }
-            } else {
-                for i in t1_at(q) {
-                    t1[i] = T::get(&recv[at..at + w]);
-                    at += w;
-                }
-            }
+            let to = (&mut t1[..], t1_at, &theirs[..]);
+            transpose(group, (&z[..], z_at, &mine[..]), to, buffers);
         }
     }
 
@@ -370,39 +345,14 @@ impl<T: Wire> SlabFft<T> {
                 (0..na).flat_map(move |apos| (0..nbc).map(move |bpos| (bpos * na + apos) * n + c))
             })
         };
-        let mut at = 0;
-        for q in 0..pc {
-            if back {
-                for i in t_at(q) {
-                    T::put(t[i], &mut send[at..at + w]);
-                    at += w;
-                }
-            } else {
-                for i in t1_at(q) {
-                    T::put(t1[i], &mut send[at..at + w]);
-                    at += w;
-                }
-            }
-        }
-        let (sc, rc) = if back {
-            (&theirs, &mine)
+        let group = (world, &members[..]);
+        let buffers = (&mut send[..], &mut recv[..]);
+        if back {
+            let to = (&mut t1[..], t1_at, &mine[..]);
+            transpose(group, (&t[..], t_at, &theirs[..]), to, buffers);
         } else {
-            (&mine, &theirs)
-        };
-        exchange(world, &members, send, sc, recv, rc);
-        let mut at = 0;
-        for q in 0..pc {
-            if back {
-                for i in t1_at(q) {
-                    t1[i] = T::get(&recv[at..at + w]);
-                    at += w;
-                }
-            } else {
-                for i in t_at(q) {
-                    t[i] = T::get(&recv[at..at + w]);
-                    at += w;
-                }
-            }
+            let to = (&mut t[..], t_at, &theirs[..]);
+            transpose(group, (&t1[..], t1_at, &mine[..]), to, buffers);
         }
     }
 
@@ -463,6 +413,39 @@ fn exchange(
         r[m] = rc[k];
     }
     world.all_to_all(send, &s, recv, &r);
+}
+
+/// One transpose within a group of ranks `(world, members)`: for each member `q` in turn,
+/// the entries of `from` at `from_at(q)` go to it (`sc[q]` words), and what it sends back
+/// (`rc[q]` words) lands in `to` at `to_at(q)`, through the `(send, recv)` buffers.
+fn transpose<T, F, I, G, J>(
+    (world, members): (&World, &[usize]),
+    (from, from_at, sc): (&[Complex<T>], F, &[usize]),
+    (to, to_at, rc): (&mut [Complex<T>], G, &[usize]),
+    (send, recv): (&mut [f64], &mut [f64]),
+) where
+    T: Wire,
+    F: Fn(usize) -> I,
+    I: Iterator<Item = usize>,
+    G: Fn(usize) -> J,
+    J: Iterator<Item = usize>,
+{
+    let w = T::WORDS;
+    let mut at = 0;
+    for q in 0..members.len() {
+        for i in from_at(q) {
+            T::put(from[i], &mut send[at..at + w]);
+            at += w;
+        }
+    }
+    exchange(world, members, send, sc, recv, rc);
+    let mut at = 0;
+    for q in 0..members.len() {
+        for i in to_at(q) {
+            to[i] = T::get(&recv[at..at + w]);
+            at += w;
+        }
+    }
 }
 
 /// The buffers of one precision's solves: the block's field, its transform in the final
