@@ -75,8 +75,13 @@ impl Real for f32 {
     }
 }
 
-/// The FFTs of an `n^dim` lattice in one precision: plans, rustfft's scratch per task, and
-/// the buffer a strided axis is gathered into.
+/// Lines of a strided axis transformed together: gathered from the field into one tile
+/// (a few hundred kB, so the gather, the FFTs and the scatter stay in cache) and written
+/// back. Each entry of the field is read and written once per axis.
+const TILE: usize = 32;
+
+/// The FFTs of an `n^dim` lattice in one precision: plans, and rustfft's scratch and one
+/// tile per task.
 struct Transforms<T: Real> {
     n: usize,
     dim: usize,
@@ -84,7 +89,7 @@ struct Transforms<T: Real> {
     fwd: Arc<dyn Fft<T>>,
     inv: Arc<dyn Fft<T>>,
     scratch: Vec<Vec<Complex<T>>>,
-    lines: Vec<Complex<T>>,
+    tiles: Vec<Vec<Complex<T>>>,
 }
 
 impl<T: Real> Transforms<T> {
@@ -104,46 +109,58 @@ impl<T: Real> Transforms<T> {
             fwd,
             inv,
             scratch: vec![vec![zero; scratch]; TASKS],
-            lines: vec![zero; len],
+            tiles: vec![vec![zero; TILE * n]; TASKS],
         }
     }
 
-    /// In-place multidimensional FFT (unnormalised), forward (`e^{-i}`) or inverse: along
-    /// each axis, the lines are made contiguous (a parallel gather), transformed in
-    /// parallel, and gathered back.
+    /// In-place multidimensional FFT (unnormalised), forward (`e^{-i}`) or inverse. Axis 0
+    /// is contiguous: its lines are transformed where they lie. A strided axis (stride
+    /// `st`) is cut into tiles of up to [`TILE`] neighbouring lines (consecutive entries of
+    /// each of its `n` rows), each gathered, transformed and scattered back by one task.
     fn transform(&mut self, data: &mut [Complex<T>], forward: bool) {
         let fft = if forward { &self.fwd } else { &self.inv };
         let n = self.n;
         let per_task = (self.len / n).div_ceil(TASKS) * n;
-        let lines_fft = |buf: &mut [Complex<T>], scratch: &mut [Vec<Complex<T>>]| {
-            buf.par_chunks_mut(per_task)
-                .zip(scratch.par_iter_mut())
-                .for_each(|(b, s)| fft.process_with_scratch(b, s));
-        };
-        // Axis 0 is contiguous: every run of n is one line.
-        lines_fft(data, &mut self.scratch);
+        data.par_chunks_mut(per_task)
+            .zip(self.scratch.par_iter_mut())
+            .for_each(|(b, s)| fft.process_with_scratch(b, s));
         for axis in 1..self.dim {
             let st = n.pow(axis as u32);
-            // Element idx = outer (n st) + m st + inner lies on line outer st + inner at m.
-            let src: &[Complex<T>] = data;
-            self.lines
-                .par_chunks_mut(n)
-                .enumerate()
-                .for_each(|(line, out)| {
-                    let base = (line / st) * st * n + line % st;
-                    for (m, o) in out.iter_mut().enumerate() {
-                        *o = src[base + m * st];
+            // Entry (outer, m, inner) lies at outer (n st) + m st + inner; the line of
+            // (outer, inner) runs over m. A tile: one outer, TILE consecutive inners.
+            let mut tiles: Vec<Vec<&mut [Complex<T>]>> = Vec::new();
+            for slab in data.chunks_mut(n * st) {
+                let first = tiles.len();
+                for row in slab.chunks_mut(st) {
+                    for (b, piece) in row.chunks_mut(TILE).enumerate() {
+                        if first + b == tiles.len() {
+                            tiles.push(Vec::with_capacity(n));
+                        }
+                        tiles[first + b].push(piece);
+                    }
+                }
+            }
+            let per = tiles.len().div_ceil(TASKS);
+            tiles
+                .par_chunks_mut(per)
+                .zip(self.tiles.par_iter_mut().zip(self.scratch.par_iter_mut()))
+                .for_each(|(group, (buf, scratch))| {
+                    for rows in group.iter_mut() {
+                        let width = rows[0].len();
+                        let lines = &mut buf[..width * n];
+                        for (m, row) in rows.iter().enumerate() {
+                            for (c, v) in row.iter().enumerate() {
+                                lines[c * n + m] = *v;
+                            }
+                        }
+                        fft.process_with_scratch(lines, scratch);
+                        for (m, row) in rows.iter_mut().enumerate() {
+                            for (c, v) in row.iter_mut().enumerate() {
+                                *v = lines[c * n + m];
+                            }
+                        }
                     }
                 });
-            lines_fft(&mut self.lines, &mut self.scratch);
-            let lines = &self.lines;
-            // Row r = outer n + m of `data` holds entry m of the st lines outer st + inner.
-            data.par_chunks_mut(st).enumerate().for_each(|(r, row)| {
-                let (outer, m) = (r / n, r % n);
-                for (inner, o) in row.iter_mut().enumerate() {
-                    *o = lines[(outer * st + inner) * n + m];
-                }
-            });
         }
     }
 }
@@ -486,5 +503,60 @@ impl FftPreconditioner {
     /// The averaged blocks of the last [`FftPreconditioner::average`], per slot.
     pub fn blocks(&self) -> &[[f64; 4]] {
         &self.blocks
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The DFT of `data` (an `n^dim` field, axis 0 contiguous) along every axis, summed
+    /// directly: `sum_m f(m) e^{-+ 2 pi i k m / n}`, one axis at a time.
+    fn direct(data: &[C], n: usize, dim: usize, forward: bool) -> Vec<C> {
+        let sign = if forward { -1.0 } else { 1.0 };
+        let mut out = data.to_vec();
+        for axis in 0..dim {
+            let st = n.pow(axis as u32);
+            let prev = out.clone();
+            for (idx, o) in out.iter_mut().enumerate() {
+                let k = (idx / st) % n;
+                let base = idx - k * st;
+                *o = (0..n)
+                    .map(|m| {
+                        let phase = sign * std::f64::consts::TAU * ((k * m) % n) as f64 / n as f64;
+                        prev[base + m * st] * C::new(phase.cos(), phase.sin())
+                    })
+                    .sum();
+            }
+        }
+        out
+    }
+
+    /// The tiled transform is the DFT on sides below, at and across the tile width (a
+    /// last, narrower tile), in 2D and 3D, forward and inverse.
+    #[test]
+    fn transforms_are_the_dft_across_tiles() {
+        for (n, dim) in [(3usize, 2usize), (32, 2), (40, 2), (5, 3), (35, 3)] {
+            let len = n.pow(dim as u32);
+            let field: Vec<C> = (0..len)
+                .map(|i| C::new((i as f64 * 0.37).sin(), (i as f64 * 0.11).cos()))
+                .collect();
+            let mut t = Transforms::<f64>::new(n, dim);
+            for forward in [true, false] {
+                let mut got = field.clone();
+                t.transform(&mut got, forward);
+                let want = direct(&field, n, dim, forward);
+                let err = got
+                    .iter()
+                    .zip(&want)
+                    .map(|(a, b)| (a - b).norm())
+                    .fold(0.0, f64::max);
+                let scale = want.iter().map(|v| v.norm()).fold(0.0, f64::max);
+                assert!(
+                    err <= 1e-12 * scale,
+                    "n {n}, dim {dim}, forward {forward}: {err:e}"
+                );
+            }
+        }
     }
 }
