@@ -268,14 +268,20 @@ impl Model {
     }
 
     /// Fills `s.points` from `y` (every point the model reads, ghosts included): the
-    /// per-particle pass, then `mu_hat` of the model's own particles if surface tension.
-    /// Both run in parallel over fixed particle chunks.
+    /// per-particle quantities, and under surface tension `mu_hat` of the model's own
+    /// particles in the same pass (each chunk's points are written once). In parallel over
+    /// fixed particle chunks; a point's values do not depend on the chunk it falls in.
     pub fn thermo_pass(&self, y: &[f64], s: &mut Scratch) -> Result<(), Unphysical> {
+        let (n, coef) = (self.particles(), self.mu_hat_coef);
+        let surface = self.terms.surface_tension;
         let physical = s.points.par_chunks_mut(CHUNK).enumerate().all(|(c, pts)| {
             pts.iter_mut().enumerate().all(|(k, p)| {
                 let i = c * CHUNK + k;
                 match self.point(y[2 * i], y[2 * i + 1]) {
-                    Some(q) => {
+                    Some(mut q) => {
+                        if surface && i < n {
+                            q.mu_hat = surface::mu_hat(&self.graph, coef, y, i);
+                        }
                         *p = q;
                         true
                     }
@@ -285,10 +291,6 @@ impl Model {
         });
         if !physical {
             return Err(self.first_unphysical(y));
-        }
-        if self.terms.surface_tension {
-            let n = self.particles();
-            surface::mu_hat_pass(&self.graph, self.mu_hat_coef, y, &mut s.points[..n]);
         }
         Ok(())
     }

@@ -12,10 +12,8 @@
 
 use crate::physics::kernel::Lucy;
 use crate::physics::lattice::Graph;
-use crate::physics::pair::Point;
-use crate::physics::reduce::{Sum, CHUNK};
+use crate::physics::reduce::Sum;
 use crate::physics::thermo::Fluid;
-use rayon::prelude::*;
 
 /// `-(N0 / m0) c` for intensity `q`: the factor of `sum_k F_ik (x_i - x_k)` in `mu_hat_i`.
 pub fn mu_hat_coefficient(fluid: &Fluid, kernel: &Lucy, q: f64) -> f64 {
@@ -30,25 +28,17 @@ pub fn mu_hat_coefficient(fluid: &Fluid, kernel: &Lucy, q: f64) -> f64 {
     -fluid.n_mol() * c
 }
 
-/// Sets `points[i].mu_hat = coef * sum_k F_ik (x_i - x_k)` for each row `i` of `graph`
-/// from the interleaved state `y` (of every point the graph's neighbours index; the
-/// graph's own particles come first, and `points` are theirs), in parallel over fixed
-/// particle chunks.
-pub fn mu_hat_pass(graph: &Graph, coef: f64, y: &[f64], points: &mut [Point]) {
-    points
-        .par_chunks_mut(CHUNK)
-        .enumerate()
-        .for_each(|(c, pts)| {
-            for (k, p) in pts.iter_mut().enumerate() {
-                let i = c * CHUNK + k;
-                let xi = y[2 * i];
-                let mut acc = 0.0;
-                for (&j, &f) in graph.neighbours(i).iter().zip(graph.f()) {
-                    acc += f * (xi - y[2 * j as usize]);
-                }
-                p.mu_hat = coef * acc;
-            }
-        });
+/// `mu_hat_i = coef * sum_k F_ik (x_i - x_k)` for row `i` of `graph`, from the interleaved
+/// state `y` (of every point the graph's neighbours index; the graph's own particles come
+/// first), summed in neighbour order.
+#[inline(always)]
+pub fn mu_hat(graph: &Graph, coef: f64, y: &[f64], i: usize) -> f64 {
+    let xi = y[2 * i];
+    let mut acc = 0.0;
+    for (&j, &f) in graph.neighbours(i).iter().zip(graph.f()) {
+        acc += f * (xi - y[2 * j as usize]);
+    }
+    coef * acc
 }
 
 /// `E_st = -(N0^2 c / 4) sum_i sum_j F_ij (x_i - x_j)^2 = (N0 coef / 4) sum ...` at `y`,
