@@ -1177,6 +1177,12 @@ fn cvode_settings_out_of_range() {
         &[("solver.max_gamma_change", json!(0))],
         &["`solver.max_gamma_change` = 0;"],
     );
+    for bad in [json!(0), json!(1.5)] {
+        assert_refused(
+            &[("solver.eps_lin", bad.clone())],
+            &[&format!("`solver.eps_lin` = {bad};"), "> 0 and <= 1"],
+        );
+    }
     assert_refused(
         &[("solver.prec_gamma_ratio", json!(0.5))],
         &["`solver.prec_gamma_ratio` = 0.5;"],

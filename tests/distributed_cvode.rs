@@ -110,6 +110,7 @@ fn options(len: usize) -> Options {
         initial_step: None,
         stop_time: T_END,
         max_gamma_change: 0.3,
+        eps_lin: 0.05,
         chunk: 128,
     }
 }

@@ -59,6 +59,7 @@ fn case(world: &World, extra: &[&str], t_end: f64) {
         initial_step: None,
         stop_time: t_end,
         max_gamma_change: 0.3,
+        eps_lin: 0.05,
         chunk: 128,
     };
     let linear = Linear::Gmres {

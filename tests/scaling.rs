@@ -210,6 +210,48 @@ fn gmres_fft_agrees_with_the_direct_solver() {
     assert!(dx < 1e-6, "max |x_faer - x_fft| = {dx}");
 }
 
+/// `solver.eps_lin` is the Krylov tolerance as a fraction of the Newton one: a looser
+/// fraction takes fewer GMRES iterations per Newton iteration on the same scene, and
+/// changes nothing else of the run's set-up (both runs reach the same state to tolerance).
+#[test]
+fn eps_lin_sets_the_krylov_tolerance_alone() {
+    let base = [
+        "surface_tension=1",
+        "lattice.particles_per_side=24",
+        "lattice.box=135",
+        "solver.linear=gmres_fft",
+        "solver.rtol=1e-7",
+        "run.t_end=2000",
+    ];
+    let mut runs = Vec::new();
+    for eps in ["solver.eps_lin=0.005", "solver.eps_lin=0.5"] {
+        let mut o = base.to_vec();
+        o.push(eps);
+        let sc = scene(&o);
+        let model = sc.model();
+        let mut y = sc.initial_state();
+        let mut st = Stepper::new(&sc, &model, &y, 0.0).unwrap();
+        st.advance(&model, &mut y, 0.0, 2000.0).unwrap();
+        let Stepper::Cvode(cv) = &st else {
+            panic!("CVODE stepper expected")
+        };
+        let s = cv.stats();
+        runs.push((s.lin_iters as f64 / s.newton_iters as f64, y));
+    }
+    let ((tight, y_tight), (loose, y_loose)) = (&runs[0], &runs[1]);
+    assert!(
+        loose < &(0.8 * tight),
+        "GMRES iterations per Newton iteration: {tight} at eps_lin 0.005, {loose} at 0.5"
+    );
+    let dx = y_tight
+        .iter()
+        .zip(y_loose)
+        .step_by(2)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(dx < 1e-4, "max |x| difference {dx}");
+}
+
 #[test]
 fn auto_chooses_the_direct_solver_for_small_lattices_and_fft_for_large() {
     let linear = |o: &[&str]| scene(o).scene().solver.linear;

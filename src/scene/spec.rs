@@ -357,6 +357,10 @@ pub struct SolverSpec {
     /// CVODE: relative change of gamma = h beta_0 that triggers a new Newton matrix
     /// (CVODE's default 0.3); larger reuses factorisations longer.
     pub max_gamma_change: f64,
+    /// CVODE with GMRES: the Krylov iteration stops when the preconditioned residual is
+    /// below `eps_lin` times the Newton iteration's convergence tolerance (CVODE's
+    /// `eplifac`, default 0.05); larger takes fewer Krylov iterations per Newton iteration.
+    pub eps_lin: f64,
     /// CVODE with GMRES: the preconditioner's factorisation is kept while gamma stays
     /// within this factor of the gamma it was built with (and the Jacobian is current).
     pub prec_gamma_ratio: f64,
@@ -387,6 +391,7 @@ impl Default for SolverSpec {
             initial_step: None,
             krylov_dim: 20,
             max_gamma_change: 0.3,
+            eps_lin: 0.05,
             prec_gamma_ratio: 4.0,
         }
     }

@@ -426,6 +426,12 @@ fn solver(sv: &SolverSpec, l: &LatticeSpec, has_fixed: bool) -> Result<(), Scene
         "> 0",
     )?;
     check(
+        sv.eps_lin > 0.0 && sv.eps_lin <= 1.0,
+        "solver.eps_lin",
+        sv.eps_lin,
+        "> 0 and <= 1",
+    )?;
+    check(
         sv.prec_gamma_ratio >= 1.0,
         "solver.prec_gamma_ratio",
         sv.prec_gamma_ratio,

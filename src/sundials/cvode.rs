@@ -162,6 +162,13 @@ impl<'w, P: Problem> Handle<'w, CvodeEngine, P> {
             "CVodeSetDeltaGammaMaxLSetup",
         )?;
         cv.attach_linear(linear, row_idx.len())?;
+        if matches!(linear, Linear::Gmres { .. }) {
+            // SAFETY: `mem` is live with its linear solver attached.
+            check(
+                unsafe { sys::CVodeSetEpsLin(mem, opts.eps_lin) },
+                "CVodeSetEpsLin",
+            )?;
+        }
         Ok(cv)
     }
 
@@ -306,6 +313,7 @@ mod tests {
             initial_step: None,
             stop_time: 2.0,
             max_gamma_change: 0.3,
+            eps_lin: 0.05,
             chunk: 1024,
         }
     }

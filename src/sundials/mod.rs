@@ -120,6 +120,9 @@ pub struct Options {
     /// Relative change of `gamma` that triggers a new Newton-matrix setup (CVODE's
     /// `dgmax_lsetup`, default 0.3).
     pub max_gamma_change: f64,
+    /// Krylov solves (`Linear::Gmres`): the linear tolerance as a fraction of the Newton
+    /// iteration's (CVODE's `eplifac`, default 0.05).
+    pub eps_lin: f64,
     /// Entries per chunk of the vector operations: they run over these fixed chunks in
     /// parallel, so results do not depend on the number of threads; a vector of one chunk
     /// gives the bits of SUNDIALS' serial vector.
