@@ -360,22 +360,57 @@ fn rhs_impl<const ST: bool, const SR: bool>(
     Ok(())
 }
 
+/// Particles whose pair sums are interleaved in the pair loop: their accumulations are
+/// independent chains, so the core overlaps them. Each particle's sums still run over its
+/// neighbours in order, with the same operations: the same bits as one at a time.
+const LANES: usize = 2;
+
 #[inline(always)]
 fn flux_impl<const ST: bool, const SR: bool>(m: &Model, dy: &mut [f64], s: &Scratch) {
     let g = &m.graph;
     let inv_mass = 1.0 / m.fluid.n_mol();
     let pts = &s.points;
     let n2 = 2 * g.len();
-    par_particles(&mut dy[..n2], |i| {
-        let pi = &pts[i];
-        let (mut jsum, mut usum) = (0.0, 0.0);
-        for (&j, &kk) in g.neighbours(i).iter().zip(g.k()) {
-            let pj = &pts[j as usize];
-            let pf = pair_flux::<ST, SR>(pi, pj, kk);
-            jsum += pf.j;
-            usum += pf.q + pf.carried * pf.j;
-        }
-        [jsum * inv_mass, usum]
-    });
+    let k = g.k();
+    dy[..n2]
+        .par_chunks_mut(2 * CHUNK)
+        .enumerate()
+        .for_each(|(c, out)| {
+            let first = c * CHUNK;
+            let len = out.len();
+            let mut groups = out.chunks_exact_mut(2 * LANES);
+            for (q, o) in groups.by_ref().enumerate() {
+                let i0 = first + q * LANES;
+                let pi: [&Point; LANES] = std::array::from_fn(|l| &pts[i0 + l]);
+                let nb: [&[u32]; LANES] = std::array::from_fn(|l| g.neighbours(i0 + l));
+                let (mut jsum, mut usum) = ([0.0; LANES], [0.0; LANES]);
+                for (mm, &kk) in k.iter().enumerate() {
+                    for l in 0..LANES {
+                        let pj = &pts[nb[l][mm] as usize];
+                        let pf = pair_flux::<ST, SR>(pi[l], pj, kk);
+                        jsum[l] += pf.j;
+                        usum[l] += pf.q + pf.carried * pf.j;
+                    }
+                }
+                for l in 0..LANES {
+                    o[2 * l] = jsum[l] * inv_mass;
+                    o[2 * l + 1] = usum[l];
+                }
+            }
+            let tail = groups.into_remainder();
+            let i0 = first + (len - tail.len()) / 2;
+            for (l, o) in tail.chunks_exact_mut(2).enumerate() {
+                let i = i0 + l;
+                let pi = &pts[i];
+                let (mut jsum, mut usum) = (0.0, 0.0);
+                for (&j, &kk) in g.neighbours(i).iter().zip(k) {
+                    let pf = pair_flux::<ST, SR>(pi, &pts[j as usize], kk);
+                    jsum += pf.j;
+                    usum += pf.q + pf.carried * pf.j;
+                }
+                o[0] = jsum * inv_mass;
+                o[1] = usum;
+            }
+        });
     add_bath_terms(&m.baths, &pts[..g.len()], dy);
 }
