@@ -14,7 +14,7 @@
 //!
 //! The model is assembled from the scene: the pair loop is monomorphised over which terms
 //! are present (surface tension, Soret), chosen once in [`Model::new`] (`by_terms!`). A
-//! scene with `q = 0` has no `mu_hat` pass and reads no `F` beyond the pair weight; one
+//! scene with `q = 0` sums no `mu_hat` and reads no `F` beyond the pair weight; one
 //! with `S0 = 0` computes no `B` terms.
 
 use crate::error::Unphysical;

@@ -33,7 +33,7 @@ const BASE_SCENE: &str = "quickstart";
 
 /// The benchmarked kernels in report order, with what one call is.
 pub const KERNELS: [(&str, &str); 10] = [
-    ("rhs", "`Model::rhs`: thermo pass (+ `mu_hat` pass with q > 0) and the pair loop"),
+    ("rhs", "`Model::rhs`: thermo pass (with `mu_hat` when q > 0) and the pair loop"),
     ("jac_assemble", "`Model::jacobian`: analytic blocks and their CSC values"),
     ("jv_assembled", "`Pattern::mul_blocks`: J v from the assembled blocks"),
     ("avg_blocks", "`FftPreconditioner::average`: lattice-averaged blocks (preconditioner set-up, part 1)"),

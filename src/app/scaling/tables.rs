@@ -446,12 +446,11 @@ fn memory_section(facts: &[Facts], mem: &[MemPoint]) -> String {
 
 /// Bytes the RHS must move per particle (neighbour `Point` and `y` reads assumed to hit
 /// cache): read y, write and read `Point`, neighbour indices, write dy; with surface
-/// tension the `mu_hat` pass adds read y, neighbour indices and a read-modify-write of the
-/// `Point` line.
+/// tension the thermo pass reads the neighbour indices too (for `mu_hat`).
 fn rhs_bytes(f: &Facts) -> usize {
     let base = 16 + 2 * size_of::<Point>() + 4 * f.per + 16;
     if f.lat.q {
-        base + 16 + 4 * f.per + 2 * size_of::<Point>()
+        base + 4 * f.per
     } else {
         base
     }
@@ -466,7 +465,7 @@ fn bandwidth_section(s: &Series, facts: &[Facts], m: &Machine) -> String {
         "## RHS memory bandwidth\n\nMeasured (criterion, best sample, 512 MiB f64 arrays): \
          read (sum) {:.1} GB/s; copy {:.1} GB/s (read + write counted, write-allocate not). \
          Bytes the RHS must move per call are computed (neighbour `Point` and `y` reads \
-         assumed to hit cache; surface tension adds the `mu_hat` pass); the ratio is against \
+         assumed to hit cache; surface tension adds a second read of the neighbour indices, for `mu_hat`); the ratio is against \
          the larger bandwidth.\n\n\
          | pattern | N | bytes/particle | RHS time | achieved GB/s | ratio to bandwidth |\n\
          |---|---|---|---|---|---|\n",
