@@ -14,6 +14,7 @@ use crate::physics::lattice::Graph;
 use crate::physics::model::{by_terms, Model, Scratch};
 use crate::physics::pair::{pair_flux, Point};
 use crate::physics::reduce::Sum;
+use rayon::prelude::*;
 
 /// The invariants and extremes of one state (MODEL.md sections 3-5).
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -94,37 +95,49 @@ fn production<const ST: bool, const SR: bool>(g: &Graph, points: &[Point]) -> f6
 fn row_sums<const ST: bool, const SR: bool>(m: &Model, y: &[f64], pts: &[Point]) -> RowSums {
     let (g, f) = (m.graph(), m.fluid());
     let geo = m.geometry();
-    let mut lows = [f64::INFINITY; 8];
-    let mut rows = Vec::with_capacity(geo.owned_rows());
-    for l in 0..geo.owned_rows() {
-        let mut sums = [Sum::default(); 7];
-        for i in l * geo.n..(l + 1) * geo.n {
-            let p = &pts[i];
-            let (x, u) = (y[2 * i], y[2 * i + 1]);
-            sums[0].add(u);
-            sums[1].add(u.abs());
-            sums[2].add(f.entropy_xt(x, p.t));
-            sums[3].add(x);
-            sums[4].add(p.t);
-            let mu = p.mu_t * p.t;
-            let at = [p.t, -p.t, x, -x, mu, -mu, mu + p.mu_hat, -(mu + p.mu_hat)];
-            for (lo, v) in lows.iter_mut().zip(at) {
-                *lo = lo.min(v);
-            }
-            let (mut st, mut prod) = (0.0, 0.0);
-            for ((&j, &k), &fm) in g.neighbours(i).iter().zip(g.k()).zip(g.f()) {
-                let j = j as usize;
-                if ST {
-                    let d = x - y[2 * j];
-                    st += fm * d * d;
+    // Each row by the same sequential code on whichever thread (the same bits for any
+    // number of threads); the lowest values are minima, exact in any order.
+    let per_row: Vec<(RowSum, [f64; 8])> = (0..geo.owned_rows())
+        .into_par_iter()
+        .map(|l| {
+            let mut lows = [f64::INFINITY; 8];
+            let mut sums = [Sum::default(); 7];
+            for i in l * geo.n..(l + 1) * geo.n {
+                let p = &pts[i];
+                let (x, u) = (y[2 * i], y[2 * i + 1]);
+                sums[0].add(u);
+                sums[1].add(u.abs());
+                sums[2].add(f.entropy_xt(x, p.t));
+                sums[3].add(x);
+                sums[4].add(p.t);
+                let mu = p.mu_t * p.t;
+                let at = [p.t, -p.t, x, -x, mu, -mu, mu + p.mu_hat, -(mu + p.mu_hat)];
+                for (lo, v) in lows.iter_mut().zip(at) {
+                    *lo = lo.min(v);
                 }
-                let pf = pair_flux::<ST, SR>(p, &pts[j], k);
-                prod += pf.j * pf.xj + pf.q * pf.xq;
+                let (mut st, mut prod) = (0.0, 0.0);
+                for ((&j, &k), &fm) in g.neighbours(i).iter().zip(g.k()).zip(g.f()) {
+                    let j = j as usize;
+                    if ST {
+                        let d = x - y[2 * j];
+                        st += fm * d * d;
+                    }
+                    let pf = pair_flux::<ST, SR>(p, &pts[j], k);
+                    prod += pf.j * pf.xj + pf.q * pf.xq;
+                }
+                sums[5].add(st);
+                sums[6].add(prod);
             }
-            sums[5].add(st);
-            sums[6].add(prod);
+            (sums.map(|s| s.value()), lows)
+        })
+        .collect();
+    let mut lows = [f64::INFINITY; 8];
+    let mut rows = Vec::with_capacity(per_row.len());
+    for (row, low) in per_row {
+        for (lo, v) in lows.iter_mut().zip(low) {
+            *lo = lo.min(v);
         }
-        rows.push(sums.map(|s| s.value()));
+        rows.push(row);
     }
     RowSums { rows, lows }
 }
