@@ -954,8 +954,7 @@ impl<'a> Driver<'a> {
             trace_rows: self.logs.trace.rows(),
             ..self.at.clone()
         }
-        .sealed()
-        .write(&self.opts.out)?;
+        .seal_and_write(&self.opts.out)?;
         self.last_checkpoint = Instant::now();
         Ok(())
     }

@@ -98,15 +98,33 @@ impl Checkpoint {
 
     /// Seals the checkpoint with its checksum.
     pub fn sealed(mut self) -> Self {
-        self.format = FORMAT;
-        self.checksum = self.compute_checksum();
+        self.seal();
         self
     }
 
-    /// Writes the checkpoint into `dir` atomically.
-    pub fn write(&self, dir: &Path) -> Result<(), Error> {
-        let text = serde_json::to_string(self).expect("checkpoint serialises");
-        write_atomic(&dir.join(FILE), text.as_bytes())
+    /// Seals the checkpoint and returns its text, serialising it once (into a buffer sized
+    /// for the state up front): the text with an empty checksum is what the checksum
+    /// covers, and the checksum (hex digits, the last field) is then filled in, giving the
+    /// text of the sealed checkpoint itself.
+    fn seal(&mut self) -> Vec<u8> {
+        self.format = FORMAT;
+        self.checksum = String::new();
+        // At most 24 characters and a comma per value, the rest a few hundred.
+        let mut text = Vec::with_capacity(25 * self.y.len() + 4096);
+        serde_json::to_writer(&mut text, &*self).expect("checkpoint serialises");
+        let sum = format!("{:016x}", fnv1a(&text));
+        debug_assert!(text.ends_with(b"\"checksum\":\"\"}"));
+        text.truncate(text.len() - b"\"}".len());
+        text.extend_from_slice(sum.as_bytes());
+        text.extend_from_slice(b"\"}");
+        self.checksum = sum;
+        text
+    }
+
+    /// Seals the checkpoint and writes it into `dir` atomically.
+    pub fn seal_and_write(mut self, dir: &Path) -> Result<(), Error> {
+        let text = self.seal();
+        write_atomic(&dir.join(FILE), &text)
     }
 
     /// Reads and checks the checkpoint of `dir` against its `scene.json` text and the
@@ -152,4 +170,33 @@ impl Checkpoint {
 /// Digest of a resolved scene's text.
 pub fn digest(scene_text: &str) -> String {
     format!("{:016x}", fnv1a(scene_text.as_bytes()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The one serialisation of a sealed checkpoint is the text of the sealed checkpoint,
+    /// and its checksum is that of the text with the checksum left empty.
+    #[test]
+    fn the_sealed_text_is_the_sealed_checkpoint() {
+        let mut c = Checkpoint {
+            format: 0,
+            scene_digest: "0123abcd".into(),
+            next_output: 3,
+            t: 12.5,
+            interval_start: 10.0,
+            step_in_interval: 7,
+            y: vec![0.25, 1.5e-300, -3.0, 0.1],
+            work: Counters::default(),
+            history: History::default(),
+            trace_rows: 4,
+            checksum: "stale".into(),
+        };
+        let text = c.seal();
+        assert_eq!(text, serde_json::to_string(&c).unwrap().as_bytes());
+        assert_eq!(c.format, FORMAT);
+        assert_eq!(c.checksum, c.compute_checksum());
+        assert_eq!(c.checksum.len(), 16);
+    }
 }
