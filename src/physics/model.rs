@@ -365,13 +365,37 @@ fn rhs_impl<const ST: bool, const SR: bool>(
 /// neighbours in order, with the same operations: the same bits as one at a time.
 const LANES: usize = 2;
 
+/// `[sum_j J, sum_j (Q + carried J)]` of the `L` particles from `i0`, interleaved: for
+/// each neighbour offset in turn, each particle's pair.
+#[inline(always)]
+fn pair_sums<const ST: bool, const SR: bool, const L: usize>(
+    g: &Graph,
+    pts: &[Point],
+    i0: usize,
+) -> [[f64; 2]; L] {
+    let pi: [&Point; L] = std::array::from_fn(|l| &pts[i0 + l]);
+    let nb: [&[u32]; L] = std::array::from_fn(|l| g.neighbours(i0 + l));
+    let mut sums = [[0.0; 2]; L];
+    for (m, &kk) in g.k().iter().enumerate() {
+        for l in 0..L {
+            let pf = pair_flux::<ST, SR>(pi[l], &pts[nb[l][m] as usize], kk);
+            sums[l][0] += pf.j;
+            sums[l][1] += pf.q + pf.carried * pf.j;
+        }
+    }
+    sums
+}
+
 #[inline(always)]
 fn flux_impl<const ST: bool, const SR: bool>(m: &Model, dy: &mut [f64], s: &Scratch) {
     let g = &m.graph;
     let inv_mass = 1.0 / m.fluid.n_mol();
     let pts = &s.points;
     let n2 = 2 * g.len();
-    let k = g.k();
+    let put = |o: &mut [f64], [j, u]: [f64; 2]| {
+        o[0] = j * inv_mass;
+        o[1] = u;
+    };
     dy[..n2]
         .par_chunks_mut(2 * CHUNK)
         .enumerate()
@@ -380,36 +404,15 @@ fn flux_impl<const ST: bool, const SR: bool>(m: &Model, dy: &mut [f64], s: &Scra
             let len = out.len();
             let mut groups = out.chunks_exact_mut(2 * LANES);
             for (q, o) in groups.by_ref().enumerate() {
-                let i0 = first + q * LANES;
-                let pi: [&Point; LANES] = std::array::from_fn(|l| &pts[i0 + l]);
-                let nb: [&[u32]; LANES] = std::array::from_fn(|l| g.neighbours(i0 + l));
-                let (mut jsum, mut usum) = ([0.0; LANES], [0.0; LANES]);
-                for (mm, &kk) in k.iter().enumerate() {
-                    for l in 0..LANES {
-                        let pj = &pts[nb[l][mm] as usize];
-                        let pf = pair_flux::<ST, SR>(pi[l], pj, kk);
-                        jsum[l] += pf.j;
-                        usum[l] += pf.q + pf.carried * pf.j;
-                    }
-                }
-                for l in 0..LANES {
-                    o[2 * l] = jsum[l] * inv_mass;
-                    o[2 * l + 1] = usum[l];
+                let sums = pair_sums::<ST, SR, LANES>(g, pts, first + q * LANES);
+                for (o, sum) in o.chunks_exact_mut(2).zip(sums) {
+                    put(o, sum);
                 }
             }
             let tail = groups.into_remainder();
             let i0 = first + (len - tail.len()) / 2;
             for (l, o) in tail.chunks_exact_mut(2).enumerate() {
-                let i = i0 + l;
-                let pi = &pts[i];
-                let (mut jsum, mut usum) = (0.0, 0.0);
-                for (&j, &kk) in g.neighbours(i).iter().zip(k) {
-                    let pf = pair_flux::<ST, SR>(pi, &pts[j as usize], kk);
-                    jsum += pf.j;
-                    usum += pf.q + pf.carried * pf.j;
-                }
-                o[0] = jsum * inv_mass;
-                o[1] = usum;
+                put(o, pair_sums::<ST, SR, 1>(g, pts, i0 + l)[0]);
             }
         });
     add_bath_terms(&m.baths, &pts[..g.len()], dy);
