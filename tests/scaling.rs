@@ -54,6 +54,34 @@ fn rel_err(a: &[f64], b: &[f64]) -> f64 {
     num / b.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
 
+/// The scene `base` plus `extra` run by CVODE from its initial state to `t`: the final state
+/// (its mass checked against the initial one to `1e-11`) and CVODE's counters.
+fn cvode_run(base: &[&str], extra: &str, t: f64) -> (Vec<f64>, demix::sundials::Stats) {
+    let mut o = base.to_vec();
+    o.push(extra);
+    let sc = scene(&o);
+    let model = sc.model();
+    let mut y = sc.initial_state();
+    let m0: f64 = y.iter().step_by(2).sum();
+    let mut st = Stepper::new(&sc, &model, &y, 0.0).unwrap();
+    st.advance(&model, &mut y, 0.0, t).unwrap();
+    let m1: f64 = y.iter().step_by(2).sum();
+    assert!((m1 - m0).abs() < 1e-11 * m0, "{extra}: mass {m0} -> {m1}");
+    let Stepper::Cvode(cv) = &st else {
+        panic!("CVODE stepper expected")
+    };
+    (y, cv.stats())
+}
+
+/// The largest difference in mass fraction between two interleaved states.
+fn max_dx(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .step_by(2)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max)
+}
+
 /// On a uniform state every particle has the same blocks: the averaged operator is the
 /// Jacobian itself, so the FFT solve must invert the assembled Newton matrix exactly. The
 /// assembled product and the FFT path share no code past the pair partials.
@@ -177,36 +205,12 @@ fn gmres_fft_agrees_with_the_direct_solver() {
         "solver.atol=1e-12",
         "run.t_end=2000",
     ];
-    let mut finals = Vec::new();
-    for lin in ["solver.linear=faer", "solver.linear=gmres_fft"] {
-        let mut o = base.to_vec();
-        o.push(lin);
-        let sc = scene(&o);
-        let model = sc.model();
-        let mut y = sc.initial_state();
-        let m0: f64 = y.iter().step_by(2).sum();
-        let mut st = Stepper::new(&sc, &model, &y, 0.0).unwrap();
-        st.advance(&model, &mut y, 0.0, 2000.0).unwrap();
-        let m1: f64 = y.iter().step_by(2).sum();
-        assert!((m1 - m0).abs() < 1e-11 * m0, "{lin}: mass {m0} -> {m1}");
-        if let Stepper::Cvode(cv) = &st {
-            let s = cv.stats();
-            if lin.ends_with("gmres_fft") {
-                let per = s.lin_iters as f64 / s.newton_iters as f64;
-                assert!(per < 6.0, "GMRES iterations per Newton solve: {per}");
-                assert_eq!(s.lin_conv_fails, 0);
-            }
-        } else {
-            panic!("CVODE stepper expected");
-        }
-        finals.push(y);
-    }
-    let dx = finals[0]
-        .iter()
-        .zip(&finals[1])
-        .step_by(2)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f64::max);
+    let (faer, _) = cvode_run(&base, "solver.linear=faer", 2000.0);
+    let (fft, s) = cvode_run(&base, "solver.linear=gmres_fft", 2000.0);
+    let per = s.lin_iters as f64 / s.newton_iters as f64;
+    assert!(per < 6.0, "GMRES iterations per Newton solve: {per}");
+    assert_eq!(s.lin_conv_fails, 0);
+    let dx = max_dx(&faer, &fft);
     assert!(dx < 1e-6, "max |x_faer - x_fft| = {dx}");
 }
 
@@ -223,32 +227,15 @@ fn eps_lin_sets_the_krylov_tolerance_alone() {
         "solver.rtol=1e-7",
         "run.t_end=2000",
     ];
-    let mut runs = Vec::new();
-    for eps in ["solver.eps_lin=0.005", "solver.eps_lin=0.5"] {
-        let mut o = base.to_vec();
-        o.push(eps);
-        let sc = scene(&o);
-        let model = sc.model();
-        let mut y = sc.initial_state();
-        let mut st = Stepper::new(&sc, &model, &y, 0.0).unwrap();
-        st.advance(&model, &mut y, 0.0, 2000.0).unwrap();
-        let Stepper::Cvode(cv) = &st else {
-            panic!("CVODE stepper expected")
-        };
-        let s = cv.stats();
-        runs.push((s.lin_iters as f64 / s.newton_iters as f64, y));
-    }
-    let ((tight, y_tight), (loose, y_loose)) = (&runs[0], &runs[1]);
+    let per = |s: demix::sundials::Stats| s.lin_iters as f64 / s.newton_iters as f64;
+    let (y_tight, s_tight) = cvode_run(&base, "solver.eps_lin=0.005", 2000.0);
+    let (y_loose, s_loose) = cvode_run(&base, "solver.eps_lin=0.5", 2000.0);
+    let (tight, loose) = (per(s_tight), per(s_loose));
     assert!(
-        loose < &(0.8 * tight),
+        loose < 0.8 * tight,
         "GMRES iterations per Newton iteration: {tight} at eps_lin 0.005, {loose} at 0.5"
     );
-    let dx = y_tight
-        .iter()
-        .zip(y_loose)
-        .step_by(2)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f64::max);
+    let dx = max_dx(&y_tight, &y_loose);
     assert!(dx < 1e-4, "max |x| difference {dx}");
 }
 
