@@ -254,14 +254,19 @@ mod tests {
         assert!((p.reduction_s - 40.0 * 1.5e-6).abs() < 1e-18);
     }
 
-    #[test]
-    fn volumes_scale_with_the_geometry() {
-        let m = measured();
-        let net = Network {
+    /// No latency and one f64 value per second: a projected time is a value count.
+    fn unit_network() -> Network {
+        Network {
             latency_s: 0.0,
             bandwidth: 8.0,
             name: "one value per second",
-        };
+        }
+    }
+
+    #[test]
+    fn volumes_scale_with_the_geometry() {
+        let m = measured();
+        let net = unit_network();
         // Twice the side on 8 ranks: faces 4x, transpose share (N/P)(P-1)/P.
         let p = project(&m, &net, 64, 8);
         assert_eq!(p.cut, Cut::Slabs);
@@ -276,11 +281,7 @@ mod tests {
         let mut m = measured();
         // One value per particle of a rank's share per step: N values received per step.
         m.all_gather_values = 16384.0;
-        let net = Network {
-            latency_s: 0.0,
-            bandwidth: 8.0,
-            name: "one value per second",
-        };
+        let net = unit_network();
         for (side, ranks) in [(32, 2), (64, 8), (64, 64)] {
             let p = project(&m, &net, side, ranks);
             assert!((p.gather_s - (side as f64).powi(3)).abs() < 1e-6);
@@ -291,11 +292,7 @@ mod tests {
     fn the_pencil_halo_is_what_the_blocks_swap() {
         use crate::physics::lattice::BlockGeometry;
         let m = measured();
-        let net = Network {
-            latency_s: 0.0,
-            bandwidth: 8.0,
-            name: "one value per second",
-        };
+        let net = unit_network();
         // The measured run's swaps: two faces of 2 x 32^2 points per evaluation.
         let slab = BlockGeometry::of(&Blocks::slabs(32, 3, 2), 0, 2);
         let slab_points: usize = slab.pieces().iter().map(|r| r.len()).sum();
