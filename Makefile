@@ -10,7 +10,7 @@ export MPICC ?= $(shell command -v mpicc.mpich 2>/dev/null || echo mpicc)
 .PHONY: deps build run test lint bench scaling-report targets-report targets-large-report cluster-report tolerance-report mutants clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
-# plotters draws text with fontconfig and a TrueType font; tests/snapshot_formats.rs loads
+# plotters draws text with fontconfig and a TrueType font; tests/it/snapshot_formats.rs loads
 # npy snapshots with NumPy (the system python3's, where apt installs it, or the first
 # python3 on PATH); the `mpi` feature builds against MPICH (libmpich-dev) and the tests
 # launch ranks with its mpiexec.
@@ -75,7 +75,9 @@ cluster-report: build
 # against the tests that measure it; results in mutants.out/. Hours for every mutant on
 # 2 cores: MUTANTS_ARGS="--shard 0/4" runs a quarter (round-robin with --sharding).
 MUTANT_FILES := src/physics/pair.rs src/physics/thermo.rs src/physics/kernel.rs src/physics/model.rs src/newton/jacobian.rs src/physics/structure.rs
-MUTANT_TESTS := --lib --test linear_theory --test properties --test jacobian --test conservation --test terms --test structure
+# The suites that measure them: the library's own tests of physics/ and newton/, and the
+# integration suites of the same names (one test binary, `tests/it`, selected by module).
+MUTANT_TESTS := --lib --test it -- physics:: newton:: linear_theory:: properties:: jacobian:: conservation:: terms:: structure::
 mutants: deps
 	command -v cargo-mutants >/dev/null || $(CARGO) install cargo-mutants --locked
 	$(CARGO) mutants --profile mutants $(addprefix -f ,$(MUTANT_FILES)) $(MUTANTS_ARGS) -- $(MUTANT_TESTS)

@@ -276,7 +276,7 @@ pub enum LinearSpec {
 
 /// Particles up to which `auto` chooses faer's sparse LU without surface tension (the
 /// `h` pattern); beyond, GMRES with the FFT preconditioner. Measured by `make
-/// targets-report` (docs/targets/targets.md, "The `auto` crossover"; `tests/claims.rs`
+/// targets-report` (docs/targets/targets.md, "The `auto` crossover"; `tests/it/claims.rs`
 /// keeps the two within one measured step).
 pub const AUTO_DIRECT_MAX_PARTICLES: usize = 121;
 

@@ -425,14 +425,14 @@ fn clones_keep_length_and_chunks_and_array_pointers_can_be_replaced() {
 }
 
 /// The launcher of MPI workers that the integration tests use, shared with them.
-#[path = "../../../tests/common/mpi.rs"]
+#[path = "../../../tests/it/common/mpi.rs"]
 #[allow(dead_code)]
 mod mpi;
 
 #[test]
 fn slabs_of_a_global_vector_on_1_2_and_3_ranks() {
     for ranks in 1..=3 {
-        mpi::on_ranks(ranks, "sundials::nvector::tests::worker_slabs");
+        mpi::on_ranks(ranks, module_path!(), "worker_slabs");
     }
 }
 

@@ -2,9 +2,7 @@
 //! a 16x16 lattice, each final width x_l - x_d within 1 % of the theoretical width at its
 //! final T (MODEL.md section 7: the sets need not be equal in number, the width is robust).
 
-mod common;
-
-use common::scene;
+use crate::common::scene;
 use demix::app::reproduce::Pattern;
 use demix::app::run::{start_state, Stepper};
 

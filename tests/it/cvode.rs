@@ -1,8 +1,6 @@
 //! CVODE (BDF, analytic Jacobian) against the laws of MODEL.md section 7 and against RK4.
 
-mod common;
-
-use common::{integrate, scene};
+use crate::common::{integrate, scene};
 use demix::app::run::Stepper;
 use demix::integrate::stability::spectral_radius;
 use demix::physics::observe::Observables;

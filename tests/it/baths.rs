@@ -1,9 +1,7 @@
 //! Penalty baths (paper eq. 34): energy balance, heat columns, and the approach to the
 //! held temperature as the rate grows.
 
-mod common;
-
-use common::{integrate, scene};
+use crate::common::{integrate, scene};
 use demix::app::run::Stepper;
 use demix::integrate::stability::spectral_radius;
 use demix::physics::model::Model;

@@ -5,9 +5,7 @@
 //! over the ranks) and snapshot (gathered on rank 0) follow the serial ones, and its
 //! summary reports what each rank sent.
 
-mod common;
-
-use common::mpi::mpiexec;
+use crate::common::mpi::mpiexec;
 use std::path::Path;
 use std::process::Command;
 

@@ -1,9 +1,7 @@
 //! Issue 7: the FFT block-circulant preconditioner, the automatic solver choice, and the
 //! parallel kernels' thread-count independence.
 
-mod common;
-
-use common::scene;
+use crate::common::scene;
 use demix::app::run::Stepper;
 use demix::newton::circulant::FftPreconditioner;
 use demix::newton::jacobian::JacScratch;

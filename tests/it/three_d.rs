@@ -2,9 +2,7 @@
 //! the invariants, 3D snapshots as CSV and the mid-plane picture, and `--init` from a 3D
 //! snapshot.
 
-mod common;
-
-use common::{integrate, linspace, scene};
+use crate::common::{integrate, linspace, scene};
 use demix::app::run::{run, RunOptions, Stepper};
 use demix::io::snapshot::read_snapshot;
 use demix::scene::LinearSpec;

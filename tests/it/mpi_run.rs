@@ -6,9 +6,8 @@
 //! lattice too thin for the ranks and CVODE with a direct solver on more than one rank are
 //! refused by name.
 
-mod common;
-
-use common::mpi::mpiexec;
+use crate::common;
+use crate::common::mpi::mpiexec;
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};

@@ -24,8 +24,6 @@
 //! side and the RK4 integrator. Its long-wavelength limits are the continuum coefficients
 //! `D_F = (D0 / n0)(T - 4 alpha a n0 x (1 - x))` and `chi = 2 kappa / (D n0)`.
 
-mod common;
-
 use demix::integrate::rk4::Rk4;
 use demix::physics::model::Model;
 use demix::scene::{self, ValidScene};

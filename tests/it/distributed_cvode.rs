@@ -3,9 +3,7 @@
 //! right-hand side needs no halo, with rates `k_i` spread over decades by the global
 //! index, so that every rank's slab holds stiff and slow components.
 
-mod common;
-
-use common::mpi::{asked_ranks, on_ranks};
+use crate::common::mpi::{asked_ranks, on_ranks};
 use demix::parallel::comm::World;
 use demix::sundials::{
     Cvode, DistributedCvode, Flow, Linear, NewtonMatrix, Options, Problem, SetupError, Stats,
@@ -168,7 +166,7 @@ fn run(case: &Case, world: Option<&World>, range: std::ops::Range<usize>) -> (Ve
 #[test]
 fn distributed_cvode_follows_the_serial_run_on_1_2_and_3_ranks() {
     for ranks in 1..=3 {
-        on_ranks(ranks, "worker_distributed_cvode");
+        on_ranks(ranks, module_path!(), "worker_distributed_cvode");
     }
 }
 

@@ -1,9 +1,7 @@
 //! The analytic Jacobian against central finite differences, for every term set.
 #![allow(clippy::needless_range_loop)]
 
-mod common;
-
-use common::scene;
+use crate::common::scene;
 use demix::newton::jacobian::JacScratch;
 use demix::newton::pattern::Pattern;
 use demix::physics::initial::SplitMix64;

@@ -6,9 +6,7 @@
 //! slab and halo alone, combined in rank order, are the serial lattice average to
 //! round-off.
 
-mod common;
-
-use common::mpi::{asked_ranks, on_ranks};
+use crate::common::mpi::{asked_ranks, on_ranks};
 use demix::distributed::SlabModel;
 use demix::error::DistributedProblem;
 use demix::newton::circulant::Precision;
@@ -25,14 +23,14 @@ use demix::physics::{Params, Transport};
 #[test]
 fn distributed_rhs_equals_serial_rows_on_1_to_4_ranks() {
     for ranks in 1..=4 {
-        on_ranks(ranks, "worker_rhs");
+        on_ranks(ranks, module_path!(), "worker_rhs");
     }
 }
 
 #[test]
 fn distributed_block_sums_are_the_serial_average_on_1_to_4_ranks() {
     for ranks in 1..=4 {
-        on_ranks(ranks, "worker_block_sums");
+        on_ranks(ranks, module_path!(), "worker_block_sums");
     }
 }
 

@@ -1,8 +1,6 @@
 //! `demix study`: the reference check, the sweep and its three outputs.
 
-mod common;
-
-use common::scene;
+use crate::common::scene;
 use demix::app::study::{read_csv, study, StudyOptions};
 use std::process::Command;
 

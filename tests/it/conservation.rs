@@ -1,8 +1,6 @@
 //! Conservation laws of the RK4 integration (MODEL.md sections 5 and 7).
 
-mod common;
-
-use common::{integrate, linspace, scene};
+use crate::common::{integrate, linspace, scene};
 use demix::integrate::stability::spectral_radius;
 use demix::physics::model::Model;
 

@@ -3,9 +3,7 @@
 //! tolerances the runs used, a second call that runs nothing, and bad arguments refused by
 //! name.
 
-mod common;
-
-use common::cli::{close, log_slope, ok, refused, run};
+use crate::common::cli::{close, log_slope, ok, refused, run};
 use std::path::Path;
 
 /// The quickstart on 16 x 16 to t = 20000 with 20 log-spaced outputs.

@@ -2,10 +2,8 @@
 //! `dy/dt`, the distributed vectors, the slab FFT preconditioner) against the serial
 //! `gmres_fft` run of the same scene at a tight tolerance.
 
-mod common;
-
-use common::mpi::{asked_ranks, on_ranks};
-use common::scene;
+use crate::common::mpi::{asked_ranks, on_ranks};
+use crate::common::scene;
 use demix::app::stepper::absolute_tolerances;
 use demix::distributed::{slab_cvode, SlabModel, SlabProblem};
 use demix::integrate::implicit::{Algebra, ModelProblem};
@@ -27,7 +25,7 @@ const CASES: [(&[&str], f64); 2] = [
 #[test]
 fn distributed_gmres_fft_follows_the_serial_run_on_1_2_and_3_ranks() {
     for ranks in 1..=3 {
-        on_ranks(ranks, "worker_gmres_fft");
+        on_ranks(ranks, module_path!(), "worker_gmres_fft");
     }
 }
 

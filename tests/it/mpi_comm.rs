@@ -1,16 +1,14 @@
 //! The communicator's collectives on 1, 2 and 3 MPI ranks, against what each must give,
 //! computed here from the ranks' known contributions.
 
-mod common;
-
-use common::mpi::{asked_ranks, on_ranks};
+use crate::common::mpi::{asked_ranks, on_ranks};
 use demix::parallel::blocks::Blocks;
 use demix::parallel::comm::World;
 
 #[test]
 fn collectives_on_1_2_and_3_ranks() {
     for ranks in 1..=3 {
-        on_ranks(ranks, "worker_collectives");
+        on_ranks(ranks, module_path!(), "worker_collectives");
     }
 }
 

@@ -1,9 +1,7 @@
 //! The specialised right-hand sides equal the general form with the missing coefficient
 //! set to zero.
 
-mod common;
-
-use common::scene;
+use crate::common::scene;
 use demix::physics::model::{Model, Terms};
 
 fn rhs(model: &Model, y: &[f64]) -> Vec<f64> {

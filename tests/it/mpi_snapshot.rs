@@ -1,9 +1,7 @@
 //! Parallel npy snapshots on 1, 2 and 3 MPI ranks: each rank writes its slab of a field at
 //! its offset, and the file is the serial writer's, byte for byte.
 
-mod common;
-
-use common::mpi::{asked_ranks, on_ranks};
+use crate::common::mpi::{asked_ranks, on_ranks};
 use demix::io::snapshot::npy;
 use demix::io::snapshot::Fields;
 use demix::parallel::blocks::Blocks;
@@ -13,7 +11,7 @@ use demix::physics::lattice::Lattice;
 #[test]
 fn parallel_npy_snapshots_on_1_to_4_ranks() {
     for ranks in 1..=4 {
-        on_ranks(ranks, "worker_parallel_npy");
+        on_ranks(ranks, module_path!(), "worker_parallel_npy");
     }
 }
 

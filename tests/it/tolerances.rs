@@ -1,9 +1,7 @@
 //! A tolerance a user sets delivers: `solver.rtol` alone tightens the run, because the
 //! default `solver.atol` follows it (`atol = 1e-3 rtol`, `scene::ATOL_PER_RTOL`).
 
-mod common;
-
-use common::scene;
+use crate::common::scene;
 use demix::app::run::Stepper;
 use demix::app::study::state_error;
 use demix::scene::ValidScene;

@@ -1,7 +1,5 @@
 //! What `demix run` writes: the files, their columns, and numbers that read back exactly.
 
-mod common;
-
 use demix::app::summary::{Derived, Reach, SolverReport, Status, Summary};
 use demix::integrate::rk4::Rk4;
 use demix::io::snapshot::read_snapshot;

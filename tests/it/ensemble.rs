@@ -2,9 +2,8 @@
 //! and fits against numbers computed here from the runs' own files, resumption, and every
 //! bad argument refused by name.
 
-mod common;
-
-use common::cli::{close, log_slope, ok, run};
+use crate::common;
+use crate::common::cli::{close, log_slope, ok, run};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::{Command, Stdio};

@@ -1,8 +1,6 @@
 //! Equilibria against the thermodynamics (MODEL.md section 7).
 
-mod common;
-
-use common::{integrate, scene};
+use crate::common::{integrate, scene};
 use demix::integrate::stability::spectral_radius;
 
 #[test]

@@ -2,9 +2,7 @@
 //! (what `demix check` and `demix run` use when the initial state is uniform up to its
 //! noise), against power iteration on the model's right-hand side.
 
-mod common;
-
-use common::scene;
+use crate::common::scene;
 use demix::integrate::rk4::Rk4;
 use demix::integrate::stability::{
     lattice_spectrum, noisy_uniform, power_iteration, uniform_spectrum, Estimate,

@@ -1,7 +1,7 @@
 //! Running a test's work on several MPI ranks.
 //!
 //! A test that needs ranks starts its own test binary under the MPI launcher
-//! ([`on_ranks`]), asking it to run one `#[ignore]`d worker test; the worker finds its
+//! ([`on_ranks`]), asking it to run one `#[ignore]`d worker test by its full name; the worker finds its
 //! rank through `demix::parallel::comm::World::from_environment` and asserts there. The
 //! launcher (the same rule as `demix::parallel::comm::launcher`, which this file cannot
 //! name: the vector tests include it into the library) is `DEMIX_MPIEXEC` if set, else MPICH's `mpiexec.mpich` (the MPI `make deps`
@@ -34,13 +34,17 @@ pub fn mpiexec(ranks: usize, program: &Path) -> Command {
     c
 }
 
-/// Runs the ignored worker test `worker` of this test binary on `ranks` ranks and fails
-/// unless every rank passed it.
-pub fn on_ranks(ranks: usize, worker: &str) {
+/// Runs the ignored worker test `worker` of the calling test module (`module`, its
+/// `module_path!()`) of this test binary on `ranks` ranks and fails unless every rank
+/// passed it.
+pub fn on_ranks(ranks: usize, module: &str, worker: &str) {
     let exe = std::env::current_exe().expect("the test binary");
+    // libtest names a test by its path below the crate root.
+    let within = module.split_once("::").map_or("", |(_, m)| m);
+    let worker = &format!("{within}::{worker}");
     let out = mpiexec(ranks, &exe)
         .args([
-            worker,
+            worker.as_str(),
             "--exact",
             "--ignored",
             "--nocapture",

@@ -3,10 +3,8 @@
 //! divide (odd and even), on every cut of the ranks (slabs; in 3D every pencil grid,
 //! `2 x 2` on 4 ranks among them), and the averaged blocks of a model summed per rank.
 
-mod common;
-
-use common::mpi::{asked_ranks, on_ranks};
-use common::scene;
+use crate::common::mpi::{asked_ranks, on_ranks};
+use crate::common::scene;
 use demix::newton::circulant::{Circulant, FftPreconditioner, Precision};
 use demix::newton::jacobian::JacScratch;
 use demix::newton::pattern::Stencil;
@@ -62,7 +60,7 @@ fn relative(a: &[f64], b: &[f64]) -> f64 {
 #[test]
 fn distributed_preconditioner_solves_as_the_serial_one_on_1_to_4_ranks() {
     for ranks in 1..=4 {
-        on_ranks(ranks, "worker_slab_fft");
+        on_ranks(ranks, module_path!(), "worker_slab_fft");
     }
 }
 

@@ -1,8 +1,6 @@
 //! The RK4 stability estimate `rk4_dt_max` against what RK4 actually does.
 
-mod common;
-
-use common::scene;
+use crate::common::scene;
 use demix::integrate::rk4::Rk4;
 use demix::integrate::stability::spectral_radius;
 use demix::physics::model::Model;
