@@ -258,7 +258,7 @@ impl World {
             #[cfg(feature = "mpi")]
             Inner::Mpi { comm, .. } => {
                 use mpi::traits::CommunicatorCollectives;
-                comm.barrier()
+                settle(comm.immediate_barrier())
             }
         }
     }
@@ -273,7 +273,9 @@ impl World {
             Inner::Mpi { comm, .. } => {
                 use mpi::traits::CommunicatorCollectives;
                 let mut out = vec![0.0; local.len() * self.size()];
-                comm.all_gather_into(local, &mut out[..]);
+                mpi::request::scope(|scope| {
+                    settle(comm.immediate_all_gather_into(scope, local, &mut out[..]));
+                });
                 out
             }
         }
@@ -295,7 +297,9 @@ impl World {
                 let mut flat = vec![0.0; total];
                 {
                     let mut part = PartitionMut::new(&mut flat[..], &counts[..], &displs[..]);
-                    comm.all_gather_varcount_into(local, &mut part);
+                    mpi::request::scope(|scope| {
+                        settle(comm.immediate_all_gather_varcount_into(scope, local, &mut part));
+                    });
                 }
                 split(&flat, &counts)
             }
@@ -351,7 +355,9 @@ impl World {
                 let (sd, rd) = (displacements(&sc), displacements(&rc));
                 let part = Partition::new(send, &sc[..], &sd[..]);
                 let mut rpart = PartitionMut::new(recv, &rc[..], &rd[..]);
-                comm.all_to_all_varcount_into(&part, &mut rpart);
+                mpi::request::scope(|scope| {
+                    settle(comm.immediate_all_to_all_varcount_into(scope, &part, &mut rpart));
+                });
             }
         }
         self.traffic.time(1, t0);
@@ -370,11 +376,15 @@ impl World {
             }
             #[cfg(feature = "mpi")]
             Inner::Mpi { comm, .. } => {
-                use mpi::point_to_point::send_receive_into;
-                use mpi::traits::Communicator;
+                use mpi::traits::{Communicator, Destination, Source};
                 let d = comm.process_at_rank(dest as mpi::Rank);
                 let s = comm.process_at_rank(source as mpi::Rank);
-                send_receive_into(send, &d, recv, &s);
+                mpi::request::scope(|scope| {
+                    let r = s.immediate_receive_into(scope, recv);
+                    let q = d.immediate_send(scope, send);
+                    settle(q);
+                    settle(r);
+                });
             }
         }
         self.traffic.time(0, t0);
@@ -389,7 +399,8 @@ impl World {
             #[cfg(feature = "mpi")]
             Inner::Mpi { comm, .. } => {
                 use mpi::traits::{Communicator, Root};
-                comm.process_at_rank(root as mpi::Rank).broadcast_into(data);
+                let p = comm.process_at_rank(root as mpi::Rank);
+                mpi::request::scope(|scope| settle(p.immediate_broadcast_into(scope, data)));
             }
         }
     }
@@ -407,9 +418,10 @@ impl World {
                 use mpi::traits::{Communicator, Root};
                 let p = comm.process_at_rank(root as mpi::Rank);
                 let mut len = bytes.len() as u64;
-                p.broadcast_into(&mut len);
+                mpi::request::scope(|scope| settle(p.immediate_broadcast_into(scope, &mut len)));
                 bytes.resize(len as usize, 0);
-                p.broadcast_into(&mut bytes[..]);
+                let all = &mut bytes[..];
+                mpi::request::scope(|scope| settle(p.immediate_broadcast_into(scope, all)));
             }
         }
     }
@@ -433,11 +445,15 @@ impl World {
                     let mut flat = vec![0.0; total];
                     {
                         let mut part = PartitionMut::new(&mut flat[..], &counts[..], &displs[..]);
-                        p.gather_varcount_into_root(local, &mut part);
+                        mpi::request::scope(|scope| {
+                            settle(p.immediate_gather_varcount_into_root(scope, local, &mut part))
+                        });
                     }
                     Some(flat)
                 } else {
-                    p.gather_varcount_into(local);
+                    mpi::request::scope(|scope| {
+                        settle(p.immediate_gather_varcount_into(scope, local))
+                    });
                     None
                 }
             }
@@ -463,9 +479,15 @@ impl World {
                 if self.rank() == root {
                     let d = displacements(&c);
                     let part = Partition::new(all, &c[..], &d[..]);
-                    p.scatter_varcount_into_root(&part, &mut out[..]);
+                    let mine = &mut out[..];
+                    mpi::request::scope(|scope| {
+                        settle(p.immediate_scatter_varcount_into_root(scope, &part, mine))
+                    });
                 } else {
-                    p.scatter_varcount_into(&mut out[..]);
+                    let mine = &mut out[..];
+                    mpi::request::scope(|scope| {
+                        settle(p.immediate_scatter_varcount_into(scope, mine))
+                    });
                 }
                 out
             }
@@ -485,6 +507,36 @@ impl World {
             .into_iter()
             .map(|c| count(c as usize))
             .collect()
+    }
+}
+
+/// Tests of a pending request before each yield of the processor in [`settle`].
+#[cfg(feature = "mpi")]
+const TESTS_BEFORE_YIELD: u32 = 64;
+
+/// Waits for `req` to complete: tests it (which drives MPI's progress), and after every
+/// [`TESTS_BEFORE_YIELD`] tests yields the processor.
+///
+/// A blocking MPI call polls without ever yielding (MPICH over UCX does), so when a node
+/// runs more ranks than it has cores, a rank waiting on a collective burns the time slice
+/// of the rank it waits for: every collective then costs a scheduler time slice, and a
+/// 17 x 17 CVODE run on 3 ranks of 2 cores took 29 s instead of 0.3 s. On a core of its
+/// own a wait ends within its first tests, as `MPI_Wait` would; the collectives are MPI's
+/// own, started with their non-blocking forms.
+#[cfg(feature = "mpi")]
+fn settle<'a, D: ?Sized, S: mpi::request::Scope<'a>>(mut req: mpi::request::Request<'a, D, S>) {
+    let mut tests = 0u32;
+    loop {
+        match req.test() {
+            Ok(_) => return,
+            Err(r) => {
+                req = r;
+                tests += 1;
+                if tests % TESTS_BEFORE_YIELD == 0 {
+                    std::thread::yield_now();
+                }
+            }
+        }
     }
 }
 
