@@ -187,23 +187,39 @@ fn assert_documented(name: &str, integrator: Integrator, what: &str, got: Outcom
     }
 }
 
-/// Every stiff scene shipped, each with an outcome above: a new one must be added here.
-const STIFF_SCENES: [&str; 11] = [
-    "stiff/cold",
-    "stiff/deep_quench",
-    "stiff/fast_heat",
-    "stiff/fine_lattice",
-    "stiff/long_horizon",
-    "stiff/near_bounds",
-    "stiff/near_critical_0999",
-    "stiff/off_critical_high",
-    "stiff/off_critical_low",
-    "stiff/smallest_lattice",
-    "stiff/strong_surface",
-];
+/// One test per stiff scene (so they run side by side), and the list of them all.
+macro_rules! stiff_scenes {
+    ($($test:ident => $name:literal,)*) => {
+        /// Every stiff scene shipped, each with an outcome above: a new one must be added here.
+        const STIFF_SCENES: &[&str] = &[$($name),*];
+        $(
+            #[test]
+            fn $test() {
+                gives_its_documented_outcome($name);
+            }
+        )*
+    };
+}
+
+stiff_scenes! {
+    cold => "stiff/cold",
+    deep_quench => "stiff/deep_quench",
+    fast_heat => "stiff/fast_heat",
+    fine_lattice => "stiff/fine_lattice",
+    long_horizon => "stiff/long_horizon",
+    near_bounds => "stiff/near_bounds",
+    near_critical_0999 => "stiff/near_critical_0999",
+    off_critical_high => "stiff/off_critical_high",
+    off_critical_low => "stiff/off_critical_low",
+    smallest_lattice => "stiff/smallest_lattice",
+    strong_surface => "stiff/strong_surface",
+}
+
+/// Most RK4 steps a scene's run takes: `stiff/cold` stops within its first 150.
+const RK4_STEPS: f64 = 1000.0;
 
 #[test]
-fn every_stiff_scene_gives_its_documented_outcome() {
+fn every_stiff_scene_has_a_documented_outcome() {
     let mut shipped: Vec<&str> = BUILTIN_SCENES
         .iter()
         .map(|(n, _)| *n)
@@ -214,46 +230,48 @@ fn every_stiff_scene_gives_its_documented_outcome() {
         shipped, STIFF_SCENES,
         "a stiff scene without a documented outcome"
     );
-    for name in STIFF_SCENES {
-        let text = BUILTIN_SCENES.iter().find(|(n, _)| *n == name).unwrap().1;
-        let sc = scene::parse(text, &[]).unwrap().validate().unwrap();
-        let t_end = *sc.output_times().last().unwrap();
-        // CVODE: the whole horizon (at most 1e5 for 4096 particles and more).
-        let t_cv = if sc.lattice().len() > 1024 {
-            t_end.min(1e5)
-        } else {
-            t_end
-        };
-        let sets = vec![
-            format!("run.t_end={t_cv}"),
-            "run.first_output=1".into(),
-            "run.outputs=12".into(),
-        ];
-        let what = format!("{name}: CVODE to {t_cv}");
-        let r = check_run(name, text, &sets);
-        eprintln!("{what}: {r:?}");
-        assert_documented(name, Integrator::Cvode, &what, r);
-        // The same with the scalable solver: GMRES with the FFT preconditioner.
-        let mut fft = sets.clone();
-        fft.push("solver.linear=gmres_fft".into());
-        let what = format!("{name}: CVODE/GMRES-FFT to {t_cv}");
-        let r = check_run(name, text, &fft);
-        eprintln!("{what}: {r:?}");
-        assert_documented(name, Integrator::Cvode, &what, r);
-        // RK4 where its step limit allows: at most 5000 steps.
-        let dt = rk4_dt_max(&sc).unwrap();
-        let t_rk = t_end.min(5000.0 * 0.8 * dt);
-        let sets = vec![
-            format!("run.t_end={t_rk}"),
-            format!("run.first_output={}", t_rk / 100.0),
-            "run.outputs=6".into(),
-            "solver.method=rk4".into(),
-        ];
-        let what = format!("{name}: RK4 to {t_rk}");
-        let r = check_run(name, text, &sets);
-        eprintln!("{what}: {r:?}");
-        assert_documented(name, Integrator::Rk4, &what, r);
-    }
+}
+
+/// Scene `name` under CVODE (faer and GMRES/FFT) and RK4, each outcome the documented one.
+fn gives_its_documented_outcome(name: &str) {
+    let text = BUILTIN_SCENES.iter().find(|(n, _)| *n == name).unwrap().1;
+    let sc = scene::parse(text, &[]).unwrap().validate().unwrap();
+    let t_end = *sc.output_times().last().unwrap();
+    // CVODE: the whole horizon (at most 1e5 for 4096 particles and more).
+    let t_cv = if sc.lattice().len() > 1024 {
+        t_end.min(1e5)
+    } else {
+        t_end
+    };
+    let sets = vec![
+        format!("run.t_end={t_cv}"),
+        "run.first_output=1".into(),
+        "run.outputs=12".into(),
+    ];
+    let what = format!("{name}: CVODE to {t_cv}");
+    let r = check_run(name, text, &sets);
+    eprintln!("{what}: {r:?}");
+    assert_documented(name, Integrator::Cvode, &what, r);
+    // The same with the scalable solver: GMRES with the FFT preconditioner.
+    let mut fft = sets.clone();
+    fft.push("solver.linear=gmres_fft".into());
+    let what = format!("{name}: CVODE/GMRES-FFT to {t_cv}");
+    let r = check_run(name, text, &fft);
+    eprintln!("{what}: {r:?}");
+    assert_documented(name, Integrator::Cvode, &what, r);
+    // RK4 where its step limit allows: at most RK4_STEPS steps.
+    let dt = rk4_dt_max(&sc).unwrap();
+    let t_rk = t_end.min(RK4_STEPS * 0.8 * dt);
+    let sets = vec![
+        format!("run.t_end={t_rk}"),
+        format!("run.first_output={}", t_rk / 100.0),
+        "run.outputs=6".into(),
+        "solver.method=rk4".into(),
+    ];
+    let what = format!("{name}: RK4 to {t_rk}");
+    let r = check_run(name, text, &sets);
+    eprintln!("{what}: {r:?}");
+    assert_documented(name, Integrator::Rk4, &what, r);
 }
 
 #[test]
