@@ -29,6 +29,22 @@ pub fn write_field_png(
             pixels[row * side + colp] = (v * 255.0).round() as u8;
         }
     }
+    write_png(
+        path,
+        (side as u32, side as u32),
+        png::ColorType::Grayscale,
+        &pixels,
+    )
+}
+
+/// Writes the 8-bit `pixels` (rows from the top, `color`'s channels per pixel) of an image
+/// of `size` pixels as a PNG at `path`, atomically.
+pub fn write_png(
+    path: &Path,
+    size: (u32, u32),
+    color: png::ColorType,
+    pixels: &[u8],
+) -> Result<(), Error> {
     let encoding = |e: png::EncodingError| Error::Picture {
         path: path.to_path_buf(),
         message: e.to_string(),
@@ -36,11 +52,11 @@ pub fn write_field_png(
     };
     let mut bytes = Vec::new();
     {
-        let mut enc = png::Encoder::new(&mut bytes, side as u32, side as u32);
-        enc.set_color(png::ColorType::Grayscale);
+        let mut enc = png::Encoder::new(&mut bytes, size.0, size.1);
+        enc.set_color(color);
         enc.set_depth(png::BitDepth::Eight);
         let mut w = enc.write_header().map_err(encoding)?;
-        w.write_image_data(&pixels).map_err(encoding)?;
+        w.write_image_data(pixels).map_err(encoding)?;
     }
     write_atomic(path, &bytes)
 }

@@ -162,23 +162,22 @@ fn ranges(frame: &Frame, series: &[Series]) -> ((f64, f64), (f64, f64)) {
     )
 }
 
-/// Draws `series` in `frame` to the PNG `path` (written to a temporary file, then renamed).
+/// Draws `series` in `frame` to the PNG `path` (written atomically).
 pub fn plot(path: &Path, frame: &Frame, series: &[Series]) -> Result<(), Error> {
     plot_panels(path, frame.size, &[(frame, series)])
 }
 
 /// Draws the `panels`, each a frame and its series, stacked from top to bottom in one PNG
-/// of `size` pixels at `path` (each frame's own `size` is not used). Written to a
-/// temporary file, then renamed.
+/// of `size` pixels at `path` (each frame's own `size` is not used), written atomically.
 pub fn plot_panels(
     path: &Path,
     size: (u32, u32),
     panels: &[(&Frame, &[Series])],
 ) -> Result<(), Error> {
     use plotters::prelude::*;
-    let tmp = path.with_extension("tmp.png");
-    let draw = || -> Result<(), Box<dyn std::error::Error>> {
-        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+    let mut rgb = vec![0u8; 3 * size.0 as usize * size.1 as usize];
+    let draw = |rgb: &mut [u8]| -> Result<(), Box<dyn std::error::Error>> {
+        let root = BitMapBackend::with_buffer(rgb, size).into_drawing_area();
         root.fill(&WHITE)?;
         let areas = root.split_evenly((panels.len().max(1), 1));
         for (area, (frame, series)) in areas.iter().zip(panels) {
@@ -187,12 +186,12 @@ pub fn plot_panels(
         root.present()?;
         Ok(())
     };
-    draw().map_err(|e| Error::Picture {
+    draw(&mut rgb).map_err(|e| Error::Picture {
         path: path.to_path_buf(),
         message: e.to_string(),
         encoding: false,
     })?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(format!("writing {}", path.display()), e))
+    crate::io::picture::write_png(path, size, png::ColorType::Rgb, &rgb)
 }
 
 /// The bitmap area a chart is drawn on.

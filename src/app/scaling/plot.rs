@@ -175,12 +175,13 @@ fn panel(
     Ok(())
 }
 
-/// Both panels into `path` (written to a temporary name, then renamed).
+/// Both panels into `path` (written atomically).
 pub(super) fn plot(path: &Path, rows: &[Row]) -> Result<(), Box<dyn std::error::Error>> {
     use plotters::prelude::*;
-    let tmp = path.with_extension("tmp.png");
+    let size = (1500, 720);
+    let mut rgb = vec![0u8; 3 * 1500 * 720];
     {
-        let root = BitMapBackend::new(&tmp, (1500, 720)).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
         root.fill(&WHITE)?;
         let root = root.titled("demix kernels: time per call", ("sans-serif", 24))?;
         for (area, dim) in root.split_evenly((1, 2)).iter().zip([2usize, 3]) {
@@ -188,6 +189,6 @@ pub(super) fn plot(path: &Path, rows: &[Row]) -> Result<(), Box<dyn std::error::
         }
         root.present()?;
     }
-    std::fs::rename(&tmp, path)?;
+    crate::io::picture::write_png(path, size, png::ColorType::Rgb, &rgb)?;
     Ok(())
 }
