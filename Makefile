@@ -7,7 +7,7 @@ STAMP := $(shell date +%Y%m%d-%H%M%S)
 # against a cluster's own MPI.
 export MPICC ?= $(shell command -v mpicc.mpich 2>/dev/null || echo mpicc)
 
-.PHONY: deps build run test lint bench scaling-report targets-report targets-large-report cluster-report tolerance-report mutants clean
+.PHONY: deps build build-profiling run check test lint bench scaling-report targets-report targets-large-report cluster-report tolerance-report mutants clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font; tests/it/snapshot_formats.rs loads
@@ -30,46 +30,59 @@ build: deps
 run: build
 	./target/release/demix run quickstart --out runs/quickstart-$(STAMP)
 
-lint: deps
+# fmt, and clippy on every target with the default features: what `make test` (and so CI)
+# checks before the tests. Clippy runs in the release profile, as the tests build, so the
+# two share the build scripts' work (SUNDIALS' CMake build among them).
+check: deps
 	$(CARGO) fmt --check
 	$(CARGO) clippy --release --all-targets -- -D warnings
+
+# `check`, and clippy on the library without MPI (the `mpi` feature off). Its dependencies'
+# features differ from the tests', so cargo checks about 140 crates again: developers run
+# it before a change that touches MPI code, CI does not.
+lint: check
 	$(CARGO) clippy --release --lib --no-default-features -- -D warnings
 
-test: lint
+test: check
 	$(CARGO) test --release
 
-bench: build
-	$(CARGO) bench
+# The benches and the reports in the `profiling` profile: the release build with line
+# tables and symbols, for perf and the flame graphs of a report's runs.
+build-profiling: deps
+	$(CARGO) build --profile profiling
+
+bench: deps
+	$(CARGO) bench --profile profiling
 
 # docs/scaling/ (scaling.md, .csv, .png) from the estimates `make bench` (or
 # `cargo bench --bench kernels`) left in target/criterion, with memory per particle
 # measured by child runs. After DEMIX_BENCH_QUICK=1, use
 # `demix scaling-report --quick --out target/scaling-quick` instead.
-scaling-report: build
-	./target/release/demix scaling-report --criterion-dir target/criterion --out docs/scaling
+scaling-report: build-profiling
+	./target/profiling/demix scaling-report --criterion-dir target/criterion --out docs/scaling
 
 # docs/targets/ (targets.md, targets.csv): the headline runs, each a child demix run
 # measured from outside (about 15 minutes). `demix targets-report --quick --out DIR` is a
 # smoke run on small lattices.
-targets-report: build
-	./target/release/demix targets-report --out docs/targets
+targets-report: build-profiling
+	./target/profiling/demix targets-report --out docs/targets
 
 # docs/targets-large/: the throughput targets (issue 14), a 1024x1024 coarsening run to
 # t = 1e7 and a 128^3 run to t = 1e6, measured from outside (about two hours).
-targets-large-report: build
-	./target/release/demix targets-report --large --out docs/targets-large
+targets-large-report: build-profiling
+	./target/profiling/demix targets-report --large --out docs/targets-large
 
 # docs/tolerance-256/ (tolerance.md, tolerance.csv): the 256x256 coarsening run to t = 1e7
 # at four tolerances, each held against the tightest: steps, time, L1(t) and its exponent
 # (about seven minutes; the runs themselves stay in docs/tolerance-256/rtol-*, not committed).
-tolerance-report: build
-	./target/release/demix tolerance coarsening_ensemble --rtols 1e-4,1e-5,1e-6,1e-7 \
+tolerance-report: build-profiling
+	./target/profiling/demix tolerance coarsening_ensemble --rtols 1e-4,1e-5,1e-6,1e-7 \
 		--set run.snapshots=0 --out docs/tolerance-256 --quiet
 
 # docs/cluster/ (cluster.md, cluster.json): strong scaling from 1 to 2 MPI ranks, the
 # exchange volumes per step, and the projected time per step on a cluster (a few minutes).
-cluster-report: build
-	./target/release/demix cluster-report --out docs/cluster
+cluster-report: build-profiling
+	./target/profiling/demix cluster-report --out docs/cluster
 
 # Mutation testing of the physics (RHS, pair fluxes, thermodynamics, kernel, Jacobian)
 # against the tests that measure it; results in mutants.out/. Hours for every mutant on
