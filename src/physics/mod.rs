@@ -24,12 +24,14 @@
 
 pub mod bath;
 pub mod domains;
+pub mod fluctuations;
 pub mod initial;
 pub mod kernel;
 pub mod lattice;
 pub mod model;
 pub mod observe;
 pub mod pair;
+pub mod random;
 pub mod reduce;
 pub mod structure;
 pub mod surface;

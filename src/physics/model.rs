@@ -110,6 +110,10 @@ pub struct Model {
     /// whole lattice without ghosts for the serial model, a rank's block (its particles
     /// first, then its ghosts) for a rank's.
     geometry: BlockGeometry,
+    /// The global index of every point a row reads (a slab's model; `None`: the serial
+    /// model's points are the lattice in order). What the pairs' random numbers are keyed
+    /// on.
+    globals: Option<Vec<u32>>,
 }
 
 impl Model {
@@ -151,7 +155,24 @@ impl Model {
                 ..b.clone()
             })
             .collect();
-        Self::assemble(p, Terms::of(p), graph, geometry, baths)
+        let mut m = Self::assemble(p, Terms::of(p), graph, geometry, baths);
+        m.globals = Some(m.neighbour_globals());
+        m
+    }
+
+    /// The global index of every point a slab model's rows read, from its owned
+    /// particles' and the lattice's offsets (ghosts no row reads stay 0).
+    fn neighbour_globals(&self) -> Vec<u32> {
+        let mut g = vec![0u32; self.extended_len()];
+        let offsets = self.graph.weights().offsets();
+        for i in 0..self.particles() {
+            let gi = self.geometry.global(i);
+            g[i] = gi as u32;
+            for (&j, o) in self.graph.neighbours(i).iter().zip(offsets) {
+                g[j as usize] = self.lattice.neighbour(gi, o) as u32;
+            }
+        }
+        g
     }
 
     fn assemble(
@@ -174,6 +195,7 @@ impl Model {
             flux_fn: by_terms!(terms, flux_impl),
             baths,
             geometry,
+            globals: None,
         }
     }
 
@@ -211,6 +233,16 @@ impl Model {
     /// Number of points the model reads: its particles and, for a slab, the ghosts.
     pub fn extended_len(&self) -> usize {
         self.geometry.extended_len()
+    }
+
+    /// The global index of point `i` of the points the model reads: what its pairs'
+    /// random numbers are keyed on (the serial model's points are the lattice in order).
+    #[inline(always)]
+    pub fn global_of(&self, i: usize) -> u32 {
+        match &self.globals {
+            Some(g) => g[i],
+            None => i as u32,
+        }
     }
 
     /// The terms this model carries.
