@@ -2,6 +2,7 @@
 //! matrix `M` built pair by pair from MODEL.md's `G_p` and `L_p`, its divergence by
 //! central differences, the noise's covariance against `2 k_B M h`, and the conservation
 //! laws of the pair increments.
+#![allow(clippy::needless_range_loop)]
 
 use demix::physics::fluctuations::{Parts, Thermal};
 use demix::physics::model::Model;
@@ -300,5 +301,220 @@ fn the_noise_has_covariance_two_kb_m_h() {
         let sum_u: f64 = dz.iter().skip(1).step_by(2).sum();
         let abs_u: f64 = dz.iter().skip(1).step_by(2).map(|v| v.abs()).sum();
         assert!(sum_u.abs() <= 1e-14 * abs_u, "the noise moves energy");
+    }
+}
+
+/// Two particles of `N0 = 9.49` molecules joined by one pair of weight `K = 1`, at
+/// `x = 1/2`, `T = 1.3` (MODEL.md section 9's check: `q = 0`, `D0 = 2`, `kappa = 0.45`,
+/// `k_B = 0.1`), with the Soret constant `S0`.
+struct TwoParticles {
+    fluid: demix::physics::thermo::Fluid,
+    transport: demix::physics::Transport,
+    k_b: f64,
+    x: f64,
+    u: f64,
+}
+
+impl TwoParticles {
+    fn new(soret: f64) -> Self {
+        let fluid = demix::physics::thermo::Fluid::new(2, 0.3, 1.0, 0.0, 9.49, 0.06);
+        TwoParticles {
+            u: fluid.energy(0.5, 1.3),
+            fluid,
+            transport: demix::physics::Transport {
+                diffusion: 2.0,
+                soret,
+                conductivity: 0.45,
+            },
+            k_b: 0.1,
+            x: 0.5,
+        }
+    }
+
+    /// MODEL.md section 3's entropy of one particle, written out here.
+    fn entropy(&self, x: f64, u: f64) -> Option<f64> {
+        let f = &self.fluid;
+        let (n0, a, d) = (f.n0(), f.a(), 2.0);
+        let g = 2.0 * x * x - 2.0 * x + 1.0;
+        let t = (2.0 / d) * (u / f.n_mol() + n0 * a * g);
+        if !(x > 0.0 && x < 1.0 && t > 0.0) {
+            return None;
+        }
+        let lambda = f.lambda_c() / t.sqrt();
+        let n = f.n_mol();
+        Some(
+            n * ((d + 2.0) / 2.0 - (n0 * lambda.powf(d) / (1.0 - n0)).ln())
+                - n * (x * x.ln() + (1.0 - x) * (1.0 - x).ln()),
+        )
+    }
+
+    /// `Var x_1` and `Var T_1` over `exp((S_1 + S_2) / k_B)` at fixed `x_1 + x_2` and
+    /// `U_1 + U_2`, by the midpoint rule on a grid of +-9 standard deviations (from the
+    /// Gaussian estimate, refined once) in `(x_1, U_1)`.
+    fn quadrature(&self) -> (f64, f64) {
+        let (x0, u0) = (self.x, self.u);
+        let log_p = |x: f64, u: f64| -> Option<f64> {
+            Some((self.entropy(x, u)? + self.entropy(2.0 * x0 - x, 2.0 * u0 - u)?) / self.k_b)
+        };
+        let moments = |wx: f64, wu: f64| {
+            let k = 600;
+            let (mut z, mut mx, mut mxx, mut mt, mut mtt) = (0.0, 0.0, 0.0, 0.0, 0.0);
+            let (mut mu_, mut muu) = (0.0, 0.0);
+            let base = log_p(x0, u0).unwrap();
+            for a in 0..k {
+                let x = x0 - wx + 2.0 * wx * (a as f64 + 0.5) / k as f64;
+                for b in 0..k {
+                    let u = u0 - wu + 2.0 * wu * (b as f64 + 0.5) / k as f64;
+                    let Some(lp) = log_p(x, u) else { continue };
+                    let w = (lp - base).exp();
+                    let t = self.fluid.temperature(x, u);
+                    z += w;
+                    mx += w * x;
+                    mxx += w * x * x;
+                    mt += w * t;
+                    mtt += w * t * t;
+                    mu_ += w * u;
+                    muu += w * u * u;
+                }
+            }
+            let (mx, mt, mu_) = (mx / z, mt / z, mu_ / z);
+            (mxx / z - mx * mx, mtt / z - mt * mt, muu / z - mu_ * mu_)
+        };
+        let (mut wx, mut wu) = (0.2, 0.3 * self.fluid.n_mol());
+        let mut out = (0.0, 0.0);
+        for _ in 0..3 {
+            let (vx, vt, vu) = moments(wx, wu);
+            out = (vx, vt);
+            wx = (9.0 * vx.sqrt()).min(0.49);
+            wu = 9.0 * vu.sqrt();
+        }
+        out
+    }
+
+    /// `dz` of one Euler-Maruyama step of `h` at `(x1, u1, x2, u2)` (in `(x, U)`): the
+    /// library's pair fluxes and pair increments (with or without the drift) for both
+    /// ordered pairs, the noise `w` as seen from particle 1.
+    fn step(&self, s: [f64; 4], h: f64, w: [f64; 2], drift: bool) -> Option<[f64; 4]> {
+        use demix::physics::fluctuations::{pair_increment, StepScale, TransportDerivs};
+        use demix::physics::pair::{pair_flux, Point, PointDerivs};
+        let (f, tr) = (&self.fluid, &self.transport);
+        let p1 = Point::new(f, tr, s[0], s[1])?;
+        let p2 = Point::new(f, tr, s[2], s[3])?;
+        let d1 = TransportDerivs::of(&PointDerivs::new(f, tr, &p1, s[0]));
+        let d2 = TransportDerivs::of(&PointDerivs::new(f, tr, &p2, s[2]));
+        let mut scale = StepScale::new(self.k_b, h, f.n_mol());
+        if !drift {
+            scale.kb_h = 0.0;
+        }
+        let m = f.n_mol();
+        let soret = tr.soret != 0.0;
+        let inc = |pa: &Point, pb: &Point, da, db, w: [f64; 2]| {
+            if soret {
+                pair_increment::<false, true>(pa, pb, da, db, 1.0, 1.0, 0.0, w, &scale)
+            } else {
+                pair_increment::<false, false>(pa, pb, da, db, 1.0, 1.0, 0.0, w, &scale)
+            }
+        };
+        let flux = |pa: &Point, pb: &Point| {
+            let pf = if soret {
+                pair_flux::<false, true>(pa, pb, 1.0)
+            } else {
+                pair_flux::<false, false>(pa, pb, 1.0)
+            };
+            [pf.j, pf.q + pf.carried * pf.j]
+        };
+        let (f1, f2) = (flux(&p1, &p2), flux(&p2, &p1));
+        let i1 = inc(&p1, &p2, &d1, &d2, w);
+        let i2 = inc(&p2, &p1, &d2, &d1, [-w[0], -w[1]]);
+        Some([
+            s[0] + (h * f1[0] + i1[0]) / m,
+            s[1] + h * f1[1] + i1[1],
+            s[2] + (h * f2[0] + i2[0]) / m,
+            s[3] + h * f2[1] + i2[1],
+        ])
+    }
+
+    /// `Var x_1` and `Var T_1` of Euler-Maruyama at step `h` (with or without the drift):
+    /// `replicas` independent pairs, each sampled every 10 time units after 60, `samples`
+    /// times; with the standard errors of the two variances (the samples independent).
+    fn dynamics(&self, h: f64, drift: bool, replicas: u32, samples: u32) -> [(f64, f64); 2] {
+        use demix::physics::random::{key_of, normal_pair, Site};
+        use rayon::prelude::*;
+        let key = key_of(2026);
+        let burn = (60.0 / h).round() as u64;
+        let every = (10.0 / h).round() as u64;
+        let per: Vec<Vec<(f64, f64)>> = (0..replicas)
+            .into_par_iter()
+            .map(|r| {
+                let mut s = [self.x, self.u, self.x, self.u];
+                let mut out = Vec::new();
+                for step in 0..burn + every * samples as u64 {
+                    let xi = normal_pair(
+                        key,
+                        Site {
+                            lo: r,
+                            hi: r,
+                            step,
+                            node: 0,
+                        },
+                    );
+                    let w = [h.sqrt() * xi[0], h.sqrt() * xi[1]];
+                    s = self.step(s, h, w, drift).expect("the pair stays physical");
+                    if step >= burn && (step + 1 - burn) % every == 0 {
+                        out.push((s[0], self.fluid.temperature(s[0], s[1])));
+                    }
+                }
+                out
+            })
+            .collect();
+        let all: Vec<(f64, f64)> = per.into_iter().flatten().collect();
+        let n = all.len() as f64;
+        let var = |v: &dyn Fn(&(f64, f64)) -> f64| {
+            let m = all.iter().map(v).sum::<f64>() / n;
+            let m2 = all.iter().map(|p| (v(p) - m).powi(2)).sum::<f64>() / n;
+            let m4 = all.iter().map(|p| (v(p) - m).powi(4)).sum::<f64>() / n;
+            (m2, ((m4 - m2 * m2) / n).sqrt())
+        };
+        [var(&|p| p.0), var(&|p| p.1)]
+    }
+}
+
+/// Two particles: Euler-Maruyama's stationary `Var x_1` and `Var T_1` against quadrature
+/// of `exp(S / k_B)`, with Soret off and on, within 3 standard errors (160 000 samples:
+/// 0.34 %) plus the scheme's first-order bias at `h = 0.02`, 0.3 % (measured with 400 000
+/// samples: +0.94 % and +0.49 % at h = 0.08 and 0.04, 0.0 +- 0.2 % at 0.02). Without the
+/// Ito drift `Var x_1` is 2.5 % high (as MODEL.md section 9 says), and the same check
+/// fails.
+#[test]
+fn two_particles_reach_exp_s_over_kb_and_only_with_the_drift() {
+    for soret in [0.0, 0.5] {
+        let two = TwoParticles::new(soret);
+        let (vx, vt) = two.quadrature();
+        let [(dx, ex), (dt, et)] = two.dynamics(0.02, true, 800, 200);
+        eprintln!(
+            "S0 = {soret}: Var x {dx:.6e} +- {ex:.1e} (quadrature {vx:.6e}, {:+.2} %), \
+             Var T {dt:.6e} +- {et:.1e} (quadrature {vt:.6e}, {:+.2} %)",
+            100.0 * (dx / vx - 1.0),
+            100.0 * (dt / vt - 1.0)
+        );
+        assert!(
+            (dx - vx).abs() <= 3.0 * ex + 3e-3 * vx,
+            "S0 = {soret}: Var x"
+        );
+        assert!(
+            (dt - vt).abs() <= 3.0 * et + 3e-3 * vt,
+            "S0 = {soret}: Var T"
+        );
+        if soret == 0.0 {
+            let [(nx, enx), _] = two.dynamics(0.02, false, 800, 200);
+            eprintln!(
+                "without the drift: Var x {nx:.6e} +- {enx:.1e}, {:+.2} %",
+                100.0 * (nx / vx - 1.0)
+            );
+            assert!(
+                (nx - vx).abs() > 3.0 * enx + 3e-3 * vx,
+                "without the drift Var x = {nx} still passes against {vx}"
+            );
+        }
     }
 }
