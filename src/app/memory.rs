@@ -30,6 +30,9 @@ const POINT: u64 = 64;
 /// Bytes of one particle's point derivatives (`6 x 2` f64) in a preconditioner set-up.
 const DERIVS: u64 = 96;
 
+/// Bytes of the transport derivatives of one point (six `f64`), in the noise's scratch.
+const TRANSPORT_DERIVS: u64 = 48;
+
 /// Krylov vectors counted: GMRES touches its basis vector by vector, so only the first
 /// few are certainly resident.
 const KRYLOV_TOUCHED: u64 = 3;
@@ -128,8 +131,18 @@ impl PerParticle {
         // A 2x2 block per slot: 4 values (f64) and 4 row indices (u32); the LU at least as
         // large again.
         let assembled = 2 * 4 * slots * 12;
+        // The stochastic schemes' noise scratch, and Euler-Maruyama's copy of the points.
+        let noise = TRANSPORT_DERIVS;
         let (integrator, newton, averaging) = match sv.method {
             Method::Rk4 => (5 * PAIR, 0, false),
+            // f, the increment, the trial state; the system's own scratch points.
+            Method::EulerMaruyama => (3 * PAIR + noise + POINT, 0, false),
+            // f(y), the increment, r, z, f(z), the residual, the Newton step; GMRES's
+            // basis and its difference quotients' two vectors.
+            Method::Trapezoidal => match sv.linear {
+                LinearSpec::Faer => (7 * PAIR + noise, assembled, false),
+                _ => (9 * PAIR + noise + krylov, 2 * PAIR, true),
+            },
             Method::Ida => (cvode, assembled, false),
             Method::Cvode => match sv.linear {
                 // The transform's complex buffer and its work copy.
@@ -151,7 +164,7 @@ impl PerParticle {
                 4 * PAIR
             },
             newton,
-            implicit: sv.method != Method::Rk4,
+            implicit: !matches!(sv.method, Method::Rk4 | Method::EulerMaruyama),
             averaging,
         }
     }

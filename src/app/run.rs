@@ -3,7 +3,7 @@
 use crate::app::memory::MemoryEstimate;
 use crate::app::stepper::Interval;
 use crate::app::summary::{Derived, DistributedReport, RankReport, SolverReport, Summary};
-use crate::distributed::{slab_cvode, SlabModel, SlabProblem, SlabRk4};
+use crate::distributed::{slab_cvode, SlabEulerMaruyama, SlabModel, SlabProblem, SlabRk4};
 use crate::error::{DistributedProblem, Error, OutputOf, Refusal, ResumeProblem, SceneError};
 use crate::integrate::stability::{noisy_uniform, Spectral, StartSpectrum};
 use crate::io::atomic::{refuse_non_directory, refuse_unwritable, writable_dir, write_json};
@@ -167,33 +167,62 @@ fn prepare_dir(out: &Path, force: bool) -> Result<(), Error> {
     writable_dir(&out.join("snapshots"))
 }
 
-/// The RK4 step of a run: the scene's `solver.dt`, refused above the stability limit
-/// unless `--force`, or a fraction of the limit.
-fn rk4_step(scene: &ValidScene, spectral: &Spectral, opts: &RunOptions) -> Result<f64, Error> {
-    let dt = match scene.scene().solver.dt {
-        Some(dt) => {
-            if dt > spectral.rk4_dt_max && !opts.force {
+/// The fixed step of a run: RK4's and Euler-Maruyama's the scene's `solver.dt`, refused
+/// above the method's stability limit unless `--force`, or a fraction of the limit; the
+/// trapezoidal scheme's (A-stable) the scene's, or a multiple of Euler-Maruyama's limit.
+fn fixed_step(scene: &ValidScene, spectral: &Spectral, opts: &RunOptions) -> Result<f64, Error> {
+    use crate::integrate::stochastic::{
+        EULER_DEFAULT_FRACTION, EULER_REAL_STABILITY, TRAPEZOIDAL_DEFAULT_MULTIPLE,
+    };
+    let euler_max = if spectral.rho > 0.0 {
+        EULER_REAL_STABILITY / spectral.rho
+    } else {
+        f64::INFINITY
+    };
+    let method = scene.scene().solver.method;
+    let (limit, name, default) = match method {
+        Method::Rk4 => (
+            Some(spectral.rk4_dt_max),
+            "rk4_dt_max",
+            DEFAULT_DT_FRACTION * spectral.rk4_dt_max,
+        ),
+        Method::EulerMaruyama => (
+            Some(euler_max),
+            "euler_dt_max",
+            EULER_DEFAULT_FRACTION * euler_max,
+        ),
+        _ => (None, "", TRAPEZOIDAL_DEFAULT_MULTIPLE * euler_max),
+    };
+    let dt = match (scene.scene().solver.dt, limit) {
+        (Some(dt), Some(max)) => {
+            if dt > max && !opts.force {
                 return Err(SceneError::new(
                     "solver.dt",
                     fmt_f64(dt),
                     format!(
-                        "<= rk4_dt_max = {} (the estimated RK4 stability limit of this scene; \
+                        "<= {name} = {} (the estimated {} stability limit of this scene; \
                          pass --force to run anyway)",
-                        fmt_f64(spectral.rk4_dt_max)
+                        fmt_f64(max),
+                        if method == Method::Rk4 {
+                            "RK4"
+                        } else {
+                            "Euler-Maruyama"
+                        }
                     ),
                 )
                 .into());
             }
-            if dt > spectral.rk4_dt_max && !opts.quiet {
+            if dt > max && !opts.quiet {
                 eprintln!(
-                    "demix: warning: solver.dt = {} exceeds rk4_dt_max = {}; running anyway (--force)",
+                    "demix: warning: solver.dt = {} exceeds {name} = {}; running anyway (--force)",
                     fmt_f64(dt),
-                    fmt_f64(spectral.rk4_dt_max)
+                    fmt_f64(max)
                 );
             }
             dt
         }
-        None => DEFAULT_DT_FRACTION * spectral.rk4_dt_max,
+        (Some(dt), None) => dt,
+        (None, _) => default,
     };
     if !dt.is_finite() {
         return Err(SceneError::new("solver.dt", fmt_f64(dt), "a finite step").into());
@@ -230,8 +259,8 @@ fn start_step(
         return Ok(None);
     }
     let spectral = spectrum.spectral;
-    let dt = if scene.scene().solver.method == Method::Rk4 {
-        rk4_step(scene, &spectral, opts)?
+    let dt = if scene.scene().solver.method.is_fixed_step() {
+        fixed_step(scene, &spectral, opts)?
     } else {
         scene
             .scene()
@@ -293,7 +322,7 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
     let mut dt = [found.as_ref().map_or(0.0, |f| f.1)];
     world.broadcast(&mut dt, 0);
     let dt = dt[0];
-    if scene.scene().solver.method == Method::Rk4 {
+    if scene.scene().solver.method.is_fixed_step() {
         scene = scene.with_dt(dt)?;
     }
     let info = found.map(|(spectrum, _)| {
@@ -307,7 +336,7 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
     // Set up the integrator before touching the directory: a failure leaves it as it was.
     let engine = agree(
         world,
-        Engine::new(slab, &scene, model.as_ref(), 0.0, &y, dt),
+        Engine::new(slab, &scene, model.as_ref(), (0.0, 0), &y, dt),
     )?;
     // Rank 0 alone keeps the whole state (it writes the outputs).
     let y = if dist && !root { Vec::new() } else { y };
@@ -337,6 +366,7 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
         work: Counters::default(),
         history: History::default(),
         trace_rows: 0,
+        noise_step: 0,
         checksum: String::new(),
     };
     let logs = Logs {
@@ -356,7 +386,7 @@ fn distributed(world: &World, scene: &ValidScene) -> Result<bool, Error> {
     let ranks = world.size();
     let sv = &scene.scene().solver;
     let (method, allowed) = match sv.method {
-        Method::Rk4 => return Ok(true),
+        Method::Rk4 | Method::EulerMaruyama => return Ok(true),
         Method::Cvode if sv.linear == LinearSpec::GmresFft => return Ok(true),
         _ if ranks == 1 => return Ok(false),
         Method::Cvode => {
@@ -370,6 +400,13 @@ fn distributed(world: &World, scene: &ValidScene) -> Result<bool, Error> {
                     .to_string(),
             )
         }
+        Method::Trapezoidal => (
+            "trapezoidal".to_string(),
+            "one process: the trapezoidal scheme's Newton iteration runs on one process; run \
+             it without mpiexec (or with -n 1), or use solver.method = euler_maruyama on many \
+             ranks"
+                .to_string(),
+        ),
         Method::Ida => (
             "ida (fixed-temperature baths)".to_string(),
             "one process: IDA holds fixed baths as algebraic constraints solved by a sparse \
@@ -410,22 +447,30 @@ enum Engine<'w> {
     /// driver's state is gathered on rank 0 after each pass; with this rank's vector at
     /// the end of the last pass (the output's or the pause's state).
     SlabCvode(Box<DistributedCvode<'w, SlabProblem<'w>>>, Vec<f64>),
+    /// Euler-Maruyama on the slabs, as RK4's.
+    SlabEuler(Box<SlabEulerMaruyama<'w>>),
 }
 
 impl<'w> Engine<'w> {
-    /// The scene's integrator from `(t0, y0)`: on the slabs of `slab` when distributed,
-    /// else on the serial `model`.
+    /// The scene's integrator from `(t0, y0)`, a stochastic scheme's next step global step
+    /// `noise_step`: on the slabs of `slab` when distributed, else on the serial `model`.
     fn new(
         slab: Option<SlabModel<'w>>,
         scene: &ValidScene,
         model: Option<&Model>,
-        t0: f64,
+        (t0, noise_step): (f64, u64),
         y0: &[f64],
         dt: f64,
     ) -> Result<Self, Error> {
+        let method = scene.scene().solver.method;
         if let Some(m) = slab {
-            if scene.scene().solver.method == Method::Rk4 {
+            if method == Method::Rk4 {
                 return Ok(Engine::Slabs(Box::new(SlabRk4::new(m, y0, dt))));
+            }
+            if method == Method::EulerMaruyama {
+                let th = scene.thermal();
+                let em = SlabEulerMaruyama::new(m, y0, dt, th, noise_step);
+                return Ok(Engine::SlabEuler(Box::new(em)));
             }
             let opts = crate::app::stepper::solver_options_of(scene, &scene.physics(), y0);
             let problem = SlabProblem::new(m);
@@ -439,7 +484,20 @@ impl<'w> Engine<'w> {
             Ok(Engine::SlabCvode(Box::new(cv), at))
         } else {
             let model = model.expect("a serial run holds its model");
+            if method.is_stochastic() {
+                return Stepper::stochastic_at(scene, model, y0, dt, noise_step)
+                    .map(Engine::Serial);
+            }
             Stepper::new_at(scene, model, t0, y0, dt).map(Engine::Serial)
+        }
+    }
+
+    /// The global index of a stochastic scheme's next step (0 for the others).
+    fn next_noise_step(&self) -> u64 {
+        match self {
+            Engine::Serial(s) => s.next_noise_step(),
+            Engine::SlabEuler(e) => e.scheme().next_step(),
+            Engine::Slabs(_) | Engine::SlabCvode(..) => 0,
         }
     }
 
@@ -454,6 +512,9 @@ impl<'w> Engine<'w> {
                 ..Default::default()
             },
             Engine::SlabCvode(cv, _) => crate::app::stepper::cvode_counters(&cv.stats()),
+            Engine::SlabEuler(e) => {
+                crate::app::stepper::stochastic_counters(&e.scheme().stats, e.scheme().dt())
+            }
         }
     }
 
@@ -463,12 +524,24 @@ impl<'w> Engine<'w> {
             Engine::Serial(_) => None,
             Engine::Slabs(r) => Some(r.model()),
             Engine::SlabCvode(cv, _) => Some(cv.problem().model()),
+            Engine::SlabEuler(e) => Some(e.model()),
         }
     }
 
     fn report(&self, scene: &ValidScene) -> SolverReport {
         match self {
             Engine::Serial(s) => s.report(scene),
+            Engine::SlabEuler(e) => {
+                let em = e.scheme();
+                SolverReport::EulerMaruyama(crate::app::stepper::stochastic_report(
+                    scene,
+                    em.dt(),
+                    &em.stats,
+                    &em.timing,
+                    e.wall_s,
+                    None,
+                ))
+            }
             Engine::Slabs(r) => SolverReport::Rk4 {
                 dt: r.dt(),
                 steps: r.stats().steps,
@@ -539,7 +612,14 @@ pub fn resume_on(
     let dt = scene.scene().solver.dt.unwrap_or(0.0);
     let engine = agree(
         world,
-        Engine::new(slab, &scene, model.as_ref(), cp.t, &cp.y, dt),
+        Engine::new(
+            slab,
+            &scene,
+            model.as_ref(),
+            (cp.t, cp.noise_step),
+            &cp.y,
+            dt,
+        ),
     )?;
     if dist && !world.is_root() {
         cp.y = Vec::new();
@@ -750,6 +830,13 @@ impl<'a> Driver<'a> {
                 }
                 r.map_err(|(what, t)| Error::Unphysical { what, t })?
             }
+            Engine::SlabEuler(em) => {
+                let r = em.advance_from(span.t0, span.t1, span.first, &mut pause);
+                if let Some(y) = em.gather() {
+                    self.at.y = y;
+                }
+                r.map_err(|(what, t)| Error::Unphysical { what, t })?
+            }
             Engine::SlabCvode(cv, local) => {
                 // Every rank steps alike: CVODE's decisions come from reductions over all
                 // ranks, and the pause is agreed.
@@ -785,6 +872,7 @@ impl<'a> Driver<'a> {
                 paused
             }
         };
+        self.at.noise_step = self.engine.next_noise_step();
         Ok(match paused {
             Some((t, step)) => {
                 self.at.t = t;
@@ -816,6 +904,14 @@ impl<'a> Driver<'a> {
                     (false, _) => Snap::None,
                     (true, false) => Snap::Whole(rk.fields()?),
                     (true, true) => Snap::Own(rk.own_fields()?),
+                };
+                Ok((Some(o), fields))
+            }),
+            Engine::SlabEuler(em) => em.observe().and_then(|o| {
+                let fields = match (snapshot, parallel) {
+                    (false, _) => Snap::None,
+                    (true, false) => Snap::Whole(em.fields()?),
+                    (true, true) => Snap::Own(em.own_fields()?),
                 };
                 Ok((Some(o), fields))
             }),

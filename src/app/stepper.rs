@@ -1,20 +1,32 @@
 //! The integrator of a run: RK4, CVODE or IDA behind one interface.
 
-use crate::app::summary::{rhs_equivalents_per_step, Reach, SolverReport};
+use crate::app::summary::{
+    rhs_equivalents_per_step, NewtonReport, Reach, SolverReport, StochasticReport,
+};
 use crate::error::{Error, Integrator, Refusal, SolverError};
 use crate::integrate::implicit::{Algebra, DaeModel, ModelProblem};
 use crate::integrate::rk4::Rk4;
+use crate::integrate::stochastic::{
+    EulerMaruyama, SerialSystem, StochasticStats, StochasticTiming, Trapezoidal,
+};
 use crate::io::trace::Counters;
+use crate::physics::fluctuations::NoiseScratch;
 use crate::physics::model::Model;
+use crate::physics::model::Scratch;
 use crate::physics::thermo::Fluid;
 use crate::physics::Params;
 use crate::scene::{LinearSpec, Method, ValidScene};
 use crate::sundials::{Cvode, Failure, Ida, Linear, OneStep, Options};
+use std::time::Instant;
 
-/// The integrator of a run: RK4 or CVODE, behind one interface.
+/// The integrator of a run: RK4, CVODE, IDA or a stochastic scheme, behind one interface.
 pub enum Stepper {
     /// Fixed-step RK4.
     Rk4(Rk4),
+    /// Euler-Maruyama, with the scratch of its system.
+    EulerMaruyama(Box<EmStepper>),
+    /// The trapezoidal scheme.
+    Trapezoidal(Box<TrapezoidalStepper>),
     /// CVODE on the model problem.
     Cvode(Box<Cvode<ModelProblem>>),
     /// IDA on the model with fixed-temperature baths.
@@ -51,6 +63,61 @@ impl Stepper {
             Method::Rk4 => Ok(Stepper::Rk4(Rk4::new(model, dt))),
             Method::Ida => Self::ida(scene, model, t0, y0),
             Method::Cvode => Self::cvode(scene, model, t0, y0),
+            Method::EulerMaruyama | Method::Trapezoidal => {
+                Self::stochastic_at(scene, model, y0, dt, 0)
+            }
+        }
+    }
+
+    /// The stochastic scheme of the scene from global step `step` (0 at a run's start).
+    pub fn stochastic_at(
+        scene: &ValidScene,
+        model: &Model,
+        y0: &[f64],
+        dt: f64,
+        step: u64,
+    ) -> Result<Self, Error> {
+        let thermal = scene.thermal();
+        let sv = &scene.scene().solver;
+        match sv.method {
+            Method::EulerMaruyama => Ok(Stepper::EulerMaruyama(Box::new(EmStepper {
+                em: EulerMaruyama::new(model.len(), dt, thermal, step),
+                scratch: model.scratch(),
+                noise: model.noise_scratch(),
+                wall_s: 0.0,
+            }))),
+            Method::Trapezoidal => {
+                let algebra = match sv.linear {
+                    LinearSpec::GmresFft => Algebra::GmresFft,
+                    _ => Algebra::Direct,
+                };
+                let atol = absolute_tolerances(model, y0, sv.absolute_tolerance());
+                let tr = Trapezoidal::new(
+                    model.clone(),
+                    algebra,
+                    dt,
+                    thermal,
+                    sv.rtol,
+                    atol,
+                    sv.krylov_dim,
+                    step,
+                )
+                .map_err(SolverError::Problem)?;
+                Ok(Stepper::Trapezoidal(Box::new(TrapezoidalStepper {
+                    tr,
+                    wall_s: 0.0,
+                })))
+            }
+            _ => unreachable!("stochastic_at is called for the stochastic methods only"),
+        }
+    }
+
+    /// The global index of the next step of a stochastic scheme (0 for the others).
+    pub fn next_noise_step(&self) -> u64 {
+        match self {
+            Stepper::EulerMaruyama(e) => e.em.next_step(),
+            Stepper::Trapezoidal(t) => t.tr.next_step(),
+            _ => 0,
         }
     }
 
@@ -124,7 +191,7 @@ impl Stepper {
             Stepper::Rk4(rk) => rk
                 .advance(model, y, t0, t1)
                 .map_err(|(what, t)| Error::Unphysical { what, t }),
-            Stepper::Ida(_) => {
+            Stepper::Ida(_) | Stepper::EulerMaruyama(_) | Stepper::Trapezoidal(_) => {
                 let span = Interval { t0, t1, first: 0 };
                 self.advance_pausable(model, y, span, &mut || false)
                     .map(|_| ())
@@ -160,6 +227,19 @@ impl Stepper {
                 .map_err(|(what, t)| Error::Unphysical { what, t }),
             Stepper::Cvode(cv) => step_until(cv.as_mut(), y, t1, pause),
             Stepper::Ida(ida) => step_until(ida.as_mut(), y, t1, pause),
+            Stepper::EulerMaruyama(e) => {
+                let t_wall = Instant::now();
+                let mut sys = SerialSystem::new(model, &mut e.scratch, &mut e.noise);
+                let r = e.em.advance_from(&mut sys, y, t0, t1, first, pause);
+                e.wall_s += t_wall.elapsed().as_secs_f64();
+                r.map_err(|(what, t)| Error::Unphysical { what, t })
+            }
+            Stepper::Trapezoidal(t) => {
+                let t_wall = Instant::now();
+                let r = t.tr.advance_from(y, t0, t1, first, pause);
+                t.wall_s += t_wall.elapsed().as_secs_f64();
+                r.map_err(|(what, t)| Error::Unphysical { what, t })
+            }
         }
     }
 
@@ -189,6 +269,8 @@ impl Stepper {
                 }
             }
             Stepper::Cvode(cv) => cvode_counters(&cv.stats()),
+            Stepper::EulerMaruyama(e) => stochastic_counters(&e.em.stats, e.em.dt()),
+            Stepper::Trapezoidal(t) => stochastic_counters(&t.tr.stats, t.tr.dt()),
         }
     }
 
@@ -201,6 +283,30 @@ impl Stepper {
                 steps: rk.stats.steps,
                 rhs_evals: rk.stats.rhs_evals,
             },
+            Stepper::EulerMaruyama(e) => SolverReport::EulerMaruyama(stochastic_report(
+                scene,
+                e.em.dt(),
+                &e.em.stats,
+                &e.em.timing,
+                e.wall_s,
+                None,
+            )),
+            Stepper::Trapezoidal(t) => {
+                let newton = NewtonReport {
+                    linear: sv.linear,
+                    algebra: t.tr.algebra(),
+                    rtol: sv.rtol,
+                    atol: sv.absolute_tolerance(),
+                };
+                SolverReport::Trapezoidal(stochastic_report(
+                    scene,
+                    t.tr.dt(),
+                    &t.tr.stats,
+                    &t.tr.timing,
+                    t.wall_s,
+                    Some(newton),
+                ))
+            }
             Stepper::Ida(ida) => {
                 let (s, timing) = (ida.stats(), ida.problem().timing());
                 let timing = timing.with_vector_work(ida.vector_work());
@@ -250,6 +356,68 @@ impl Stepper {
                 }
             }
         }
+    }
+}
+
+/// Euler-Maruyama with the scratch of its serial system, and its wall time.
+pub struct EmStepper {
+    em: EulerMaruyama,
+    scratch: Scratch,
+    noise: NoiseScratch,
+    wall_s: f64,
+}
+
+/// The trapezoidal scheme and its wall time.
+pub struct TrapezoidalStepper {
+    tr: Trapezoidal,
+    wall_s: f64,
+}
+
+/// A stochastic scheme's counters as the trace's: its whole steps, right-hand sides,
+/// Newton and Krylov iterations, factorisations as Jacobian evaluations, the step.
+pub(crate) fn stochastic_counters(s: &StochasticStats, dt: f64) -> Counters {
+    Counters {
+        steps: s.steps,
+        rhs_evals: s.rhs_evals,
+        jac_evals: s.factorisations,
+        lin_setups: s.factorisations,
+        newton_iters: s.newton_iters,
+        lin_iters: s.lin_iters,
+        last_step: dt,
+        last_order: 1,
+        ..Default::default()
+    }
+}
+
+/// The summary of a stochastic scheme of `scene` with step `dt`.
+pub(crate) fn stochastic_report(
+    scene: &ValidScene,
+    dt: f64,
+    s: &StochasticStats,
+    timing: &StochasticTiming,
+    wall_s: f64,
+    newton: Option<NewtonReport>,
+) -> StochasticReport {
+    let th = scene.thermal();
+    let per_rhs = timing.rhs_s / s.rhs_evals.max(1) as f64;
+    let noise = (s.noise_evals > 0 && per_rhs > 0.0)
+        .then(|| timing.noise_s / s.noise_evals as f64 / per_rhs)
+        .filter(|v| v.is_finite());
+    StochasticReport {
+        dt,
+        k_b: th.k_b,
+        seed: th.seed,
+        statistics: *s,
+        timing: *timing,
+        newton,
+        integrator_wall_s: wall_s,
+        rhs_equivalents_per_step: rhs_equivalents_per_step(
+            wall_s,
+            s.steps,
+            timing.rhs_s,
+            s.rhs_evals,
+        ),
+        noise_rhs_equivalents: noise,
     }
 }
 

@@ -271,6 +271,11 @@ pub enum SolverReport {
         #[serde(default)]
         rhs_equivalents_per_step: Option<f64>,
     },
+    /// Euler-Maruyama (fluctuations).
+    #[serde(rename = "euler_maruyama")]
+    EulerMaruyama(StochasticReport),
+    /// The drift-implicit trapezoidal scheme (fluctuations).
+    Trapezoidal(StochasticReport),
     /// IDA (fixed-temperature baths).
     Ida {
         /// The linear solver (always faer).
@@ -294,6 +299,48 @@ pub enum SolverReport {
         #[serde(default)]
         rhs_equivalents_per_step: Option<f64>,
     },
+}
+
+/// A stochastic integrator's settings and statistics.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StochasticReport {
+    /// The step.
+    pub dt: f64,
+    /// `fluctuations.k_B`.
+    #[serde(rename = "k_B")]
+    pub k_b: f64,
+    /// The noise's seed.
+    pub seed: u64,
+    /// Steps, splits, evaluations, Newton and Krylov iterations.
+    pub statistics: crate::integrate::stochastic::StochasticStats,
+    /// Where the time went.
+    pub timing: crate::integrate::stochastic::StochasticTiming,
+    /// The trapezoidal scheme's Newton systems: their linear algebra, and the Newton
+    /// test's tolerances (none for Euler-Maruyama).
+    pub newton: Option<NewtonReport>,
+    /// Wall seconds inside the integrator's steps (not the outputs).
+    pub integrator_wall_s: f64,
+    /// The cost of a step in RHS evaluations ([`rhs_equivalents_per_step`], the noise
+    /// passes' time included).
+    pub rhs_equivalents_per_step: Option<f64>,
+    /// The cost of one pass of the noise and Ito drift in RHS evaluations: its mean time
+    /// over the mean time of one right-hand side of the same run.
+    pub noise_rhs_equivalents: Option<f64>,
+}
+
+/// The trapezoidal scheme's Newton systems.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NewtonReport {
+    /// The linear solver (`solver.linear`, `auto` resolved).
+    pub linear: LinearSpec,
+    /// How the systems are solved.
+    pub algebra: Algebra,
+    /// The Newton test's relative tolerance (`solver.rtol`).
+    pub rtol: f64,
+    /// Its absolute tolerance (`solver.atol`, of `x`; `U`'s is scaled).
+    pub atol: f64,
 }
 
 /// The wall time of an implicit integration per step, in units of one RHS evaluation of
@@ -322,6 +369,9 @@ impl SolverReport {
     pub fn rhs_equivalents_per_step(&self) -> Option<f64> {
         match self {
             SolverReport::Rk4 { .. } => None,
+            SolverReport::EulerMaruyama(r) | SolverReport::Trapezoidal(r) => {
+                r.rhs_equivalents_per_step
+            }
             SolverReport::Cvode {
                 rhs_equivalents_per_step,
                 ..
@@ -333,10 +383,12 @@ impl SolverReport {
         }
     }
 
-    /// The time split of an implicit solver (none for RK4).
+    /// The time split of an implicit solver (none for RK4 and the stochastic schemes).
     pub fn timing(&self) -> Option<&Timing> {
         match self {
-            SolverReport::Rk4 { .. } => None,
+            SolverReport::Rk4 { .. }
+            | SolverReport::EulerMaruyama(_)
+            | SolverReport::Trapezoidal(_) => None,
             SolverReport::Cvode { timing, .. } | SolverReport::Ida { timing, .. } => Some(timing),
         }
     }

@@ -97,6 +97,16 @@ impl Row {
             Some(SolverReport::Ida {
                 rtol, statistics, ..
             }) => (format!("IDA faer, rtol {rtol:e}"), statistics.steps, None),
+            Some(SolverReport::EulerMaruyama(r)) => (
+                format!("Euler-Maruyama, dt {:.3}", r.dt),
+                r.statistics.steps,
+                None,
+            ),
+            Some(SolverReport::Trapezoidal(r)) => (
+                format!("trapezoidal, dt {:.3}", r.dt),
+                r.statistics.steps,
+                None,
+            ),
             None => ("-".into(), 0, None),
         }
     }
@@ -455,6 +465,7 @@ fn last_step(r: &Row) -> f64 {
         Some(SolverReport::Cvode { statistics, .. } | SolverReport::Ida { statistics, .. }) => {
             statistics.last_step
         }
+        Some(SolverReport::EulerMaruyama(r) | SolverReport::Trapezoidal(r)) => r.dt,
         None => f64::NAN,
     }
 }
@@ -554,6 +565,7 @@ fn integrator_wall(s: &SolverReport) -> Option<f64> {
         | SolverReport::Ida {
             integrator_wall_s, ..
         } => *integrator_wall_s,
+        SolverReport::EulerMaruyama(r) | SolverReport::Trapezoidal(r) => Some(r.integrator_wall_s),
         SolverReport::Rk4 { .. } => None,
     }
 }

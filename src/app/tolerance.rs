@@ -209,6 +209,7 @@ fn steps_of(solver: Option<&SolverReport>) -> Option<u64> {
         SolverReport::Cvode { statistics, .. } | SolverReport::Ida { statistics, .. } => {
             Some(statistics.steps)
         }
+        SolverReport::EulerMaruyama(r) | SolverReport::Trapezoidal(r) => Some(r.statistics.steps),
         SolverReport::Rk4 { .. } => None,
     }
 }

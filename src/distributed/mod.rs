@@ -1,6 +1,7 @@
 //! Distributed runs: the model of a run cut into blocks over the ranks of a
-//! [`World`](crate::parallel::comm::World), RK4 on it, and CVODE with `gmres_fft` on it
-//! ([`cvode`]: the distributed vectors and the distributed FFT preconditioner).
+//! [`World`](crate::parallel::comm::World), RK4 and Euler-Maruyama on it, and CVODE with
+//! `gmres_fft` on it ([`cvode`]: the distributed vectors and the distributed FFT
+//! preconditioner).
 //!
 //! Rank `r` owns the particles of its block ([`crate::parallel::blocks::Blocks`]: a slab
 //! of layers along the last axis, or in 3D past what slabs allow a pencil of rows and
@@ -23,7 +24,9 @@ pub mod cvode;
 pub mod rk4;
 pub mod slab_model;
 pub mod spectrum;
+pub mod stochastic;
 
 pub use cvode::{slab_cvode, SlabProblem};
 pub use rk4::SlabRk4;
 pub use slab_model::SlabModel;
+pub use stochastic::SlabEulerMaruyama;

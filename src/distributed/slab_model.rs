@@ -251,6 +251,128 @@ impl<'w> SlabModel<'w> {
         Ok(Observables::fold(&self.local, &rows, &lows))
     }
 
+    /// The fluctuations' increment of this rank's particles from the state `y`
+    /// ([`Model::fluctuation_increment`] on the extended state, after [`SlabModel::rhs`]'s
+    /// exchanges): each pair draws its noise from its particles' global indices, so a pair
+    /// on a slab edge draws the same numbers on both ranks and every row is the serial
+    /// row bit for bit. The baths' heat rows are 0. Collective.
+    #[allow(clippy::too_many_arguments)]
+    pub fn rhs_and_fluctuations(
+        &mut self,
+        th: &crate::physics::fluctuations::Thermal,
+        noise: &mut crate::physics::fluctuations::NoiseScratch,
+        y: &[f64],
+        dy: &mut [f64],
+        dz: &mut [f64],
+        step: u64,
+        node: u32,
+        dt: f64,
+    ) -> Result<std::time::Duration, Unphysical> {
+        self.rhs(y, dy)?;
+        let t0 = std::time::Instant::now();
+        if th.k_b > 0.0 {
+            let parts = crate::physics::fluctuations::Parts::BOTH;
+            let (s, y_ext) = (&self.scratch, &self.y_ext);
+            self.local
+                .fluctuation_increment(th, parts, y_ext, s, noise, step, node, dt, dz);
+        } else {
+            dz.iter_mut().for_each(|v| *v = 0.0);
+        }
+        Ok(t0.elapsed())
+    }
+
+    /// The lowest unphysical particle (global index) of this rank's state `y`, agreed by
+    /// every rank, or `None` when every rank's particles are physical: the cheap check of
+    /// a trial state (no logarithms). Collective.
+    pub fn first_unphysical_of(&self, y: &[f64]) -> Option<Unphysical> {
+        let g = &self.geometry;
+        let mine =
+            crate::integrate::stochastic::first_unphysical(self.local.fluid(), y, g.owned_len());
+        if !self.world.any(mine.is_some()) {
+            return None;
+        }
+        // The lowest global index among every rank's unphysical particles.
+        let fl = self.local.fluid();
+        let lowest = (0..g.owned_len())
+            .filter_map(|i| {
+                let (x, u) = (y[2 * i], y[2 * i + 1]);
+                let t = fl.temperature(x, u);
+                (!(x > 0.0 && x < 1.0 && t > 0.0 && t.is_finite()))
+                    .then(|| [g.global(i) as f64, x, t])
+            })
+            .min_by(|a, b| a[0].total_cmp(&b[0]));
+        let all = self
+            .world
+            .all_gather(&lowest.unwrap_or([f64::INFINITY, 0.0, 0.0]));
+        let first = all
+            .chunks_exact(3)
+            .min_by(|a, b| a[0].total_cmp(&b[0]))
+            .expect("one rank at least");
+        Some(Unphysical {
+            particle: first[0] as usize,
+            x: first[1],
+            temperature: first[2],
+        })
+    }
+
+    /// Reflects the particles of this rank's trial state `trial` outside `0 < x < 1` back
+    /// in as the serial system does (the globally lowest-index such particle next, until
+    /// none is left or `most` were made), from the points of the last evaluation: each
+    /// step the owner of that particle finds its reflection, every rank applies it to its
+    /// own particles. The number made, the same on every rank. Collective.
+    pub fn reflect(&mut self, trial: &mut [f64], most: u64) -> u64 {
+        let g = &self.geometry;
+        let outside = |t: &[f64], i: usize| !(t[2 * i] > 0.0 && t[2 * i] < 1.0);
+        // Owned particles outside, by global index.
+        let mut pending: std::collections::BTreeMap<usize, usize> = (0..g.owned_len())
+            .filter(|&i| outside(trial, i))
+            .map(|i| (g.global(i), i))
+            .collect();
+        let mut made = 0;
+        while made < most {
+            // The lowest of this rank's queue still outside (an earlier reflection may
+            // have moved one back in).
+            let mine = loop {
+                let Some((&gk, &i)) = pending.first_key_value() else {
+                    break None;
+                };
+                match self.local.reflection(&self.scratch.points, trial, i) {
+                    Some(r) => break Some(r),
+                    None => {
+                        pending.remove(&gk);
+                    }
+                }
+            };
+            let mine = mine.map_or([f64::INFINITY, 0.0], |r| [r.global as f64, r.amount]);
+            let all = self.world.all_gather(&mine);
+            let lowest = all
+                .chunks_exact(2)
+                .min_by(|a, b| a[0].total_cmp(&b[0]))
+                .expect("one rank at least");
+            if !lowest[0].is_finite() {
+                break;
+            }
+            let r = crate::physics::fluctuations::Reflection {
+                global: lowest[0] as u32,
+                amount: lowest[1],
+            };
+            pending.remove(&(r.global as usize));
+            self.local.apply_reflection(&self.scratch.points, trial, &r);
+            made += 1;
+            // Its own neighbours pushed outside join the queue.
+            let lat = *self.local.lattice();
+            for o in self.local.graph().weights().offsets() {
+                let j = lat.neighbour(r.global as usize, o);
+                if let Some(lj) = g.local(j) {
+                    if outside(trial, lj) {
+                        pending.insert(j, lj);
+                    }
+                }
+            }
+        }
+        made
+    }
+
     /// The points of `y` and its ghosts in the scratch, their `mu_hat` too: the halo
     /// exchange, the thermodynamics agreed physical by every rank, `mu_hat` and its
     /// exchange. Collective.

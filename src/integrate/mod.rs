@@ -4,3 +4,4 @@
 pub mod implicit;
 pub mod rk4;
 pub mod stability;
+pub mod stochastic;

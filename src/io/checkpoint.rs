@@ -74,8 +74,17 @@ pub struct Checkpoint {
     pub history: History,
     /// Rows of `trace.csv` that belong to this checkpoint.
     pub trace_rows: usize,
+    /// A stochastic scheme's next step, counted from the run's start: what its noise is
+    /// keyed on. Left out when 0 (every deterministic run), so their checkpoints read and
+    /// seal as before fluctuations existed.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub noise_step: u64,
     /// Checksum of the fields above.
     pub checksum: String,
+}
+
+fn is_zero(v: &u64) -> bool {
+    *v == 0
 }
 
 /// FNV-1a, 64 bits: a small, fixed digest (integrity, not security).
@@ -191,6 +200,7 @@ mod tests {
             work: Counters::default(),
             history: History::default(),
             trace_rows: 4,
+            noise_step: 0,
             checksum: "stale".into(),
         };
         let text = c.seal();

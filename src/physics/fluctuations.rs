@@ -155,6 +155,91 @@ impl Model {
     }
 }
 
+/// One particle's conormal reflection back into `0 < x < 1` (see
+/// [`Model::reflection`]): its global index and the amount `c` along `M e_{N_i}`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reflection {
+    /// The particle's global index.
+    pub global: u32,
+    /// The amount along the column `N_i` of `M`.
+    pub amount: f64,
+}
+
+impl Model {
+    /// The reflection of this model's own particle `i` of the trial state `trial` when its
+    /// `x` lies outside `(0, 1)` (`None` inside): `N_i` mirrored in the boundary it crossed
+    /// (`-N_i`, or `2 m - N_i`) by a move along the column `N_i` of `M` at the step's
+    /// start (its points `pts`): `v = M e_{N_i} = sum_j K_ij (A, A g_i + B, -A, -(A g_j + B))`
+    /// on `(N_i, U_i, N_j, U_j)`.
+    ///
+    /// Why that direction: `x = 0` and `x = 1` are regular boundaries of the fluctuating
+    /// equations (the noise on `N_i` keeps the neighbours' share `D_j T_j` of `A` as
+    /// `x_i -> 0`, while the entropy's push, `-mu_i / T_i`, grows only as `ln(1/x_i)`), and
+    /// `exp(S / k_B)`, finite at the boundary, is stationary with the zero-flux condition,
+    /// whose reflection is along `M n` (the conormal). `v` moves no A-mass, and no energy
+    /// when `q = 0` (`M dE/dz = 0`).
+    pub fn reflection(&self, pts: &[Point], trial: &[f64], i: usize) -> Option<Reflection> {
+        let x = trial[2 * i];
+        if x > 0.0 && x < 1.0 {
+            return None;
+        }
+        let m = self.fluid().n_mol();
+        let n = m * x;
+        let target = if x <= 0.0 { -n } else { 2.0 * m - n };
+        let g = self.graph();
+        let v_n: f64 = (g.neighbours(i).iter().zip(g.k()))
+            .map(|(&j, &k)| k * (pts[i].a + pts[j as usize].a))
+            .sum();
+        Some(Reflection {
+            global: self.global_of(i),
+            amount: (target - n) / v_n,
+        })
+    }
+
+    /// Applies `r` to this model's own particles of `trial`: the reflected particle's
+    /// `(N_i, U_i)` if it is its own, and its own neighbours' `(N_j, U_j)`, each pair's
+    /// part of `v` from the points `pts` of the step's start (a slab's model: the
+    /// reflected particle may be a ghost, its neighbours on either side of the cut).
+    pub fn apply_reflection(&self, pts: &[Point], trial: &mut [f64], r: &Reflection) {
+        let (g, lat, geo) = (self.graph(), self.lattice(), self.geometry());
+        let inv_m = 1.0 / self.fluid().n_mol();
+        let offsets = g.weights().offsets();
+        let gi = r.global as usize;
+        for (mi, o) in offsets.iter().enumerate() {
+            let Some(j) = geo.local(lat.neighbour(gi, o)) else {
+                continue;
+            };
+            // The point of i as j's neighbour at the opposite offset.
+            let back = offsets
+                .iter()
+                .position(|b| b == &(-o))
+                .expect("a symmetric stencil");
+            let ie = g.neighbours(j)[back] as usize;
+            let (pi, pj) = (&pts[ie], &pts[j]);
+            let k = g.k()[mi];
+            let a = pi.a + pj.a;
+            let b = pi.b + pj.b;
+            let sig = pi.eps + pj.eps;
+            let dmh = pi.mu_hat - pj.mu_hat;
+            let gj = 0.5 * (sig + dmh);
+            trial[2 * j] -= r.amount * k * a * inv_m;
+            trial[2 * j + 1] -= r.amount * k * (a * gj + b);
+        }
+        if let Some(i) = geo.local(gi) {
+            let (mut v_n, mut v_u) = (0.0, 0.0);
+            for (&j, &k) in g.neighbours(i).iter().zip(g.k()) {
+                let (pi, pj) = (&pts[i], &pts[j as usize]);
+                let a = pi.a + pj.a;
+                let gi = 0.5 * (pi.eps + pj.eps - (pi.mu_hat - pj.mu_hat));
+                v_n += k * a;
+                v_u += k * (a * gi + pi.b + pj.b);
+            }
+            trial[2 * i] += r.amount * v_n * inv_m;
+            trial[2 * i + 1] += r.amount * v_u;
+        }
+    }
+}
+
 /// Where in the noise a pass is: the key, the step, the node of its subdivision and the
 /// step's length.
 struct Node {

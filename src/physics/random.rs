@@ -83,8 +83,8 @@ pub fn key_of(seed: u64) -> [u32; 2] {
     [seed as u32, (seed >> 32) as u32]
 }
 
-/// The 64-bit words of one site: the two of its first counter, then two more per further
-/// attempt.
+/// The further 64-bit words of one site, after the two of its first counter: two per
+/// further attempt (counters 1 to 15), for the ziggurat's rare second looks.
 struct Words {
     key: [u32; 2],
     site: Site,
@@ -94,48 +94,45 @@ struct Words {
 }
 
 impl Words {
-    #[inline(always)]
-    fn new(key: [u32; 2], site: Site) -> Self {
-        let mut w = Words {
+    fn after_first(key: [u32; 2], site: Site) -> Self {
+        Words {
             key,
             site,
             attempt: 0,
             buf: [0; 2],
-            used: 0,
-        };
-        w.fill();
-        w
-    }
-
-    #[inline(always)]
-    fn fill(&mut self) {
-        let r = philox4x32(self.site.counter(self.attempt), self.key);
-        self.buf = [
-            u64::from(r[0]) | u64::from(r[1]) << 32,
-            u64::from(r[2]) | u64::from(r[3]) << 32,
-        ];
-        self.used = 0;
+            used: 2,
+        }
     }
 
     /// The next word, or `None` once the site's 16 counters are spent.
-    #[inline(always)]
     fn next(&mut self) -> Option<u64> {
         if self.used == 2 {
             if self.attempt == 15 {
                 return None;
             }
             self.attempt += 1;
-            self.fill();
+            self.buf = words_of(philox4x32(self.site.counter(self.attempt), self.key));
+            self.used = 0;
         }
         self.used += 1;
         Some(self.buf[self.used - 1])
     }
 }
 
+/// Philox's four 32-bit outputs as two 64-bit words.
+#[inline(always)]
+fn words_of(r: [u32; 4]) -> [u64; 2] {
+    [
+        u64::from(r[0]) | u64::from(r[1]) << 32,
+        u64::from(r[2]) | u64::from(r[3]) << 32,
+    ]
+}
+
 /// A uniform in `(0, 1]` from the top 53 bits of `w`.
 #[inline(always)]
 fn open_unit(w: u64) -> f64 {
-    ((w >> 11) + 1) as f64 * (1.0 / (1u64 << 53) as f64)
+    // Through i64: x86 converts signed integers in one instruction, unsigned in several.
+    ((w >> 11) + 1) as i64 as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
 /// Layers of the ziggurat.
@@ -175,23 +172,30 @@ fn ziggurat() -> &'static Ziggurat {
     })
 }
 
-/// One standard Gaussian from the words of a site: a 64-bit word gives the layer (8
-/// bits), the sign (1) and the position in the layer (53); a rejected point draws anew.
-/// Exact: the ziggurat's accepted points are Gaussian, and so is the Box-Muller value
-/// taken in the (never yet met) case that a site's 32 words run out.
+/// The ziggurat's first look at a 64-bit word: the layer (8 bits), the sign (1) and the
+/// position in the layer (53); the point if it lies in the layer's inner rectangle (the
+/// usual case, 98.8 %), else `Err` with what the second look needs.
 #[inline(always)]
-fn gaussian(z: &Ziggurat, words: &mut Words) -> f64 {
+fn first_look(z: &Ziggurat, w: u64) -> Result<f64, (usize, f64, f64)> {
+    let layer = (w & 0xff) as usize;
+    let sign = if w & 0x100 == 0 { 1.0 } else { -1.0 };
+    let u = (w >> 11) as i64 as f64 * (1.0 / (1u64 << 53) as f64);
+    let v = u * z.x[layer];
+    if v < z.x[layer + 1] {
+        Ok(sign * v)
+    } else {
+        Err((layer, sign, v))
+    }
+}
+
+/// The ziggurat's second look at a point outside its layer's rectangle, and the tries
+/// after it, drawing from `words`: exact, since the ziggurat's accepted points are
+/// Gaussian, and so is the Box-Muller value taken in the (never yet met) case that a
+/// site's 32 words run out.
+#[cold]
+fn second_look(z: &Ziggurat, mut at: (usize, f64, f64), words: &mut Words) -> f64 {
     loop {
-        let Some(w) = words.next() else {
-            return box_muller(words.buf);
-        };
-        let layer = (w & 0xff) as usize;
-        let sign = if w & 0x100 == 0 { 1.0 } else { -1.0 };
-        let u = (w >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
-        let v = u * z.x[layer];
-        if v < z.x[layer + 1] {
-            return sign * v;
-        }
+        let (layer, sign, v) = at;
         if layer == 0 {
             // The tail beyond r (Marsaglia's method): exact, by rejection.
             loop {
@@ -213,6 +217,14 @@ fn gaussian(z: &Ziggurat, words: &mut Words) -> f64 {
         if h < density(v) {
             return sign * v;
         }
+        // Rejected: a new point.
+        let Some(w) = words.next() else {
+            return box_muller(words.buf);
+        };
+        match first_look(z, w) {
+            Ok(g) => return g,
+            Err(next) => at = next,
+        }
     }
 }
 
@@ -222,14 +234,22 @@ fn box_muller(w: [u64; 2]) -> f64 {
     (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
 }
 
-/// The two independent standard Gaussians of `site` under `key`.
+/// The two independent standard Gaussians of `site` under `key`: one from each word of
+/// the site's first counter, a rare second look drawing from its further counters (the
+/// first Gaussian's before the second's).
 #[inline(always)]
 pub fn normal_pair(key: [u32; 2], site: Site) -> [f64; 2] {
     let z = ziggurat();
-    let mut words = Words::new(key, site);
-    let a = gaussian(z, &mut words);
-    let b = gaussian(z, &mut words);
-    [a, b]
+    let [w0, w1] = words_of(philox4x32(site.counter(0), key));
+    match (first_look(z, w0), first_look(z, w1)) {
+        (Ok(a), Ok(b)) => [a, b],
+        (a, b) => {
+            let mut words = Words::after_first(key, site);
+            let a = a.unwrap_or_else(|at| second_look(z, at, &mut words));
+            let b = b.unwrap_or_else(|at| second_look(z, at, &mut words));
+            [a, b]
+        }
+    }
 }
 
 #[cfg(test)]

@@ -254,6 +254,59 @@ pub enum Method {
     Cvode,
     /// SUNDIALS IDA, for fixed-temperature baths (issue 5).
     Ida,
+    /// Euler-Maruyama, fixed step: the explicit scheme of the fluctuating equations
+    /// (MODEL.md section 9).
+    #[serde(rename = "euler_maruyama")]
+    EulerMaruyama,
+    /// The drift-implicit trapezoidal scheme (Crank-Nicolson on the drift, the noise
+    /// explicit), fixed step: steps past the explicit limit of stiff scenes.
+    Trapezoidal,
+}
+
+impl Method {
+    /// The name a scene spells it with.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Method::Rk4 => "rk4",
+            Method::Cvode => "cvode",
+            Method::Ida => "ida",
+            Method::EulerMaruyama => "euler_maruyama",
+            Method::Trapezoidal => "trapezoidal",
+        }
+    }
+
+    /// Whether this is a fixed-step method of the fluctuating equations.
+    pub fn is_stochastic(&self) -> bool {
+        matches!(self, Method::EulerMaruyama | Method::Trapezoidal)
+    }
+
+    /// Whether this method takes fixed steps (`solver.dt`).
+    pub fn is_fixed_step(&self) -> bool {
+        matches!(self, Method::Rk4) || self.is_stochastic()
+    }
+}
+
+/// Thermal fluctuations (MODEL.md section 9).
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct FluctuationsSpec {
+    /// `k_B` in the model's units: 0 (the default) is the deterministic system, 1 the
+    /// physical value (particles of `N0` molecules); `k_B < 1` stands for particles of
+    /// `N0 / k_B` molecules with the same transport.
+    #[serde(rename = "k_B")]
+    pub k_b: f64,
+    /// Seed of the noise; left out, the initial state's seed (filled in at validation, so
+    /// a run's `scene.json` names the one used).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+}
+
+impl FluctuationsSpec {
+    /// Off and without a seed: left out of a written scene, which then reads as before
+    /// fluctuations existed.
+    pub fn is_off(&self) -> bool {
+        self.k_b == 0.0 && self.seed.is_none()
+    }
 }
 
 /// Linear solver of CVODE's Newton systems.
@@ -332,7 +385,9 @@ impl LinearSpec {
 pub struct SolverSpec {
     /// Integration method.
     pub method: Method,
-    /// RK4 step; default 0.8 of the estimated stability limit.
+    /// Fixed step of RK4 and the stochastic methods; default RK4's 0.8 of its estimated
+    /// stability limit, Euler-Maruyama's and the trapezoidal scheme's the fractions of the
+    /// explicit limit that `demix check` prints.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dt: Option<f64>,
     /// Relative tolerance of the adaptive integrators.
@@ -538,4 +593,7 @@ pub struct Scene {
     /// Solver settings.
     #[serde(default)]
     pub solver: SolverSpec,
+    /// Thermal fluctuations (off by default).
+    #[serde(default, skip_serializing_if = "FluctuationsSpec::is_off")]
+    pub fluctuations: FluctuationsSpec,
 }

@@ -112,6 +112,16 @@ impl ValidScene {
         }
     }
 
+    /// The fluctuations: `fluctuations.k_B` and the noise's seed (the initial state's when
+    /// the scene gives none).
+    pub fn thermal(&self) -> crate::physics::fluctuations::Thermal {
+        let f = &self.scene.fluctuations;
+        crate::physics::fluctuations::Thermal {
+            k_b: f.k_b,
+            seed: f.seed.unwrap_or(self.scene.initial.seed),
+        }
+    }
+
     /// The model of this scene, with exactly the terms it needs.
     pub fn model(&self) -> Model {
         Model::new(&self.physics())

@@ -1,12 +1,13 @@
 //! `Scene::validate`: every parameter checked against MODEL.md's ranges, one function per
 //! section, before any work is done. The sections are checked in a fixed order (name,
 //! lattice, fluid, transport, surface tension, initial state, the entropy bound on `soret`,
-//! run, solver, baths), so the first error an input meets does not depend on anything else.
+//! run, solver, baths, fluctuations), so the first error an input meets does not depend on
+//! anything else.
 
 use super::bath::bath_members;
 use super::spec::{
-    BathMode, FluidSpec, InitialSpec, LatticeSpec, LinearSpec, Method, Outputs, RunSpec, Scene,
-    SolverSpec, Spacing, TransportSpec, ATOL_PER_RTOL,
+    BathMode, FluctuationsSpec, FluidSpec, InitialSpec, LatticeSpec, LinearSpec, Method, Outputs,
+    RunSpec, Scene, SolverSpec, Spacing, TransportSpec, ATOL_PER_RTOL,
 };
 use super::valid::ValidScene;
 use crate::error::SceneError;
@@ -42,7 +43,11 @@ impl Scene {
         let has_fixed = s.baths.iter().any(|b| b.mode == BathMode::Fixed);
         solver(&s.solver, &s.lattice, has_fixed)?;
         baths(s)?;
+        fluctuations(&s.fluctuations, &s.solver, !s.baths.is_empty())?;
         let mut scene = self;
+        if scene.fluctuations.k_b > 0.0 && scene.fluctuations.seed.is_none() {
+            scene.fluctuations.seed = Some(scene.initial.seed);
+        }
         if has_fixed {
             // A fixed temperature makes the system a DAE: IDA, whatever method was asked.
             scene.solver.method = Method::Ida;
@@ -396,7 +401,18 @@ fn solver(sv: &SolverSpec, l: &LatticeSpec, has_fixed: bool) -> Result<(), Scene
         return Err(SceneError::new(
             "solver.method",
             "ida",
-            "rk4 or cvode (IDA is for scenes with a fixed-temperature bath)",
+            "rk4, cvode, euler_maruyama or trapezoidal (IDA is for scenes with a \
+             fixed-temperature bath)",
+        ));
+    }
+    if sv.method == Method::Trapezoidal
+        && matches!(sv.linear, LinearSpec::Dense | LinearSpec::Gmres)
+    {
+        return Err(SceneError::new(
+            "solver.linear",
+            sv.linear.name(),
+            "faer, gmres_fft or auto with solver.method = trapezoidal (its Newton systems \
+             are solved by faer's sparse LU or by GMRES with the FFT preconditioner)",
         ));
     }
     if !(1..=5).contains(&sv.max_order) {
@@ -486,12 +502,15 @@ fn baths(s: &Scene) -> Result<(), SceneError> {
             bath.temperature,
             "> 0",
         )?;
-        if bath.mode == BathMode::Fixed && s.solver.method == Method::Rk4 {
+        if bath.mode == BathMode::Fixed && s.solver.method.is_fixed_step() {
             return Err(SceneError::new(
                 &key("mode"),
                 "fixed",
-                "penalty with solver.method = rk4 (a fixed temperature is an algebraic \
-                 constraint: it needs IDA, chosen automatically with method cvode or ida)",
+                format!(
+                    "penalty with solver.method = {} (a fixed temperature is an algebraic \
+                     constraint: it needs IDA, chosen automatically with method cvode or ida)",
+                    s.solver.method.name()
+                ),
             ));
         }
         check(bath.rate > 0.0, &key("rate"), bath.rate, "> 0")?;
@@ -516,6 +535,45 @@ fn baths(s: &Scene) -> Result<(), SceneError> {
             }
             owner[i] = b;
         }
+    }
+    Ok(())
+}
+
+/// `k_B >= 0`; with fluctuations, a stochastic method and no bath.
+fn fluctuations(f: &FluctuationsSpec, sv: &SolverSpec, has_baths: bool) -> Result<(), SceneError> {
+    check(
+        f.k_b >= 0.0,
+        "fluctuations.k_B",
+        f.k_b,
+        ">= 0 (0: no fluctuations; 1: the physical value, particles of N0 molecules)",
+    )?;
+    if f.k_b == 0.0 {
+        return Ok(());
+    }
+    if !sv.method.is_stochastic() {
+        return Err(SceneError::new(
+            "solver.method",
+            sv.method.name(),
+            format!(
+                "euler_maruyama or trapezoidal with fluctuations.k_B = {} > 0 ({} integrates \
+                 ordinary differential equations only; the fluctuating equations are \
+                 stochastic)",
+                fmt_f64(f.k_b),
+                sv.method.name()
+            ),
+        ));
+    }
+    if has_baths {
+        return Err(SceneError::new(
+            "baths",
+            "a bath",
+            format!(
+                "no baths with fluctuations.k_B = {} > 0 (a bath's heat exchange has no \
+                 noise of its own yet, so a fluctuating bath scene would not be \
+                 thermodynamically consistent); remove the baths or set fluctuations.k_B = 0",
+                fmt_f64(f.k_b)
+            ),
+        ));
     }
     Ok(())
 }

@@ -1,0 +1,120 @@
+//! Euler-Maruyama on the slabs: the serial scheme's steps, each evaluation the distributed
+//! one ([`SlabModel::rhs_and_fluctuations`]). Every pair's noise is keyed on its global
+//! particles, so a run is the serial run bit for bit on any number of ranks.
+
+use crate::distributed::slab_model::SlabModel;
+use crate::error::Unphysical;
+use crate::integrate::stochastic::{EulerMaruyama, StochasticSystem, StochasticTiming};
+use crate::physics::fluctuations::{NoiseScratch, Thermal};
+
+/// Euler-Maruyama on one rank's slab: its state, its model, the scheme.
+#[derive(Debug)]
+pub struct SlabEulerMaruyama<'w> {
+    system: SlabSystem<'w>,
+    em: EulerMaruyama,
+    /// This rank's state: its particles' `x, U`, then every bath's heat.
+    y: Vec<f64>,
+    /// Wall seconds inside the steps.
+    pub wall_s: f64,
+}
+
+/// A rank's slab model as a [`StochasticSystem`].
+#[derive(Debug)]
+struct SlabSystem<'w> {
+    model: SlabModel<'w>,
+    noise: NoiseScratch,
+}
+
+impl StochasticSystem for SlabSystem<'_> {
+    fn drift_and_noise(
+        &mut self,
+        th: &Thermal,
+        y: &[f64],
+        f: &mut [f64],
+        dz: &mut [f64],
+        step: u64,
+        node: u32,
+        dt: f64,
+        timing: &mut StochasticTiming,
+    ) -> Result<(), Unphysical> {
+        let t0 = std::time::Instant::now();
+        let noise =
+            self.model
+                .rhs_and_fluctuations(th, &mut self.noise, y, f, dz, step, node, dt)?;
+        timing.rhs_s += (t0.elapsed() - noise).as_secs_f64();
+        timing.noise_s += noise.as_secs_f64();
+        Ok(())
+    }
+
+    fn first_unphysical(&mut self, y: &[f64]) -> Option<Unphysical> {
+        self.model.first_unphysical_of(y)
+    }
+
+    fn reflect(&mut self, trial: &mut [f64]) -> u64 {
+        self.model
+            .reflect(trial, crate::integrate::stochastic::MAX_REFLECTIONS)
+    }
+}
+
+impl<'w> SlabEulerMaruyama<'w> {
+    /// Euler-Maruyama with steps of at most `dt` from this rank's part of the global state
+    /// `y`, the next step global step `step`.
+    pub fn new(model: SlabModel<'w>, y: &[f64], dt: f64, thermal: Thermal, step: u64) -> Self {
+        let y = model.slab_of(y);
+        let noise = model.local().noise_scratch();
+        SlabEulerMaruyama {
+            em: EulerMaruyama::new(model.len(), dt, thermal, step),
+            system: SlabSystem { model, noise },
+            y,
+            wall_s: 0.0,
+        }
+    }
+
+    /// The scheme (its step and counters, the same on every rank).
+    pub fn scheme(&self) -> &EulerMaruyama {
+        &self.em
+    }
+
+    /// The slab model.
+    pub fn model(&self) -> &SlabModel<'w> {
+        &self.system.model
+    }
+
+    /// As [`EulerMaruyama::advance_from`] on the slabs. Collective, as
+    /// [`crate::distributed::SlabRk4::advance_from`].
+    pub fn advance_from(
+        &mut self,
+        t0: f64,
+        t1: f64,
+        first: u64,
+        pause: &mut dyn FnMut() -> bool,
+    ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
+        let t_wall = std::time::Instant::now();
+        let r = self
+            .em
+            .advance_from(&mut self.system, &mut self.y, t0, t1, first, pause);
+        self.wall_s += t_wall.elapsed().as_secs_f64();
+        r
+    }
+
+    /// The observables of the global state (collective; the same on every rank).
+    pub fn observe(&mut self) -> Result<crate::physics::observe::Observables, Unphysical> {
+        self.system.model.observe(&self.y)
+    }
+
+    /// The snapshot fields of the global state on rank 0 ([`SlabModel::fields`]).
+    /// Collective.
+    pub fn fields(&mut self) -> Result<Option<crate::io::snapshot::Fields>, Unphysical> {
+        self.system.model.fields(&self.y)
+    }
+
+    /// This rank's share of the snapshot fields ([`SlabModel::own_fields`]). Collective.
+    pub fn own_fields(&mut self) -> Result<(Vec<std::ops::Range<usize>>, Vec<f64>), Unphysical> {
+        self.system.model.own_fields(&self.y)
+    }
+
+    /// The global state on rank 0 (`None` on the others). Collective.
+    pub fn gather(&self) -> Option<Vec<f64>> {
+        self.system.model.gather(&self.y)
+    }
+}

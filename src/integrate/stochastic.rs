@@ -1,0 +1,771 @@
+//! The stochastic integrators of the fluctuating equations (MODEL.md section 9): fixed
+//! steps, each step's noise the pairs' Wiener increments over it
+//! ([`crate::physics::fluctuations`]).
+//!
+//! - **Euler-Maruyama** ([`EulerMaruyama`]): `y' = y + h f(y) + dz(y)`, with `dz` the Ito
+//!   drift `k_B div M h` and the noise, both at the step's start. Weak order 1; explicit,
+//!   so stable for `h rho < 2` (`rho` the spectral radius of the drift's Jacobian, as for
+//!   RK4 from [`crate::integrate::stability`]); its stationary variance of a mode of rate
+//!   `lambda` is `2 / (2 - lambda h)` times the exact one.
+//! - **Trapezoidal** ([`Trapezoidal`]): `y' = y + (h/2)(f(y) + f(y')) + dz(y)`, the drift
+//!   Crank-Nicolson and the noise (with the Ito drift) explicit at the step's start: a
+//!   Newton iteration per step, on the same linear algebra as CVODE's (faer's sparse LU
+//!   of `I - (h/2) J`, or GMRES preconditioned by its FFT inverse). A-stable, and for a
+//!   linear system with additive noise its stationary covariance is the exact one at any
+//!   step (Delong, Griffith, Vanden-Eijnden & Donev, PRE 87, 033302, 2013): it steps past
+//!   the explicit limit, which the fast heat modes (Lewis number near 50) set.
+//!
+//! # A step that would leave the physical domain
+//!
+//! A state is physical for `0 < x_i < 1`, `T_i > 0`. No step leaves it silently:
+//!
+//! - `x = 0` and `x = 1` are regular boundaries of the fluctuating equations: the noise on
+//!   `N_i` keeps its neighbours' share of `A = D_i T_i + D_j T_j` as `x_i -> 0`, and the
+//!   entropy's push away grows only as `ln(1 / x_i)`, so the continuous paths reach the
+//!   boundary (MODEL.md section 9 says they do not; see the fluctuations report). Their
+//!   stationary law `exp(S / k_B)` is finite there and holds with the zero-flux
+//!   condition, whose reflection is along the conormal `M n`. So an Euler-Maruyama trial
+//!   state with some `x_i` outside `(0, 1)` has those particles reflected back along `M
+//!   e_{N_i}` (the lowest index first; [`crate::physics::model::Model::reflection`]),
+//!   which moves no A-mass, and no energy when `q = 0`; the reflections are counted.
+//!   The trapezoidal scheme needs none: its implicit drift's `ln(1 / x_i)` keeps its
+//!   solution inside, and a predictor outside is only a starting guess, moved inside.
+//! - A trial state with some `T_i <= 0`, one whose reflections do not bring it inside, or
+//!   a trapezoidal step whose Newton iteration fails, is split in two halves on the same
+//!   Brownian path (the halves' increments from the Brownian bridge,
+//!   [`wiener_increment`], so the noise the run integrates does not depend on whether a
+//!   step was split), and each half is taken or split again, down to [`MAX_DEPTH`]
+//!   levels (steps of `h / 2^11`). A run whose step still fails at the deepest level
+//!   stops with the particle and time. Splitting conditions the noise on nothing (the
+//!   path is fixed, only its discretisation refined where the coarse step fails).
+//!
+//! The equilibrium tests (`tests/it/fluctuations.rs`) show neither rule biasing the
+//! stationary distribution beyond the scheme's own step error.
+//!
+//! [`wiener_increment`]: crate::physics::fluctuations::wiener_increment
+
+use crate::error::Unphysical;
+use crate::integrate::implicit::{Algebra, ModelProblem};
+use crate::newton::gmres::{dot, gmres};
+use crate::physics::fluctuations::{node_length, NoiseScratch, Parts, Thermal};
+use crate::physics::model::{Model, Scratch};
+use crate::physics::random::MAX_DEPTH;
+use crate::sundials::{Flow, NewtonMatrix, Problem};
+use std::time::Instant;
+
+/// Real-axis extent of Euler-Maruyama's stability region: stable for `lambda h` in `[-2, 0]`.
+pub const EULER_REAL_STABILITY: f64 = 2.0;
+
+/// The step Euler-Maruyama takes when a scene gives no `solver.dt`, as a fraction of its
+/// stability limit `2 / rho`: the fastest mode's stationary variance is then at most
+/// `f / (1 - f)` = 5.3 % high (its factor `2 / (2 - lambda h)`), the slower modes' less.
+pub const EULER_DEFAULT_FRACTION: f64 = 0.05;
+
+/// The step the trapezoidal scheme takes when a scene gives no `solver.dt`, as a multiple
+/// of Euler-Maruyama's stability limit `2 / rho`.
+pub const TRAPEZOIDAL_DEFAULT_MULTIPLE: f64 = 1.0;
+
+/// Work counters of a stochastic integration.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct StochasticStats {
+    /// Whole steps taken.
+    pub steps: u64,
+    /// Steps that had to be split (a trial step left the physical domain, or its Newton
+    /// iteration failed).
+    pub split_steps: u64,
+    /// Trial (sub)steps refused and split, over all levels.
+    pub splits: u64,
+    /// Particles reflected back into `0 < x < 1` (Euler-Maruyama).
+    pub reflections: u64,
+    /// The deepest level a split reached (0: none).
+    pub deepest_split: u32,
+    /// Right-hand side evaluations (the drift `f`, Newton residuals, `J v` products).
+    pub rhs_evals: u64,
+    /// Passes of the noise and Ito drift.
+    pub noise_evals: u64,
+    /// Newton iterations (trapezoidal).
+    pub newton_iters: u64,
+    /// Krylov iterations (trapezoidal with GMRES).
+    pub lin_iters: u64,
+    /// Factorisations or preconditioner set-ups of the Newton matrix (trapezoidal).
+    pub factorisations: u64,
+}
+
+/// Where a stochastic integrator's time goes (seconds).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StochasticTiming {
+    /// In the drift's right-hand sides (thermodynamics and pair fluxes).
+    pub rhs_s: f64,
+    /// In the noise and Ito drift passes (their Gaussians, the transport derivatives and
+    /// the pair increments).
+    pub noise_s: f64,
+    /// In the Newton systems' linear algebra (set-ups and solves).
+    pub linear_s: f64,
+}
+
+/// What a stochastic step evaluates, serial or on a rank's slab.
+pub trait StochasticSystem {
+    /// `f = dy/dt` at `y`, and into `dz` the fluctuation increment over node `node` of
+    /// step `step` of length `dt`, both from one thermodynamic pass at `y`. Fails on an
+    /// unphysical `y` (collective on slabs).
+    #[allow(clippy::too_many_arguments)]
+    fn drift_and_noise(
+        &mut self,
+        th: &Thermal,
+        y: &[f64],
+        f: &mut [f64],
+        dz: &mut [f64],
+        step: u64,
+        node: u32,
+        dt: f64,
+        timing: &mut StochasticTiming,
+    ) -> Result<(), Unphysical>;
+
+    /// The first particle of `y` outside `0 < x < 1`, `T > 0`, if any (collective on
+    /// slabs: every rank returns the same).
+    fn first_unphysical(&mut self, y: &[f64]) -> Option<Unphysical>;
+
+    /// Reflects every particle of the trial state `trial` whose `x` lies outside `(0, 1)`
+    /// back in, along the conormal ([`Model::reflection`], from the points of the last
+    /// [`StochasticSystem::drift_and_noise`]): always the lowest-index such particle next,
+    /// until none is left or [`MAX_REFLECTIONS`] were made. The number made (collective on
+    /// slabs).
+    fn reflect(&mut self, trial: &mut [f64]) -> u64;
+}
+
+/// Most reflections of one trial state; beyond, the step is split.
+pub const MAX_REFLECTIONS: u64 = 64;
+
+/// The serial model as a [`StochasticSystem`], with its scratch.
+pub struct SerialSystem<'m> {
+    model: &'m Model,
+    scratch: &'m mut Scratch,
+    noise: &'m mut NoiseScratch,
+}
+
+impl<'m> SerialSystem<'m> {
+    /// The system of `model` on the scratch `scratch` ([`Model::scratch`]) and `noise`
+    /// ([`Model::noise_scratch`]).
+    pub fn new(model: &'m Model, scratch: &'m mut Scratch, noise: &'m mut NoiseScratch) -> Self {
+        SerialSystem {
+            model,
+            scratch,
+            noise,
+        }
+    }
+}
+
+impl StochasticSystem for SerialSystem<'_> {
+    fn drift_and_noise(
+        &mut self,
+        th: &Thermal,
+        y: &[f64],
+        f: &mut [f64],
+        dz: &mut [f64],
+        step: u64,
+        node: u32,
+        dt: f64,
+        timing: &mut StochasticTiming,
+    ) -> Result<(), Unphysical> {
+        let t0 = Instant::now();
+        self.model.thermo_pass(y, self.scratch)?;
+        self.model.fluxes(f, self.scratch);
+        let t1 = Instant::now();
+        let (m, s, ns) = (self.model, &*self.scratch, &mut *self.noise);
+        m.fluctuation_increment(th, Parts::BOTH, y, s, ns, step, node, dt, dz);
+        timing.rhs_s += (t1 - t0).as_secs_f64();
+        timing.noise_s += t1.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    fn first_unphysical(&mut self, y: &[f64]) -> Option<Unphysical> {
+        first_unphysical(self.model.fluid(), y, self.model.particles())
+    }
+
+    fn reflect(&mut self, trial: &mut [f64]) -> u64 {
+        let m = self.model;
+        let pts = &self.scratch.points;
+        let outside = |t: &[f64], i: usize| !(t[2 * i] > 0.0 && t[2 * i] < 1.0);
+        let mut pending: std::collections::BTreeSet<usize> =
+            (0..m.particles()).filter(|&i| outside(trial, i)).collect();
+        let mut made = 0;
+        while let Some(i) = pending.pop_first() {
+            if made == MAX_REFLECTIONS {
+                break;
+            }
+            let Some(r) = m.reflection(pts, trial, i) else {
+                continue;
+            };
+            m.apply_reflection(pts, trial, &r);
+            made += 1;
+            for &j in m.graph().neighbours(i) {
+                if outside(trial, j as usize) {
+                    pending.insert(j as usize);
+                }
+            }
+        }
+        made
+    }
+}
+
+/// The first of the `n` particles of `y` outside `0 < x < 1`, `T > 0`: the cheap check
+/// (no logarithms) of a trial state.
+pub fn first_unphysical(
+    fluid: &crate::physics::thermo::Fluid,
+    y: &[f64],
+    n: usize,
+) -> Option<Unphysical> {
+    (0..n).find_map(|i| {
+        let (x, u) = (y[2 * i], y[2 * i + 1]);
+        let t = fluid.temperature(x, u);
+        (!(x > 0.0 && x < 1.0 && t > 0.0 && t.is_finite())).then_some(Unphysical {
+            particle: i,
+            x,
+            temperature: t,
+        })
+    })
+}
+
+/// The first unphysical particle of `y` for `model`, or, when every particle is physical
+/// but an evaluation there failed all the same, particle 0 as it stands.
+fn failure_at(model: &Model, y: &[f64]) -> Unphysical {
+    first_unphysical(model.fluid(), y, model.particles()).unwrap_or(Unphysical {
+        particle: 0,
+        x: y[0],
+        temperature: model.fluid().temperature(y[0], y[1]),
+    })
+}
+
+/// The node of a subdivision tree below `node` to take next after `node` was taken: its
+/// next sibling to the right, or its parent's, ..., or `None` when the step is complete.
+fn next_node(mut node: u32) -> Option<u32> {
+    while node > 1 {
+        if node & 1 == 0 {
+            return Some(node + 1);
+        }
+        node >>= 1;
+    }
+    None
+}
+
+/// The depth of a node (the root, the whole step, is 0).
+fn depth(node: u32) -> u32 {
+    31 - node.leading_zeros()
+}
+
+/// Euler-Maruyama, with its buffers and counters.
+#[derive(Clone, Debug)]
+pub struct EulerMaruyama {
+    dt: f64,
+    thermal: Thermal,
+    f: Vec<f64>,
+    dz: Vec<f64>,
+    trial: Vec<f64>,
+    /// The global index of the next step (what its noise is keyed on).
+    step: u64,
+    /// Counters since construction.
+    pub stats: StochasticStats,
+    /// Time since construction.
+    pub timing: StochasticTiming,
+}
+
+impl EulerMaruyama {
+    /// Euler-Maruyama for a state of `n` values with steps of at most `dt`, whose next
+    /// step is global step `step` (0 at a run's start, the checkpoint's on resuming).
+    pub fn new(n: usize, dt: f64, thermal: Thermal, step: u64) -> Self {
+        EulerMaruyama {
+            dt,
+            thermal,
+            f: vec![0.0; n],
+            dz: vec![0.0; n],
+            trial: vec![0.0; n],
+            step,
+            stats: StochasticStats::default(),
+            timing: StochasticTiming::default(),
+        }
+    }
+
+    /// The largest step.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// The global index of the next step.
+    pub fn next_step(&self) -> u64 {
+        self.step
+    }
+
+    /// Advances `y` from `t0` to `t1` in `ceil((t1 - t0) / dt)` equal steps starting at
+    /// step `first` of the interval, asking `pause` after each, as
+    /// [`crate::integrate::rk4::Rk4::advance_from`]. On failure, the time of the step that
+    /// failed; `y` then holds the last good state.
+    pub fn advance_from(
+        &mut self,
+        sys: &mut dyn StochasticSystem,
+        y: &mut [f64],
+        t0: f64,
+        t1: f64,
+        first: u64,
+        pause: &mut dyn FnMut() -> bool,
+    ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
+        equal_steps(self.dt, t0, t1, first, pause, &mut |h, t| {
+            self.whole_step(sys, y, h).map_err(|e| (e, t))
+        })
+    }
+
+    /// One step of length `h`, split where a trial step leaves the domain.
+    fn whole_step(
+        &mut self,
+        sys: &mut dyn StochasticSystem,
+        y: &mut [f64],
+        h: f64,
+    ) -> Result<(), Unphysical> {
+        let step = self.step;
+        let mut node = 1;
+        let mut split = false;
+        loop {
+            let len = node_length(node, h);
+            let th = self.thermal;
+            sys.drift_and_noise(
+                &th,
+                y,
+                &mut self.f,
+                &mut self.dz,
+                step,
+                node,
+                h,
+                &mut self.timing,
+            )?;
+            self.stats.rhs_evals += 1;
+            self.stats.noise_evals += 1;
+            for ((t, &yv), (&f, &dz)) in self
+                .trial
+                .iter_mut()
+                .zip(y.iter())
+                .zip(self.f.iter().zip(&self.dz))
+            {
+                *t = yv + len * f + dz;
+            }
+            let mut bad = sys.first_unphysical(&self.trial);
+            if bad.as_ref().is_some_and(|b| !(b.x > 0.0 && b.x < 1.0)) {
+                self.stats.reflections += sys.reflect(&mut self.trial);
+                bad = sys.first_unphysical(&self.trial);
+            }
+            match bad {
+                None => {
+                    y.copy_from_slice(&self.trial);
+                    match next_node(node) {
+                        Some(n) => node = n,
+                        None => break,
+                    }
+                }
+                Some(bad) => {
+                    if depth(node) >= MAX_DEPTH {
+                        return Err(bad);
+                    }
+                    split = true;
+                    self.stats.splits += 1;
+                    node *= 2;
+                    self.stats.deepest_split = self.stats.deepest_split.max(depth(node));
+                }
+            }
+        }
+        self.stats.split_steps += u64::from(split);
+        self.stats.steps += 1;
+        self.step += 1;
+        Ok(())
+    }
+}
+
+/// Runs `step(h, t)` for the equal steps of `[t0, t1]` from step `first`, as RK4 steps an
+/// output interval, asking `pause` after each but the last.
+fn equal_steps<E>(
+    dt: f64,
+    t0: f64,
+    t1: f64,
+    first: u64,
+    pause: &mut dyn FnMut() -> bool,
+    step: &mut dyn FnMut(f64, f64) -> Result<(), E>,
+) -> Result<Option<(f64, u64)>, E> {
+    let span = t1 - t0;
+    if span <= 0.0 {
+        return Ok(None);
+    }
+    let steps = ((span / dt) * (1.0 - 1e-12)).ceil().max(1.0) as u64;
+    let h = span / steps as f64;
+    for k in first..steps {
+        step(h, t0 + h * k as f64)?;
+        if k + 1 < steps && pause() {
+            return Ok(Some((t0 + h * (k + 1) as f64, k + 1)));
+        }
+    }
+    Ok(None)
+}
+
+/// Most Newton iterations of a trapezoidal (sub)step before it is retried with a fresh
+/// Jacobian, then split.
+const NEWTON_ITERATIONS: usize = 8;
+
+/// The trapezoidal scheme (serial), with its Newton machinery.
+pub struct Trapezoidal {
+    dt: f64,
+    thermal: Thermal,
+    problem: ModelProblem,
+    noise: NoiseScratch,
+    /// The Newton test's weights: `1 / (rtol |y| + atol)`.
+    rtol: f64,
+    atol: Vec<f64>,
+    f0: Vec<f64>,
+    dz: Vec<f64>,
+    r: Vec<f64>,
+    z: Vec<f64>,
+    fz: Vec<f64>,
+    res: Vec<f64>,
+    delta: Vec<f64>,
+    /// The Newton matrix's values on the pattern (direct solver), and the diagonal's
+    /// positions.
+    values: Vec<f64>,
+    diag: Vec<usize>,
+    /// The `gamma = h / 2` of the current factorisation (NaN: none).
+    gamma: f64,
+    krylov_dim: usize,
+    step: u64,
+    /// Counters since construction.
+    pub stats: StochasticStats,
+    /// Time since construction.
+    pub timing: StochasticTiming,
+}
+
+impl Trapezoidal {
+    /// The trapezoidal scheme on `model` with the Newton algebra `algebra` (direct LU or
+    /// GMRES with the FFT preconditioner), steps of at most `dt`, the Newton iteration
+    /// converged to `rtol` and the absolute tolerances `atol` (CVODE's, per unknown), the
+    /// next step global step `step`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        model: Model,
+        algebra: Algebra,
+        dt: f64,
+        thermal: Thermal,
+        rtol: f64,
+        atol: Vec<f64>,
+        krylov_dim: usize,
+        step: u64,
+    ) -> Result<Self, String> {
+        let n = model.len();
+        let noise = model.noise_scratch();
+        let problem = ModelProblem::new(model, algebra)?;
+        let (values, diag) = match problem.pattern() {
+            Some(p) => (vec![0.0; p.nnz()], p.diagonals()),
+            None => (Vec::new(), Vec::new()),
+        };
+        Ok(Trapezoidal {
+            dt,
+            thermal,
+            problem,
+            noise,
+            rtol,
+            atol,
+            f0: vec![0.0; n],
+            dz: vec![0.0; n],
+            r: vec![0.0; n],
+            z: vec![0.0; n],
+            fz: vec![0.0; n],
+            res: vec![0.0; n],
+            delta: vec![0.0; n],
+            values,
+            diag,
+            gamma: f64::NAN,
+            krylov_dim,
+            step,
+            stats: StochasticStats::default(),
+            timing: StochasticTiming::default(),
+        })
+    }
+
+    /// The largest step.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// The global index of the next step.
+    pub fn next_step(&self) -> u64 {
+        self.step
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Model {
+        self.problem.model()
+    }
+
+    /// The Newton systems' linear algebra.
+    pub fn algebra(&self) -> Algebra {
+        self.problem.algebra()
+    }
+
+    /// As [`EulerMaruyama::advance_from`].
+    pub fn advance_from(
+        &mut self,
+        y: &mut [f64],
+        t0: f64,
+        t1: f64,
+        first: u64,
+        pause: &mut dyn FnMut() -> bool,
+    ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
+        equal_steps(self.dt, t0, t1, first, pause, &mut |h, t| {
+            self.whole_step(y, h).map_err(|e| (e, t))
+        })
+    }
+
+    fn whole_step(&mut self, y: &mut [f64], h: f64) -> Result<(), Unphysical> {
+        let mut node = 1;
+        let mut split = false;
+        loop {
+            match self.sub_step(y, node, h) {
+                Ok(()) => match next_node(node) {
+                    Some(n) => node = n,
+                    None => break,
+                },
+                Err(bad) => {
+                    if depth(node) >= MAX_DEPTH {
+                        return Err(bad);
+                    }
+                    split = true;
+                    self.stats.splits += 1;
+                    node *= 2;
+                    self.stats.deepest_split = self.stats.deepest_split.max(depth(node));
+                }
+            }
+        }
+        self.stats.split_steps += u64::from(split);
+        self.stats.steps += 1;
+        self.step += 1;
+        Ok(())
+    }
+
+    /// Node `node` of the current step (of length `h`): `y` advanced on success; on
+    /// failure (an unphysical trial or iterate, a Newton iteration that does not converge
+    /// with a fresh Jacobian) `y` unchanged and the particle that failed.
+    fn sub_step(&mut self, y: &mut [f64], node: u32, h: f64) -> Result<(), Unphysical> {
+        let len = node_length(node, h);
+        let gamma = 0.5 * len;
+        // f(y) and the noise at the node's start.
+        let t0 = Instant::now();
+        let model = self.problem.model();
+        let mut s = model.scratch();
+        model.thermo_pass(y, &mut s)?;
+        model.fluxes(&mut self.f0, &s);
+        let t1 = Instant::now();
+        let (th, step) = (self.thermal, self.step);
+        let noise = &mut self.noise;
+        model.fluctuation_increment(&th, Parts::BOTH, y, &s, noise, step, node, h, &mut self.dz);
+        self.timing.rhs_s += (t1 - t0).as_secs_f64();
+        self.timing.noise_s += t1.elapsed().as_secs_f64();
+        self.stats.rhs_evals += 1;
+        self.stats.noise_evals += 1;
+        // r = y + gamma f(y) + dz; the predictor z = y + dz: the solution's stiff modes,
+        // which the trapezoidal rule turns over (f(z) ~ -f(y)), stay near y, and the slow
+        // ones move by h f(y), small.
+        for k in 0..y.len() {
+            self.r[k] = y[k] + gamma * self.f0[k] + self.dz[k];
+            self.z[k] = y[k] + self.dz[k];
+        }
+        if let Some(bad) = first_unphysical(model.fluid(), &self.z, model.particles()) {
+            // The predictor left the domain: split rather than iterate from there.
+            return Err(bad);
+        }
+        // The Newton matrix of the last set-up while it serves (the same gamma, the
+        // iteration converging); else one at the node's start.
+        let mut fresh = false;
+        if self.gamma != gamma {
+            self.setup(y, gamma)?;
+            fresh = true;
+        }
+        while !self.newton(gamma)? {
+            if fresh {
+                return Err(failure_at(self.problem.model(), &self.z));
+            }
+            for k in 0..y.len() {
+                self.z[k] = y[k] + self.dz[k];
+            }
+            self.setup(y, gamma)?;
+            fresh = true;
+        }
+        let model = self.problem.model();
+        if let Some(bad) = first_unphysical(model.fluid(), &self.z, model.particles()) {
+            return Err(bad);
+        }
+        y.copy_from_slice(&self.z);
+        Ok(())
+    }
+
+    /// The Newton matrix `I - gamma J(y)`: its LU, or the FFT preconditioner.
+    fn setup(&mut self, y: &[f64], gamma: f64) -> Result<(), Unphysical> {
+        let t0 = Instant::now();
+        let ok = match self.problem.algebra() {
+            Algebra::GmresFft => self.problem.prec_setup(0.0, y, false, gamma).is_ok(),
+            _ => {
+                let mut values = std::mem::take(&mut self.values);
+                let mut ok = self.problem.jacobian(0.0, y, &mut values) == Flow::Ok;
+                if ok {
+                    values.iter_mut().for_each(|v| *v *= -gamma);
+                    for &d in &self.diag {
+                        values[d] += 1.0;
+                    }
+                    ok = self.problem.matrix_setup(&values) == Flow::Ok;
+                }
+                self.values = values;
+                ok
+            }
+        };
+        self.timing.linear_s += t0.elapsed().as_secs_f64();
+        self.stats.factorisations += 1;
+        if !ok {
+            self.gamma = f64::NAN;
+            return Err(failure_at(self.problem.model(), y));
+        }
+        self.gamma = gamma;
+        Ok(())
+    }
+
+    /// The Newton iteration for `z = r + gamma f(z)` from `self.z`, with CVODE's
+    /// convergence test: converged when the step `delta`, times `R / (1 - R)` for its
+    /// observed contraction rate `R`, is at most 0.1 in the weighted RMS norm of `rtol`,
+    /// `atol` (after the first iteration, `delta` itself at most 0.1); `Ok(false)` when
+    /// it does not within [`NEWTON_ITERATIONS`], contracts by less than 2 per iteration,
+    /// or a linear solve fails; `Err` on an unphysical iterate.
+    fn newton(&mut self, gamma: f64) -> Result<bool, Unphysical> {
+        let n = self.z.len();
+        let mut previous = f64::NAN;
+        for it in 0..NEWTON_ITERATIONS {
+            self.residual(gamma)?;
+            self.stats.newton_iters += 1;
+            let t0 = Instant::now();
+            let solved = self.solve(gamma);
+            self.timing.linear_s += t0.elapsed().as_secs_f64();
+            if !solved {
+                return Ok(false);
+            }
+            let mut norm = 0.0;
+            for k in 0..n {
+                self.z[k] += self.delta[k];
+                let w = self.rtol * self.z[k].abs() + self.atol[k];
+                norm += (self.delta[k] / w).powi(2);
+            }
+            let norm = (norm / n as f64).sqrt();
+            let bound = if it == 0 {
+                norm
+            } else {
+                let rate = norm / previous;
+                if rate > 0.5 {
+                    return Ok(false);
+                }
+                norm * rate / (1.0 - rate)
+            };
+            if bound <= 0.1 {
+                return Ok(true);
+            }
+            previous = norm;
+        }
+        Ok(false)
+    }
+
+    /// `res = z - gamma f(z) - r`, with `f(z)` in `fz`.
+    fn residual(&mut self, gamma: f64) -> Result<(), Unphysical> {
+        let t0 = Instant::now();
+        let flow = self.problem.rhs(0.0, &self.z, &mut self.fz);
+        self.timing.rhs_s += t0.elapsed().as_secs_f64();
+        self.stats.rhs_evals += 1;
+        if flow != Flow::Ok {
+            return Err(failure_at(self.problem.model(), &self.z));
+        }
+        for k in 0..self.z.len() {
+            self.res[k] = self.z[k] - gamma * self.fz[k] - self.r[k];
+        }
+        Ok(())
+    }
+
+    /// `delta` from `(I - gamma J) delta = -res`: the LU's solve, or GMRES on difference
+    /// quotients `J v = (f(z + s v) - f(z)) / s`, right-preconditioned by the FFT inverse,
+    /// to 0.05 of the Newton test's tolerance (CVODE's `eplifac`). False when the solve
+    /// fails.
+    fn solve(&mut self, gamma: f64) -> bool {
+        let n = self.z.len();
+        for k in 0..n {
+            self.delta[k] = -self.res[k];
+        }
+        if self.problem.algebra() != Algebra::GmresFft {
+            return self.problem.matrix_solve(&mut self.delta) == Flow::Ok;
+        }
+        let b = std::mem::take(&mut self.delta);
+        let mut delta = vec![0.0; n];
+        // |b| in the Newton test's norm: GMRES stops at 0.05 of 1 in that norm, relative.
+        let b_w = (0..n)
+            .map(|k| (b[k] / (self.rtol * self.z[k].abs() + self.atol[k])).powi(2))
+            .sum::<f64>();
+        let b_w = (b_w / n as f64).sqrt();
+        let tol = if b_w > 0.0 {
+            (0.05 / b_w).min(0.5)
+        } else {
+            0.5
+        };
+        let (z, fz) = (&self.z, &self.fz);
+        let z_norm = dot(z, z).sqrt();
+        let mut shifted = vec![0.0; n];
+        let mut f_shift = vec![0.0; n];
+        let mut rhs_evals = 0u64;
+        let mut rhs_s = 0.0;
+        let problem = std::cell::RefCell::new(&mut self.problem);
+        let mut apply = |v: &[f64], out: &mut [f64]| -> Result<(), ()> {
+            let v_norm = dot(v, v).sqrt();
+            if v_norm == 0.0 {
+                out.iter_mut().for_each(|o| *o = 0.0);
+                return Ok(());
+            }
+            let sigma = 1e-8 * (1.0 + z_norm) / v_norm;
+            for k in 0..n {
+                shifted[k] = z[k] + sigma * v[k];
+            }
+            rhs_evals += 1;
+            let t0 = Instant::now();
+            let flow = problem.borrow_mut().rhs(0.0, &shifted, &mut f_shift);
+            rhs_s += t0.elapsed().as_secs_f64();
+            if flow != Flow::Ok {
+                return Err(());
+            }
+            for k in 0..n {
+                out[k] = v[k] - gamma * (f_shift[k] - fz[k]) / sigma;
+            }
+            Ok(())
+        };
+        let mut precondition = |r: &[f64], out: &mut [f64]| -> Result<(), ()> {
+            match problem.borrow_mut().prec_solve(r, out) {
+                Flow::Ok => Ok(()),
+                _ => Err(()),
+            }
+        };
+        let k = self.krylov_dim;
+        let result = gmres(
+            &b,
+            &mut delta,
+            tol,
+            k,
+            10 * k,
+            &mut apply,
+            &mut precondition,
+        );
+        self.stats.rhs_evals += rhs_evals;
+        // The difference quotients' right-hand sides count as such, not as linear algebra
+        // (the caller adds the whole solve's time to the latter).
+        self.timing.rhs_s += rhs_s;
+        self.timing.linear_s -= rhs_s;
+        self.delta = delta;
+        match result {
+            Ok(s) => {
+                self.stats.lin_iters += s.iterations as u64;
+                s.converged
+            }
+            Err(()) => false,
+        }
+    }
+}
