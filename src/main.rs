@@ -6,7 +6,7 @@
 use clap::{Args, Parser, Subcommand};
 use demix::app::memory::MemoryEstimate;
 use demix::app::summary::Derived;
-use demix::app::{analyze, ensemble, relaxation, reproduce, run, study, tolerance};
+use demix::app::{analyze, ensemble, relaxation, reproduce, run, sample, study, tolerance};
 use demix::error::{DistributedProblem, Error, OutputOf, Refusal, SceneError};
 use demix::io::atomic::{writable_dir, write_atomic};
 use demix::number::fmt_f64;
@@ -96,6 +96,28 @@ struct RunArgs {
     /// Start from a snapshot CSV instead of the scene's initial state.
     #[arg(long, value_name = "SNAPSHOT.csv")]
     init: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// `demix sample`.
+#[derive(Args)]
+struct SampleArgs {
+    #[command(flatten)]
+    output: OutputArgs,
+    /// Sweeps in all, the burn-in included (a sweep: every particle in one pair move of
+    /// each kind).
+    #[arg(long, default_value_t = 10_000)]
+    sweeps: u64,
+    /// Sweeps of the burn-in, whose widths are tuned and which is not averaged (default: a
+    /// tenth of --sweeps).
+    #[arg(long = "burn-in", value_name = "N")]
+    burn_in: Option<u64>,
+    /// A row of trace.csv, structure.csv and acceptance.csv every N sweeps (default: a
+    /// hundredth of --sweeps).
+    #[arg(long, value_name = "N")]
+    every: Option<u64>,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -277,7 +299,12 @@ struct ThermoArgs {
 enum Command {
     /// Run a scene: trace.csv, snapshots/, summary.json in the output dir.
     Run(RunArgs),
-    /// Continue a run from its last checkpoint.
+    /// Metropolis pair-exchange Monte Carlo of exp(S / k_B) at fixed A-mass and energy
+    /// (the scene's fluctuations.k_B > 0): trace.csv, structure.csv, snapshots/ and
+    /// acceptance.csv every --every sweeps, and after the burn-in the equilibrium files
+    /// (structure_mean.csv, histograms.csv, modes.csv, autocorrelation.csv); resumable.
+    Sample(SampleArgs),
+    /// Continue a run (or a sampler) from its last checkpoint.
     Resume {
         /// The run's output directory.
         dir: PathBuf,
@@ -367,6 +394,7 @@ fn main() -> ExitCode {
 fn execute(cmd: Command) -> Result<(), Error> {
     match cmd {
         Command::Run(a) => run_command(a),
+        Command::Sample(a) => sample_command(a),
         Command::Resume { dir, quiet } => resume_command(&dir, quiet),
         Command::Check(a) => check_command(&a),
         Command::Study(a) => study_command(a),
@@ -429,7 +457,51 @@ fn run_command(a: RunArgs) -> Result<(), Error> {
     Ok(())
 }
 
+fn sample_command(mut a: SampleArgs) -> Result<(), Error> {
+    // The sampler integrates nothing: any stochastic method lets the scene's fluctuations
+    // validate (a --set of the user's comes after, and wins).
+    a.output
+        .scene
+        .set
+        .insert(0, "solver.method=euler_maruyama".into());
+    let sc = a.output.scene.load()?;
+    let settings = sample::SampleSettings::new(a.sweeps, a.burn_in, a.every)?;
+    let out = a
+        .output
+        .out
+        .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-sample", sc.scene().name)));
+    let opts = sample::SampleOptions {
+        out: out.clone(),
+        force: a.output.force,
+        quiet: a.quiet,
+        settings,
+        interrupt: Some(interrupt_flag()?),
+    };
+    let s = sample::sample(sc, &opts)?;
+    if !a.quiet {
+        eprintln!(
+            "demix: done: {} (acceptance {:.2} mass, {:.2} energy; Var x {})",
+            out.display(),
+            s.acceptance[0],
+            s.acceptance[1],
+            s.variance_x.map_or("-".into(), |(v, e)| format!(
+                "{} +- {}",
+                fmt_f64(v),
+                fmt_f64(e)
+            ))
+        );
+    }
+    Ok(())
+}
+
 fn resume_command(dir: &Path, quiet: bool) -> Result<(), Error> {
+    if sample::is_sampler_dir(dir) {
+        sample::resume_dir(dir, quiet, Some(interrupt_flag()?))?;
+        if !quiet {
+            eprintln!("demix: done: {}", dir.display());
+        }
+        return Ok(());
+    }
     let world = world()?;
     let summary = run::resume_on(&world, dir, quiet, Some(interrupt_flag()?))?;
     if let (false, true, Some(inv)) = (quiet, world.is_root(), &summary.invariants) {

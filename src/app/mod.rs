@@ -15,6 +15,7 @@ pub mod projection;
 pub mod relaxation;
 pub mod reproduce;
 pub mod run;
+pub mod sample;
 pub mod scaling;
 pub mod stepper;
 pub mod study;

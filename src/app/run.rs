@@ -8,6 +8,7 @@ use crate::error::{DistributedProblem, Error, OutputOf, Refusal, ResumeProblem, 
 use crate::integrate::stability::{noisy_uniform, Spectral, StartSpectrum};
 use crate::io::atomic::{refuse_non_directory, refuse_unwritable, writable_dir, write_json};
 use crate::io::checkpoint::{self, Checkpoint, History};
+use crate::io::equilibrium::EquilibriumLog;
 use crate::io::picture::write_field_png;
 use crate::io::snapshot::{self, npy, read_snapshot, Fields, Format};
 use crate::io::structure::StructureLog;
@@ -126,6 +127,11 @@ const OUTPUTS: &[&str] = &[
     "analysis",
     "domains.csv",
     "domains.png",
+    // The equilibrium window's (`run.average_from`).
+    "structure_mean.csv",
+    "histograms.csv",
+    "modes.csv",
+    "autocorrelation.csv",
 ];
 
 /// Refuses a non-empty output directory unless `force`.
@@ -367,11 +373,14 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
         history: History::default(),
         trace_rows: 0,
         noise_step: 0,
+        equilibrium: None,
+        sampler: None,
         checksum: String::new(),
     };
     let logs = Logs {
         trace: Trace::new(&bath_names(&p)),
         structure: StructureLog::default(),
+        equilibrium: None,
     };
     Driver::new(world, &scene, model.as_ref(), engine, start, logs, opts).run(info)
 }
@@ -651,9 +660,14 @@ fn read_resume(dir: &Path) -> Result<Resumed, Error> {
     if cp.next_output > scene.output_times().len() {
         return Err(Refusal::Resume(ResumeProblem::Complete(dir.to_path_buf())).into());
     }
+    let equilibrium = match &cp.equilibrium {
+        Some(acc) => Some(EquilibriumLog::read(dir, &p.lattice, acc.clone())?),
+        None => None,
+    };
     let logs = Logs {
         trace: Trace::read(&dir.join("trace.csv"), cp.trace_rows, &bath_names(&p))?,
         structure: StructureLog::read(&dir.join("structure.csv"), cp.trace_rows)?,
+        equilibrium,
     };
     // An unreadable derived.json is not worth refusing the resume for: the summary says null.
     let info: Option<Derived> = std::fs::read_to_string(dir.join("derived.json"))
@@ -667,6 +681,8 @@ fn read_resume(dir: &Path) -> Result<Resumed, Error> {
 struct Logs {
     trace: Trace,
     structure: StructureLog,
+    /// The equilibrium window (`run.average_from`), once it has begun.
+    equilibrium: Option<EquilibriumLog>,
 }
 
 /// Where the output loop of a pass ended.
@@ -994,6 +1010,22 @@ impl<'a> Driver<'a> {
         let out = &self.opts.out;
         self.logs.structure.push(t, &co.structure);
         self.logs.structure.write(&out.join("structure.csv"))?;
+        if self
+            .scene
+            .scene()
+            .run
+            .average_from
+            .is_some_and(|t0| t >= t0)
+        {
+            let (lat, fl) = (&self.p.lattice, &self.p.fluid);
+            let log = self
+                .logs
+                .equilibrium
+                .get_or_insert_with(|| EquilibriumLog::new(lat));
+            log.push(t, lat, fl, &self.at.y[..n2], &co.structure);
+            log.write(out)?;
+            self.at.equilibrium = Some(log.acc.clone());
+        }
         let heats = &self.at.y[n2..];
         self.logs.trace.push(t, &obs, &co, &c, heats);
         self.logs.trace.write(&out.join("trace.csv"))?;
@@ -1102,7 +1134,8 @@ fn is_set(flag: &Option<Arc<AtomicBool>>) -> bool {
     flag.as_ref().is_some_and(|f| f.load(Ordering::Relaxed))
 }
 
-fn progress_bar(quiet: bool) -> indicatif::ProgressBar {
+/// The progress bar of a run (hidden when `quiet`).
+pub(crate) fn progress_bar(quiet: bool) -> indicatif::ProgressBar {
     if quiet {
         return indicatif::ProgressBar::hidden();
     }
@@ -1131,7 +1164,7 @@ fn write_snapshot(
 }
 
 /// The pictures of snapshot `k`: `x`, and `T` when it is not uniform to the eye.
-fn write_pictures(
+pub(crate) fn write_pictures(
     dir: &Path,
     k: usize,
     lat: &Lattice,

@@ -79,6 +79,12 @@ pub struct Checkpoint {
     /// seal as before fluctuations existed.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub noise_step: u64,
+    /// The equilibrium window's sums so far (`run.average_from`; left out without one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub equilibrium: Option<crate::physics::equilibrium::Accumulated>,
+    /// A `demix sample` chain's settings and state (left out for a run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sampler: Option<crate::physics::sampler::SamplerState>,
     /// Checksum of the fields above.
     pub checksum: String,
 }
@@ -201,6 +207,8 @@ mod tests {
             history: History::default(),
             trace_rows: 4,
             noise_step: 0,
+            equilibrium: None,
+            sampler: None,
             checksum: "stale".into(),
         };
         let text = c.seal();

@@ -1,8 +1,10 @@
-//! Files: atomic writes, append-only CSV, the trace, the structure factor, snapshots, pictures, plots and checkpoints.
+//! Files: atomic writes, append-only CSV, the trace, the structure factor, the equilibrium
+//! window's files, snapshots, pictures, plots and checkpoints.
 
 pub mod append;
 pub mod atomic;
 pub mod checkpoint;
+pub mod equilibrium;
 pub mod picture;
 pub mod plot;
 pub mod snapshot;

@@ -24,6 +24,7 @@
 
 pub mod bath;
 pub mod domains;
+pub mod equilibrium;
 pub mod fluctuations;
 pub mod initial;
 pub mod kernel;
@@ -33,6 +34,7 @@ pub mod observe;
 pub mod pair;
 pub mod random;
 pub mod reduce;
+pub mod sampler;
 pub mod structure;
 pub mod surface;
 pub mod thermo;

@@ -167,6 +167,11 @@ pub struct RunSpec {
     /// The snapshots' file format; `auto` is resolved at validation
     /// ([`SnapshotFormat::automatic`]), so a run's `scene.json` names the one it wrote.
     pub snapshot_format: SnapshotFormat,
+    /// The time from which outputs are averaged into the equilibrium files
+    /// (`structure_mean.csv`, `histograms.csv`, `modes.csv`, `autocorrelation.csv`);
+    /// none by default.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub average_from: Option<f64>,
 }
 
 /// File format of a run's snapshots.
@@ -240,6 +245,7 @@ impl Default for RunSpec {
             checkpoint_outputs: 1,
             checkpoint_seconds: 300.0,
             snapshot_format: SnapshotFormat::Auto,
+            average_from: None,
         }
     }
 }

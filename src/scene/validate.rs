@@ -324,6 +324,15 @@ fn run(r: &RunSpec) -> Result<Vec<f64>, SceneError> {
         r.checkpoint_seconds,
         "> 0",
     )?;
+    if let Some(t0) = r.average_from {
+        let last = *output_times.last().expect("at least one output");
+        check(
+            t0 >= 0.0 && t0 <= last,
+            "run.average_from",
+            t0,
+            &format!("in [0, {}] (the window must hold an output)", fmt_f64(last)),
+        )?;
+    }
     Ok(output_times)
 }
 
