@@ -758,6 +758,8 @@ impl<'a> Driver<'a> {
             failure.as_ref(),
         );
         summary.ranks = self.world.size();
+        summary.window = (self.at.equilibrium.as_ref())
+            .map(|a| crate::app::summary::WindowReport::of(a, self.p.lattice.len()));
         // Collective: every rank's exchanges, memory and time to rank 0.
         if let Some((halo_layers, blocks)) =
             (self.engine.slab_model()).map(|m| (m.geometry().halo, *m.blocks()))
@@ -1022,8 +1024,9 @@ impl<'a> Driver<'a> {
                 .logs
                 .equilibrium
                 .get_or_insert_with(|| EquilibriumLog::new(lat));
-            log.push(t, lat, fl, &self.at.y[..n2], &co.structure);
-            log.write(out)?;
+            log.sample(fl, &self.at.y[..n2], &co.structure);
+            log.output(t, lat, &self.at.y[..n2]);
+            log.write_modes(out)?;
             self.at.equilibrium = Some(log.acc.clone());
         }
         let heats = &self.at.y[n2..];
@@ -1056,6 +1059,9 @@ impl<'a> Driver<'a> {
         {
             self.at.interval_start = t;
             self.at.step_in_interval = 0;
+            if let Some(log) = self.logs.equilibrium.as_mut() {
+                log.write(out)?;
+            }
             self.save(&c)?;
         }
         let t_end = *self.times.last().expect("a valid scene has outputs");

@@ -302,6 +302,17 @@ impl<'a> Sampler<'a> {
                     sweep(&fl, g, coef, &mut st.chain, &mut self.at.y);
                     if st.chain.sweeps <= settings.burn_in {
                         st.chain.tune();
+                    } else {
+                        // Every sweep after the burn-in is a sample; a row closes a block.
+                        let lat = *self.model.lattice();
+                        let n2 = 2 * lat.len();
+                        let x: Vec<f64> = self.at.y[..n2].iter().step_by(2).copied().collect();
+                        let sf = crate::physics::structure::structure_factor(&lat, &x);
+                        let log = self
+                            .logs
+                            .equilibrium
+                            .get_or_insert_with(|| EquilibriumLog::new(&lat));
+                        log.sample(&fl, &self.at.y[..n2], &sf);
                     }
                     self.at.work.wall_s += t0.elapsed().as_secs_f64();
                     self.at.work.steps = st.chain.sweeps;
@@ -376,13 +387,9 @@ impl<'a> Sampler<'a> {
             let t: Vec<f64> = fields.channel(2).collect();
             crate::app::run::write_pictures(&out, k, &lat, &x, &t, &obs)?;
         }
-        if st.chain.sweeps > st.settings.burn_in {
-            let log = self
-                .logs
-                .equilibrium
-                .get_or_insert_with(|| EquilibriumLog::new(&lat));
-            log.push(sweep_now, &lat, &fl, &self.at.y[..n2], &co.structure);
-            log.write(&out)?;
+        if let Some(log) = self.logs.equilibrium.as_mut() {
+            log.output(sweep_now, &lat, &self.at.y[..n2]);
+            log.write_modes(&out)?;
             self.at.equilibrium = Some(log.acc.clone());
         }
         self.at.next_output = k + 1;
@@ -399,6 +406,9 @@ impl<'a> Sampler<'a> {
     }
 
     fn save(&mut self) -> Result<(), Error> {
+        if let Some(log) = self.logs.equilibrium.as_mut() {
+            log.write(&self.opts.out)?;
+        }
         Checkpoint {
             trace_rows: self.logs.trace.rows(),
             ..self.at.clone()

@@ -579,6 +579,41 @@ pub struct Summary {
     /// for a serial run).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub distributed: Option<DistributedReport>,
+    /// The equilibrium window's numbers (`run.average_from`; absent without one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<WindowReport>,
+}
+
+/// What an equilibrium window measured (the files hold the rest).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WindowReport {
+    /// Outputs averaged.
+    pub samples: u64,
+    /// The mean `x` and `T` over particles and outputs.
+    pub mean_x: f64,
+    /// See `mean_x`.
+    pub mean_t: f64,
+    /// The per-particle variance of `x` (within each output, averaged over the outputs),
+    /// with its standard error across outputs (taken as independent).
+    pub variance_x: Option<(f64, f64)>,
+    /// The same of `T`.
+    pub variance_t: Option<(f64, f64)>,
+}
+
+impl WindowReport {
+    /// The report of the sums `acc` of a lattice of `particles`.
+    pub fn of(acc: &crate::physics::equilibrium::Accumulated, particles: usize) -> Self {
+        let n = (acc.samples as f64 * particles as f64).max(1.0);
+        let v = acc.variances();
+        WindowReport {
+            samples: acc.samples,
+            mean_x: acc.moments[0] / n,
+            mean_t: acc.moments[2] / n,
+            variance_x: v.map(|v| v[0]),
+            variance_t: v.map(|v| v[1]),
+        }
+    }
 }
 
 fn one_rank() -> usize {
@@ -684,6 +719,7 @@ impl Summary {
                 equilibrium: None,
                 ranks: 1,
                 distributed: None,
+                window: None,
             };
         };
         // With baths the energy changes by the heat they put in: the drift is the balance error.
@@ -721,6 +757,7 @@ impl Summary {
             equilibrium: Some(Equilibrium::check(&p.fluid, &y[..n2], last)),
             ranks: 1,
             distributed: None,
+            window: None,
         }
     }
 

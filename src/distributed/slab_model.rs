@@ -315,6 +315,24 @@ impl<'w> SlabModel<'w> {
         })
     }
 
+    /// `E = sum U + E_st` of the global state whose part on this rank is `y` (its halo
+    /// exchanged first): every rank's rows folded in global row order, as the serial model
+    /// folds them. Collective; every rank returns the same bits.
+    pub fn total_energy(&mut self, y: &[f64]) -> f64 {
+        let n = self.geometry.owned_len();
+        self.y_ext[..2 * n].copy_from_slice(&y[..2 * n]);
+        self.exchange_state();
+        let mine: Vec<f64> = self.local.energy_rows(&self.y_ext).concat();
+        let b = &self.blocks;
+        let mut rows = vec![[0.0; 2]; b.middle() * b.n];
+        for (r, part) in self.world.all_gather_varcount(&mine).iter().enumerate() {
+            for (id, sum) in b.row_ids(r).into_iter().zip(part.chunks_exact(2)) {
+                rows[id] = [sum[0], sum[1]];
+            }
+        }
+        self.local.energy_of_rows(&rows)
+    }
+
     /// Reflects the particles of this rank's trial state `trial` outside `0 < x < 1` back
     /// in as the serial system does (the globally lowest-index such particle next, until
     /// none is left or `most` were made), from the points of the last evaluation: each

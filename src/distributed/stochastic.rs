@@ -54,6 +54,19 @@ impl StochasticSystem for SlabSystem<'_> {
         self.model
             .reflect(trial, crate::integrate::stochastic::MAX_REFLECTIONS)
     }
+
+    fn energy(&mut self, y: &[f64]) -> Option<f64> {
+        let st = self.model.local().terms().surface_tension;
+        st.then(|| self.model.total_energy(y))
+    }
+
+    fn particles(&self) -> usize {
+        self.model.local().lattice().len()
+    }
+
+    fn owned(&self) -> usize {
+        self.model.geometry().owned_len()
+    }
 }
 
 impl<'w> SlabEulerMaruyama<'w> {

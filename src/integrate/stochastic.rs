@@ -28,8 +28,9 @@
 //!   state with some `x_i` outside `(0, 1)` has those particles reflected back along `M
 //!   e_{N_i}` (the lowest index first; [`crate::physics::model::Model::reflection`]),
 //!   which moves no A-mass, and no energy when `q = 0`; the reflections are counted.
-//!   The trapezoidal scheme needs none: its implicit drift's `ln(1 / x_i)` keeps its
-//!   solution inside, and a predictor outside is only a starting guess, moved inside.
+//!   The trapezoidal scheme reflects the explicit part of its step the same way; a
+//!   predictor outside is only a starting guess, moved inside, and a Newton step that
+//!   would cross the boundary is halved until it does not.
 //! - A trial state with some `T_i <= 0`, one whose reflections do not bring it inside, or
 //!   a trapezoidal step whose Newton iteration fails, is split in two halves on the same
 //!   Brownian path (the halves' increments from the Brownian bridge,
@@ -66,7 +67,7 @@ pub const EULER_DEFAULT_FRACTION: f64 = 0.05;
 pub const TRAPEZOIDAL_DEFAULT_MULTIPLE: f64 = 1.0;
 
 /// Work counters of a stochastic integration.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StochasticStats {
     /// Whole steps taken.
     pub steps: u64,
@@ -75,8 +76,15 @@ pub struct StochasticStats {
     pub split_steps: u64,
     /// Trial (sub)steps refused and split, over all levels.
     pub splits: u64,
-    /// Particles reflected back into `0 < x < 1` (Euler-Maruyama).
+    /// Particles reflected back into `0 < x < 1`.
     pub reflections: u64,
+    /// With surface tension: the sum over (sub)steps of `|dE|`, the energy error each
+    /// step made and the correction removed (0 without surface tension).
+    #[serde(default)]
+    pub energy_corrected: f64,
+    /// The largest of those `|dE|`.
+    #[serde(default)]
+    pub largest_energy_correction: f64,
     /// The deepest level a split reached (0: none).
     pub deepest_split: u32,
     /// Right-hand side evaluations (the drift `f`, Newton residuals, `J v` products).
@@ -131,6 +139,41 @@ pub trait StochasticSystem {
     /// until none is left or [`MAX_REFLECTIONS`] were made. The number made (collective on
     /// slabs).
     fn reflect(&mut self, trial: &mut [f64]) -> u64;
+
+    /// The total energy `E = sum U + E_st` of `y` when the model has surface tension (the
+    /// schemes keep `sum U` exactly without it), else `None`. Collective on slabs.
+    fn energy(&mut self, y: &[f64]) -> Option<f64>;
+
+    /// Particles in the whole lattice.
+    fn particles(&self) -> usize;
+
+    /// Particles of the state this system steps (a slab's own).
+    fn owned(&self) -> usize;
+}
+
+/// Removes the energy error of a (sub)step from `y` (`E` now `e_after`, `e_before` at the
+/// step's start): an equal shift of every particle's `U` (the first `particles` of `y`,
+/// of `total` in the lattice). With surface tension `E = sum U + E_st` is not kept by a
+/// finite step: its change has zero mean to first order (the Ito drift cancels the noise's
+/// second-order term) but not to second, a drift that would heat the lattice in
+/// proportion to the step over a long run. The shift puts `E` back exactly; what it
+/// removed is counted in [`StochasticStats::energy_corrected`].
+fn correct_energy(
+    y: &mut [f64],
+    particles: usize,
+    total: usize,
+    e_before: f64,
+    e_after: f64,
+    stats: &mut StochasticStats,
+) {
+    let shift = (e_after - e_before) / total as f64;
+    for i in 0..particles {
+        y[2 * i + 1] -= shift;
+    }
+    stats.energy_corrected += (e_after - e_before).abs();
+    stats.largest_energy_correction = stats
+        .largest_energy_correction
+        .max((e_after - e_before).abs());
 }
 
 /// Most reflections of one trial state; beyond, the step is split.
@@ -183,29 +226,48 @@ impl StochasticSystem for SerialSystem<'_> {
     }
 
     fn reflect(&mut self, trial: &mut [f64]) -> u64 {
+        reflect_serial(self.model, &self.scratch.points, trial)
+    }
+
+    fn energy(&mut self, y: &[f64]) -> Option<f64> {
         let m = self.model;
-        let pts = &self.scratch.points;
-        let outside = |t: &[f64], i: usize| !(t[2 * i] > 0.0 && t[2 * i] < 1.0);
-        let mut pending: std::collections::BTreeSet<usize> =
-            (0..m.particles()).filter(|&i| outside(trial, i)).collect();
-        let mut made = 0;
-        while let Some(i) = pending.pop_first() {
-            if made == MAX_REFLECTIONS {
-                break;
-            }
-            let Some(r) = m.reflection(pts, trial, i) else {
-                continue;
-            };
-            m.apply_reflection(pts, trial, &r);
-            made += 1;
-            for &j in m.graph().neighbours(i) {
-                if outside(trial, j as usize) {
-                    pending.insert(j as usize);
-                }
+        m.terms()
+            .surface_tension
+            .then(|| m.energy_of_rows(&m.energy_rows(y)))
+    }
+
+    fn particles(&self) -> usize {
+        self.model.particles()
+    }
+
+    fn owned(&self) -> usize {
+        self.model.particles()
+    }
+}
+
+/// [`StochasticSystem::reflect`] on the serial model, from the points `pts` of the
+/// step's start.
+fn reflect_serial(m: &Model, pts: &[crate::physics::model::Point], trial: &mut [f64]) -> u64 {
+    let outside = |t: &[f64], i: usize| !(t[2 * i] > 0.0 && t[2 * i] < 1.0);
+    let mut pending: std::collections::BTreeSet<usize> =
+        (0..m.particles()).filter(|&i| outside(trial, i)).collect();
+    let mut made = 0;
+    while let Some(i) = pending.pop_first() {
+        if made == MAX_REFLECTIONS {
+            break;
+        }
+        let Some(r) = m.reflection(pts, trial, i) else {
+            continue;
+        };
+        m.apply_reflection(pts, trial, &r);
+        made += 1;
+        for &j in m.graph().neighbours(i) {
+            if outside(trial, j as usize) {
+                pending.insert(j as usize);
             }
         }
-        made
     }
+    made
 }
 
 /// The first of the `n` particles of `y` outside `0 < x < 1`, `T > 0`: the cheap check
@@ -323,6 +385,7 @@ impl EulerMaruyama {
         let step = self.step;
         let mut node = 1;
         let mut split = false;
+        let total = sys.particles();
         loop {
             let len = node_length(node, h);
             let th = self.thermal;
@@ -353,6 +416,13 @@ impl EulerMaruyama {
             }
             match bad {
                 None => {
+                    if self.thermal.k_b > 0.0 {
+                        if let Some(before) = sys.energy(y) {
+                            let after = sys.energy(&self.trial).expect("the same model");
+                            let (n, s) = (sys.owned(), &mut self.stats);
+                            correct_energy(&mut self.trial, n, total, before, after, s);
+                        }
+                    }
                     y.copy_from_slice(&self.trial);
                     match next_node(node) {
                         Some(n) => node = n,
@@ -422,6 +492,7 @@ pub struct Trapezoidal {
     fz: Vec<f64>,
     res: Vec<f64>,
     delta: Vec<f64>,
+    trial: Vec<f64>,
     /// The Newton matrix's values on the pattern (direct solver), and the diagonal's
     /// positions.
     values: Vec<f64>,
@@ -473,6 +544,7 @@ impl Trapezoidal {
             fz: vec![0.0; n],
             res: vec![0.0; n],
             delta: vec![0.0; n],
+            trial: vec![0.0; n],
             values,
             diag,
             gamma: f64::NAN,
@@ -565,13 +637,29 @@ impl Trapezoidal {
         self.stats.noise_evals += 1;
         // r = y + gamma f(y) + dz; the predictor z = y + dz: the solution's stiff modes,
         // which the trapezoidal rule turns over (f(z) ~ -f(y)), stay near y, and the slow
-        // ones move by h f(y), small.
+        // ones move by h f(y), small. A predictor's `x` outside (0, 1) is moved halfway
+        // from the node's start to the boundary it crossed: only the starting guess
+        // changes (the first Newton step restores the totals), and the implicit drift's
+        // ln(1/x) keeps the solution inside.
         for k in 0..y.len() {
             self.r[k] = y[k] + gamma * self.f0[k] + self.dz[k];
-            self.z[k] = y[k] + self.dz[k];
         }
+        // Where the explicit part crosses x = 0 or 1, it is reflected back along the
+        // conormal, as Euler-Maruyama's trial states are (the implicit drift's ln(1/x)
+        // alone would pin the solution within exp(-overshoot / (gamma K A)) of the
+        // boundary, below what double precision holds once a step is split).
+        if first_unphysical(model.fluid(), &self.r, model.particles())
+            .is_some_and(|b| !(b.x > 0.0 && b.x < 1.0))
+        {
+            self.stats.reflections += reflect_serial(model, &s.points, &mut self.r);
+            for k in 0..y.len() {
+                self.dz[k] = self.r[k] - y[k] - gamma * self.f0[k];
+            }
+        }
+        self.predict(y);
+        let model = self.problem.model();
         if let Some(bad) = first_unphysical(model.fluid(), &self.z, model.particles()) {
-            // The predictor left the domain: split rather than iterate from there.
+            // A temperature the predictor took below 0: split rather than iterate.
             return Err(bad);
         }
         // The Newton matrix of the last set-up while it serves (the same gamma, the
@@ -585,9 +673,7 @@ impl Trapezoidal {
             if fresh {
                 return Err(failure_at(self.problem.model(), &self.z));
             }
-            for k in 0..y.len() {
-                self.z[k] = y[k] + self.dz[k];
-            }
+            self.predict(y);
             self.setup(y, gamma)?;
             fresh = true;
         }
@@ -595,8 +681,30 @@ impl Trapezoidal {
         if let Some(bad) = first_unphysical(model.fluid(), &self.z, model.particles()) {
             return Err(bad);
         }
+        if model.terms().surface_tension && self.thermal.k_b > 0.0 {
+            let before = model.energy_of_rows(&model.energy_rows(y));
+            let after = model.energy_of_rows(&model.energy_rows(&self.z));
+            let n = model.particles();
+            correct_energy(&mut self.z, n, n, before, after, &mut self.stats);
+        }
         y.copy_from_slice(&self.z);
         Ok(())
+    }
+
+    /// The predictor `z = y + dz`, each `x` outside (0, 1) moved halfway from `y`'s to the
+    /// boundary it crossed.
+    fn predict(&mut self, y: &[f64]) {
+        for k in 0..y.len() {
+            self.z[k] = y[k] + self.dz[k];
+        }
+        for i in 0..self.problem.model().particles() {
+            let x = self.z[2 * i];
+            if x <= 0.0 {
+                self.z[2 * i] = 0.5 * y[2 * i];
+            } else if x >= 1.0 {
+                self.z[2 * i] = 0.5 * (1.0 + y[2 * i]);
+            }
+        }
     }
 
     /// The Newton matrix `I - gamma J(y)`: its LU, or the FFT preconditioner.
@@ -646,11 +754,28 @@ impl Trapezoidal {
             if !solved {
                 return Ok(false);
             }
+            // The full step, or halved until the iterate is physical (near x = 0 or 1 a
+            // full Newton step can cross the boundary the solution lies inside of).
+            let mut lambda = 1.0;
+            loop {
+                for k in 0..n {
+                    self.trial[k] = self.z[k] + lambda * self.delta[k];
+                }
+                let m = self.problem.model();
+                if first_unphysical(m.fluid(), &self.trial, m.particles()).is_none() {
+                    break;
+                }
+                lambda *= 0.5;
+                if lambda < 1e-3 {
+                    return Ok(false);
+                }
+            }
             let mut norm = 0.0;
             for k in 0..n {
-                self.z[k] += self.delta[k];
+                let step = self.trial[k] - self.z[k];
+                self.z[k] = self.trial[k];
                 let w = self.rtol * self.z[k].abs() + self.atol[k];
-                norm += (self.delta[k] / w).powi(2);
+                norm += (step / w).powi(2);
             }
             let norm = (norm / n as f64).sqrt();
             let bound = if it == 0 {

@@ -86,16 +86,15 @@ impl EquilibriumLog {
         Ok(log)
     }
 
-    /// Adds the output at time `t` of the state `y` (its structure factor `sf`).
-    pub fn push(
-        &mut self,
-        t: f64,
-        lattice: &Lattice,
-        fluid: &Fluid,
-        y: &[f64],
-        sf: &StructureFactor,
-    ) {
-        self.acc.push(fluid, y, lattice.len(), sf);
+    /// Adds a sample of the state `y` (its structure factor `sf`) to the open block.
+    pub fn sample(&mut self, fluid: &Fluid, y: &[f64], sf: &StructureFactor) {
+        self.acc.push(fluid, y, y.len() / 2, sf);
+    }
+
+    /// Closes the open block at the output at time `t` of the state `y`, whose modes'
+    /// amplitudes it appends to `modes.csv`.
+    pub fn output(&mut self, t: f64, lattice: &Lattice, y: &[f64]) {
+        self.acc.close_block();
         let amps = mode_amplitudes(lattice, y, &self.modes);
         for (k, (m, a)) in self.modes.iter().zip(&amps).enumerate() {
             let cells = [
@@ -115,7 +114,13 @@ impl EquilibriumLog {
         self.times.push(t);
     }
 
-    /// Writes the window's files into `dir`.
+    /// Appends the pending modes to `modes.csv` in `dir`.
+    pub fn write_modes(&mut self, dir: &Path) -> Result<(), Error> {
+        self.file.write(&dir.join("modes.csv"))
+    }
+
+    /// Writes the window's files into `dir`: `modes.csv` up to date, the others whole
+    /// (at a checkpoint and at the end: the autocorrelation's cost grows with the outputs).
     pub fn write(&mut self, dir: &Path) -> Result<(), Error> {
         self.file.write(&dir.join("modes.csv"))?;
         write_atomic(
@@ -131,20 +136,11 @@ impl EquilibriumLog {
 
     fn structure_mean(&self) -> String {
         let mut s = String::from("k,S,S_err,count\n");
-        let n = self.acc.samples as f64;
-        for sh in &self.acc.shells {
-            let mean = sh.s / n;
-            let var = (sh.s2 / n - mean * mean).max(0.0);
-            let err = if n > 1.0 {
-                (var / (n - 1.0)).sqrt()
-            } else {
-                f64::NAN
-            };
-            let err = if err.is_finite() {
-                fmt_f64(err)
-            } else {
-                String::new()
-            };
+        let a = &self.acc;
+        for sh in &a.shells {
+            let mean = sh.s / a.samples.max(1) as f64;
+            let err = a.block_error(sh.sb, sh.s2).filter(|e| e.is_finite());
+            let err = err.map_or(String::new(), fmt_f64);
             s.push_str(&format!(
                 "{},{},{err},{}\n",
                 fmt_f64(sh.k),

@@ -13,6 +13,11 @@ pub const BINS: usize = 100;
 
 /// What a window of equilibrium samples has accumulated: sums, so that a resumed run goes
 /// on adding to them and ends with the uninterrupted run's numbers.
+///
+/// Samples come in blocks (a run's output is a block of one sample; a sampler's row closes
+/// a block of the sweeps since the last): the means are over all samples, their standard
+/// errors from the spread of the block means, which stay independent where consecutive
+/// samples are not.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Accumulated {
@@ -30,10 +35,26 @@ pub struct Accumulated {
     pub t_above: u64,
     /// Sums over particles and samples of `x`, `x^2`, `T`, `T^2`, `x T`.
     pub moments: [f64; 5],
-    /// Per sample, the mean over particles of `(x - <x>)^2` and of `(T - <T>)^2` (their
-    /// sums and the sums of their squares), for the standard errors of the variances
-    /// across samples.
+    /// Per block, the mean over its samples of each sample's variance over particles of
+    /// `x` and of `T`: their sums and the sums of their squares over blocks.
     pub variances: [f64; 4],
+    /// Blocks closed.
+    pub blocks: u64,
+    /// The open block: its samples, the sums of their `x` and `T` variances, and its
+    /// shells' sums of `S`.
+    pub open: OpenBlock,
+}
+
+/// The block being filled.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OpenBlock {
+    /// Samples in it.
+    pub samples: u64,
+    /// Sums of the samples' variances of `x` and `T`.
+    pub variances: [f64; 2],
+    /// Sums of the samples' `S` per shell.
+    pub shells: Vec<f64>,
 }
 
 /// The sums of one shell.
@@ -46,7 +67,9 @@ pub struct ShellSums {
     pub count: usize,
     /// The sum of its `S` over samples.
     pub s: f64,
-    /// The sum of its `S^2` over samples.
+    /// The sum over blocks of each block's mean `S`.
+    pub sb: f64,
+    /// The sum over blocks of the square of each block's mean `S`.
     pub s2: f64,
 }
 
@@ -69,9 +92,17 @@ impl Accumulated {
                 })
                 .collect();
         }
-        for (sum, sh) in self.shells.iter_mut().zip(&sf.shells) {
+        if self.open.shells.len() != self.shells.len() {
+            self.open.shells = vec![0.0; self.shells.len()];
+        }
+        for ((sum, open), sh) in self
+            .shells
+            .iter_mut()
+            .zip(&mut self.open.shells)
+            .zip(&sf.shells)
+        {
             sum.s += sh.s;
-            sum.s2 += sh.s * sh.s;
+            *open += sh.s;
         }
         let (mut sx, mut st) = (0.0, 0.0);
         for i in 0..n {
@@ -99,28 +130,49 @@ impl Accumulated {
             vt += (t_of(i) - mt).powi(2);
         }
         let (vx, vt) = (vx / n as f64, vt / n as f64);
+        self.open.variances[0] += vx;
+        self.open.variances[1] += vt;
+        self.open.samples += 1;
+        self.samples += 1;
+    }
+
+    /// Closes the open block (nothing if it is empty).
+    pub fn close_block(&mut self) {
+        let k = self.open.samples as f64;
+        if k == 0.0 {
+            return;
+        }
+        let (vx, vt) = (self.open.variances[0] / k, self.open.variances[1] / k);
         self.variances[0] += vx;
         self.variances[1] += vx * vx;
         self.variances[2] += vt;
         self.variances[3] += vt * vt;
-        self.samples += 1;
+        for (sum, open) in self.shells.iter_mut().zip(&self.open.shells) {
+            let mean = open / k;
+            sum.sb += mean;
+            sum.s2 += mean * mean;
+        }
+        self.open = OpenBlock::default();
+        self.blocks += 1;
+    }
+
+    /// The standard error of the mean of a quantity whose block means sum to `s` and
+    /// their squares to `s2` (none below two blocks).
+    pub fn block_error(&self, s: f64, s2: f64) -> Option<f64> {
+        let n = self.blocks as f64;
+        (self.blocks >= 2).then(|| {
+            let m = s / n;
+            ((s2 / n - m * m).max(0.0) / (n - 1.0)).sqrt()
+        })
     }
 
     /// The per-particle variances of `x` and `T` (within each sample, averaged over the
-    /// samples), each with its standard error across samples (the samples taken as
-    /// independent).
+    /// closed blocks' samples), each with its standard error from the blocks' spread.
     pub fn variances(&self) -> Option<[(f64, f64); 2]> {
-        let n = self.samples as f64;
-        if self.samples < 2 {
-            return None;
-        }
-        let one = |s: f64, s2: f64| {
-            let m = s / n;
-            let var = (s2 / n - m * m).max(0.0);
-            (m, (var / (n - 1.0)).sqrt())
-        };
+        let n = self.blocks as f64;
         let v = &self.variances;
-        Some([one(v[0], v[1]), one(v[2], v[3])])
+        let one = |s: f64, s2: f64| Some((s / n, self.block_error(s, s2)?));
+        Some([one(v[0], v[1])?, one(v[2], v[3])?])
     }
 }
 

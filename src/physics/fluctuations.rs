@@ -44,7 +44,7 @@
 
 use crate::physics::model::{by_terms, Model, Scratch};
 use crate::physics::pair::{Point, PointDerivs};
-use crate::physics::random::{key_of, normal_pair, Site};
+use crate::physics::random::{key_of, normal_pair, Counters, Site};
 use crate::physics::reduce::CHUNK;
 use rayon::prelude::*;
 
@@ -264,26 +264,53 @@ fn increment_impl<const ST: bool, const SR: bool>(
 ) {
     let g = m.graph();
     let n2 = 2 * g.len();
+    let sqrt_dt = at.dt.sqrt();
+    let per = g.per();
+    // The pair's lower and higher global index, and the sign of its increment at `i`.
+    let ends = |i: usize, j: usize| {
+        let (gi, gj) = (m.global_of(i), m.global_of(j));
+        if gi < gj {
+            (gi, gj, 1.0)
+        } else {
+            (gj, gi, -1.0)
+        }
+    };
+    let site = |lo, hi| Site {
+        lo,
+        hi,
+        step: at.step,
+        node: 0,
+    };
+    let simd = at.noise && at.node <= 1;
     inc[..n2]
         .par_chunks_mut(2 * CHUNK)
         .enumerate()
-        .for_each(|(c, out)| {
+        .for_each_init(Counters::new, |counters, (c, out)| {
+            let first = c * CHUNK;
+            // Every pair's counter of the chunk, then all their Philox rounds in SIMD.
+            if simd {
+                counters.clear();
+                for i in first..first + out.len() / 2 {
+                    for &j in g.neighbours(i) {
+                        let (lo, hi, _) = ends(i, j as usize);
+                        counters.push(&site(lo, hi));
+                    }
+                }
+                counters.philox(at.key);
+            }
             for (k, o2) in out.chunks_exact_mut(2).enumerate() {
-                let i = c * CHUNK + k;
-                let gi = m.global_of(i);
+                let i = first + k;
                 let mut sum = [0.0; 2];
                 for (mi, &j) in g.neighbours(i).iter().enumerate() {
                     let j = j as usize;
-                    let gj = m.global_of(j);
-                    let (lo, hi, sign) = if gi < gj {
-                        (gi, gj, 1.0)
-                    } else {
-                        (gj, gi, -1.0)
-                    };
-                    let w = if at.noise {
-                        wiener_increment(at.key, lo, hi, at.step, at.node, at.dt)
-                    } else {
+                    let (lo, hi, sign) = ends(i, j);
+                    let w = if !at.noise {
                         [0.0; 2]
+                    } else if simd {
+                        let z = counters.normals(k * per + mi, at.key, &site(lo, hi));
+                        [sqrt_dt * z[0], sqrt_dt * z[1]]
+                    } else {
+                        wiener_increment(at.key, lo, hi, at.step, at.node, at.dt)
                     };
                     let d = pair_increment::<ST, SR>(
                         &pts[i],

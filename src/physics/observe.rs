@@ -193,6 +193,42 @@ impl Model {
         f(self, y, &s.points)
     }
 
+    /// Per owned row, `[sum U, sum_i sum_j F_ij (x_i - x_j)^2]` of the state `y` (its points
+    /// the model reads, ghosts' `x` included), each row summed in index and graph order:
+    /// what [`Model::energy_of_rows`] folds into `E = sum U + E_st` (surface tension only).
+    pub fn energy_rows(&self, y: &[f64]) -> Vec<[f64; 2]> {
+        let (g, geo) = (self.graph(), self.geometry());
+        (0..geo.owned_rows())
+            .into_par_iter()
+            .map(|l| {
+                let mut sums = [Sum::default(); 2];
+                for i in l * geo.n..(l + 1) * geo.n {
+                    let x = y[2 * i];
+                    sums[0].add(y[2 * i + 1]);
+                    let mut st = 0.0;
+                    for (&j, &fm) in g.neighbours(i).iter().zip(g.f()) {
+                        let d = x - y[2 * j as usize];
+                        st += fm * d * d;
+                    }
+                    sums[1].add(st);
+                }
+                sums.map(|s| s.value())
+            })
+            .collect()
+    }
+
+    /// `E = sum U + E_st` from the rows of [`Model::energy_rows`] (every row once, in global
+    /// row order), folded as [`Observables::fold`] folds its rows.
+    pub fn energy_of_rows<'a>(&self, rows: impl IntoIterator<Item = &'a [f64; 2]>) -> f64 {
+        let mut tot = [Sum::default(); 2];
+        for r in rows {
+            tot[0].add(r[0]);
+            tot[1].add(r[1]);
+        }
+        let st = 0.25 * self.fluid().n_mol() * self.mu_hat_coefficient() * tot[1].value();
+        tot[0].value() + st
+    }
+
     /// Total entropy production `dS/dt = (1/2) sum over ordered pairs (J XJ + Q XQ)`
     /// at the state last passed to [`Model::thermo_pass`] (MODEL.md section 5), the pairs
     /// of the model's own particles (a slab's share of it).

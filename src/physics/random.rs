@@ -50,7 +50,7 @@ pub const MAX_DEPTH: u32 = 11;
 /// Where a draw is used: the unordered pair (its two particles' global indices, lower
 /// first), the step, and the node of the step's subdivision tree (0 for the step's own
 /// increment, `v >= 1` for the Brownian bridge variable that splits node `v`'s interval).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Site {
     /// The lower global index of the pair.
     pub lo: u32,
@@ -239,14 +239,120 @@ fn box_muller(w: [u64; 2]) -> f64 {
 /// first Gaussian's before the second's).
 #[inline(always)]
 pub fn normal_pair(key: [u32; 2], site: Site) -> [f64; 2] {
-    let z = ziggurat();
-    let [w0, w1] = words_of(philox4x32(site.counter(0), key));
+    let w = words_of(philox4x32(site.counter(0), key));
+    gaussians(ziggurat(), w, key, &site)
+}
+
+/// The counters of many sites, word by word (structure of arrays), and after
+/// [`Counters::philox`] their Philox outputs in their place.
+#[derive(Clone, Debug, Default)]
+pub struct Counters {
+    words: [Vec<u32>; 4],
+}
+
+impl Counters {
+    /// No sites.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Drops every site.
+    pub fn clear(&mut self) {
+        self.words.iter_mut().for_each(Vec::clear);
+    }
+
+    /// Adds the first counter of `site`.
+    #[inline(always)]
+    pub fn push(&mut self, site: &Site) {
+        for (w, v) in self.words.iter_mut().zip(site.counter(0)) {
+            w.push(v);
+        }
+    }
+
+    /// Sites held.
+    pub fn len(&self) -> usize {
+        self.words[0].len()
+    }
+
+    /// Whether there is none.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Replaces every counter by its Philox4x32-10 output under `key`, in SIMD lanes of the
+    /// widest instruction set the processor has (found at run time): the same bits as
+    /// [`philox4x32`] per site.
+    pub fn philox(&mut self, key: [u32; 2]) {
+        let [c0, c1, c2, c3] = &mut self.words;
+        pulp::Arch::new().dispatch(PhiloxLanes {
+            key,
+            c: [c0, c1, c2, c3],
+        });
+    }
+
+    /// The two Gaussians of site `k` (after [`Counters::philox`]; `site` the same site, for
+    /// a rare second look).
+    #[inline(always)]
+    pub fn normals(&self, k: usize, key: [u32; 2], site: &Site) -> [f64; 2] {
+        let w = &self.words;
+        let r = [w[0][k], w[1][k], w[2][k], w[3][k]];
+        gaussians(ziggurat(), words_of(r), key, site)
+    }
+}
+
+/// Philox over structure-of-arrays counters, for [`pulp`]'s dispatch.
+struct PhiloxLanes<'a> {
+    key: [u32; 2],
+    c: [&'a mut Vec<u32>; 4],
+}
+
+impl pulp::WithSimd for PhiloxLanes<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, simd: S) {
+        let n = self.c[0].len();
+        let lanes = S::U32_LANES;
+        let (m0, m1) = (simd.splat_u32s(M0), simd.splat_u32s(M1));
+        let [c0, c1, c2, c3] = self.c;
+        let mut start = 0;
+        while start < n {
+            let end = (start + lanes).min(n);
+            let (mut a, mut b, mut c, mut d) = (
+                simd.partial_load_u32s(&c0[start..end]),
+                simd.partial_load_u32s(&c1[start..end]),
+                simd.partial_load_u32s(&c2[start..end]),
+                simd.partial_load_u32s(&c3[start..end]),
+            );
+            let mut k = self.key;
+            for r in 0..10 {
+                if r > 0 {
+                    k = [k[0].wrapping_add(W0), k[1].wrapping_add(W1)];
+                }
+                let (lo0, hi0) = simd.widening_mul_u32s(m0, a);
+                let (lo1, hi1) = simd.widening_mul_u32s(m1, c);
+                let na = simd.xor_u32s(simd.xor_u32s(hi1, b), simd.splat_u32s(k[0]));
+                let nc = simd.xor_u32s(simd.xor_u32s(hi0, d), simd.splat_u32s(k[1]));
+                (a, b, c, d) = (na, lo1, nc, lo0);
+            }
+            simd.partial_store_u32s(&mut c0[start..end], a);
+            simd.partial_store_u32s(&mut c1[start..end], b);
+            simd.partial_store_u32s(&mut c2[start..end], c);
+            simd.partial_store_u32s(&mut c3[start..end], d);
+            start = end;
+        }
+    }
+}
+
+/// The two Gaussians of a site from its first counter's Philox output `[w0, w1]`.
+#[inline(always)]
+fn gaussians(z: &Ziggurat, [w0, w1]: [u64; 2], key: [u32; 2], site: &Site) -> [f64; 2] {
     match (first_look(z, w0), first_look(z, w1)) {
         (Ok(a), Ok(b)) => [a, b],
         (a, b) => {
-            let mut words = Words::after_first(key, site);
-            let a = a.unwrap_or_else(|at| second_look(z, at, &mut words));
-            let b = b.unwrap_or_else(|at| second_look(z, at, &mut words));
+            let mut more = Words::after_first(key, *site);
+            let a = a.unwrap_or_else(|at| second_look(z, at, &mut more));
+            let b = b.unwrap_or_else(|at| second_look(z, at, &mut more));
             [a, b]
         }
     }
@@ -337,6 +443,34 @@ mod tests {
         // The tail beyond r is drawn too (P(|z| > 3.65) = 2.6e-4: about 100 here).
         let tail = v.iter().filter(|x| x.abs() > TAIL).count();
         assert!((40..200).contains(&tail), "{tail} beyond the tail's start");
+    }
+
+    /// The SIMD lanes give each site's own Philox output and pair, across a partial last
+    /// vector.
+    #[test]
+    fn simd_lanes_draw_each_sites_own_numbers() {
+        let key = key_of(0xfeed_beef_1234);
+        let sites: Vec<Site> = (0..37u32)
+            .map(|p| Site {
+                lo: 7 * p,
+                hi: 7 * p + 3,
+                step: 5 + (u64::from(p) << 33),
+                node: p % 3,
+            })
+            .collect();
+        let mut c = Counters::new();
+        for s in &sites {
+            c.push(s);
+        }
+        c.philox(key);
+        for (k, s) in sites.iter().enumerate() {
+            let w = &c.words;
+            assert_eq!(
+                [w[0][k], w[1][k], w[2][k], w[3][k]],
+                philox4x32(s.counter(0), key)
+            );
+            assert_eq!(c.normals(k, key, s), normal_pair(key, *s));
+        }
     }
 
     /// Draws depend on every field of the site and on the key, and on nothing else.

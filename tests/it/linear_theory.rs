@@ -31,40 +31,40 @@ use std::f64::consts::PI;
 
 /// The physical constants of one uniform state, from MODEL.md sections 1-5.
 #[derive(Clone, Copy, Debug)]
-struct Theory {
-    dim: usize,
-    n: usize,
-    side: f64,
-    overlap: f64,
-    n0: f64,
-    alpha: f64,
-    delta: f64,
-    d0: f64,
-    s0: f64,
-    kappa: f64,
-    q: f64,
-    x0: f64,
-    t0: f64,
+pub(crate) struct Theory {
+    pub(crate) dim: usize,
+    pub(crate) n: usize,
+    pub(crate) side: f64,
+    pub(crate) overlap: f64,
+    pub(crate) n0: f64,
+    pub(crate) alpha: f64,
+    pub(crate) delta: f64,
+    pub(crate) d0: f64,
+    pub(crate) s0: f64,
+    pub(crate) kappa: f64,
+    pub(crate) q: f64,
+    pub(crate) x0: f64,
+    pub(crate) t0: f64,
 }
 
 impl Theory {
-    fn spacing(&self) -> f64 {
+    pub(crate) fn spacing(&self) -> f64 {
         self.side / self.n as f64
     }
-    fn h(&self) -> f64 {
+    pub(crate) fn h(&self) -> f64 {
         self.overlap * self.spacing()
     }
-    fn particles(&self) -> usize {
+    pub(crate) fn particles(&self) -> usize {
         self.n.pow(self.dim as u32)
     }
     /// `N0 = n0 L^D / N_T`, also the particle mass `m`.
-    fn n_mol(&self) -> f64 {
+    pub(crate) fn n_mol(&self) -> f64 {
         self.n0 * self.side.powi(self.dim as i32) / self.particles() as f64
     }
-    fn a(&self) -> f64 {
+    pub(crate) fn a(&self) -> f64 {
         1.0 / (self.alpha * self.n0)
     }
-    fn c_d(&self) -> f64 {
+    pub(crate) fn c_d(&self) -> f64 {
         let h = self.h();
         match self.dim {
             2 => 5.0 / (PI * h * h),
@@ -72,7 +72,7 @@ impl Theory {
         }
     }
     /// Lucy's `W(r)`.
-    fn w(&self, r: f64) -> f64 {
+    pub(crate) fn w(&self, r: f64) -> f64 {
         let u = r / self.h();
         if u >= 1.0 {
             0.0
@@ -81,7 +81,7 @@ impl Theory {
         }
     }
     /// `F(r) = 12 C_D / h^2 (1 - r/h)^2`.
-    fn f(&self, r: f64) -> f64 {
+    pub(crate) fn f(&self, r: f64) -> f64 {
         let u = r / self.h();
         if u >= 1.0 {
             0.0
@@ -90,7 +90,7 @@ impl Theory {
         }
     }
     /// `integral of F`: 10/h^2 in 2D, 10.5/h^2 in 3D.
-    fn integral_f(&self) -> f64 {
+    pub(crate) fn integral_f(&self) -> f64 {
         let h2 = self.h() * self.h();
         if self.dim == 2 {
             10.0 / h2
@@ -99,7 +99,7 @@ impl Theory {
         }
     }
     /// The neighbour offsets (integer, minimum image) within `h`, with their distances.
-    fn offsets(&self) -> Vec<([i64; 3], f64)> {
+    pub(crate) fn offsets(&self) -> Vec<([i64; 3], f64)> {
         let n = self.n as i64;
         let reach = self.overlap.ceil() as i64;
         let zr = if self.dim == 3 { reach } else { 0 };
@@ -119,11 +119,11 @@ impl Theory {
         }
         out
     }
-    fn density(&self) -> f64 {
+    pub(crate) fn density(&self) -> f64 {
         self.w(0.0) + self.offsets().iter().map(|&(_, r)| self.w(r)).sum::<f64>()
     }
     /// `(lambda(k), phi(k))` for the lattice wavevector with integer indices `m`.
-    fn symbols(&self, m: [i64; 3]) -> (f64, f64) {
+    pub(crate) fn symbols(&self, m: [i64; 3]) -> (f64, f64) {
         let d = self.density();
         let (mut lam, mut phi) = (0.0, 0.0);
         for (o, r) in self.offsets() {
@@ -134,11 +134,11 @@ impl Theory {
         }
         (lam, phi)
     }
-    fn eps0(&self) -> f64 {
+    pub(crate) fn eps0(&self) -> f64 {
         self.n0 * self.a() * (self.alpha + self.delta - 2.0 * self.alpha * self.x0)
     }
     /// The 2x2 symbol acting on `(xi, u)` amplitudes.
-    fn matrix(&self, m: [i64; 3]) -> [[f64; 2]; 2] {
+    pub(crate) fn matrix(&self, m: [i64; 3]) -> [[f64; 2]; 2] {
         let (lam, phi) = self.symbols(m);
         let (x, t, dd) = (self.x0, self.t0, self.dim as f64);
         let mass = self.n_mol();
@@ -165,7 +165,7 @@ impl Theory {
         out
     }
     /// Eigenvalues of the symbol, `(larger, smaller)`: for decaying modes the slow one first.
-    fn rates(&self, m: [i64; 3]) -> (f64, f64) {
+    pub(crate) fn rates(&self, m: [i64; 3]) -> (f64, f64) {
         let mm = self.matrix(m);
         let tr = mm[0][0] + mm[1][1];
         let det = mm[0][0] * mm[1][1] - mm[0][1] * mm[1][0];
@@ -173,7 +173,7 @@ impl Theory {
         (tr / 2.0 + disc, tr / 2.0 - disc)
     }
     /// The eigenvector `(xi, u)` of eigenvalue `sigma`.
-    fn eigenvector(&self, m: [i64; 3], sigma: f64) -> [f64; 2] {
+    pub(crate) fn eigenvector(&self, m: [i64; 3], sigma: f64) -> [f64; 2] {
         let mm = self.matrix(m);
         // (M - sigma) v = 0: take the row with the larger entries.
         let v = if mm[0][1].abs() > 1e-300 {
@@ -189,11 +189,11 @@ impl Theory {
         [v[0] / s, v[1] / s]
     }
     /// `U(x, T) = N0 ((D/2) T - n0 a g(x))`.
-    fn energy(&self, x: f64, t: f64) -> f64 {
+    pub(crate) fn energy(&self, x: f64, t: f64) -> f64 {
         let g = 2.0 * self.alpha * x * x - 2.0 * (self.alpha + self.delta) * x + 1.0 + self.delta;
         self.n_mol() * (0.5 * self.dim as f64 * t - self.n0 * self.a() * g)
     }
-    fn overrides(&self) -> Vec<String> {
+    pub(crate) fn overrides(&self) -> Vec<String> {
         vec![
             format!("lattice.dim={}", self.dim),
             format!("lattice.particles_per_side={}", self.n),
@@ -210,7 +210,7 @@ impl Theory {
             format!("initial.temperature={}", self.t0),
         ]
     }
-    fn scene(&self) -> ValidScene {
+    pub(crate) fn scene(&self) -> ValidScene {
         let base = r#"{ "name": "linear", "run": { "t_end": 1000, "snapshots": 0 } }"#;
         scene::parse(base, &self.overrides())
             .expect("scene parses")
@@ -218,7 +218,7 @@ impl Theory {
             .expect("scene is valid")
     }
     /// `cos(k . r_i)` over the particles, index `i = i_x + n i_y (+ n^2 i_z)`.
-    fn mode(&self, m: [i64; 3]) -> Vec<f64> {
+    pub(crate) fn mode(&self, m: [i64; 3]) -> Vec<f64> {
         let n = self.n;
         (0..self.particles())
             .map(|i| {
@@ -229,7 +229,7 @@ impl Theory {
             .collect()
     }
     /// The uniform state plus `amp * v * cos(k . r_i)`, interleaved `[x_0, U_0, ...]`.
-    fn seeded(&self, m: [i64; 3], v: [f64; 2], amp: f64) -> Vec<f64> {
+    pub(crate) fn seeded(&self, m: [i64; 3], v: [f64; 2], amp: f64) -> Vec<f64> {
         let u0 = self.energy(self.x0, self.t0);
         self.mode(m)
             .iter()
@@ -237,7 +237,7 @@ impl Theory {
             .collect()
     }
     /// The state's `(xi, u)` amplitudes on mode `m`.
-    fn project(&self, m: [i64; 3], y: &[f64]) -> [f64; 2] {
+    pub(crate) fn project(&self, m: [i64; 3], y: &[f64]) -> [f64; 2] {
         let cos = self.mode(m);
         let norm: f64 = cos.iter().map(|c| c * c).sum();
         let u0 = self.energy(self.x0, self.t0);
@@ -251,7 +251,7 @@ impl Theory {
 }
 
 /// E1-like: 16x16, L = 90 (N0 = 9.49), argon-like transport, above T_c.
-fn base() -> Theory {
+pub(crate) fn base() -> Theory {
     Theory {
         dim: 2,
         n: 16,

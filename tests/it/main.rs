@@ -19,6 +19,7 @@ mod distributed_gmres_fft;
 mod domains;
 mod ensemble;
 mod equilibrium;
+mod fluctuating;
 mod fluctuations;
 mod jacobian;
 mod linear_theory;

@@ -124,7 +124,7 @@ fn ok(o: Output) {
 }
 
 /// The trace without its timing columns.
-fn trace_without_timing(out: &Path) -> Vec<String> {
+pub(crate) fn trace_without_timing(out: &Path) -> Vec<String> {
     let text = std::fs::read_to_string(out.join("trace.csv")).unwrap();
     let head: Vec<&str> = text.lines().next().unwrap().split(',').collect();
     let keep: Vec<usize> = (0..head.len())

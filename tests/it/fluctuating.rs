@@ -1,0 +1,575 @@
+//! Fluctuating lattices above `T_c` (MODEL.md section 9) against independent references:
+//! `demix sample`'s Monte Carlo of `exp(S / k_B)` against the Gaussian theory written here
+//! from MODEL.md, and the dynamics (Euler-Maruyama and trapezoidal) against the sampler;
+//! the conservation laws; determinism over threads, checkpoints and `k_B = 0`.
+//!
+//! The Gaussian theory: at small `k_B` the fluctuations of each lattice mode `k != 0` of
+//! `(x, U)` are Gaussian with precision `(-H + diag(N0^2 (-c) phi(k) / T, 0)) / k_B`,
+//! `H` the Hessian of one particle's `S(x, U)` and `phi(k) = sum_r F(r) (1 - cos k.r)` the
+//! surface term (0 without surface tension): `S(k)` is `k_B` times the `xx` entry of its
+//! inverse, flat in `k` for `q = 0`; the per-particle variances are the means over the
+//! `N - 1` modes.
+
+use crate::linear_theory::{base, Theory};
+use demix::app::run::{run, RunOptions};
+use demix::app::sample::{sample, SampleOptions, SampleSettings};
+use demix::app::summary::{SolverReport, Summary, WindowReport};
+use demix::scene::{self, ValidScene};
+use std::f64::consts::PI;
+use std::path::Path;
+
+/// An 8x8 lattice of `N0 = 9.49` at `T = 1.3` above `T_c`, faster mass diffusion than the
+/// default (`D0 = 0.1`), with `overrides`.
+fn theory(q: f64, dim: usize) -> Theory {
+    let (n, side) = if dim == 2 {
+        (8, 45.0)
+    } else {
+        (6, 6.0 * 5.625)
+    };
+    Theory {
+        dim,
+        n,
+        side,
+        d0: 0.1,
+        t0: 1.3,
+        q,
+        ..base()
+    }
+}
+
+fn scene_of(th: &Theory, extra: &[String]) -> ValidScene {
+    let mut o = th.overrides();
+    o.extend_from_slice(extra);
+    let base = r#"{ "name": "fluctuating", "run": { "t_end": 1000, "snapshots": 0 } }"#;
+    scene::parse(base, &o).unwrap().validate().unwrap()
+}
+
+/// The Gaussian theory at `k_B` about the uniform state `(x0, t0)` of `th`.
+struct Gaussian {
+    th: Theory,
+    k_b: f64,
+}
+
+impl Gaussian {
+    /// `T_x`, `T_U`: the temperature's derivatives at fixed `U` and `x`.
+    fn t_grad(&self) -> [f64; 2] {
+        let d = self.th.dim as f64;
+        [-4.0 * self.th.eps0() / d, 2.0 / (d * self.th.n_mol())]
+    }
+
+    /// The covariance of mode `m`'s `(x, U)` amplitudes (2x2).
+    fn covariance(&self, m: [i64; 3]) -> [[f64; 2]; 2] {
+        let th = &self.th;
+        let (x, t, mass) = (th.x0, th.t0, th.n_mol());
+        let [tx, tu] = self.t_grad();
+        let mu_x = t / (x * (1.0 - x)) - 4.0 * th.alpha * th.n0 * th.a();
+        let sxx = -mass * (mu_x / t - 2.0 * th.eps0() * tx / (t * t));
+        let sxu = -tx / (t * t);
+        let suu = -tu / (t * t);
+        let (_, phi) = th.symbols(m);
+        let c = -2.0 * th.q * th.alpha * th.a() / th.integral_f();
+        let p = [[-sxx + mass * mass * (-c) * phi / t, -sxu], [-sxu, -suu]];
+        let det = p[0][0] * p[1][1] - p[0][1] * p[1][0];
+        let kb = self.k_b;
+        [
+            [kb * p[1][1] / det, -kb * p[0][1] / det],
+            [-kb * p[1][0] / det, kb * p[0][0] / det],
+        ]
+    }
+
+    /// Every lattice wavevector `m != 0`, each coordinate in `0..n`.
+    fn modes(&self) -> Vec<[i64; 3]> {
+        let n = self.th.n as i64;
+        let z = if self.th.dim == 3 { n } else { 1 };
+        let mut v = Vec::new();
+        for c in 0..z {
+            for b in 0..n {
+                for a in 0..n {
+                    if (a, b, c) != (0, 0, 0) {
+                        v.push([a, b, c]);
+                    }
+                }
+            }
+        }
+        v
+    }
+
+    /// The per-particle variances of `x` and `T` within one state (the means over the
+    /// modes `k != 0`, as a sample's variance across its particles is).
+    fn variances(&self) -> (f64, f64) {
+        let [tx, tu] = self.t_grad();
+        let modes = self.modes();
+        let n = (modes.len() + 1) as f64;
+        let (mut vx, mut vt) = (0.0, 0.0);
+        for m in modes {
+            let c = self.covariance(m);
+            vx += c[0][0];
+            vt += tx * tx * c[0][0] + 2.0 * tx * tu * c[0][1] + tu * tu * c[1][1];
+        }
+        (vx / n, vt / n)
+    }
+
+    /// `S` of each shell `s = round(|m|)` (the minimal alias of `m`), averaged over its
+    /// wavevectors as `structure_mean.csv` averages, by shell index.
+    fn shells(&self) -> Vec<(usize, f64)> {
+        let n = self.th.n as i64;
+        let mut sums: std::collections::BTreeMap<usize, (f64, usize)> = Default::default();
+        for m in self.modes() {
+            let alias = |c: i64| {
+                let c = c.rem_euclid(n);
+                c.min(n - c)
+            };
+            let m2: i64 = m
+                .iter()
+                .take(self.th.dim)
+                .map(|&c| alias(c) * alias(c))
+                .sum();
+            let shell = (m2 as f64).sqrt().round() as usize;
+            let e = sums.entry(shell).or_default();
+            e.0 += self.covariance(m)[0][0];
+            e.1 += 1;
+        }
+        sums.into_iter()
+            .map(|(s, (v, c))| (s, v / c as f64))
+            .collect()
+    }
+}
+
+/// The sampler of `sc` in `dir` for `sweeps` (a tenth burn-in, a row every `every`).
+fn sampled(
+    sc: ValidScene,
+    dir: &Path,
+    sweeps: u64,
+    every: u64,
+) -> demix::app::sample::SampleSummary {
+    let opts = SampleOptions {
+        out: dir.to_path_buf(),
+        force: false,
+        quiet: true,
+        settings: SampleSettings::new(sweeps, None, Some(every)).unwrap(),
+        interrupt: None,
+    };
+    sample(sc, &opts).unwrap()
+}
+
+/// `structure_mean.csv` of `dir`: `(k, S, S_err)` by row.
+fn structure_mean(dir: &Path) -> Vec<(f64, f64, f64)> {
+    let text = std::fs::read_to_string(dir.join("structure_mean.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<f64> = l
+                .split(',')
+                .map(|v| v.parse().unwrap_or(f64::NAN))
+                .collect();
+            (f[0], f[1], f[2])
+        })
+        .collect()
+}
+
+/// `a` against `want` within `sigmas` standard errors `se` plus the relative bias `bias`.
+fn within(what: &str, a: f64, se: f64, want: f64, sigmas: f64, bias: f64) {
+    let allowed = sigmas * se + bias * want.abs();
+    eprintln!(
+        "{what}: {a:.6e} +- {se:.1e} against {want:.6e} ({:+.2} %, allowed {:.2} %)",
+        100.0 * (a / want - 1.0),
+        100.0 * allowed / want.abs()
+    );
+    assert!(
+        (a - want).abs() <= allowed,
+        "{what}: {a} +- {se} against {want}"
+    );
+}
+
+/// At small `k_B` the sampler's per-particle variances of `x` and `T` and its `S(k)`
+/// (flat without surface tension, rising towards small `k` with it) are the Gaussian
+/// theory's, within 3 standard errors and 1 % for the non-Gaussian corrections (of order
+/// `k_B`).
+#[test]
+fn the_sampler_reaches_the_gaussian_theory_at_small_kb() {
+    for q in [0.0, 1.0] {
+        let th = theory(q, 2);
+        let k_b = 0.002;
+        let sc = scene_of(
+            &th,
+            &[
+                format!("fluctuations.k_B={k_b}"),
+                "solver.method=euler_maruyama".into(),
+            ],
+        );
+        let dir = tempfile::TempDir::new().unwrap();
+        let s = sampled(sc, dir.path(), 20_000, 400);
+        let (vx, ex) = s.variance_x.unwrap();
+        let (vt, et) = s.variance_t.unwrap();
+        let g = Gaussian {
+            th: Theory {
+                t0: s.mean_t.unwrap(),
+                ..th
+            },
+            k_b,
+        };
+        let (gx, gt) = g.variances();
+        within(&format!("q = {q}: Var x"), vx, ex, gx, 3.0, 0.01);
+        within(&format!("q = {q}: Var T"), vt, et, gt, 3.0, 0.01);
+        let dk = 2.0 * PI / th.side;
+        let measured = structure_mean(dir.path());
+        for (shell, want) in g.shells() {
+            let (k, got, se) = measured
+                .iter()
+                .copied()
+                .find(|(k, _, _)| (k / dk).round() as usize == shell)
+                .expect("the shell is measured");
+            within(&format!("q = {q}: S(k = {k:.3})"), got, se, want, 3.0, 0.01);
+        }
+        if q == 0.0 {
+            let flat = g.shells();
+            assert!(flat
+                .iter()
+                .all(|(_, v)| (v / flat[0].1 - 1.0).abs() < 1e-12));
+        }
+    }
+}
+
+/// The equilibrium of `sc` by the sampler (20 000 sweeps), its last state's snapshot, and
+/// its variances.
+struct Reference {
+    _dir: tempfile::TempDir,
+    snapshot: std::path::PathBuf,
+    var_x: (f64, f64),
+    var_t: (f64, f64),
+}
+
+fn reference(sc: &ValidScene) -> Reference {
+    let text = serde_json::to_string(sc.scene()).unwrap();
+    let sets = [
+        "run.snapshots=1".to_string(),
+        "run.snapshot_format=csv".into(),
+    ];
+    let sc = scene::parse(&text, &sets).unwrap().validate().unwrap();
+    let dir = tempfile::TempDir::new().unwrap();
+    let out = dir.path().join("sample");
+    let s = sampled(sc, &out, 20_000, 200);
+    Reference {
+        snapshot: out.join("snapshots/0100.csv"),
+        var_x: s.variance_x.unwrap(),
+        var_t: s.variance_t.unwrap(),
+        _dir: dir,
+    }
+}
+
+/// The dynamics of `sc` (with `sets`) from the reference's last state to `t_end`, averaged
+/// over 200 outputs: its window and its summary's solver report.
+fn dynamics(
+    sc: &ValidScene,
+    r: &Reference,
+    t_end: f64,
+    sets: &[String],
+) -> (WindowReport, SolverReport) {
+    let text = serde_json::to_string(sc.scene()).unwrap();
+    let mut all = vec![
+        format!("run.t_end={t_end}"),
+        "run.outputs=200".into(),
+        "run.spacing=linear".into(),
+        "run.average_from=0".into(),
+        "run.snapshots=0".into(),
+    ];
+    all.extend_from_slice(sets);
+    let sc = scene::parse(&text, &all).unwrap().validate().unwrap();
+    let dir = tempfile::TempDir::new().unwrap();
+    let opts = RunOptions {
+        out: dir.path().join("run"),
+        init: Some(r.snapshot.clone()),
+        quiet: true,
+        ..Default::default()
+    };
+    let s: Summary = run(sc, &opts).unwrap();
+    (s.window.unwrap(), s.solver.unwrap())
+}
+
+/// The dynamics' `dt` and its stochastic statistics.
+fn stochastic(s: &SolverReport) -> &demix::app::summary::StochasticReport {
+    match s {
+        SolverReport::EulerMaruyama(r) | SolverReport::Trapezoidal(r) => r,
+        other => panic!("not a stochastic run: {other:?}"),
+    }
+}
+
+/// The dynamics from the sampler's equilibrium above `T_c` (`k_B = 0.1`, `D0 = 0.3` so
+/// that the slowest mode relaxes in a few hundred time units): averaged over 200 outputs
+/// half the slowest mode's relaxation time apart (so nearly independent), their
+/// per-particle variances of `x` and `T` are the sampler's within 3 standard errors plus
+/// the scheme's step error: Euler-Maruyama at 0.02 of its stability limit (its variances
+/// then at most 2 % high: docs/fluctuations), the trapezoidal scheme at the limit (1 %).
+/// 2D with and without surface tension, 3D; faer's LU and GMRES with the FFT
+/// preconditioner on the trapezoidal Newton systems.
+#[test]
+fn the_dynamics_reach_the_sampler_above_tc() {
+    let cases = [
+        (
+            "2D, Euler-Maruyama",
+            theory(0.0, 2),
+            "euler_maruyama",
+            "faer",
+            0.02,
+        ),
+        (
+            "2D, trapezoidal",
+            theory(0.0, 2),
+            "trapezoidal",
+            "faer",
+            0.01,
+        ),
+        (
+            "2D, q = 1, trapezoidal",
+            theory(1.0, 2),
+            "trapezoidal",
+            "gmres_fft",
+            0.01,
+        ),
+        (
+            "3D, trapezoidal",
+            theory(0.0, 3),
+            "trapezoidal",
+            "gmres_fft",
+            0.01,
+        ),
+    ];
+    for (name, th, method, linear, bias) in cases {
+        let th = Theory { d0: 0.3, ..th };
+        let sc = scene_of(
+            &th,
+            &[
+                "fluctuations.k_B=0.1".into(),
+                format!("solver.method={method}"),
+                format!("solver.linear={linear}"),
+                "solver.rtol=1e-4".into(),
+            ],
+        );
+        let r = reference(&sc);
+        // The explicit limit at the reference's state, from the default step.
+        let (_, s) = dynamics(&sc, &r, 10.0, &[]);
+        let default = stochastic(&s).dt;
+        let limit = if method == "euler_maruyama" {
+            default / 0.05
+        } else {
+            default
+        };
+        let dt = if method == "euler_maruyama" {
+            0.02 * limit
+        } else {
+            limit
+        };
+        let tau = -1.0 / th.rates([1, 0, 0]).0;
+        let spacing = (0.5 * tau / dt).ceil() * dt;
+        let (w, s) = dynamics(&sc, &r, 200.0 * spacing, &[format!("solver.dt={dt}")]);
+        eprintln!(
+            "{name}: dt {dt:.3}, tau {tau:.0}: {:?}",
+            stochastic(&s).statistics
+        );
+        let (vx, vt) = (w.variance_x.unwrap(), w.variance_t.unwrap());
+        within(
+            &format!("{name}: Var x"),
+            vx.0,
+            vx.1.hypot(r.var_x.1),
+            r.var_x.0,
+            3.0,
+            bias,
+        );
+        within(
+            &format!("{name}: Var T"),
+            vt.0,
+            vt.1.hypot(r.var_t.1),
+            r.var_t.0,
+            3.0,
+            bias,
+        );
+    }
+}
+
+/// A trace column of `dir`.
+fn column(dir: &Path, name: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let k = head.iter().position(|h| *h == name).unwrap();
+    lines
+        .map(|l| l.split(',').nth(k).unwrap().parse().unwrap())
+        .collect()
+}
+
+/// Without surface tension every scheme keeps the A-mass and `sum U` to round-off, at the
+/// physical `k_B = 1` where particles reach `x = 0` and are reflected (Euler-Maruyama),
+/// or are kept inside by the implicit drift (trapezoidal, with both Newton solvers).
+#[test]
+fn mass_and_energy_are_kept_to_round_off_without_surface_tension() {
+    let th = theory(0.0, 2);
+    for (method, linear) in [
+        ("euler_maruyama", "faer"),
+        ("trapezoidal", "faer"),
+        ("trapezoidal", "gmres_fft"),
+    ] {
+        let sc = scene_of(
+            &th,
+            &[
+                "fluctuations.k_B=1".into(),
+                format!("solver.method={method}"),
+                format!("solver.linear={linear}"),
+                "run.t_end=3000".into(),
+                "run.outputs=30".into(),
+            ],
+        );
+        let dir = tempfile::TempDir::new().unwrap();
+        let opts = RunOptions {
+            out: dir.path().join("run"),
+            quiet: true,
+            ..Default::default()
+        };
+        let s = run(sc, &opts).unwrap();
+        let st = stochastic(s.solver.as_ref().unwrap());
+        let (mass, energy) = (column(&opts.out, "mass_a"), column(&opts.out, "energy"));
+        let scale = column(&opts.out, "T_mean")[0] * th.n_mol() * th.particles() as f64;
+        for (m, e) in mass.iter().zip(&energy) {
+            assert!(
+                (m - mass[0]).abs() <= 1e-13 * mass[0],
+                "{method} {linear}: mass {m} from {}",
+                mass[0]
+            );
+            assert!(
+                (e - energy[0]).abs() <= 1e-12 * scale,
+                "{method} {linear}: energy {e} from {}",
+                energy[0]
+            );
+        }
+        eprintln!("{method} {linear}: {:?}", st.statistics);
+        if method == "euler_maruyama" {
+            assert!(
+                st.statistics.reflections > 0,
+                "no particle reached the boundary"
+            );
+        }
+    }
+}
+
+/// `demix run` of a fluctuating scene on 1, 2 and 3 threads writes the same trace (but its
+/// timings) and the same final state, bit for bit (48x48: five chunks of particles).
+#[test]
+fn a_fluctuating_run_is_the_same_on_any_number_of_threads() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let mut traces = Vec::new();
+    for (method, threads) in [
+        ("euler_maruyama", 1),
+        ("euler_maruyama", 2),
+        ("euler_maruyama", 3),
+        ("trapezoidal", 1),
+        ("trapezoidal", 3),
+    ] {
+        let out = dir.path().join(format!("{method}-{threads}"));
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_demix"))
+            .args(["--threads", &threads.to_string(), "run", "quickstart"])
+            .args([
+                "--set",
+                "lattice.particles_per_side=48",
+                "--set",
+                "lattice.box=270",
+            ])
+            .args([
+                "--set",
+                "initial.temperature=1.3",
+                "--set",
+                "fluctuations.k_B=1",
+            ])
+            .args([
+                "--set",
+                &format!("solver.method={method}"),
+                "--set",
+                "solver.linear=gmres_fft",
+            ])
+            .args([
+                "--set",
+                "run.t_end=200",
+                "--set",
+                "run.outputs=4",
+                "--set",
+                "run.snapshots=0",
+            ])
+            .arg("--out")
+            .arg(&out)
+            .arg("--quiet")
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let cp: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("checkpoint.json")).unwrap())
+                .unwrap();
+        traces.push((
+            method,
+            threads,
+            crate::mpi_run::trace_without_timing(&out),
+            cp["y"].clone(),
+        ));
+    }
+    for w in traces.windows(2) {
+        if w[0].0 == w[1].0 {
+            assert_eq!(
+                w[0].2, w[1].2,
+                "{} trace: {} and {} threads",
+                w[0].0, w[0].1, w[1].1
+            );
+            assert_eq!(
+                w[0].3, w[1].3,
+                "{} state: {} and {} threads",
+                w[0].0, w[0].1, w[1].1
+            );
+        }
+    }
+}
+
+/// `fluctuations.k_B = 0` is the deterministic run, bit for bit: the same scene file,
+/// trace and checkpoint as without the key (RK4 and CVODE).
+#[test]
+fn kb_zero_is_the_deterministic_run_bit_for_bit() {
+    let dir = tempfile::TempDir::new().unwrap();
+    for method in ["rk4", "cvode"] {
+        let mut files = Vec::new();
+        for extra in [None, Some("fluctuations.k_B=0")] {
+            let out = dir.path().join(format!("{method}-{}", extra.is_some()));
+            let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_demix"));
+            c.args([
+                "run",
+                "quickstart",
+                "--set",
+                "lattice.particles_per_side=16",
+                "--set",
+                "lattice.box=90",
+            ])
+            .args([
+                "--set",
+                &format!("solver.method={method}"),
+                "--set",
+                "run.t_end=500",
+            ])
+            .args([
+                "--set",
+                "run.outputs=3",
+                "--set",
+                "run.snapshots=0",
+                "--quiet",
+                "--out",
+            ])
+            .arg(&out);
+            if let Some(e) = extra {
+                c.args(["--set", e]);
+            }
+            let o = c.output().unwrap();
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            let read = |f: &str| std::fs::read_to_string(out.join(f)).unwrap();
+            let cp: serde_json::Value = serde_json::from_str(&read("checkpoint.json")).unwrap();
+            files.push((
+                read("scene.json"),
+                crate::mpi_run::trace_without_timing(&out),
+                cp["y"].clone(),
+            ));
+        }
+        assert_eq!(files[0], files[1], "{method}");
+    }
+}
