@@ -497,8 +497,6 @@ pub struct Trapezoidal {
     /// positions.
     values: Vec<f64>,
     diag: Vec<usize>,
-    /// The `gamma = h / 2` of the current factorisation (NaN: none).
-    gamma: f64,
     krylov_dim: usize,
     step: u64,
     /// Counters since construction.
@@ -547,7 +545,6 @@ impl Trapezoidal {
             trial: vec![0.0; n],
             values,
             diag,
-            gamma: f64::NAN,
             krylov_dim,
             step,
             stats: StochasticStats::default(),
@@ -662,20 +659,13 @@ impl Trapezoidal {
             // A temperature the predictor took below 0: split rather than iterate.
             return Err(bad);
         }
-        // The Newton matrix of the last set-up while it serves (the same gamma, the
-        // iteration converging); else one at the node's start.
-        let mut fresh = false;
-        if self.gamma != gamma {
-            self.setup(y, gamma)?;
-            fresh = true;
-        }
-        while !self.newton(gamma)? {
-            if fresh {
-                return Err(failure_at(self.problem.model(), &self.z));
-            }
-            self.predict(y);
-            self.setup(y, gamma)?;
-            fresh = true;
+        // The Newton matrix at the node's start, every node: the step is then a function of
+        // its start alone, so a run resumed from any checkpoint takes the uninterrupted
+        // run's steps bit for bit (a matrix kept from earlier steps would not be in the
+        // checkpoint).
+        self.setup(y, gamma)?;
+        if !self.newton(gamma)? {
+            return Err(failure_at(self.problem.model(), &self.z));
         }
         let model = self.problem.model();
         if let Some(bad) = first_unphysical(model.fluid(), &self.z, model.particles()) {
@@ -729,10 +719,8 @@ impl Trapezoidal {
         self.timing.linear_s += t0.elapsed().as_secs_f64();
         self.stats.factorisations += 1;
         if !ok {
-            self.gamma = f64::NAN;
             return Err(failure_at(self.problem.model(), y));
         }
-        self.gamma = gamma;
         Ok(())
     }
 

@@ -31,6 +31,29 @@ const TWO_D: &[&str] = &[
     "run.snapshots=2",
 ];
 
+/// 17 x 17 (3 does not divide it) with surface tension at the physical `k_B = 1`,
+/// Euler-Maruyama: particles reach `x = 0` and are reflected, each step's energy error is
+/// removed, and the noise of pairs across a slab edge is drawn on both sides.
+const FLUCTUATING: &[&str] = &[
+    "quickstart",
+    "--set",
+    "lattice.particles_per_side=17",
+    "--set",
+    "lattice.box=95.625",
+    "--set",
+    "initial.temperature=1.3",
+    "--set",
+    "fluctuations.k_B=1",
+    "--set",
+    "solver.method=euler_maruyama",
+    "--set",
+    "run.spacing=linear",
+    "--set",
+    "run.snapshots=2",
+    "--set",
+    "run.snapshot_format=csv",
+];
+
 /// 10^3 with surface tension (q = 0.5), 5 steps of RK4 to 5 outputs.
 const THREE_D: &[&str] = &[
     "coarsening_64cube",
@@ -353,6 +376,38 @@ fn stopped_and_resumed(scene: &[&str], first: usize, then: usize, last: &str) {
     ok(c.output().unwrap());
     same_run(&a, &b, last);
     assert_eq!(ranks_of(&b), then as u64);
+}
+
+#[test]
+fn euler_maruyama_on_1_2_and_3_ranks_is_the_serial_run() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let mut scene = FLUCTUATING.to_vec();
+    scene.extend(["--set", "run.t_end=1500", "--set", "run.outputs=10"]);
+    let serial = dir.path().join("serial");
+    ok(run_cmd(0, &scene, &serial).output().unwrap());
+    let s = json(&serial.join("summary.json"));
+    let stats = &s["solver"]["statistics"];
+    assert!(
+        stats["reflections"].as_u64().unwrap() > 0,
+        "no reflection: {stats}"
+    );
+    assert!(stats["energy_corrected"].as_f64().unwrap() > 0.0, "{stats}");
+    for ranks in 1..=3 {
+        let out = dir.path().join(format!("ranks-{ranks}"));
+        ok(run_cmd(ranks, &scene, &out).output().unwrap());
+        same_run(&serial, &out, "snapshots/0010.csv");
+        let d = json(&out.join("summary.json"));
+        assert_eq!(
+            d["solver"]["statistics"], s["solver"]["statistics"],
+            "{ranks} ranks"
+        );
+        assert_eq!(ranks_of(&out), ranks as u64);
+    }
+}
+
+#[test]
+fn a_fluctuating_run_stopped_on_2_ranks_and_resumed_on_3_is_the_uninterrupted_serial_run() {
+    stopped_and_resumed(FLUCTUATING, 2, 3, "snapshots/0040.csv");
 }
 
 #[test]

@@ -234,6 +234,78 @@ fn sigkill_loses_at_most_one_checkpoint_interval() {
     );
 }
 
+/// A fluctuating run (Euler-Maruyama and the trapezoidal scheme, with surface tension and
+/// an equilibrium window) killed by SIGKILL and resumed ends as the uninterrupted run, bit
+/// for bit: its trace, structure, the window's files and the final state.
+#[test]
+fn a_fluctuating_run_killed_and_resumed_is_the_uninterrupted_run() {
+    for method in ["euler_maruyama", "trapezoidal"] {
+        let m = format!("solver.method={method}");
+        let args: &[&str] = &[
+            "quickstart",
+            "--set",
+            "lattice.particles_per_side=48",
+            "--set",
+            "lattice.box=270",
+            "--set",
+            "initial.temperature=1.3",
+            "--set",
+            "fluctuations.k_B=0.1",
+            "--set",
+            &m,
+            "--set",
+            "run.t_end=2000",
+            "--set",
+            "run.outputs=40",
+            "--set",
+            "run.spacing=linear",
+            "--set",
+            "run.average_from=500",
+            "--set",
+            "run.snapshots=0",
+            "--quiet",
+        ];
+        let dir = tempfile::TempDir::new().unwrap();
+        let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+        run_to_end(args, &a);
+        let mut child = start(args, &b);
+        wait_rows(&b, 20);
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        assert!(
+            !b.join("summary.json").exists(),
+            "{method}: killed after the end"
+        );
+        let r = resume(&b);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        assert_eq!(
+            trace_without_timing(&a),
+            trace_without_timing(&b),
+            "{method}"
+        );
+        for f in [
+            "structure.csv",
+            "structure_mean.csv",
+            "histograms.csv",
+            "modes.csv",
+            "autocorrelation.csv",
+        ] {
+            assert_eq!(
+                std::fs::read(a.join(f)).unwrap(),
+                std::fs::read(b.join(f)).unwrap(),
+                "{method}: {f}"
+            );
+        }
+        let y = |d: &Path| -> Vec<f64> {
+            let cp: Checkpoint =
+                serde_json::from_str(&std::fs::read_to_string(d.join("checkpoint.json")).unwrap())
+                    .unwrap();
+            cp.y
+        };
+        assert_eq!(y(&a), y(&b), "{method}: the final state");
+    }
+}
+
 #[test]
 fn cvode_resumed_by_sigterm_agrees_within_tolerance() {
     let args: &[&str] = &[
