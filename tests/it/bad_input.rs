@@ -1232,3 +1232,174 @@ fn a_closed_standard_output_ends_quietly() {
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// Fluctuations: every new key and flag refused by name.
+
+#[test]
+fn negative_kb_is_refused() {
+    assert_refused(
+        &[("fluctuations.k_B", json!(-0.5))],
+        &["`fluctuations.k_B` = -0.5", ">= 0"],
+    );
+}
+
+#[test]
+fn fluctuations_with_an_ode_integrator_are_refused_by_name() {
+    for method in ["rk4", "cvode"] {
+        assert_refused(
+            &[
+                ("fluctuations.k_B", json!(0.1)),
+                ("solver.method", json!(method)),
+            ],
+            &[
+                &format!("`solver.method` = {method}"),
+                "euler_maruyama or trapezoidal",
+            ],
+        );
+    }
+    // IDA: with a fixed bath, which IDA needs.
+    assert_refused(
+        &[
+            ("fluctuations.k_B", json!(0.1)),
+            ("solver.method", json!("ida")),
+            (
+                "baths",
+                json!([{ "shape": { "point": { "position": [20, 20] } }, "temperature": 0.5, "mode": "fixed" }]),
+            ),
+        ],
+        &["`solver.method` = ida", "ordinary differential equations"],
+    );
+}
+
+#[test]
+fn fluctuations_with_a_bath_are_refused() {
+    assert_refused(
+        &[
+            ("fluctuations.k_B", json!(0.1)),
+            ("solver.method", json!("euler_maruyama")),
+            (
+                "baths",
+                json!([{ "shape": { "point": { "position": [20, 20] } }, "temperature": 0.5 }]),
+            ),
+        ],
+        &["`baths`", "no baths with fluctuations.k_B = 0.1 > 0"],
+    );
+    // A fixed bath needs IDA, which a stochastic method is not.
+    assert_refused(
+        &[
+            ("solver.method", json!("trapezoidal")),
+            (
+                "baths",
+                json!([{ "shape": { "point": { "position": [20, 20] } }, "temperature": 0.5, "mode": "fixed" }]),
+            ),
+        ],
+        &["`baths[0].mode` = fixed", "solver.method = trapezoidal"],
+    );
+}
+
+#[test]
+fn the_trapezoidal_scheme_refuses_the_solvers_it_does_not_use() {
+    for linear in ["dense", "gmres"] {
+        assert_refused(
+            &[
+                ("solver.method", json!("trapezoidal")),
+                ("solver.linear", json!(linear)),
+            ],
+            &[
+                &format!("`solver.linear` = {linear}"),
+                "faer, gmres_fft or auto",
+            ],
+        );
+    }
+}
+
+#[test]
+fn an_unknown_fluctuations_key_or_a_bad_seed_is_refused_by_name() {
+    let mut s = base_scene();
+    set(&mut s, "fluctuations.kB", json!(1));
+    let o = check(&s, &[]);
+    assert_exit2(&o, &["fluctuations", "kB"]);
+    let mut s = base_scene();
+    set(&mut s, "fluctuations.seed", json!(-3));
+    let o = check(&s, &[]);
+    assert_exit2(&o, &["fluctuations.seed"]);
+}
+
+#[test]
+fn an_average_window_outside_the_run_is_refused() {
+    for t0 in [-1.0, 5.0] {
+        assert_refused(
+            &[("run.average_from", json!(t0))],
+            &["`run.average_from`", "in [0, 1]"],
+        );
+    }
+}
+
+#[test]
+fn an_euler_maruyama_step_above_its_limit_is_refused_unless_forced() {
+    let dir = TempDir::new().unwrap();
+    let out = dir.path().join("em");
+    let o = run_quickstart(
+        &out,
+        &[
+            "--set",
+            "fluctuations.k_B=0.1",
+            "--set",
+            "solver.method=euler_maruyama",
+            "--set",
+            "solver.dt=100",
+        ],
+    );
+    assert_exit2(&o, &["`solver.dt` = 100", "euler_dt_max", "--force"]);
+    assert!(
+        !out.join("trace.csv").exists(),
+        "a refused run wrote outputs"
+    );
+}
+
+#[test]
+fn bad_sample_flags_are_refused_by_name() {
+    let dir = TempDir::new().unwrap();
+    let out = dir.path().join("s");
+    let sample = |extra: &[&str]| {
+        let mut args = vec!["sample", "quickstart", "--quiet", "--out"];
+        let o = out.to_string_lossy().into_owned();
+        args.push(&o);
+        args.extend_from_slice(extra);
+        demix(&args)
+    };
+    let kb = ["--set", "fluctuations.k_B=0.1"];
+    assert_exit2(
+        &sample(&[&kb[..], &["--sweeps", "0"]].concat()),
+        &["`--sweeps` = 0", ">= 1"],
+    );
+    assert_exit2(
+        &sample(&[&kb[..], &["--sweeps", "10", "--burn-in", "10"]].concat()),
+        &["`--burn-in` = 10", "< --sweeps = 10"],
+    );
+    assert_exit2(
+        &sample(&[&kb[..], &["--sweeps", "10", "--every", "0"]].concat()),
+        &["`--every` = 0", "in 1..=10"],
+    );
+    assert_exit2(
+        &sample(&["--sweeps", "10"]),
+        &["`fluctuations.k_B` = 0", "> 0 for demix sample"],
+    );
+    let bath = r#"baths=[{"shape":{"point":{"position":[100,100]}},"temperature":0.5}]"#;
+    assert_exit2(
+        &sample(&[
+            "--sweeps",
+            "10",
+            "--set",
+            "fluctuations.k_B=0.1",
+            "--set",
+            bath,
+        ]),
+        &["`baths`"],
+    );
+    assert!(
+        !out.join("trace.csv").exists(),
+        "a refused sampler wrote outputs"
+    );
+}

@@ -573,3 +573,84 @@ fn kb_zero_is_the_deterministic_run_bit_for_bit() {
         assert_eq!(files[0], files[1], "{method}");
     }
 }
+
+/// Fluctuation-dissipation: at equilibrium the slowest modes' `x` autocorrelation decays
+/// as the deterministic linear theory's symbol `L(k)` (tests/it/linear_theory.rs) says a
+/// perturbation of those modes decays, `C(t) / C(0) = [exp(t L) C0]_xx / C0_xx` with `C0`
+/// the Gaussian theory's covariance of the mode: at `k_B = 0.01`, Euler-Maruyama at a
+/// fortieth of the slowest relaxation time `tau`, over 3200 outputs `tau / 4` apart, at
+/// lags up to `2 tau`, within 4 standard errors (taken over the time origins as if they
+/// were independent) and 0.02. (Measured over 6400 outputs with the trapezoidal scheme:
+/// within 0.007 of the theory at every lag; docs/fluctuations.)
+#[test]
+fn equilibrium_fluctuations_decay_at_the_linear_theory_rate() {
+    let th = Theory {
+        d0: 0.3,
+        ..theory(0.0, 2)
+    };
+    let k_b = 0.01;
+    let sc = scene_of(
+        &th,
+        &[
+            format!("fluctuations.k_B={k_b}"),
+            "solver.method=euler_maruyama".into(),
+        ],
+    );
+    let r = reference(&sc);
+    let (l_slow, l_fast) = th.rates([1, 0, 0]);
+    let tau = -1.0 / l_slow;
+    let dt = tau / 40.0;
+    let spacing = 10.0 * dt;
+    let text = serde_json::to_string(sc.scene()).unwrap();
+    let sets = [
+        format!("run.t_end={}", 3200.0 * spacing),
+        "run.outputs=3200".into(),
+        "run.spacing=linear".into(),
+        "run.average_from=0".into(),
+        "run.snapshots=0".into(),
+        "run.checkpoint_outputs=400".into(),
+        format!("solver.dt={dt}"),
+    ];
+    let sc = scene::parse(&text, &sets).unwrap().validate().unwrap();
+    let dir = tempfile::TempDir::new().unwrap();
+    let opts = RunOptions {
+        out: dir.path().join("run"),
+        init: Some(r.snapshot.clone()),
+        quiet: true,
+        ..Default::default()
+    };
+    run(sc, &opts).unwrap();
+    let text = std::fs::read_to_string(opts.out.join("autocorrelation.csv")).unwrap();
+    let measured: Vec<(f64, f64, f64)> = text
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<f64> = l.split(',').map(|v| v.parse().unwrap()).collect();
+            (f[1], f[2], f[3])
+        })
+        .collect();
+    let g = Gaussian { th, k_b };
+    let c0 = g.covariance([1, 0, 0]);
+    let l = th.matrix([1, 0, 0]);
+    // exp(tL) = sum_k e^(t lambda_k) (L - lambda_j I) / (lambda_k - lambda_j).
+    let predict = |t: f64| {
+        let mut e = [[0.0; 2]; 2];
+        for (a, b) in [(l_slow, l_fast), (l_fast, l_slow)] {
+            let w = (a * t).exp() / (a - b);
+            for r in 0..2 {
+                for c in 0..2 {
+                    e[r][c] += w * (l[r][c] - if r == c { b } else { 0.0 });
+                }
+            }
+        }
+        (e[0][0] * c0[0][0] + e[0][1] * c0[1][0]) / c0[0][0]
+    };
+    for &(t, c, se) in &measured[1..=8] {
+        let want = predict(t);
+        eprintln!("lag {t:.1}: C = {c:.4} +- {se:.4}, theory {want:.4}");
+        assert!(
+            (c - want).abs() <= 4.0 * se + 0.02,
+            "lag {t}: {c} +- {se} against {want}"
+        );
+    }
+}
