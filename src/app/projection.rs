@@ -154,7 +154,7 @@ pub fn slab_limit(side: usize, halo_layers: usize) -> usize {
 /// The pencil grid of `ranks` ranks closest to square (`p1 <= p2`, `p1 p2 = ranks`).
 pub fn pencil_grid(ranks: usize) -> (usize, usize) {
     let mut p1 = (ranks as f64).sqrt() as usize;
-    while p1 > 1 && ranks % p1 != 0 {
+    while p1 > 1 && !ranks.is_multiple_of(p1) {
         p1 -= 1;
     }
     (p1.max(1), ranks / p1.max(1))

@@ -1053,7 +1053,7 @@ impl<'a> Driver<'a> {
         let every = self.scene.scene().run.checkpoint_outputs;
         let every_s = self.scene.scene().run.checkpoint_seconds;
         let k = k + 1;
-        if k % every == 0
+        if k.is_multiple_of(every)
             || k > self.times.len()
             || self.last_checkpoint.elapsed().as_secs_f64() > every_s
         {

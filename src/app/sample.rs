@@ -396,7 +396,7 @@ impl<'a> Sampler<'a> {
         self.at.t = sweep_now;
         let every = self.scene.scene().run.checkpoint_outputs;
         let every_s = self.scene.scene().run.checkpoint_seconds;
-        if (k + 1) % every == 0
+        if (k + 1).is_multiple_of(every)
             || k + 1 > rows
             || self.last_checkpoint.elapsed().as_secs_f64() > every_s
         {

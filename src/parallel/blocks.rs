@@ -59,7 +59,7 @@ impl Blocks {
             return None;
         }
         (2..=ranks)
-            .filter(|&rows| ranks % rows == 0 && rows <= ranks / rows)
+            .filter(|&rows| ranks.is_multiple_of(rows) && rows <= ranks / rows)
             .filter(|&rows| fits(rows) && fits(ranks / rows))
             .map(|rows| Blocks {
                 n,

@@ -532,7 +532,7 @@ fn settle<'a, D: ?Sized, S: mpi::request::Scope<'a>>(mut req: mpi::request::Requ
             Err(r) => {
                 req = r;
                 tests += 1;
-                if tests % TESTS_BEFORE_YIELD == 0 {
+                if tests.is_multiple_of(TESTS_BEFORE_YIELD) {
                     std::thread::yield_now();
                 }
             }

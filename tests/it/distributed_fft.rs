@@ -83,7 +83,7 @@ fn worker_slab_fft() {
             serial.solve(&r, &mut want);
 
             // Slabs, and in 3D every grid rows x layers of the ranks (rows > 1: pencils).
-            let grids = (1..=p).filter(|&rows| p % rows == 0 && (dim == 3 || rows == 1));
+            let grids = (1..=p).filter(|&rows| p.is_multiple_of(rows) && (dim == 3 || rows == 1));
             for rows in grids {
                 let cut = Blocks {
                     n,

@@ -460,7 +460,7 @@ impl TwoParticles {
                     );
                     let w = [h.sqrt() * xi[0], h.sqrt() * xi[1]];
                     s = self.step(s, h, w, drift).expect("the pair stays physical");
-                    if step >= burn && (step + 1 - burn) % every == 0 {
+                    if step >= burn && (step + 1 - burn).is_multiple_of(every) {
                         out.push((s[0], self.fluid.temperature(s[0], s[1])));
                     }
                 }

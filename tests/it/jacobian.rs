@@ -47,7 +47,7 @@ fn present(p: &Pattern) -> Vec<Vec<bool>> {
 
 /// The difference step of unknown `c`: x is O(1), U is O(N0).
 fn step(model: &Model, c: usize) -> f64 {
-    if c % 2 == 0 {
+    if c.is_multiple_of(2) {
         1e-6
     } else {
         1e-6 * model.fluid().n_mol()

@@ -42,7 +42,11 @@ fn worker_parallel_npy() {
             side: n as f64,
         };
         // Slabs, and in 3D on an even number of ranks pencils (one run per row).
-        let rows = if dim == 3 && w.size() % 2 == 0 { 2 } else { 1 };
+        let rows = if dim == 3 && w.size().is_multiple_of(2) {
+            2
+        } else {
+            1
+        };
         let cut = Blocks {
             n,
             dim,
