@@ -7,7 +7,7 @@ STAMP := $(shell date +%Y%m%d-%H%M%S)
 # against a cluster's own MPI.
 export MPICC ?= $(shell command -v mpicc.mpich 2>/dev/null || echo mpicc)
 
-.PHONY: deps build build-profiling run check test lint bench scaling-report targets-report targets-large-report cluster-report tolerance-report mutants clean
+.PHONY: deps build build-profiling run check test lint bench fluctuations-report scaling-report targets-report targets-large-report cluster-report tolerance-report mutants clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font; tests/it/snapshot_formats.rs loads
@@ -53,6 +53,13 @@ build-profiling: deps
 
 bench: deps
 	$(CARGO) bench --profile profiling
+
+# docs/fluctuations/ (fluctuations.md, its CSVs and pictures): the fluctuating equations
+# against quadrature, the Gaussian theory, the sampler and the linear theory; the step's
+# error and order, the energy error, the boundary, the cost (about ten minutes; the runs
+# stay in docs/fluctuations/work, not committed).
+fluctuations-report: build-profiling
+	./target/profiling/demix-maint fluctuations-report --out docs/fluctuations
 
 # docs/scaling/ (scaling.md, .csv, .png) from the estimates `make bench` (or
 # `cargo bench --bench kernels`) left in target/criterion, with memory per particle

@@ -263,6 +263,27 @@ pub fn uniform_spectrum(p: &Params, x: f64, u: f64) -> Result<SymbolSpectrum, Un
     Ok(symbol_spectrum(&p.lattice, st.offsets(), &blocks))
 }
 
+/// The 2x2 symbol of the lattice equations at the uniform state `(x, u)` of `p` for the
+/// wavevector with integer indices `m`: the matrix `L(k)` on `(x, U)` amplitudes, each
+/// mode's linear dynamics `d(x, U)/dt = L (x, U)` (real: the stencil is symmetric).
+pub fn mode_symbol(p: &Params, x: f64, u: f64, m: [i64; 3]) -> Result<[[f64; 2]; 2], Unphysical> {
+    let w = OffsetWeights::new(&p.lattice, &p.kernel);
+    let st = Stencil::of(&p.lattice, p.kernel.h(), Terms::of(p).surface_tension);
+    let blocks = uniform_blocks(p, &w, &st, x, u)?;
+    let n = p.lattice.n as f64;
+    let mut sym = [[0.0; 2]; 2];
+    for (o, b) in st.offsets().iter().zip(&blocks) {
+        let arg = 2.0 * std::f64::consts::PI * (m[0] * o.x + m[1] * o.y + m[2] * o.z) as f64 / n;
+        let c = arg.cos();
+        // Column-major [xx, Ux, xU, UU].
+        sym[0][0] += c * b[0];
+        sym[1][0] += c * b[1];
+        sym[0][1] += c * b[2];
+        sym[1][1] += c * b[3];
+    }
+    Ok(sym)
+}
+
 /// The eigenvalues of a block-circulant operator, summarised.
 #[derive(Clone, Copy, Debug)]
 pub struct SymbolSpectrum {

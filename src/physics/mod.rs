@@ -26,6 +26,7 @@ pub mod bath;
 pub mod domains;
 pub mod equilibrium;
 pub mod fluctuations;
+pub mod gaussian;
 pub mod initial;
 pub mod kernel;
 pub mod lattice;

@@ -654,3 +654,47 @@ fn equilibrium_fluctuations_decay_at_the_linear_theory_rate() {
         );
     }
 }
+
+/// The library's Gaussian theory and mode symbol (what the fluctuations report plots)
+/// are the ones written here from MODEL.md, to round-off.
+#[test]
+fn the_library_gaussian_theory_and_symbol_are_the_ones_written_here() {
+    for (q, dim) in [(0.0, 2), (1.0, 2), (0.5, 3)] {
+        let th = theory(q, dim);
+        let sc = scene_of(&th, &[]);
+        let p = sc.physics();
+        let model = sc.model();
+        let w = demix::physics::lattice::OffsetWeights::new(&p.lattice, &p.kernel);
+        let lib = demix::physics::gaussian::Gaussian::new(
+            p.lattice,
+            w,
+            p.fluid,
+            model.mu_hat_coefficient(),
+            th.x0,
+            th.t0,
+            0.01,
+        );
+        let mine = Gaussian { th, k_b: 0.01 };
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs();
+        let (a, b) = (lib.variances(), mine.variances());
+        assert!(
+            close(a.0, b.0) && close(a.1, b.1),
+            "q {q} {dim}D: {a:?} {b:?}"
+        );
+        for ((_, s1), (_, s2)) in lib.shells().iter().zip(mine.shells()) {
+            assert!(close(*s1, s2), "q {q} {dim}D: S {s1} {s2}");
+        }
+        let u = p.fluid.energy(th.x0, th.t0);
+        let sym = demix::integrate::stability::mode_symbol(&p, th.x0, u, [1, 0, 0]).unwrap();
+        let m = th.matrix([1, 0, 0]);
+        for r in 0..2 {
+            for c in 0..2 {
+                let scale = m[r][0].abs().max(m[r][1].abs());
+                assert!(
+                    (sym[r][c] - m[r][c]).abs() <= 1e-9 * scale,
+                    "q {q} {dim}D: L {sym:?} {m:?}"
+                );
+            }
+        }
+    }
+}
