@@ -731,6 +731,13 @@ pub enum Refusal {
         /// What the system said.
         error: std::io::Error,
     },
+    /// Another process is writing the directory (it holds its lock).
+    Locked {
+        /// The directory.
+        dir: PathBuf,
+        /// The holder's pid, where it could be read.
+        pid: Option<u32>,
+    },
     /// The output directory holds something already.
     OutputExists {
         /// The directory.
@@ -793,6 +800,13 @@ impl fmt::Display for Refusal {
                 f,
                 "`--out` = {}: {error}; allowed: a directory demix can create and write",
                 dir.display()
+            ),
+            Refusal::Locked { dir, pid } => write!(
+                f,
+                "{} is being written by another demix process{}; allowed: one writer at a \
+                 time (wait for it to end, or write another directory)",
+                dir.display(),
+                pid.map_or(String::new(), |p| format!(" (pid {p})"))
             ),
             Refusal::OutputExists { dir, of } => write!(
                 f,

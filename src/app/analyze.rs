@@ -298,6 +298,12 @@ pub fn analyze(dir: &Path, force: bool) -> Result<Analysis, Error> {
         }));
     }
     let out = dir.join(ANALYSIS_DIR);
+    // Replacing an analysis writes the run's directory: one writer at a time (a run still
+    // writing it, or another analysis, holds its lock).
+    let _lock = match force {
+        true => Some(crate::io::lock::DirLock::acquire(dir)?),
+        false => None,
+    };
     if !force {
         if let Some(p) = ANALYSIS_OUTPUTS
             .iter()

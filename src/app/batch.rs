@@ -13,6 +13,7 @@
 use crate::app::summary::{Status, Summary};
 use crate::error::{Error, Refusal, StudyProblem};
 use crate::io::atomic::{writable_dir, write_atomic};
+use crate::io::lock::DirLock;
 use crate::number::fmt_f64;
 use crate::scene::ValidScene;
 use serde_json::Value;
@@ -96,8 +97,14 @@ impl Batch<'_> {
     }
 
     /// Makes the study directory, or checks that it is this study's: an existing one
-    /// must hold this scene (up to the varied keys) or be empty.
-    pub fn prepare(&self) -> Result<(), Error> {
+    /// must hold this scene (up to the varied keys) or be empty. The study's lock (one
+    /// study writes a directory at a time; each child run locks its own) is held until
+    /// the returned guard drops.
+    pub fn prepare(&self) -> Result<DirLock, Error> {
+        let lock = match self.dir.is_dir() {
+            true => Some(DirLock::acquire(self.dir)?),
+            false => None,
+        };
         let file = self.scene_file();
         let refuse = |p| Error::Refused(Refusal::Study(p));
         if file.exists() {
@@ -109,23 +116,19 @@ impl Batch<'_> {
                     file,
                 }));
             }
-            return Ok(());
+            return lock.map_or_else(|| DirLock::acquire(self.dir), Ok);
         }
-        if self.dir.exists() {
-            let non_empty = std::fs::read_dir(self.dir)
-                .map_err(|e| Error::io(format!("reading {}", self.dir.display()), e))?
-                .next()
-                .is_some();
-            if non_empty {
-                return Err(refuse(StudyProblem::NotAStudy {
-                    dir: self.dir.to_path_buf(),
-                    file: format!("{}-scene.json", self.kind),
-                }));
-            }
+        if self.dir.exists() && crate::io::lock::holds_anything(self.dir)? {
+            return Err(refuse(StudyProblem::NotAStudy {
+                dir: self.dir.to_path_buf(),
+                file: format!("{}-scene.json", self.kind),
+            }));
         }
         writable_dir(self.dir)?;
+        let lock = lock.map_or_else(|| DirLock::acquire(self.dir), Ok)?;
         let text = serde_json::to_string_pretty(self.scene.scene()).expect("scene serialises");
-        write_atomic(&file, (text + "\n").as_bytes())
+        write_atomic(&file, (text + "\n").as_bytes())?;
+        Ok(lock)
     }
 
     /// The run directory of `job`.

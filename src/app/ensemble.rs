@@ -273,7 +273,7 @@ pub fn ensemble(scene: &ValidScene, opts: &EnsembleOptions) -> Result<Ensemble, 
         quiet: opts.quiet,
         interrupt: opts.interrupt.clone(),
     };
-    batch.prepare()?;
+    let _lock = batch.prepare()?;
     let jobs = jobs(opts);
     let done = batch.run(&jobs)?;
     let names: Vec<String> = jobs

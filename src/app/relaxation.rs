@@ -336,7 +336,7 @@ pub fn study(scene: &ValidScene, opts: &RelaxationOptions) -> Result<Study, Erro
         quiet: opts.quiet,
         interrupt: opts.interrupt.clone(),
     };
-    batch.prepare()?;
+    let _lock = batch.prepare()?;
     let jobs: Vec<Job> = opts
         .temperatures
         .iter()

@@ -9,6 +9,7 @@ use crate::integrate::stability::{noisy_uniform, Spectral, StartSpectrum};
 use crate::io::atomic::{refuse_non_directory, refuse_unwritable, writable_dir, write_json};
 use crate::io::checkpoint::{self, Checkpoint, History};
 use crate::io::equilibrium::EquilibriumLog;
+use crate::io::lock::DirLock;
 use crate::io::picture::write_field_png;
 use crate::io::snapshot::{self, npy, read_snapshot, Fields, Format};
 use crate::io::structure::StructureLog;
@@ -137,18 +138,12 @@ const OUTPUTS: &[&str] = &[
 /// Refuses a non-empty output directory unless `force`.
 fn refuse_existing(out: &Path, force: bool) -> Result<(), Error> {
     refuse_non_directory(out)?;
-    if out.exists() && !force {
-        let non_empty = std::fs::read_dir(out)
-            .map_err(|e| Error::io(format!("reading {}", out.display()), e))?
-            .next()
-            .is_some();
-        if non_empty {
-            return Err(Refusal::OutputExists {
-                dir: out.to_path_buf(),
-                of: OutputOf::Run,
-            }
-            .into());
+    if out.exists() && !force && crate::io::lock::holds_anything(out)? {
+        return Err(Refusal::OutputExists {
+            dir: out.to_path_buf(),
+            of: OutputOf::Run,
         }
+        .into());
     }
     Ok(())
 }
@@ -304,6 +299,15 @@ pub fn run(scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
 pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
     let dist = distributed(world, &scene)?;
     let root = world.is_root();
+    // One writer: an existing directory is locked before anything looks at its files (so
+    // `--force` cannot remove a live run's); a new one once it is made.
+    let mut lock = agree(
+        world,
+        match root && opts.out.is_dir() {
+            true => DirLock::acquire(&opts.out).map(Some),
+            false => Ok(None),
+        },
+    )?;
     agree(
         world,
         if root {
@@ -352,6 +356,12 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
         match &info {
             Some(info) => prepare_dir(&opts.out, opts.force)
                 .and_then(|_| {
+                    if lock.is_none() {
+                        lock = Some(DirLock::acquire(&opts.out)?);
+                    }
+                    Ok(())
+                })
+                .and_then(|_| {
                     crate::io::atomic::write_atomic(
                         &opts.out.join("scene.json"),
                         scene_json.as_bytes(),
@@ -382,7 +392,9 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
         structure: StructureLog::default(),
         equilibrium: None,
     };
-    Driver::new(world, &scene, model.as_ref(), engine, start, logs, opts).run(info)
+    let summary = Driver::new(world, &scene, model.as_ref(), engine, start, logs, opts).run(info);
+    drop(lock);
+    summary
 }
 
 /// Whether a run on `world` is distributed: an RK4 run, or a CVODE run with `gmres_fft`,
@@ -610,6 +622,15 @@ pub fn resume_on(
     quiet: bool,
     interrupt: Option<Arc<AtomicBool>>,
 ) -> Result<Summary, Error> {
+    // One writer: rank 0 holds a run directory's lock for the whole resumed run (a
+    // directory without a scene is refused below, and not locked).
+    let lock = agree(
+        world,
+        match world.is_root() && dir.join("scene.json").is_file() {
+            true => DirLock::acquire(dir).map(Some),
+            false => Ok(None),
+        },
+    )?;
     let read = read_resume(dir);
     let (scene, mut cp, logs, info) = agree(world, read)?;
     let dist = distributed(world, &scene)?;
@@ -640,7 +661,9 @@ pub fn resume_on(
         quiet,
         interrupt,
     };
-    Driver::new(world, &scene, model.as_ref(), engine, cp, logs, &opts).run(info)
+    let summary = Driver::new(world, &scene, model.as_ref(), engine, cp, logs, &opts).run(info);
+    drop(lock);
+    summary
 }
 
 type Resumed = (ValidScene, Checkpoint, Logs, Option<Derived>);

@@ -9,6 +9,7 @@ use crate::error::{Error, OutputOf, Refusal, SceneError};
 use crate::io::atomic::{refuse_non_directory, write_atomic, write_json};
 use crate::io::checkpoint::{self, Checkpoint, History};
 use crate::io::equilibrium::EquilibriumLog;
+use crate::io::lock::DirLock;
 use crate::io::snapshot::{self, Fields, Format};
 use crate::io::structure::StructureLog;
 use crate::io::trace::{Counters, Trace};
@@ -114,7 +115,16 @@ pub fn sample(scene: ValidScene, opts: &SampleOptions) -> Result<SampleSummary, 
         .into());
     }
     crate::app::memory::MemoryEstimate::of(&scene).refuse_if_too_big()?;
+    // One writer, as for a run: an existing directory locked before its files are looked
+    // at, a new one once made.
+    let mut lock = match opts.out.is_dir() {
+        true => Some(DirLock::acquire(&opts.out)?),
+        false => None,
+    };
     prepare(&opts.out, opts.force)?;
+    if lock.is_none() {
+        lock = Some(DirLock::acquire(&opts.out)?);
+    }
     let scene_json = serde_json::to_string_pretty(scene.scene()).expect("scene serialises") + "\n";
     write_atomic(&opts.out.join("scene.json"), scene_json.as_bytes())?;
     let model = scene.model();
@@ -148,7 +158,9 @@ pub fn sample(scene: ValidScene, opts: &SampleOptions) -> Result<SampleSummary, 
         acceptance: crate::io::append::AppendCsv::new(ACCEPTANCE_HEADER),
         equilibrium: None,
     };
-    Sampler::new(&scene, &model, at, logs, opts).run()
+    let summary = Sampler::new(&scene, &model, at, logs, opts).run();
+    drop(lock);
+    summary
 }
 
 /// Continues the sampler in `dir` from its checkpoint `cp` (of the scene `scene`).
@@ -206,6 +218,7 @@ pub fn resume_dir(
         })
     })?;
     let scene = crate::scene::parse(&text, &[])?.validate()?;
+    let lock = DirLock::acquire(dir)?;
     let cp = Checkpoint::read(dir, &text, &scene.physics())?;
     let rows = cp.sampler.map_or(0, |s| s.settings.rows() as usize);
     if cp.next_output > rows {
@@ -213,7 +226,9 @@ pub fn resume_dir(
             Refusal::Resume(crate::error::ResumeProblem::Complete(dir.to_path_buf())).into(),
         );
     }
-    resume(dir, &scene, cp, quiet, interrupt)
+    let summary = resume(dir, &scene, cp, quiet, interrupt);
+    drop(lock);
+    summary
 }
 
 /// Refuses a non-empty `out` unless `force`, which removes demix's own files there; then
@@ -221,11 +236,7 @@ pub fn resume_dir(
 fn prepare(out: &Path, force: bool) -> Result<(), Error> {
     refuse_non_directory(out)?;
     if out.exists() {
-        let non_empty = std::fs::read_dir(out)
-            .map_err(|e| Error::io(format!("reading {}", out.display()), e))?
-            .next()
-            .is_some();
-        if non_empty && !force {
+        if crate::io::lock::holds_anything(out)? && !force {
             return Err(Refusal::OutputExists {
                 dir: out.to_path_buf(),
                 of: OutputOf::Run,

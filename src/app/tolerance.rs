@@ -234,7 +234,7 @@ pub fn study(scene: &ValidScene, opts: &ToleranceOptions) -> Result<Study, Error
         quiet: opts.quiet,
         interrupt: opts.interrupt.clone(),
     };
-    batch.prepare()?;
+    let _lock = batch.prepare()?;
     let jobs = jobs(scene, &opts.rtols)?;
     let done = batch.run(&jobs)?;
     let dirs: Vec<PathBuf> = jobs.iter().map(|j| batch.run_dir(j)).collect();

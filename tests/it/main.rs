@@ -23,6 +23,7 @@ mod fluctuating;
 mod fluctuations;
 mod jacobian;
 mod linear_theory;
+mod lock;
 mod mpi_comm;
 mod mpi_cvode_run;
 mod mpi_rhs;

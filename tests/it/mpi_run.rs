@@ -356,6 +356,23 @@ fn stopped_and_resumed(scene: &[&str], first: usize, then: usize, last: &str) {
         assert!(t0.elapsed() < Duration::from_secs(60), "no outputs");
         std::thread::sleep(Duration::from_millis(5));
     }
+    // Rank 0 holds the directory's lock: a second writer is refused, naming its pid.
+    let holder = std::fs::read_to_string(b.join(demix::io::lock::PID_FILE)).unwrap();
+    let second = Command::new(demix())
+        .arg("resume")
+        .arg(&b)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    let refusal = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(2), "{refusal}");
+    assert!(
+        refusal.contains(&format!(
+            "being written by another demix process (pid {})",
+            holder.trim()
+        )),
+        "{refusal}"
+    );
     // The launcher passes SIGINT on to every rank.
     let sent = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
