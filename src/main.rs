@@ -684,7 +684,12 @@ fn ensemble_command(a: EnsembleArgs) -> Result<(), Error> {
     };
     let result = ensemble::ensemble(&sc, &opts)?;
     eprintln!("demix: {}", result.summary(&a.out));
-    say!("{}", result.fit.map_err(Error::from)?.summary());
+    match result.fit {
+        Ok(fit) => say!("{}", fit.summary()),
+        // The default window holds no fit: a finding on this box, said in ensemble.md too.
+        Err(no) if !no.given() => eprintln!("demix: {}", no.note()),
+        Err(no) => return Err(no.error().into()),
+    }
     Ok(())
 }
 

@@ -21,7 +21,7 @@
 use crate::app::analyze;
 use crate::app::batch::{cell, write_texts, Batch, Done, Job};
 use crate::app::curves::{Curves, Estimate, ShellPoint, Spectrum};
-use crate::app::ensemble_report::{self as report, Fit, Window};
+use crate::app::ensemble_report::{self as report, Fit, NoFit, Window};
 use crate::app::figures;
 use crate::error::{Error, Refusal, SceneError, StudyProblem};
 use crate::number::fmt_f64;
@@ -65,8 +65,8 @@ pub struct Ensemble {
     pub runs: Vec<Curves>,
     /// Their means.
     pub mean: Curves,
-    /// The exponent fit, when the window holds at least 3 outputs.
-    pub fit: Result<Fit, SceneError>,
+    /// The exponent fit, or why there is none (too few outputs in the window).
+    pub fit: Result<Fit, NoFit>,
     /// The files written (or found up to date), by name.
     pub files: Vec<String>,
 }
@@ -258,9 +258,10 @@ pub fn structure_csv(mean: &Curves) -> String {
     text
 }
 
-/// Runs (or completes) the ensemble, then averages it and writes its outputs. A fit
-/// window with fewer than 3 outputs is an error after the averages and pictures are
-/// written (and `ensemble.md` is not).
+/// Runs (or completes) the ensemble, then averages it and writes its outputs. Without an
+/// exponent (a window with fewer than 3 outputs) the averages and pictures are written
+/// all the same; `ensemble.md` is too, saying why, when the window is the default (a
+/// window the user gave is their input's error: see [`NoFit::given`]).
 pub fn ensemble(scene: &ValidScene, opts: &EnsembleOptions) -> Result<Ensemble, Error> {
     check_options(scene, opts)?;
     let batch = Batch {
@@ -299,14 +300,14 @@ pub fn ensemble(scene: &ValidScene, opts: &EnsembleOptions) -> Result<Ensemble, 
         ("ensemble.csv", ensemble_csv(&mean, runs.len())),
         ("ensemble_structure.csv", structure_csv(&mean)),
     ];
-    if let Ok(f) = &fit {
+    if fit.as_ref().map_or_else(|no| !no.given(), |_| true) {
         let md = report::markdown(&report::Report {
             command: &opts.command,
             scene,
             seeds: &seeds,
             runs: &runs,
             mean: &mean,
-            fit: f,
+            fit: fit.as_ref(),
             relaxation: &relax,
         });
         texts.push(("ensemble.md", md));

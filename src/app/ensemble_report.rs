@@ -160,17 +160,94 @@ pub fn default_bounds(scene: &ValidScene) -> (f64, f64) {
     (WINDOW_INTERFACE_WIDTHS * h, WINDOW_BOX_FRACTION * lat.side)
 }
 
-/// The exponent fit over `window` of the mean curve `mean` and of each of `runs`; an error
-/// naming the window's flag when it holds fewer than [`MIN_WINDOW_OUTPUTS`] outputs.
+/// Why a fit window gave no exponent: the window, its bounds, and the reason.
+#[derive(Clone, Debug)]
+pub struct NoFit {
+    /// The window asked for.
+    pub window: Window,
+    /// Its bounds (as in [`Fit::bounds`]).
+    pub bounds: (f64, f64),
+    /// Why, as a clause: what the window holds and what a fit needs.
+    pub why: String,
+}
+
+impl NoFit {
+    /// Whether the user chose the window (`--window-l`, `--window-t`): then a window
+    /// without a fit is an error in their input, and for the default it is a finding.
+    pub fn given(&self) -> bool {
+        !matches!(self.window, Window::Default)
+    }
+
+    /// The refusal naming the window's flag and value.
+    pub fn error(&self) -> SceneError {
+        let (key, value) = flag(&self.window);
+        let value = match self.window {
+            Window::Default => format!(
+                "{},{} {value}",
+                sig(self.bounds.0, 4),
+                sig(self.bounds.1, 4)
+            ),
+            _ => value,
+        };
+        SceneError::new(
+            key,
+            value,
+            format!(
+                "a window {}; give one with --window-l LO,HI or --window-t T0,T1",
+                self.why
+            ),
+        )
+    }
+
+    /// The sentence for the report and the terminal: that no exponent was fitted, and why.
+    pub fn note(&self) -> String {
+        let (lo, hi) = self.bounds;
+        let which = match self.window {
+            Window::Default if hi < lo => format!(
+                "the default window (the mean L1 between {WINDOW_INTERFACE_WIDTHS} interface \
+                 widths, {}, and {WINDOW_BOX_FRACTION} of the box side, {}) is empty: the box \
+                 side is under {} interface widths",
+                sig(lo, 4),
+                sig(hi, 4),
+                sig(WINDOW_INTERFACE_WIDTHS / WINDOW_BOX_FRACTION, 3)
+            ),
+            Window::Default => format!(
+                "the default window (the mean L1 between {WINDOW_INTERFACE_WIDTHS} interface \
+                 widths, {}, and {WINDOW_BOX_FRACTION} of the box side, {}) is {}",
+                sig(lo, 4),
+                sig(hi, 4),
+                self.why
+            ),
+            _ => {
+                let (key, value) = flag(&self.window);
+                format!("the window `{key}` = {value} is {}", self.why)
+            }
+        };
+        format!(
+            "no exponent fitted: {which}. The averages, pictures and relaxation stand; for an \
+             exponent give a window with --window-l LO,HI or --window-t T0,T1 and --force \
+             (the finished runs are reused)."
+        )
+    }
+}
+
+/// The exponent fit over `window` of the mean curve `mean` and of each of `runs`, or why
+/// there is none (fewer than [`MIN_WINDOW_OUTPUTS`] outputs in the window, or a run
+/// without positive domain sizes there).
 pub fn fit(
     scene: &ValidScene,
     window: &Window,
     mean: &Curves,
     runs: &[Curves],
-) -> Result<Fit, SceneError> {
+) -> Result<Fit, NoFit> {
     let bounds = match *window {
         Window::Default => default_bounds(scene),
         Window::Length(a, b) | Window::Time(a, b) => (a, b),
+    };
+    let no_fit = |why: String| NoFit {
+        window: *window,
+        bounds,
+        why,
     };
     let defined: Vec<(usize, f64)> = (0..mean.t.len())
         .filter(|&i| mean.t[i] > 0.0)
@@ -189,11 +266,6 @@ pub fn fit(
         .map(|p| p.0)
         .collect();
     if indices.len() < MIN_WINDOW_OUTPUTS {
-        let (key, value) = flag(window);
-        let value = match window {
-            Window::Default => format!("{},{} {value}", sig(bounds.0, 4), sig(bounds.1, 4)),
-            _ => value,
-        };
         let (lo, hi) = defined.iter().fold((f64::INFINITY, 0.0_f64), |(a, b), p| {
             (a.min(p.1), b.max(p.1))
         });
@@ -202,36 +274,25 @@ pub fn fit(
         } else {
             format!("the mean L1 runs from {} to {}", sig(lo, 4), sig(hi, 4))
         };
-        return Err(SceneError::new(
-            key,
-            value,
-            format!(
-                "a window holding at least {MIN_WINDOW_OUTPUTS} outputs with a domain size (it \
-                 holds {}; {range}); give one with --window-l LO,HI or --window-t T0,T1",
-                indices.len()
-            ),
-        ));
+        return Err(no_fit(format!(
+            "holding at least {MIN_WINDOW_OUTPUTS} outputs with a domain size (it holds {}; \
+             {range})",
+            indices.len()
+        )));
     }
     let t: Vec<f64> = indices.iter().map(|&i| mean.t[i]).collect();
     let fit_of = |l: &[Option<crate::app::curves::Estimate>]| -> Option<LineFit> {
         let v: Option<Vec<f64>> = indices.iter().map(|&i| l[i].map(|e| e.value)).collect();
         fit_power_law(&t, &v?)
     };
-    let no_fit = |what: &str| {
-        let (key, value) = flag(window);
-        SceneError::new(
-            key,
-            value,
-            format!("a window where {what} has positive domain sizes to fit"),
-        )
-    };
+    let positive = |what: &str| no_fit(format!("where {what} has positive domain sizes to fit"));
     let per_seed: Vec<LineFit> = runs
         .iter()
-        .map(|r| fit_of(&r.l1).ok_or_else(|| no_fit("every seed")))
+        .map(|r| fit_of(&r.l1).ok_or_else(|| positive("every seed")))
         .collect::<Result<_, _>>()?;
     let slopes: Vec<f64> = per_seed.iter().map(|f| f.slope).collect();
-    let exponent = mean_stderr(&slopes).ok_or_else(|| no_fit("every seed"))?;
-    let of_mean = fit_of(&mean.l1).ok_or_else(|| no_fit("the mean"))?;
+    let exponent = mean_stderr(&slopes).ok_or_else(|| positive("every seed"))?;
+    let of_mean = fit_of(&mean.l1).ok_or_else(|| positive("the mean"))?;
     Ok(Fit {
         window: *window,
         bounds,
@@ -255,8 +316,8 @@ pub struct Report<'a> {
     pub runs: &'a [Curves],
     /// Their means.
     pub mean: &'a Curves,
-    /// The exponent fit.
-    pub fit: &'a Fit,
+    /// The exponent fit, or why there is none.
+    pub fit: Result<&'a Fit, &'a NoFit>,
     /// The relaxation of the mean entropy.
     pub relaxation: &'a Relaxation,
 }
@@ -318,7 +379,13 @@ fn setup(r: &Report, out: &mut String) {
 
 /// The sentences on the exponent.
 fn exponent(r: &Report, out: &mut String) {
-    let f = r.fit;
+    let f = match r.fit {
+        Ok(f) => f,
+        Err(_) => {
+            let _ = writeln!(out, "None fitted: see the fit window above.");
+            return;
+        }
+    };
     let n = r.seeds.len();
     let a = f.exponent.mean;
     let reg = |l: &LineFit| l.slope_stderr.map_or("-".into(), |e| sig(e, 2));
@@ -395,7 +462,14 @@ fn exponent(r: &Report, out: &mut String) {
 
 /// The window's paragraph.
 fn window(r: &Report, out: &mut String) {
-    let f = r.fit;
+    let f = match r.fit {
+        Ok(f) => f,
+        Err(no) => {
+            let note = no.note();
+            let _ = writeln!(out, "{}{}", note[..1].to_uppercase(), &note[1..]);
+            return;
+        }
+    };
     let (lo, hi) = f.bounds;
     let how = match f.window {
         Window::Default => format!(
@@ -609,7 +683,8 @@ mod tests {
             &mean,
             std::slice::from_ref(&mean),
         )
-        .unwrap_err();
+        .unwrap_err()
+        .error();
         assert_eq!(e.key, "--window-l");
         assert_eq!(e.value, "100,120");
         assert!(e.allowed.contains("it holds 2"), "{}", e.allowed);

@@ -255,7 +255,7 @@ pub fn study(scene: &ValidScene, opts: &ToleranceOptions) -> Result<Study, Error
             )));
         }
     }
-    let window = report::fit(scene, &opts.window, ref_curves, &curves)?;
+    let window = report::fit(scene, &opts.window, ref_curves, &curves).map_err(|no| no.error())?;
     let mut points = Vec::new();
     for (k, (job, dir)) in jobs.iter().zip(&dirs).enumerate() {
         let summary = Summary::read(&dir.join("summary.json"))?;

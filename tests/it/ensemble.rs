@@ -333,6 +333,66 @@ fn an_interrupted_ensemble_resumes_and_a_finished_one_does_nothing() {
 }
 
 /// Refused by name, and with the exit status of a refusal.
+/// A box too small for the default window (16 x 16 at L = 90: 3 h = 42.2 above a tenth of
+/// the side, 9) is a finding, not bad input: the ensemble ends with status 0 and says, in
+/// ensemble.md and on stderr, that no exponent was fitted and why; a window given then
+/// fits one from the same runs.
+#[test]
+fn an_empty_default_window_fits_no_exponent_and_says_why() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let d = tmp.path().join("small");
+    let d = d.to_str().unwrap();
+    let out = run(&ensemble_args(SMALL, d, &["--seeds", "2", "--quiet"]));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    for said in [
+        "no exponent fitted: the default window",
+        "is empty: the box side is under 30 interface widths",
+        "--window-l LO,HI or --window-t T0,T1",
+    ] {
+        assert!(stderr.contains(said), "stderr lacks {said:?}: {stderr}");
+    }
+    let dir = Path::new(d);
+    let md = std::fs::read_to_string(dir.join("ensemble.md")).expect("ensemble.md");
+    assert!(
+        md.contains("No exponent fitted: the default window"),
+        "{md}"
+    );
+    assert!(
+        md.contains("## Coarsening exponent of L1 ~ t^a\n\nNone fitted"),
+        "{md}"
+    );
+    assert!(!md.contains("a = "), "{md}");
+    let (_, rows) = table(&dir.join("ensemble.csv"));
+    assert_eq!(rows.len(), 21, "t = 0 and 20 outputs");
+    assert!(dir.join("coarsening.png").is_file());
+    // A window given: the same two runs (not rerun) and an exponent.
+    let before = std::fs::read(dir.join("seed-0001/trace.csv")).unwrap();
+    let refit = run(&ensemble_args(
+        SMALL,
+        d,
+        &[
+            "--seeds",
+            "2",
+            "--quiet",
+            "--window-t",
+            "100,20000",
+            "--force",
+        ],
+    ));
+    ok(&refit);
+    assert!(String::from_utf8_lossy(&refit.stderr).contains("0 run now"));
+    assert_eq!(
+        std::fs::read(dir.join("seed-0001/trace.csv")).unwrap(),
+        before
+    );
+    let md = std::fs::read_to_string(dir.join("ensemble.md")).unwrap();
+    assert!(
+        md.contains("Per-seed fits of ln L1 against ln t over the window: a = "),
+        "{md}"
+    );
+}
+
 fn assert_refused(args: &[&str], names: &[&str]) {
     let out = common::cli::refused(args, names);
     assert_eq!(out.status.code(), Some(2), "{args:?}");
