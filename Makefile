@@ -64,20 +64,20 @@ fluctuations-report: build-profiling
 # docs/scaling/ (scaling.md, .csv, .png) from the estimates `make bench` (or
 # `cargo bench --bench kernels`) left in target/criterion, with memory per particle
 # measured by child runs. After DEMIX_BENCH_QUICK=1, use
-# `demix scaling-report --quick --out target/scaling-quick` instead.
+# `target/profiling/demix-maint scaling-report --quick --out target/scaling-quick` instead.
 scaling-report: build-profiling
-	./target/profiling/demix scaling-report --criterion-dir target/criterion --out docs/scaling
+	./target/profiling/demix-maint scaling-report --criterion-dir target/criterion --out docs/scaling
 
 # docs/targets/ (targets.md, targets.csv): the headline runs, each a child demix run
-# measured from outside (about 15 minutes). `demix targets-report --quick --out DIR` is a
+# measured from outside (about 15 minutes). `demix-maint targets-report --quick --out DIR` is a
 # smoke run on small lattices.
 targets-report: build-profiling
-	./target/profiling/demix targets-report --out docs/targets
+	./target/profiling/demix-maint targets-report --out docs/targets
 
 # docs/targets-large/: the throughput targets (issue 14), a 1024x1024 coarsening run to
 # t = 1e7 and a 128^3 run to t = 1e6, measured from outside (about two hours).
 targets-large-report: build-profiling
-	./target/profiling/demix targets-report --large --out docs/targets-large
+	./target/profiling/demix-maint targets-report --large --out docs/targets-large
 
 # docs/tolerance-256/ (tolerance.md, tolerance.csv): the 256x256 coarsening run to t = 1e7
 # at four tolerances, each held against the tightest: steps, time, L1(t) and its exponent
@@ -89,7 +89,7 @@ tolerance-report: build-profiling
 # docs/cluster/ (cluster.md, cluster.json): strong scaling from 1 to 2 MPI ranks, the
 # exchange volumes per step, and the projected time per step on a cluster (a few minutes).
 cluster-report: build-profiling
-	./target/profiling/demix cluster-report --out docs/cluster
+	./target/profiling/demix-maint cluster-report --out docs/cluster
 
 # Mutation testing of the physics (RHS, pair fluxes, thermodynamics, kernel, Jacobian)
 # against the tests that measure it; results in mutants.out/. Hours for every mutant on

@@ -1,5 +1,5 @@
 //! Kernel scaling: criterion benchmarks of the hot kernels and of one CVODE step over
-//! lattice sizes. This bench only measures; `demix scaling-report` (src/app/scaling/)
+//! lattice sizes. This bench only measures; `demix-maint scaling-report` (src/maint/scaling/)
 //! writes `docs/scaling/` from the estimates criterion leaves in `target/criterion`.
 //!
 //! `cargo bench --bench kernels` runs 2D n = 32..512 and 3D n = 16..64 (about 15-20 min
@@ -10,11 +10,11 @@
 //!
 //! Benchmark ids are `kernel/pattern/particles`, e.g. `rhs/2d_q1/65536`; the pattern
 //! `2d_q1` is a 2D lattice with surface tension (the `2h` stencil). The lattices, their
-//! scenes and the kernel names are `demix::app::scaling`'s, shared with the report.
+//! scenes and the kernel names are `demix::bench`'s, shared with the report.
 
 use criterion::{BatchSize, Bencher, BenchmarkId, Criterion, SamplingMode, Throughput};
 use demix::app::run::Stepper;
-use demix::app::scaling::{
+use demix::bench::{
     assembled_bytes, lattices, mem_budget, pair_kernel, stencil_slots, Lat, GAMMA, STREAM_BYTES,
     WARM_STEPS, WINDOW_STEPS,
 };

@@ -109,7 +109,7 @@ fn main() {
     } else {
         args
     };
-    let load = demix::app::child::load_average();
+    let load = demix::bench::load_average();
     let mut md = format!(
         "# Snapshot formats\n\nWritten by `{}`: one snapshot of each scene's initial state in each format. Bytes are the file's size; write is the wall time of `write_snapshot` (the fields computed, encoded, written, synced and renamed), read that of `read_snapshot` with its checks, each the shortest of {REPEATS}. One-minute load average at the start: {} (2 cores).\n\n",
         command.trim_end(),

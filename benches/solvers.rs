@@ -65,7 +65,7 @@ fn main() {
             volume(Precision::Single)
         );
     }
-    let load = demix::app::child::load_average();
+    let load = demix::bench::load_average();
     let reference = solve(
         &sc,
         &Setting::Cvode {

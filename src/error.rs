@@ -1002,7 +1002,7 @@ impl From<SolverError> for Error {
     }
 }
 
-/// Why `demix scaling-report` cannot make its report.
+/// Why `demix-maint scaling-report` cannot make its report.
 #[derive(Debug)]
 pub enum ReportProblem {
     /// No bench estimates under the criterion directory.

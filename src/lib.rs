@@ -97,6 +97,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod app;
+pub mod bench;
 pub mod distributed;
 pub mod error;
 pub mod integrate;

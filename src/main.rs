@@ -319,17 +319,6 @@ enum Command {
     Study(StudyArgs),
     /// Reproduce the paper's figures: runs, PNG plots, CSV data and REPRODUCTION.md.
     Reproduce(ReproduceArgs),
-    /// Write the kernel-scaling report (scaling.md, scaling.csv, scaling.png) from the
-    /// estimates `cargo bench --bench kernels` left; memory per particle from child runs.
-    ScalingReport(ScalingReportArgs),
-    /// Run the headline targets (the 256x256 and 64^3 coarsening runs against RK4, the
-    /// thermal-pattern scenes with fixed and penalty baths), each measured from outside;
-    /// writes targets.md and targets.csv.
-    TargetsReport(TargetsReportArgs),
-    /// Strong scaling from one to two MPI ranks, the exchange volumes per step measured on
-    /// two, and the projected time per step of 256^3 and 512^3 runs on 64 and 512 ranks of
-    /// a cluster; writes cluster.md and cluster.json.
-    ClusterReport(ClusterReportArgs),
     /// Coarsening observables of a run recomputed from its snapshots: structure.csv (S(k)
     /// in shells), domains.csv (k1, k2, L1, L2, interface density, domains per snapshot)
     /// and domains.png in RUN_DIR/analysis/, with coarsening.png, collapse.png and (for a
@@ -399,9 +388,6 @@ fn execute(cmd: Command) -> Result<(), Error> {
         Command::Check(a) => check_command(&a),
         Command::Study(a) => study_command(a),
         Command::Reproduce(a) => reproduce_command(a),
-        Command::ScalingReport(a) => scaling_report_command(a),
-        Command::TargetsReport(a) => targets_report_command(a),
-        Command::ClusterReport(a) => cluster_report_command(a),
         Command::Analyze(a) => analyze_command(&a),
         Command::Ensemble(a) => ensemble_command(a),
         Command::Relaxation(a) => relaxation_command(a),
@@ -786,97 +772,5 @@ fn thermo_command(a: &ThermoArgs) -> Result<(), Error> {
             fmt_f64(sh)
         );
     }
-    Ok(())
-}
-
-/// The options of `demix scaling-report`.
-#[derive(Args)]
-struct ScalingReportArgs {
-    /// Where criterion wrote the bench's estimates.
-    #[arg(long, default_value = "target/criterion")]
-    criterion_dir: PathBuf,
-    /// Output directory.
-    #[arg(long, default_value = "docs/scaling")]
-    out: PathBuf,
-    /// Only the quick lattices (after DEMIX_BENCH_QUICK=1 cargo bench --bench kernels).
-    #[arg(long)]
-    quick: bool,
-    /// No memory measurement (it runs demix on several lattices, a few minutes).
-    #[arg(long)]
-    no_memory: bool,
-}
-
-/// `demix scaling-report`: the kernel-scaling report from the bench's measurements.
-fn scaling_report_command(a: ScalingReportArgs) -> Result<(), Error> {
-    let exe = std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?;
-    let opts = demix::app::scaling::ReportOptions {
-        criterion_dir: a.criterion_dir,
-        out: a.out,
-        demix: (!a.no_memory).then_some(exe),
-        quick: a.quick,
-    };
-    say!("{}", demix::app::scaling::report(&opts)?);
-    Ok(())
-}
-
-/// The options of `demix targets-report`.
-#[derive(Args)]
-struct TargetsReportArgs {
-    /// Output directory.
-    #[arg(long, default_value = "docs/targets")]
-    out: PathBuf,
-    /// Small lattices and short horizons: a smoke run of the report.
-    #[arg(long)]
-    quick: bool,
-    /// The throughput targets instead: a 1024x1024 coarsening run to t = 1e7 and a 128^3
-    /// run to t = 1e6 (about two hours on 2 cores; default output docs/targets-large).
-    #[arg(long)]
-    large: bool,
-}
-
-/// The options of `demix cluster-report`.
-#[derive(Args)]
-struct ClusterReportArgs {
-    /// Output directory.
-    #[arg(long, default_value = "docs/cluster")]
-    out: PathBuf,
-    /// The MPI launcher (default: `DEMIX_MPIEXEC`, else `mpiexec.mpich` if on PATH, else
-    /// `mpiexec`).
-    #[arg(long)]
-    launcher: Option<String>,
-    /// A small lattice and a short horizon: a smoke run of the report.
-    #[arg(long)]
-    quick: bool,
-}
-
-/// `demix cluster-report`: strong scaling on this machine and the cluster projection.
-fn cluster_report_command(a: ClusterReportArgs) -> Result<(), Error> {
-    let exe = std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?;
-    let launcher = a.launcher.unwrap_or_else(demix::parallel::comm::launcher);
-    let opts = demix::app::cluster::ClusterOptions {
-        demix: exe,
-        launcher,
-        out: a.out,
-        quick: a.quick,
-    };
-    say!("{}", demix::app::cluster::report(&opts)?);
-    Ok(())
-}
-
-/// `demix targets-report`: the headline runs, measured.
-fn targets_report_command(a: TargetsReportArgs) -> Result<(), Error> {
-    let exe = std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?;
-    let out = if a.large && a.out == Path::new("docs/targets") {
-        PathBuf::from("docs/targets-large")
-    } else {
-        a.out
-    };
-    let opts = demix::app::targets::TargetOptions {
-        demix: exe,
-        out,
-        quick: a.quick,
-        large: a.large,
-    };
-    say!("{}", demix::app::targets::report(&opts)?);
     Ok(())
 }

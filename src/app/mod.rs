@@ -4,21 +4,16 @@
 
 pub mod analyze;
 pub mod batch;
-pub mod child;
-pub mod cluster;
 pub mod curves;
 pub mod ensemble;
 pub mod ensemble_report;
 pub mod figures;
 pub mod memory;
-pub mod projection;
 pub mod relaxation;
 pub mod reproduce;
 pub mod run;
 pub mod sample;
-pub mod scaling;
 pub mod stepper;
 pub mod study;
 pub mod summary;
-pub mod targets;
 pub mod tolerance;

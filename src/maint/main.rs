@@ -1,25 +1,43 @@
 //! `demix-maint`: the maintainers' tool. It measures the project itself and writes the
 //! reports under `docs/` that README.md and docs/ quote (`make *-report`); a user of
 //! demix runs `demix`.
+//!
+//! The reports that measure whole runs run the `demix` binary built beside this one (or
+//! `--demix PATH`) as child processes, so what they measure is what a user runs.
 
 // `!(v > 0.0)` is deliberate: unlike `v <= 0.0` it also rejects NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+mod child;
+mod cluster;
 mod fluctuations;
+mod projection;
+mod scaling;
+mod targets;
 
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
 use demix::error::Error;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// The maintainers' reports of demix (each writes a directory under docs/).
 #[derive(Parser)]
-#[command(name = "demix-maint", version, about)]
+#[command(
+    name = "demix-maint",
+    version,
+    about = "The maintainers' reports of demix: each runs the demix binary as child processes and writes a directory under docs/"
+)]
 struct Cli {
+    /// The `demix` binary the reports run as child processes (default: the one beside
+    /// demix-maint).
+    #[arg(long, global = true)]
+    demix: Option<PathBuf>,
     #[command(subcommand)]
     command: Command,
 }
 
+// The subcommands are named `*-report` like the Makefile targets that run them.
+#[allow(clippy::enum_variant_names)]
 #[derive(Subcommand)]
 enum Command {
     /// The fluctuations report (docs/fluctuations/): two particles against quadrature, the
@@ -34,14 +52,133 @@ enum Command {
         #[arg(long)]
         quick: bool,
     },
+    /// The kernel-scaling report (scaling.md, scaling.csv, scaling.png) from the estimates
+    /// `cargo bench --bench kernels` left; memory per particle from child runs.
+    ScalingReport(ScalingReportArgs),
+    /// The headline targets (the 256x256 and 64^3 coarsening runs against RK4, the
+    /// thermal-pattern scenes with fixed and penalty baths), each a child run measured
+    /// from outside; writes targets.md and targets.csv.
+    TargetsReport(TargetsReportArgs),
+    /// Strong scaling from one to two MPI ranks, the exchange volumes per step measured on
+    /// two, and the projected time per step of 256^3 and 512^3 runs on 64 and 512 ranks of
+    /// a cluster; writes cluster.md and cluster.json.
+    ClusterReport(ClusterReportArgs),
+}
+
+/// The options of `demix-maint scaling-report`.
+#[derive(Args)]
+struct ScalingReportArgs {
+    /// Where criterion wrote the bench's estimates.
+    #[arg(long, default_value = "target/criterion")]
+    criterion_dir: PathBuf,
+    /// Output directory.
+    #[arg(long, default_value = "docs/scaling")]
+    out: PathBuf,
+    /// Only the quick lattices (after DEMIX_BENCH_QUICK=1 cargo bench --bench kernels).
+    #[arg(long)]
+    quick: bool,
+    /// No memory measurement (it runs demix on several lattices, a few minutes).
+    #[arg(long)]
+    no_memory: bool,
+}
+
+/// The options of `demix-maint targets-report`.
+#[derive(Args)]
+struct TargetsReportArgs {
+    /// Output directory.
+    #[arg(long, default_value = "docs/targets")]
+    out: PathBuf,
+    /// Small lattices and short horizons: a smoke run of the report.
+    #[arg(long)]
+    quick: bool,
+    /// The throughput targets instead: a 1024x1024 coarsening run to t = 1e7 and a 128^3
+    /// run to t = 1e6 (about two hours on 2 cores; default output docs/targets-large).
+    #[arg(long)]
+    large: bool,
+}
+
+/// The options of `demix-maint cluster-report`.
+#[derive(Args)]
+struct ClusterReportArgs {
+    /// Output directory.
+    #[arg(long, default_value = "docs/cluster")]
+    out: PathBuf,
+    /// The MPI launcher (default: `DEMIX_MPIEXEC`, else `mpiexec.mpich` if on PATH, else
+    /// `mpiexec`).
+    #[arg(long)]
+    launcher: Option<String>,
+    /// A small lattice and a short horizon: a smoke run of the report.
+    #[arg(long)]
+    quick: bool,
+}
+
+/// The `demix` binary the reports run: `--demix`, else `demix` beside this executable.
+fn demix_binary(given: Option<PathBuf>) -> Result<PathBuf, Error> {
+    let exe = match given {
+        Some(p) => p,
+        None => std::env::current_exe()
+            .map_err(|e| Error::io("finding demix-maint itself", e))?
+            .with_file_name("demix"),
+    };
+    if !exe.is_file() {
+        return Err(Error::io(
+            format!(
+                "`--demix` = {}: no such file; allowed: the demix binary (`cargo build` \
+                 builds it beside demix-maint)",
+                exe.display()
+            ),
+            std::io::Error::from(std::io::ErrorKind::NotFound),
+        ));
+    }
+    Ok(exe)
+}
+
+fn execute(cli: Cli) -> Result<(), Error> {
+    let demix = cli.demix;
+    match cli.command {
+        Command::FluctuationsReport { out, quick } => fluctuations::report(&out, quick),
+        Command::ScalingReport(a) => {
+            let opts = scaling::ReportOptions {
+                criterion_dir: a.criterion_dir,
+                out: a.out,
+                demix: match a.no_memory {
+                    true => None,
+                    false => Some(demix_binary(demix)?),
+                },
+                quick: a.quick,
+            };
+            println!("{}", scaling::report(&opts)?);
+            Ok(())
+        }
+        Command::TargetsReport(a) => {
+            let out = match a.large && a.out == Path::new("docs/targets") {
+                true => PathBuf::from("docs/targets-large"),
+                false => a.out,
+            };
+            let opts = targets::TargetOptions {
+                demix: demix_binary(demix)?,
+                out,
+                quick: a.quick,
+                large: a.large,
+            };
+            println!("{}", targets::report(&opts)?);
+            Ok(())
+        }
+        Command::ClusterReport(a) => {
+            let opts = cluster::ClusterOptions {
+                demix: demix_binary(demix)?,
+                launcher: a.launcher.unwrap_or_else(demix::parallel::comm::launcher),
+                out: a.out,
+                quick: a.quick,
+            };
+            println!("{}", cluster::report(&opts)?);
+            Ok(())
+        }
+    }
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
-    let r: Result<(), Error> = match cli.command {
-        Command::FluctuationsReport { out, quick } => fluctuations::report(&out, quick),
-    };
-    match r {
+    match execute(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("demix-maint: error: {e}");

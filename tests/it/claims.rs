@@ -2,8 +2,9 @@
 //!
 //! A quote is a blockquote whose first line is `> From [TEXT](PATH) ...`: each later line of
 //! the block must be a line of the report at PATH (relative to the document), verbatim. The
-//! reports are written by named commands (`demix targets-report`, `demix study`, the
-//! solver bench, `demix scaling-report`, `demix reproduce`), so a quote that no longer
+//! reports are written by named commands (`demix-maint targets-report`, `demix study`, the
+//! solver bench, `demix-maint scaling-report`, `demix-maint fluctuations-report`,
+//! `demix reproduce`), so a quote that no longer
 //! matches its regenerated report fails here, and a sentence cannot be tuned by hand.
 
 use demix::scene::{AUTO_DIRECT_MAX_PARTICLES, AUTO_DIRECT_MAX_PARTICLES_2H};

@@ -74,10 +74,18 @@ fn assert_locked(o: &Output, dir: &Path, pid: Option<u32>) {
     assert!(!err.contains("panicked"), "{err}");
 }
 
-/// The file names in `dir` and their sizes, for "changed nothing".
+/// The file names in `dir` and whether each is a directory, for "changed nothing". The
+/// live run's own `*.tmp` files (an atomic write in flight) come and go; they are left out.
 fn listing(dir: &Path) -> Vec<(String, bool)> {
     let mut v: Vec<(String, bool)> = std::fs::read_dir(dir)
         .unwrap()
+        .filter(|e| {
+            !e.as_ref()
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .ends_with(".tmp")
+        })
         .map(|e| {
             let e = e.unwrap();
             (

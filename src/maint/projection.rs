@@ -2,7 +2,7 @@
 //! machine measured and a stated network model.
 //!
 //! A measured run gives, per CVODE step and per rank, the counts and volumes of every kind
-//! of exchange ([`crate::parallel::comm::Traffic`] divided by the steps) and the compute
+//! of exchange (`demix::parallel::comm::Traffic` divided by the steps) and the compute
 //! time per particle. Each is scaled to a lattice of side `n` on `P` ranks by the geometry
 //! of the decomposition:
 //!
@@ -27,7 +27,7 @@
 //! rank (the halo must come from one neighbour), so it stops at `P = n / w`; past that the
 //! projection is of the pencils a run then takes (up to `P = (n / w)^2`).
 
-use crate::parallel::blocks::Blocks;
+use demix::parallel::blocks::Blocks;
 
 /// A network: the latency of one message and the bandwidth of one rank's link.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
@@ -290,7 +290,7 @@ mod tests {
 
     #[test]
     fn the_pencil_halo_is_what_the_blocks_swap() {
-        use crate::physics::lattice::BlockGeometry;
+        use demix::physics::lattice::BlockGeometry;
         let m = measured();
         let net = unit_network();
         // The measured run's swaps: two faces of 2 x 32^2 points per evaluation.

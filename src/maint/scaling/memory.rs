@@ -1,12 +1,12 @@
 //! Memory per particle, measured from production runs: a child `demix run` of a bench
-//! lattice, its peak resident set (measured by `app::child`),
+//! lattice, its peak resident set (measured by `child`),
 //! at two sizes; the difference over the difference in particles is the memory per
 //! particle, free of the executable's fixed overhead.
 
-use super::Lat;
-use crate::app::child::run_measured;
-use crate::error::Error;
-use crate::scene::LinearSpec;
+use crate::child::run_measured;
+use demix::bench::Lat;
+use demix::error::Error;
+use demix::scene::LinearSpec;
 use std::path::Path;
 use std::process::Command;
 
@@ -55,8 +55,14 @@ fn cases(quick: bool) -> Vec<(LinearSpec, Lat, Lat)> {
 fn peak_rss(demix: &Path, lat: Lat, linear: LinearSpec, scratch: &Path) -> Result<f64, Error> {
     let dir = scratch.join(format!("{}-{}-{}", lat.pattern(), lat.n, linear.name()));
     let mut cmd = Command::new(demix);
-    cmd.args(["run", super::BASE_SCENE, "--quiet", "--force", "--out"])
-        .arg(&dir);
+    cmd.args([
+        "run",
+        demix::bench::BASE_SCENE,
+        "--quiet",
+        "--force",
+        "--out",
+    ])
+    .arg(&dir);
     for o in lat.overrides(linear, 10.0) {
         cmd.args(["--set", &o]);
     }

@@ -1,24 +1,13 @@
-//! The kernel-scaling report, `demix scaling-report`: reads the timings that
-//! `cargo bench --bench kernels` left in criterion's output directory
-//! (`<criterion-dir>/<kernel>/<pattern>/<particles>/new/estimates.json`, criterion's
-//! documented output), measures the peak memory of child `demix run`s itself, and writes
-//! `scaling.md` (tables, fitted exponents `time ~ N^p`, the faer / FFT-GMRES crossover,
-//! memory per particle, the RHS memory-bandwidth ratio), `scaling.csv` and `scaling.png`.
-//!
-//! The bench and this report share the lattices, their scenes and the kernel names
-//! defined here, so the report knows what the bench measured and what it skipped.
+//! The kernel bench's cases: the lattices, their scenes, the kernel names and the memory
+//! estimates of `cargo bench --bench kernels`. The maintainers' scaling report
+//! (`demix-maint scaling-report`) reads the bench's timings through the same definitions,
+//! so it knows what the bench measured and what it skipped.
 
-mod measure;
-mod memory;
-mod plot;
-mod tables;
-
-use crate::error::{Error, ReportProblem, SceneError};
+use crate::error::SceneError;
 use crate::newton::jacobian::{PointDerivs, Stencil};
 use crate::physics::model::{Model, Point};
 use crate::scene::{self, LinearSpec, ValidScene};
 use std::mem::size_of;
-use std::path::PathBuf;
 
 /// A typical BDF `gamma` of these runs, for the Newton matrices `I - gamma J`.
 pub const GAMMA: f64 = 100.0;
@@ -29,7 +18,7 @@ pub const WARM_STEPS: usize = 30;
 /// The CVODE steps timed from one start, after the warm steps; then the run restarts.
 pub const WINDOW_STEPS: usize = 60;
 /// The scene every lattice starts from (its density, fluid and initial state).
-const BASE_SCENE: &str = "quickstart";
+pub const BASE_SCENE: &str = "quickstart";
 
 /// The benchmarked kernels in report order, with what one call is.
 pub const KERNELS: [(&str, &str); 10] = [
@@ -175,47 +164,13 @@ pub fn assembled_bytes(particles: usize, slots: usize, full: usize) -> (f64, f64
     (steady, steady + 2.0 * nnz * size_of::<usize>() as f64)
 }
 
-/// What `demix scaling-report` reads and writes.
-#[derive(Clone, Debug)]
-pub struct ReportOptions {
-    /// Criterion's output directory (`target/criterion`).
-    pub criterion_dir: PathBuf,
-    /// Where scaling.md, scaling.csv and scaling.png go.
-    pub out: PathBuf,
-    /// The `demix` executable run as a child to measure peak memory; `None` skips it.
-    pub demix: Option<PathBuf>,
-    /// Report the quick lattices only (after `DEMIX_BENCH_QUICK=1 cargo bench`).
-    pub quick: bool,
-}
-
-/// Writes the report into `opts.out` and returns its markdown.
-pub fn report(opts: &ReportOptions) -> Result<String, Error> {
-    let lats = lattices(opts.quick);
-    let facts: Vec<tables::Facts> = lats
-        .iter()
-        .map(|&lat| tables::Facts::of(lat))
-        .collect::<Result<_, _>>()?;
-    let rows = measure::read_estimates(&opts.criterion_dir, &lats)?;
-    if rows.is_empty() {
-        return Err(Error::Report(ReportProblem::NoEstimates(
-            opts.criterion_dir.clone(),
-        )));
-    }
-    let machine = measure::Machine::read(&opts.criterion_dir);
-    let mem = match &opts.demix {
-        Some(exe) => memory::measure(exe, opts.quick)?,
-        None => Vec::new(),
-    };
-    let md = tables::markdown(&rows, &facts, &machine, &mem);
-    std::fs::create_dir_all(&opts.out)
-        .map_err(|e| Error::io(format!("creating {}", opts.out.display()), e))?;
-    let path = |f: &str| opts.out.join(f);
-    plot::write_csv(&path("scaling.csv"), &rows, &facts)?;
-    plot::plot(&path("scaling.png"), &rows).map_err(|e| Error::Picture {
-        path: path("scaling.png"),
-        message: e.to_string(),
-        encoding: false,
-    })?;
-    crate::io::atomic::write_atomic(&path("scaling.md"), md.as_bytes())?;
-    Ok(md)
+/// The machine's one-minute load average (`/proc/loadavg`), for reports measured on a
+/// shared machine to state what else was running.
+pub fn load_average() -> Option<f64> {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
 }

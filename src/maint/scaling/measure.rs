@@ -1,7 +1,7 @@
 //! Reading what the bench left in criterion's output directory, and the machine.
 
-use super::{Lat, KERNELS, STREAM_BYTES};
-use crate::error::{Error, ReportProblem};
+use demix::bench::{Lat, KERNELS, STREAM_BYTES};
+use demix::error::{Error, ReportProblem};
 use serde::Deserialize;
 use std::path::Path;
 use std::time::SystemTime;

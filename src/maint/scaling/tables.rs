@@ -2,10 +2,10 @@
 
 use super::measure::{Machine, Row};
 use super::memory::MemPoint;
-use super::{assembled_bytes, mem_budget, pair_kernel, stencil_slots, Lat, KERNELS};
-use crate::error::Error;
-use crate::physics::model::Point;
-use crate::scene::LinearSpec;
+use demix::bench::{assembled_bytes, mem_budget, pair_kernel, stencil_slots, Lat, KERNELS};
+use demix::error::Error;
+use demix::physics::model::Point;
+use demix::scene::LinearSpec;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::mem::size_of;
@@ -145,7 +145,7 @@ fn header(rows: &[Row], m: &Machine) -> String {
     let _ = writeln!(
         md,
         "Measured by `cargo bench --bench kernels` (benches/kernels.rs), written by \
-         `demix scaling-report` (src/app/scaling/) from criterion's estimates. Machine: {}, \
+         `demix-maint scaling-report` (src/maint/scaling/) from criterion's estimates. Machine: {}, \
          shared, so other load inflates times. criterion: flat sampling, {} samples per \
          benchmark, estimates written over {span_min:.0} min; a time is criterion's mean per \
          call (its 95% interval in `scaling.csv`). Lattices: the `quickstart` scene (x = 0.5 \
@@ -158,7 +158,7 @@ fn header(rows: &[Row], m: &Machine) -> String {
         } else {
             format!("{lo}-{hi}")
         },
-        super::GAMMA
+        demix::bench::GAMMA
     );
     md += "| kernel | one call |\n|---|---|\n";
     for (k, what) in KERNELS {
@@ -175,8 +175,8 @@ fn header(rows: &[Row], m: &Machine) -> String {
            and LU, or the FFT preconditioner, redone every few steps) besides its Newton \
            and Krylov iterations; the bench prints, per lattice, the span of t its steps covered and their Newton and linear \
            iterations and set-ups per step.\n\n",
-        super::WARM_STEPS,
-        super::WARM_STEPS + super::WINDOW_STEPS
+        demix::bench::WARM_STEPS,
+        demix::bench::WARM_STEPS + demix::bench::WINDOW_STEPS
     );
     md
 }
@@ -418,10 +418,10 @@ fn memory_section(facts: &[Facts], mem: &[MemPoint]) -> String {
         md.push('\n');
     }
     if mem.is_empty() {
-        md += "\nMeasured: not this time (`demix scaling-report --no-memory`).\n\n";
+        md += "\nMeasured: not this time (`demix-maint scaling-report --no-memory`).\n\n";
         return md;
     }
-    md += "\nMeasured by `demix scaling-report`: the peak resident set (VmHWM) of a child \
+    md += "\nMeasured by `demix-maint scaling-report`: the peak resident set (VmHWM) of a child \
            `demix run` of the lattice's scene (to t = 10, one output) at two sizes; bytes per \
            particle = the growth of the peak over the growth in particles (the executable's \
            fixed part cancels). The run holds the model, CVODE and its linear solver, the \

@@ -1,6 +1,6 @@
-//! `demix cluster-report`: strong scaling from one to two MPI ranks on this machine, the
+//! `demix-maint cluster-report`: strong scaling from one to two MPI ranks on this machine, the
 //! exchange volumes per step measured in the two-rank run, and from them the projected
-//! time per step of large 3D runs on a cluster ([`crate::app::projection`]).
+//! time per step of large 3D runs on a cluster ([`crate::projection`]).
 //!
 //! Three child runs of the same scene: without a launcher on every core (the threaded
 //! reference), and under `mpiexec -n 1` and `-n 2` with one thread per rank, so that the
@@ -9,17 +9,17 @@
 //! neither; the volumes are each rank's own counts (`summary.json`'s `distributed`
 //! block), divided by the steps.
 
-use crate::app::child::load_average;
-use crate::app::projection::{project, slab_limit, Cut, Network, PerStep, Projection};
-use crate::error::{Error, ReportProblem};
-use crate::io::atomic::write_atomic;
-use crate::parallel::blocks::Blocks;
+use crate::projection::{project, slab_limit, Cut, Network, PerStep, Projection};
+use demix::bench::load_average;
+use demix::error::{Error, ReportProblem};
+use demix::io::atomic::write_atomic;
+use demix::parallel::blocks::Blocks;
 use serde_json::Value;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-/// What `demix cluster-report` is asked.
+/// What `demix-maint cluster-report` is asked.
 pub struct ClusterOptions {
     /// The demix executable.
     pub demix: PathBuf,
@@ -159,7 +159,7 @@ fn per_rank_max(r: &Run, key: &str) -> Result<f64, Error> {
 
 /// Runs the three children and writes the report; returns its text.
 pub fn report(o: &ClusterOptions) -> Result<String, Error> {
-    crate::io::atomic::writable_dir(&o.out)?;
+    demix::io::atomic::writable_dir(&o.out)?;
     let scratch = std::env::temp_dir().join(format!("demix-cluster-{}", std::process::id()));
     let load_start = load_average();
     let threads = child(o, "threaded", None, &scratch.join("threads"))?;
@@ -198,7 +198,7 @@ pub fn report(o: &ClusterOptions) -> Result<String, Error> {
     let mut md = String::from("# Distributed runs: strong scaling and a cluster projection\n\n");
     writeln!(
         md,
-        "Written by `demix cluster-report{}` (`make cluster-report`).",
+        "Written by `demix-maint cluster-report{}` (`make cluster-report`).",
         if o.quick { " --quick" } else { "" }
     )
     .unwrap();
@@ -253,7 +253,7 @@ pub fn report(o: &ClusterOptions) -> Result<String, Error> {
     writeln!(md, "Measured wall time per step inside the exchanges (the slowest rank; waiting for the other rank included): halo swaps {:.2e} s ({:.1} % of the step), transposes {:.2e} s ({:.1} %). Overlapping the halo swap with the interior's work could hide at most the halo's share here.\n", halo_s, 100.0 * halo_s / step_s, transpose_s, 100.0 * transpose_s / step_s).unwrap();
 
     md.push_str("## Projected time per step on a cluster\n\n");
-    writeln!(md, "Network model: {}. Parts added without overlap (see `src/app/projection.rs`). Slabs allow at most n / {h} ranks (the halo comes from the nearest neighbour only); past that a run takes pencils, a grid p1 x p2 of the last two axes, each part at least {h} thick.\n", net.name, h = halo_layers).unwrap();
+    writeln!(md, "Network model: {}. Parts added without overlap (see `src/maint/projection.rs`). Slabs allow at most n / {h} ranks (the halo comes from the nearest neighbour only); past that a run takes pencils, a grid p1 x p2 of the last two axes, each part at least {h} thick.\n", net.name, h = halo_layers).unwrap();
     md.push_str("| lattice | ranks | cut | compute s | halo s | transpose s | reduction s | gathered state s | total s | communication | limit |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     for p in &projections {
         let cut = match p.cut {

@@ -4,7 +4,7 @@
 //! targets report) measure them this way, so the numbers include everything a user's run
 //! pays for.
 
-use crate::error::{Error, ReportProblem};
+use demix::error::{Error, ReportProblem};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -74,15 +74,4 @@ pub fn run_measured(mut cmd: Command, what: &str) -> Result<Measured, Error> {
         wall_s,
         cpu_s,
     })
-}
-
-/// The machine's one-minute load average (`/proc/loadavg`), for reports measured on a
-/// shared machine to state what else was running.
-pub fn load_average() -> Option<f64> {
-    std::fs::read_to_string("/proc/loadavg")
-        .ok()?
-        .split_whitespace()
-        .next()?
-        .parse()
-        .ok()
 }

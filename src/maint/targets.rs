@@ -1,20 +1,21 @@
-//! `demix targets-report`: the project's headline runs, each a child `demix run` measured
-//! from outside (wall and CPU time and peak resident set by `app::child`; steps,
+//! `demix-maint targets-report`: the project's headline runs, each a child `demix run` measured
+//! from outside (wall and CPU time and peak resident set by `child`; steps,
 //! iterations and drifts from the run's `summary.json`), written with the ratios the
 //! documentation quotes to `targets.md` and `targets.csv`. The RK4 rows run a short horizon
 //! and extrapolate: the run's own wall time plus its integration rate between its first and
 //! last output times the rest of the horizon.
 
-use crate::app::child::{load_average, run_measured, Measured};
-use crate::app::summary::{SolverReport, Summary};
-use crate::error::{Error, SnapshotProblem};
-use crate::io::atomic::write_atomic;
-use crate::scene::{self, BathMode};
+use crate::child::{run_measured, Measured};
+use demix::app::summary::{SolverReport, Summary};
+use demix::bench::load_average;
+use demix::error::{Error, SnapshotProblem};
+use demix::io::atomic::write_atomic;
+use demix::scene::{self, BathMode};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-/// What `demix targets-report` is asked.
+/// What `demix-maint targets-report` is asked.
 pub struct TargetOptions {
     /// The demix executable to run.
     pub demix: PathBuf,
@@ -366,7 +367,7 @@ fn crossover_markdown(rows: &[Crossover]) -> String {
 /// `(t, wall_s)` of the first and last rows of the trace in `dir`.
 fn trace_ends(dir: &Path) -> Result<(TraceRow, TraceRow), Error> {
     let path = dir.join("trace.csv");
-    let cols = crate::app::curves::trace_numbers(&path, &["t", "wall_s"])?;
+    let cols = demix::app::curves::trace_numbers(&path, &["t", "wall_s"])?;
     let (t, w) = (&cols[0], &cols[1]);
     if t.len() < 2 {
         return Err(Error::ReadBack {
@@ -473,7 +474,7 @@ fn last_step(r: &Row) -> f64 {
 /// `targets.md`: the command, the table and the sentences.
 fn markdown(rows: &[Row], opts: &TargetOptions, load: [Option<f64>; 2]) -> String {
     let mut md = format!(
-        "# The {}targets, measured\n\nWritten by `demix targets-report{}{}` (`make targets-{}report`): each run is a child `demix run` of a shipped scene, measured from outside on this machine, one run each. Wall: spawn to exit (RK4 rows: extrapolated, the short run's wall time plus its rate between its first and last output times the rest of the horizon). CPU: user and system time of the child (all threads), sampled every 20 ms; for the RK4 rows, of the short run. Peak: the child's peak resident set (`VmHWM`). The machine's one-minute load average was {} at the start and {} at the end (2 cores; above 2, other work shared them).\n\n",
+        "# The {}targets, measured\n\nWritten by `demix-maint targets-report{}{}` (`make targets-{}report`): each run is a child `demix run` of a shipped scene, measured from outside on this machine, one run each. Wall: spawn to exit (RK4 rows: extrapolated, the short run's wall time plus its rate between its first and last output times the rest of the horizon). CPU: user and system time of the child (all threads), sampled every 20 ms; for the RK4 rows, of the short run. Peak: the child's peak resident set (`VmHWM`). The machine's one-minute load average was {} at the start and {} at the end (2 cores; above 2, other work shared them).\n\n",
         if opts.large { "throughput " } else { "" },
         if opts.large { " --large" } else { "" },
         if opts.quick { " --quick" } else { "" },
@@ -604,14 +605,14 @@ fn csv_text(rows: &[Row]) -> String {
 /// Writes `targets.md` and `targets.csv` into `opts.out`, made again if it went missing
 /// since the report began.
 fn write_report(opts: &TargetOptions, md: &str, rows: &[Row]) -> Result<(), Error> {
-    crate::io::atomic::writable_dir(&opts.out)?;
+    demix::io::atomic::writable_dir(&opts.out)?;
     write_atomic(&opts.out.join("targets.md"), md.as_bytes())?;
     write_atomic(&opts.out.join("targets.csv"), csv_text(rows).as_bytes())
 }
 
 /// Runs every target and writes the report; returns its markdown.
 pub fn report(opts: &TargetOptions) -> Result<String, Error> {
-    crate::io::atomic::writable_dir(&opts.out)?;
+    demix::io::atomic::writable_dir(&opts.out)?;
     let scratch = std::env::temp_dir().join(format!("demix-targets-{}", std::process::id()));
     let load_start = load_average();
     let mut rows = Vec::new();

@@ -1,9 +1,9 @@
 //! `scaling.csv` (one row per benchmark) and `scaling.png` (log-log time per call).
 
 use super::measure::Row;
-use super::pair_kernel;
 use super::tables::{kernel_rank, series, Facts};
-use crate::error::Error;
+use demix::bench::pair_kernel;
+use demix::error::Error;
 use std::collections::BTreeSet;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -37,7 +37,7 @@ pub(super) fn write_csv(path: &Path, rows: &[Row], facts: &[Facts]) -> Result<()
             np / secs
         );
     }
-    crate::io::atomic::write_atomic(path, s.as_bytes())
+    demix::io::atomic::write_atomic(path, s.as_bytes())
 }
 
 /// Legend names of the kernels.
@@ -189,6 +189,6 @@ pub(super) fn plot(path: &Path, rows: &[Row]) -> Result<(), Box<dyn std::error::
         }
         root.present()?;
     }
-    crate::io::picture::write_png(path, size, png::ColorType::Rgb, &rgb)?;
+    demix::io::picture::write_png(path, size, png::ColorType::Rgb, &rgb)?;
     Ok(())
 }
