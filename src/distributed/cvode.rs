@@ -11,14 +11,11 @@
 //! in rank order. No rank holds more than its slab and ghost layers.
 
 use crate::distributed::slab_model::SlabModel;
-use crate::error::Unphysical;
 use crate::integrate::implicit::Timing;
-use crate::io::snapshot::Fields;
 use crate::newton::circulant::Precision;
 use crate::newton::jacobian::JacScratch;
 use crate::newton::pattern::Stencil;
 use crate::newton::slab_fft::SlabCirculant;
-use crate::physics::observe::Observables;
 use crate::sundials::{DistributedCvode, Flow, Linear, NewtonMatrix, Options, Problem, SetupError};
 
 /// One rank's CVODE problem: the slab model, the preconditioner and their buffers.
@@ -88,28 +85,11 @@ impl<'w> SlabProblem<'w> {
         v
     }
 
-    /// The observables of the global state whose part is this rank's CVODE vector `v`
-    /// ([`SlabModel::observe`]). Collective.
-    pub fn observe(&mut self, v: &[f64]) -> Result<Observables, Unphysical> {
+    /// The slab model and the state whose part is this rank's CVODE vector `v`, for an
+    /// output's collective calls ([`SlabModel::observe`], [`SlabModel::fields`]).
+    pub fn at(&mut self, v: &[f64]) -> (&mut SlabModel<'w>, &[f64]) {
         self.load(v);
-        self.model.observe(&self.y)
-    }
-
-    /// The snapshot fields of the global state whose part is this rank's CVODE vector `v`,
-    /// on rank 0 ([`SlabModel::fields`]). Collective.
-    pub fn fields(&mut self, v: &[f64]) -> Result<Option<Fields>, Unphysical> {
-        self.load(v);
-        self.model.fields(&self.y)
-    }
-
-    /// This rank's share of [`SlabProblem::fields`] ([`SlabModel::own_fields`]).
-    /// Collective.
-    pub fn own_fields(
-        &mut self,
-        v: &[f64],
-    ) -> Result<(Vec<std::ops::Range<usize>>, Vec<f64>), Unphysical> {
-        self.load(v);
-        self.model.own_fields(&self.y)
+        (&mut self.model, &self.y)
     }
 
     /// The global state on rank 0 (`None` on the others) from every rank's CVODE vector

@@ -110,24 +110,8 @@ impl<'w> SlabEulerMaruyama<'w> {
         r
     }
 
-    /// The observables of the global state (collective; the same on every rank).
-    pub fn observe(&mut self) -> Result<crate::physics::observe::Observables, Unphysical> {
-        self.system.model.observe(&self.y)
-    }
-
-    /// The snapshot fields of the global state on rank 0 ([`SlabModel::fields`]).
-    /// Collective.
-    pub fn fields(&mut self) -> Result<Option<crate::io::snapshot::Fields>, Unphysical> {
-        self.system.model.fields(&self.y)
-    }
-
-    /// This rank's share of the snapshot fields ([`SlabModel::own_fields`]). Collective.
-    pub fn own_fields(&mut self) -> Result<(Vec<std::ops::Range<usize>>, Vec<f64>), Unphysical> {
-        self.system.model.own_fields(&self.y)
-    }
-
-    /// The global state on rank 0 (`None` on the others). Collective.
-    pub fn gather(&self) -> Option<Vec<f64>> {
-        self.system.model.gather(&self.y)
+    /// The slab model and this rank's state, as [`crate::distributed::SlabRk4::at`].
+    pub fn at(&mut self) -> (&mut SlabModel<'w>, &[f64]) {
+        (&mut self.system.model, &self.y)
     }
 }

@@ -252,10 +252,30 @@ pub fn report(o: &ClusterOptions) -> Result<String, Error> {
     let step_s = per_step(&two)?;
     writeln!(md, "Measured wall time per step inside the exchanges (the slowest rank; waiting for the other rank included): halo swaps {:.2e} s ({:.1} % of the step), transposes {:.2e} s ({:.1} %). Overlapping the halo swap with the interior's work could hide at most the halo's share here.\n", halo_s, 100.0 * halo_s / step_s, transpose_s, 100.0 * transpose_s / step_s).unwrap();
 
+    write_projections(&mut md, &net, halo_layers, &projections);
+    let json =
+        serde_json::json!({ "measured_per_step": m, "network": net, "projections": projections });
+    write_atomic(&o.out.join("cluster.md"), md.as_bytes())?;
+    write_atomic(
+        &o.out.join("cluster.json"),
+        serde_json::to_string_pretty(&json)
+            .expect("serialises")
+            .as_bytes(),
+    )?;
+    Ok(md)
+}
+
+/// The report's projection section: the network model, then one row per projected run.
+fn write_projections(
+    md: &mut String,
+    net: &Network,
+    halo_layers: usize,
+    projections: &[Projection],
+) {
     md.push_str("## Projected time per step on a cluster\n\n");
     writeln!(md, "Network model: {}. Parts added without overlap (see `src/maint/projection.rs`). Slabs allow at most n / {h} ranks (the halo comes from the nearest neighbour only); past that a run takes pencils, a grid p1 x p2 of the last two axes, each part at least {h} thick.\n", net.name, h = halo_layers).unwrap();
     md.push_str("| lattice | ranks | cut | compute s | halo s | transpose s | reduction s | gathered state s | total s | communication | limit |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
-    for p in &projections {
+    for p in projections {
         let cut = match p.cut {
             Cut::Slabs => "slabs".to_string(),
             Cut::Pencils { p1, p2 } => format!("pencils {p1}x{p2}"),
@@ -287,16 +307,6 @@ pub fn report(o: &ClusterOptions) -> Result<String, Error> {
         )
         .unwrap();
     }
-    let json =
-        serde_json::json!({ "measured_per_step": m, "network": net, "projections": projections });
-    write_atomic(&o.out.join("cluster.md"), md.as_bytes())?;
-    write_atomic(
-        &o.out.join("cluster.json"),
-        serde_json::to_string_pretty(&json)
-            .expect("serialises")
-            .as_bytes(),
-    )?;
-    Ok(md)
 }
 
 fn fmt_load(l: Option<f64>) -> String {

@@ -3,7 +3,13 @@
 // `!(v > 0.0)` is deliberate: unlike `v <= 0.0` it also rejects NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use clap::{Args, Parser, Subcommand};
+mod args;
+
+use args::{
+    AnalyzeArgs, Cli, Command, EnsembleArgs, RelaxationArgs, ReproduceArgs, RunArgs, SampleArgs,
+    SceneArgs, StudyArgs, ThermoArgs, ToleranceArgs,
+};
+use clap::Parser;
 use demix::app::memory::MemoryEstimate;
 use demix::app::summary::Derived;
 use demix::app::{analyze, ensemble, relaxation, reproduce, run, sample, study, tolerance};
@@ -12,14 +18,12 @@ use demix::io::atomic::{writable_dir, write_atomic};
 use demix::number::fmt_f64;
 use demix::parallel::comm::World;
 use demix::physics::thermo::Fluid;
-use demix::scene::{self, ValidScene};
+use demix::scene::{self};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-/// Demixing of a van der Waals binary mixture by diffusion, in a thermodynamically
-/// consistent fluid-particle (SPH) model.
 /// Writes `text` to standard output. A reader that closed the pipe early (`demix scenes |
 /// head`) ends the program quietly with status 0 instead of a panic; any other failure to
 /// write is an error on standard error and status 1.
@@ -43,304 +47,6 @@ macro_rules! say {
 /// `print!` through [`emit`].
 macro_rules! say_raw {
     ($($t:tt)*) => { emit(&format!($($t)*)) };
-}
-
-#[derive(Parser)]
-#[command(name = "demix", version, about)]
-struct Cli {
-    /// Worker threads of the parallel kernels (default: one per core, or RAYON_NUM_THREADS).
-    /// Results are bit-identical for any number.
-    #[arg(long, global = true, value_name = "N")]
-    threads: Option<usize>,
-    #[command(subcommand)]
-    command: Command,
-}
-
-/// The scene a command works on.
-#[derive(Args)]
-struct SceneArgs {
-    /// A scene file or a built-in scene name (default: quickstart).
-    scene: Option<String>,
-    /// Override a scene key by its dotted path, e.g. --set initial.temperature=0.95.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    set: Vec<String>,
-}
-
-impl SceneArgs {
-    /// The scene, with its overrides, validated.
-    fn load(&self) -> Result<ValidScene, Error> {
-        let text = scene::load_text(self.scene.as_deref().unwrap_or("quickstart"))?;
-        Ok(scene::parse(&text, &self.set)?.validate()?)
-    }
-}
-
-/// The scene and output directory of `demix run` (and `demix study`, which words the help
-/// of `--out` and `--force` its own way).
-#[derive(Args)]
-struct OutputArgs {
-    #[command(flatten)]
-    scene: SceneArgs,
-    /// Output directory (default: runs/<scene name>).
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Replace the outputs of an earlier run, and allow an RK4 step above its limit.
-    #[arg(long)]
-    force: bool,
-}
-
-/// `demix run`.
-#[derive(Args)]
-struct RunArgs {
-    #[command(flatten)]
-    output: OutputArgs,
-    /// Start from a snapshot CSV instead of the scene's initial state.
-    #[arg(long, value_name = "SNAPSHOT.csv")]
-    init: Option<PathBuf>,
-    /// No progress bar.
-    #[arg(long)]
-    quiet: bool,
-}
-
-/// `demix sample`.
-#[derive(Args)]
-struct SampleArgs {
-    #[command(flatten)]
-    output: OutputArgs,
-    /// Sweeps in all, the burn-in included (a sweep: every particle in one pair move of
-    /// each kind).
-    #[arg(long, default_value_t = 10_000)]
-    sweeps: u64,
-    /// Sweeps of the burn-in, whose widths are tuned and which is not averaged (default: a
-    /// tenth of --sweeps).
-    #[arg(long = "burn-in", value_name = "N")]
-    burn_in: Option<u64>,
-    /// A row of trace.csv, structure.csv and acceptance.csv every N sweeps (default: a
-    /// hundredth of --sweeps).
-    #[arg(long, value_name = "N")]
-    every: Option<u64>,
-    /// No progress bar.
-    #[arg(long)]
-    quiet: bool,
-}
-
-/// `demix study`.
-#[derive(Args)]
-#[command(mut_arg("out", |a| a.help("Output directory (default: runs/<scene name>-study)")))]
-#[command(mut_arg("force", |a| a.help("Replace an earlier study's outputs")))]
-struct StudyArgs {
-    #[command(flatten)]
-    output: OutputArgs,
-    /// CVODE relative tolerances, comma-separated (default 1e-2 ... 1e-10).
-    #[arg(long, value_delimiter = ',')]
-    rtols: Vec<f64>,
-    /// RK4 steps, comma-separated (default: the stability limit, halved four times).
-    #[arg(long, value_delimiter = ',')]
-    dts: Vec<f64>,
-    /// Linear solvers, comma-separated: faer, dense, gmres (default: those that suit).
-    #[arg(long, value_delimiter = ',')]
-    linear: Vec<String>,
-    /// Runs per point; the median CPU time is kept.
-    #[arg(long, default_value_t = 1)]
-    repeat: usize,
-    /// No progress lines.
-    #[arg(long)]
-    quiet: bool,
-}
-
-/// `demix reproduce`.
-#[derive(Args)]
-struct ReproduceArgs {
-    /// Reduced versions (16x16 lattices, fewer sweep points): a few minutes.
-    #[arg(long)]
-    quick: bool,
-    /// With fig8-10, also scan the box and D0 of Figs. 9-10 (32 runs to t = 300).
-    #[arg(long)]
-    scan: bool,
-    /// Output directory (default: runs/reproduce or runs/reproduce-quick); an
-    /// interrupted reproduction resumes from it.
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// No progress lines.
-    #[arg(long)]
-    quiet: bool,
-    /// Figures to make (default all): fig3 fig4 fig5 fig6 fig7 fig8-10 fig11-12.
-    figures: Vec<String>,
-}
-
-/// `demix analyze`.
-#[derive(Args)]
-struct AnalyzeArgs {
-    /// The run's output directory (with scene.json, trace.csv and snapshots/).
-    dir: PathBuf,
-    /// Replace the files of an earlier analysis.
-    #[arg(long)]
-    force: bool,
-}
-
-/// `demix ensemble`.
-#[derive(Args)]
-struct EnsembleArgs {
-    #[command(flatten)]
-    scene: SceneArgs,
-    /// Independent seeds: initial.seed = S .. S+N-1, each a run in DIR/seed-NNNN.
-    #[arg(long, value_name = "N")]
-    seeds: usize,
-    /// The first seed S.
-    #[arg(long, value_name = "S", default_value_t = 1)]
-    first_seed: u64,
-    /// Runs at a time; each gets RAYON_NUM_THREADS = cores / J (at least 1).
-    #[arg(long, value_name = "J", default_value_t = 1)]
-    jobs: usize,
-    /// The ensemble directory; the same command again completes an interrupted ensemble.
-    #[arg(long, value_name = "DIR")]
-    out: PathBuf,
-    #[command(flatten)]
-    window: WindowArgs,
-    /// Replace ensemble outputs that would change (the seed runs are kept).
-    #[arg(long)]
-    force: bool,
-    /// No progress lines.
-    #[arg(long)]
-    quiet: bool,
-}
-
-/// The fit window of `demix ensemble` and `demix tolerance`.
-#[derive(Args)]
-struct WindowArgs {
-    /// Fit window: the outputs where L1 (the ensemble's mean; the reference run's) lies in
-    /// [LO, HI] (default: between 3 kernel radii and a tenth of the box).
-    #[arg(
-        long,
-        value_name = "LO,HI",
-        value_delimiter = ',',
-        conflicts_with = "window_t"
-    )]
-    window_l: Option<Vec<f64>>,
-    /// Fit window: the outputs with t in [T0, T1].
-    #[arg(long, value_name = "T0,T1", value_delimiter = ',')]
-    window_t: Option<Vec<f64>>,
-}
-
-impl WindowArgs {
-    /// The window the flags ask for (refused by name when malformed).
-    fn window(&self) -> Result<demix::app::ensemble_report::Window, Error> {
-        Ok(demix::app::ensemble_report::Window::from_flags(
-            self.window_l.as_deref(),
-            self.window_t.as_deref(),
-        )?)
-    }
-}
-
-/// `demix relaxation`.
-#[derive(Args)]
-struct RelaxationArgs {
-    #[command(flatten)]
-    scene: SceneArgs,
-    /// Initial temperatures below T_c, comma-separated; each a run in DIR/T-<T>.
-    #[arg(long, value_delimiter = ',', required = true)]
-    temperatures: Vec<f64>,
-    /// t_F is the first time the entropy deficit falls below this fraction of its change.
-    #[arg(long, value_name = "F", default_value_t = demix::stats::DEFAULT_FRACTION)]
-    fraction: f64,
-    /// Runs at a time; each gets RAYON_NUM_THREADS = cores / J (at least 1).
-    #[arg(long, value_name = "J", default_value_t = 1)]
-    jobs: usize,
-    /// The study directory; the same command again completes an interrupted study.
-    #[arg(long, value_name = "DIR")]
-    out: PathBuf,
-    /// Replace study outputs that would change (the runs are kept).
-    #[arg(long)]
-    force: bool,
-    /// No progress lines.
-    #[arg(long)]
-    quiet: bool,
-}
-
-/// `demix tolerance`.
-#[derive(Args)]
-struct ToleranceArgs {
-    #[command(flatten)]
-    scene: SceneArgs,
-    /// Relative tolerances, comma-separated, at least two; each a run in DIR/rtol-<rtol>,
-    /// the tightest the reference.
-    #[arg(long, value_delimiter = ',', required = true)]
-    rtols: Vec<f64>,
-    /// The study directory; the same command again completes an interrupted study.
-    #[arg(long, value_name = "DIR")]
-    out: PathBuf,
-    #[command(flatten)]
-    window: WindowArgs,
-    /// Replace study outputs that would change (the runs are kept).
-    #[arg(long)]
-    force: bool,
-    /// No progress lines.
-    #[arg(long)]
-    quiet: bool,
-}
-
-/// `demix thermo`.
-#[derive(Args)]
-struct ThermoArgs {
-    /// alpha = 1 - a_AB / a, in (0, 2).
-    #[arg(long, default_value_t = 1.0)]
-    alpha: f64,
-    /// delta = (a_BB - a_AA)/(a_AA + a_BB), in (-1, 1).
-    #[arg(long, default_value_t = 0.0)]
-    delta: f64,
-    /// Lowest temperature.
-    #[arg(long, default_value_t = 0.3)]
-    t_min: f64,
-    /// Number of temperatures, equally spaced from t_min to T_c = 1.
-    #[arg(long, default_value_t = 71)]
-    points: usize,
-}
-
-#[derive(Subcommand)]
-enum Command {
-    /// Run a scene: trace.csv, snapshots/, summary.json in the output dir.
-    Run(RunArgs),
-    /// Metropolis pair-exchange Monte Carlo of exp(S / k_B) at fixed A-mass and energy
-    /// (the scene's fluctuations.k_B > 0): trace.csv, structure.csv, snapshots/ and
-    /// acceptance.csv every --every sweeps, and after the burn-in the equilibrium files
-    /// (structure_mean.csv, histograms.csv, modes.csv, autocorrelation.csv); resumable.
-    Sample(SampleArgs),
-    /// Continue a run (or a sampler) from its last checkpoint.
-    Resume {
-        /// The run's output directory.
-        dir: PathBuf,
-        /// No progress bar.
-        #[arg(long)]
-        quiet: bool,
-    },
-    /// Validate a scene and print its derived parameters as JSON.
-    Check(SceneArgs),
-    /// Error against run time: a reference, then a sweep of CVODE tolerances and RK4 steps;
-    /// writes study.csv and study.png and prints a markdown table.
-    Study(StudyArgs),
-    /// Reproduce the paper's figures: runs, PNG plots, CSV data and REPRODUCTION.md.
-    Reproduce(ReproduceArgs),
-    /// Coarsening observables of a run recomputed from its snapshots: structure.csv (S(k)
-    /// in shells), domains.csv (k1, k2, L1, L2, interface density, domains per snapshot)
-    /// and domains.png in RUN_DIR/analysis/, with coarsening.png, collapse.png and (for a
-    /// run that equilibrated) relaxation.png from every output; prints domains.csv.
-    Analyze(AnalyzeArgs),
-    /// Independent seeds of a coarsening scene, each a child run, averaged output by output:
-    /// ensemble.csv, ensemble_structure.csv, coarsening.png, collapse.png and ensemble.md
-    /// (the exponent of L1 ~ t^a with its standard error); resumable.
-    Ensemble(EnsembleArgs),
-    /// Critical slowing down: the scene at several initial temperatures below T_c, each a
-    /// child run; the relaxation time of each run's entropy in relaxation.csv,
-    /// relaxation.md (with tau ~ (T_c - T)^(-z nu)) and relaxation.png; resumable.
-    Relaxation(RelaxationArgs),
-    /// What the tolerance costs a coarsening study and what it changes: the scene at
-    /// several rtols, one child run at a time, each held against the tightest (steps, wall
-    /// and CPU time, energy drift, the deviation of L1(t), the exponent of L1 ~ t^a);
-    /// tolerance.csv and tolerance.md; resumable.
-    Tolerance(ToleranceArgs),
-    /// List the built-in scenes.
-    Scenes,
-    /// Coexistence and spinodal curves as CSV on stdout.
-    Thermo(ThermoArgs),
 }
 
 /// A flag that SIGINT and SIGTERM set: the run writes a checkpoint and stops.
@@ -658,18 +364,18 @@ fn ensemble_command(a: EnsembleArgs) -> Result<(), Error> {
     let window = a.window.window()?;
     let opts = ensemble::EnsembleOptions {
         demix: std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?,
-        out: a.out.clone(),
+        out: a.dir.out.clone(),
         seeds: a.seeds,
         first_seed: a.first_seed,
         jobs: a.jobs,
         window,
-        force: a.force,
-        quiet: a.quiet,
+        force: a.dir.force,
+        quiet: a.dir.quiet,
         command: command_line(),
         interrupt: Some(interrupt_flag()?),
     };
     let result = ensemble::ensemble(&sc, &opts)?;
-    eprintln!("demix: {}", result.summary(&a.out));
+    eprintln!("demix: {}", result.summary(&a.dir.out));
     match result.fit {
         Ok(fit) => say!("{}", fit.summary()),
         // The default window holds no fit: a finding on this box, said in ensemble.md too.
@@ -684,11 +390,11 @@ fn tolerance_command(a: ToleranceArgs) -> Result<(), Error> {
     let window = a.window.window()?;
     let opts = tolerance::ToleranceOptions {
         demix: std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?,
-        out: a.out.clone(),
+        out: a.dir.out.clone(),
         rtols: a.rtols,
         window,
-        force: a.force,
-        quiet: a.quiet,
+        force: a.dir.force,
+        quiet: a.dir.quiet,
         command: command_line(),
         interrupt: Some(interrupt_flag()?),
     };
@@ -697,7 +403,7 @@ fn tolerance_command(a: ToleranceArgs) -> Result<(), Error> {
     eprintln!(
         "demix: tolerance study of {} runs in {}: {}",
         study.points.len(),
-        a.out.display(),
+        a.dir.out.display(),
         study.files.join(", ")
     );
     Ok(())
@@ -707,12 +413,12 @@ fn relaxation_command(a: RelaxationArgs) -> Result<(), Error> {
     let sc = a.scene.load()?;
     let opts = relaxation::RelaxationOptions {
         demix: std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?,
-        out: a.out.clone(),
+        out: a.dir.out.clone(),
         temperatures: a.temperatures,
         fraction: a.fraction,
         jobs: a.jobs,
-        force: a.force,
-        quiet: a.quiet,
+        force: a.dir.force,
+        quiet: a.dir.quiet,
         command: command_line(),
         interrupt: Some(interrupt_flag()?),
     };
@@ -721,7 +427,7 @@ fn relaxation_command(a: RelaxationArgs) -> Result<(), Error> {
     eprintln!(
         "demix: relaxation at {} temperatures in {}: {}",
         study.points.len(),
-        a.out.display(),
+        a.dir.out.display(),
         study.files.join(", ")
     );
     Ok(())

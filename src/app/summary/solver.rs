@@ -1,0 +1,173 @@
+//! `summary.json`'s `solver`: the integrator's settings and statistics, one variant per
+//! method.
+
+use super::Reach;
+use crate::integrate::implicit::{Algebra, Timing};
+use crate::scene::LinearSpec;
+use crate::sundials::Stats;
+use serde::{Deserialize, Serialize};
+
+/// The integrator's settings and statistics (`summary.json`'s `solver`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "method", rename_all = "lowercase", deny_unknown_fields)]
+pub enum SolverReport {
+    /// Fixed-step RK4.
+    Rk4 {
+        /// The step.
+        dt: f64,
+        /// Steps taken.
+        steps: u64,
+        /// RHS evaluations.
+        rhs_evals: u64,
+    },
+    /// CVODE.
+    Cvode {
+        /// The linear solver.
+        linear: LinearSpec,
+        /// Relative tolerance.
+        rtol: f64,
+        /// Absolute tolerance (of `x`; `U`'s is scaled).
+        atol: f64,
+        /// Highest BDF order.
+        max_order: usize,
+        /// CVODE's counters.
+        statistics: Stats,
+        /// How the Newton systems are solved.
+        algebra: Algebra,
+        /// Krylov iterations per Newton iteration (GMRES only).
+        gmres_iterations_per_newton: Option<f64>,
+        /// Where the time went.
+        timing: Timing,
+        /// Non-zeros of the Jacobian's pattern (none when matrix-free).
+        jacobian_nnz: Option<usize>,
+        /// The Jacobian's reach.
+        jacobian_reach: Reach,
+        /// Wall seconds inside CVODE's calls (stepping and its callbacks; not the outputs).
+        #[serde(default)]
+        integrator_wall_s: Option<f64>,
+        /// The cost of a step in RHS evaluations ([`rhs_equivalents_per_step`]).
+        #[serde(default)]
+        rhs_equivalents_per_step: Option<f64>,
+    },
+    /// Euler-Maruyama (fluctuations).
+    #[serde(rename = "euler_maruyama")]
+    EulerMaruyama(StochasticReport),
+    /// The drift-implicit trapezoidal scheme (fluctuations).
+    Trapezoidal(StochasticReport),
+    /// IDA (fixed-temperature baths).
+    Ida {
+        /// The linear solver (always faer).
+        linear: LinearSpec,
+        /// Relative tolerance.
+        rtol: f64,
+        /// Absolute tolerance.
+        atol: f64,
+        /// Highest BDF order.
+        max_order: usize,
+        /// IDA's counters.
+        statistics: Stats,
+        /// Where the time went.
+        timing: Timing,
+        /// Non-zeros of the Jacobian's pattern.
+        jacobian_nnz: usize,
+        /// Wall seconds inside IDA's calls (stepping and its callbacks; not the outputs).
+        #[serde(default)]
+        integrator_wall_s: Option<f64>,
+        /// The cost of a step in residual (RHS) evaluations ([`rhs_equivalents_per_step`]).
+        #[serde(default)]
+        rhs_equivalents_per_step: Option<f64>,
+    },
+}
+
+/// A stochastic integrator's settings and statistics.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StochasticReport {
+    /// The step.
+    pub dt: f64,
+    /// `fluctuations.k_B`.
+    #[serde(rename = "k_B")]
+    pub k_b: f64,
+    /// The noise's seed.
+    pub seed: u64,
+    /// Steps, splits, evaluations, Newton and Krylov iterations.
+    pub statistics: crate::integrate::stochastic::StochasticStats,
+    /// Where the time went.
+    pub timing: crate::integrate::stochastic::StochasticTiming,
+    /// The trapezoidal scheme's Newton systems: their linear algebra, and the Newton
+    /// test's tolerances (none for Euler-Maruyama).
+    pub newton: Option<NewtonReport>,
+    /// Wall seconds inside the integrator's steps (not the outputs).
+    pub integrator_wall_s: f64,
+    /// The cost of a step in RHS evaluations ([`rhs_equivalents_per_step`], the noise
+    /// passes' time included).
+    pub rhs_equivalents_per_step: Option<f64>,
+    /// The cost of one pass of the noise and Ito drift in RHS evaluations: its mean time
+    /// over the mean time of one right-hand side of the same run.
+    pub noise_rhs_equivalents: Option<f64>,
+}
+
+/// The trapezoidal scheme's Newton systems.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NewtonReport {
+    /// The linear solver (`solver.linear`, `auto` resolved).
+    pub linear: LinearSpec,
+    /// How the systems are solved.
+    pub algebra: Algebra,
+    /// The Newton test's relative tolerance (`solver.rtol`).
+    pub rtol: f64,
+    /// Its absolute tolerance (`solver.atol`, of `x`; `U`'s is scaled).
+    pub atol: f64,
+}
+
+/// The wall time of an implicit integration per step, in units of one RHS evaluation of
+/// the same run: `(wall_s / steps) / (rhs_s / rhs_calls)`, with `wall_s` the wall time
+/// inside the integrator's calls, `rhs_s` the wall time of all its RHS evaluations and
+/// `rhs_calls` their number (CVODE's RHS evaluations plus those of its difference-quotient
+/// `J v`; IDA's residual evaluations), so the RHS time is the mean over the whole run at
+/// this size. At least the RHS evaluations per step; what lies above is the linear algebra
+/// and the integrator's own vector work. `None` without steps or RHS time.
+pub fn rhs_equivalents_per_step(
+    wall_s: f64,
+    steps: u64,
+    rhs_s: f64,
+    rhs_calls: u64,
+) -> Option<f64> {
+    if steps == 0 || rhs_calls == 0 || rhs_s <= 0.0 {
+        return None;
+    }
+    let v = (wall_s / steps as f64) / (rhs_s / rhs_calls as f64);
+    v.is_finite().then_some(v)
+}
+
+impl SolverReport {
+    /// The cost of a step in RHS evaluations (none for RK4, whose step is four by
+    /// construction, nor for a summary written before it was reported).
+    pub fn rhs_equivalents_per_step(&self) -> Option<f64> {
+        match self {
+            SolverReport::Rk4 { .. } => None,
+            SolverReport::EulerMaruyama(r) | SolverReport::Trapezoidal(r) => {
+                r.rhs_equivalents_per_step
+            }
+            SolverReport::Cvode {
+                rhs_equivalents_per_step,
+                ..
+            }
+            | SolverReport::Ida {
+                rhs_equivalents_per_step,
+                ..
+            } => *rhs_equivalents_per_step,
+        }
+    }
+
+    /// The time split of an implicit solver (none for RK4 and the stochastic schemes).
+    pub fn timing(&self) -> Option<&Timing> {
+        match self {
+            SolverReport::Rk4 { .. }
+            | SolverReport::EulerMaruyama(_)
+            | SolverReport::Trapezoidal(_) => None,
+            SolverReport::Cvode { timing, .. } | SolverReport::Ida { timing, .. } => Some(timing),
+        }
+    }
+}
