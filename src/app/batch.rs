@@ -43,6 +43,25 @@ pub enum Done {
     Resumed,
 }
 
+/// What every study of child runs (`ensemble`, `relaxation`, `tolerance`) is given.
+#[derive(Clone, Debug)]
+pub struct BatchOptions {
+    /// The demix executable the runs use.
+    pub demix: PathBuf,
+    /// The study directory.
+    pub out: PathBuf,
+    /// Runs at a time.
+    pub jobs: usize,
+    /// Replace study outputs that would change (the runs are kept).
+    pub force: bool,
+    /// No progress lines.
+    pub quiet: bool,
+    /// The command line, for the report's first line.
+    pub command: String,
+    /// Set by SIGINT or SIGTERM.
+    pub interrupt: Option<Arc<AtomicBool>>,
+}
+
 /// A study of many runs: where, of what, and how many at a time.
 pub struct Batch<'a> {
     /// The demix executable the children run.
@@ -62,6 +81,40 @@ pub struct Batch<'a> {
     /// Set by SIGINT or SIGTERM: no new child starts, the running ones are told to stop
     /// (they checkpoint).
     pub interrupt: Option<Arc<AtomicBool>>,
+    /// What each child is: `demix run`, or `demix sample` with these flags.
+    pub child: ChildKind,
+}
+
+/// The command a study's children run.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ChildKind {
+    /// `demix run`.
+    Run,
+    /// `demix sample` with these flags (its sweeps, burn-in, rows).
+    Sample(Vec<String>),
+}
+
+impl<'a> Batch<'a> {
+    /// The batch of a study of `kind` (its options `o`) of `scene`, whose jobs set the
+    /// dotted keys `varied`.
+    pub fn of(
+        o: &'a BatchOptions,
+        kind: &'static str,
+        scene: &'a ValidScene,
+        varied: &'a [&'a str],
+    ) -> Self {
+        Batch {
+            demix: &o.demix,
+            dir: &o.out,
+            kind,
+            scene,
+            varied,
+            jobs: o.jobs,
+            quiet: o.quiet,
+            interrupt: o.interrupt.clone(),
+            child: ChildKind::Run,
+        }
+    }
 }
 
 /// The scene as JSON, as a run's `scene.json` holds it.
@@ -159,6 +212,10 @@ impl Batch<'_> {
             }
         }
         let summary = dir.join("summary.json");
+        if summary.exists() && self.child != ChildKind::Run {
+            // A sampler writes its summary once, when complete.
+            return Ok(None);
+        }
         if summary.exists() {
             let s = Summary::read(&summary)?;
             return match s.status {
@@ -179,7 +236,11 @@ impl Batch<'_> {
         if resume {
             cmd.arg("resume").arg(&dir).arg("--quiet");
         } else {
-            cmd.arg("run").arg(self.scene_file());
+            match &self.child {
+                ChildKind::Run => cmd.arg("run"),
+                ChildKind::Sample(flags) => cmd.arg("sample").args(flags),
+            };
+            cmd.arg(self.scene_file());
             for s in &job.sets {
                 cmd.args(["--set", s]);
             }

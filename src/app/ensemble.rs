@@ -19,7 +19,7 @@
 //! [`figures`]: crate::app::figures
 
 use crate::app::analyze;
-use crate::app::batch::{cell, write_texts, Batch, Done, Job};
+use crate::app::batch::{cell, write_texts, Batch, BatchOptions, Done, Job};
 use crate::app::curves::{Curves, Estimate, ShellPoint, Spectrum};
 use crate::app::ensemble_report::{self as report, Fit, NoFit, Window};
 use crate::app::figures;
@@ -28,31 +28,17 @@ use crate::number::fmt_f64;
 use crate::scene::ValidScene;
 use crate::stats::{mean_stderr, relaxation, RelaxationRule};
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 
 /// What `demix ensemble` is asked.
 pub struct EnsembleOptions {
-    /// The demix executable the seeds run with.
-    pub demix: PathBuf,
-    /// The ensemble directory.
-    pub out: PathBuf,
     /// How many seeds.
     pub seeds: usize,
     /// The first seed.
     pub first_seed: u64,
-    /// Runs at a time.
-    pub jobs: usize,
     /// The fit window.
     pub window: Window,
-    /// Replace ensemble outputs that would change.
-    pub force: bool,
-    /// No progress lines.
-    pub quiet: bool,
-    /// The command line, for the report's first line.
-    pub command: String,
-    /// Set by SIGINT or SIGTERM.
-    pub interrupt: Option<Arc<AtomicBool>>,
+    /// The study directory and how its runs are run.
+    pub batch: BatchOptions,
 }
 
 /// What [`ensemble`] found.
@@ -96,7 +82,7 @@ pub fn check_options(scene: &ValidScene, opts: &EnsembleOptions) -> Result<(), S
     if opts.seeds == 0 {
         return Err(SceneError::new("--seeds", "0", "a whole number >= 1"));
     }
-    if opts.jobs == 0 {
+    if opts.batch.jobs == 0 {
         return Err(SceneError::new("--jobs", "0", "a whole number >= 1"));
     }
     if opts.first_seed.checked_add(opts.seeds as u64 - 1).is_none() {
@@ -264,16 +250,7 @@ pub fn structure_csv(mean: &Curves) -> String {
 /// window the user gave is their input's error: see [`NoFit::given`]).
 pub fn ensemble(scene: &ValidScene, opts: &EnsembleOptions) -> Result<Ensemble, Error> {
     check_options(scene, opts)?;
-    let batch = Batch {
-        demix: &opts.demix,
-        dir: &opts.out,
-        kind: "ensemble",
-        scene,
-        varied: &["initial.seed"],
-        jobs: opts.jobs,
-        quiet: opts.quiet,
-        interrupt: opts.interrupt.clone(),
-    };
+    let batch = Batch::of(&opts.batch, "ensemble", scene, &["initial.seed"]);
     let _lock = batch.prepare()?;
     let jobs = jobs(opts);
     let done = batch.run(&jobs)?;
@@ -302,7 +279,7 @@ pub fn ensemble(scene: &ValidScene, opts: &EnsembleOptions) -> Result<Ensemble, 
     ];
     if fit.as_ref().map_or_else(|no| !no.given(), |_| true) {
         let md = report::markdown(&report::Report {
-            command: &opts.command,
+            command: &opts.batch.command,
             scene,
             seeds: &seeds,
             runs: &runs,
@@ -312,23 +289,23 @@ pub fn ensemble(scene: &ValidScene, opts: &EnsembleOptions) -> Result<Ensemble, 
         });
         texts.push(("ensemble.md", md));
     }
-    let wrote = write_texts(&opts.out, &texts, opts.force)?;
+    let wrote = write_texts(&opts.batch.out, &texts, opts.batch.force)?;
     let name = &scene.scene().name;
     let mut files: Vec<String> = texts.iter().map(|t| t.0.to_string()).collect();
     if wrote
         || figures::PICTURES[..2]
             .iter()
-            .any(|p| !opts.out.join(p).exists())
+            .any(|p| !opts.batch.out.join(p).exists())
     {
         let power = fit.as_ref().ok().map(|f| f.power_law());
         let span = fit.as_ref().ok().map(|f| f.span);
         let title = format!("{name}: mean of {} seeds", runs.len());
-        figures::draw_all(&opts.out, &title, &mean, power.as_ref(), span)?;
+        figures::draw_all(&opts.batch.out, &title, &mean, power.as_ref(), span)?;
     }
     files.extend(
         figures::PICTURES
             .iter()
-            .filter(|p| opts.out.join(p).exists())
+            .filter(|p| opts.batch.out.join(p).exists())
             .map(|p| p.to_string()),
     );
     Ok(Ensemble {

@@ -11,7 +11,7 @@
 //!   times the power law `tau ~ (T_c - T)^(-z nu)` fitted in log-log;
 //! - `relaxation.png`: `tau` against `T_c - T`, log-log, with the fitted power law.
 
-use crate::app::batch::{cell, write_texts, Batch, Done, Job};
+use crate::app::batch::{cell, write_texts, Batch, BatchOptions, Done, Job};
 use crate::app::curves;
 use crate::app::figures::{log_ticks, sig};
 use crate::error::{Error, SceneError};
@@ -20,30 +20,16 @@ use crate::number::fmt_f64;
 use crate::scene::ValidScene;
 use crate::stats::{fit_power_law, relaxation, LineFit, Relaxation, RelaxationRule};
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
+use std::path::Path;
 
 /// What `demix relaxation` is asked.
 pub struct RelaxationOptions {
-    /// The demix executable the runs use.
-    pub demix: PathBuf,
-    /// The study directory.
-    pub out: PathBuf,
     /// The initial temperatures, each below `T_c`.
     pub temperatures: Vec<f64>,
     /// The fraction `F` of `t_F`.
     pub fraction: f64,
-    /// Runs at a time.
-    pub jobs: usize,
-    /// Replace study outputs that would change.
-    pub force: bool,
-    /// No progress lines.
-    pub quiet: bool,
-    /// The command line, for the report's first line.
-    pub command: String,
-    /// Set by SIGINT or SIGTERM.
-    pub interrupt: Option<Arc<AtomicBool>>,
+    /// The study directory and how its runs are run.
+    pub batch: BatchOptions,
 }
 
 /// One temperature's run and its relaxation.
@@ -119,7 +105,7 @@ pub fn check_options(scene: &ValidScene, opts: &RelaxationOptions) -> Result<(),
             "in (0, 1)",
         ));
     }
-    if opts.jobs == 0 {
+    if opts.batch.jobs == 0 {
         return Err(SceneError::new("--jobs", "0", "a whole number >= 1"));
     }
     Ok(())
@@ -326,16 +312,12 @@ fn draw(path: &Path, title: &str, study: &Study) -> Result<bool, Error> {
 pub fn study(scene: &ValidScene, opts: &RelaxationOptions) -> Result<Study, Error> {
     check_options(scene, opts)?;
     let tc = scene.fluid().critical_temperature();
-    let batch = Batch {
-        demix: &opts.demix,
-        dir: &opts.out,
-        kind: "relaxation",
+    let batch = Batch::of(
+        &opts.batch,
+        "relaxation",
         scene,
-        varied: &["initial.temperature", "initial.energy_per_molecule"],
-        jobs: opts.jobs,
-        quiet: opts.quiet,
-        interrupt: opts.interrupt.clone(),
-    };
+        &["initial.temperature", "initial.energy_per_molecule"],
+    );
     let _lock = batch.prepare()?;
     let jobs: Vec<Job> = opts
         .temperatures
@@ -378,12 +360,12 @@ pub fn study(scene: &ValidScene, opts: &RelaxationOptions) -> Result<Study, Erro
         ("relaxation.csv", csv_text(&study.points)),
         (
             "relaxation.md",
-            markdown(scene, &study, &rule, &opts.command),
+            markdown(scene, &study, &rule, &opts.batch.command),
         ),
     ];
-    let wrote = write_texts(&opts.out, &texts, opts.force)?;
+    let wrote = write_texts(&opts.batch.out, &texts, opts.batch.force)?;
     study.files = texts.iter().map(|t| t.0.to_string()).collect();
-    let png = opts.out.join("relaxation.png");
+    let png = opts.batch.out.join("relaxation.png");
     if wrote || !png.exists() {
         let title = format!("{}: relaxation time against T_c - T", scene.scene().name);
         if !draw(&png, &title, &study)? && png.exists() {

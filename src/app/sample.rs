@@ -7,7 +7,7 @@
 
 use crate::error::{Error, OutputOf, Refusal, SceneError};
 use crate::io::atomic::{refuse_non_directory, write_atomic, write_json};
-use crate::io::checkpoint::{self, Checkpoint, History};
+use crate::io::checkpoint::{self, Checkpoint};
 use crate::io::equilibrium::EquilibriumLog;
 use crate::io::lock::DirLock;
 use crate::io::snapshot::{self, Fields, Format};
@@ -90,6 +90,9 @@ const OUTPUTS: &[&str] = &[
     "histograms.csv",
     "modes.csv",
     "autocorrelation.csv",
+    "blocks.json",
+    "block_moments.csv",
+    "block_histograms.csv",
 ];
 
 /// The header of `acceptance.csv`.
@@ -134,23 +137,11 @@ pub fn sample(scene: ValidScene, opts: &SampleOptions) -> Result<SampleSummary, 
     let t0 = fl.temperature(init.mass_fraction, y[1]);
     let chain = Chain::new(fl, th.k_b, th.seed, init.mass_fraction, t0);
     let at = Checkpoint {
-        format: 0,
-        scene_digest: checkpoint::digest(&scene_json),
-        next_output: 0,
-        t: 0.0,
-        interval_start: 0.0,
-        step_in_interval: 0,
-        y,
-        work: Counters::default(),
-        history: History::default(),
-        trace_rows: 0,
-        noise_step: 0,
-        equilibrium: None,
         sampler: Some(SamplerState {
             settings: opts.settings,
             chain,
         }),
-        checksum: String::new(),
+        ..Checkpoint::start(&scene_json, y)
     };
     let logs = SampleLogs {
         trace: Trace::new(&[]),
@@ -243,17 +234,7 @@ fn prepare(out: &Path, force: bool) -> Result<(), Error> {
             }
             .into());
         }
-        for name in OUTPUTS {
-            let p = out.join(name);
-            let r = if p.is_dir() {
-                std::fs::remove_dir_all(&p)
-            } else if p.exists() {
-                std::fs::remove_file(&p)
-            } else {
-                Ok(())
-            };
-            r.map_err(|e| Error::io(format!("removing {}", p.display()), e))?;
-        }
+        crate::app::run::remove_outputs(out, OUTPUTS)?;
     }
     crate::io::atomic::writable_dir(out)?;
     crate::io::atomic::writable_dir(&out.join("snapshots"))

@@ -5,6 +5,7 @@ use crate::app::summary::{
 };
 use crate::error::{Error, Integrator, Refusal, SolverError};
 use crate::integrate::implicit::{Algebra, DaeModel, ModelProblem};
+pub(crate) use crate::integrate::rk4::Interval;
 use crate::integrate::rk4::Rk4;
 use crate::integrate::stochastic::{
     EulerMaruyama, SerialSystem, StochasticStats, StochasticTiming, Trapezoidal,
@@ -31,18 +32,6 @@ pub enum Stepper {
     Cvode(Box<Cvode<ModelProblem>>),
     /// IDA on the model with fixed-temperature baths.
     Ida(Box<Ida<DaeModel>>),
-}
-
-/// An output interval `[t0, t1]` entered at step `first` (RK4's equal steps; 0 for CVODE
-/// and IDA, which go on from their own last step).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct Interval {
-    /// Start of the interval.
-    pub t0: f64,
-    /// End of the interval (the output time).
-    pub t1: f64,
-    /// The step to start from.
-    pub first: u64,
 }
 
 impl Stepper {
@@ -220,23 +209,23 @@ impl Stepper {
         span: Interval,
         pause: &mut dyn FnMut() -> bool,
     ) -> Result<Option<(f64, u64)>, Error> {
-        let Interval { t0, t1, first } = span;
+        let t1 = span.t1;
         match self {
             Stepper::Rk4(rk) => rk
-                .advance_from(model, y, t0, t1, first, pause)
+                .advance_from(model, y, span, pause)
                 .map_err(|(what, t)| Error::Unphysical { what, t }),
             Stepper::Cvode(cv) => step_until(cv.as_mut(), y, t1, pause),
             Stepper::Ida(ida) => step_until(ida.as_mut(), y, t1, pause),
             Stepper::EulerMaruyama(e) => {
                 let t_wall = Instant::now();
                 let mut sys = SerialSystem::new(model, &mut e.scratch, &mut e.noise);
-                let r = e.em.advance_from(&mut sys, y, t0, t1, first, pause);
+                let r = e.em.advance_from(&mut sys, y, span, pause);
                 e.wall_s += t_wall.elapsed().as_secs_f64();
                 r.map_err(|(what, t)| Error::Unphysical { what, t })
             }
             Stepper::Trapezoidal(t) => {
                 let t_wall = Instant::now();
-                let r = t.tr.advance_from(y, t0, t1, first, pause);
+                let r = t.tr.advance_from(y, span, pause);
                 t.wall_s += t_wall.elapsed().as_secs_f64();
                 r.map_err(|(what, t)| Error::Unphysical { what, t })
             }
@@ -330,30 +319,19 @@ impl Stepper {
             }
             Stepper::Cvode(cv) => {
                 let p = cv.problem();
-                let s = cv.stats();
-                let gmres = matches!(sv.linear, LinearSpec::Gmres | LinearSpec::GmresFft);
-                let wall = cv.wall_seconds();
-                let rhs_calls = s.rhs_evals + s.lin_rhs_evals;
-                SolverReport::Cvode {
-                    linear: sv.linear,
-                    rtol: sv.rtol,
-                    atol: sv.absolute_tolerance(),
-                    max_order: sv.max_order,
-                    statistics: s,
-                    algebra: p.algebra(),
-                    gmres_iterations_per_newton: gmres
-                        .then(|| s.lin_iters as f64 / s.newton_iters.max(1) as f64),
-                    timing: p.timing.with_vector_work(cv.vector_work()),
-                    jacobian_nnz: p.pattern().map(|q| q.nnz()),
-                    jacobian_reach: Reach::of(p.model().terms().surface_tension),
-                    integrator_wall_s: Some(wall),
-                    rhs_equivalents_per_step: rhs_equivalents_per_step(
-                        wall,
-                        s.steps,
-                        p.timing.rhs_s,
-                        rhs_calls,
-                    ),
-                }
+                let timing = p.timing.with_vector_work(cv.vector_work());
+                let jacobian = (
+                    p.pattern().map(|q| q.nnz()),
+                    Reach::of(p.model().terms().surface_tension),
+                );
+                SolverReport::cvode(
+                    sv,
+                    cv.stats(),
+                    p.algebra(),
+                    timing,
+                    jacobian,
+                    cv.wall_seconds(),
+                )
             }
         }
     }

@@ -14,7 +14,7 @@
 //! `DIR`: `tolerance.csv` (one row per tolerance, see [`csv_text`]) and `tolerance.md`.
 
 use crate::app::analyze;
-use crate::app::batch::{cell, write_texts, Batch, Done, Job};
+use crate::app::batch::{cell, write_texts, Batch, BatchOptions, Done, Job};
 use crate::app::curves::Curves;
 use crate::app::ensemble_report::{self as report, check_window, Fit, Window};
 use crate::app::figures::sig;
@@ -25,27 +25,15 @@ use crate::scene::{Method, SolverChange, ValidScene};
 use crate::stats::LineFit;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 
 /// What `demix tolerance` is asked.
 pub struct ToleranceOptions {
-    /// The demix executable the runs use.
-    pub demix: PathBuf,
-    /// The study directory.
-    pub out: PathBuf,
     /// The relative tolerances, at least two; the tightest is the reference.
     pub rtols: Vec<f64>,
     /// The fit window, taken on the reference's `L1`.
     pub window: Window,
-    /// Replace study outputs that would change.
-    pub force: bool,
-    /// No progress lines.
-    pub quiet: bool,
-    /// The command line, for the report's first line.
-    pub command: String,
-    /// Set by SIGINT or SIGTERM.
-    pub interrupt: Option<Arc<AtomicBool>>,
+    /// The study directory and how its runs are run.
+    pub batch: BatchOptions,
 }
 
 /// One tolerance's run, held against the reference.
@@ -224,16 +212,12 @@ fn largest_deviation(a: &Curves, b: &Curves, at: impl Iterator<Item = usize>) ->
 /// `tolerance.csv` and `tolerance.md`.
 pub fn study(scene: &ValidScene, opts: &ToleranceOptions) -> Result<Study, Error> {
     check_options(scene, opts)?;
-    let batch = Batch {
-        demix: &opts.demix,
-        dir: &opts.out,
-        kind: "tolerance",
+    let batch = Batch::of(
+        &opts.batch,
+        "tolerance",
         scene,
-        varied: &["solver.rtol", "solver.atol"],
-        jobs: 1,
-        quiet: opts.quiet,
-        interrupt: opts.interrupt.clone(),
-    };
+        &["solver.rtol", "solver.atol"],
+    );
     let _lock = batch.prepare()?;
     let jobs = jobs(scene, &opts.rtols)?;
     let done = batch.run(&jobs)?;
@@ -296,9 +280,9 @@ pub fn study(scene: &ValidScene, opts: &ToleranceOptions) -> Result<Study, Error
     };
     let texts = [
         ("tolerance.csv", csv_text(&study)),
-        ("tolerance.md", markdown(scene, &study, &opts.command)),
+        ("tolerance.md", markdown(scene, &study, &opts.batch.command)),
     ];
-    write_texts(&opts.out, &texts, opts.force)?;
+    write_texts(&opts.batch.out, &texts, opts.batch.force)?;
     study.files = texts.iter().map(|t| t.0.to_string()).collect();
     Ok(study)
 }

@@ -213,12 +213,6 @@ pub(crate) struct RelaxationArgs {
     /// Runs at a time; each gets RAYON_NUM_THREADS = cores / J (at least 1).
     #[arg(long, value_name = "J", default_value_t = 1)]
     pub(crate) jobs: usize,
-    /// Replace study outputs that would change (the runs are kept).
-    #[arg(long)]
-    pub(crate) force: bool,
-    /// No progress lines.
-    #[arg(long)]
-    pub(crate) quiet: bool,
     #[command(flatten)]
     pub(crate) dir: StudyDirArgs,
 }
@@ -234,12 +228,6 @@ pub(crate) struct ToleranceArgs {
     pub(crate) rtols: Vec<f64>,
     #[command(flatten)]
     pub(crate) window: WindowArgs,
-    /// Replace study outputs that would change (the runs are kept).
-    #[arg(long)]
-    pub(crate) force: bool,
-    /// No progress lines.
-    #[arg(long)]
-    pub(crate) quiet: bool,
     #[command(flatten)]
     pub(crate) dir: StudyDirArgs,
 }
@@ -314,10 +302,36 @@ mod tests {
     use super::Cli;
     use clap::CommandFactory;
 
-    /// clap's own consistency checks of every command (a flag given twice, a conflict
-    /// naming no flag, ...), which release builds skip at run time.
+    /// Every command's flags and argument ids are its own once (a flattened group adds no
+    /// second `--force`), and clap's own consistency checks pass (they run in debug
+    /// builds only: `make test` builds in release, hence the explicit checks).
     #[test]
-    fn the_command_line_is_consistent() {
-        Cli::command().debug_assert();
+    fn every_flag_of_every_command_is_defined_once() {
+        let cli = Cli::command();
+        cli.clone().debug_assert();
+        let mut commands = 0;
+        for cmd in cli.get_subcommands() {
+            commands += 1;
+            let mut longs: Vec<&str> = cmd.get_arguments().filter_map(|a| a.get_long()).collect();
+            let mut ids: Vec<&str> = cmd.get_arguments().map(|a| a.get_id().as_str()).collect();
+            let (n_longs, n_ids) = (longs.len(), ids.len());
+            longs.sort_unstable();
+            longs.dedup();
+            ids.sort_unstable();
+            ids.dedup();
+            assert_eq!(
+                longs.len(),
+                n_longs,
+                "`demix {}`: a flag twice",
+                cmd.get_name()
+            );
+            assert_eq!(
+                ids.len(),
+                n_ids,
+                "`demix {}`: an argument twice",
+                cmd.get_name()
+            );
+        }
+        assert!(commands >= 10, "{commands} commands");
     }
 }

@@ -7,9 +7,10 @@ mod args;
 
 use args::{
     AnalyzeArgs, Cli, Command, EnsembleArgs, RelaxationArgs, ReproduceArgs, RunArgs, SampleArgs,
-    SceneArgs, StudyArgs, ThermoArgs, ToleranceArgs,
+    SceneArgs, StudyArgs, StudyDirArgs, ThermoArgs, ToleranceArgs,
 };
 use clap::Parser;
+use demix::app::batch::BatchOptions;
 use demix::app::memory::MemoryEstimate;
 use demix::app::summary::Derived;
 use demix::app::{analyze, ensemble, relaxation, reproduce, run, sample, study, tolerance};
@@ -359,20 +360,27 @@ fn command_line() -> String {
         .join(" ")
 }
 
+/// The options every study of child runs shares, from its flags and `jobs` runs at a time.
+fn batch_options(dir: &StudyDirArgs, jobs: usize) -> Result<BatchOptions, Error> {
+    Ok(BatchOptions {
+        demix: std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?,
+        out: dir.out.clone(),
+        jobs,
+        force: dir.force,
+        quiet: dir.quiet,
+        command: command_line(),
+        interrupt: Some(interrupt_flag()?),
+    })
+}
+
 fn ensemble_command(a: EnsembleArgs) -> Result<(), Error> {
     let sc = a.scene.load()?;
     let window = a.window.window()?;
     let opts = ensemble::EnsembleOptions {
-        demix: std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?,
-        out: a.dir.out.clone(),
+        batch: batch_options(&a.dir, a.jobs)?,
         seeds: a.seeds,
         first_seed: a.first_seed,
-        jobs: a.jobs,
         window,
-        force: a.dir.force,
-        quiet: a.dir.quiet,
-        command: command_line(),
-        interrupt: Some(interrupt_flag()?),
     };
     let result = ensemble::ensemble(&sc, &opts)?;
     eprintln!("demix: {}", result.summary(&a.dir.out));
@@ -389,14 +397,9 @@ fn tolerance_command(a: ToleranceArgs) -> Result<(), Error> {
     let sc = a.scene.load()?;
     let window = a.window.window()?;
     let opts = tolerance::ToleranceOptions {
-        demix: std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?,
-        out: a.dir.out.clone(),
+        batch: batch_options(&a.dir, 1)?,
         rtols: a.rtols,
         window,
-        force: a.dir.force,
-        quiet: a.dir.quiet,
-        command: command_line(),
-        interrupt: Some(interrupt_flag()?),
     };
     let study = tolerance::study(&sc, &opts)?;
     say_raw!("{}", tolerance::csv_text(&study));
@@ -412,15 +415,9 @@ fn tolerance_command(a: ToleranceArgs) -> Result<(), Error> {
 fn relaxation_command(a: RelaxationArgs) -> Result<(), Error> {
     let sc = a.scene.load()?;
     let opts = relaxation::RelaxationOptions {
-        demix: std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?,
-        out: a.dir.out.clone(),
+        batch: batch_options(&a.dir, a.jobs)?,
         temperatures: a.temperatures,
         fraction: a.fraction,
-        jobs: a.jobs,
-        force: a.dir.force,
-        quiet: a.dir.quiet,
-        command: command_line(),
-        interrupt: Some(interrupt_flag()?),
     };
     let study = relaxation::study(&sc, &opts)?;
     say_raw!("{}", relaxation::csv_text(&study.points));

@@ -2,7 +2,7 @@
 
 use crate::distributed::slab_model::SlabModel;
 use crate::error::Unphysical;
-use crate::integrate::rk4::{Rk4, Stats};
+use crate::integrate::rk4::{Interval, Rk4, Stats};
 
 /// RK4 on one rank's slab: its state, its model and the stage buffers.
 #[derive(Debug)]
@@ -49,16 +49,12 @@ impl<'w> SlabRk4<'w> {
     /// world); every rank returns the same result.
     pub fn advance_from(
         &mut self,
-        t0: f64,
-        t1: f64,
-        first: u64,
+        span: Interval,
         pause: &mut dyn FnMut() -> bool,
     ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
         let model = &mut self.model;
         self.rk4
-            .advance_from_with(&mut self.y, t0, t1, first, pause, &mut |y, dy| {
-                model.rhs(y, dy)
-            })
+            .advance_from_with(&mut self.y, span, pause, &mut |y, dy| model.rhs(y, dy))
     }
 
     /// The slab model and this rank's state, for an output's collective calls

@@ -4,6 +4,7 @@
 
 use crate::distributed::slab_model::SlabModel;
 use crate::error::Unphysical;
+use crate::integrate::rk4::Interval;
 use crate::integrate::stochastic::{EulerMaruyama, StochasticSystem, StochasticTiming};
 use crate::physics::fluctuations::{NoiseScratch, Thermal};
 
@@ -97,15 +98,13 @@ impl<'w> SlabEulerMaruyama<'w> {
     /// [`crate::distributed::SlabRk4::advance_from`].
     pub fn advance_from(
         &mut self,
-        t0: f64,
-        t1: f64,
-        first: u64,
+        span: Interval,
         pause: &mut dyn FnMut() -> bool,
     ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
         let t_wall = std::time::Instant::now();
         let r = self
             .em
-            .advance_from(&mut self.system, &mut self.y, t0, t1, first, pause);
+            .advance_from(&mut self.system, &mut self.y, span, pause);
         self.wall_s += t_wall.elapsed().as_secs_f64();
         r
     }

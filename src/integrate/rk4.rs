@@ -67,27 +67,24 @@ impl Rk4 {
         t0: f64,
         t1: f64,
     ) -> Result<(), (Unphysical, f64)> {
-        self.advance_from(model, y, t0, t1, 0, &mut || false)
+        self.advance_from(model, y, Interval { t0, t1, first: 0 }, &mut || false)
             .map(|_| ())
     }
 
-    /// As [`Rk4::advance`], starting at step `first` of the interval's equal steps, and
-    /// asking `pause` after each step whether to stop early. Returns `Some((t, k))` when
-    /// paused after step `k - 1` (resume with `first = k`), `None` at `t1`. The steps and
+    /// As [`Rk4::advance`] over `span`, starting at its step `first` of the interval's
+    /// equal steps, and asking `pause` after each step whether to stop early. Returns
+    /// `Some((t, k))` when paused after step `k - 1` (resume with `first = k`), `None` at
+    /// `span.t1`. The steps and
     /// their times are those of an uninterrupted `advance`, so a resumed run is bit-identical.
     pub fn advance_from(
         &mut self,
         model: &Model,
         y: &mut [f64],
-        t0: f64,
-        t1: f64,
-        first: u64,
+        span: Interval,
         pause: &mut dyn FnMut() -> bool,
     ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
         let mut s = std::mem::replace(&mut self.scratch, Scratch { points: Vec::new() });
-        let r = self.advance_from_with(y, t0, t1, first, pause, &mut |y, dy| {
-            model.rhs(y, dy, &mut s)
-        });
+        let r = self.advance_from_with(y, span, pause, &mut |y, dy| model.rhs(y, dy, &mut s));
         self.scratch = s;
         r
     }
@@ -96,26 +93,13 @@ impl Rk4 {
     pub fn advance_from_with(
         &mut self,
         y: &mut [f64],
-        t0: f64,
-        t1: f64,
-        first: u64,
+        span: Interval,
         pause: &mut dyn FnMut() -> bool,
         rhs: &mut impl FnMut(&[f64], &mut [f64]) -> Result<(), Unphysical>,
     ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
-        let span = t1 - t0;
-        if span <= 0.0 {
-            return Ok(None);
-        }
-        let steps = ((span / self.dt) * (1.0 - 1e-12)).ceil().max(1.0) as u64;
-        let h = span / steps as f64;
-        for k in first..steps {
-            let t = t0 + h * k as f64;
-            self.step_with(y, h, rhs).map_err(|e| (e, t))?;
-            if k + 1 < steps && pause() {
-                return Ok(Some((t0 + h * (k + 1) as f64, k + 1)));
-            }
-        }
-        Ok(None)
+        equal_steps(self.dt, span, pause, &mut |h, t| {
+            self.step_with(y, h, rhs).map_err(|e| (e, t))
+        })
     }
 
     /// One step of size `h`; `y` is unchanged when a stage is unphysical.
@@ -154,4 +138,39 @@ impl Rk4 {
         self.stats.steps += 1;
         Ok(())
     }
+}
+
+/// An output interval `[t0, t1]` entered at step `first` (RK4's equal steps; 0 for CVODE
+/// and IDA, which go on from their own last step).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interval {
+    /// Start of the interval.
+    pub t0: f64,
+    /// End of the interval (the output time).
+    pub t1: f64,
+    /// The step to start from.
+    pub first: u64,
+}
+
+/// Runs `step(h, t)` for the equal steps of `span` from its step `first`, so every output time is hit
+/// exactly and no step exceeds `dt`, asking `pause` after each but the last.
+pub(crate) fn equal_steps<E>(
+    dt: f64,
+    Interval { t0, t1, first }: Interval,
+    pause: &mut dyn FnMut() -> bool,
+    step: &mut dyn FnMut(f64, f64) -> Result<(), E>,
+) -> Result<Option<(f64, u64)>, E> {
+    let span = t1 - t0;
+    if span <= 0.0 {
+        return Ok(None);
+    }
+    let steps = ((span / dt) * (1.0 - 1e-12)).ceil().max(1.0) as u64;
+    let h = span / steps as f64;
+    for k in first..steps {
+        step(h, t0 + h * k as f64)?;
+        if k + 1 < steps && pause() {
+            return Ok(Some((t0 + h * (k + 1) as f64, k + 1)));
+        }
+    }
+    Ok(None)
 }

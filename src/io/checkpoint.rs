@@ -104,6 +104,27 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
 }
 
 impl Checkpoint {
+    /// A run's (or a sampler's) state `y` at its start, nothing done yet, for the scene
+    /// whose `scene.json` is `scene_json`.
+    pub fn start(scene_json: &str, y: Vec<f64>) -> Self {
+        Checkpoint {
+            format: 0,
+            scene_digest: digest(scene_json),
+            next_output: 0,
+            t: 0.0,
+            interval_start: 0.0,
+            step_in_interval: 0,
+            y,
+            work: Counters::default(),
+            history: History::default(),
+            trace_rows: 0,
+            noise_step: 0,
+            equilibrium: None,
+            sampler: None,
+            checksum: String::new(),
+        }
+    }
+
     fn compute_checksum(&self) -> String {
         let mut c = self.clone();
         c.checksum = String::new();

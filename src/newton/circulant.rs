@@ -338,20 +338,8 @@ impl Circulant {
     pub fn set_gamma(&mut self, gamma: f64) {
         self.gamma = gamma;
         self.inverse0 = inverse_of(&self.symbol[0], gamma).unwrap_or_else(Matrix2::identity);
-        let symbol = self.symbol.par_chunks(ELEMS);
-        self.singular_modes = match self.single.as_mut() {
-            None => symbol
-                .zip(self.double.inverse.par_chunks_mut(ELEMS))
-                .map(|(s, inv)| invert(s, inv, gamma, |m| m))
-                .sum(),
-            Some(single) => symbol
-                .zip(single.inverse.par_chunks_mut(ELEMS))
-                .map(|(s, inv)| {
-                    let narrow = |z: C| Complex32::new(z.re as f32, z.im as f32);
-                    invert(s, inv, gamma, |m| m.map(narrow))
-                })
-                .sum(),
-        };
+        let single = self.single.as_mut().map(|s| &mut s.inverse[..]);
+        self.singular_modes = invert_all(&self.symbol, &mut self.double.inverse, single, gamma);
     }
 
     /// The `gamma` of the current inverse (NaN before the first [`Circulant::set_gamma`]).
@@ -402,6 +390,31 @@ pub(super) fn inverse_of(s: &Matrix2<C>, gamma: f64) -> Option<Matrix2<C>> {
         let r = det.inv();
         Matrix2::new(m.m22 * r, -m.m12 * r, -m.m21 * r, m.m11 * r)
     })
+}
+
+/// [`invert`] of every symbol, in parallel chunks (each wavevector on its own: the same
+/// bits for any number of threads), into `double`, or rounded into `single` when a
+/// single-precision solver is given; returns the number of singular symbols.
+pub(super) fn invert_all(
+    symbol: &[Matrix2<C>],
+    double: &mut [Matrix2<C>],
+    single: Option<&mut [Matrix2<Complex32>]>,
+    gamma: f64,
+) -> usize {
+    let symbol = symbol.par_chunks(ELEMS);
+    match single {
+        None => symbol
+            .zip(double.par_chunks_mut(ELEMS))
+            .map(|(s, inv)| invert(s, inv, gamma, |m| m))
+            .sum(),
+        Some(single) => symbol
+            .zip(single.par_chunks_mut(ELEMS))
+            .map(|(s, inv)| {
+                let narrow = |z: C| Complex32::new(z.re as f32, z.im as f32);
+                invert(s, inv, gamma, |m| m.map(narrow))
+            })
+            .sum(),
+    }
 }
 
 /// `inverse[k] = store((I - gamma symbol[k])^-1)`, the identity where that is singular;

@@ -165,10 +165,10 @@ pub struct SamplerState {
     pub chain: Chain,
 }
 
-/// Two uniforms in `[0, 1)` and two in `[-1, 1)` of a site.
+/// The Philox block of a site: its counter the site's particles and step.
 #[inline(always)]
-fn uniforms(key: [u32; 2], site: Site) -> [f64; 4] {
-    let r = philox4x32(
+fn block(key: [u32; 2], site: Site) -> [u32; 4] {
+    philox4x32(
         [
             site.lo,
             site.hi,
@@ -176,7 +176,13 @@ fn uniforms(key: [u32; 2], site: Site) -> [f64; 4] {
             ((site.step >> 32) as u32) << 16,
         ],
         key,
-    );
+    )
+}
+
+/// Two uniforms in `[0, 1)` and two in `[-1, 1)` of a site.
+#[inline(always)]
+fn uniforms(key: [u32; 2], site: Site) -> [f64; 4] {
+    let r = block(key, site);
     let u = |w: u32| (w >> 8) as f64 * (1.0 / (1u32 << 24) as f64);
     [u(r[0]), u(r[1]), 2.0 * u(r[2]) - 1.0, 2.0 * u(r[3]) - 1.0]
 }
@@ -193,15 +199,7 @@ pub fn matching(n: usize, key: [u32; 2], sweep: u64) -> Vec<u32> {
             step: sweep,
             node: 0,
         };
-        let r = philox4x32(
-            [
-                site.lo,
-                site.hi,
-                site.step as u32,
-                ((site.step >> 32) as u32) << 16,
-            ],
-            key,
-        );
+        let r = block(key, site);
         let w = u64::from(r[0]) | u64::from(r[1]) << 32;
         // Lemire's multiply-shift: uniform in 0..=i to within 2^-64.
         let j = ((u128::from(w) * (i as u128 + 1)) >> 64) as usize;

@@ -1,7 +1,7 @@
 //! The integrator of a run, serial or on the slabs of MPI ranks, behind one face.
 
 use crate::app::stepper::{Interval, Stepper};
-use crate::app::summary::SolverReport;
+use crate::app::summary::{Reach, SolverReport};
 use crate::distributed::{slab_cvode, SlabEulerMaruyama, SlabModel, SlabProblem, SlabRk4};
 use crate::error::{Error, Unphysical};
 use crate::io::snapshot::Fields;
@@ -123,33 +123,18 @@ impl<'w> Engine<'w> {
                 rhs_evals: r.stats().rhs_evals,
             },
             Engine::SlabCvode(cv, _) => {
+                let timing = cv.problem().timing.with_vector_work(cv.vector_work());
+                let reach = Reach::of(scene.physics().surface_tension > 0.0);
+                let algebra = crate::integrate::implicit::Algebra::GmresFft;
                 let sv = &scene.scene().solver;
-                let (s, timing) = (cv.stats(), cv.problem().timing);
-                let timing = timing.with_vector_work(cv.vector_work());
-                let wall = cv.wall_seconds();
-                SolverReport::Cvode {
-                    linear: sv.linear,
-                    rtol: sv.rtol,
-                    atol: sv.absolute_tolerance(),
-                    max_order: sv.max_order,
-                    statistics: s,
-                    algebra: crate::integrate::implicit::Algebra::GmresFft,
-                    gmres_iterations_per_newton: Some(
-                        s.lin_iters as f64 / s.newton_iters.max(1) as f64,
-                    ),
+                SolverReport::cvode(
+                    sv,
+                    cv.stats(),
+                    algebra,
                     timing,
-                    jacobian_nnz: None,
-                    jacobian_reach: crate::app::summary::Reach::of(
-                        scene.physics().surface_tension > 0.0,
-                    ),
-                    integrator_wall_s: Some(wall),
-                    rhs_equivalents_per_step: crate::app::summary::rhs_equivalents_per_step(
-                        wall,
-                        s.steps,
-                        timing.rhs_s,
-                        s.rhs_evals + s.lin_rhs_evals,
-                    ),
-                }
+                    (None, reach),
+                    cv.wall_seconds(),
+                )
             }
         }
     }
@@ -169,12 +154,12 @@ impl<'w> Engine<'w> {
                 stepper.advance_pausable(model, y, span, pause)
             }
             Engine::Slabs(rk) => {
-                let r = rk.advance_from(span.t0, span.t1, span.first, pause);
+                let r = rk.advance_from(span, pause);
                 let (m, at) = rk.at();
                 settle(r, m.gather(at), y)
             }
             Engine::SlabEuler(em) => {
-                let r = em.advance_from(span.t0, span.t1, span.first, pause);
+                let r = em.advance_from(span, pause);
                 let (m, at) = em.at();
                 settle(r, m.gather(at), y)
             }

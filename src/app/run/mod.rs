@@ -6,12 +6,12 @@ use crate::distributed::SlabModel;
 use crate::error::{DistributedProblem, Error, OutputOf, Refusal, ResumeProblem, SceneError};
 use crate::integrate::stability::{noisy_uniform, Spectral, StartSpectrum};
 use crate::io::atomic::{refuse_non_directory, refuse_unwritable, writable_dir, write_json};
-use crate::io::checkpoint::{self, Checkpoint, History};
+use crate::io::checkpoint::Checkpoint;
 use crate::io::equilibrium::EquilibriumLog;
 use crate::io::lock::DirLock;
 use crate::io::snapshot::read_snapshot;
 use crate::io::structure::StructureLog;
-use crate::io::trace::{Counters, Trace};
+use crate::io::trace::Trace;
 use crate::number::fmt_f64;
 use crate::parallel::comm::World;
 use crate::physics::lattice::Lattice;
@@ -134,6 +134,9 @@ const OUTPUTS: &[&str] = &[
     "histograms.csv",
     "modes.csv",
     "autocorrelation.csv",
+    "blocks.json",
+    "block_moments.csv",
+    "block_histograms.csv",
 ];
 
 /// Refuses a non-empty output directory unless `force`.
@@ -149,20 +152,27 @@ fn refuse_existing(out: &Path, force: bool) -> Result<(), Error> {
     Ok(())
 }
 
+/// Removes the files and directories `names` from `out` (a run's [`OUTPUTS`], or a
+/// sampler's), leaving anything else there.
+pub(crate) fn remove_outputs(out: &Path, names: &[&str]) -> Result<(), Error> {
+    for name in names {
+        let p = out.join(name);
+        let r = if p.is_dir() {
+            std::fs::remove_dir_all(&p)
+        } else if p.exists() {
+            std::fs::remove_file(&p)
+        } else {
+            Ok(())
+        };
+        r.map_err(|e| Error::io(format!("removing {}", p.display()), e))?;
+    }
+    Ok(())
+}
+
 fn prepare_dir(out: &Path, force: bool) -> Result<(), Error> {
     refuse_existing(out, force)?;
     if out.exists() {
-        for name in OUTPUTS {
-            let p = out.join(name);
-            let r = if p.is_dir() {
-                std::fs::remove_dir_all(&p)
-            } else if p.exists() {
-                std::fs::remove_file(&p)
-            } else {
-                Ok(())
-            };
-            r.map_err(|e| Error::io(format!("removing {}", p.display()), e))?;
-        }
+        remove_outputs(out, OUTPUTS)?;
     }
     // The directory first, so that a refusal names `--out` itself.
     writable_dir(out)?;
@@ -372,22 +382,7 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
             None => Ok(()),
         },
     )?;
-    let start = Checkpoint {
-        format: 0,
-        scene_digest: checkpoint::digest(&scene_json),
-        next_output: 0,
-        t: 0.0,
-        interval_start: 0.0,
-        step_in_interval: 0,
-        y,
-        work: Counters::default(),
-        history: History::default(),
-        trace_rows: 0,
-        noise_step: 0,
-        equilibrium: None,
-        sampler: None,
-        checksum: String::new(),
-    };
+    let start = Checkpoint::start(&scene_json, y);
     let logs = Logs {
         trace: Trace::new(&bath_names(&p)),
         structure: StructureLog::default(),

@@ -329,15 +329,14 @@ pub struct Equilibrium {
 }
 
 impl Equilibrium {
-    /// Uniformity of `T` and `mu + mu_hat` of the particles' state `y` (interleaved `x, U`,
-    /// no heats) of fluid `fl` with observables `o`, and, below
-    /// `T_c`, the two phases against the coexistence curve at the mean temperature.
-    pub fn check(fl: &Fluid, y: &[f64], o: &Observables) -> Self {
-        let mut v = Equilibrium {
-            t_mean: o.t_mean,
-            t_spread: o.t_max - o.t_min,
-            mu_total_spread: o.mu_total_max - o.mu_total_min,
-            mu_spread: o.mu_max - o.mu_min,
+    /// An equilibrium at mean temperature `t_mean` with the spreads of `T`, `mu_total`
+    /// and `mu`, and no phases.
+    fn unseparated(t_mean: f64, [t_spread, mu_total_spread, mu_spread]: [f64; 3]) -> Self {
+        Equilibrium {
+            t_mean,
+            t_spread,
+            mu_total_spread,
+            mu_spread,
             phase_separated: false,
             coexistence_predicted: None,
             a_rich: None,
@@ -345,7 +344,19 @@ impl Equilibrium {
             width: None,
             width_relative_error: None,
             mu_l_minus_mu_d: None,
-        };
+        }
+    }
+
+    /// Uniformity of `T` and `mu + mu_hat` of the particles' state `y` (interleaved `x, U`,
+    /// no heats) of fluid `fl` with observables `o`, and, below
+    /// `T_c`, the two phases against the coexistence curve at the mean temperature.
+    pub fn check(fl: &Fluid, y: &[f64], o: &Observables) -> Self {
+        let spreads = [
+            o.t_max - o.t_min,
+            o.mu_total_max - o.mu_total_min,
+            o.mu_max - o.mu_min,
+        ];
+        let mut v = Equilibrium::unseparated(o.t_mean, spreads);
         let Some((xd, xl)) = fl.coexistence(o.t_mean) else {
             return v;
         };

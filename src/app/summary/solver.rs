@@ -3,7 +3,7 @@
 
 use super::Reach;
 use crate::integrate::implicit::{Algebra, Timing};
-use crate::scene::LinearSpec;
+use crate::scene::{LinearSpec, SolverSpec};
 use crate::sundials::Stats;
 use serde::{Deserialize, Serialize};
 
@@ -142,6 +142,40 @@ pub fn rhs_equivalents_per_step(
 }
 
 impl SolverReport {
+    /// CVODE's report: the scene's solver settings `sv`, CVODE's counters `s`, how the
+    /// Newton systems were solved (`algebra`), where the time went, the Jacobian's pattern
+    /// and reach, and the wall seconds inside CVODE.
+    pub fn cvode(
+        sv: &SolverSpec,
+        s: Stats,
+        algebra: Algebra,
+        timing: Timing,
+        (jacobian_nnz, jacobian_reach): (Option<usize>, Reach),
+        wall: f64,
+    ) -> Self {
+        let gmres = matches!(sv.linear, LinearSpec::Gmres | LinearSpec::GmresFft);
+        SolverReport::Cvode {
+            linear: sv.linear,
+            rtol: sv.rtol,
+            atol: sv.absolute_tolerance(),
+            max_order: sv.max_order,
+            statistics: s,
+            algebra,
+            gmres_iterations_per_newton: gmres
+                .then(|| s.lin_iters as f64 / s.newton_iters.max(1) as f64),
+            timing,
+            jacobian_nnz,
+            jacobian_reach,
+            integrator_wall_s: Some(wall),
+            rhs_equivalents_per_step: rhs_equivalents_per_step(
+                wall,
+                s.steps,
+                timing.rhs_s,
+                s.rhs_evals + s.lin_rhs_evals,
+            ),
+        }
+    }
+
     /// The cost of a step in RHS evaluations (none for RK4, whose step is four by
     /// construction, nor for a summary written before it was reported).
     pub fn rhs_equivalents_per_step(&self) -> Option<f64> {

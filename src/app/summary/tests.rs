@@ -19,19 +19,7 @@ fn a_solver_report_reads_back_and_refuses_an_unknown_key() {
 
 #[test]
 fn an_unseparated_equilibrium_has_no_phase_keys() {
-    let e = Equilibrium {
-        t_mean: 1.2,
-        t_spread: 0.0,
-        mu_total_spread: 0.0,
-        mu_spread: 0.0,
-        phase_separated: false,
-        coexistence_predicted: None,
-        a_rich: None,
-        b_rich: None,
-        width: None,
-        width_relative_error: None,
-        mu_l_minus_mu_d: None,
-    };
+    let e = Equilibrium::unseparated(1.2, [0.0; 3]);
     let v = serde_json::to_value(&e).unwrap();
     let keys: Vec<&str> = v.as_object().unwrap().keys().map(|k| k.as_str()).collect();
     assert_eq!(

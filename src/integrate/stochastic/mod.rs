@@ -46,6 +46,7 @@
 //! [`wiener_increment`]: crate::physics::fluctuations::wiener_increment
 
 use crate::error::Unphysical;
+use crate::integrate::rk4::{equal_steps, Interval};
 use crate::physics::fluctuations::{node_length, NoiseScratch, Parts, Thermal};
 use crate::physics::model::{Model, Scratch};
 use crate::physics::random::MAX_DEPTH;
@@ -358,20 +359,18 @@ impl EulerMaruyama {
         self.step
     }
 
-    /// Advances `y` from `t0` to `t1` in `ceil((t1 - t0) / dt)` equal steps starting at
-    /// step `first` of the interval, asking `pause` after each, as
+    /// Advances `y` over `span` (`t0` to `t1`) in `ceil((t1 - t0) / dt)` equal steps
+    /// starting at its step `first`, asking `pause` after each, as
     /// [`crate::integrate::rk4::Rk4::advance_from`]. On failure, the time of the step that
     /// failed; `y` then holds the last good state.
     pub fn advance_from(
         &mut self,
         sys: &mut dyn StochasticSystem,
         y: &mut [f64],
-        t0: f64,
-        t1: f64,
-        first: u64,
+        span: Interval,
         pause: &mut dyn FnMut() -> bool,
     ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
-        equal_steps(self.dt, t0, t1, first, pause, &mut |h, t| {
+        equal_steps(self.dt, span, pause, &mut |h, t| {
             self.whole_step(sys, y, h).map_err(|e| (e, t))
         })
     }
@@ -383,13 +382,11 @@ impl EulerMaruyama {
         y: &mut [f64],
         h: f64,
     ) -> Result<(), Unphysical> {
-        let step = self.step;
-        let mut node = 1;
-        let mut split = false;
+        let (step, th) = (self.step, self.thermal);
         let total = sys.particles();
-        loop {
+        let mut splits = Splits::default();
+        let r = walk_nodes(&mut splits, &mut |node| {
             let len = node_length(node, h);
-            let th = self.thermal;
             sys.drift_and_noise(
                 &th,
                 y,
@@ -415,60 +412,68 @@ impl EulerMaruyama {
                 self.stats.reflections += sys.reflect(&mut self.trial);
                 bad = sys.first_unphysical(&self.trial);
             }
-            match bad {
-                None => {
-                    if self.thermal.k_b > 0.0 {
-                        if let Some(before) = sys.energy(y) {
-                            let after = sys.energy(&self.trial).expect("the same model");
-                            let (n, s) = (sys.owned(), &mut self.stats);
-                            correct_energy(&mut self.trial, n, total, before, after, s);
-                        }
-                    }
-                    y.copy_from_slice(&self.trial);
-                    match next_node(node) {
-                        Some(n) => node = n,
-                        None => break,
-                    }
-                }
-                Some(bad) => {
-                    if depth(node) >= MAX_DEPTH {
-                        return Err(bad);
-                    }
-                    split = true;
-                    self.stats.splits += 1;
-                    node *= 2;
-                    self.stats.deepest_split = self.stats.deepest_split.max(depth(node));
+            if let Some(bad) = bad {
+                return Err(bad);
+            }
+            if th.k_b > 0.0 {
+                if let Some(before) = sys.energy(y) {
+                    let after = sys.energy(&self.trial).expect("the same model");
+                    let (n, s) = (sys.owned(), &mut self.stats);
+                    correct_energy(&mut self.trial, n, total, before, after, s);
                 }
             }
-        }
-        self.stats.split_steps += u64::from(split);
-        self.stats.steps += 1;
+            y.copy_from_slice(&self.trial);
+            Ok(())
+        });
+        self.stats.count(&splits, r.is_ok());
+        r?;
         self.step += 1;
         Ok(())
     }
 }
 
-/// Runs `step(h, t)` for the equal steps of `[t0, t1]` from step `first`, as RK4 steps an
-/// output interval, asking `pause` after each but the last.
-fn equal_steps<E>(
-    dt: f64,
-    t0: f64,
-    t1: f64,
-    first: u64,
-    pause: &mut dyn FnMut() -> bool,
-    step: &mut dyn FnMut(f64, f64) -> Result<(), E>,
-) -> Result<Option<(f64, u64)>, E> {
-    let span = t1 - t0;
-    if span <= 0.0 {
-        return Ok(None);
-    }
-    let steps = ((span / dt) * (1.0 - 1e-12)).ceil().max(1.0) as u64;
-    let h = span / steps as f64;
-    for k in first..steps {
-        step(h, t0 + h * k as f64)?;
-        if k + 1 < steps && pause() {
-            return Ok(Some((t0 + h * (k + 1) as f64, k + 1)));
+/// The splits of one step ([`walk_nodes`]).
+#[derive(Clone, Copy, Debug, Default)]
+struct Splits {
+    count: u64,
+    deepest: u32,
+}
+
+impl StochasticStats {
+    /// Counts a step's `splits`, and the step itself when it was `taken`.
+    fn count(&mut self, splits: &Splits, taken: bool) {
+        self.splits += splits.count;
+        self.deepest_split = self.deepest_split.max(splits.deepest);
+        if taken {
+            self.split_steps += u64::from(splits.count > 0);
+            self.steps += 1;
         }
     }
-    Ok(None)
+}
+
+/// One step as the tree of its subdivisions: `sub(node)` takes node `node` (the whole step
+/// is node 1, the halves of node `k` are `2k` and `2k + 1`) or fails, leaving the state
+/// unchanged; a node that fails is split, down to [`MAX_DEPTH`] levels. The splits are
+/// counted in `splits`.
+fn walk_nodes(
+    splits: &mut Splits,
+    sub: &mut dyn FnMut(u32) -> Result<(), Unphysical>,
+) -> Result<(), Unphysical> {
+    let mut node = 1;
+    loop {
+        match sub(node) {
+            Ok(()) => match next_node(node) {
+                Some(n) => node = n,
+                None => return Ok(()),
+            },
+            Err(bad) => {
+                if depth(node) >= MAX_DEPTH {
+                    return Err(bad);
+                }
+                splits.count += 1;
+                node *= 2;
+                splits.deepest = splits.deepest.max(depth(node));
+            }
+        }
+    }
 }

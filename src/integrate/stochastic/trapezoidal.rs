@@ -2,15 +2,15 @@
 //! explicit at the step's start, one Newton iteration per step (see the parent module).
 
 use super::{
-    correct_energy, depth, equal_steps, failure_at, first_unphysical, next_node, reflect_serial,
+    correct_energy, failure_at, first_unphysical, reflect_serial, walk_nodes, Splits,
     StochasticStats, StochasticTiming,
 };
 use crate::error::Unphysical;
 use crate::integrate::implicit::{Algebra, ModelProblem};
+use crate::integrate::rk4::{equal_steps, Interval};
 use crate::newton::gmres::{dot, gmres};
 use crate::physics::fluctuations::{node_length, NoiseScratch, Parts, Thermal};
 use crate::physics::model::Model;
-use crate::physics::random::MAX_DEPTH;
 use crate::sundials::{Flow, NewtonMatrix, Problem};
 use std::time::Instant;
 
@@ -118,38 +118,19 @@ impl Trapezoidal {
     pub fn advance_from(
         &mut self,
         y: &mut [f64],
-        t0: f64,
-        t1: f64,
-        first: u64,
+        span: Interval,
         pause: &mut dyn FnMut() -> bool,
     ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
-        equal_steps(self.dt, t0, t1, first, pause, &mut |h, t| {
+        equal_steps(self.dt, span, pause, &mut |h, t| {
             self.whole_step(y, h).map_err(|e| (e, t))
         })
     }
 
     fn whole_step(&mut self, y: &mut [f64], h: f64) -> Result<(), Unphysical> {
-        let mut node = 1;
-        let mut split = false;
-        loop {
-            match self.sub_step(y, node, h) {
-                Ok(()) => match next_node(node) {
-                    Some(n) => node = n,
-                    None => break,
-                },
-                Err(bad) => {
-                    if depth(node) >= MAX_DEPTH {
-                        return Err(bad);
-                    }
-                    split = true;
-                    self.stats.splits += 1;
-                    node *= 2;
-                    self.stats.deepest_split = self.stats.deepest_split.max(depth(node));
-                }
-            }
-        }
-        self.stats.split_steps += u64::from(split);
-        self.stats.steps += 1;
+        let mut splits = Splits::default();
+        let r = walk_nodes(&mut splits, &mut |node| self.sub_step(y, node, h));
+        self.stats.count(&splits, r.is_ok());
+        r?;
         self.step += 1;
         Ok(())
     }

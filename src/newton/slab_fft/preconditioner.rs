@@ -1,14 +1,14 @@
 //! [`SlabCirculant`]: the distributed transform of the parent module with the symbol's
 //! inverse, solving `P z = r` for a rank's own particles.
 
-use super::{in_rank_order, Layout, SlabSolver, Wire, ELEMS};
-use crate::newton::circulant::{inverse_of, invert, Precision};
+use super::{in_rank_order, Layout, SlabSolver, Wire};
+use crate::newton::circulant::{inverse_of, invert_all, Precision};
 use crate::parallel::blocks::Blocks;
 use crate::parallel::comm::World;
 use crate::physics::lattice::Offset;
 use nalgebra::Matrix2;
 use rayon::prelude::*;
-use rustfft::num_complex::{Complex32, Complex64 as C};
+use rustfft::num_complex::Complex64 as C;
 
 /// `P^-1` for `P = I - gamma J_avg` on an `n^D` periodic lattice distributed in slabs over
 /// the ranks of a [`World`]: each rank solves for its own particles
@@ -141,20 +141,8 @@ impl<'w> SlabCirculant<'w> {
     pub fn set_gamma(&mut self, gamma: f64) {
         self.gamma = gamma;
         self.inverse0 = inverse_of(&self.symbol0, gamma).unwrap_or_else(Matrix2::identity);
-        let symbol = self.symbol.par_chunks(ELEMS);
-        let local: usize = match self.single.as_mut() {
-            None => symbol
-                .zip(self.double.inverse.par_chunks_mut(ELEMS))
-                .map(|(s, inv)| invert(s, inv, gamma, |m| m))
-                .sum(),
-            Some(single) => symbol
-                .zip(single.inverse.par_chunks_mut(ELEMS))
-                .map(|(s, inv)| {
-                    let narrow = |z: C| Complex32::new(z.re as f32, z.im as f32);
-                    invert(s, inv, gamma, |m| m.map(narrow))
-                })
-                .sum(),
-        };
+        let single = self.single.as_mut().map(|s| &mut s.inverse[..]);
+        let local = invert_all(&self.symbol, &mut self.double.inverse, single, gamma);
         self.singular_modes = self.world.all_sum(local as f64) as usize;
     }
 

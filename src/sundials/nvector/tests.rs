@@ -205,17 +205,19 @@ fn element_op(k: usize, v: [sys::N_Vector; 3]) -> &'static str {
     ][k]
 }
 
+/// SUNDIALS' serial vectors of `x, y, z` after element-wise op `k`: the bits to match.
+fn serial_after(ctx: &Ctx, k: usize, [x, y, z]: [&[f64]; 3]) -> [V; 3] {
+    let serial = [V::serial(ctx, x), V::serial(ctx, y), V::serial(ctx, z)];
+    element_op(k, [serial[0].raw, serial[1].raw, serial[2].raw]);
+    serial
+}
+
 #[test]
 fn element_wise_ops_give_the_serial_vectors_bits_on_any_thread_count() {
     let ctx = Ctx::new();
     let [x, y, z, _] = inputs();
     for k in 0..ELEMENT_OPS {
-        let serial = [
-            V::serial(&ctx, &x),
-            V::serial(&ctx, &y),
-            V::serial(&ctx, &z),
-        ];
-        element_op(k, [serial[0].raw, serial[1].raw, serial[2].raw]);
+        let serial = serial_after(&ctx, k, [&x, &y, &z]);
         let want: Vec<Vec<u64>> = serial.iter().map(V::bits).collect();
         for threads in [1, 2, 3] {
             let ours = [
@@ -472,12 +474,7 @@ fn worker_slabs() {
     // Element-wise: the serial vector's bits on this rank's entries, on any thread count.
     let [x, y, z, _] = inputs();
     for k in 0..ELEMENT_OPS {
-        let serial = [
-            V::serial(&ctx, &x),
-            V::serial(&ctx, &y),
-            V::serial(&ctx, &z),
-        ];
-        element_op(k, [serial[0].raw, serial[1].raw, serial[2].raw]);
+        let serial = serial_after(&ctx, k, [&x, &y, &z]);
         let want: Vec<Vec<u64>> = serial.iter().map(|v| mine(&v.bits())).collect();
         for threads in [1, 2, 3] {
             let ours = [local(&x, 256), local(&y, 256), local(&z, 256)];
