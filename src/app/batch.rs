@@ -1,10 +1,11 @@
-//! A study of many runs of one scene (`demix ensemble`, `demix relaxation`): each run a
-//! child `demix run` into its own directory under the study directory, `jobs` at a time,
-//! and the whole resumable.
+//! A study of many runs of one scene (`demix ensemble`, `relaxation`, `tolerance`,
+//! `critical`): each run a child `demix run` (or `demix sample`, [`ChildKind`]) into its
+//! own directory under the study directory, `jobs` at a time, and the whole resumable.
 //!
 //! The study directory holds the scene as validated (`<kind>-scene.json`), from which
 //! every child runs with its own `--set` overrides (the seed, the temperature). Running
-//! the same study again skips the complete runs (`summary.json` with status complete),
+//! the same study again skips the complete runs (`summary.json` with status complete; a
+//! sampler's, which it writes only when complete),
 //! resumes the interrupted ones (`demix resume`, from their checkpoint) and starts the
 //! rest; a study directory made for another scene is refused, compared without the keys
 //! the study varies. Each child's rayon pool gets `RAYON_NUM_THREADS` = cores / jobs (at

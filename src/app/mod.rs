@@ -1,9 +1,10 @@
 //! What the command line runs: a run, its analysis, the accuracy study, the paper's
 //! reproduction, and the studies of many runs (coarsening ensembles, relaxation against
-//! the distance to T_c).
+//! the distance to T_c, the block analysis of the fluctuating model's critical region).
 
 pub mod analyze;
 pub mod batch;
+pub mod critical;
 pub mod curves;
 pub mod ensemble;
 pub mod ensemble_report;

@@ -217,6 +217,45 @@ pub(crate) struct RelaxationArgs {
     pub(crate) dir: StudyDirArgs,
 }
 
+/// How `demix critical` reaches each equilibrium.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum MethodArg {
+    /// `demix sample`: Metropolis pair exchange of exp(S / k_B).
+    Sample,
+    /// `demix run`: the fluctuating dynamics, averaged from the scene's run.average_from.
+    Dynamics,
+}
+
+/// `demix critical`.
+#[derive(Args)]
+pub(crate) struct CriticalArgs {
+    #[command(flatten)]
+    pub(crate) scene: SceneArgs,
+    /// Temperatures, comma-separated, at least two; each a child in DIR/T-<T>.
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub(crate) temperatures: Vec<f64>,
+    /// How each temperature's equilibrium is reached.
+    #[arg(long, value_enum, default_value_t = MethodArg::Sample)]
+    pub(crate) method: MethodArg,
+    /// The sampler's sweeps per temperature, the burn-in included (--method sample).
+    #[arg(long, default_value_t = 20_000)]
+    pub(crate) sweeps: u64,
+    /// The sampler's burn-in sweeps (default: a tenth of --sweeps).
+    #[arg(long = "burn-in", value_name = "N")]
+    pub(crate) burn_in: Option<u64>,
+    /// The sampler's rows (and time blocks) every N sweeps (default: a hundredth of --sweeps).
+    #[arg(long, value_name = "N")]
+    pub(crate) every: Option<u64>,
+    /// Fit beta over T_c - T in [LO, HI] (default: every temperature below T_c).
+    #[arg(long, value_name = "LO,HI", value_delimiter = ',')]
+    pub(crate) fit: Option<Vec<f64>>,
+    /// Runs at a time; each gets RAYON_NUM_THREADS = cores / J (at least 1).
+    #[arg(long, value_name = "J", default_value_t = 1)]
+    pub(crate) jobs: usize,
+    #[command(flatten)]
+    pub(crate) dir: StudyDirArgs,
+}
+
 /// `demix tolerance`.
 #[derive(Args)]
 pub(crate) struct ToleranceArgs {
@@ -291,6 +330,12 @@ pub(crate) enum Command {
     /// and CPU time, energy drift, the deviation of L1(t), the exponent of L1 ~ t^a);
     /// tolerance.csv and tolerance.md; resumable.
     Tolerance(ToleranceArgs),
+    /// The fluctuating model's critical region by block analysis: the scene at several
+    /// temperatures, each a child (demix sample, or demix run with --method dynamics);
+    /// critical.csv (per T the peaks x_d, x_l of P_l(x), the width and the Binder cumulants
+    /// U_l), critical.md (T_c from the cumulant crossings, beta fitted, beta_eff) and
+    /// pictures; resumable.
+    Critical(CriticalArgs),
     /// List the built-in scenes.
     Scenes,
     /// Coexistence and spinodal curves as CSV on stdout.

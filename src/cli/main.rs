@@ -6,14 +6,17 @@
 mod args;
 
 use args::{
-    AnalyzeArgs, Cli, Command, EnsembleArgs, RelaxationArgs, ReproduceArgs, RunArgs, SampleArgs,
-    SceneArgs, StudyArgs, StudyDirArgs, ThermoArgs, ToleranceArgs,
+    AnalyzeArgs, Cli, Command, CriticalArgs, EnsembleArgs, MethodArg, RelaxationArgs,
+    ReproduceArgs, RunArgs, SampleArgs, SceneArgs, StudyArgs, StudyDirArgs, ThermoArgs,
+    ToleranceArgs,
 };
 use clap::Parser;
 use demix::app::batch::BatchOptions;
 use demix::app::memory::MemoryEstimate;
 use demix::app::summary::Derived;
-use demix::app::{analyze, ensemble, relaxation, reproduce, run, sample, study, tolerance};
+use demix::app::{
+    analyze, critical, ensemble, relaxation, reproduce, run, sample, study, tolerance,
+};
 use demix::error::{DistributedProblem, Error, OutputOf, Refusal, SceneError};
 use demix::io::atomic::{writable_dir, write_atomic};
 use demix::number::fmt_f64;
@@ -96,6 +99,7 @@ fn execute(cmd: Command) -> Result<(), Error> {
         Command::Study(a) => study_command(a),
         Command::Reproduce(a) => reproduce_command(a),
         Command::Analyze(a) => analyze_command(&a),
+        Command::Critical(a) => critical_command(a),
         Command::Ensemble(a) => ensemble_command(a),
         Command::Relaxation(a) => relaxation_command(a),
         Command::Tolerance(a) => tolerance_command(a),
@@ -371,6 +375,45 @@ fn batch_options(dir: &StudyDirArgs, jobs: usize) -> Result<BatchOptions, Error>
         command: command_line(),
         interrupt: Some(interrupt_flag()?),
     })
+}
+
+fn critical_command(a: CriticalArgs) -> Result<(), Error> {
+    let sc = a.scene.load()?;
+    let settings = demix::physics::sampler::SampleSettings::new(a.sweeps, a.burn_in, a.every)?;
+    let fit = match a.fit.as_deref() {
+        None => None,
+        Some(&[lo, hi]) => Some([lo, hi]),
+        Some(v) => {
+            let given = v.iter().map(|&x| fmt_f64(x)).collect::<Vec<_>>().join(",");
+            return Err(SceneError::new("--fit", given, "two numbers LO,HI").into());
+        }
+    };
+    let opts = critical::CriticalOptions {
+        batch: batch_options(&a.dir, a.jobs)?,
+        temperatures: a.temperatures,
+        method: match a.method {
+            MethodArg::Sample => critical::CriticalMethod::Sample,
+            MethodArg::Dynamics => critical::CriticalMethod::Dynamics,
+        },
+        sample_flags: vec![
+            format!("--sweeps={}", settings.sweeps),
+            format!("--burn-in={}", settings.burn_in),
+            format!("--every={}", settings.every),
+        ],
+        fit,
+    };
+    let study = critical::study(&sc, &opts)?;
+    say_raw!("{}", critical::csv_text(&study));
+    let tc = study.tc.map_or("no cumulant crossing".into(), |t| {
+        format!("T_c = {:.4} ± {:.4}", t.value, t.error)
+    });
+    eprintln!(
+        "demix: block analysis of {} temperatures in {}: {tc}; {}",
+        study.rows.len(),
+        a.dir.out.display(),
+        study.files.join(", ")
+    );
+    Ok(())
 }
 
 fn ensemble_command(a: EnsembleArgs) -> Result<(), Error> {

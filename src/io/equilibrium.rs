@@ -11,6 +11,12 @@
 //! - `autocorrelation.csv`: `lag,tau,C,C_err`, the modes' normalised `x` autocorrelation
 //!   at lags of whole outputs (`tau` the lag in time, for equally spaced outputs).
 //!
+//! - `blocks.json`, `block_moments.csv`, `block_histograms.csv`: the block analysis
+//!   ([`crate::physics::blocks`]): the raw sums per block size and group of time blocks;
+//!   per block size `<dx^2>`, the Binder cumulant, the peaks of `P_l(x)` and their
+//!   distance with jackknife errors (`l,blocks,samples,m2,m2_err,binder,binder_err,x_d,
+//!   x_d_err,x_l,x_l_err,width,width_err`); and `P_l(x)` itself (`l,lo,hi,count,density`).
+//!
 //! Everything but `modes.csv` is rewritten whole, atomically, at each output; the sums
 //! behind them live in the checkpoint, so a resumed run ends with the same files.
 
@@ -18,6 +24,7 @@ use crate::error::Error;
 use crate::io::append::AppendCsv;
 use crate::io::atomic::write_atomic;
 use crate::number::fmt_f64;
+use crate::physics::blocks::{BlockLayout, BlockSums, BLOCK_BINS};
 use crate::physics::equilibrium::{
     autocorrelation, mode_amplitudes, slowest_modes, Accumulated, BINS,
 };
@@ -28,6 +35,9 @@ use std::path::Path;
 
 /// The header of `modes.csv`.
 pub const MODES_HEADER: &str = "t,mode,mx,my,mz,re_x,im_x,re_U,im_U";
+
+/// The raw block sums of the window ([`BlockSums`], JSON): what `demix critical` reads.
+pub const BLOCKS_FILE: &str = "blocks.json";
 
 /// Most lags of `autocorrelation.csv`.
 pub const MAX_LAG: usize = 200;
@@ -41,6 +51,7 @@ pub struct EquilibriumLog {
     series: Vec<Vec<[f64; 4]>>,
     times: Vec<f64>,
     file: AppendCsv,
+    blocks: BlockLayout,
 }
 
 impl EquilibriumLog {
@@ -52,6 +63,7 @@ impl EquilibriumLog {
             series: Vec::new(),
             times: Vec::new(),
             file: AppendCsv::new(MODES_HEADER),
+            blocks: BlockLayout::of(lattice),
         }
     }
 
@@ -88,7 +100,9 @@ impl EquilibriumLog {
 
     /// Adds a sample of the state `y` (its structure factor `sf`) to the open block.
     pub fn sample(&mut self, fluid: &Fluid, y: &[f64], sf: &StructureFactor) {
-        self.acc.push(fluid, y, y.len() / 2, sf);
+        let t_mean = self.acc.push(fluid, y, y.len() / 2, sf);
+        let x: Vec<f64> = y.iter().step_by(2).copied().collect();
+        self.acc.lattice_blocks.push(&self.blocks, &x, t_mean);
     }
 
     /// Closes the open block at the output at time `t` of the state `y`, whose modes'
@@ -128,6 +142,17 @@ impl EquilibriumLog {
             self.structure_mean().as_bytes(),
         )?;
         write_atomic(&dir.join("histograms.csv"), self.histograms().as_bytes())?;
+        let blocks = &self.acc.lattice_blocks;
+        let raw = serde_json::to_string(blocks).expect("block sums serialise") + "\n";
+        write_atomic(&dir.join(BLOCKS_FILE), raw.as_bytes())?;
+        write_atomic(
+            &dir.join("block_moments.csv"),
+            block_moments(blocks).as_bytes(),
+        )?;
+        write_atomic(
+            &dir.join("block_histograms.csv"),
+            block_histograms(blocks).as_bytes(),
+        )?;
         write_atomic(
             &dir.join("autocorrelation.csv"),
             self.autocorrelation().as_bytes(),
@@ -191,4 +216,60 @@ impl EquilibriumLog {
         }
         s
     }
+}
+
+/// `block_moments.csv`: per block size, `<dx^2>`, the Binder cumulant, the peaks of
+/// `P_l(x)` and their distance, each with its jackknife error over the groups.
+fn block_moments(sums: &BlockSums) -> String {
+    let mut s = String::from(
+        "l,blocks,samples,m2,m2_err,binder,binder_err,x_d,x_d_err,x_l,x_l_err,width,width_err\n",
+    );
+    for size in &sums.sizes {
+        let Some(e) = size.estimates() else { continue };
+        let samples: u64 = size.groups.iter().map(|g| g.samples).sum();
+        let cells: Vec<String> = [e.m2, e.binder, e.x_d, e.x_l, e.width]
+            .iter()
+            .flat_map(|v| [cell(Some(v.value)), cell(Some(v.error))])
+            .collect();
+        s.push_str(&format!(
+            "{},{},{samples},{}\n",
+            size.l,
+            size.blocks,
+            cells.join(",")
+        ));
+    }
+    s
+}
+
+/// `block_histograms.csv`: `l,lo,hi,count,density`, `P_l(x)` pooled over the window.
+fn block_histograms(sums: &BlockSums) -> String {
+    let mut s = String::from("l,lo,hi,count,density\n");
+    let w = 1.0 / BLOCK_BINS as f64;
+    for size in &sums.sizes {
+        let counts: Vec<u64> = (0..BLOCK_BINS)
+            .map(|b| {
+                size.groups
+                    .iter()
+                    .map(|g| g.counts.get(b).copied().unwrap_or(0))
+                    .sum()
+            })
+            .collect();
+        let total = counts.iter().sum::<u64>().max(1) as f64;
+        for (b, c) in counts.iter().enumerate() {
+            s.push_str(&format!(
+                "{},{},{},{c},{}\n",
+                size.l,
+                fmt_f64(b as f64 * w),
+                fmt_f64((b + 1) as f64 * w),
+                fmt_f64(*c as f64 / (total * w))
+            ));
+        }
+    }
+    s
+}
+
+/// A finite value in shortest form; an empty cell for one not defined (a cumulant without
+/// spread, an error from fewer than two groups).
+fn cell(v: Option<f64>) -> String {
+    v.filter(|v| v.is_finite()).map(fmt_f64).unwrap_or_default()
 }

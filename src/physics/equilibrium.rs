@@ -3,6 +3,7 @@
 //! histograms of the particles' `x` and `T` with their moments, and the slowest Fourier
 //! modes of `x` and `U`, whose autocorrelation measures how fluctuations decay.
 
+use crate::physics::blocks::BlockSums;
 use crate::physics::lattice::Lattice;
 use crate::physics::structure::StructureFactor;
 use crate::physics::thermo::Fluid;
@@ -43,6 +44,10 @@ pub struct Accumulated {
     /// The open block: its samples, the sums of their `x` and `T` variances, and its
     /// shells' sums of `S`.
     pub open: OpenBlock,
+    /// The block analysis' sums ([`crate::physics::blocks`]; empty in a checkpoint
+    /// written before it existed, which then starts them at its resumption).
+    #[serde(default)]
+    pub lattice_blocks: BlockSums,
 }
 
 /// The block being filled.
@@ -75,7 +80,8 @@ pub struct ShellSums {
 
 impl Accumulated {
     /// Adds the sample of the state `y` (interleaved `x, U`), its structure factor `sf`.
-    pub fn push(&mut self, fluid: &Fluid, y: &[f64], n: usize, sf: &StructureFactor) {
+    /// Returns the sample's mean temperature.
+    pub fn push(&mut self, fluid: &Fluid, y: &[f64], n: usize, sf: &StructureFactor) -> f64 {
         let t_of = |i: usize| fluid.temperature(y[2 * i], y[2 * i + 1]);
         if self.samples == 0 {
             let t_mean = (0..n).map(t_of).sum::<f64>() / n as f64;
@@ -134,6 +140,7 @@ impl Accumulated {
         self.open.variances[1] += vt;
         self.open.samples += 1;
         self.samples += 1;
+        mt
     }
 
     /// Closes the open block (nothing if it is empty).
@@ -154,6 +161,7 @@ impl Accumulated {
         }
         self.open = OpenBlock::default();
         self.blocks += 1;
+        self.lattice_blocks.close();
     }
 
     /// The standard error of the mean of a quantity whose block means sum to `s` and

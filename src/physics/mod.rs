@@ -23,6 +23,7 @@
 //! | | fixed-order parallel chunks, compensated sums | [`reduce`] |
 
 pub mod bath;
+pub mod blocks;
 pub mod domains;
 pub mod equilibrium;
 pub mod fluctuations;

@@ -12,6 +12,7 @@ mod bad_input;
 mod baths;
 mod claims;
 mod conservation;
+mod critical;
 mod cvode;
 mod distributed_cvode;
 mod distributed_fft;

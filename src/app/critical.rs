@@ -1,0 +1,631 @@
+//! `demix critical`: the coexistence curve and `T_c` of the fluctuating model from a block
+//! analysis of its equilibrium states ([`crate::physics::blocks`]), one child per
+//! temperature (`demix sample`, or `demix run` with an equilibrium window).
+//!
+//! Per temperature, from the largest block size `l` (blocks small against the box): the
+//! peaks `x_d < x_l` of `P_l(x)` and the width `x_l - x_d`; for every `l` the Binder
+//! cumulant `U_l`. `T_c` is the mean of the temperatures where the cumulants of
+//! consecutive block sizes cross (linear between the temperatures run); the effective
+//! exponent `beta_eff = d ln(width) / d ln(T_c - T)` between neighbouring temperatures below
+//! it, and `beta` fitted over a window of `T_c - T`. Every number carries a jackknife error
+//! over the groups of consecutive time blocks ([`GROUPS`] to twice as many), the same group
+//! dropped at every temperature, so the errors of `T_c` reach `beta`.
+
+use crate::app::batch::{cell, write_texts, Batch, BatchOptions, ChildKind, Done, Job};
+use crate::error::{Error, SceneError};
+use crate::io::equilibrium::BLOCKS_FILE;
+use crate::io::plot::{plot, Axis, Frame, Series};
+use crate::number::fmt_f64;
+use crate::physics::blocks::{jackknife, BlockSums, Estimate, WithError, GROUPS};
+use crate::scene::ValidScene;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// How each temperature's equilibrium is reached.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CriticalMethod {
+    /// `demix sample`: Metropolis pair exchange of `exp(S / k_B)`.
+    Sample,
+    /// `demix run`: the fluctuating dynamics, averaged from `run.average_from`.
+    Dynamics,
+}
+
+/// Options of `demix critical`.
+#[derive(Clone, Debug)]
+pub struct CriticalOptions {
+    /// The study directory and how its runs are run.
+    pub batch: BatchOptions,
+    /// The temperatures, each a child in `T-<T>`.
+    pub temperatures: Vec<f64>,
+    /// Sampler or dynamics.
+    pub method: CriticalMethod,
+    /// The sampler's flags (`--sweeps`, `--burn-in`, `--every`), for `Sample`.
+    pub sample_flags: Vec<String>,
+    /// The window of `T_c - T` where `beta` is fitted (default: every temperature below
+    /// `T_c`).
+    pub fit: Option<[f64; 2]>,
+}
+
+/// One temperature's block analysis.
+#[derive(Clone, Debug)]
+pub struct Row {
+    /// The temperature the child starts at (`initial.temperature`).
+    pub t: f64,
+    /// The equilibrium's mean temperature (at fixed energy, not the starting one): the
+    /// temperature of every result.
+    pub t_mean: WithError,
+    /// Its child's directory name.
+    pub run: String,
+    /// The peaks and width of `P_l` for the largest `l`.
+    pub x_d: WithError,
+    /// See `x_d`.
+    pub x_l: WithError,
+    /// See `x_d`.
+    pub width: WithError,
+    /// The Binder cumulant of each block size.
+    pub binder: Vec<WithError>,
+    /// The van der Waals coexistence compositions at `t` (`demix thermo`), if below 1.
+    pub mean_field: Option<(f64, f64)>,
+}
+
+/// What [`study`] found.
+pub struct Study {
+    /// The block sizes.
+    pub sizes: Vec<usize>,
+    /// One row per temperature, in increasing `T`.
+    pub rows: Vec<Row>,
+    /// The cumulant crossings of consecutive block sizes: `(l_a, l_b, T)`.
+    pub crossings: Vec<(usize, usize, f64)>,
+    /// `T_c(k_B)`: the crossings' mean, with its error.
+    pub tc: Option<WithError>,
+    /// `beta` fitted over `window`, with its error.
+    pub beta: Option<WithError>,
+    /// The fit window of `T_c - T`.
+    pub window: Option<[f64; 2]>,
+    /// How each child was brought to completion.
+    pub done: Vec<Done>,
+    /// The files written.
+    pub files: Vec<String>,
+}
+
+/// The child directory of temperature `t`.
+fn run_name(t: f64) -> String {
+    format!("T-{}", fmt_f64(t))
+}
+
+/// Refuses what the study cannot do, by name.
+pub fn check_options(scene: &ValidScene, opts: &CriticalOptions) -> Result<(), SceneError> {
+    let sc = scene.scene();
+    if !(sc.fluctuations.k_b > 0.0) {
+        return Err(SceneError::new(
+            "fluctuations.k_B",
+            fmt_f64(sc.fluctuations.k_b),
+            "> 0: the block analysis measures thermal fluctuations (0 is the mean-field \
+             model, whose curve `demix thermo` gives)",
+        ));
+    }
+    if !(sc.surface_tension > 0.0) {
+        return Err(SceneError::new(
+            "surface_tension",
+            fmt_f64(sc.surface_tension),
+            "> 0: without it exp(S / k_B) couples no two particles (S is a sum over them), so \
+             blocks carry no order beyond their particles' own",
+        ));
+    }
+    if opts.method == CriticalMethod::Dynamics && sc.run.average_from.is_none() {
+        return Err(SceneError::new(
+            "run.average_from",
+            "(none)",
+            "a time from which the dynamics' equilibrium window averages, for --method dynamics",
+        ));
+    }
+    if opts.temperatures.len() < 2 {
+        return Err(SceneError::new(
+            "--temperatures",
+            opts.temperatures.len().to_string(),
+            "two or more temperatures, comma-separated",
+        ));
+    }
+    for (k, &t) in opts.temperatures.iter().enumerate() {
+        let key = format!("--temperatures[{k}]");
+        if !(t > 0.0 && t.is_finite()) {
+            return Err(SceneError::new(&key, fmt_f64(t), "a temperature > 0"));
+        }
+        if opts.temperatures[..k].contains(&t) {
+            return Err(SceneError::new(
+                &key,
+                fmt_f64(t),
+                "a temperature not given before",
+            ));
+        }
+    }
+    if let Some([lo, hi]) = opts.fit {
+        if !(lo > 0.0 && hi > lo) {
+            return Err(SceneError::new(
+                "--fit",
+                format!("{},{}", fmt_f64(lo), fmt_f64(hi)),
+                "LO,HI with 0 < LO < HI (a window of T_c - T)",
+            ));
+        }
+    }
+    let sizes = crate::physics::blocks::BlockLayout::of(&scene.lattice()).sizes;
+    if sizes.len() < 2 {
+        return Err(SceneError::new(
+            "lattice.particles_per_side",
+            scene.lattice().n.to_string(),
+            "a side with at least two block sizes: powers of two from 2 to a quarter of the \
+             side that divide it (16, 24, 32, ...)",
+        ));
+    }
+    Ok(())
+}
+
+/// Runs (or completes) the study, analyses every child's blocks and writes
+/// `critical.csv`, `critical.md` and the pictures.
+pub fn study(scene: &ValidScene, opts: &CriticalOptions) -> Result<Study, Error> {
+    check_options(scene, opts)?;
+    let varied = ["initial.temperature", "initial.energy_per_molecule"];
+    let mut batch = Batch::of(&opts.batch, "critical", scene, &varied);
+    if opts.method == CriticalMethod::Sample {
+        batch.child = ChildKind::Sample(opts.sample_flags.clone());
+    }
+    let _lock = batch.prepare()?;
+    let mut temperatures = opts.temperatures.clone();
+    temperatures.sort_by(f64::total_cmp);
+    let jobs: Vec<Job> = temperatures
+        .iter()
+        .map(|&t| Job {
+            name: run_name(t),
+            sets: vec![format!("initial.temperature={}", fmt_f64(t))],
+        })
+        .collect();
+    let done = batch.run(&jobs)?;
+    let mut sums = Vec::new();
+    for job in &jobs {
+        let path = batch.run_dir(job).join(BLOCKS_FILE);
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| Error::io(format!("reading {}", path.display()), e))?;
+        let s: BlockSums = serde_json::from_str(&text).map_err(|e| {
+            let e = std::io::Error::new(std::io::ErrorKind::InvalidData, e);
+            Error::io(format!("reading {}", path.display()), e)
+        })?;
+        sums.push(s);
+    }
+    let mut study = analyse(scene, &temperatures, &jobs, &sums, opts.fit);
+    study.done = done;
+    let texts = [
+        ("critical.csv", csv_text(&study)),
+        ("critical.md", markdown(scene, &study, opts)),
+    ];
+    let wrote = write_texts(&opts.batch.out, &texts, opts.batch.force)?;
+    study.files = texts.iter().map(|t| t.0.to_string()).collect();
+    for (name, drawn) in draw(&opts.batch.out, scene, &study, wrote)? {
+        if drawn {
+            study.files.push(name.into());
+        }
+    }
+    Ok(study)
+}
+
+/// The estimate of block size `s` of every temperature with group `out` left out.
+fn per_temperature(sums: &[BlockSums], s: usize, out: Option<usize>) -> Vec<Option<Estimate>> {
+    sums.iter()
+        .map(|b| b.sizes.get(s)?.estimate(&|g| Some(g) != out))
+        .collect()
+}
+
+/// The temperatures where the cumulants of sizes `a` and `b` cross, linear in between.
+fn crossings(t: &[f64], ua: &[f64], ub: &[f64]) -> Vec<f64> {
+    let d: Vec<f64> = ua.iter().zip(ub).map(|(a, b)| a - b).collect();
+    (1..t.len())
+        .filter(|&k| d[k - 1].is_finite() && d[k].is_finite() && d[k - 1] * d[k] < 0.0)
+        .map(|k| t[k - 1] + (t[k] - t[k - 1]) * d[k - 1] / (d[k - 1] - d[k]))
+        .collect()
+}
+
+/// `T_c` from the first crossing of each consecutive pair of sizes, with group `out` left
+/// out: `(pairs' crossings, their mean)`.
+fn critical_temperature(
+    t: &[f64],
+    sums: &[BlockSums],
+    sizes: &[usize],
+    out: Option<usize>,
+) -> (Vec<(usize, usize, f64)>, f64) {
+    let binder = |s: usize| -> Vec<f64> {
+        per_temperature(sums, s, out)
+            .iter()
+            .map(|e| e.map_or(f64::NAN, |e| e.binder))
+            .collect()
+    };
+    let found: Vec<(usize, usize, f64)> = (1..sizes.len())
+        .filter_map(|s| {
+            let c = crossings(t, &binder(s - 1), &binder(s));
+            c.first().map(|&tc| (sizes[s - 1], sizes[s], tc))
+        })
+        .collect();
+    let tc = if found.is_empty() {
+        f64::NAN
+    } else {
+        found.iter().map(|c| c.2).sum::<f64>() / found.len() as f64
+    };
+    (found, tc)
+}
+
+/// The least-squares slope of `ln(width)` against `ln(T_c - T)` over the temperatures whose
+/// `T_c - T` lies in `window` (NaN below two).
+fn fit_beta(t: &[f64], widths: &[f64], tc: f64, window: [f64; 2]) -> f64 {
+    let pts: Vec<(f64, f64)> = t
+        .iter()
+        .zip(widths)
+        .filter(|(&t, &w)| {
+            let d = tc - t;
+            d >= window[0] && d <= window[1] && w > 0.0 && w.is_finite()
+        })
+        .map(|(&t, &w)| ((tc - t).ln(), w.ln()))
+        .collect();
+    if pts.len() < 2 {
+        return f64::NAN;
+    }
+    let n = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    sxy / sxx
+}
+
+/// The study's numbers from every temperature's block sums.
+fn analyse(
+    scene: &ValidScene,
+    t: &[f64],
+    jobs: &[Job],
+    sums: &[BlockSums],
+    fit: Option<[f64; 2]>,
+) -> Study {
+    let sizes: Vec<usize> = sums
+        .first()
+        .map(|b| b.sizes.iter().map(|s| s.l).collect())
+        .unwrap_or_default();
+    let groups: Vec<usize> = (0..2 * GROUPS)
+        .filter(|&g| {
+            sums.iter().all(|b| {
+                (b.sizes.first()).is_some_and(|s| s.groups.get(g).is_some_and(|g| g.samples > 0))
+            })
+        })
+        .collect();
+    let big = sizes.len().saturating_sub(1);
+    let fl = scene.fluid();
+    // Every result at the equilibrium's own mean temperature.
+    let tm: Vec<f64> = per_temperature(sums, big, None)
+        .iter()
+        .zip(t)
+        .map(|(e, &t)| e.map_or(t, |e| e.t_mean))
+        .collect();
+    let rows: Vec<Row> = (0..t.len())
+        .map(|k| {
+            let of = |s: usize, pick: fn(&Estimate) -> f64| {
+                jackknife(&groups, &|out| {
+                    per_temperature(&sums[k..=k], s, out)[0].map_or(f64::NAN, |e| pick(&e))
+                })
+            };
+            Row {
+                t: t[k],
+                t_mean: of(big, |e| e.t_mean),
+                run: jobs[k].name.clone(),
+                x_d: of(big, |e| e.x_d),
+                x_l: of(big, |e| e.x_l),
+                width: of(big, Estimate::width),
+                binder: (0..sizes.len()).map(|s| of(s, |e| e.binder)).collect(),
+                mean_field: fl.coexistence(tm[k]),
+            }
+        })
+        .collect();
+    let (crossings, _) = critical_temperature(&tm, sums, &sizes, None);
+    let tc = jackknife(&groups, &|out| {
+        critical_temperature(&tm, sums, &sizes, out).1
+    });
+    let tc = tc.value.is_finite().then_some(tc);
+    let window = tc.map(|tc| {
+        fit.unwrap_or_else(|| {
+            let below: Vec<f64> = tm
+                .iter()
+                .map(|&t| tc.value - t)
+                .filter(|&d| d > 0.0)
+                .collect();
+            [
+                below.iter().copied().fold(f64::INFINITY, f64::min),
+                below.iter().copied().fold(0.0, f64::max),
+            ]
+        })
+    });
+    let beta = tc.zip(window).map(|(_, w)| {
+        jackknife(&groups, &|out| {
+            let tc = critical_temperature(&tm, sums, &sizes, out).1;
+            let widths: Vec<f64> = per_temperature(sums, big, out)
+                .iter()
+                .map(|e| e.map_or(f64::NAN, |e| e.width()))
+                .collect();
+            fit_beta(&tm, &widths, tc, w)
+        })
+    });
+    Study {
+        sizes,
+        rows,
+        crossings,
+        tc,
+        beta: beta.filter(|b| b.value.is_finite()),
+        window,
+        done: Vec::new(),
+        files: Vec::new(),
+    }
+}
+
+/// `critical.csv`: one row per temperature.
+pub fn csv_text(study: &Study) -> String {
+    let mut s = String::from(
+        "T_start,T,T_err,x_l,x_l_err,x_d,x_d_err,width,width_err,mean_field_x_d,mean_field_x_l",
+    );
+    for l in &study.sizes {
+        write!(s, ",binder_{l},binder_{l}_err").unwrap();
+    }
+    s.push('\n');
+    for r in &study.rows {
+        let (md, ml) = r.mean_field.map_or((f64::NAN, f64::NAN), |m| m);
+        let mut cells = vec![fmt_f64(r.t)];
+        for v in [r.t_mean, r.x_l, r.x_d, r.width] {
+            cells.push(cell(Some(v.value)));
+            cells.push(cell(Some(v.error)));
+        }
+        cells.push(cell(Some(md)));
+        cells.push(cell(Some(ml)));
+        for b in &r.binder {
+            cells.push(cell(Some(b.value)));
+            cells.push(cell(Some(b.error)));
+        }
+        s.push_str(&cells.join(","));
+        s.push('\n');
+    }
+    s
+}
+
+fn pm(v: WithError) -> String {
+    if v.error.is_finite() {
+        format!("{:.4} ± {:.4}", v.value, v.error)
+    } else {
+        format!("{:.4}", v.value)
+    }
+}
+
+/// `critical.md`: the command, the fitted `T_c` and `beta`, `beta_eff`, the table.
+fn markdown(scene: &ValidScene, study: &Study, opts: &CriticalOptions) -> String {
+    let sc = scene.scene();
+    let mut md = String::from("# Block analysis: coexistence and T_c with fluctuations\n\n");
+    writeln!(md, "Written by `{}`.\n", opts.batch.command).unwrap();
+    let method = match opts.method {
+        CriticalMethod::Sample => format!("`demix sample` ({})", opts.sample_flags.join(" ")),
+        CriticalMethod::Dynamics => format!(
+            "`demix run` (`{:?}`, averaged from t = {})",
+            sc.solver.method,
+            sc.run.average_from.map_or(String::new(), fmt_f64)
+        ),
+    };
+    let lat = scene.lattice();
+    writeln!(
+        md,
+        "Scene `{}`: {}D, {}^{} particles, k_B = {}, x = {}; each temperature by {method}. \
+         Block sizes l = {:?}; coexistence from the largest. Errors: jackknife over {} to {} \
+         groups of consecutive time blocks, the same group left out at every temperature.\n",
+        sc.name,
+        lat.dim,
+        lat.n,
+        lat.dim,
+        fmt_f64(sc.fluctuations.k_b),
+        fmt_f64(sc.initial.mass_fraction),
+        study.sizes,
+        GROUPS,
+        2 * GROUPS
+    )
+    .unwrap();
+    match study.tc {
+        Some(tc) => writeln!(
+            md,
+            "**T_c(k_B) = {}** from the cumulant crossings ({}); the mean-field (van der Waals) \
+             T_c is {}.\n",
+            pm(tc),
+            study
+                .crossings
+                .iter()
+                .map(|(a, b, t)| format!("l = {a} and {b} at {t:.4}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            fmt_f64(scene.fluid().critical_temperature())
+        )
+        .unwrap(),
+        None => md.push_str(
+            "**No T_c**: the cumulants of consecutive block sizes do not cross between the \
+             temperatures run; widen the range around the expected T_c.\n\n",
+        ),
+    }
+    if let (Some(b), Some(w)) = (study.beta, study.window) {
+        writeln!(
+            md,
+            "**beta = {}**, fitted to ln(width) against ln(T_c - T) for T_c - T in [{:.4}, \
+             {:.4}] (mean field: 1/2; 2D Ising: 1/8; 3D Ising: 0.326).\n",
+            pm(b),
+            w[0],
+            w[1]
+        )
+        .unwrap();
+    }
+    md.push_str("| T start | T | x_d | x_l | width | mean-field width |");
+    for l in &study.sizes {
+        write!(md, " U_{l} |").unwrap();
+    }
+    md.push_str("\n|---|---|---|---|---|---|");
+    md.push_str(&"---|".repeat(study.sizes.len()));
+    md.push('\n');
+    for r in &study.rows {
+        let mf = r
+            .mean_field
+            .map_or("-".into(), |(d, l)| format!("{:.4}", l - d));
+        write!(
+            md,
+            "| {} | {} | {} | {} | {} | {mf} |",
+            fmt_f64(r.t),
+            pm(r.t_mean),
+            pm(r.x_d),
+            pm(r.x_l),
+            pm(r.width)
+        )
+        .unwrap();
+        for b in &r.binder {
+            write!(md, " {} |", pm(*b)).unwrap();
+        }
+        md.push('\n');
+    }
+    if let Some(tc) = study.tc {
+        md.push_str("\n## Effective exponent\n\nbeta_eff = d ln(width) / d ln(T_c - T) between neighbouring temperatures below T_c:\n\n| T_c - T (geometric mean) | beta_eff |\n|---|---|\n");
+        for (a, b) in beta_eff(study, tc.value) {
+            writeln!(md, "| {a:.4} | {b:.3} |").unwrap();
+        }
+    }
+    md.push_str("\nPictures: `coexistence.png` (the peaks of P_l against the van der Waals curve), `cumulants.png` (U_l against T), `beta_eff.png`.\n");
+    md
+}
+
+/// `(T_c - T, beta_eff)` between neighbouring temperatures below `tc`.
+fn beta_eff(study: &Study, tc: f64) -> Vec<(f64, f64)> {
+    let below: Vec<&Row> = study
+        .rows
+        .iter()
+        .filter(|r| r.t_mean.value < tc && r.width.value > 0.0)
+        .collect();
+    below
+        .windows(2)
+        .map(|p| {
+            let (d0, d1) = (tc - p[0].t_mean.value, tc - p[1].t_mean.value);
+            let b = (p[0].width.value / p[1].width.value).ln() / (d0 / d1).ln();
+            ((d0 * d1).sqrt(), b)
+        })
+        .collect()
+}
+
+/// Draws the pictures (when the texts changed or a picture is missing): their names and
+/// whether each holds anything.
+fn draw(
+    dir: &Path,
+    scene: &ValidScene,
+    study: &Study,
+    wrote: bool,
+) -> Result<Vec<(&'static str, bool)>, Error> {
+    let mut out = Vec::new();
+    let title = scene.scene().name.clone();
+    // Coexistence: the measured peaks and the mean-field curve.
+    let path = dir.join("coexistence.png");
+    if wrote || !path.exists() {
+        let fl = scene.fluid();
+        let tc = fl.critical_temperature();
+        let t_lo = (study.rows.iter().map(|r| r.t_mean.value))
+            .fold(tc, f64::min)
+            .min(0.95 * tc);
+        let curve: Vec<(f64, f64, f64)> = (0..=200)
+            .filter_map(|k| {
+                let t = t_lo + (tc - t_lo) * k as f64 / 200.0;
+                fl.coexistence(t).map(|(d, l)| (t, d, l))
+            })
+            .collect();
+        let series = vec![
+            Series::line(
+                "van der Waals x_d",
+                curve.iter().map(|c| (c.1, c.0)).collect(),
+            ),
+            Series::line(
+                "van der Waals x_l",
+                curve.iter().map(|c| (c.2, c.0)).collect(),
+            ),
+            Series::markers(
+                "x_d (peak of P_l)",
+                study
+                    .rows
+                    .iter()
+                    .map(|r| (r.x_d.value, r.t_mean.value))
+                    .collect(),
+            ),
+            Series::markers(
+                "x_l (peak of P_l)",
+                study
+                    .rows
+                    .iter()
+                    .map(|r| (r.x_l.value, r.t_mean.value))
+                    .collect(),
+            ),
+        ];
+        let t = format!("{title}: coexistence with fluctuations");
+        plot(
+            &path,
+            &Frame::new(&t, Axis::linear("x"), Axis::linear("T")),
+            &series,
+        )?;
+    }
+    out.push(("coexistence.png", true));
+    let path = dir.join("cumulants.png");
+    if wrote || !path.exists() {
+        let series: Vec<Series> = (study.sizes.iter().enumerate())
+            .map(|(s, l)| {
+                let pts = study
+                    .rows
+                    .iter()
+                    .filter(|r| r.binder[s].value.is_finite())
+                    .map(|r| (r.t_mean.value, r.binder[s].value))
+                    .collect();
+                Series::markers(format!("U_{l}"), pts)
+            })
+            .collect();
+        let t = format!("{title}: Binder cumulants");
+        plot(
+            &path,
+            &Frame::new(&t, Axis::linear("T"), Axis::linear("U_l")),
+            &series,
+        )?;
+    }
+    out.push(("cumulants.png", true));
+    let path = dir.join("beta_eff.png");
+    let pts = study.tc.map_or(Vec::new(), |tc| beta_eff(study, tc.value));
+    if pts.len() >= 2 && (wrote || !path.exists()) {
+        let t = format!("{title}: effective exponent");
+        let series = [
+            Series::markers("beta_eff", pts.clone()),
+            Series::line("mean field 1/2", pts.iter().map(|p| (p.0, 0.5)).collect()),
+        ];
+        let frame = Frame::new(&t, Axis::log("T_c - T"), Axis::linear("beta_eff"));
+        plot(&path, &frame, &series)?;
+    }
+    out.push(("beta_eff.png", path.exists()));
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crossings_are_interpolated_between_the_temperatures_run() {
+        let t = [0.8, 0.9, 1.0];
+        let c = crossings(&t, &[0.6, 0.5, 0.2], &[0.5, 0.4, 0.3]);
+        assert_eq!(c.len(), 1);
+        assert!((c[0] - (0.9 + 0.1 * 0.1 / 0.2)).abs() < 1e-12);
+        assert!(crossings(&t, &[0.6, 0.5, 0.4], &[0.5, 0.4, 0.3]).is_empty());
+    }
+
+    #[test]
+    fn beta_is_the_slope_of_a_power_law() {
+        let tc = 1.0;
+        let t: Vec<f64> = (1..=6).map(|k| tc - 0.02 * k as f64).collect();
+        let w: Vec<f64> = t.iter().map(|t| 1.7 * (tc - t).powf(0.125)).collect();
+        let b = fit_beta(&t, &w, tc, [0.0, 1.0]);
+        assert!((b - 0.125).abs() < 1e-12, "{b}");
+        assert!(fit_beta(&t, &w, tc, [0.5, 1.0]).is_nan());
+    }
+}
