@@ -33,6 +33,16 @@ pub struct Job {
     pub sets: Vec<String>,
 }
 
+impl Job {
+    /// The job at initial temperature `t`, in `T-<t>`.
+    pub fn at_temperature(t: f64) -> Self {
+        Job {
+            name: format!("T-{}", fmt_f64(t)),
+            sets: vec![format!("initial.temperature={}", fmt_f64(t))],
+        }
+    }
+}
+
 /// How a run of the study was brought to completion.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Done {

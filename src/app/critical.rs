@@ -88,11 +88,6 @@ pub struct Study {
     pub files: Vec<String>,
 }
 
-/// The child directory of temperature `t`.
-fn run_name(t: f64) -> String {
-    format!("T-{}", fmt_f64(t))
-}
-
 /// Refuses what the study cannot do, by name.
 pub fn check_options(scene: &ValidScene, opts: &CriticalOptions) -> Result<(), SceneError> {
     let sc = scene.scene();
@@ -174,10 +169,7 @@ pub fn study(scene: &ValidScene, opts: &CriticalOptions) -> Result<Study, Error>
     temperatures.sort_by(f64::total_cmp);
     let jobs: Vec<Job> = temperatures
         .iter()
-        .map(|&t| Job {
-            name: run_name(t),
-            sets: vec![format!("initial.temperature={}", fmt_f64(t))],
-        })
+        .map(|&t| Job::at_temperature(t))
         .collect();
     let done = batch.run(&jobs)?;
     let mut sums = Vec::new();

@@ -61,11 +61,6 @@ pub struct Study {
     pub files: Vec<String>,
 }
 
-/// The run directory name of temperature `t`.
-pub fn run_name(t: f64) -> String {
-    format!("T-{}", fmt_f64(t))
-}
-
 /// Checks the temperatures (each finite, in `(0, T_c)`, none repeated), the fraction and
 /// the number of jobs.
 pub fn check_options(scene: &ValidScene, opts: &RelaxationOptions) -> Result<(), SceneError> {
@@ -322,10 +317,7 @@ pub fn study(scene: &ValidScene, opts: &RelaxationOptions) -> Result<Study, Erro
     let jobs: Vec<Job> = opts
         .temperatures
         .iter()
-        .map(|&t| Job {
-            name: run_name(t),
-            sets: vec![format!("initial.temperature={}", fmt_f64(t))],
-        })
+        .map(|&t| Job::at_temperature(t))
         .collect();
     let done = batch.run(&jobs)?;
     let rule = RelaxationRule {

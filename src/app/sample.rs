@@ -8,7 +8,7 @@
 use crate::error::{Error, OutputOf, Refusal, SceneError};
 use crate::io::atomic::{refuse_non_directory, write_atomic, write_json};
 use crate::io::checkpoint::{self, Checkpoint};
-use crate::io::equilibrium::EquilibriumLog;
+use crate::io::equilibrium::{EquilibriumLog, WINDOW_FILES};
 use crate::io::lock::DirLock;
 use crate::io::snapshot::{self, Fields, Format};
 use crate::io::structure::StructureLog;
@@ -77,7 +77,8 @@ pub struct SampleSummary {
     pub wall_s: f64,
 }
 
-/// Demix writes these into a sampler's directory; `--force` removes only these.
+/// Demix writes these into a sampler's directory, with the equilibrium window's
+/// ([`WINDOW_FILES`], after the burn-in); `--force` removes only these.
 const OUTPUTS: &[&str] = &[
     "scene.json",
     "trace.csv",
@@ -86,13 +87,6 @@ const OUTPUTS: &[&str] = &[
     "summary.json",
     "checkpoint.json",
     "snapshots",
-    "structure_mean.csv",
-    "histograms.csv",
-    "modes.csv",
-    "autocorrelation.csv",
-    "blocks.json",
-    "block_moments.csv",
-    "block_histograms.csv",
 ];
 
 /// The header of `acceptance.csv`.
@@ -235,6 +229,7 @@ fn prepare(out: &Path, force: bool) -> Result<(), Error> {
             .into());
         }
         crate::app::run::remove_outputs(out, OUTPUTS)?;
+        crate::app::run::remove_outputs(out, WINDOW_FILES)?;
     }
     crate::io::atomic::writable_dir(out)?;
     crate::io::atomic::writable_dir(&out.join("snapshots"))

@@ -33,6 +33,17 @@ use crate::physics::structure::StructureFactor;
 use crate::physics::thermo::Fluid;
 use std::path::Path;
 
+/// The files of an equilibrium window.
+pub const WINDOW_FILES: &[&str] = &[
+    "structure_mean.csv",
+    "histograms.csv",
+    "modes.csv",
+    "autocorrelation.csv",
+    BLOCKS_FILE,
+    "block_moments.csv",
+    "block_histograms.csv",
+];
+
 /// The header of `modes.csv`.
 pub const MODES_HEADER: &str = "t,mode,mx,my,mz,re_x,im_x,re_U,im_U";
 

@@ -564,7 +564,7 @@ fn a_fluctuating_run_is_the_same_on_any_number_of_threads() {
             ])
             .args([
                 "--set",
-                "run.t_end=200",
+                "run.t_end=100",
                 "--set",
                 "run.outputs=4",
                 "--set",

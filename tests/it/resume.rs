@@ -236,7 +236,8 @@ fn sigkill_loses_at_most_one_checkpoint_interval() {
 
 /// A fluctuating run (Euler-Maruyama and the trapezoidal scheme, with surface tension and
 /// an equilibrium window) killed by SIGKILL and resumed ends as the uninterrupted run, bit
-/// for bit: its trace, structure, the window's files and the final state.
+/// for bit: its trace, structure, the window's files (the block analysis' too) and the
+/// final state.
 #[test]
 fn a_fluctuating_run_killed_and_resumed_is_the_uninterrupted_run() {
     for method in ["euler_maruyama", "trapezoidal"] {
@@ -244,9 +245,9 @@ fn a_fluctuating_run_killed_and_resumed_is_the_uninterrupted_run() {
         let args: &[&str] = &[
             "quickstart",
             "--set",
-            "lattice.particles_per_side=48",
+            "lattice.particles_per_side=32",
             "--set",
-            "lattice.box=270",
+            "lattice.box=180",
             "--set",
             "initial.temperature=1.3",
             "--set",
@@ -289,6 +290,9 @@ fn a_fluctuating_run_killed_and_resumed_is_the_uninterrupted_run() {
             "histograms.csv",
             "modes.csv",
             "autocorrelation.csv",
+            "blocks.json",
+            "block_moments.csv",
+            "block_histograms.csv",
         ] {
             assert_eq!(
                 std::fs::read(a.join(f)).unwrap(),

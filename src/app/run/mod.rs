@@ -7,7 +7,7 @@ use crate::error::{DistributedProblem, Error, OutputOf, Refusal, ResumeProblem, 
 use crate::integrate::stability::{noisy_uniform, Spectral, StartSpectrum};
 use crate::io::atomic::{refuse_non_directory, refuse_unwritable, writable_dir, write_json};
 use crate::io::checkpoint::Checkpoint;
-use crate::io::equilibrium::EquilibriumLog;
+use crate::io::equilibrium::{EquilibriumLog, WINDOW_FILES};
 use crate::io::lock::DirLock;
 use crate::io::snapshot::read_snapshot;
 use crate::io::structure::StructureLog;
@@ -115,7 +115,8 @@ pub fn scene_spectrum(scene: &ValidScene) -> Result<StartSpectrum, Error> {
     }
 }
 
-/// Demix writes these into a run directory; `--force` removes only these.
+/// Demix writes these into a run directory, with the equilibrium window's
+/// ([`WINDOW_FILES`], from `run.average_from`); `--force` removes only these.
 const OUTPUTS: &[&str] = &[
     "scene.json",
     "derived.json",
@@ -129,14 +130,6 @@ const OUTPUTS: &[&str] = &[
     "analysis",
     "domains.csv",
     "domains.png",
-    // The equilibrium window's (`run.average_from`).
-    "structure_mean.csv",
-    "histograms.csv",
-    "modes.csv",
-    "autocorrelation.csv",
-    "blocks.json",
-    "block_moments.csv",
-    "block_histograms.csv",
 ];
 
 /// Refuses a non-empty output directory unless `force`.
@@ -173,6 +166,7 @@ fn prepare_dir(out: &Path, force: bool) -> Result<(), Error> {
     refuse_existing(out, force)?;
     if out.exists() {
         remove_outputs(out, OUTPUTS)?;
+        remove_outputs(out, WINDOW_FILES)?;
     }
     // The directory first, so that a refusal names `--out` itself.
     writable_dir(out)?;
