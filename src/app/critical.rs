@@ -5,9 +5,10 @@
 //! Per temperature, from the largest block size `l` (blocks small against the box): the
 //! peaks `x_d < x_l` of `P_l(x)` and the width `x_l - x_d`; for every `l` the Binder
 //! cumulant `U_l`. `T_c` is the mean of the temperatures where the cumulants of
-//! consecutive block sizes cross (linear between the temperatures run); the effective
-//! exponent `beta_eff = d ln(width) / d ln(T_c - T)` between neighbouring temperatures below
-//! it, and `beta` fitted over a window of `T_c - T`. Every number carries a jackknife error
+//! consecutive block sizes cross (the highest crossing of each pair, linear between the
+//! temperatures run); the effective exponent `beta_eff = d ln(width) / d ln(T_c - T)`
+//! between neighbouring temperatures below it, and `beta` fitted over a window of
+//! `T_c - T`. Every number carries a jackknife error
 //! over the groups of consecutive time blocks ([`GROUPS`] to twice as many), the same group
 //! dropped at every temperature, so the errors of `T_c` reach `beta`.
 
@@ -215,8 +216,10 @@ fn crossings(t: &[f64], ua: &[f64], ub: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// `T_c` from the first crossing of each consecutive pair of sizes, with group `out` left
-/// out: `(pairs' crossings, their mean)`.
+/// `T_c` from the highest crossing of each consecutive pair of sizes, with group `out`
+/// left out: `(pairs' crossings, their mean)`. The highest: below `T_c` the cumulants of
+/// small blocks can cross again (blocks on the domains' interfaces; measured at `k_B = 1`
+/// on 32x32, l = 2 and 4 cross at 0.64 and 0.75 while the width vanishes near 0.77).
 fn critical_temperature(
     t: &[f64],
     sums: &[BlockSums],
@@ -232,7 +235,7 @@ fn critical_temperature(
     let found: Vec<(usize, usize, f64)> = (1..sizes.len())
         .filter_map(|s| {
             let c = crossings(t, &binder(s - 1), &binder(s));
-            c.first().map(|&tc| (sizes[s - 1], sizes[s], tc))
+            c.last().map(|&tc| (sizes[s - 1], sizes[s], tc))
         })
         .collect();
     let tc = if found.is_empty() {
