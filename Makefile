@@ -7,7 +7,7 @@ STAMP := $(shell date +%Y%m%d-%H%M%S)
 # against a cluster's own MPI.
 export MPICC ?= $(shell command -v mpicc.mpich 2>/dev/null || echo mpicc)
 
-.PHONY: deps build build-profiling run check test lint bench fluctuations-report scaling-report targets-report targets-large-report cluster-report tolerance-report mutants clean
+.PHONY: deps build build-profiling run check test lint bench fluctuations-report scaling-report targets-report targets-large-report cluster-report critical-report tolerance-report mutants clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font; tests/it/snapshot_formats.rs loads
@@ -85,6 +85,18 @@ targets-large-report: build-profiling
 tolerance-report: build-profiling
 	./target/profiling/demix tolerance coarsening_ensemble --rtols 1e-4,1e-5,1e-6,1e-7 \
 		--set run.snapshots=0 --out docs/tolerance-256 --quiet
+
+# docs/critical-2d/ (kb-1/ and kb-0.1/: critical.md, critical.csv and pictures): the block
+# analysis of the fluctuating model on 32x32 with surface tension at k_B = 1 and 0.1, each
+# temperature a `demix sample` child of 20000 sweeps (about a minute; the runs stay in
+# docs/critical-2d/*/T-*, not committed).
+CRITICAL_SCENE := quickstart --set lattice.particles_per_side=32 --set lattice.box=180 \
+	--set solver.method=euler_maruyama --set run.snapshots=0
+critical-report: build-profiling
+	./target/profiling/demix critical $(CRITICAL_SCENE) --set fluctuations.k_B=1 \
+		--temperatures 0.4,0.5,0.6,0.7,0.8,0.9,1.0 --sweeps 20000 --jobs 2 --out docs/critical-2d/kb-1 --quiet
+	./target/profiling/demix critical $(CRITICAL_SCENE) --set fluctuations.k_B=0.1 \
+		--temperatures 0.7,0.75,0.8,0.85,0.9,0.95,1.0 --sweeps 20000 --jobs 2 --out docs/critical-2d/kb-0.1 --quiet
 
 # docs/cluster/ (cluster.md, cluster.json): strong scaling from 1 to 2 MPI ranks, the
 # exchange volumes per step, and the projected time per step on a cluster (a few minutes).
