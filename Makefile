@@ -94,9 +94,9 @@ CRITICAL_SCENE := quickstart --set lattice.particles_per_side=32 --set lattice.b
 	--set solver.method=euler_maruyama --set run.snapshots=0
 critical-report: build-profiling
 	./target/profiling/demix critical $(CRITICAL_SCENE) --set fluctuations.k_B=1 \
-		--temperatures 0.4,0.5,0.6,0.7,0.8,0.9,1.0 --sweeps 20000 --jobs 2 --out docs/critical-2d/kb-1 --quiet
+		--temperatures 0.4,0.5,0.6,0.7,0.8,0.9,1.0 --sweeps 20000 --jobs 2 --out docs/critical-2d/kb-1 --force --quiet
 	./target/profiling/demix critical $(CRITICAL_SCENE) --set fluctuations.k_B=0.1 \
-		--temperatures 0.7,0.75,0.8,0.85,0.9,0.95,1.0 --sweeps 20000 --jobs 2 --out docs/critical-2d/kb-0.1 --quiet
+		--temperatures 0.7,0.75,0.8,0.85,0.9,0.95,1.0 --sweeps 20000 --jobs 2 --out docs/critical-2d/kb-0.1 --force --quiet
 
 # docs/cluster/ (cluster.md, cluster.json): strong scaling from 1 to 2 MPI ranks, the
 # exchange volumes per step, and the projected time per step on a cluster (a few minutes).

@@ -11,3 +11,9 @@ pub fn fmt_f64(v: f64) -> String {
         format!("{v:e}")
     }
 }
+
+/// A CSV cell: a finite value in shortest form, empty for a value that does not exist or
+/// is not finite (an observable undefined there, an error from too few samples).
+pub fn cell(v: Option<f64>) -> String {
+    v.filter(|v| v.is_finite()).map(fmt_f64).unwrap_or_default()
+}

@@ -392,10 +392,7 @@ impl Batch<'_> {
     }
 }
 
-/// A number for a CSV cell: empty when there is none.
-pub fn cell(v: Option<f64>) -> String {
-    v.filter(|v| v.is_finite()).map(fmt_f64).unwrap_or_default()
-}
+pub use crate::number::cell;
 
 /// `text` without its "Written by" line (the command that wrote it).
 fn without_command(text: &str) -> Vec<&str> {

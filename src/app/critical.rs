@@ -7,7 +7,7 @@
 //! cumulant `U_l`. `T_c` is the mean of the temperatures where the cumulants of
 //! consecutive block sizes cross (the highest crossing of each pair, linear between the
 //! temperatures run); the effective exponent `beta_eff = d ln(width) / d ln(T_c - T)`
-//! between neighbouring temperatures below it, and `beta` fitted over a window of
+//! by centred differences below it, and `beta` fitted over a window of
 //! `T_c - T`. Every number carries a jackknife error
 //! over the groups of consecutive time blocks ([`GROUPS`] to twice as many), the same group
 //! dropped at every temperature, so the errors of `T_c` reach `beta`.
@@ -17,8 +17,9 @@ use crate::error::{Error, SceneError};
 use crate::io::equilibrium::BLOCKS_FILE;
 use crate::io::plot::{plot, Axis, Frame, Series};
 use crate::number::fmt_f64;
-use crate::physics::blocks::{jackknife, BlockSums, Estimate, WithError, GROUPS};
+use crate::physics::blocks::{jackknife, BlockSums, Estimate, Replicates, WithError, GROUPS};
 use crate::scene::ValidScene;
+use crate::stats::{effective_exponents, fit_power_law};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -200,11 +201,12 @@ pub fn study(scene: &ValidScene, opts: &CriticalOptions) -> Result<Study, Error>
     Ok(study)
 }
 
+/// Per temperature and block size, its estimates from every group and without each.
+type Table = Vec<Vec<Replicates>>;
+
 /// The estimate of block size `s` of every temperature with group `out` left out.
-fn per_temperature(sums: &[BlockSums], s: usize, out: Option<usize>) -> Vec<Option<Estimate>> {
-    sums.iter()
-        .map(|b| b.sizes.get(s)?.estimate(&|g| Some(g) != out))
-        .collect()
+fn per_temperature(table: &Table, s: usize, out: Option<usize>) -> Vec<Option<Estimate>> {
+    table.iter().map(|r| r.get(s)?.at(out)).collect()
 }
 
 /// The temperatures where the cumulants of sizes `a` and `b` cross, linear in between.
@@ -222,12 +224,12 @@ fn crossings(t: &[f64], ua: &[f64], ub: &[f64]) -> Vec<f64> {
 /// on 32x32, l = 2 and 4 cross at 0.64 and 0.75 while the width vanishes near 0.77).
 fn critical_temperature(
     t: &[f64],
-    sums: &[BlockSums],
+    table: &Table,
     sizes: &[usize],
     out: Option<usize>,
 ) -> (Vec<(usize, usize, f64)>, f64) {
     let binder = |s: usize| -> Vec<f64> {
-        per_temperature(sums, s, out)
+        per_temperature(table, s, out)
             .iter()
             .map(|e| e.map_or(f64::NAN, |e| e.binder))
             .collect()
@@ -246,29 +248,14 @@ fn critical_temperature(
     (found, tc)
 }
 
-/// The least-squares slope of `ln(width)` against `ln(T_c - T)` over the temperatures whose
-/// `T_c - T` lies in `window` (NaN below two).
+/// The slope of `ln(width)` against `ln(T_c - T)` ([`fit_power_law`]) over the
+/// temperatures whose `T_c - T` lies in `window` (NaN below two).
 fn fit_beta(t: &[f64], widths: &[f64], tc: f64, window: [f64; 2]) -> f64 {
-    let pts: Vec<(f64, f64)> = t
-        .iter()
-        .zip(widths)
-        .filter(|(&t, &w)| {
-            let d = tc - t;
-            d >= window[0] && d <= window[1] && w > 0.0 && w.is_finite()
-        })
-        .map(|(&t, &w)| ((tc - t).ln(), w.ln()))
-        .collect();
-    if pts.len() < 2 {
-        return f64::NAN;
-    }
-    let n = pts.len() as f64;
-    let (mx, my) = (
-        pts.iter().map(|p| p.0).sum::<f64>() / n,
-        pts.iter().map(|p| p.1).sum::<f64>() / n,
-    );
-    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
-    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-    sxy / sxx
+    let (d, w): (Vec<f64>, Vec<f64>) = (t.iter().zip(widths))
+        .map(|(&t, &w)| (tc - t, w))
+        .filter(|&(d, w)| d >= window[0] && d <= window[1] && w > 0.0 && w.is_finite())
+        .unzip();
+    fit_power_law(&d, &w).map_or(f64::NAN, |f| f.slope)
 }
 
 /// The study's numbers from every temperature's block sums.
@@ -292,19 +279,18 @@ fn analyse(
         .collect();
     let big = sizes.len().saturating_sub(1);
     let fl = scene.fluid();
+    let table: Table = (sums.iter())
+        .map(|b| b.sizes.iter().map(|z| Replicates::of(z, &groups)).collect())
+        .collect();
     // Every result at the equilibrium's own mean temperature.
-    let tm: Vec<f64> = per_temperature(sums, big, None)
+    let tm: Vec<f64> = per_temperature(&table, big, None)
         .iter()
         .zip(t)
         .map(|(e, &t)| e.map_or(t, |e| e.t_mean))
         .collect();
     let rows: Vec<Row> = (0..t.len())
         .map(|k| {
-            let of = |s: usize, pick: fn(&Estimate) -> f64| {
-                jackknife(&groups, &|out| {
-                    per_temperature(&sums[k..=k], s, out)[0].map_or(f64::NAN, |e| pick(&e))
-                })
-            };
+            let of = |s: usize, pick: fn(&Estimate) -> f64| table[k][s].jackknife(pick);
             Row {
                 t: t[k],
                 t_mean: of(big, |e| e.t_mean),
@@ -317,9 +303,9 @@ fn analyse(
             }
         })
         .collect();
-    let (crossings, _) = critical_temperature(&tm, sums, &sizes, None);
+    let (crossings, _) = critical_temperature(&tm, &table, &sizes, None);
     let tc = jackknife(&groups, &|out| {
-        critical_temperature(&tm, sums, &sizes, out).1
+        critical_temperature(&tm, &table, &sizes, out).1
     });
     let tc = tc.value.is_finite().then_some(tc);
     let window = tc.map(|tc| {
@@ -337,8 +323,8 @@ fn analyse(
     });
     let beta = tc.zip(window).map(|(_, w)| {
         jackknife(&groups, &|out| {
-            let tc = critical_temperature(&tm, sums, &sizes, out).1;
-            let widths: Vec<f64> = per_temperature(sums, big, out)
+            let tc = critical_temperature(&tm, &table, &sizes, out).1;
+            let widths: Vec<f64> = per_temperature(&table, big, out)
                 .iter()
                 .map(|e| e.map_or(f64::NAN, |e| e.width()))
                 .collect();
@@ -481,30 +467,25 @@ fn markdown(scene: &ValidScene, study: &Study, opts: &CriticalOptions) -> String
         md.push('\n');
     }
     if let Some(tc) = study.tc {
-        md.push_str("\n## Effective exponent\n\nbeta_eff = d ln(width) / d ln(T_c - T) between neighbouring temperatures below T_c:\n\n| T_c - T (geometric mean) | beta_eff |\n|---|---|\n");
+        md.push_str("\n## Effective exponent\n\nbeta_eff = d ln(width) / d ln(T_c - T) by centred differences over the temperatures below T_c:\n\n| T_c - T | beta_eff |\n|---|---|\n");
         for (a, b) in beta_eff(study, tc.value) {
             writeln!(md, "| {a:.4} | {b:.3} |").unwrap();
         }
     }
-    md.push_str("\nPictures: `coexistence.png` (the peaks of P_l against the van der Waals curve), `cumulants.png` (U_l against T), `beta_eff.png`.\n");
+    md.push_str("\nPictures: `coexistence.png` (the peaks of P_l against the van der Waals curve), `cumulants.png` (U_l against T), `beta_eff.png` (with two effective exponents or more).\n");
     md
 }
 
-/// `(T_c - T, beta_eff)` between neighbouring temperatures below `tc`.
+/// `(T_c - T, beta_eff)` at the temperatures below `tc` with a neighbour on each side
+/// ([`effective_exponents`]: centred differences of `ln(width)` against `ln(T_c - T)`).
 fn beta_eff(study: &Study, tc: f64) -> Vec<(f64, f64)> {
-    let below: Vec<&Row> = study
-        .rows
-        .iter()
-        .filter(|r| r.t_mean.value < tc && r.width.value > 0.0)
+    let mut pts: Vec<(f64, f64)> = (study.rows.iter())
+        .map(|r| (tc - r.t_mean.value, r.width.value))
+        .filter(|&(d, w)| d > 0.0 && w > 0.0)
         .collect();
-    below
-        .windows(2)
-        .map(|p| {
-            let (d0, d1) = (tc - p[0].t_mean.value, tc - p[1].t_mean.value);
-            let b = (p[0].width.value / p[1].width.value).ln() / (d0 / d1).ln();
-            ((d0 * d1).sqrt(), b)
-        })
-        .collect()
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (d, w): (Vec<f64>, Vec<f64>) = pts.into_iter().unzip();
+    effective_exponents(&d, &w)
 }
 
 /// Draws the pictures (when the texts changed or a picture is missing): their names and
@@ -596,6 +577,10 @@ fn draw(
         ];
         let frame = Frame::new(&t, Axis::log("T_c - T"), Axis::linear("beta_eff"));
         plot(&path, &frame, &series)?;
+    } else if pts.len() < 2 && path.exists() {
+        // An earlier picture no longer holds: fewer than two effective exponents now.
+        std::fs::remove_file(&path)
+            .map_err(|e| Error::io(format!("removing {}", path.display()), e))?;
     }
     out.push(("beta_eff.png", path.exists()));
     Ok(out)

@@ -23,7 +23,7 @@
 use crate::error::Error;
 use crate::io::append::AppendCsv;
 use crate::io::atomic::write_atomic;
-use crate::number::fmt_f64;
+use crate::number::{cell, fmt_f64};
 use crate::physics::blocks::{BlockLayout, BlockSums, BLOCK_BINS};
 use crate::physics::equilibrium::{
     autocorrelation, mode_amplitudes, slowest_modes, Accumulated, BINS,
@@ -277,10 +277,4 @@ fn block_histograms(sums: &BlockSums) -> String {
         }
     }
     s
-}
-
-/// A finite value in shortest form; an empty cell for one not defined (a cumulant without
-/// spread, an error from fewer than two groups).
-fn cell(v: Option<f64>) -> String {
-    v.filter(|v| v.is_finite()).map(fmt_f64).unwrap_or_default()
 }

@@ -82,12 +82,12 @@ impl BlockLayout {
     /// per particle).
     pub fn means(&self, s: usize, x: &[f64]) -> Vec<f64> {
         let mut sum = vec![0.0; self.blocks[s]];
-        let mut count = vec![0usize; self.blocks[s]];
         for (&b, &v) in self.of[s].iter().zip(x) {
             sum[b as usize] += v;
-            count[b as usize] += 1;
         }
-        sum.iter().zip(&count).map(|(s, &c)| s / c as f64).collect()
+        // Every block holds l^D particles.
+        let volume = (x.len() / self.blocks[s]) as f64;
+        sum.iter().map(|s| s / volume).collect()
     }
 }
 
@@ -186,7 +186,7 @@ impl BlockSums {
         if self.closed / self.per >= 2 * GROUPS as u64 {
             for size in &mut self.sizes {
                 let old = std::mem::take(&mut size.groups);
-                size.groups = old.chunks(2).map(merged).collect();
+                size.groups = old.chunks(2).map(|pair| merged(pair.iter())).collect();
             }
             self.per *= 2;
         }
@@ -194,7 +194,7 @@ impl BlockSums {
 }
 
 /// One group of the sums of `parts`.
-fn merged(parts: &[GroupSums]) -> GroupSums {
+fn merged<'a>(parts: impl Iterator<Item = &'a GroupSums>) -> GroupSums {
     let mut total = GroupSums {
         counts: vec![0; BLOCK_BINS],
         ..Default::default()
@@ -241,11 +241,10 @@ impl Estimate {
 impl SizeSums {
     /// The estimate over the groups `keep` selects (by group index).
     pub fn estimate(&self, keep: &dyn Fn(usize) -> bool) -> Option<Estimate> {
-        let kept: Vec<GroupSums> = (self.groups.iter().enumerate())
+        let kept = (self.groups.iter().enumerate())
             .filter(|(g, _)| keep(*g))
-            .map(|(_, group)| group.clone())
-            .collect();
-        let total = merged(&kept);
+            .map(|(_, group)| group);
+        let total = merged(kept);
         if total.samples == 0 {
             return None;
         }
@@ -346,14 +345,9 @@ impl SizeSums {
     /// Every estimate with its jackknife error over the filled groups (`None` without
     /// samples).
     pub fn estimates(&self) -> Option<Estimates> {
-        self.estimate(&|_| true)?;
-        let groups = self.filled();
-        let of = |pick: fn(&Estimate) -> f64| {
-            jackknife(&groups, &|out| {
-                self.estimate(&|g| Some(g) != out)
-                    .map_or(f64::NAN, |e| pick(&e))
-            })
-        };
+        let reps = Replicates::of(self, &self.filled());
+        reps.full?;
+        let of = |pick: fn(&Estimate) -> f64| reps.jackknife(pick);
         Some(Estimates {
             l: self.l,
             m2: of(|e| e.m2),
@@ -361,6 +355,49 @@ impl SizeSums {
             x_d: of(|e| e.x_d),
             x_l: of(|e| e.x_l),
             width: of(Estimate::width),
+        })
+    }
+}
+
+/// The estimates of one block size from every group and with each group of `groups` left
+/// out in turn, each computed once for every quantity's jackknife.
+#[derive(Clone, Debug)]
+pub struct Replicates {
+    /// From every group.
+    pub full: Option<Estimate>,
+    /// The groups left out, and the estimate without each.
+    pub groups: Vec<usize>,
+    /// See `groups`.
+    pub without: Vec<Option<Estimate>>,
+}
+
+impl Replicates {
+    /// The replicates of `size` over `groups`.
+    pub fn of(size: &SizeSums, groups: &[usize]) -> Self {
+        Replicates {
+            full: size.estimate(&|_| true),
+            groups: groups.to_vec(),
+            without: (groups.iter())
+                .map(|&out| size.estimate(&|g| g != out))
+                .collect(),
+        }
+    }
+
+    /// The estimate with group `out` left out (`None`: from every group).
+    pub fn at(&self, out: Option<usize>) -> Option<Estimate> {
+        match out {
+            None => self.full,
+            Some(g) => {
+                let k = self.groups.iter().position(|&h| h == g)?;
+                self.without[k]
+            }
+        }
+    }
+
+    /// [`jackknife`] of the quantity `pick`.
+    pub fn jackknife(&self, pick: fn(&Estimate) -> f64) -> WithError {
+        jackknife(&self.groups, &|out| {
+            self.at(out).map_or(f64::NAN, |e| pick(&e))
         })
     }
 }
