@@ -156,3 +156,54 @@ fn bad_arguments_are_refused_by_name_and_nothing_is_run() {
         assert_eq!(r.status.code(), Some(2), "{args:?}");
     }
 }
+
+/// `T_c` of `demix critical` on the quickstart's fluid and spacing (`n x n`, surface
+/// tension 1) at `k_B` = `k_b`, from the sampler at `temperatures`, as stderr states it.
+fn critical_temperature(dir: &Path, n: usize, k_b: f64, temperatures: &str, sweeps: u32) -> f64 {
+    let out = dir.join(format!("tc-{n}-{k_b}"));
+    let sets = [
+        format!("lattice.particles_per_side={n}"),
+        format!("lattice.box={}", 5.625 * n as f64),
+        "solver.method=euler_maruyama".into(),
+        "run.snapshots=0".into(),
+        format!("fluctuations.k_B={k_b}"),
+    ];
+    let mut args = vec!["critical".to_string(), "quickstart".into()];
+    for s in &sets {
+        args.extend(["--set".into(), s.clone()]);
+    }
+    let sweeps = sweeps.to_string();
+    args.extend(
+        [
+            "--temperatures",
+            temperatures,
+            "--sweeps",
+            &sweeps,
+            "--quiet",
+            "--out",
+        ]
+        .map(String::from),
+    );
+    args.push(out.to_str().unwrap().into());
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let err = ok(&run(&args));
+    let tail = err
+        .split("T_c = ")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no T_c at k_B = {k_b}: {err}"));
+    tail.split(' ').next().unwrap().parse().unwrap()
+}
+
+/// `T_c(k_B) -> 1`, the mean-field (van der Waals) value, as `k_B` shrinks: at `k_B = 1`
+/// the cumulants of blocks 2 and 4 cross far below it (0.745 on 32x32; the committed
+/// report's 0.749 +- 0.002), at `k_B = 0.03` within a few hundredths of it (16x16:
+/// 0.990 +- 0.060, 1.002 +- 0.012, 1.024 +- 0.004 for three seeds; the Ginzburg window
+/// narrows with `k_B`).
+#[test]
+fn the_critical_temperature_reaches_the_mean_field_one_as_kb_shrinks() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let strong = critical_temperature(dir.path(), 32, 1.0, "0.55,0.6,0.65,0.7", 6000);
+    let weak = critical_temperature(dir.path(), 16, 0.03, "0.95,0.97,0.99,1.01,1.03", 10000);
+    assert!(strong > 0.7 && strong < 0.8, "T_c(1) = {strong}");
+    assert!((weak - 1.0).abs() < 0.05, "T_c(0.03) = {weak}");
+}
