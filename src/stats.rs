@@ -107,6 +107,137 @@ pub fn effective_exponents(x: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// A straight line fitted to points with known errors, and how well it fits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WeightedFit {
+    /// The line; its `slope_stderr` propagates the points' errors, `sqrt(1 / S_xx)` with
+    /// weights `1 / sigma^2` (present from two points).
+    pub line: LineFit,
+    /// `chi^2` per degree of freedom of the residuals against the errors (`None` with two
+    /// points): near 1 when the errors and the line both hold.
+    pub chi2_per_dof: Option<f64>,
+}
+
+/// The weighted least-squares line through `(x_i, y_i)` with standard errors `sigma_i`;
+/// `None` as [`fit_line`], or when an error is not positive and finite.
+pub fn fit_line_weighted(x: &[f64], y: &[f64], sigma: &[f64]) -> Option<WeightedFit> {
+    let n = x.len();
+    let bad = |v: &f64| !(v.is_finite() && *v > 0.0);
+    if n < 2 || y.len() != n || sigma.len() != n || sigma.iter().any(bad) {
+        return None;
+    }
+    if x.iter().chain(y).any(|v| !v.is_finite()) {
+        return None;
+    }
+    let w: Vec<f64> = sigma.iter().map(|s| 1.0 / (s * s)).collect();
+    let sw: f64 = w.iter().sum();
+    let mx = x.iter().zip(&w).map(|(a, w)| a * w).sum::<f64>() / sw;
+    let my = y.iter().zip(&w).map(|(b, w)| b * w).sum::<f64>() / sw;
+    let sxx: f64 = x.iter().zip(&w).map(|(a, w)| w * (a - mx) * (a - mx)).sum();
+    if !(sxx > 0.0) {
+        return None;
+    }
+    let sxy: f64 = (x.iter().zip(y).zip(&w))
+        .map(|((a, b), w)| w * (a - mx) * (b - my))
+        .sum();
+    let slope = sxy / sxx;
+    let intercept = my - slope * mx;
+    let chi2: f64 = (x.iter().zip(y).zip(&w))
+        .map(|((a, b), w)| w * (b - intercept - slope * a).powi(2))
+        .sum();
+    Some(WeightedFit {
+        line: LineFit {
+            slope,
+            intercept,
+            slope_stderr: Some((1.0 / sxx).sqrt()),
+            points: n,
+        },
+        chi2_per_dof: (n > 2).then(|| chi2 / (n - 2) as f64),
+    })
+}
+
+/// The integrated autocorrelation time of stationary zero-mean complex series, with its
+/// error.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IntegratedTime {
+    /// `tau_int = dt (1/2 + sum_{l=1}^{W} C(l))`, in the series' time unit.
+    pub tau: f64,
+    /// Its jackknife standard error over groups of consecutive time origins.
+    pub error: f64,
+    /// The summation window `W`, in samples: the first with `W >= c tau_int(W) / dt`.
+    pub window: usize,
+    /// The samples of each series.
+    pub samples: usize,
+}
+
+/// Sokal's window factor `c` of [`integrated_time`].
+pub const SOKAL_WINDOW: f64 = 6.0;
+
+/// The integrated autocorrelation time ([`IntegratedTime`]) of the series `series[t][k]`
+/// (`k` the series, each value `[re, im]`, sampled every `dt`), pooled over `k`:
+/// `C(l) = <Re(z(t) z*(t + l))> / <|z|^2>` over every origin `t` and series, summed up to
+/// Sokal's self-consistent window (`c` = [`SOKAL_WINDOW`]; Madras & Sokal, J. Stat. Phys.
+/// 50, 109 (1988)), searched up to a quarter of the samples. The error is the jackknife
+/// over `groups` groups of consecutive origins, each left out of both `C`'s numerator and
+/// `<|z|^2>`, the window kept. `None` when the series are too short for the window (or
+/// for `2 groups`), or have no variance.
+pub fn integrated_time(series: &[Vec<[f64; 2]>], dt: f64, groups: usize) -> Option<IntegratedTime> {
+    let len = series.len();
+    let max_lag = len / 4;
+    if groups < 2 || len < 4 * groups || !(dt > 0.0) {
+        return None;
+    }
+    let group_of = |t: usize| (t * groups / len).min(groups - 1);
+    // Per group: sum |z|^2 and its count; per lag and group: sum of products and count.
+    let mut var = vec![(0.0, 0.0); groups];
+    for (t, s) in series.iter().enumerate() {
+        let v = &mut var[group_of(t)];
+        v.0 += s.iter().map(|z| z[0] * z[0] + z[1] * z[1]).sum::<f64>();
+        v.1 += s.len() as f64;
+    }
+    let mut prod = vec![vec![(0.0, 0.0); groups]; max_lag + 1];
+    for (lag, row) in prod.iter_mut().enumerate() {
+        for t in 0..len - lag {
+            let p: f64 = (series[t].iter().zip(&series[t + lag]))
+                .map(|(a, b)| a[0] * b[0] + a[1] * b[1])
+                .sum();
+            let g = &mut row[group_of(t)];
+            g.0 += p;
+            g.1 += series[t].len() as f64;
+        }
+    }
+    // C(l) with group `out` left out.
+    let sum_but = |v: &[(f64, f64)], out: Option<usize>| {
+        let (mut a, mut b) = (0.0, 0.0);
+        for (g, x) in v.iter().enumerate() {
+            if Some(g) != out {
+                a += x.0;
+                b += x.1;
+            }
+        }
+        a / b
+    };
+    let tau_of = |out: Option<usize>, w: usize| {
+        let v = sum_but(&var, out);
+        dt * (0.5 + (1..=w).map(|l| sum_but(&prod[l], out) / v).sum::<f64>())
+    };
+    if !(sum_but(&var, None) > 0.0) {
+        return None;
+    }
+    let window = (1..=max_lag).find(|&w| w as f64 >= SOKAL_WINDOW * tau_of(None, w) / dt)?;
+    let tau = tau_of(None, window);
+    let reps: Vec<f64> = (0..groups).map(|g| tau_of(Some(g), window)).collect();
+    let m = reps.iter().sum::<f64>() / groups as f64;
+    let n = groups as f64;
+    let error = ((n - 1.0) / n * reps.iter().map(|r| (r - m).powi(2)).sum::<f64>()).sqrt();
+    Some(IntegratedTime {
+        tau,
+        error,
+        window,
+        samples: len,
+    })
+}
+
 /// How a relaxation is measured.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RelaxationRule {
@@ -281,6 +412,67 @@ fn first_below(deficit: &[(f64, f64)], level: f64) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Points on an exact line with equal errors: the line back, `chi^2` zero, and the
+    /// slope's error `sigma / sqrt(S_xx)`.
+    #[test]
+    fn a_weighted_fit_of_an_exact_line_is_the_line() {
+        let x = [1.0, 2.0, 3.0, 4.0];
+        let y: Vec<f64> = x.iter().map(|v| 0.5 + 2.0 * v).collect();
+        let f = fit_line_weighted(&x, &y, &[0.1; 4]).unwrap();
+        assert!((f.line.slope - 2.0).abs() < 1e-12 && (f.line.intercept - 0.5).abs() < 1e-12);
+        assert!(f.chi2_per_dof.unwrap() < 1e-20);
+        let want = 0.1 / 5.0f64.sqrt();
+        assert!((f.line.slope_stderr.unwrap() - want).abs() < 1e-12);
+        assert!(fit_line_weighted(&x, &y, &[0.1, 0.0, 0.1, 0.1]).is_none());
+    }
+
+    /// Complex AR(1) series `z_{t+1} = phi z_t + noise` have `C(l) = phi^l`, so
+    /// `tau_int = dt (1/2 + phi / (1 - phi))`: measured within three of its errors, and
+    /// the error within a factor 2 of the Madras-Sokal estimate
+    /// `tau sqrt(2 (2 W + 1) / N)` (`N` samples of each of `k` series: divided by
+    /// `sqrt(k)`).
+    #[test]
+    fn the_integrated_time_of_ar1_series_is_theirs() {
+        let phi: f64 = 0.9;
+        let (len, k) = (40_000, 2);
+        use crate::physics::random::{key_of, normal_pair, Site};
+        let key = key_of(7);
+        let mut z = vec![[0.0; 2]; k];
+        let mut series = Vec::with_capacity(len);
+        let s = (1.0 - phi * phi).sqrt();
+        for t in 0..len + 100 {
+            for (j, zk) in z.iter_mut().enumerate() {
+                let (lo, hi) = (t as u32, j as u32);
+                let g = normal_pair(
+                    key,
+                    Site {
+                        lo,
+                        hi,
+                        step: 0,
+                        node: 0,
+                    },
+                );
+                zk[0] = phi * zk[0] + s * g[0];
+                zk[1] = phi * zk[1] + s * g[1];
+            }
+            series.push(z.clone());
+        }
+        let series = series.split_off(100);
+        let dt = 2.0;
+        let it = integrated_time(&series, dt, 16).unwrap();
+        let want = dt * (0.5 + phi / (1.0 - phi));
+        assert!(
+            (it.tau - want).abs() < 3.0 * it.error,
+            "{it:?} against {want}"
+        );
+        let sokal = want * (2.0 * (2 * it.window + 1) as f64 / len as f64 / k as f64).sqrt();
+        assert!(
+            it.error > sokal / 2.0 && it.error < 2.0 * sokal,
+            "{it:?}, {sokal}"
+        );
+        assert!(integrated_time(&series[..40], dt, 16).is_none());
+    }
 
     /// A small deterministic generator of numbers in [-1, 1) (a 64-bit LCG).
     struct Noise(u64);

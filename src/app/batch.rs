@@ -12,7 +12,7 @@
 //! least 1), so the children share the machine instead of each taking all of it.
 
 use crate::app::summary::{Status, Summary};
-use crate::error::{Error, Refusal, StudyProblem};
+use crate::error::{Error, Refusal, SceneError, StudyProblem};
 use crate::io::atomic::{writable_dir, write_atomic};
 use crate::io::lock::DirLock;
 use crate::number::fmt_f64;
@@ -34,6 +34,12 @@ pub struct Job {
 }
 
 impl Job {
+    /// This job's scene: `base` with its overrides, validated.
+    pub fn scene(&self, base: &ValidScene) -> Result<ValidScene, SceneError> {
+        let text = serde_json::to_string(base.scene()).expect("scene serialises");
+        crate::scene::parse(&text, &self.sets)?.validate()
+    }
+
     /// The job at initial temperature `t`, in `T-<t>`.
     pub fn at_temperature(t: f64) -> Self {
         Job {
@@ -206,8 +212,7 @@ impl Batch<'_> {
         let dir = self.run_dir(job);
         let scene_json = dir.join("scene.json");
         if scene_json.exists() {
-            let text = serde_json::to_string(self.scene.scene()).expect("scene serialises");
-            let expected = crate::scene::parse(&text, &job.sets)?.validate()?;
+            let expected = job.scene(self.scene)?;
             let mut theirs = read_value(&scene_json);
             let expected = scene_value(&expected);
             // RK4 runs record the step they chose.

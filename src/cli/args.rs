@@ -204,9 +204,16 @@ impl WindowArgs {
 pub(crate) struct RelaxationArgs {
     #[command(flatten)]
     pub(crate) scene: SceneArgs,
-    /// Initial temperatures below T_c, comma-separated; each a run in DIR/T-<T>.
+    /// Initial temperatures below T_c, comma-separated; each a run in DIR/T-<T>. With
+    /// --sizes: the one temperature of every size.
     #[arg(long, value_delimiter = ',', required = true)]
     pub(crate) temperatures: Vec<f64>,
+    /// Critical slowing down with fluctuations: box sides in particles (three or more),
+    /// each a fluctuating run in DIR/n-<n> at the scene's spacing, its times scaled by
+    /// (n / n_scene)^4; the slowest modes' autocorrelation time tau against L, z fitted
+    /// (slowing.csv, slowing.md, slowing.png).
+    #[arg(long, value_delimiter = ',', value_name = "LIST")]
+    pub(crate) sizes: Vec<usize>,
     /// t_F is the first time the entropy deficit falls below this fraction of its change.
     #[arg(long, value_name = "F", default_value_t = demix::stats::DEFAULT_FRACTION)]
     pub(crate) fraction: f64,

@@ -15,7 +15,7 @@ use demix::app::batch::BatchOptions;
 use demix::app::memory::MemoryEstimate;
 use demix::app::summary::Derived;
 use demix::app::{
-    analyze, critical, ensemble, relaxation, reproduce, run, sample, study, tolerance,
+    analyze, critical, ensemble, relaxation, reproduce, run, sample, slowing, study, tolerance,
 };
 use demix::error::{DistributedProblem, Error, OutputOf, Refusal, SceneError};
 use demix::io::atomic::{writable_dir, write_atomic};
@@ -457,6 +457,9 @@ fn tolerance_command(a: ToleranceArgs) -> Result<(), Error> {
 
 fn relaxation_command(a: RelaxationArgs) -> Result<(), Error> {
     let sc = a.scene.load()?;
+    if !a.sizes.is_empty() {
+        return slowing_command(a, &sc);
+    }
     let opts = relaxation::RelaxationOptions {
         batch: batch_options(&a.dir, a.jobs)?,
         temperatures: a.temperatures,
@@ -466,6 +469,37 @@ fn relaxation_command(a: RelaxationArgs) -> Result<(), Error> {
     say_raw!("{}", relaxation::csv_text(&study.points));
     eprintln!(
         "demix: relaxation at {} temperatures in {}: {}",
+        study.points.len(),
+        a.dir.out.display(),
+        study.files.join(", ")
+    );
+    Ok(())
+}
+
+/// `demix relaxation --sizes`: critical slowing down with fluctuations.
+fn slowing_command(a: RelaxationArgs, sc: &demix::scene::ValidScene) -> Result<(), Error> {
+    if a.temperatures.len() != 1 {
+        let list: Vec<String> = a.temperatures.iter().map(|t| fmt_f64(*t)).collect();
+        return Err(SceneError::new(
+            "--temperatures",
+            list.join(","),
+            "one temperature with --sizes (every size runs at it)",
+        )
+        .into());
+    }
+    let opts = slowing::SlowingOptions {
+        batch: batch_options(&a.dir, a.jobs)?,
+        sizes: a.sizes,
+        temperature: a.temperatures[0],
+    };
+    let study = slowing::study(sc, &opts)?;
+    say_raw!("{}", slowing::csv_text(&study.points));
+    let z = study.z.map_or("no z".into(), |f| {
+        let e = f.line.slope_stderr.unwrap_or(f64::NAN);
+        format!("z = {:.3} ± {:.3}", f.line.slope, e)
+    });
+    eprintln!(
+        "demix: slowing down at {} sizes in {}: {z}; {}",
         study.points.len(),
         a.dir.out.display(),
         study.files.join(", ")

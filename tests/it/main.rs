@@ -36,6 +36,7 @@ mod reproduce;
 mod resume;
 mod scaling;
 mod scenes;
+mod slowing;
 mod snapshot_formats;
 mod spectrum;
 mod stability;
