@@ -134,6 +134,20 @@ impl<'a> Batch<'a> {
     }
 }
 
+/// The wall seconds the children of `jobs` in `dir` spent, summed, as their summaries
+/// record them (a sampler's `wall_s`, a run's `solver.integrator_wall_s`: from the last
+/// start or resume on; a resumed child's earlier parts are not in it): a study's cost.
+pub fn children_wall_s(dir: &Path, jobs: &[Job]) -> f64 {
+    jobs.iter()
+        .filter_map(|j| read_value(&dir.join(&j.name).join("summary.json")))
+        .filter_map(|v| {
+            (v.get("wall_s"))
+                .or_else(|| v.pointer("/solver/integrator_wall_s"))
+                .and_then(Value::as_f64)
+        })
+        .sum()
+}
+
 /// The scene as JSON, as a run's `scene.json` holds it.
 fn scene_value(scene: &ValidScene) -> Value {
     serde_json::to_value(scene.scene()).expect("a scene serialises")

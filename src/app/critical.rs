@@ -12,7 +12,9 @@
 //! over the groups of consecutive time blocks ([`GROUPS`] to twice as many), the same group
 //! dropped at every temperature, so the errors of `T_c` reach `beta`.
 
-use crate::app::batch::{cell, write_texts, Batch, BatchOptions, ChildKind, Done, Job};
+use crate::app::batch::{
+    cell, children_wall_s, write_texts, Batch, BatchOptions, ChildKind, Done, Job,
+};
 use crate::error::{Error, SceneError};
 use crate::io::equilibrium::BLOCKS_FILE;
 use crate::io::plot::{plot, Axis, Frame, Series};
@@ -86,6 +88,8 @@ pub struct Study {
     pub window: Option<[f64; 2]>,
     /// How each child was brought to completion.
     pub done: Vec<Done>,
+    /// The children's wall seconds, summed ([`children_wall_s`]).
+    pub wall_s: f64,
     /// The files written.
     pub files: Vec<String>,
 }
@@ -187,6 +191,7 @@ pub fn study(scene: &ValidScene, opts: &CriticalOptions) -> Result<Study, Error>
     }
     let mut study = analyse(scene, &temperatures, &jobs, &sums, opts.fit);
     study.done = done;
+    study.wall_s = children_wall_s(&opts.batch.out, &jobs);
     let texts = [
         ("critical.csv", csv_text(&study)),
         ("critical.md", markdown(scene, &study, opts)),
@@ -339,6 +344,7 @@ fn analyse(
         beta: beta.filter(|b| b.value.is_finite()),
         window,
         done: Vec::new(),
+        wall_s: 0.0,
         files: Vec::new(),
     }
 }
@@ -429,6 +435,24 @@ fn markdown(scene: &ValidScene, study: &Study, opts: &CriticalOptions) -> String
              temperatures run; widen the range around the expected T_c.\n\n",
         ),
     }
+    let ts: Vec<f64> = study.crossings.iter().map(|c| c.2).collect();
+    if let (Some(tc), true) = (study.tc, ts.len() >= 2) {
+        let (lo, hi) = ts
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| {
+                (a.min(t), b.max(t))
+            });
+        if hi - lo > 2.0 * tc.error {
+            writeln!(
+                md,
+                "The pairs' crossings spread over {:.4} (from {lo:.4} to {hi:.4}), more than \
+                 twice T_c's statistical error: a systematic error of the finite box (the \
+                 larger blocks feel the fixed total composition), not in the error above.\n",
+                hi - lo
+            )
+            .unwrap();
+        }
+    }
     if let (Some(b), Some(w)) = (study.beta, study.window) {
         writeln!(
             md,
@@ -472,6 +496,12 @@ fn markdown(scene: &ValidScene, study: &Study, opts: &CriticalOptions) -> String
             writeln!(md, "| {a:.4} | {b:.3} |").unwrap();
         }
     }
+    writeln!(
+        md,
+        "\nCost: the children took {} s of wall time in all, on this study's machine.",
+        crate::app::figures::sig(study.wall_s, 3)
+    )
+    .unwrap();
     md.push_str("\nPictures: `coexistence.png` (the peaks of P_l against the van der Waals curve), `cumulants.png` (U_l against T), `beta_eff.png` (with two effective exponents or more).\n");
     md
 }

@@ -16,7 +16,7 @@
 //!   references (model B in 2D: `z = 4 - eta = 3.75`; mean field: 4);
 //! - `slowing.png`: `tau` against `L`, log-log, measured and mean-field.
 
-use crate::app::batch::{write_texts, Batch, BatchOptions, Done, Job};
+use crate::app::batch::{children_wall_s, write_texts, Batch, BatchOptions, Done, Job};
 use crate::app::figures::{log_ticks, sig};
 use crate::error::{Error, SceneError};
 use crate::integrate::stability::mode_symbol;
@@ -85,6 +85,8 @@ pub struct Study {
     pub z: Option<WeightedFit>,
     /// The same for the mean-field times.
     pub z_mean_field: Option<LineFit>,
+    /// The children's wall seconds, summed ([`children_wall_s`]).
+    pub wall_s: f64,
     /// The files written (or found up to date).
     pub files: Vec<String>,
 }
@@ -332,6 +334,13 @@ pub fn markdown(scene: &ValidScene, study: &Study, command: &str) -> String {
         )
         .unwrap();
     }
+    writeln!(
+        md,
+        "\nCost: the children's integrators took {} s of wall time in all, on this study's \
+         machine.",
+        sig(study.wall_s, 3)
+    )
+    .unwrap();
     md.push_str("\nPicture: `slowing.png` (tau against L, measured and mean-field).\n");
     md
 }
@@ -507,6 +516,7 @@ pub fn study(scene: &ValidScene, opts: &SlowingOptions) -> Result<Study, Error> 
         z_mean_field: fit_power_law(&ls, &mf),
         points,
         done,
+        wall_s: children_wall_s(&opts.batch.out, &jobs),
         files: Vec::new(),
     };
     let texts = [

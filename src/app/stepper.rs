@@ -104,8 +104,8 @@ impl Stepper {
     /// The global index of the next step of a stochastic scheme (0 for the others).
     pub fn next_noise_step(&self) -> u64 {
         match self {
-            Stepper::EulerMaruyama(e) => e.em.next_step(),
-            Stepper::Trapezoidal(t) => t.tr.next_step(),
+            Stepper::EulerMaruyama(e) => e.em.progress.next_step(),
+            Stepper::Trapezoidal(t) => t.tr.progress.next_step(),
             _ => 0,
         }
     }
@@ -258,8 +258,12 @@ impl Stepper {
                 }
             }
             Stepper::Cvode(cv) => cvode_counters(&cv.stats()),
-            Stepper::EulerMaruyama(e) => stochastic_counters(&e.em.stats, e.em.dt()),
-            Stepper::Trapezoidal(t) => stochastic_counters(&t.tr.stats, t.tr.dt()),
+            Stepper::EulerMaruyama(e) => {
+                stochastic_counters(&e.em.progress.stats, e.em.progress.dt())
+            }
+            Stepper::Trapezoidal(t) => {
+                stochastic_counters(&t.tr.progress.stats, t.tr.progress.dt())
+            }
         }
     }
 
@@ -274,9 +278,9 @@ impl Stepper {
             },
             Stepper::EulerMaruyama(e) => SolverReport::EulerMaruyama(stochastic_report(
                 scene,
-                e.em.dt(),
-                &e.em.stats,
-                &e.em.timing,
+                e.em.progress.dt(),
+                &e.em.progress.stats,
+                &e.em.progress.timing,
                 e.wall_s,
                 None,
             )),
@@ -289,9 +293,9 @@ impl Stepper {
                 };
                 SolverReport::Trapezoidal(stochastic_report(
                     scene,
-                    t.tr.dt(),
-                    &t.tr.stats,
-                    &t.tr.timing,
+                    t.tr.progress.dt(),
+                    &t.tr.progress.stats,
+                    &t.tr.progress.timing,
                     t.wall_s,
                     Some(newton),
                 ))

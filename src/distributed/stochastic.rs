@@ -5,7 +5,7 @@
 use crate::distributed::slab_model::SlabModel;
 use crate::error::Unphysical;
 use crate::integrate::rk4::Interval;
-use crate::integrate::stochastic::{EulerMaruyama, StochasticSystem, StochasticTiming};
+use crate::integrate::stochastic::{EulerMaruyama, Evaluation, StochasticSystem};
 use crate::physics::fluctuations::{NoiseScratch, Thermal};
 
 /// Euler-Maruyama on one rank's slab: its state, its model, the scheme.
@@ -27,23 +27,13 @@ struct SlabSystem<'w> {
 }
 
 impl StochasticSystem for SlabSystem<'_> {
-    fn drift_and_noise(
-        &mut self,
-        th: &Thermal,
-        y: &[f64],
-        f: &mut [f64],
-        dz: &mut [f64],
-        step: u64,
-        node: u32,
-        dt: f64,
-        timing: &mut StochasticTiming,
-    ) -> Result<(), Unphysical> {
+    fn drift_and_noise(&mut self, e: Evaluation<'_>) -> Result<(), Unphysical> {
         let t0 = std::time::Instant::now();
+        let (ns, step, node) = (&mut self.noise, e.step, e.node);
         let noise =
-            self.model
-                .rhs_and_fluctuations(th, &mut self.noise, y, f, dz, step, node, dt)?;
-        timing.rhs_s += (t0.elapsed() - noise).as_secs_f64();
-        timing.noise_s += noise.as_secs_f64();
+            (self.model).rhs_and_fluctuations(e.th, ns, e.y, e.f, e.dz, step, node, e.dt)?;
+        e.timing.rhs_s += (t0.elapsed() - noise).as_secs_f64();
+        e.timing.noise_s += noise.as_secs_f64();
         Ok(())
     }
 

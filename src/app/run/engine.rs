@@ -71,7 +71,7 @@ impl<'w> Engine<'w> {
     pub(super) fn next_noise_step(&self) -> u64 {
         match self {
             Engine::Serial(s) => s.next_noise_step(),
-            Engine::SlabEuler(e) => e.scheme().next_step(),
+            Engine::SlabEuler(e) => e.scheme().progress.next_step(),
             Engine::Slabs(_) | Engine::SlabCvode(..) => 0,
         }
     }
@@ -87,9 +87,10 @@ impl<'w> Engine<'w> {
                 ..Default::default()
             },
             Engine::SlabCvode(cv, _) => crate::app::stepper::cvode_counters(&cv.stats()),
-            Engine::SlabEuler(e) => {
-                crate::app::stepper::stochastic_counters(&e.scheme().stats, e.scheme().dt())
-            }
+            Engine::SlabEuler(e) => crate::app::stepper::stochastic_counters(
+                &e.scheme().progress.stats,
+                e.scheme().progress.dt(),
+            ),
         }
     }
 
@@ -110,9 +111,9 @@ impl<'w> Engine<'w> {
                 let em = e.scheme();
                 SolverReport::EulerMaruyama(crate::app::stepper::stochastic_report(
                     scene,
-                    em.dt(),
-                    &em.stats,
-                    &em.timing,
+                    em.progress.dt(),
+                    &em.progress.stats,
+                    &em.progress.timing,
                     e.wall_s,
                     None,
                 ))

@@ -113,23 +113,33 @@ pub struct StochasticTiming {
     pub linear_s: f64,
 }
 
+/// One evaluation asked of a [`StochasticSystem`]: at `y`, the drift into `f` and into
+/// `dz` the fluctuation increment over node `node` of step `step` of length `dt`, its
+/// time added to `timing`.
+pub struct Evaluation<'a> {
+    /// The noise's strength and seed.
+    pub th: &'a Thermal,
+    /// The state.
+    pub y: &'a [f64],
+    /// The drift `dy/dt` at `y`.
+    pub f: &'a mut [f64],
+    /// The increment.
+    pub dz: &'a mut [f64],
+    /// The global step.
+    pub step: u64,
+    /// The Brownian-bridge node within the step.
+    pub node: u32,
+    /// The node's length.
+    pub dt: f64,
+    /// Where the drift's and the noise's times go.
+    pub timing: &'a mut StochasticTiming,
+}
+
 /// What a stochastic step evaluates, serial or on a rank's slab.
 pub trait StochasticSystem {
-    /// `f = dy/dt` at `y`, and into `dz` the fluctuation increment over node `node` of
-    /// step `step` of length `dt`, both from one thermodynamic pass at `y`. Fails on an
-    /// unphysical `y` (collective on slabs).
-    #[allow(clippy::too_many_arguments)]
-    fn drift_and_noise(
-        &mut self,
-        th: &Thermal,
-        y: &[f64],
-        f: &mut [f64],
-        dz: &mut [f64],
-        step: u64,
-        node: u32,
-        dt: f64,
-        timing: &mut StochasticTiming,
-    ) -> Result<(), Unphysical>;
+    /// The drift and the increment of `e` ([`Evaluation`]), both from one thermodynamic
+    /// pass at its `y`. Fails on an unphysical `y` (collective on slabs).
+    fn drift_and_noise(&mut self, e: Evaluation<'_>) -> Result<(), Unphysical>;
 
     /// The first particle of `y` outside `0 < x < 1`, `T > 0`, if any (collective on
     /// slabs: every rank returns the same).
@@ -201,25 +211,16 @@ impl<'m> SerialSystem<'m> {
 }
 
 impl StochasticSystem for SerialSystem<'_> {
-    fn drift_and_noise(
-        &mut self,
-        th: &Thermal,
-        y: &[f64],
-        f: &mut [f64],
-        dz: &mut [f64],
-        step: u64,
-        node: u32,
-        dt: f64,
-        timing: &mut StochasticTiming,
-    ) -> Result<(), Unphysical> {
+    fn drift_and_noise(&mut self, e: Evaluation<'_>) -> Result<(), Unphysical> {
         let t0 = Instant::now();
-        self.model.thermo_pass(y, self.scratch)?;
-        self.model.fluxes(f, self.scratch);
+        self.model.thermo_pass(e.y, self.scratch)?;
+        self.model.fluxes(e.f, self.scratch);
         let t1 = Instant::now();
         let (m, s, ns) = (self.model, &*self.scratch, &mut *self.noise);
-        m.fluctuation_increment(th, Parts::BOTH, y, s, ns, step, node, dt, dz);
-        timing.rhs_s += (t1 - t0).as_secs_f64();
-        timing.noise_s += t1.elapsed().as_secs_f64();
+        let (step, node) = (e.step, e.node);
+        m.fluctuation_increment(e.th, Parts::BOTH, e.y, s, ns, step, node, e.dt, e.dz);
+        e.timing.rhs_s += (t1 - t0).as_secs_f64();
+        e.timing.noise_s += t1.elapsed().as_secs_f64();
         Ok(())
     }
 
@@ -320,11 +321,18 @@ fn depth(node: u32) -> u32 {
 /// Euler-Maruyama, with its buffers and counters.
 #[derive(Clone, Debug)]
 pub struct EulerMaruyama {
-    dt: f64,
-    thermal: Thermal,
+    /// The step, the noise, the next step's index, counters and time.
+    pub progress: Progress,
     f: Vec<f64>,
     dz: Vec<f64>,
     trial: Vec<f64>,
+}
+
+/// What both stochastic schemes keep beside their buffers.
+#[derive(Clone, Debug)]
+pub struct Progress {
+    dt: f64,
+    thermal: Thermal,
     /// The global index of the next step (what its noise is keyed on).
     step: u64,
     /// Counters since construction.
@@ -333,16 +341,12 @@ pub struct EulerMaruyama {
     pub timing: StochasticTiming,
 }
 
-impl EulerMaruyama {
-    /// Euler-Maruyama for a state of `n` values with steps of at most `dt`, whose next
-    /// step is global step `step` (0 at a run's start, the checkpoint's on resuming).
-    pub fn new(n: usize, dt: f64, thermal: Thermal, step: u64) -> Self {
-        EulerMaruyama {
+impl Progress {
+    /// Steps of at most `dt` with noise `thermal`, the next one global step `step`.
+    fn new(dt: f64, thermal: Thermal, step: u64) -> Self {
+        Progress {
             dt,
             thermal,
-            f: vec![0.0; n],
-            dz: vec![0.0; n],
-            trial: vec![0.0; n],
             step,
             stats: StochasticStats::default(),
             timing: StochasticTiming::default(),
@@ -358,6 +362,19 @@ impl EulerMaruyama {
     pub fn next_step(&self) -> u64 {
         self.step
     }
+}
+
+impl EulerMaruyama {
+    /// Euler-Maruyama for a state of `n` values with steps of at most `dt`, whose next
+    /// step is global step `step` (0 at a run's start, the checkpoint's on resuming).
+    pub fn new(n: usize, dt: f64, thermal: Thermal, step: u64) -> Self {
+        EulerMaruyama {
+            progress: Progress::new(dt, thermal, step),
+            f: vec![0.0; n],
+            dz: vec![0.0; n],
+            trial: vec![0.0; n],
+        }
+    }
 
     /// Advances `y` over `span` (`t0` to `t1`) in `ceil((t1 - t0) / dt)` equal steps
     /// starting at its step `first`, asking `pause` after each, as
@@ -370,7 +387,7 @@ impl EulerMaruyama {
         span: Interval,
         pause: &mut dyn FnMut() -> bool,
     ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
-        equal_steps(self.dt, span, pause, &mut |h, t| {
+        equal_steps(self.progress.dt, span, pause, &mut |h, t| {
             self.whole_step(sys, y, h).map_err(|e| (e, t))
         })
     }
@@ -382,23 +399,23 @@ impl EulerMaruyama {
         y: &mut [f64],
         h: f64,
     ) -> Result<(), Unphysical> {
-        let (step, th) = (self.step, self.thermal);
+        let (step, th) = (self.progress.step, self.progress.thermal);
         let total = sys.particles();
         let mut splits = Splits::default();
         let r = walk_nodes(&mut splits, &mut |node| {
             let len = node_length(node, h);
-            sys.drift_and_noise(
-                &th,
+            sys.drift_and_noise(Evaluation {
+                th: &th,
                 y,
-                &mut self.f,
-                &mut self.dz,
+                f: &mut self.f,
+                dz: &mut self.dz,
                 step,
                 node,
-                h,
-                &mut self.timing,
-            )?;
-            self.stats.rhs_evals += 1;
-            self.stats.noise_evals += 1;
+                dt: h,
+                timing: &mut self.progress.timing,
+            })?;
+            self.progress.stats.rhs_evals += 1;
+            self.progress.stats.noise_evals += 1;
             for ((t, &yv), (&f, &dz)) in self
                 .trial
                 .iter_mut()
@@ -409,7 +426,7 @@ impl EulerMaruyama {
             }
             let mut bad = sys.first_unphysical(&self.trial);
             if bad.as_ref().is_some_and(|b| !(b.x > 0.0 && b.x < 1.0)) {
-                self.stats.reflections += sys.reflect(&mut self.trial);
+                self.progress.stats.reflections += sys.reflect(&mut self.trial);
                 bad = sys.first_unphysical(&self.trial);
             }
             if let Some(bad) = bad {
@@ -418,16 +435,16 @@ impl EulerMaruyama {
             if th.k_b > 0.0 {
                 if let Some(before) = sys.energy(y) {
                     let after = sys.energy(&self.trial).expect("the same model");
-                    let (n, s) = (sys.owned(), &mut self.stats);
+                    let (n, s) = (sys.owned(), &mut self.progress.stats);
                     correct_energy(&mut self.trial, n, total, before, after, s);
                 }
             }
             y.copy_from_slice(&self.trial);
             Ok(())
         });
-        self.stats.count(&splits, r.is_ok());
+        self.progress.stats.count(&splits, r.is_ok());
         r?;
-        self.step += 1;
+        self.progress.step += 1;
         Ok(())
     }
 }

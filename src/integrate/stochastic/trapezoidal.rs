@@ -2,8 +2,7 @@
 //! explicit at the step's start, one Newton iteration per step (see the parent module).
 
 use super::{
-    correct_energy, failure_at, first_unphysical, reflect_serial, walk_nodes, Splits,
-    StochasticStats, StochasticTiming,
+    correct_energy, failure_at, first_unphysical, reflect_serial, walk_nodes, Progress, Splits,
 };
 use crate::error::Unphysical;
 use crate::integrate::implicit::{Algebra, ModelProblem};
@@ -20,8 +19,8 @@ const NEWTON_ITERATIONS: usize = 8;
 
 /// The trapezoidal scheme (serial), with its Newton machinery.
 pub struct Trapezoidal {
-    dt: f64,
-    thermal: Thermal,
+    /// The step, the noise, the next step's index, counters and time.
+    pub progress: Progress,
     problem: ModelProblem,
     noise: NoiseScratch,
     /// The Newton test's weights: `1 / (rtol |y| + atol)`.
@@ -40,11 +39,6 @@ pub struct Trapezoidal {
     values: Vec<f64>,
     diag: Vec<usize>,
     krylov_dim: usize,
-    step: u64,
-    /// Counters since construction.
-    pub stats: StochasticStats,
-    /// Time since construction.
-    pub timing: StochasticTiming,
 }
 
 impl Trapezoidal {
@@ -71,8 +65,7 @@ impl Trapezoidal {
             None => (Vec::new(), Vec::new()),
         };
         Ok(Trapezoidal {
-            dt,
-            thermal,
+            progress: Progress::new(dt, thermal, step),
             problem,
             noise,
             rtol,
@@ -88,20 +81,7 @@ impl Trapezoidal {
             values,
             diag,
             krylov_dim,
-            step,
-            stats: StochasticStats::default(),
-            timing: StochasticTiming::default(),
         })
-    }
-
-    /// The largest step.
-    pub fn dt(&self) -> f64 {
-        self.dt
-    }
-
-    /// The global index of the next step.
-    pub fn next_step(&self) -> u64 {
-        self.step
     }
 
     /// The model.
@@ -121,7 +101,7 @@ impl Trapezoidal {
         span: Interval,
         pause: &mut dyn FnMut() -> bool,
     ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
-        equal_steps(self.dt, span, pause, &mut |h, t| {
+        equal_steps(self.progress.dt, span, pause, &mut |h, t| {
             self.whole_step(y, h).map_err(|e| (e, t))
         })
     }
@@ -129,9 +109,9 @@ impl Trapezoidal {
     fn whole_step(&mut self, y: &mut [f64], h: f64) -> Result<(), Unphysical> {
         let mut splits = Splits::default();
         let r = walk_nodes(&mut splits, &mut |node| self.sub_step(y, node, h));
-        self.stats.count(&splits, r.is_ok());
+        self.progress.stats.count(&splits, r.is_ok());
         r?;
-        self.step += 1;
+        self.progress.step += 1;
         Ok(())
     }
 
@@ -148,13 +128,13 @@ impl Trapezoidal {
         model.thermo_pass(y, &mut s)?;
         model.fluxes(&mut self.f0, &s);
         let t1 = Instant::now();
-        let (th, step) = (self.thermal, self.step);
+        let (th, step) = (self.progress.thermal, self.progress.step);
         let noise = &mut self.noise;
         model.fluctuation_increment(&th, Parts::BOTH, y, &s, noise, step, node, h, &mut self.dz);
-        self.timing.rhs_s += (t1 - t0).as_secs_f64();
-        self.timing.noise_s += t1.elapsed().as_secs_f64();
-        self.stats.rhs_evals += 1;
-        self.stats.noise_evals += 1;
+        self.progress.timing.rhs_s += (t1 - t0).as_secs_f64();
+        self.progress.timing.noise_s += t1.elapsed().as_secs_f64();
+        self.progress.stats.rhs_evals += 1;
+        self.progress.stats.noise_evals += 1;
         // r = y + gamma f(y) + dz; the predictor z = y + dz: the solution's stiff modes,
         // which the trapezoidal rule turns over (f(z) ~ -f(y)), stay near y, and the slow
         // ones move by h f(y), small. A predictor's `x` outside (0, 1) is moved halfway
@@ -171,7 +151,7 @@ impl Trapezoidal {
         if first_unphysical(model.fluid(), &self.r, model.particles())
             .is_some_and(|b| !(b.x > 0.0 && b.x < 1.0))
         {
-            self.stats.reflections += reflect_serial(model, &s.points, &mut self.r);
+            self.progress.stats.reflections += reflect_serial(model, &s.points, &mut self.r);
             for k in 0..y.len() {
                 self.dz[k] = self.r[k] - y[k] - gamma * self.f0[k];
             }
@@ -194,11 +174,11 @@ impl Trapezoidal {
         if let Some(bad) = first_unphysical(model.fluid(), &self.z, model.particles()) {
             return Err(bad);
         }
-        if model.terms().surface_tension && self.thermal.k_b > 0.0 {
+        if model.terms().surface_tension && self.progress.thermal.k_b > 0.0 {
             let before = model.energy_of_rows(&model.energy_rows(y));
             let after = model.energy_of_rows(&model.energy_rows(&self.z));
             let n = model.particles();
-            correct_energy(&mut self.z, n, n, before, after, &mut self.stats);
+            correct_energy(&mut self.z, n, n, before, after, &mut self.progress.stats);
         }
         y.copy_from_slice(&self.z);
         Ok(())
@@ -239,8 +219,8 @@ impl Trapezoidal {
                 ok
             }
         };
-        self.timing.linear_s += t0.elapsed().as_secs_f64();
-        self.stats.factorisations += 1;
+        self.progress.timing.linear_s += t0.elapsed().as_secs_f64();
+        self.progress.stats.factorisations += 1;
         if !ok {
             return Err(failure_at(self.problem.model(), y));
         }
@@ -258,10 +238,10 @@ impl Trapezoidal {
         let mut previous = f64::NAN;
         for it in 0..NEWTON_ITERATIONS {
             self.residual(gamma)?;
-            self.stats.newton_iters += 1;
+            self.progress.stats.newton_iters += 1;
             let t0 = Instant::now();
             let solved = self.solve(gamma);
-            self.timing.linear_s += t0.elapsed().as_secs_f64();
+            self.progress.timing.linear_s += t0.elapsed().as_secs_f64();
             if !solved {
                 return Ok(false);
             }
@@ -310,8 +290,8 @@ impl Trapezoidal {
     fn residual(&mut self, gamma: f64) -> Result<(), Unphysical> {
         let t0 = Instant::now();
         let flow = self.problem.rhs(0.0, &self.z, &mut self.fz);
-        self.timing.rhs_s += t0.elapsed().as_secs_f64();
-        self.stats.rhs_evals += 1;
+        self.progress.timing.rhs_s += t0.elapsed().as_secs_f64();
+        self.progress.stats.rhs_evals += 1;
         if flow != Flow::Ok {
             return Err(failure_at(self.problem.model(), &self.z));
         }
@@ -390,15 +370,15 @@ impl Trapezoidal {
             &mut apply,
             &mut precondition,
         );
-        self.stats.rhs_evals += rhs_evals;
+        self.progress.stats.rhs_evals += rhs_evals;
         // The difference quotients' right-hand sides count as such, not as linear algebra
         // (the caller adds the whole solve's time to the latter).
-        self.timing.rhs_s += rhs_s;
-        self.timing.linear_s -= rhs_s;
+        self.progress.timing.rhs_s += rhs_s;
+        self.progress.timing.linear_s -= rhs_s;
         self.delta = delta;
         match result {
             Ok(s) => {
-                self.stats.lin_iters += s.iterations as u64;
+                self.progress.stats.lin_iters += s.iterations as u64;
                 s.converged
             }
             Err(()) => false,
