@@ -7,7 +7,7 @@ STAMP := $(shell date +%Y%m%d-%H%M%S)
 # against a cluster's own MPI.
 export MPICC ?= $(shell command -v mpicc.mpich 2>/dev/null || echo mpicc)
 
-.PHONY: deps build build-profiling run check test lint bench fluctuations-report scaling-report targets-report targets-large-report cluster-report critical-report tolerance-report mutants clean
+.PHONY: deps build build-profiling run check test lint bench fluctuations-report scaling-report targets-report targets-large-report cluster-report critical-report slowing-report tolerance-report mutants clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font; tests/it/snapshot_formats.rs loads
@@ -88,15 +88,38 @@ tolerance-report: build-profiling
 
 # docs/critical-2d/ (kb-1/ and kb-0.1/: critical.md, critical.csv and pictures): the block
 # analysis of the fluctuating model on 32x32 with surface tension at k_B = 1 and 0.1, each
-# temperature a `demix sample` child of 20000 sweeps (about a minute; the runs stay in
-# docs/critical-2d/*/T-*, not committed).
-CRITICAL_SCENE := quickstart --set lattice.particles_per_side=32 --set lattice.box=180 \
-	--set solver.method=euler_maruyama --set run.snapshots=0
+# temperature a `demix sample` child of 20000 sweeps (about a minute); kb-1-64/ and
+# kb-1-128/ the same at k_B = 1 on 64x64 and 128x128, more temperatures near T_c (about 9
+# and 30 minutes); docs/critical-3d/kb-1/ 16^3 (coarsening_64cube's fluid and q = 0.5, about
+# 15 minutes). Each report states its children's cost; the runs stay in docs/critical-*/*/T-*,
+# not committed.
+CRITICAL_SCENE := quickstart --set solver.method=euler_maruyama --set run.snapshots=0
+CRITICAL_32 := $(CRITICAL_SCENE) --set lattice.particles_per_side=32 --set lattice.box=180
 critical-report: build-profiling
-	./target/profiling/demix critical $(CRITICAL_SCENE) --set fluctuations.k_B=1 \
+	./target/profiling/demix critical $(CRITICAL_32) --set fluctuations.k_B=1 \
 		--temperatures 0.4,0.5,0.6,0.7,0.8,0.9,1.0 --sweeps 20000 --jobs 2 --out docs/critical-2d/kb-1 --force --quiet
-	./target/profiling/demix critical $(CRITICAL_SCENE) --set fluctuations.k_B=0.1 \
+	./target/profiling/demix critical $(CRITICAL_32) --set fluctuations.k_B=0.1 \
 		--temperatures 0.7,0.75,0.8,0.85,0.9,0.95,1.0 --sweeps 20000 --jobs 2 --out docs/critical-2d/kb-0.1 --force --quiet
+	./target/profiling/demix critical $(CRITICAL_SCENE) --set lattice.particles_per_side=64 --set lattice.box=360 \
+		--set fluctuations.k_B=1 --temperatures 0.45,0.48,0.51,0.54,0.57,0.6,0.63,0.66,0.7,0.8 \
+		--sweeps 40000 --jobs 1 --out docs/critical-2d/kb-1-64 --force --quiet
+	./target/profiling/demix critical $(CRITICAL_SCENE) --set lattice.particles_per_side=128 --set lattice.box=720 \
+		--set fluctuations.k_B=1 --temperatures 0.5,0.54,0.57,0.59,0.61,0.63,0.66,0.7 \
+		--sweeps 40000 --jobs 1 --out docs/critical-2d/kb-1-128 --force --quiet
+	./target/profiling/demix critical coarsening_64cube --set lattice.particles_per_side=16 --set lattice.box=90 \
+		--set solver.method=euler_maruyama --set run.snapshots=0 --set fluctuations.k_B=1 \
+		--temperatures 0.7,0.74,0.78,0.8,0.82,0.84,0.86,0.88,0.9,0.95 --sweeps 30000 --jobs 1 \
+		--out docs/critical-3d/kb-1 --force --quiet
+
+# docs/slowing-2d/kb-1/ (slowing.md, slowing.csv, slowing.png): critical slowing down with
+# fluctuations at k_B = 1, the quickstart's fluid and spacing with D = 0.3, boxes of 8 to 20
+# particles a side from T = 0.68, each a fluctuating run whose times scale as n^4 (about 40
+# minutes, most of it the 20x20 run; the runs stay in docs/slowing-2d/*/n-*).
+slowing-report: build-profiling
+	./target/profiling/demix relaxation quickstart --set lattice.particles_per_side=8 --set lattice.box=45 \
+		--set transport.diffusion=0.3 --set solver.method=euler_maruyama --set run.snapshots=0 \
+		--set fluctuations.k_B=1 --set run.t_end=40000 --set run.average_from=2000 --set run.outputs=4000 \
+		--set run.spacing=linear --sizes 8,10,12,16,20 --temperatures 0.68 --out docs/slowing-2d/kb-1 --force --quiet
 
 # docs/cluster/ (cluster.md, cluster.json): strong scaling from 1 to 2 MPI ranks, the
 # exchange volumes per step, and the projected time per step on a cluster (a few minutes).

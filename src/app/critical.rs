@@ -446,8 +446,9 @@ fn markdown(scene: &ValidScene, study: &Study, opts: &CriticalOptions) -> String
             writeln!(
                 md,
                 "The pairs' crossings spread over {:.4} (from {lo:.4} to {hi:.4}), more than \
-                 twice T_c's statistical error: a systematic error of the finite box (the \
-                 larger blocks feel the fixed total composition), not in the error above.\n",
+                 twice T_c's statistical error: a systematic error (corrections to scaling \
+                 for the small blocks, the box's fixed total composition for the large \
+                 ones), not in the error above.\n",
                 hi - lo
             )
             .unwrap();
