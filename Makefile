@@ -112,14 +112,15 @@ critical-report: build-profiling
 		--out docs/critical-3d/kb-1 --force --quiet
 
 # docs/slowing-2d/kb-1/ (slowing.md, slowing.csv, slowing.png): critical slowing down with
-# fluctuations at k_B = 1, the quickstart's fluid and spacing with D = 0.3, boxes of 8 to 20
-# particles a side from T = 0.68, each a fluctuating run whose times scale as n^4 (about 40
-# minutes, most of it the 20x20 run; the runs stay in docs/slowing-2d/*/n-*).
+# fluctuations at k_B = 1, the quickstart's fluid and spacing with D = 0.3, boxes of 8 to 16
+# particles a side from T = 0.68, each a fluctuating run whose times scale as n^4 (about 12
+# minutes, most of it the 16x16 run; 20x20 would take about an hour alone; the runs stay in
+# docs/slowing-2d/*/n-*).
 slowing-report: build-profiling
 	./target/profiling/demix relaxation quickstart --set lattice.particles_per_side=8 --set lattice.box=45 \
 		--set transport.diffusion=0.3 --set solver.method=euler_maruyama --set run.snapshots=0 \
 		--set fluctuations.k_B=1 --set run.t_end=40000 --set run.average_from=2000 --set run.outputs=4000 \
-		--set run.spacing=linear --sizes 8,10,12,16,20 --temperatures 0.68 --out docs/slowing-2d/kb-1 --force --quiet
+		--set run.spacing=linear --sizes 8,10,12,16 --temperatures 0.68 --out docs/slowing-2d/kb-1 --force --quiet
 
 # docs/cluster/ (cluster.md, cluster.json): strong scaling from 1 to 2 MPI ranks, the
 # exchange volumes per step, and the projected time per step on a cluster (a few minutes).
