@@ -73,6 +73,8 @@ pub struct BatchOptions {
     pub force: bool,
     /// No progress lines.
     pub quiet: bool,
+    /// MPI ranks of each child (1: no launcher).
+    pub ranks: usize,
     /// The command line, for the report's first line.
     pub command: String,
     /// Set by SIGINT or SIGTERM.
@@ -93,6 +95,8 @@ pub struct Batch<'a> {
     pub varied: &'a [&'a str],
     /// Children at a time.
     pub jobs: usize,
+    /// MPI ranks of each child (1: no launcher).
+    pub ranks: usize,
     /// No progress lines.
     pub quiet: bool,
     /// Set by SIGINT or SIGTERM: no new child starts, the running ones are told to stop
@@ -127,6 +131,7 @@ impl<'a> Batch<'a> {
             scene,
             varied,
             jobs: o.jobs,
+            ranks: o.ranks,
             quiet: o.quiet,
             interrupt: o.interrupt.clone(),
             child: ChildKind::Run,
@@ -146,6 +151,14 @@ pub fn children_wall_s(dir: &Path, jobs: &[Job]) -> f64 {
                 .and_then(Value::as_f64)
         })
         .sum()
+}
+
+/// A report's sentence on the ranks its children ran on ([`Batch::ranks_used`]).
+pub fn ranks_text(ranks: usize) -> String {
+    match ranks {
+        0 | 1 => "Each child ran on one process (no MPI ranks; threads: cores / jobs).".into(),
+        r => format!("Each child ran on {r} MPI ranks (--ranks)."),
+    }
 }
 
 /// The scene as JSON, as a run's `scene.json` holds it.
@@ -185,6 +198,7 @@ impl Batch<'_> {
     /// study writes a directory at a time; each child run locks its own) is held until
     /// the returned guard drops.
     pub fn prepare(&self) -> Result<DirLock, Error> {
+        self.check_ranks()?;
         let lock = match self.dir.is_dir() {
             true => Some(DirLock::acquire(self.dir)?),
             false => None,
@@ -213,6 +227,33 @@ impl Batch<'_> {
         let text = serde_json::to_string_pretty(self.scene.scene()).expect("scene serialises");
         write_atomic(&file, (text + "\n").as_bytes())?;
         Ok(lock)
+    }
+
+    /// Checks `ranks`: at least 1, and 1 for a sampler's children (one process).
+    pub fn check_ranks(&self) -> Result<(), SceneError> {
+        let r = self.ranks;
+        if r == 0 {
+            return Err(SceneError::new("--ranks", "0", "a whole number >= 1"));
+        }
+        if r > 1 && self.child != ChildKind::Run {
+            return Err(SceneError::new(
+                "--ranks",
+                r.to_string(),
+                "1 with the sampler (`demix sample` runs on one process; --method dynamics \
+                 runs each child on ranks)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The largest `ranks` the summaries of the children of `jobs` record (what the study
+    /// used; 0 when none has a summary).
+    pub fn ranks_used(&self, jobs: &[Job]) -> usize {
+        jobs.iter()
+            .filter_map(|j| read_value(&self.run_dir(j).join("summary.json")))
+            .filter_map(|v| v.get("ranks").and_then(Value::as_u64))
+            .max()
+            .unwrap_or(0) as usize
     }
 
     /// The run directory of `job`.
@@ -262,7 +303,13 @@ impl Batch<'_> {
     /// The command of `job`: a fresh run, or a resume.
     fn command(&self, job: &Job, resume: bool) -> Command {
         let dir = self.run_dir(job);
-        let mut cmd = Command::new(self.demix);
+        let mut cmd = if self.ranks > 1 {
+            let mut c = Command::new(crate::parallel::comm::launcher());
+            c.arg("-n").arg(self.ranks.to_string()).arg(self.demix);
+            c
+        } else {
+            Command::new(self.demix)
+        };
         if resume {
             cmd.arg("resume").arg(&dir).arg("--quiet");
         } else {
@@ -285,7 +332,8 @@ impl Batch<'_> {
             }
         }
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        cmd.env("RAYON_NUM_THREADS", (cores / self.jobs).max(1).to_string());
+        let per = (cores / (self.jobs * self.ranks.max(1))).max(1);
+        cmd.env("RAYON_NUM_THREADS", per.to_string());
         cmd.stdout(Stdio::null()).stderr(Stdio::inherit());
         cmd
     }

@@ -13,7 +13,7 @@
 //! dropped at every temperature, so the errors of `T_c` reach `beta`.
 
 use crate::app::batch::{
-    cell, children_wall_s, write_texts, Batch, BatchOptions, ChildKind, Done, Job,
+    cell, children_wall_s, ranks_text, write_texts, Batch, BatchOptions, ChildKind, Done, Job,
 };
 use crate::error::{Error, SceneError};
 use crate::io::equilibrium::BLOCKS_FILE;
@@ -90,6 +90,8 @@ pub struct Study {
     pub done: Vec<Done>,
     /// The children's wall seconds, summed ([`children_wall_s`]).
     pub wall_s: f64,
+    /// The MPI ranks the children ran on ([`Batch::ranks_used`]).
+    pub ranks: usize,
     /// The files written.
     pub files: Vec<String>,
 }
@@ -192,6 +194,7 @@ pub fn study(scene: &ValidScene, opts: &CriticalOptions) -> Result<Study, Error>
     let mut study = analyse(scene, &temperatures, &jobs, &sums, opts.fit);
     study.done = done;
     study.wall_s = children_wall_s(&opts.batch.out, &jobs);
+    study.ranks = batch.ranks_used(&jobs);
     let texts = [
         ("critical.csv", csv_text(&study)),
         ("critical.md", markdown(scene, &study, opts)),
@@ -345,6 +348,7 @@ fn analyse(
         window,
         done: Vec::new(),
         wall_s: 0.0,
+        ranks: 0,
         files: Vec::new(),
     }
 }
@@ -499,8 +503,9 @@ fn markdown(scene: &ValidScene, study: &Study, opts: &CriticalOptions) -> String
     }
     writeln!(
         md,
-        "\nCost: the children took {} s of wall time in all, on this study's machine.",
-        crate::app::figures::sig(study.wall_s, 3)
+        "\nCost: the children took {} s of wall time in all, on this study's machine. {}",
+        crate::app::figures::sig(study.wall_s, 3),
+        ranks_text(study.ranks)
     )
     .unwrap();
     md.push_str("\nPictures: `coexistence.png` (the peaks of P_l against the van der Waals curve), `cumulants.png` (U_l against T), `beta_eff.png` (with two effective exponents or more).\n");

@@ -16,7 +16,7 @@
 //!   references (model B in 2D: `z = 4 - eta = 3.75`; mean field: 4);
 //! - `slowing.png`: `tau` against `L`, log-log, measured and mean-field.
 
-use crate::app::batch::{children_wall_s, write_texts, Batch, BatchOptions, Done, Job};
+use crate::app::batch::{children_wall_s, ranks_text, write_texts, Batch, BatchOptions, Done, Job};
 use crate::app::figures::{log_ticks, sig};
 use crate::error::{Error, SceneError};
 use crate::integrate::stability::mode_symbol;
@@ -87,6 +87,8 @@ pub struct Study {
     pub z_mean_field: Option<LineFit>,
     /// The children's wall seconds, summed ([`children_wall_s`]).
     pub wall_s: f64,
+    /// The MPI ranks the children ran on ([`Batch::ranks_used`]).
+    pub ranks: usize,
     /// The files written (or found up to date).
     pub files: Vec<String>,
 }
@@ -251,8 +253,7 @@ pub fn markdown(scene: &ValidScene, study: &Study, command: &str) -> String {
          from `average_from` to `t_end`, {} outputs. `tau` is the integrated autocorrelation \
          time of the slowest modes' composition amplitudes (the {} modes of wavevector 2 pi / \
          L), summed to Sokal's window (c = {}); its error the jackknife over {} groups of \
-         consecutive time origins. Each child on one process (threads: cores / jobs); no MPI \
-         ranks were used. `tau_mean_field` is 1 / |lambda| of the slower eigenvalue of the \
+         consecutive time origins. {} `tau_mean_field` is 1 / |lambda| of the slower eigenvalue of the \
          deterministic linearised dynamics of that mode at the mean-field T_c = {} (no noise, \
          no run).\n",
         sc.name,
@@ -275,6 +276,7 @@ pub fn markdown(scene: &ValidScene, study: &Study, command: &str) -> String {
         2 * lat.dim,
         SOKAL_WINDOW,
         TAU_GROUPS,
+        ranks_text(study.ranks),
         fmt_f64(scene.fluid().critical_temperature()),
     )
     .unwrap();
@@ -517,6 +519,7 @@ pub fn study(scene: &ValidScene, opts: &SlowingOptions) -> Result<Study, Error> 
         points,
         done,
         wall_s: children_wall_s(&opts.batch.out, &jobs),
+        ranks: batch.ranks_used(&jobs),
         files: Vec::new(),
     };
     let texts = [

@@ -170,6 +170,10 @@ pub(crate) struct StudyDirArgs {
     /// No progress lines.
     #[arg(long)]
     pub(crate) quiet: bool,
+    /// MPI ranks of each child run (`demix run` under DEMIX_MPIEXEC, else mpiexec.mpich,
+    /// else mpiexec, `-n R`); 1: each child one process.
+    #[arg(long, value_name = "R", default_value_t = 1)]
+    pub(crate) ranks: usize,
 }
 
 /// The fit window of `demix ensemble` and `demix tolerance`.

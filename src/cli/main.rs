@@ -372,6 +372,7 @@ fn batch_options(dir: &StudyDirArgs, jobs: usize) -> Result<BatchOptions, Error>
         jobs,
         force: dir.force,
         quiet: dir.quiet,
+        ranks: dir.ranks,
         command: command_line(),
         interrupt: Some(interrupt_flag()?),
     })

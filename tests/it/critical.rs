@@ -138,6 +138,8 @@ fn bad_arguments_are_refused_by_name_and_nothing_is_run() {
         (vec!["--fit", "0.1"], vec!["--fit", "0.1"]),
         (vec!["--fit", "0.2,0.1"], vec!["--fit", "0.2,0.1"]),
         (vec!["--sweeps", "0"], vec!["--sweeps", "0"]),
+        (vec!["--ranks", "2"], vec!["--ranks", "2"]),
+        (vec!["--ranks", "0"], vec!["--ranks", "0"]),
         (
             vec!["--set", "lattice.particles_per_side=12"],
             vec!["lattice.particles_per_side", "12"],

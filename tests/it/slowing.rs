@@ -172,3 +172,42 @@ fn bad_sizes_and_scenes_are_refused_by_name() {
         assert!(!out.exists(), "{a:?} made the study directory");
     }
 }
+
+/// `--ranks 2` runs each child on two MPI ranks: the same table, every `tau` in it, to the
+/// bit as on one process (the fluctuating runs are rank-count independent), and the
+/// report says what it used.
+#[test]
+fn children_on_two_ranks_give_the_same_table() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let short = [
+        "--sizes",
+        "8,10,12",
+        "--temperatures",
+        "3",
+        "--set",
+        "run.t_end=1600",
+        "--set",
+        "run.outputs=400",
+        "--set",
+        "run.checkpoint_outputs=400",
+    ];
+    let mut csv = Vec::new();
+    for ranks in ["1", "2"] {
+        let out = dir.path().join(format!("ranks-{ranks}"));
+        let o = out.to_str().unwrap();
+        let mut extra = short.to_vec();
+        extra.extend(["--ranks", ranks]);
+        ok(&run(&args(o, &extra)));
+        let md = std::fs::read_to_string(out.join("slowing.md")).unwrap();
+        let said = match ranks {
+            "1" => "Each child ran on one process",
+            _ => "Each child ran on 2 MPI ranks",
+        };
+        assert!(md.contains(said), "{md}");
+        csv.push(std::fs::read_to_string(out.join("slowing.csv")).unwrap());
+    }
+    assert_eq!(csv[0], csv[1]);
+    // Every size has its tau (at T = 3 the modes relax fast enough for the window).
+    let tau = rows(&dir.path().join("ranks-2").join("slowing.csv"));
+    assert!(tau.iter().all(|r| r.contains_key("tau")), "{}", csv[1]);
+}
