@@ -108,7 +108,7 @@ critical-report: build-profiling
 		--sweeps 40000 --jobs 1 --out docs/critical-2d/kb-1-128 --force --quiet
 	./target/profiling/demix critical coarsening_64cube --set lattice.particles_per_side=16 --set lattice.box=90 \
 		--set solver.method=euler_maruyama --set run.snapshots=0 --set fluctuations.k_B=1 \
-		--temperatures 0.7,0.74,0.78,0.8,0.82,0.84,0.86,0.88,0.9,0.95 --sweeps 30000 --jobs 1 \
+		--temperatures 0.7,0.74,0.78,0.8,0.82,0.84,0.86,0.88,0.9,0.95 --sweeps 30000 --jobs 1 --fit 0.03,0.1 \
 		--out docs/critical-3d/kb-1 --force --quiet
 
 # docs/slowing-2d/kb-1/ (slowing.md, slowing.csv, slowing.png): critical slowing down with
