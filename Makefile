@@ -105,7 +105,7 @@ critical-report: build-profiling
 		--sweeps 40000 --jobs 1 --out docs/critical-2d/kb-1-64 --force --quiet
 	./target/profiling/demix critical $(CRITICAL_SCENE) --set lattice.particles_per_side=128 --set lattice.box=720 \
 		--set fluctuations.k_B=1 --temperatures 0.5,0.54,0.57,0.59,0.61,0.63,0.66,0.7 \
-		--sweeps 40000 --jobs 1 --out docs/critical-2d/kb-1-128 --force --quiet
+		--sweeps 40000 --jobs 1 --fit 0.01,0.06 --out docs/critical-2d/kb-1-128 --force --quiet
 	./target/profiling/demix critical coarsening_64cube --set lattice.particles_per_side=16 --set lattice.box=90 \
 		--set solver.method=euler_maruyama --set run.snapshots=0 --set fluctuations.k_B=1 \
 		--temperatures 0.7,0.74,0.78,0.8,0.82,0.84,0.86,0.88,0.9,0.95 --sweeps 30000 --jobs 1 --fit 0.03,0.1 \

@@ -86,6 +86,9 @@ pub struct Study {
     pub beta: Option<WithError>,
     /// The fit window of `T_c - T`.
     pub window: Option<[f64; 2]>,
+    /// `beta` over the same window with `T_c` at the lowest and at the highest of the
+    /// pairs' crossings (with two pairs or more): what `T_c`'s systematic spread does to it.
+    pub beta_at_spread: Option<(f64, f64)>,
     /// How each child was brought to completion.
     pub done: Vec<Done>,
     /// The children's wall seconds, summed ([`children_wall_s`]).
@@ -339,6 +342,13 @@ fn analyse(
             fit_beta(&tm, &widths, tc, w)
         })
     });
+    let ends: Vec<f64> = crossings.iter().map(|c| c.2).collect();
+    let beta_at_spread = window.filter(|_| ends.len() >= 2).map(|w| {
+        let widths: Vec<f64> = rows.iter().map(|r| r.width.value).collect();
+        let lo = ends.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = ends.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        (fit_beta(&tm, &widths, lo, w), fit_beta(&tm, &widths, hi, w))
+    });
     Study {
         sizes,
         rows,
@@ -346,6 +356,7 @@ fn analyse(
         tc,
         beta: beta.filter(|b| b.value.is_finite()),
         window,
+        beta_at_spread,
         done: Vec::new(),
         wall_s: 0.0,
         ranks: 0,
@@ -468,6 +479,14 @@ fn markdown(scene: &ValidScene, study: &Study, opts: &CriticalOptions) -> String
             w[1]
         )
         .unwrap();
+        if let Some((lo, hi)) = study.beta_at_spread {
+            writeln!(
+                md,
+                "With T_c at the lowest and at the highest of the pairs' crossings instead, \
+                 over the same window: beta = {lo:.4} and {hi:.4}.\n"
+            )
+            .unwrap();
+        }
     }
     md.push_str("| T start | T | x_d | x_l | width | mean-field width |");
     for l in &study.sizes {
