@@ -7,7 +7,7 @@ STAMP := $(shell date +%Y%m%d-%H%M%S)
 # against a cluster's own MPI.
 export MPICC ?= $(shell command -v mpicc.mpich 2>/dev/null || echo mpicc)
 
-.PHONY: deps build build-profiling run check test lint bench fluctuations-report scaling-report targets-report targets-large-report cluster-report critical-report slowing-report tolerance-report mutants clean
+.PHONY: deps build build-profiling run check test lint bench fluctuations-report scaling-report targets-report targets-large-report cluster-report critical-report agreement-report slowing-report tolerance-report mutants clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font; tests/it/snapshot_formats.rs loads
@@ -110,6 +110,12 @@ critical-report: build-profiling
 		--set solver.method=euler_maruyama --set run.snapshots=0 --set fluctuations.k_B=1 \
 		--temperatures 0.7,0.74,0.78,0.8,0.82,0.84,0.86,0.88,0.9,0.95 --sweeps 30000 --jobs 1 --fit 0.03,0.1 \
 		--out docs/critical-3d/kb-1 --force --quiet
+
+# docs/critical-2d/agreement/ (agreement.md, sample/, dynamics/): the fluctuating dynamics'
+# block analysis against the sampler's on 16x16 with surface tension above T_c (a few
+# minutes; the runs stay in docs/critical-2d/agreement/*/T-*).
+agreement-report: build-profiling
+	./target/profiling/demix-maint agreement-report --out docs/critical-2d/agreement
 
 # docs/slowing-2d/kb-1/ (slowing.md, slowing.csv, slowing.png): critical slowing down with
 # fluctuations at k_B = 1, the quickstart's fluid and spacing with D = 0.3, boxes of 8 to 16

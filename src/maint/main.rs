@@ -8,6 +8,7 @@
 // `!(v > 0.0)` is deliberate: unlike `v <= 0.0` it also rejects NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+mod agreement;
 mod child;
 mod cluster;
 mod fluctuations;
@@ -63,6 +64,14 @@ enum Command {
     /// two, and the projected time per step of 256^3 and 512^3 runs on 64 and 512 ranks of
     /// a cluster; writes cluster.md and cluster.json.
     ClusterReport(ClusterReportArgs),
+    /// The block analysis of the fluctuating dynamics against the sampler's (16x16 with
+    /// surface tension above T_c, two temperatures): two `demix critical` studies and
+    /// agreement.md (a few minutes).
+    AgreementReport {
+        /// Output directory.
+        #[arg(long, default_value = "docs/critical-2d/agreement")]
+        out: PathBuf,
+    },
 }
 
 /// The options of `demix-maint scaling-report`.
@@ -162,6 +171,10 @@ fn execute(cli: Cli) -> Result<(), Error> {
                 large: a.large,
             };
             println!("{}", targets::report(&opts)?);
+            Ok(())
+        }
+        Command::AgreementReport { out } => {
+            println!("{}", agreement::report(&demix_binary(demix)?, &out)?);
             Ok(())
         }
         Command::ClusterReport(a) => {
