@@ -437,6 +437,11 @@ impl EulerMaruyama {
                     let after = sys.energy(&self.trial).expect("the same model");
                     let (n, s) = (sys.owned(), &mut self.progress.stats);
                     correct_energy(&mut self.trial, n, total, before, after, s);
+                    // The shift lowers every U alike: a particle at the edge of T > 0
+                    // may cross it, and the (sub)step is then split like any other.
+                    if let Some(bad) = sys.first_unphysical(&self.trial) {
+                        return Err(bad);
+                    }
                 }
             }
             y.copy_from_slice(&self.trial);

@@ -179,6 +179,10 @@ impl Trapezoidal {
             let after = model.energy_of_rows(&model.energy_rows(&self.z));
             let n = model.particles();
             correct_energy(&mut self.z, n, n, before, after, &mut self.progress.stats);
+            // As in Euler-Maruyama: a shift that takes a T across 0 splits the node.
+            if let Some(bad) = first_unphysical(model.fluid(), &self.z, n) {
+                return Err(bad);
+            }
         }
         y.copy_from_slice(&self.z);
         Ok(())
