@@ -36,7 +36,7 @@ impl Rk4 {
     /// RK4 for a state of `n` values whose `dy/dt` the caller evaluates (the `_with`
     /// methods), with a step of at most `dt`.
     pub fn of_len(n: usize, dt: f64) -> Self {
-        Self::with_scratch(n, Scratch { points: Vec::new() }, dt)
+        Self::with_scratch(n, Scratch::default(), dt)
     }
 
     fn with_scratch(n: usize, scratch: Scratch, dt: f64) -> Self {
@@ -83,7 +83,7 @@ impl Rk4 {
         span: Interval,
         pause: &mut dyn FnMut() -> bool,
     ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
-        let mut s = std::mem::replace(&mut self.scratch, Scratch { points: Vec::new() });
+        let mut s = std::mem::take(&mut self.scratch);
         let r = self.advance_from_with(y, span, pause, &mut |y, dy| model.rhs(y, dy, &mut s));
         self.scratch = s;
         r
@@ -104,7 +104,7 @@ impl Rk4 {
 
     /// One step of size `h`; `y` is unchanged when a stage is unphysical.
     pub fn step(&mut self, model: &Model, y: &mut [f64], h: f64) -> Result<(), Unphysical> {
-        let mut s = std::mem::replace(&mut self.scratch, Scratch { points: Vec::new() });
+        let mut s = std::mem::take(&mut self.scratch);
         let r = self.step_with(y, h, &mut |y, dy| model.rhs(y, dy, &mut s));
         self.scratch = s;
         r

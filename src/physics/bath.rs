@@ -4,7 +4,6 @@
 //! carries one auxiliary unknown, the heat it has put in, `dq/dt = sum_i bath_i`. A fixed
 //! bath holds `T_i = T*` exactly (an algebraic constraint, solved by IDA).
 
-use crate::physics::pair::Point;
 use crate::physics::thermo::Fluid;
 
 /// A region held at a temperature.
@@ -30,11 +29,12 @@ impl HeldBath {
     }
 }
 
-/// Adds the bath terms to `dy` (the interleaved `dy/dt` of the `points`' state, with the
-/// baths' heat unknowns from `2 N_T` on): `bath_i` in the members' energy rows, their sum
-/// in the heat row; a fixed bath's heat row is 0 (its DAE residual books the heat).
-pub fn add_bath_terms(baths: &[HeldBath], points: &[Point], dy: &mut [f64]) {
-    let n2 = 2 * points.len();
+/// Adds the bath terms to `dy` (the interleaved `dy/dt` of a state of `n` particles, with
+/// the baths' heat unknowns from `2 n` on; `t(i)` is particle `i`'s temperature):
+/// `bath_i` in the members' energy rows, their sum in the heat row; a fixed bath's heat
+/// row is 0 (its DAE residual books the heat).
+pub fn add_bath_terms(baths: &[HeldBath], n: usize, t: impl Fn(usize) -> f64, dy: &mut [f64]) {
+    let n2 = 2 * n;
     for (b, bath) in baths.iter().enumerate() {
         if bath.fixed {
             dy[n2 + b] = 0.0;
@@ -42,7 +42,7 @@ pub fn add_bath_terms(baths: &[HeldBath], points: &[Point], dy: &mut [f64]) {
         }
         let mut heat = 0.0;
         for &i in &bath.members {
-            let p = bath.rate * (bath.target - points[i as usize].t);
+            let p = bath.rate * (bath.target - t(i as usize));
             dy[2 * i as usize + 1] += p;
             heat += p;
         }

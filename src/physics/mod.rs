@@ -15,7 +15,7 @@
 //! | 4 | `mu_hat_i`, `E_st` | [`surface`] |
 //! | 5 | `XJ`, `XQ`, `D_i`, `S_i`, `C_ij`, `J`, `Q` and their partials | [`pair`] |
 //! | 5 | `bath_i` | [`bath`] |
-//! | 5 | `dx_i/dt`, `dU_i/dt` summed over pairs | [`model`] |
+//! | 5 | `dx_i/dt`, `dU_i/dt` summed over pairs | [`model`], by the lattice stencil in [`stencil`] |
 //! | 3-5 | `E`, `S`, `dS/dt` | [`observe`] |
 //! | 6 | the initial state | [`initial`] |
 //! | | `S(k)`, its shells and moments, `L1`, `L2` (coarsening) | [`structure`] |
@@ -37,6 +37,7 @@ pub mod pair;
 pub mod random;
 pub mod reduce;
 pub mod sampler;
+pub mod stencil;
 pub mod structure;
 pub mod surface;
 pub mod thermo;

@@ -23,6 +23,7 @@ use crate::physics::kernel::Lucy;
 use crate::physics::lattice::{BlockGeometry, Graph, Lattice};
 use crate::physics::pair::pair_flux;
 use crate::physics::reduce::CHUNK;
+use crate::physics::stencil::{self, Stencil};
 use crate::physics::surface;
 use crate::physics::thermo::Fluid;
 use crate::physics::{Params, Transport};
@@ -66,11 +67,14 @@ macro_rules! by_terms {
 }
 pub(crate) use by_terms;
 
-/// Scratch memory of one evaluation; allocated once, reused by every call.
-#[derive(Clone, Debug)]
+/// Scratch memory of one evaluation; allocated once (at the first evaluation that needs
+/// it), reused by every call.
+#[derive(Clone, Debug, Default)]
 pub struct Scratch {
-    /// Per-particle thermodynamics of the last evaluated state.
+    /// Per-particle thermodynamics of the last state passed to [`Model::thermo_pass`].
     pub points: Vec<Point>,
+    /// The padded grid of the stencil path of [`Model::rhs`] ([`crate::physics::stencil`]).
+    pub grid: Vec<f64>,
 }
 
 /// Sets the interleaved `out[2 i..2 i + 2] = row(i)` for every particle `i`, in parallel
@@ -114,6 +118,9 @@ pub struct Model {
     /// model's points are the lattice in order). What the pairs' random numbers are keyed
     /// on.
     globals: Option<Vec<u32>>,
+    /// The serial model's lattice stencil, which [`Model::rhs`] sums by (`None`: by the
+    /// neighbour list, as a slab's model does).
+    stencil: Option<Stencil>,
 }
 
 impl Model {
@@ -126,13 +133,30 @@ impl Model {
     /// coefficient is zero then contributes zeros: the general form, for cross-checks).
     pub fn with_terms(p: &Params, terms: Terms) -> Self {
         let graph = Graph::new(&p.lattice, &p.kernel);
-        Self::assemble(
+        let mut m = Self::assemble(
             p,
             terms,
             graph,
             BlockGeometry::whole(&p.lattice),
             p.baths.clone(),
-        )
+        );
+        m.stencil = Some(Stencil::new(&p.lattice, &m.graph));
+        m.rhs_fn = by_terms!(terms, stencil_rhs);
+        m
+    }
+
+    /// This model with [`Model::rhs`] summed by the neighbour list instead of the lattice
+    /// stencil (the same bits, slower): the general path, kept for the slab models and as
+    /// the stencil's cross-check.
+    pub fn by_neighbour_list(mut self) -> Self {
+        self.stencil = None;
+        self.rhs_fn = by_terms!(self.terms, rhs_impl);
+        self
+    }
+
+    /// Whether [`Model::rhs`] sums by the lattice stencil.
+    pub fn uses_stencil(&self) -> bool {
+        self.stencil.is_some()
     }
 
     /// The model of the particles one rank owns (`geometry`, from
@@ -196,6 +220,7 @@ impl Model {
             baths,
             geometry,
             globals: None,
+            stencil: None,
         }
     }
 
@@ -280,10 +305,19 @@ impl Model {
         self.mu_hat_coef
     }
 
-    /// Fresh scratch memory for this model.
+    /// Fresh scratch memory for this model: the points of [`Model::thermo_pass`], or the
+    /// stencil's grid when [`Model::rhs`] sums by it (the other is allocated by the first
+    /// call that needs it).
     pub fn scratch(&self) -> Scratch {
-        Scratch {
-            points: vec![Point::default(); self.extended_len()],
+        match &self.stencil {
+            Some(st) => Scratch {
+                points: Vec::new(),
+                grid: vec![0.0; st.len()],
+            },
+            None => Scratch {
+                points: vec![Point::default(); self.extended_len()],
+                grid: Vec::new(),
+            },
         }
     }
 
@@ -306,6 +340,9 @@ impl Model {
     pub fn thermo_pass(&self, y: &[f64], s: &mut Scratch) -> Result<(), Unphysical> {
         let (n, coef) = (self.particles(), self.mu_hat_coef);
         let surface = self.terms.surface_tension;
+        if s.points.len() != self.extended_len() {
+            s.points = vec![Point::default(); self.extended_len()];
+        }
         let physical = s.points.par_chunks_mut(CHUNK).enumerate().all(|(c, pts)| {
             pts.iter_mut().enumerate().all(|(k, p)| {
                 let i = c * CHUNK + k;
@@ -447,5 +484,30 @@ fn flux_impl<const ST: bool, const SR: bool>(m: &Model, dy: &mut [f64], s: &Scra
                 put(o, pair_sums::<ST, SR, 1>(g, pts, i0 + l)[0]);
             }
         });
-    add_bath_terms(&m.baths, &pts[..g.len()], dy);
+    add_bath_terms(&m.baths, g.len(), |i| pts[i].t, dy);
+}
+
+/// [`rhs_impl`] by the lattice stencil ([`crate::physics::stencil`]): the same bits.
+fn stencil_rhs<const ST: bool, const SR: bool>(
+    m: &Model,
+    y: &[f64],
+    dy: &mut [f64],
+    s: &mut Scratch,
+) -> Result<(), Unphysical> {
+    let st = m.stencil.as_ref().expect("a stencil model");
+    if s.grid.len() != st.len() {
+        s.grid = vec![0.0; st.len()];
+    }
+    let cx = stencil::Context {
+        fluid: &m.fluid,
+        transport: &m.transport,
+        graph: &m.graph,
+        mu_hat_coef: m.mu_hat_coef,
+        baths: &m.baths,
+    };
+    if !stencil::thermo::<ST, SR>(st, &cx, y, &mut s.grid) {
+        return Err(m.first_unphysical(y));
+    }
+    stencil::fluxes::<ST, SR>(st, &cx, &s.grid, dy);
+    Ok(())
 }

@@ -52,18 +52,26 @@ impl Point {
         if !(x > 0.0 && x < 1.0 && t > 0.0 && t.is_finite()) {
             return None;
         }
+        Some(Self::with_log(fluid, tr, x, t, ((1.0 - x) / x).ln()))
+    }
+
+    /// The quantities of a particle known to be physical, at mass fraction `x` and
+    /// temperature `t`, given `ln_ratio = ln((1-x)/x)`: [`Point::new`]'s bits, for the
+    /// lattice stencil, which takes a row's logarithms apart and the rest in SIMD lanes.
+    #[inline(always)]
+    pub fn with_log(fluid: &Fluid, tr: &Transport, x: f64, t: f64, ln_ratio: f64) -> Point {
         let inv_t = 1.0 / t;
         let xx = x * (1.0 - x);
-        Some(Point {
+        Point {
             inv_t,
-            mu_t: fluid.mu(x, t) * inv_t,
+            mu_t: fluid.mu_with_log(x, t, ln_ratio) * inv_t,
             eps: fluid.eps(x),
             a: tr.diffusion * xx * t,
             b: tr.soret * xx * t * t,
             c: tr.conductivity * t * t,
             mu_hat: 0.0,
             t,
-        })
+        }
     }
 }
 

@@ -124,7 +124,15 @@ impl Fluid {
     /// Chemical potential per unit mass `mu(x, T) = -T ln((1-x)/x) + 2 eps(x)`.
     #[inline]
     pub fn mu(&self, x: f64, t: f64) -> f64 {
-        -t * ((1.0 - x) / x).ln() + 2.0 * self.eps(x)
+        self.mu_with_log(x, t, ((1.0 - x) / x).ln())
+    }
+
+    /// [`Fluid::mu`] given its logarithm `ln_ratio = ln((1-x)/x)` (the same bits when it
+    /// is that value): for callers that take the logarithms of many particles apart from
+    /// the rest, which then vectorises.
+    #[inline(always)]
+    pub fn mu_with_log(&self, x: f64, t: f64, ln_ratio: f64) -> f64 {
+        -t * ln_ratio + 2.0 * self.eps(x)
     }
 
     /// `(d mu / d x)_T = T / (x (1-x)) - 4 alpha n0 a`.

@@ -40,6 +40,7 @@ mod slowing;
 mod snapshot_formats;
 mod spectrum;
 mod stability;
+mod stencil;
 mod stiff;
 mod structure;
 mod study;

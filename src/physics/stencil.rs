@@ -1,0 +1,542 @@
+//! The pair loop of [`crate::physics::model`] as a lattice stencil (issue 27).
+//!
+//! On the regular lattice neighbour `m` of every particle sits at the same offset, so once
+//! the per-particle quantities of a [`Point`] are laid out as a padded grid, structure of
+//! arrays, with periodic ghost layers `r` deep around it (`r` the largest offset
+//! component), neighbour `m` of particle `(ix, iy, iz)` is the grid cell at a fixed
+//! distance `delta_m` in memory: no neighbour list is read, and a row's pairs at offset
+//! `m` are contiguous loads that the compiler turns into SIMD lanes (AVX2 or AVX-512,
+//! chosen at run time by [`pulp`], so one binary serves every node of a cluster).
+//!
+//! The bits are those of the neighbour-list loop: each particle's quantities come from
+//! the same [`Point::new`], its `mu_hat` from [`crate::physics::surface::mu_hat`]'s sum
+//! (the same operations over the same offsets, read from a padded grid of mass
+//! fractions), its pair terms from the same operations in the same order (no fused
+//! multiply-add: Rust does not contract), and its sums run over `m` in the graph's order.
+//! Lanes are particles, never pairs.
+//!
+//! Where it applies: the serial model of a whole lattice ([`crate::physics::model::Model`]
+//! built by `with_terms`). A slab's model and the stochastic integrators' drift, which
+//! read each particle's [`Point`] again after the sums, keep the neighbour list, as does
+//! the Jacobian.
+//!
+//! Layout: padded row `p` (`iy + r` along `y`, plus `(iz + r) * (n + 2r)` in 3D) is one
+//! block of [`FIELDS`] arrays of `n + 2r` values each, the fields in the order of the
+//! `*_F` constants, so a thread fills a row's every field in one contiguous piece.
+
+use crate::physics::bath::{add_bath_terms, HeldBath};
+use crate::physics::lattice::{Graph, Lattice};
+use crate::physics::pair::Point;
+use crate::physics::thermo::Fluid;
+use crate::physics::Transport;
+use rayon::prelude::*;
+
+/// Fields of a padded row.
+pub const FIELDS: usize = 8;
+const INV_T_F: usize = 0;
+const MU_T_F: usize = 1;
+const EPS_F: usize = 2;
+const A_F: usize = 3;
+const B_F: usize = 4;
+const C_F: usize = 5;
+const MU_HAT_F: usize = 6;
+const T_F: usize = 7;
+
+/// Particles of a row summed together: their sums live in registers and L1 across the
+/// offsets.
+const BLOCK: usize = 64;
+
+/// The padded grid of one lattice and its neighbour offsets as distances in it.
+#[derive(Clone, Debug)]
+pub struct Stencil {
+    /// Particles per side.
+    n: usize,
+    /// Ghost depth along every axis the lattice has.
+    reach: usize,
+    /// Padded row length `n + 2 r`.
+    width: usize,
+    /// Padded rows per layer `n + 2 r`.
+    rows: usize,
+    /// Ghost depth along `z` (`r` in 3D, 0 in 2D).
+    reach_z: usize,
+    /// Interior rows `n^(D-1)`.
+    interior_rows: usize,
+    /// Padded rows in all.
+    padded_rows: usize,
+    /// Per neighbour offset, in the graph's order: its distance in values.
+    deltas: Vec<isize>,
+    /// The same in the padded grid of mass fractions (one field) that `mu_hat` reads.
+    x_deltas: Vec<isize>,
+    /// Per ghost row: its padded row and the interior padded row it copies.
+    ghost_rows: Vec<(usize, usize)>,
+}
+
+impl Stencil {
+    /// The stencil of `lattice` with the graph `graph`'s offsets (the serial graph: every
+    /// particle's row, in lattice order).
+    pub fn new(lattice: &Lattice, graph: &Graph) -> Self {
+        let n = lattice.n;
+        let offsets = graph.weights().offsets();
+        let reach = (offsets.iter())
+            .flat_map(|o| o.iter().map(|c| c.unsigned_abs() as usize))
+            .max()
+            .unwrap_or(0);
+        let width = n + 2 * reach;
+        let rows = width;
+        let three = lattice.dim == 3;
+        let reach_z = if three { reach } else { 0 };
+        let layers = if three { n + 2 * reach } else { 1 };
+        let block = (FIELDS * width) as isize;
+        let delta = |o: &crate::physics::lattice::Offset, block: isize| {
+            (o[1] as isize + rows as isize * o[2] as isize) * block + o[0] as isize
+        };
+        let deltas = offsets.iter().map(|o| delta(o, block)).collect();
+        let x_deltas = offsets.iter().map(|o| delta(o, width as isize)).collect();
+        let nz = if three { n } else { 1 };
+        let mut ghost_rows = Vec::new();
+        for pz in 0..layers {
+            for py in 0..rows {
+                let (iy, iz) = (py as i64 - reach as i64, pz as i64 - reach_z as i64);
+                let inside = (0..n as i64).contains(&iy) && (0..nz as i64).contains(&iz);
+                if !inside {
+                    let (sy, sz) = (iy.rem_euclid(n as i64), iz.rem_euclid(nz as i64));
+                    let src = (sy as usize + reach) + rows * (sz as usize + reach_z);
+                    ghost_rows.push((py + rows * pz, src));
+                }
+            }
+        }
+        Stencil {
+            n,
+            reach,
+            width,
+            rows,
+            reach_z,
+            interior_rows: n * nz,
+            padded_rows: rows * layers,
+            deltas,
+            x_deltas,
+            ghost_rows,
+        }
+    }
+
+    /// Values of the padded grid: [`FIELDS`] per padded cell, then the padded mass
+    /// fractions that `mu_hat` reads.
+    pub fn len(&self) -> usize {
+        self.padded_rows * (FIELDS + 1) * self.width
+    }
+
+    /// Never true: a lattice has a particle.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The interior row (`iy + n iz`) of padded row `p`, if it is one.
+    fn interior(&self, p: usize) -> Option<usize> {
+        let (py, pz) = (p % self.rows, p / self.rows);
+        let iy = py.checked_sub(self.reach).filter(|&v| v < self.n)?;
+        let nz = self.interior_rows / self.n;
+        let iz = pz.checked_sub(self.reach_z).filter(|&v| v < nz)?;
+        Some(iy + self.n * iz)
+    }
+
+    /// The padded row of interior row `r`.
+    fn padded(&self, r: usize) -> usize {
+        let (iy, iz) = (r % self.n, r / self.n);
+        (iy + self.reach) + self.rows * (iz + self.reach_z)
+    }
+}
+
+/// What the stencil's passes read beside the grid.
+pub struct Context<'a> {
+    /// The fluid.
+    pub fluid: &'a Fluid,
+    /// Its transport coefficients.
+    pub transport: &'a Transport,
+    /// The serial neighbour graph (its offsets' `F` and `K`).
+    pub graph: &'a Graph,
+    /// `mu_hat`'s coefficient.
+    pub mu_hat_coef: f64,
+    /// The baths.
+    pub baths: &'a [HeldBath],
+}
+
+/// Fills the grid `grid` ([`Stencil::len`] values) from the interleaved state `y`: each
+/// particle's [`Point`] (by [`ThermoRow`]; under `ST` its `mu_hat` too, by the stencil on
+/// the padded mass fractions; `S T^2` under `SR` only), then the ghosts. False if a
+/// particle is unphysical (the grid is then partly filled).
+pub fn thermo<const ST: bool, const SR: bool>(
+    st: &Stencil,
+    cx: &Context,
+    y: &[f64],
+    grid: &mut [f64],
+) -> bool {
+    let (n, r, w) = (st.n, st.reach, st.width);
+    let block = FIELDS * w;
+    let (fields, xs) = grid.split_at_mut(st.padded_rows * block);
+    if ST {
+        padded_x(st, y, xs);
+    }
+    let (xs, arch) = (&*xs, pulp::Arch::new());
+    let physical = fields.par_chunks_mut(block).enumerate().all(|(p, row)| {
+        let Some(ir) = st.interior(p) else {
+            return true;
+        };
+        let ys = &y[2 * n * ir..2 * n * (ir + 1)];
+        let keep_t = !cx.baths.is_empty();
+        let filled = arch.dispatch(ThermoRow::<SR> {
+            fluid: cx.fluid,
+            tr: cx.transport,
+            y: ys,
+            row: &mut *row,
+            w,
+            r,
+            keep_t,
+        });
+        if !filled {
+            return false;
+        }
+        if ST {
+            let out = &mut row[MU_HAT_F * w + r..MU_HAT_F * w + r + n];
+            let own = p * w + r;
+            arch.dispatch(MuHatRow {
+                xs,
+                own,
+                deltas: &st.x_deltas,
+                f: cx.graph.f(),
+                coef: cx.mu_hat_coef,
+                out,
+            });
+        }
+        // Ghost columns: the row's own far end, periodically.
+        for f in 0..FIELDS {
+            let s = f * w;
+            row.copy_within(s + n..s + n + r, s);
+            row.copy_within(s + r..s + 2 * r, s + r + n);
+        }
+        true
+    });
+    if !physical {
+        return false;
+    }
+    for &(g, src) in &st.ghost_rows {
+        fields.copy_within(src * block..(src + 1) * block, g * block);
+    }
+    true
+}
+
+/// One row's [`Point`]s into its fields, [`BLOCK`] particles at a time: the temperatures
+/// and the check of every particle, then the logarithms (scalar, the library's `ln`),
+/// then [`Point::with_log`] in lanes. `S T^2` is written under `SR` only and `T` when
+/// `keep_t` (the baths read it): the fields nobody reads are not written. False if a
+/// particle is unphysical.
+struct ThermoRow<'a, const SR: bool> {
+    fluid: &'a Fluid,
+    tr: &'a Transport,
+    y: &'a [f64],
+    row: &'a mut [f64],
+    w: usize,
+    r: usize,
+    keep_t: bool,
+}
+
+impl<const SR: bool> pulp::WithSimd for ThermoRow<'_, SR> {
+    type Output = bool;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> bool {
+        let ThermoRow {
+            fluid,
+            tr,
+            y,
+            row,
+            w,
+            r,
+            keep_t,
+        } = self;
+        thermo_row::<SR>(fluid, tr, y, row, w, r, keep_t)
+    }
+}
+
+#[inline(always)]
+fn thermo_row<const SR: bool>(
+    fluid: &Fluid,
+    tr: &Transport,
+    y: &[f64],
+    row: &mut [f64],
+    w: usize,
+    r: usize,
+    keep_t: bool,
+) -> bool {
+    let n = y.len() / 2;
+    let mut fields = row.chunks_exact_mut(w);
+    let [inv_t, mu_t, eps, a, b, c, _mu_hat, t_out]: [&mut [f64]; FIELDS] =
+        std::array::from_fn(|_| fields.next().unwrap_or_default());
+    let mut x0 = 0;
+    while x0 < n {
+        let len = BLOCK.min(n - x0);
+        let (mut xs, mut ts, mut logs) = ([0.0f64; BLOCK], [0.0f64; BLOCK], [0.0f64; BLOCK]);
+        let yb = &y[2 * x0..2 * (x0 + len)];
+        let mut physical = true;
+        for l in 0..len {
+            let (x, u) = (yb[2 * l], yb[2 * l + 1]);
+            let t = fluid.temperature(x, u);
+            // Point::new's test, without short circuits so that it vectorises.
+            physical &= (x > 0.0) & (x < 1.0) & (t > 0.0) & t.is_finite();
+            xs[l] = x;
+            ts[l] = t;
+            logs[l] = (1.0 - x) / x;
+        }
+        if !physical {
+            return false;
+        }
+        for v in &mut logs[..len] {
+            *v = v.ln();
+        }
+        let o = r + x0;
+        for l in 0..len {
+            let q = Point::with_log(fluid, tr, xs[l], ts[l], logs[l]);
+            inv_t[o + l] = q.inv_t;
+            mu_t[o + l] = q.mu_t;
+            eps[o + l] = q.eps;
+            a[o + l] = q.a;
+            if SR {
+                b[o + l] = q.b;
+            }
+            c[o + l] = q.c;
+            if keep_t {
+                t_out[o + l] = q.t;
+            }
+        }
+        x0 += len;
+    }
+    true
+}
+
+/// The mass fractions of `y` on the padded grid `xs` (one field), ghosts included.
+fn padded_x(st: &Stencil, y: &[f64], xs: &mut [f64]) {
+    let (n, r, w) = (st.n, st.reach, st.width);
+    xs.par_chunks_mut(w).enumerate().for_each(|(p, row)| {
+        if let Some(ir) = st.interior(p) {
+            for (ix, v) in row[r..r + n].iter_mut().enumerate() {
+                *v = y[2 * (ix + n * ir)];
+            }
+            row.copy_within(n..n + r, 0);
+            row.copy_within(r..2 * r, r + n);
+        }
+    });
+    for &(g, src) in &st.ghost_rows {
+        xs.copy_within(src * w..(src + 1) * w, g * w);
+    }
+}
+
+/// `mu_hat` of one row's particles, from `own` on the padded mass fractions: exactly
+/// [`crate::physics::surface::mu_hat`]'s sum, `coef * sum_m F_m (x_i - x_j)` in offset
+/// order, [`BLOCK`] particles at a time. A [`pulp::WithSimd`], so that the loop is
+/// compiled for the instruction set [`pulp::Arch`] found.
+struct MuHatRow<'a> {
+    xs: &'a [f64],
+    own: usize,
+    deltas: &'a [isize],
+    f: &'a [f64],
+    coef: f64,
+    out: &'a mut [f64],
+}
+
+impl pulp::WithSimd for MuHatRow<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let MuHatRow {
+            xs,
+            own,
+            deltas,
+            f,
+            coef,
+            out,
+        } = self;
+        mu_hat_row(xs, own, deltas, f, coef, out);
+    }
+}
+
+#[inline(always)]
+fn mu_hat_row(xs: &[f64], own: usize, deltas: &[isize], f: &[f64], coef: f64, out: &mut [f64]) {
+    let n = out.len();
+    let mut x0 = 0;
+    while x0 < n {
+        let len = BLOCK.min(n - x0);
+        let at = own + x0;
+        let xi = &xs[at..at + len];
+        let mut acc = [0.0f64; BLOCK];
+        let acc = &mut acc[..len];
+        for (&d, &fm) in deltas.iter().zip(f) {
+            let far = (at as isize + d) as usize;
+            let xj = &xs[far..far + len];
+            for l in 0..len {
+                acc[l] += fm * (xi[l] - xj[l]);
+            }
+        }
+        for (o, a) in out[x0..x0 + len].iter_mut().zip(acc.iter()) {
+            *o = coef * a;
+        }
+        x0 += len;
+    }
+}
+
+/// The pair sums of the grid `grid` (filled by [`thermo`]) into `dy`: `m dx_i/dt` and
+/// `dU_i/dt` of every particle, then the baths' terms, as the list path's `flux_impl`.
+pub fn fluxes<const ST: bool, const SR: bool>(
+    st: &Stencil,
+    cx: &Context,
+    grid: &[f64],
+    dy: &mut [f64],
+) {
+    let (n, r, w) = (st.n, st.reach, st.width);
+    let k = cx.graph.k();
+    let inv_mass = 1.0 / cx.fluid.n_mol();
+    let arch = pulp::Arch::new();
+    dy[..2 * n * st.interior_rows]
+        .par_chunks_mut(2 * n)
+        .enumerate()
+        .for_each(|(ir, out)| {
+            let base = st.padded(ir) * FIELDS * w + r;
+            arch.dispatch(RowSums::<ST, SR> {
+                grid,
+                base,
+                w,
+                deltas: &st.deltas,
+                k,
+                inv_mass,
+                out,
+            });
+        });
+    let t_of = |i: usize| {
+        let (ix, ir) = (i % n, i / n);
+        grid[st.padded(ir) * FIELDS * w + T_F * w + r + ix]
+    };
+    add_bath_terms(cx.baths, n * st.interior_rows, t_of, dy);
+}
+
+/// One row's sums, [`BLOCK`] particles at a time: for each offset in turn, each
+/// particle's pair, exactly [`crate::physics::pair::pair_flux`]'s operations. A
+/// [`pulp::WithSimd`], like [`MuHatRow`].
+struct RowSums<'a, const ST: bool, const SR: bool> {
+    grid: &'a [f64],
+    base: usize,
+    w: usize,
+    deltas: &'a [isize],
+    k: &'a [f64],
+    inv_mass: f64,
+    out: &'a mut [f64],
+}
+
+impl<const ST: bool, const SR: bool> pulp::WithSimd for RowSums<'_, ST, SR> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let RowSums {
+            grid,
+            base,
+            w,
+            deltas,
+            k,
+            inv_mass,
+            out,
+        } = self;
+        row_sums::<ST, SR>(grid, base, w, deltas, k, inv_mass, out);
+    }
+}
+
+/// The seven fields of [`BLOCK`] (or fewer) consecutive cells that a pair term reads.
+struct Cells<'a> {
+    inv_t: &'a [f64],
+    mu_t: &'a [f64],
+    eps: &'a [f64],
+    a: &'a [f64],
+    b: &'a [f64],
+    c: &'a [f64],
+    mu_hat: &'a [f64],
+}
+
+impl<'a> Cells<'a> {
+    /// The `len` cells from `at` of the grid `grid` with padded rows `w` long.
+    #[inline(always)]
+    fn at(grid: &'a [f64], at: usize, w: usize, len: usize) -> Self {
+        let field = |f: usize| &grid[at + f * w..at + f * w + len];
+        Cells {
+            inv_t: field(INV_T_F),
+            mu_t: field(MU_T_F),
+            eps: field(EPS_F),
+            a: field(A_F),
+            b: field(B_F),
+            c: field(C_F),
+            mu_hat: field(MU_HAT_F),
+        }
+    }
+}
+
+/// `(J, dU)` of lane `l`'s pair `(i, j)` with weight `kk`: exactly
+/// [`crate::physics::pair::pair_flux`]'s operations in its order.
+#[inline(always)]
+fn pair_term<const ST: bool, const SR: bool>(
+    i: &Cells,
+    j: &Cells,
+    l: usize,
+    kk: f64,
+) -> (f64, f64) {
+    let xq = i.inv_t[l] - j.inv_t[l];
+    let sig = i.eps[l] + j.eps[l];
+    let mut xj = -(i.mu_t[l] - j.mu_t[l]) + 0.5 * sig * xq;
+    let mut carried = 0.5 * sig;
+    if ST {
+        let dmh = i.mu_hat[l] - j.mu_hat[l];
+        xj -= 0.5 * dmh * (i.inv_t[l] + j.inv_t[l]);
+        carried -= 0.5 * dmh;
+    }
+    let a = i.a[l] + j.a[l];
+    let c = i.c[l] + j.c[l];
+    let (flux, heat) = if SR {
+        let b = i.b[l] + j.b[l];
+        (kk * (a * xj + b * xq), kk * (b * xj + c * xq))
+    } else {
+        (kk * a * xj, kk * c * xq)
+    };
+    (flux, heat + carried * flux)
+}
+
+#[inline(always)]
+fn row_sums<const ST: bool, const SR: bool>(
+    grid: &[f64],
+    base: usize,
+    w: usize,
+    deltas: &[isize],
+    k: &[f64],
+    inv_mass: f64,
+    out: &mut [f64],
+) {
+    let n = out.len() / 2;
+    let mut x0 = 0;
+    while x0 < n {
+        let len = BLOCK.min(n - x0);
+        let mut sj = [0.0f64; BLOCK];
+        let mut se = [0.0f64; BLOCK];
+        let own = base + x0;
+        let i = Cells::at(grid, own, w, len);
+        let far = |d: isize| (own as isize + d) as usize;
+        let (sj, se) = (&mut sj[..len], &mut se[..len]);
+        for (&d, &kk) in deltas.iter().zip(k) {
+            let j = Cells::at(grid, far(d), w, len);
+            for l in 0..len {
+                let (flux, heat) = pair_term::<ST, SR>(&i, &j, l, kk);
+                sj[l] += flux;
+                se[l] += heat;
+            }
+        }
+        for l in 0..len {
+            out[2 * (x0 + l)] = sj[l] * inv_mass;
+            out[2 * (x0 + l) + 1] = se[l];
+        }
+        x0 += len;
+    }
+}

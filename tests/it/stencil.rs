@@ -1,0 +1,135 @@
+//! The lattice stencil's right-hand side is the neighbour list's, to the bit: every term
+//! combination, 2D and 3D, rows shorter and longer than the stencil's block of 64, baths,
+//! and the unphysical state's error.
+
+use crate::common::scene;
+use demix::integrate::rk4::Rk4;
+use demix::physics::model::{Model, Terms};
+
+/// A state far from uniform: the initial noise, and each `U` moved by a few percent.
+fn rough_state(model: &Model, sc: &demix::scene::ValidScene) -> Vec<f64> {
+    let mut y = sc.initial_state();
+    let mut z: u64 = 0x9e37_79b9_7f4a_7c15;
+    for i in 0..model.particles() {
+        z = z.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+        let u = (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+        y[2 * i + 1] *= 1.0 + 0.06 * u;
+    }
+    y
+}
+
+fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// The stencil's and the list's `dy/dt` of `model` at a rough state, bit for bit.
+fn assert_same_bits(model: Model, sc: &demix::scene::ValidScene) {
+    assert!(model.uses_stencil(), "the serial model sums by the stencil");
+    let list = model.clone().by_neighbour_list();
+    assert!(!list.uses_stencil());
+    let y = rough_state(&model, sc);
+    let mut a = vec![0.0; y.len()];
+    let mut b = vec![0.0; y.len()];
+    model.rhs(&y, &mut a, &mut model.scratch()).unwrap();
+    list.rhs(&y, &mut b, &mut list.scratch()).unwrap();
+    assert!(a.iter().any(|v| *v != 0.0), "a nontrivial dy/dt");
+    assert_eq!(bits(&a), bits(&b), "{:?}", model.terms());
+}
+
+const GENERAL: Terms = Terms {
+    surface_tension: true,
+    soret: true,
+};
+
+#[test]
+fn every_term_combination_in_2d_gives_the_lists_bits() {
+    for (set, n) in [
+        (&["initial.noise=0.3"][..], 16),
+        (&["initial.noise=0.3", "surface_tension=0.7"], 16),
+        (&["initial.noise=0.3", "transport.soret=0.05"], 16),
+        // Rows of 70 and 130: blocks of 64 and a remainder; an odd side.
+        (
+            &[
+                "initial.noise=0.3",
+                "surface_tension=0.7",
+                "transport.soret=0.05",
+            ],
+            70,
+        ),
+        (&["initial.noise=0.3", "surface_tension=0.3"], 130),
+        (&["initial.noise=0.3"], 17),
+    ] {
+        let side = format!("lattice.particles_per_side={n}");
+        let bx = format!("lattice.box={}", 90.0 * n as f64 / 16.0);
+        let mut all = vec![side.as_str(), bx.as_str()];
+        all.extend_from_slice(set);
+        let sc = scene(&all);
+        assert_same_bits(sc.model(), &sc);
+        assert_same_bits(Model::with_terms(&sc.physics(), GENERAL), &sc);
+    }
+}
+
+#[test]
+fn three_d_lattices_give_the_lists_bits() {
+    for set in [
+        &["initial.noise=0.3"][..],
+        &["initial.noise=0.3", "surface_tension=0.5"],
+    ] {
+        let mut all = vec![
+            "lattice.dim=3",
+            "lattice.particles_per_side=9",
+            "lattice.box=50.625",
+        ];
+        all.extend_from_slice(set);
+        let sc = scene(&all);
+        assert_same_bits(sc.model(), &sc);
+        assert_same_bits(Model::with_terms(&sc.physics(), GENERAL), &sc);
+    }
+}
+
+#[test]
+fn baths_read_the_stencils_temperatures() {
+    let sc = scene(&[
+        r#"baths=[
+            {"name": "cold", "shape": {"line": {"orientation": "horizontal", "at": 45}}, "temperature": 0.5, "rate": 10},
+            {"name": "hot", "shape": {"point": {"position": [0, 0]}}, "temperature": 1.3, "rate": 10}]"#,
+        "initial.noise=0.3",
+        "surface_tension=1",
+    ]);
+    let model = sc.model();
+    assert_eq!(model.baths().len(), 2);
+    assert_same_bits(model, &sc);
+}
+
+#[test]
+fn an_rk4_run_by_the_stencil_is_the_lists_run() {
+    let sc = scene(&["initial.noise=0.05", "surface_tension=1"]);
+    let model = sc.model();
+    let list = model.clone().by_neighbour_list();
+    let mut ya = sc.initial_state();
+    let mut yb = ya.clone();
+    Rk4::new(&model, 0.5)
+        .advance(&model, &mut ya, 0.0, 200.0)
+        .unwrap();
+    Rk4::new(&list, 0.5)
+        .advance(&list, &mut yb, 0.0, 200.0)
+        .unwrap();
+    assert_ne!(bits(&ya), bits(&sc.initial_state()), "the state moved");
+    assert_eq!(bits(&ya), bits(&yb));
+}
+
+#[test]
+fn an_unphysical_state_names_the_lists_particle() {
+    let sc = scene(&["initial.noise=0.3", "surface_tension=0.7"]);
+    let model = sc.model();
+    let list = model.clone().by_neighbour_list();
+    let mut y = sc.initial_state();
+    // Two bad particles: the lowest index is the one named, whichever row saw one first.
+    y[2 * 200] = 1.2;
+    y[2 * 37 + 1] = -5.0;
+    let mut dy = vec![0.0; y.len()];
+    let a = model.rhs(&y, &mut dy, &mut model.scratch()).unwrap_err();
+    let b = list.rhs(&y, &mut dy, &mut list.scratch()).unwrap_err();
+    assert_eq!((a.particle, a.x.to_bits()), (b.particle, b.x.to_bits()));
+    assert_eq!(a.particle, 37);
+}
