@@ -1,7 +1,8 @@
 //! The integrator of a run: RK4, CVODE or IDA behind one interface.
 
 use crate::app::summary::{
-    rhs_equivalents_per_step, NewtonReport, Reach, SolverReport, StochasticReport,
+    rhs_equivalents_per_step, vector_passes_per_step, NewtonReport, Reach, SolverReport,
+    StochasticReport,
 };
 use crate::error::{Error, Integrator, Refusal, SolverError};
 use crate::integrate::implicit::{Algebra, DaeModel, ModelProblem};
@@ -319,6 +320,7 @@ impl Stepper {
                         timing.rhs_s,
                         s.rhs_evals,
                     ),
+                    vector_passes_per_step: vector_passes_per_step(&timing, s.steps),
                 }
             }
             Stepper::Cvode(cv) => {

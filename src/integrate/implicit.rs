@@ -7,7 +7,7 @@ use crate::newton::jacobian::JacScratch;
 use crate::newton::linsolve::{LuFailure, SparseLu};
 use crate::newton::pattern::Pattern;
 use crate::physics::model::{Model, Scratch};
-use crate::sundials::{Flow, NewtonMatrix, Problem};
+use crate::sundials::{Flow, NewtonMatrix, Problem, VectorCounts};
 use std::time::{Duration, Instant};
 
 /// Where the implicit integrator's time goes.
@@ -35,14 +35,19 @@ pub struct Timing {
     /// The integrator's vector operations.
     #[serde(default)]
     pub vector_ops: u64,
+    /// Their passes over memory: per operation, the vectors it reads or writes, each once
+    /// (a linear sum 3, a dot product 2).
+    #[serde(default)]
+    pub vector_passes: u64,
 }
 
 impl Timing {
-    /// This timing with the vector work `(operations, seconds)` of the integrator.
-    pub fn with_vector_work(self, (ops, s): (u64, f64)) -> Self {
+    /// This timing with the vector work of the integrator.
+    pub fn with_vector_work(self, w: VectorCounts) -> Self {
         Timing {
-            vector_s: s,
-            vector_ops: ops,
+            vector_s: w.seconds,
+            vector_ops: w.calls,
+            vector_passes: w.passes,
             ..self
         }
     }

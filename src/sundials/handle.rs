@@ -5,6 +5,7 @@
 use super::callbacks::Shared;
 use super::context::{Context, LinSolver, Matrix, Vector};
 use super::flags::{check, created, Failure, Integrator, SetupError};
+use super::nvector::VectorCounts;
 use super::nvector::{Slab, VectorWork};
 use super::{Linear, OneStep, Options, Stats};
 use crate::parallel::comm::World;
@@ -313,9 +314,14 @@ impl<'w, E: Engine, P> Handle<'w, E, P> {
     }
 
     /// The vector operations the integrator ran so far (on its state and its clones of it;
-    /// not the interpolations'), and the wall seconds inside them.
-    pub fn vector_work(&self) -> (u64, f64) {
-        (self.work.calls(), self.work.seconds())
+    /// not the interpolations'): how many, their passes over memory and the wall seconds
+    /// inside them.
+    pub fn vector_work(&self) -> VectorCounts {
+        VectorCounts {
+            calls: self.work.calls(),
+            passes: self.work.passes(),
+            seconds: self.work.seconds(),
+        }
     }
 
     /// The current time.

@@ -46,6 +46,7 @@ pub use flags::{Failure, Integrator, SetupError};
 pub use handle::{Api, Call};
 pub use handle::{Engine, Handle};
 pub use ida::{Ida, IdaEngine};
+pub use nvector::VectorCounts;
 
 /// What a callback tells the integrator.
 #[derive(Clone, Debug, PartialEq)]

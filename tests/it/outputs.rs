@@ -240,6 +240,18 @@ fn a_cvode_summary_reports_the_cost_of_a_step_in_rhs_evaluations() {
         ops >= 2.0 * steps,
         "{ops} vector operations in {steps} steps"
     );
+    // Every operation passes over one vector at least, over few at most; the summary
+    // gives their count per step.
+    let passes = num(&timing["vector_passes"]);
+    assert!(
+        passes >= ops && passes <= 30.0 * ops,
+        "{passes} passes in {ops} operations"
+    );
+    let per_step_passes = num(&solver["vector_passes_per_step"]);
+    assert!(
+        (per_step_passes - passes / steps).abs() <= 1e-12 * per_step_passes,
+        "{per_step_passes} vs {passes} / {steps}"
+    );
     let parts = vector_s
         + rhs_s
         + ["solve_s", "jacobian_s", "factor_s", "jtimes_s"]

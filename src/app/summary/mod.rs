@@ -16,7 +16,9 @@ use std::collections::BTreeMap;
 
 mod solver;
 
-pub use solver::{rhs_equivalents_per_step, NewtonReport, SolverReport, StochasticReport};
+pub use solver::{
+    rhs_equivalents_per_step, vector_passes_per_step, NewtonReport, SolverReport, StochasticReport,
+};
 
 /// How `rk4_dt_max` is obtained by power iteration (reported beside it).
 pub const DT_MAX_METHOD: &str = "estimate: 2.785 / spectral radius of the Jacobian at the \

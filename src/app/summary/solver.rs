@@ -48,6 +48,9 @@ pub enum SolverReport {
         /// The cost of a step in RHS evaluations ([`rhs_equivalents_per_step`]).
         #[serde(default)]
         rhs_equivalents_per_step: Option<f64>,
+        /// The integrator's passes over memory per step ([`vector_passes_per_step`]).
+        #[serde(default)]
+        vector_passes_per_step: Option<f64>,
     },
     /// Euler-Maruyama (fluctuations).
     #[serde(rename = "euler_maruyama")]
@@ -76,6 +79,9 @@ pub enum SolverReport {
         /// The cost of a step in residual (RHS) evaluations ([`rhs_equivalents_per_step`]).
         #[serde(default)]
         rhs_equivalents_per_step: Option<f64>,
+        /// The integrator's passes over memory per step ([`vector_passes_per_step`]).
+        #[serde(default)]
+        vector_passes_per_step: Option<f64>,
     },
 }
 
@@ -141,6 +147,14 @@ pub fn rhs_equivalents_per_step(
     v.is_finite().then_some(v)
 }
 
+/// The integrator's own vector work per step, in passes over a state-sized vector
+/// ([`crate::integrate::implicit::Timing::vector_passes`] over the steps): what a
+/// memory-bound step's vector work costs, whatever the machine. `None` without steps or
+/// counted passes.
+pub fn vector_passes_per_step(timing: &Timing, steps: u64) -> Option<f64> {
+    (steps > 0 && timing.vector_passes > 0).then(|| timing.vector_passes as f64 / steps as f64)
+}
+
 impl SolverReport {
     /// CVODE's report: the scene's solver settings `sv`, CVODE's counters `s`, how the
     /// Newton systems were solved (`algebra`), where the time went, the Jacobian's pattern
@@ -173,6 +187,7 @@ impl SolverReport {
                 timing.rhs_s,
                 s.rhs_evals + s.lin_rhs_evals,
             ),
+            vector_passes_per_step: vector_passes_per_step(&timing, s.steps),
         }
     }
 
@@ -192,6 +207,22 @@ impl SolverReport {
                 rhs_equivalents_per_step,
                 ..
             } => *rhs_equivalents_per_step,
+        }
+    }
+
+    /// The integrator's passes over memory per step (implicit solvers only, and none for
+    /// a summary written before they were counted).
+    pub fn vector_passes_per_step(&self) -> Option<f64> {
+        match self {
+            SolverReport::Cvode {
+                vector_passes_per_step,
+                ..
+            }
+            | SolverReport::Ida {
+                vector_passes_per_step,
+                ..
+            } => *vector_passes_per_step,
+            _ => None,
         }
     }
 

@@ -38,10 +38,12 @@ use std::time::Instant;
 use sundials_sys as sys;
 
 /// The work of a family of vectors (one integrator's, which CVODE and IDA make by cloning
-/// its state vector): how many operations they ran and the wall time inside them.
+/// its state vector): how many operations they ran, their passes over memory and the wall
+/// time inside them.
 #[derive(Debug, Default)]
 pub struct VectorWork {
     calls: AtomicU64,
+    passes: AtomicU64,
     nanos: AtomicU64,
 }
 
@@ -51,16 +53,35 @@ impl VectorWork {
         self.calls.load(Ordering::Relaxed)
     }
 
+    /// Passes over memory so far: per operation, the vectors it reads or writes, each
+    /// once (`z = a x + b y` is 3, also in place; a dot product 2; `N_VDotProdMulti` with
+    /// `k` vectors `k + 1`), the measure of a memory-bound step's vector work.
+    pub fn passes(&self) -> u64 {
+        self.passes.load(Ordering::Relaxed)
+    }
+
     /// Wall seconds inside them so far.
     pub fn seconds(&self) -> f64 {
         self.nanos.load(Ordering::Relaxed) as f64 * 1e-9
     }
 
-    fn add(&self, since: Instant) {
+    fn add(&self, since: Instant, passes: u64) {
         let ns = u64::try_from(since.elapsed().as_nanos()).unwrap_or(u64::MAX);
         self.calls.fetch_add(1, Ordering::Relaxed);
+        self.passes.fetch_add(passes, Ordering::Relaxed);
         self.nanos.fetch_add(ns, Ordering::Relaxed);
     }
+}
+
+/// A snapshot of a [`VectorWork`]'s counters.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct VectorCounts {
+    /// Operations.
+    pub calls: u64,
+    /// Passes over memory ([`VectorWork::passes`]).
+    pub passes: u64,
+    /// Wall seconds inside them.
+    pub seconds: f64,
 }
 
 /// A vector's content.
@@ -243,30 +264,33 @@ fn no_unwind<T>(f: impl FnOnce() -> T) -> T {
     }
 }
 
-/// Counts one operation of `v`'s family and its wall time, from its start to the guard's
-/// drop.
+/// Counts one operation of `v`'s family, its passes over memory and its wall time, from
+/// its start to the guard's drop.
 pub(super) struct Counted<'a> {
     work: &'a VectorWork,
     t0: Instant,
+    /// The passes it makes (see [`VectorWork::passes`]).
+    pub(super) passes: u64,
 }
 
 impl Counted<'_> {
-    /// Starts counting an operation on `v`.
+    /// Starts counting an operation on `v` that makes `passes` passes over memory.
     ///
     /// # Safety
     /// `v` must be a live vector made here, live until the guard drops.
-    pub(super) unsafe fn start<'a>(v: sys::N_Vector) -> Counted<'a> {
+    pub(super) unsafe fn start<'a>(v: sys::N_Vector, passes: u64) -> Counted<'a> {
         Counted {
             // SAFETY: the caller's promise.
             work: &unsafe { content(v) }.work,
             t0: Instant::now(),
+            passes,
         }
     }
 }
 
 impl Drop for Counted<'_> {
     fn drop(&mut self) {
-        self.work.add(self.t0);
+        self.work.add(self.t0, self.passes);
     }
 }
 

@@ -111,6 +111,11 @@ fn sum(ch: Chunks, term: impl Fn(usize) -> f64 + Sync + Send) -> f64 {
     .unwrap_or(0.0)
 }
 
+/// The passes over memory of an operation on `nvec` vectors (a C count) and `more` others.
+fn operands(nvec: c_int, more: u64) -> u64 {
+    u64::try_from(nvec).unwrap_or(0) + more
+}
+
 /// Fills `ops` with the operations of this file.
 pub(super) fn install(ops: &mut sys::_generic_N_Vector_Ops) {
     ops.nvlinearsum = Some(linear_sum);
@@ -151,7 +156,7 @@ unsafe extern "C" fn linear_sum(
     z: sys::N_Vector,
 ) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, 3) };
     no_unwind(|| {
         // SAFETY: see above; entries are read and written through `Raw` only.
         unsafe {
@@ -189,7 +194,7 @@ unsafe extern "C" fn linear_sum(
 
 unsafe extern "C" fn constant(c: f64, z: sys::N_Vector) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(z) };
+    let _counted = unsafe { Counted::start(z, 1) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (zr, ch) = view(z);
@@ -199,7 +204,7 @@ unsafe extern "C" fn constant(c: f64, z: sys::N_Vector) {
 
 unsafe extern "C" fn prod(x: sys::N_Vector, y: sys::N_Vector, z: sys::N_Vector) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, 3) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -209,7 +214,7 @@ unsafe extern "C" fn prod(x: sys::N_Vector, y: sys::N_Vector, z: sys::N_Vector) 
 
 unsafe extern "C" fn div(x: sys::N_Vector, y: sys::N_Vector, z: sys::N_Vector) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, 3) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -240,14 +245,14 @@ unsafe fn scale_into(c: f64, x: sys::N_Vector, z: sys::N_Vector) {
 
 unsafe extern "C" fn scale(c: f64, x: sys::N_Vector, z: sys::N_Vector) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, 2) };
     // SAFETY: see above.
     no_unwind(|| unsafe { scale_into(c, x, z) })
 }
 
 unsafe extern "C" fn abs(x: sys::N_Vector, z: sys::N_Vector) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, 2) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -257,7 +262,7 @@ unsafe extern "C" fn abs(x: sys::N_Vector, z: sys::N_Vector) {
 
 unsafe extern "C" fn inv(x: sys::N_Vector, z: sys::N_Vector) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, 2) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -267,7 +272,7 @@ unsafe extern "C" fn inv(x: sys::N_Vector, z: sys::N_Vector) {
 
 unsafe extern "C" fn add_const(x: sys::N_Vector, b: f64, z: sys::N_Vector) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, 2) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -277,7 +282,7 @@ unsafe extern "C" fn add_const(x: sys::N_Vector, b: f64, z: sys::N_Vector) {
 
 unsafe extern "C" fn compare(c: f64, x: sys::N_Vector, z: sys::N_Vector) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, 2) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -292,7 +297,7 @@ unsafe extern "C" fn compare(c: f64, x: sys::N_Vector, z: sys::N_Vector) {
 
 unsafe extern "C" fn dot_prod(x: sys::N_Vector, y: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, 2) };
     // SAFETY: see above; the vectors are only read.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -304,7 +309,7 @@ unsafe extern "C" fn dot_prod(x: sys::N_Vector, y: sys::N_Vector) -> f64 {
 
 unsafe extern "C" fn max_norm(x: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, 1) };
     // SAFETY: see above; the vector is only read.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -353,7 +358,7 @@ unsafe fn weighted_squares(
 
 unsafe extern "C" fn wrms_norm(x: sys::N_Vector, w: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, 2) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (s, n) = weighted_squares(x, w, |_| true);
@@ -363,7 +368,7 @@ unsafe extern "C" fn wrms_norm(x: sys::N_Vector, w: sys::N_Vector) -> f64 {
 
 unsafe extern "C" fn wrms_norm_mask(x: sys::N_Vector, w: sys::N_Vector, id: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, 3) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let idr = data(id);
@@ -374,14 +379,14 @@ unsafe extern "C" fn wrms_norm_mask(x: sys::N_Vector, w: sys::N_Vector, id: sys:
 
 unsafe extern "C" fn wl2_norm(x: sys::N_Vector, w: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, 2) };
     // SAFETY: see above.
     no_unwind(|| unsafe { weighted_squares(x, w, |_| true).0.sqrt() })
 }
 
 unsafe extern "C" fn l1_norm(x: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, 1) };
     // SAFETY: see above; the vector is only read.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -392,7 +397,7 @@ unsafe extern "C" fn l1_norm(x: sys::N_Vector) -> f64 {
 
 unsafe extern "C" fn min(x: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, 1) };
     // SAFETY: see above; the vector is only read.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -422,7 +427,7 @@ unsafe extern "C" fn min(x: sys::N_Vector) -> f64 {
 
 unsafe extern "C" fn inv_test(x: sys::N_Vector, z: sys::N_Vector) -> c_int {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, 2) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -447,7 +452,7 @@ unsafe extern "C" fn inv_test(x: sys::N_Vector, z: sys::N_Vector) -> c_int {
 
 unsafe extern "C" fn constr_mask(c: sys::N_Vector, x: sys::N_Vector, m: sys::N_Vector) -> c_int {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(c) };
+    let _counted = unsafe { Counted::start(c, 3) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -485,7 +490,7 @@ fn sun_min(a: f64, b: f64) -> f64 {
 
 unsafe extern "C" fn min_quotient(num: sys::N_Vector, denom: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(num) };
+    let _counted = unsafe { Counted::start(num, 2) };
     // SAFETY: see above; the vectors are only read.
     no_unwind(|| unsafe {
         let (nr, ch) = view(num);
@@ -529,7 +534,7 @@ unsafe extern "C" fn linear_combination(
     z: sys::N_Vector,
 ) -> sys::SUNErrCode {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(z) };
+    let mut counted = unsafe { Counted::start(z, operands(nvec, 1)) };
     // SAFETY: see above; `c` and `xs` hold `nvec` entries.
     no_unwind(|| unsafe {
         let xs = list(nvec, xs);
@@ -541,6 +546,8 @@ unsafe extern "C" fn linear_combination(
         // `z = z + c_k x_k` for each next k (reading `z` itself where `x_k` is `z`). Chunk
         // by chunk, vector by vector, each entry sees the same operations in that order.
         if xs[1..].contains(&z) {
+            // The linear sums below count their own passes: this one counts the scaling's.
+            counted.passes = 2;
             scale_into(c[0], xs[0], z);
             for (k, &x) in xs.iter().enumerate().skip(1) {
                 linear_sum(c[k], x, 1.0, z, z);
@@ -585,7 +592,7 @@ unsafe extern "C" fn scale_add_multi(
     zs: *mut sys::N_Vector,
 ) -> sys::SUNErrCode {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, operands(2 * nvec, 1)) };
     // SAFETY: see above; `a`, `ys` and `zs` hold `nvec` entries.
     no_unwind(|| unsafe {
         let (ys, zs) = (list(nvec, ys), list(nvec, zs));
@@ -617,7 +624,7 @@ unsafe extern "C" fn dot_prod_multi(
     dots: *mut f64,
 ) -> sys::SUNErrCode {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x) };
+    let _counted = unsafe { Counted::start(x, operands(nvec, 1)) };
     // SAFETY: see above; `ys` and `dots` hold `nvec` entries; the vectors are only read.
     no_unwind(|| unsafe {
         let ys = list(nvec, ys);

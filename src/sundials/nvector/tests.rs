@@ -544,3 +544,64 @@ fn worker_slabs() {
     }
     world.barrier();
 }
+
+/// Each operation counts its passes over memory: the vectors it reads or writes, each
+/// once, whatever aliasing; a linear combination whose output is a later term runs
+/// SUNDIALS' unfused sequence and counts the linear sums it runs (a scaling and two sums).
+#[test]
+fn operations_count_their_passes_over_memory() {
+    let ctx = Ctx::new();
+    let work = std::sync::Arc::new(super::VectorWork::default());
+    let make = |seed: u64| {
+        // SAFETY: the context is live; no slab.
+        let raw = unsafe { new(ctx.0, N, 300, None, &work) };
+        assert!(!raw.is_null());
+        let mut v = V { raw, len: N };
+        v.set(&random(N, seed));
+        v
+    };
+    let vs: Vec<V> = (0..4).map(make).collect();
+    let mut raw: Vec<sys::N_Vector> = vs.iter().map(|v| v.raw).collect();
+    let mut c = [0.5, -1.5, 2.0];
+    let mut dots = [0.0; 3];
+    let mut counts = Vec::new();
+    let count = || (work.calls(), work.passes());
+    counts.push(count());
+    // SAFETY: live vectors of one length and kind; the arrays hold `nvec` entries.
+    unsafe {
+        let (x, y, z) = (raw[0], raw[1], raw[2]);
+        sys::N_VLinearSum(0.5, x, 2.0, y, z);
+        counts.push(count());
+        sys::N_VLinearSum(0.5, x, 1.0, y, y);
+        counts.push(count());
+        sys::N_VDotProd(x, y);
+        counts.push(count());
+        sys::N_VWrmsNorm(x, y);
+        counts.push(count());
+        sys::N_VDotProdMulti(3, z, raw[..3].as_mut_ptr(), dots.as_mut_ptr());
+        counts.push(count());
+        sys::N_VLinearCombination(3, c.as_mut_ptr(), raw.as_mut_ptr(), raw[3]);
+        counts.push(count());
+        let (mut ys, mut zs) = (vec![raw[1], raw[2]], vec![raw[1], raw[3]]);
+        sys::N_VScaleAddMulti(2, c.as_mut_ptr(), x, ys.as_mut_ptr(), zs.as_mut_ptr());
+        counts.push(count());
+        let mut with_z = vec![raw[0], raw[3], raw[1]];
+        sys::N_VLinearCombination(3, c.as_mut_ptr(), with_z.as_mut_ptr(), raw[3]);
+        counts.push(count());
+    }
+    let steps: Vec<(u64, u64)> = counts
+        .windows(2)
+        .map(|w| (w[1].0 - w[0].0, w[1].1 - w[0].1))
+        .collect();
+    let want = [
+        (1, 3),
+        (1, 3),
+        (1, 2),
+        (1, 2),
+        (1, 4),
+        (1, 4),
+        (1, 5),
+        (3, 2 + 3 + 3),
+    ];
+    assert_eq!(steps, want);
+}
