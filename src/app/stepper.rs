@@ -478,6 +478,7 @@ fn options_with(scene: &ValidScene, f: &Fluid, bath_sizes: &[usize], y0: &[f64])
         stop_time: *scene.output_times().last().expect("outputs"),
         max_gamma_change: sv.max_gamma_change,
         eps_lin: sv.eps_lin,
+        classical_gram_schmidt: sv.gram_schmidt == crate::scene::GramSchmidt::Classical,
         // The model's particle chunk: two unknowns per particle.
         chunk: 2 * crate::physics::reduce::CHUNK,
     }

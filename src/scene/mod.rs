@@ -20,9 +20,9 @@ mod validate;
 
 pub use source::{apply_override, load_text, parse, BUILTIN_SCENES};
 pub use spec::{
-    BathMode, BathShape, BathSpec, FluctuationsSpec, FluidSpec, InitialSpec, LatticeSpec,
-    LinearSpec, Method, Orientation, Outputs, RunSpec, Scene, SnapshotFormat, SolverSpec, Spacing,
-    TransportSpec, ATOL_PER_RTOL, AUTO_CSV_MAX_PARTICLES, AUTO_DIRECT_MAX_PARTICLES,
-    AUTO_DIRECT_MAX_PARTICLES_2H,
+    BathMode, BathShape, BathSpec, FluctuationsSpec, FluidSpec, GramSchmidt, InitialSpec,
+    LatticeSpec, LinearSpec, Method, Orientation, Outputs, RunSpec, Scene, SnapshotFormat,
+    SolverSpec, Spacing, TransportSpec, ATOL_PER_RTOL, AUTO_CSV_MAX_PARTICLES,
+    AUTO_DIRECT_MAX_PARTICLES, AUTO_DIRECT_MAX_PARTICLES_2H,
 };
 pub use valid::{SolverChange, ValidScene};

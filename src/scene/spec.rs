@@ -333,6 +333,20 @@ pub enum LinearSpec {
     Auto,
 }
 
+/// How GMRES orthogonalises each new Krylov vector against the basis.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum GramSchmidt {
+    /// Modified Gram-Schmidt (SUNDIALS' default): one dot product and one update per basis
+    /// vector, each a pass over the vector, in turn.
+    #[default]
+    Modified,
+    /// Classical Gram-Schmidt with SUNDIALS' reorthogonalisation test: the dot products
+    /// with the whole basis in one fused pass (`N_VDotProdMulti`) and the update as one
+    /// linear combination; fewer passes, less robust when the basis is nearly dependent.
+    Classical,
+}
+
 /// Particles up to which `auto` chooses faer's sparse LU without surface tension (the
 /// `h` pattern); beyond, GMRES with the FFT preconditioner. Measured by `make
 /// targets-report` (docs/targets/targets.md, "The `auto` crossover"; `tests/it/claims.rs`
@@ -415,6 +429,8 @@ pub struct SolverSpec {
     pub initial_step: Option<f64>,
     /// CVODE with GMRES: Krylov subspace dimension.
     pub krylov_dim: usize,
+    /// CVODE with GMRES: the orthogonalisation of the Krylov basis.
+    pub gram_schmidt: GramSchmidt,
     /// CVODE: relative change of gamma = h beta_0 that triggers a new Newton matrix
     /// (CVODE's default 0.3); larger reuses factorisations longer.
     pub max_gamma_change: f64,
@@ -451,6 +467,7 @@ impl Default for SolverSpec {
             max_steps: 500_000,
             initial_step: None,
             krylov_dim: 20,
+            gram_schmidt: GramSchmidt::Modified,
             max_gamma_change: 0.3,
             eps_lin: 0.05,
             prec_gamma_ratio: 4.0,

@@ -161,7 +161,7 @@ impl<'w, P: Problem> Handle<'w, CvodeEngine, P> {
             unsafe { sys::CVodeSetDeltaGammaMaxLSetup(mem, opts.max_gamma_change) },
             "CVodeSetDeltaGammaMaxLSetup",
         )?;
-        cv.attach_linear(linear, row_idx.len())?;
+        cv.attach_linear(linear, row_idx.len(), opts.classical_gram_schmidt)?;
         if matches!(linear, Linear::Gmres { .. }) {
             // SAFETY: `mem` is live with its linear solver attached.
             check(
@@ -174,7 +174,12 @@ impl<'w, P: Problem> Handle<'w, CvodeEngine, P> {
 
     /// Makes and attaches the linear solver `linear` (`nnz` entries in the pattern) with
     /// its callbacks.
-    fn attach_linear(&mut self, linear: Linear, nnz: usize) -> Result<(), SetupError> {
+    fn attach_linear(
+        &mut self,
+        linear: Linear,
+        nnz: usize,
+        classical_gs: bool,
+    ) -> Result<(), SetupError> {
         let mem = self.raw().0;
         match linear {
             Linear::Custom => {
@@ -192,7 +197,12 @@ impl<'w, P: Problem> Handle<'w, CvodeEngine, P> {
                 max_krylov,
                 analytic_jv,
             } => {
-                let ls = linear::spgmr(self.context(), self.state_vector(), max_krylov)?;
+                let ls = linear::spgmr(
+                    self.context(),
+                    self.state_vector(),
+                    max_krylov,
+                    classical_gs,
+                )?;
                 self.attach(None, ls)?;
                 // SAFETY: `mem` is live with a linear solver attached; the callbacks take
                 // this handle's `Shared` as user data.
@@ -314,6 +324,7 @@ mod tests {
             stop_time: 2.0,
             max_gamma_change: 0.3,
             eps_lin: 0.05,
+            classical_gram_schmidt: false,
             chunk: 1024,
         }
     }

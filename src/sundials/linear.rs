@@ -5,7 +5,7 @@
 
 use super::callbacks::guarded;
 use super::context::{Context, LinSolver, Matrix, Vector};
-use super::flags::SetupError;
+use super::flags::{check, SetupError};
 use super::slices::{slice, slice_mut};
 use super::NewtonMatrix;
 use std::ffi::{c_int, c_void};
@@ -55,10 +55,16 @@ pub(super) fn dense(ctx: &Context, y: &Vector) -> Result<(Matrix, LinSolver), Se
     }
 }
 
-/// SUNDIALS SPGMR, left-preconditioned, with Krylov dimension `max_krylov`.
-pub(super) fn spgmr(ctx: &Context, y: &Vector, max_krylov: usize) -> Result<LinSolver, SetupError> {
+/// SUNDIALS SPGMR, left-preconditioned, with Krylov dimension `max_krylov`, by classical
+/// Gram-Schmidt when `classical_gs` (else SUNDIALS' default, modified).
+pub(super) fn spgmr(
+    ctx: &Context,
+    y: &Vector,
+    max_krylov: usize,
+    classical_gs: bool,
+) -> Result<LinSolver, SetupError> {
     // SAFETY: `ctx` and `y` are live; the result is null or a fresh solver, owned at once.
-    unsafe {
+    let ls = unsafe {
         LinSolver::own(
             sys::SUNLinSol_SPGMR(
                 y.raw(),
@@ -67,8 +73,15 @@ pub(super) fn spgmr(ctx: &Context, y: &Vector, max_krylov: usize) -> Result<LinS
                 ctx.raw(),
             ),
             "SUNLinSol_SPGMR",
-        )
+        )?
+    };
+    if classical_gs {
+        // SAFETY: `ls` is the live SPGMR solver just made; the call only sets its field.
+        let flag =
+            unsafe { sys::SUNLinSol_SPGMRSetGSType(ls.raw(), sys::SUN_CLASSICAL_GS as c_int) };
+        check(flag, "SUNLinSol_SPGMRSetGSType")?;
     }
+    Ok(ls)
 }
 
 /// Makes the empty solver `ls` the matrix-based solver of `P`, its content `data`.

@@ -124,6 +124,9 @@ pub struct Options {
     /// Krylov solves (`Linear::Gmres`): the linear tolerance as a fraction of the Newton
     /// iteration's (CVODE's `eplifac`, default 0.05).
     pub eps_lin: f64,
+    /// Krylov solves (`Linear::Gmres`): classical Gram-Schmidt (fused dot products)
+    /// instead of SUNDIALS' default modified Gram-Schmidt.
+    pub classical_gram_schmidt: bool,
     /// Entries per chunk of the vector operations: they run over these fixed chunks in
     /// parallel, so results do not depend on the number of threads; a vector of one chunk
     /// gives the bits of SUNDIALS' serial vector.

@@ -109,6 +109,7 @@ fn options(len: usize) -> Options {
         stop_time: T_END,
         max_gamma_change: 0.3,
         eps_lin: 0.05,
+        classical_gram_schmidt: false,
         chunk: 128,
     }
 }

@@ -58,6 +58,7 @@ fn case(world: &World, extra: &[&str], t_end: f64) {
         stop_time: t_end,
         max_gamma_change: 0.3,
         eps_lin: 0.05,
+        classical_gram_schmidt: false,
         chunk: 128,
     };
     let linear = Linear::Gmres {

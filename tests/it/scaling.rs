@@ -237,6 +237,61 @@ fn eps_lin_sets_the_krylov_tolerance_alone() {
     assert!(dx < 1e-4, "max |x| difference {dx}");
 }
 
+/// `solver.gram_schmidt = classical` reaches SUNDIALS' SPGMR: the run's counted passes
+/// over memory are not modified Gram-Schmidt's (its fused `N_VDotProdMulti` and
+/// `N_VLinearCombination`, and its reorthogonalisation test, which the well-preconditioned
+/// Krylov vectors here trigger: more passes, not fewer), the state is the same to
+/// tolerance, and a run stays bit-identical on any number of threads (its fused dot
+/// products reduce over the fixed chunks like every reduction).
+#[test]
+fn classical_gram_schmidt_is_the_same_run_by_other_passes() {
+    let base = [
+        "surface_tension=1",
+        "lattice.particles_per_side=40",
+        "lattice.box=225",
+        "solver.linear=gmres_fft",
+        "solver.rtol=1e-7",
+        "solver.eps_lin=1e-5",
+        "run.t_end=3000",
+    ];
+    let run = |gs: &str, threads: usize| {
+        on_threads(threads, || {
+            let sc = scene(&[&base[..], &[gs]].concat());
+            let model = sc.model();
+            let mut y = sc.initial_state();
+            let mut st = Stepper::new(&sc, &model, &y, 0.0).unwrap();
+            st.advance(&model, &mut y, 0.0, 3000.0).unwrap();
+            let Stepper::Cvode(cv) = &st else {
+                panic!("CVODE stepper expected")
+            };
+            (y, cv.stats(), cv.vector_work().passes)
+        })
+    };
+    let (y_mgs, s_mgs, p_mgs) = run("solver.gram_schmidt=modified", 1);
+    let (y_cgs, s_cgs, p_cgs) = run("solver.gram_schmidt=classical", 1);
+    let (y_cgs2, _, p_cgs2) = run("solver.gram_schmidt=classical", 2);
+    assert!(
+        s_mgs.lin_iters > s_mgs.newton_iters,
+        "{} Krylov iterations in {} Newton iterations: too few to tell",
+        s_mgs.lin_iters,
+        s_mgs.newton_iters
+    );
+    assert!(
+        p_cgs != p_mgs,
+        "passes: classical {p_cgs} ({} Krylov iterations), modified {p_mgs} ({})",
+        s_cgs.lin_iters,
+        s_mgs.lin_iters
+    );
+    let bits = |a: &[f64]| a.iter().map(|x| x.to_bits()).collect::<Vec<u64>>();
+    assert!(
+        bits(&y_cgs) == bits(&y_cgs2),
+        "classical Gram-Schmidt differs on 2 threads"
+    );
+    assert_eq!(p_cgs, p_cgs2);
+    let dx = max_dx(&y_mgs, &y_cgs);
+    assert!(dx < 1e-4, "max |x| difference {dx}");
+}
+
 #[test]
 fn auto_chooses_the_direct_solver_for_small_lattices_and_fft_for_large() {
     let linear = |o: &[&str]| scene(o).scene().solver.linear;
