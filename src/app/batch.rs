@@ -297,7 +297,7 @@ impl Batch<'_> {
                 }),
             };
         }
-        Ok(Some(dir.join("checkpoint.json").exists()))
+        Ok(Some(crate::io::checkpoint::exists(&dir)))
     }
 
     /// The command of `job`: a fresh run, or a resume.

@@ -7,7 +7,7 @@
 
 use crate::error::{Error, OutputOf, Refusal, SceneError};
 use crate::io::atomic::{refuse_non_directory, write_atomic, write_json};
-use crate::io::checkpoint::{self, Checkpoint};
+use crate::io::checkpoint::Checkpoint;
 use crate::io::equilibrium::{EquilibriumLog, WINDOW_FILES};
 use crate::io::lock::DirLock;
 use crate::io::snapshot::{self, Fields, Format};
@@ -85,6 +85,7 @@ const OUTPUTS: &[&str] = &[
     "structure.csv",
     "acceptance.csv",
     "summary.json",
+    "checkpoint.bin",
     "checkpoint.json",
     "snapshots",
 ];
@@ -184,10 +185,7 @@ pub fn resume(
 /// Whether `dir` holds a sampler (its checkpoint has a chain): what `demix resume`
 /// continues with [`resume_dir`] rather than as a run.
 pub fn is_sampler_dir(dir: &Path) -> bool {
-    std::fs::read_to_string(dir.join(checkpoint::FILE))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .is_some_and(|v| v.get("sampler").is_some())
+    Checkpoint::load(dir).is_ok_and(|(_, c)| c.sampler.is_some())
 }
 
 /// Continues the sampler in `dir`: its scene and checkpoint read and checked as a run's.

@@ -299,7 +299,7 @@ fn an_interrupted_ensemble_resumes_and_a_finished_one_does_nothing() {
     assert_eq!(out.status.code(), Some(130), "{err}");
     assert!(err.contains("run the same command again"), "{err}");
     assert!(rows(&trace) < 21, "interrupted before its end");
-    assert!(b.join("seed-0001").join("checkpoint.json").is_file());
+    assert!(b.join("seed-0001").join("checkpoint.bin").is_file());
     assert!(!b.join("seed-0001").join("summary.json").exists());
     assert!(!b.join("seed-0002").exists(), "seed 2 not started");
 

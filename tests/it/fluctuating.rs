@@ -576,9 +576,7 @@ fn a_fluctuating_run_is_the_same_on_any_number_of_threads() {
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let cp: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("checkpoint.json")).unwrap())
-                .unwrap();
+        let cp = crate::resume::checkpoint_json(&out);
         traces.push((
             method,
             threads,
@@ -641,7 +639,7 @@ fn kb_zero_is_the_deterministic_run_bit_for_bit() {
             let o = c.output().unwrap();
             assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
             let read = |f: &str| std::fs::read_to_string(out.join(f)).unwrap();
-            let cp: serde_json::Value = serde_json::from_str(&read("checkpoint.json")).unwrap();
+            let cp = crate::resume::checkpoint_json(&out);
             files.push((
                 read("scene.json"),
                 crate::mpi_run::trace_without_timing(&out),

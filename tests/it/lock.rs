@@ -132,7 +132,7 @@ fn a_second_writer_on_a_live_run_is_refused() {
         .output()
         .unwrap();
     assert_locked(&analysed, &out, Some(pid));
-    assert!(out.join("scene.json").is_file() && out.join("checkpoint.json").is_file());
+    assert!(out.join("scene.json").is_file() && out.join("checkpoint.bin").is_file());
     let after = listing(&out);
     assert!(
         before.iter().all(|f| after.contains(f)),

@@ -90,7 +90,7 @@ fn json(path: &Path) -> serde_json::Value {
 /// of the same kind of unknown (x or U).
 fn state_difference(a: &Path, b: &Path) -> f64 {
     let y = |p: &Path| -> Vec<f64> {
-        json(&p.join("checkpoint.json"))["y"]
+        crate::resume::checkpoint_json(p)["y"]
             .as_array()
             .unwrap()
             .iter()

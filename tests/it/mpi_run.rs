@@ -180,8 +180,8 @@ fn same_run(a: &Path, b: &Path, last_snapshot: &str) {
         );
     }
     let (ca, cb) = (
-        json(&a.join("checkpoint.json")),
-        json(&b.join("checkpoint.json")),
+        crate::resume::checkpoint_json(a),
+        crate::resume::checkpoint_json(b),
     );
     for key in ["y", "t", "next_output", "history", "trace_rows"] {
         assert_eq!(ca[key], cb[key], "checkpoint {key} of {}", b.display());

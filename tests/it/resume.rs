@@ -3,6 +3,18 @@
 
 use demix::app::summary::{SolverReport, Summary};
 use demix::io::checkpoint::Checkpoint;
+
+/// The checkpoint of the run in `dir`, of either format, its integrity checked.
+pub fn checkpoint(dir: &Path) -> Checkpoint {
+    Checkpoint::load(dir)
+        .unwrap_or_else(|(p, e)| panic!("{}: {e}", p.display()))
+        .1
+}
+
+/// The same as JSON, to compare fields by name.
+pub fn checkpoint_json(dir: &Path) -> serde_json::Value {
+    serde_json::to_value(checkpoint(dir)).unwrap()
+}
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -206,6 +218,39 @@ fn interrupted_during_timed_checkpoints_and_again_after_resuming() {
     resume_to_end_identical(&a, &b);
 }
 
+/// A JSON checkpoint, as demix wrote before the binary format, still resumes, to the
+/// bits of the uninterrupted run, and the resumed run's next checkpoint replaces it by a
+/// binary one.
+#[test]
+fn a_json_checkpoint_of_an_earlier_demix_still_resumes() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    run_to_end(RK4, &a);
+    let child = start(RK4, &b);
+    wait_rows(&b, 10);
+    interrupt(child, "-INT");
+    let binary = b.join(demix::io::checkpoint::FILE);
+    let json = b.join(demix::io::checkpoint::LEGACY_FILE);
+    let cp = checkpoint(&b);
+    let y = cp.y.clone();
+    cp.seal_and_write_json(&b).unwrap();
+    std::fs::remove_file(&binary).unwrap();
+    let text = std::fs::read_to_string(&json).unwrap();
+    assert!(
+        text.starts_with('{') && text.contains("\"format\":1"),
+        "{text:.80}"
+    );
+    // The JSON reads back to the same state, bit for bit.
+    let bits = |y: &[f64]| y.iter().map(|v| v.to_bits()).collect::<Vec<u64>>();
+    assert_eq!(bits(&checkpoint(&b).y), bits(&y));
+    resume_to_end_identical(&a, &b);
+    assert!(
+        binary.is_file() && !json.exists(),
+        "the JSON checkpoint was not replaced"
+    );
+    assert_eq!(bits(&checkpoint(&a).y), bits(&checkpoint(&b).y));
+}
+
 #[test]
 fn sigkill_loses_at_most_one_checkpoint_interval() {
     let dir = tempfile::TempDir::new().unwrap();
@@ -217,8 +262,7 @@ fn sigkill_loses_at_most_one_checkpoint_interval() {
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
     let seen = rows(&b);
-    let cp: Checkpoint =
-        serde_json::from_str(&std::fs::read_to_string(b.join("checkpoint.json")).unwrap()).unwrap();
+    let cp = checkpoint(&b);
     let kept = cp.trace_rows;
     assert!(
         kept + 1 >= seen,
@@ -300,12 +344,7 @@ fn a_fluctuating_run_killed_and_resumed_is_the_uninterrupted_run() {
                 "{method}: {f}"
             );
         }
-        let y = |d: &Path| -> Vec<f64> {
-            let cp: Checkpoint =
-                serde_json::from_str(&std::fs::read_to_string(d.join("checkpoint.json")).unwrap())
-                    .unwrap();
-            cp.y
-        };
+        let y = |d: &Path| -> Vec<f64> { checkpoint(d).y };
         assert_eq!(y(&a), y(&b), "{method}: the final state");
     }
 }
@@ -351,7 +390,7 @@ fn corrupt_or_foreign_checkpoints_are_refused_and_nothing_changes() {
     child.wait_with_output().unwrap();
     let before = files(&b);
     // Truncated checkpoint.
-    let cp = b.join("checkpoint.json");
+    let cp = b.join("checkpoint.bin");
     let good = std::fs::read(&cp).unwrap();
     std::fs::write(&cp, &good[..good.len() / 2]).unwrap();
     let mut expect = files(&b);
@@ -359,10 +398,10 @@ fn corrupt_or_foreign_checkpoints_are_refused_and_nothing_changes() {
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("not a whole checkpoint"));
     assert_eq!(files(&b), expect, "a refused resume changed the directory");
-    // An edited value: the checksum catches it.
-    let edited = String::from_utf8(good.clone())
-        .unwrap()
-        .replacen("\"t\":", "\"t\":1", 1);
+    // An edited value (a bit of the last value of the state): the checksum catches it.
+    let mut edited = good.clone();
+    let at = edited.len() - 4 - 3;
+    edited[at] ^= 0x04;
     std::fs::write(&cp, edited).unwrap();
     expect = files(&b);
     let r = resume(&b);
@@ -376,10 +415,10 @@ fn corrupt_or_foreign_checkpoints_are_refused_and_nothing_changes() {
     // A sealed checkpoint (valid checksum) whose state is not physical: x of particle 3
     // outside (0, 1), then a negative temperature of particle 5.
     for (entry, value, says) in [(6, 1.5, "particle 3"), (11, -1e9, "particle 5")] {
-        let mut c: Checkpoint = serde_json::from_slice(&good).unwrap();
+        std::fs::write(&cp, &good).unwrap();
+        let mut c = checkpoint(&b);
         c.y[entry] = value;
-        let text = serde_json::to_string(&c.sealed()).unwrap();
-        std::fs::write(&cp, text).unwrap();
+        c.seal_and_write(&b).unwrap();
         expect = files(&b);
         let r = resume(&b);
         let err = String::from_utf8_lossy(&r.stderr).to_string();

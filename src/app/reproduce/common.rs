@@ -136,7 +136,7 @@ impl Ctx<'_> {
     pub fn case(&self, name: &str, base: &str, sets: &[String]) -> Result<Case, Error> {
         let dir = self.opts.out.join("runs").join(name);
         if !summary_read::is_complete(&dir) {
-            if dir.join(crate::io::checkpoint::FILE).is_file() {
+            if crate::io::checkpoint::exists(&dir) {
                 self.say(&format!("{name}: resuming"));
                 run::resume(&dir, true, self.opts.interrupt.clone())?;
             } else {

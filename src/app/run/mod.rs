@@ -122,6 +122,7 @@ const OUTPUTS: &[&str] = &[
     "derived.json",
     "trace.csv",
     "summary.json",
+    "checkpoint.bin",
     "checkpoint.json",
     "snapshots",
     "structure.csv",
