@@ -19,32 +19,44 @@
 //! `N_VGetLength` is then the global length, `N_VGetLocalLength` the local one. SUNDIALS
 //! sees no communicator (its context keeps the null one): all communication is here.
 //!
+//! Element-wise operations are deferred ([`queue`]): each family of vectors queues them
+//! and runs them chunk by chunk in one sweep with the next operation that needs their
+//! values (a reduction, a raw access to a vector's values through `N_VGetArrayPointer`, a
+//! change of its array, its destruction). Every way SUNDIALS or demix reaches the values
+//! goes through one of those, so nothing sees a value before its queued work has run.
+//! SUNDIALS' band and dense difference-quotient Jacobians, which write through an array
+//! pointer taken before a vector operation, would not keep that promise: demix never uses
+//! them (it gives CVODE and IDA their Jacobians).
+//!
 //! No operation can unwind into C: each runs inside [`no_unwind`], which aborts the
 //! process on a panic (a bug; the operations index nothing and allocate only partials).
 
 mod chunks;
 mod ops;
+mod queue;
 #[cfg(test)]
 mod tests;
 
 use crate::parallel::comm::World;
 use chunks::Chunks;
+use queue::{defer, settle, sweep, Queue};
 use std::ffi::c_int;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::ptr;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Instant;
 use sundials_sys as sys;
 
 /// The work of a family of vectors (one integrator's, which CVODE and IDA make by cloning
 /// its state vector): how many operations they ran, their passes over memory and the wall
-/// time inside them.
+/// time inside them; and their queued element-wise work.
 #[derive(Debug, Default)]
 pub struct VectorWork {
     calls: AtomicU64,
     passes: AtomicU64,
     nanos: AtomicU64,
+    queue: Mutex<Queue>,
 }
 
 impl VectorWork {
@@ -53,9 +65,10 @@ impl VectorWork {
         self.calls.load(Ordering::Relaxed)
     }
 
-    /// Passes over memory so far: per operation, the vectors it reads or writes, each
-    /// once (`z = a x + b y` is 3, also in place; a dot product 2; `N_VDotProdMulti` with
-    /// `k` vectors `k + 1`), the measure of a memory-bound step's vector work.
+    /// Passes over memory so far: per sweep over the entries (one operation, or queued
+    /// element-wise ones with the operation that ran them), the vectors it reads, each
+    /// once, and those it writes, each once more (`z = a x + b y` alone is 3, also in
+    /// place; a dot product 2), the measure of a memory-bound step's vector work.
     pub fn passes(&self) -> u64 {
         self.passes.load(Ordering::Relaxed)
     }
@@ -65,11 +78,30 @@ impl VectorWork {
         self.nanos.load(Ordering::Relaxed) as f64 * 1e-9
     }
 
-    fn add(&self, since: Instant, passes: u64) {
+    fn add_time(&self, since: Instant) {
         let ns = u64::try_from(since.elapsed().as_nanos()).unwrap_or(u64::MAX);
-        self.calls.fetch_add(1, Ordering::Relaxed);
-        self.passes.fetch_add(passes, Ordering::Relaxed);
         self.nanos.fetch_add(ns, Ordering::Relaxed);
+    }
+
+    fn add_passes(&self, passes: u64) {
+        self.passes.fetch_add(passes, Ordering::Relaxed);
+    }
+
+    /// The queue, locked (only the thread driving the integrator uses it; a poisoned lock
+    /// cannot be: every operation aborts on a panic).
+    fn queue(&self) -> MutexGuard<'_, Queue> {
+        self.queue.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Runs every queued operation now.
+    fn flush(&self) {
+        let t0 = Instant::now();
+        let taken = self.queue().take(&[], &[]);
+        if let Some(ch) = taken.chunks {
+            self.add_passes(taken.passes);
+            queue::run(ch, &taken.ops, |_, _| ());
+            self.add_time(t0);
+        }
     }
 }
 
@@ -264,33 +296,32 @@ fn no_unwind<T>(f: impl FnOnce() -> T) -> T {
     }
 }
 
-/// Counts one operation of `v`'s family, its passes over memory and its wall time, from
-/// its start to the guard's drop.
+/// Counts one operation of `v`'s family and its wall time, from its start to the guard's
+/// drop (its passes over memory are counted by the sweep that runs it).
 pub(super) struct Counted<'a> {
     work: &'a VectorWork,
     t0: Instant,
-    /// The passes it makes (see [`VectorWork::passes`]).
-    pub(super) passes: u64,
 }
 
 impl Counted<'_> {
-    /// Starts counting an operation on `v` that makes `passes` passes over memory.
+    /// Starts counting an operation on `v`.
     ///
     /// # Safety
     /// `v` must be a live vector made here, live until the guard drops.
-    pub(super) unsafe fn start<'a>(v: sys::N_Vector, passes: u64) -> Counted<'a> {
+    pub(super) unsafe fn start<'a>(v: sys::N_Vector) -> Counted<'a> {
+        // SAFETY: the caller's promise.
+        let work = &unsafe { content(v) }.work;
+        work.calls.fetch_add(1, Ordering::Relaxed);
         Counted {
-            // SAFETY: the caller's promise.
-            work: &unsafe { content(v) }.work,
+            work,
             t0: Instant::now(),
-            passes,
         }
     }
 }
 
 impl Drop for Counted<'_> {
     fn drop(&mut self) {
-        self.work.add(self.t0, self.passes);
+        self.work.add_time(self.t0);
     }
 }
 
@@ -351,6 +382,12 @@ unsafe extern "C" fn destroy(v: sys::N_Vector) {
     if v.is_null() {
         return;
     }
+    // SAFETY: `v` is live; its family's queue may hold work on it.
+    no_unwind(|| unsafe {
+        if !(*v).content.is_null() {
+            settle(v);
+        }
+    });
     // SAFETY: `v` is a live vector made here, destroyed once; its content is the box leaked
     // by `make` (or null), and its shell and ops table are SUNDIALS' to free.
     unsafe {
@@ -376,14 +413,19 @@ unsafe extern "C" fn space(
 }
 
 unsafe extern "C" fn array_pointer(v: sys::N_Vector) -> *mut f64 {
-    // SAFETY: as in `space`.
-    unsafe { content(v).data }
+    // SAFETY: as in `space`; the values are reached only once their queued work has run.
+    no_unwind(|| unsafe {
+        settle(v);
+        content(v).data
+    })
 }
 
 unsafe extern "C" fn set_array_pointer(data: *mut f64, v: sys::N_Vector) {
     // SAFETY: as in `space`; SUNDIALS promises `data` holds the vector's length (the owned
     // buffer, if any, stays allocated until `destroy`).
     unsafe {
+        // Queued work holds the old array: it runs on it first.
+        no_unwind(|| settle(v));
         let c = &mut *(*v).content.cast::<Content>();
         if c.chunks.len() > 0 {
             c.data = data;

@@ -1,11 +1,13 @@
-//! The vector operations: element-wise over the fixed chunks in parallel, reductions by
-//! per-chunk partials combined in chunk order, then across the ranks in rank order for a
-//! slab of a global vector (see the parent module for the arithmetic they keep). Every operation reads and writes entry `i` of each vector only while
-//! computing entry `i`, through raw pointers, so vectors may be the same one (as SUNDIALS
-//! allows: `z = x` and so on) without a Rust reference to aliased memory.
+//! The vector operations: element-wise ones queued (see the `queue` module) and run over
+//! the fixed chunks in parallel, reductions by per-chunk partials combined in chunk order
+//! (in the sweep that also runs the queued work), then across the ranks in rank order for
+//! a slab of a global vector (see the parent module for the arithmetic they keep). Every
+//! operation reads and writes entry `i` of each vector only while computing entry `i`,
+//! through raw pointers, so vectors may be the same one (as SUNDIALS allows: `z = x` and
+//! so on) without a Rust reference to aliased memory.
 
 use super::chunks::Chunks;
-use super::{boolean, content, no_unwind, Counted};
+use super::{boolean, content, defer, no_unwind, sweep, Counted};
 use std::ffi::c_int;
 use sundials_sys as sys;
 
@@ -72,48 +74,66 @@ unsafe fn list(n: c_int, vs: *mut sys::N_Vector) -> Vec<sys::N_Vector> {
     unsafe { std::slice::from_raw_parts(vs, n as usize).to_vec() }
 }
 
-/// `z_i = f(x_i)` over `ch`.
+/// Queues `z_i = f(x_i)`.
 ///
 /// # Safety
-/// `z` and `x` must hold `ch.len()` entries and be accessed by nothing else meanwhile.
-unsafe fn map1(ch: Chunks, z: Raw, x: Raw, f: impl Fn(f64) -> f64 + Sync + Send) {
-    ch.for_each(|r| {
-        for i in r {
-            // SAFETY: `i` is in this chunk, run by this thread only (the caller's promise).
-            unsafe { z.set(i, f(x.get(i))) }
-        }
-    });
+/// `z` and `x` must be live vectors made here with values, of one length and chunks.
+unsafe fn map1(z: sys::N_Vector, x: sys::N_Vector, f: impl Fn(f64) -> f64 + Sync + Send + 'static) {
+    // SAFETY: the caller's promise; the queue runs the operation over the chunks, each
+    // entry by the one thread that runs its chunk.
+    unsafe {
+        let (xr, ch) = view(x);
+        let zr = data(z);
+        defer(&[x], &[z], ch, move |r| {
+            for i in r {
+                zr.set(i, f(xr.get(i)));
+            }
+        });
+    }
 }
 
-/// `z_i = f(x_i, y_i)` over `ch`.
+/// Queues `z_i = f(x_i, y_i)`.
 ///
 /// # Safety
 /// As for [`map1`], for `z`, `x` and `y`.
-unsafe fn map2(ch: Chunks, z: Raw, x: Raw, y: Raw, f: impl Fn(f64, f64) -> f64 + Sync + Send) {
-    ch.for_each(|r| {
-        for i in r {
-            // SAFETY: as in `map1`.
-            unsafe { z.set(i, f(x.get(i), y.get(i))) }
-        }
-    });
+unsafe fn map2(
+    z: sys::N_Vector,
+    x: sys::N_Vector,
+    y: sys::N_Vector,
+    f: impl Fn(f64, f64) -> f64 + Sync + Send + 'static,
+) {
+    // SAFETY: as in `map1`.
+    unsafe {
+        let (xr, ch) = view(x);
+        let (yr, zr) = (data(y), data(z));
+        defer(&[x, y], &[z], ch, move |r| {
+            for i in r {
+                zr.set(i, f(xr.get(i), yr.get(i)));
+            }
+        });
+    }
 }
 
-/// The sum of `term(i)` over the entries, in entry order per chunk, then over the chunks.
-fn sum(ch: Chunks, term: impl Fn(usize) -> f64 + Sync + Send) -> f64 {
-    ch.partials(|_, r| {
-        let mut s = 0.0;
-        for i in r {
-            s += term(i);
-        }
-        s
-    })
+/// The sum of `term(i)` over the entries of `x`, in entry order per chunk, then over the
+/// chunks, after the queued work (`term` reads the vectors `reads`, the first `x`).
+///
+/// # Safety
+/// As for [`map1`], for `reads`.
+unsafe fn sum(reads: &[sys::N_Vector], term: impl Fn(usize) -> f64 + Sync + Send) -> f64 {
+    // SAFETY: the caller's promise.
+    let ch = unsafe { view(reads[0]).1 };
+    // SAFETY: as above.
+    unsafe {
+        sweep(reads, &[], ch, |_, r| {
+            let mut s = 0.0;
+            for i in r {
+                s += term(i);
+            }
+            s
+        })
+    }
     .fold(|a, b| a + b)
     .unwrap_or(0.0)
-}
-
-/// The passes over memory of an operation on `nvec` vectors (a C count) and `more` others.
-fn operands(nvec: c_int, more: u64) -> u64 {
-    u64::try_from(nvec).unwrap_or(0) + more
 }
 
 /// Fills `ops` with the operations of this file.
@@ -156,37 +176,35 @@ unsafe extern "C" fn linear_sum(
     z: sys::N_Vector,
 ) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, 3) };
+    let _counted = unsafe { Counted::start(x) };
     no_unwind(|| {
         // SAFETY: see above; entries are read and written through `Raw` only.
         unsafe {
-            let (xr, ch) = view(x);
-            let (yr, zr) = (data(y), data(z));
             // The serial vector's cases, in its order, with its arithmetic.
             if b == 1.0 && z == y {
-                map2(ch, zr, xr, yr, move |x, y| y + a * x);
+                map2(z, x, y, move |x, y| y + a * x);
             } else if a == 1.0 && z == x {
-                map2(ch, zr, xr, yr, move |x, y| x + b * y);
+                map2(z, x, y, move |x, y| x + b * y);
             } else if a == 1.0 && b == 1.0 {
-                map2(ch, zr, xr, yr, |x, y| x + y);
+                map2(z, x, y, |x, y| x + y);
             } else if a == 1.0 && b == -1.0 {
-                map2(ch, zr, xr, yr, |x, y| x - y);
+                map2(z, x, y, |x, y| x - y);
             } else if a == -1.0 && b == 1.0 {
-                map2(ch, zr, xr, yr, |x, y| y - x);
+                map2(z, x, y, |x, y| y - x);
             } else if a == 1.0 {
-                map2(ch, zr, xr, yr, move |x, y| b * y + x);
+                map2(z, x, y, move |x, y| b * y + x);
             } else if b == 1.0 {
-                map2(ch, zr, xr, yr, move |x, y| a * x + y);
+                map2(z, x, y, move |x, y| a * x + y);
             } else if a == -1.0 {
-                map2(ch, zr, xr, yr, move |x, y| b * y - x);
+                map2(z, x, y, move |x, y| b * y - x);
             } else if b == -1.0 {
-                map2(ch, zr, xr, yr, move |x, y| a * x - y);
+                map2(z, x, y, move |x, y| a * x - y);
             } else if a == b {
-                map2(ch, zr, xr, yr, move |x, y| a * (x + y));
+                map2(z, x, y, move |x, y| a * (x + y));
             } else if a == -b {
-                map2(ch, zr, xr, yr, move |x, y| a * (x - y));
+                map2(z, x, y, move |x, y| a * (x - y));
             } else {
-                map2(ch, zr, xr, yr, move |x, y| a * x + b * y);
+                map2(z, x, y, move |x, y| a * x + b * y);
             }
         }
     })
@@ -194,31 +212,33 @@ unsafe extern "C" fn linear_sum(
 
 unsafe extern "C" fn constant(c: f64, z: sys::N_Vector) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(z, 1) };
+    let _counted = unsafe { Counted::start(z) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (zr, ch) = view(z);
-        map1(ch, zr, zr, move |_| c);
+        defer(&[], &[z], ch, move |r| {
+            for i in r {
+                zr.set(i, c);
+            }
+        });
     })
 }
 
 unsafe extern "C" fn prod(x: sys::N_Vector, y: sys::N_Vector, z: sys::N_Vector) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, 3) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
-        let (xr, ch) = view(x);
-        map2(ch, data(z), xr, data(y), |x, y| x * y);
+        map2(z, x, y, |x, y| x * y);
     })
 }
 
 unsafe extern "C" fn div(x: sys::N_Vector, y: sys::N_Vector, z: sys::N_Vector) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, 3) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
-        let (xr, ch) = view(x);
-        map2(ch, data(z), xr, data(y), |x, y| x / y);
+        map2(z, x, y, |x, y| x / y);
     })
 }
 
@@ -229,91 +249,79 @@ unsafe extern "C" fn div(x: sys::N_Vector, y: sys::N_Vector, z: sys::N_Vector) {
 unsafe fn scale_into(c: f64, x: sys::N_Vector, z: sys::N_Vector) {
     // SAFETY: the caller's promise.
     unsafe {
-        let (xr, ch) = view(x);
-        let zr = data(z);
         if z == x {
-            map1(ch, zr, xr, move |x| x * c);
+            map1(z, x, move |x| x * c);
         } else if c == 1.0 {
-            map1(ch, zr, xr, |x| x);
+            map1(z, x, |x| x);
         } else if c == -1.0 {
-            map1(ch, zr, xr, |x| -x);
+            map1(z, x, |x| -x);
         } else {
-            map1(ch, zr, xr, move |x| c * x);
+            map1(z, x, move |x| c * x);
         }
     }
 }
 
 unsafe extern "C" fn scale(c: f64, x: sys::N_Vector, z: sys::N_Vector) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, 2) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe { scale_into(c, x, z) })
 }
 
 unsafe extern "C" fn abs(x: sys::N_Vector, z: sys::N_Vector) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, 2) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
-        let (xr, ch) = view(x);
-        map1(ch, data(z), xr, f64::abs);
+        map1(z, x, f64::abs);
     })
 }
 
 unsafe extern "C" fn inv(x: sys::N_Vector, z: sys::N_Vector) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, 2) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
-        let (xr, ch) = view(x);
-        map1(ch, data(z), xr, |x| 1.0 / x);
+        map1(z, x, |x| 1.0 / x);
     })
 }
 
 unsafe extern "C" fn add_const(x: sys::N_Vector, b: f64, z: sys::N_Vector) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, 2) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
-        let (xr, ch) = view(x);
-        map1(ch, data(z), xr, move |x| x + b);
+        map1(z, x, move |x| x + b);
     })
 }
 
 unsafe extern "C" fn compare(c: f64, x: sys::N_Vector, z: sys::N_Vector) {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, 2) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
-        let (xr, ch) = view(x);
-        map1(
-            ch,
-            data(z),
-            xr,
-            move |x| if x.abs() >= c { 1.0 } else { 0.0 },
-        );
+        map1(z, x, move |x| if x.abs() >= c { 1.0 } else { 0.0 });
     })
 }
 
 unsafe extern "C" fn dot_prod(x: sys::N_Vector, y: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, 2) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above; the vectors are only read.
     no_unwind(|| unsafe {
-        let (xr, ch) = view(x);
-        let yr = data(y);
-        let s = sum(ch, |i| xr.get(i) * yr.get(i));
+        let (xr, yr) = (data(x), data(y));
+        let s = sum(&[x, y], |i| xr.get(i) * yr.get(i));
         content(x).across1(s, |a, b| a + b)
     })
 }
 
 unsafe extern "C" fn max_norm(x: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, 1) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above; the vector is only read.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
-        let p = ch.partials(|_, r| {
+        let p = sweep(&[x], &[], ch, |_, r| {
             let mut m = 0.0;
             for i in r {
                 let a = xr.get(i).abs();
@@ -333,17 +341,19 @@ unsafe extern "C" fn max_norm(x: sys::N_Vector) -> f64 {
 /// global length.
 ///
 /// # Safety
-/// As for the operations; `keep` must be sound to call for every entry.
+/// As for the operations; `keep` must be sound to call for every entry, and read only
+/// `x`, `w` and `more`.
 unsafe fn weighted_squares(
     x: sys::N_Vector,
     w: sys::N_Vector,
+    more: Option<sys::N_Vector>,
     keep: impl Fn(usize) -> bool + Sync + Send,
 ) -> (f64, usize) {
     // SAFETY: the caller's promise; the vectors are only read.
     unsafe {
-        let (xr, ch) = view(x);
-        let wr = data(w);
-        let s = sum(ch, |i| {
+        let (xr, wr) = (data(x), data(w));
+        let reads: Vec<sys::N_Vector> = [x, w].into_iter().chain(more).collect();
+        let s = sum(&reads, |i| {
             if keep(i) {
                 let p = xr.get(i) * wr.get(i);
                 p * p
@@ -358,46 +368,46 @@ unsafe fn weighted_squares(
 
 unsafe extern "C" fn wrms_norm(x: sys::N_Vector, w: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, 2) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
-        let (s, n) = weighted_squares(x, w, |_| true);
+        let (s, n) = weighted_squares(x, w, None, |_| true);
         (s / n as f64).sqrt()
     })
 }
 
 unsafe extern "C" fn wrms_norm_mask(x: sys::N_Vector, w: sys::N_Vector, id: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, 3) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let idr = data(id);
-        let (s, n) = weighted_squares(x, w, |i| idr.get(i) > 0.0);
+        let (s, n) = weighted_squares(x, w, Some(id), |i| idr.get(i) > 0.0);
         (s / n as f64).sqrt()
     })
 }
 
 unsafe extern "C" fn wl2_norm(x: sys::N_Vector, w: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, 2) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
-    no_unwind(|| unsafe { weighted_squares(x, w, |_| true).0.sqrt() })
+    no_unwind(|| unsafe { weighted_squares(x, w, None, |_| true).0.sqrt() })
 }
 
 unsafe extern "C" fn l1_norm(x: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, 1) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above; the vector is only read.
     no_unwind(|| unsafe {
-        let (xr, ch) = view(x);
-        let s = sum(ch, |i| xr.get(i).abs());
+        let xr = data(x);
+        let s = sum(&[x], |i| xr.get(i).abs());
         content(x).across1(s, |a, b| a + b)
     })
 }
 
 unsafe extern "C" fn min(x: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, 1) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above; the vector is only read.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
@@ -405,7 +415,7 @@ unsafe extern "C" fn min(x: sys::N_Vector) -> f64 {
         // minima: so does chunk 0 of the rank holding the global first entry, and every
         // other chunk starts above every entry.
         let first = content(x).holds_first();
-        let p = ch.partials(|c, r| {
+        let p = sweep(&[x], &[], ch, |c, r| {
             let mut m = if c == 0 && first {
                 xr.get(0)
             } else {
@@ -427,12 +437,12 @@ unsafe extern "C" fn min(x: sys::N_Vector) -> f64 {
 
 unsafe extern "C" fn inv_test(x: sys::N_Vector, z: sys::N_Vector) -> c_int {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, 2) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
         let zr = data(z);
-        let p = ch.partials(|_, r| {
+        let p = sweep(&[x], &[z], ch, |_, r| {
             let mut no_zero = true;
             for i in r {
                 let v = xr.get(i);
@@ -452,12 +462,12 @@ unsafe extern "C" fn inv_test(x: sys::N_Vector, z: sys::N_Vector) -> c_int {
 
 unsafe extern "C" fn constr_mask(c: sys::N_Vector, x: sys::N_Vector, m: sys::N_Vector) -> c_int {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(c, 3) };
+    let _counted = unsafe { Counted::start(c) };
     // SAFETY: see above.
     no_unwind(|| unsafe {
         let (xr, ch) = view(x);
         let (cr, mr) = (data(c), data(m));
-        let p = ch.partials(|_, r| {
+        let p = sweep(&[c, x], &[m], ch, |_, r| {
             let mut violated = false;
             for i in r {
                 let (ci, xi) = (cr.get(i), xr.get(i));
@@ -490,12 +500,12 @@ fn sun_min(a: f64, b: f64) -> f64 {
 
 unsafe extern "C" fn min_quotient(num: sys::N_Vector, denom: sys::N_Vector) -> f64 {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(num, 2) };
+    let _counted = unsafe { Counted::start(num) };
     // SAFETY: see above; the vectors are only read.
     no_unwind(|| unsafe {
         let (nr, ch) = view(num);
         let dr = data(denom);
-        let p = ch.partials(|_, r| {
+        let p = sweep(&[num, denom], &[], ch, |_, r| {
             let mut m: Option<f64> = None;
             for i in r {
                 let d = dr.get(i);
@@ -534,7 +544,7 @@ unsafe extern "C" fn linear_combination(
     z: sys::N_Vector,
 ) -> sys::SUNErrCode {
     // SAFETY: see above; the vector outlives the call.
-    let mut counted = unsafe { Counted::start(z, operands(nvec, 1)) };
+    let _counted = unsafe { Counted::start(z) };
     // SAFETY: see above; `c` and `xs` hold `nvec` entries.
     no_unwind(|| unsafe {
         let xs = list(nvec, xs);
@@ -546,8 +556,6 @@ unsafe extern "C" fn linear_combination(
         // `z = z + c_k x_k` for each next k (reading `z` itself where `x_k` is `z`). Chunk
         // by chunk, vector by vector, each entry sees the same operations in that order.
         if xs[1..].contains(&z) {
-            // The linear sums below count their own passes: this one counts the scaling's.
-            counted.passes = 2;
             scale_into(c[0], xs[0], z);
             for (k, &x) in xs.iter().enumerate().skip(1) {
                 linear_sum(c[k], x, 1.0, z, z);
@@ -561,7 +569,7 @@ unsafe extern "C" fn linear_combination(
             .zip(&c[1..])
             .map(|(&x, &c)| (data(x), c))
             .collect();
-        ch.for_each(|r| {
+        defer(&xs, &[z], ch, move |r| {
             let (x0, in_place, c0) = first;
             for i in r.clone() {
                 let v = x0.get(i);
@@ -592,7 +600,7 @@ unsafe extern "C" fn scale_add_multi(
     zs: *mut sys::N_Vector,
 ) -> sys::SUNErrCode {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, operands(2 * nvec, 1)) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above; `a`, `ys` and `zs` hold `nvec` entries.
     no_unwind(|| unsafe {
         let (ys, zs) = (list(nvec, ys), list(nvec, zs));
@@ -606,7 +614,8 @@ unsafe extern "C" fn scale_add_multi(
         let terms: Vec<(f64, Raw, Raw)> = (0..ys.len())
             .map(|k| (a[k], data(ys[k]), data(zs[k])))
             .collect();
-        ch.for_each(|r| {
+        let reads: Vec<sys::N_Vector> = std::iter::once(x).chain(ys.iter().copied()).collect();
+        defer(&reads, &zs, ch, move |r| {
             for &(ak, y, z) in &terms {
                 for i in r.clone() {
                     z.set(i, ak * xr.get(i) + y.get(i));
@@ -624,7 +633,7 @@ unsafe extern "C" fn dot_prod_multi(
     dots: *mut f64,
 ) -> sys::SUNErrCode {
     // SAFETY: see above; the vector outlives the call.
-    let _counted = unsafe { Counted::start(x, operands(nvec, 1)) };
+    let _counted = unsafe { Counted::start(x) };
     // SAFETY: see above; `ys` and `dots` hold `nvec` entries; the vectors are only read.
     no_unwind(|| unsafe {
         let ys = list(nvec, ys);
@@ -634,7 +643,8 @@ unsafe extern "C" fn dot_prod_multi(
         let (xr, ch) = view(x);
         let yr: Vec<Raw> = ys.iter().map(|&y| data(y)).collect();
         // Each dot product is `N_VDotProd`'s: per chunk in entry order, then in chunk order.
-        let p = ch.partials(|_, r| {
+        let reads: Vec<sys::N_Vector> = std::iter::once(x).chain(ys.iter().copied()).collect();
+        let p = sweep(&reads, &[], ch, |_, r| {
             yr.iter()
                 .map(|y| {
                     let mut s = 0.0;

@@ -6,10 +6,11 @@
 //! vector of the whole: element-wise results with its bits, reductions within round-off
 //! and bit-identical on 1, 2 and 3 threads at a fixed rank count.
 
-use super::{new, Slab};
+use super::{new, Slab, VectorWork};
 use crate::parallel::comm::World;
 use std::ffi::c_int;
 use std::ptr;
+use std::sync::Arc;
 use sundials_sys as sys;
 
 /// A SUNDIALS context for the test's vectors (its default error handler prints).
@@ -45,11 +46,24 @@ impl V {
         Self::part(ctx, values, chunk, None)
     }
 
-    /// Ours, holding `values`, this rank's part of `slab` if given.
+    /// Ours, holding `values`, this rank's part of `slab` if given, a family of its own
+    /// (so every operation with another vector runs at once).
     fn part(ctx: &Ctx, values: &[f64], chunk: usize, slab: Option<Slab>) -> Self {
+        let work = Arc::new(VectorWork::default());
+        Self::kin(ctx, values, chunk, slab, &work)
+    }
+
+    /// Ours, as [`V::part`], of the family of `work` (whose element-wise operations wait
+    /// in its queue).
+    fn kin(
+        ctx: &Ctx,
+        values: &[f64],
+        chunk: usize,
+        slab: Option<Slab>,
+        work: &Arc<VectorWork>,
+    ) -> Self {
         // SAFETY: the context is live; the slab's world (a worker's) outlives its vectors.
-        let work = std::sync::Arc::new(super::VectorWork::default());
-        let raw = unsafe { new(ctx.0, values.len(), chunk, slab, &work) };
+        let raw = unsafe { new(ctx.0, values.len(), chunk, slab, work) };
         assert!(!raw.is_null());
         let mut v = V {
             raw,
@@ -230,6 +244,13 @@ fn element_wise_ops_give_the_serial_vectors_bits_on_any_thread_count() {
             });
             let got: Vec<Vec<u64>> = ours.iter().map(V::bits).collect();
             assert!(got == want, "{name} (op {k}) on {threads} threads");
+            let work = Arc::new(VectorWork::default());
+            let kin = [&x, &y, &z].map(|v| V::kin(&ctx, v, 256, None, &work));
+            on(threads, || {
+                element_op(k, [kin[0].raw, kin[1].raw, kin[2].raw])
+            });
+            let got: Vec<Vec<u64>> = kin.iter().map(V::bits).collect();
+            assert!(got == want, "{name} (op {k}) queued on {threads} threads");
         }
     }
 }
@@ -390,6 +411,104 @@ fn fused_ops_give_the_bits_of_sundials_unfused_sequences() {
         for (a, b) in dots.iter().zip(&want_dots) {
             assert!((a - b).abs() <= 1e-12 * b.abs().max(1.0), "{a} vs {b}");
         }
+        let work = Arc::new(VectorWork::default());
+        let (kin, kin_dots) = on(threads, || fused(&|v| V::kin(&ctx, v, 300, None, &work)));
+        assert!(kin == got, "{threads} threads, queued");
+        assert_eq!(kin_dots, dots, "{threads} threads, queued");
+    }
+}
+
+/// A long random sequence of element-wise operations, fused ones and reductions, on
+/// vectors of one family (whose element-wise work waits in its queue and runs chunk by
+/// chunk with the next reduction) gives the bits of the same sequence run an operation at
+/// a time (each vector its own family), on 1, 2 and 3 threads: every reduction's result
+/// and every final value. It makes fewer passes over memory.
+#[test]
+fn queued_work_gives_the_bits_of_each_operation_run_at_once() {
+    let ctx = Ctx::new();
+    let [x, y, z, w] = inputs();
+    let run = |queued: bool, threads: usize| {
+        let work = Arc::new(VectorWork::default());
+        let make = |v: &Vec<f64>| {
+            if queued {
+                V::kin(&ctx, v, 256, None, &work)
+            } else {
+                V::ours(&ctx, v, 256)
+            }
+        };
+        let vs = [make(&x), make(&y), make(&z), make(&w), make(&x)];
+        let raw: Vec<sys::N_Vector> = vs.iter().map(|v| v.raw).collect();
+        let seen = on(threads, || {
+            let mut seen = Vec::new();
+            let mut s = 0x2545_f491_4f6c_dd1d_u64;
+            for step in 0..400 {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let k = (s >> 33) as usize % ELEMENT_OPS;
+                let p = step % 3;
+                element_op(k, [raw[p], raw[(p + 1) % 3], raw[(p + 2) % 3]]);
+                let mut c = [0.5, -0.25, 1.0];
+                let mut two = [raw[p], raw[3]];
+                // SAFETY: live vectors of one length and kind; the arrays hold 2 entries.
+                unsafe {
+                    match (s >> 20) % 9 {
+                        0 => seen.extend(reductions(&[raw[0], raw[1], raw[3], raw[4]])),
+                        1 => {
+                            let mut three = [raw[0], raw[1], raw[2]];
+                            sys::N_VLinearCombination(
+                                3,
+                                c.as_mut_ptr(),
+                                three.as_mut_ptr(),
+                                raw[4],
+                            );
+                        }
+                        2 => {
+                            let mut outs = [raw[4], raw[(p + 1) % 3]];
+                            sys::N_VScaleAddMulti(
+                                2,
+                                c.as_mut_ptr(),
+                                raw[2],
+                                two.as_mut_ptr(),
+                                outs.as_mut_ptr(),
+                            );
+                        }
+                        3 => {
+                            let mut d = [0.0; 2];
+                            sys::N_VDotProdMulti(2, raw[4], two.as_mut_ptr(), d.as_mut_ptr());
+                            seen.extend(d);
+                        }
+                        // Keep the values finite and away from zero.
+                        4 => {
+                            sys::N_VAbs(raw[p], raw[p]);
+                            sys::N_VAddConst(raw[p], 0.5, raw[p]);
+                        }
+                        _ => {}
+                    }
+                }
+            }
+            seen
+        });
+        let bits: Vec<Vec<u64>> = vs.iter().map(V::bits).collect();
+        let seen: Vec<u64> = seen.iter().map(|v| v.to_bits()).collect();
+        let passes = vs.iter().map(|v| {
+            // SAFETY: a live vector made here.
+            unsafe { super::content(v.raw) }.work.passes()
+        });
+        let passes: u64 = if queued {
+            passes.take(1).sum()
+        } else {
+            passes.sum()
+        };
+        (seen, bits, passes)
+    };
+    let (want_seen, want_bits, at_once) = run(false, 1);
+    assert!(want_seen.len() > 50);
+    for threads in [1, 2, 3] {
+        let (seen, bits, passes) = run(true, threads);
+        assert!(seen == want_seen, "reductions on {threads} threads");
+        assert!(bits == want_bits, "values on {threads} threads");
+        assert!(passes < at_once, "{passes} passes queued against {at_once}");
     }
 }
 
@@ -545,9 +664,12 @@ fn worker_slabs() {
     world.barrier();
 }
 
-/// Each operation counts its passes over memory: the vectors it reads or writes, each
-/// once, whatever aliasing; a linear combination whose output is a later term runs
-/// SUNDIALS' unfused sequence and counts the linear sums it runs (a scaling and two sums).
+/// Passes over memory are counted per sweep: element-wise operations wait in the queue and
+/// count nothing; the sweep that runs them with a reduction (or before a raw access)
+/// counts each vector read once and each written once more, the reduction's own vectors
+/// included; a reduction with nothing queued counts its own vectors. A linear combination
+/// whose output is a later term runs SUNDIALS' unfused sequence (a scaling and two sums:
+/// three calls).
 #[test]
 fn operations_count_their_passes_over_memory() {
     let ctx = Ctx::new();
@@ -588,20 +710,30 @@ fn operations_count_their_passes_over_memory() {
         let mut with_z = vec![raw[0], raw[3], raw[1]];
         sys::N_VLinearCombination(3, c.as_mut_ptr(), with_z.as_mut_ptr(), raw[3]);
         counts.push(count());
+        sys::N_VGetArrayPointer(raw[0]);
+        counts.push(count());
+        sys::N_VGetArrayPointer(raw[0]);
+        counts.push(count());
     }
     let steps: Vec<(u64, u64)> = counts
         .windows(2)
         .map(|w| (w[1].0 - w[0].0, w[1].1 - w[0].1))
         .collect();
+    // x, y, z, w are raw[0..4].
     let want = [
-        (1, 3),
-        (1, 3),
+        (1, 0),
+        (1, 0),
+        // Both sums and the dot product: reads x, y; writes z, y.
+        (1, 2 + 2),
         (1, 2),
-        (1, 2),
-        (1, 4),
-        (1, 4),
-        (1, 5),
-        (3, 2 + 3 + 3),
+        // Reads z, x, y.
+        (1, 3),
+        (1, 0),
+        (1, 0),
+        (3, 0),
+        // The three queued calls: read x, y, z, w; write w, y.
+        (0, 4 + 2),
+        (0, 0),
     ];
     assert_eq!(steps, want);
 }
