@@ -7,7 +7,7 @@ STAMP := $(shell date +%Y%m%d-%H%M%S)
 # against a cluster's own MPI.
 export MPICC ?= $(shell command -v mpicc.mpich 2>/dev/null || echo mpicc)
 
-.PHONY: deps build build-profiling run check test lint bench fluctuations-report scaling-report targets-report targets-large-report cluster-report critical-report agreement-report slowing-report tolerance-report mutants clean
+.PHONY: deps build build-profiling run check test lint bench fluctuations-report scaling-report targets-report targets-large-report cluster-report versus-report critical-report agreement-report slowing-report tolerance-report mutants clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font; tests/it/snapshot_formats.rs loads
@@ -78,6 +78,15 @@ targets-report: build-profiling
 # t = 1e7 and a 128^3 run to t = 1e6, measured from outside (about two hours).
 targets-large-report: build-profiling
 	./target/profiling/demix-maint targets-report --large --out docs/targets-large
+
+# docs/versus-d02597e/ (versus.md, versus.csv): this build against the d02597e binary on the
+# 1024x1024 coarsening run to t = 1e5, alternately in two pairs (issue 27's ratios; about
+# eight minutes). REF is the reference demix, built from that commit:
+#   git worktree add /tmp/ref-d02597e d02597e && (cd /tmp/ref-d02597e && cargo build --release)
+#   make versus-report REF=/tmp/ref-d02597e/target/release/demix
+versus-report: build-profiling
+	@test -n "$(REF)" || { echo "versus-report: set REF to the reference demix binary"; exit 2; }
+	./target/profiling/demix-maint versus-report --reference $(REF) --out docs/versus-d02597e
 
 # docs/tolerance-256/ (tolerance.md, tolerance.csv): the 256x256 coarsening run to t = 1e7
 # at four tolerances, each held against the tightest: steps, time, L1(t) and its exponent

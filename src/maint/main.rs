@@ -15,6 +15,7 @@ mod fluctuations;
 mod projection;
 mod scaling;
 mod targets;
+mod versus;
 
 use clap::{Args, Parser, Subcommand};
 use demix::error::Error;
@@ -72,6 +73,31 @@ enum Command {
         #[arg(long, default_value = "docs/critical-2d/agreement")]
         out: PathBuf,
     },
+    /// This build against a reference demix binary on the large coarsening run, the two
+    /// alternately on one machine: the ratios of one right-hand side, of the wall time per
+    /// CVODE step and of the vector work, this build's vector passes per step, and whether
+    /// the two runs are the same; writes versus.md and versus.csv.
+    VersusReport(VersusReportArgs),
+}
+
+/// The options of `demix-maint versus-report`.
+#[derive(Args)]
+struct VersusReportArgs {
+    /// The reference demix binary (built from the commit to compare against).
+    #[arg(long)]
+    reference: PathBuf,
+    /// Particles per side of the coarsening run.
+    #[arg(long, default_value_t = 1024)]
+    side: usize,
+    /// Its horizon.
+    #[arg(long, default_value_t = 1e5)]
+    t_end: f64,
+    /// Pairs of runs, each the reference then this build.
+    #[arg(long, default_value_t = 2)]
+    pairs: usize,
+    /// Output directory.
+    #[arg(long, default_value = "docs/versus-d02597e")]
+    out: PathBuf,
 }
 
 /// The options of `demix-maint scaling-report`.
@@ -123,6 +149,12 @@ struct ClusterReportArgs {
 
 /// The `demix` binary the reports run: `--demix`, else `demix` beside this executable.
 fn demix_binary(given: Option<PathBuf>) -> Result<PathBuf, Error> {
+    binary("--demix", given)
+}
+
+/// The binary given by the option `flag`, else `demix` beside this executable; an error
+/// naming `flag` when it is not a file.
+fn binary(flag: &str, given: Option<PathBuf>) -> Result<PathBuf, Error> {
     let exe = match given {
         Some(p) => p,
         None => std::env::current_exe()
@@ -132,8 +164,8 @@ fn demix_binary(given: Option<PathBuf>) -> Result<PathBuf, Error> {
     if !exe.is_file() {
         return Err(Error::io(
             format!(
-                "`--demix` = {}: no such file; allowed: the demix binary (`cargo build` \
-                 builds it beside demix-maint)",
+                "`{flag}` = {}: no such file; allowed: a demix binary (`cargo build` \
+                 builds one beside demix-maint)",
                 exe.display()
             ),
             std::io::Error::from(std::io::ErrorKind::NotFound),
@@ -175,6 +207,18 @@ fn execute(cli: Cli) -> Result<(), Error> {
         }
         Command::AgreementReport { out } => {
             println!("{}", agreement::report(&demix_binary(demix)?, &out)?);
+            Ok(())
+        }
+        Command::VersusReport(a) => {
+            let opts = versus::VersusOptions {
+                demix: demix_binary(demix)?,
+                reference: binary("--reference", Some(a.reference))?,
+                side: a.side,
+                t_end: a.t_end,
+                pairs: a.pairs,
+                out: a.out,
+            };
+            println!("{}", versus::report(&opts)?);
             Ok(())
         }
         Command::ClusterReport(a) => {

@@ -129,7 +129,7 @@ pub fn report(out: &Path, quick: bool) -> Result<(), Error> {
 }
 
 /// The processor and its cores, as Linux names them.
-fn machine() -> String {
+pub(crate) fn machine() -> String {
     let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
     let model = info
         .lines()
