@@ -430,6 +430,28 @@ fn markdown(scene: &ValidScene, study: &Study, opts: &CriticalOptions) -> String
         2 * GROUPS
     )
     .unwrap();
+    findings(&mut md, scene, study);
+    table(&mut md, study);
+    if let Some(tc) = study.tc {
+        md.push_str("\n## Effective exponent\n\nbeta_eff = d ln(width) / d ln(T_c - T) by centred differences over the temperatures below T_c:\n\n| T_c - T | beta_eff |\n|---|---|\n");
+        for (a, b) in beta_eff(study, tc.value) {
+            writeln!(md, "| {a:.4} | {b:.3} |").unwrap();
+        }
+    }
+    writeln!(
+        md,
+        "\nCost: the children took {} s of wall time in all, on this study's machine. {}",
+        crate::app::figures::sig(study.wall_s, 3),
+        ranks_text(study.ranks)
+    )
+    .unwrap();
+    md.push_str("\nPictures: `coexistence.png` (the peaks of P_l against the van der Waals curve), `cumulants.png` (U_l against T), `beta_eff.png` (with two effective exponents or more).\n");
+    md
+}
+
+/// The findings of `study` in `md`: T_c with its crossings (and their spread when it
+/// exceeds the error), and beta over its window.
+fn findings(md: &mut String, scene: &ValidScene, study: &Study) {
     match study.tc {
         Some(tc) => writeln!(
             md,
@@ -488,6 +510,11 @@ fn markdown(scene: &ValidScene, study: &Study, opts: &CriticalOptions) -> String
             .unwrap();
         }
     }
+}
+
+/// The table of `study`'s rows in `md`: per temperature, the coexistence, the width and
+/// every block size's cumulant, each with its error.
+fn table(md: &mut String, study: &Study) {
     md.push_str("| T start | T | x_d | x_l | width | mean-field width |");
     for l in &study.sizes {
         write!(md, " U_{l} |").unwrap();
@@ -514,21 +541,6 @@ fn markdown(scene: &ValidScene, study: &Study, opts: &CriticalOptions) -> String
         }
         md.push('\n');
     }
-    if let Some(tc) = study.tc {
-        md.push_str("\n## Effective exponent\n\nbeta_eff = d ln(width) / d ln(T_c - T) by centred differences over the temperatures below T_c:\n\n| T_c - T | beta_eff |\n|---|---|\n");
-        for (a, b) in beta_eff(study, tc.value) {
-            writeln!(md, "| {a:.4} | {b:.3} |").unwrap();
-        }
-    }
-    writeln!(
-        md,
-        "\nCost: the children took {} s of wall time in all, on this study's machine. {}",
-        crate::app::figures::sig(study.wall_s, 3),
-        ranks_text(study.ranks)
-    )
-    .unwrap();
-    md.push_str("\nPictures: `coexistence.png` (the peaks of P_l against the van der Waals curve), `cumulants.png` (U_l against T), `beta_eff.png` (with two effective exponents or more).\n");
-    md
 }
 
 /// `(T_c - T, beta_eff)` at the temperatures below `tc` with a neighbour on each side
