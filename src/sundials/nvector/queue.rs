@@ -123,29 +123,35 @@ unsafe fn addresses(vs: &[sys::N_Vector]) -> Vec<usize> {
         .collect()
 }
 
-/// The family every one of `reads` and `writes` belongs to, or `None` when they belong to
-/// more than one (their families' queues have then all been run, and the operation, run
-/// at once, counts its passes in the family of the vector it writes: an interpolation into
-/// a vector of demix's own is not the integrator's work).
+/// The family every one of `reads` and `writes` belongs to, its queue ready for work over
+/// `ch` (queued work over other chunks has run); or `None` when they belong to more than
+/// one family (or there are none). Then their families' queues have all run, and the
+/// operation, to run at once, has its passes counted in the family of the vector it writes:
+/// an interpolation into a vector of demix's own is not the integrator's work.
 ///
 /// # Safety
 /// Every vector must be live and made here, and stay so while the result is borrowed.
-unsafe fn one_family<'a>(
+unsafe fn family<'a>(
     reads: &[sys::N_Vector],
     writes: &[sys::N_Vector],
+    ch: Chunks,
 ) -> Option<&'a Arc<VectorWork>> {
     // SAFETY: the caller's promise.
-    let works: Vec<&Arc<VectorWork>> = reads
-        .iter()
-        .chain(writes)
-        .map(|&v| &unsafe { content(v) }.work)
-        .collect();
-    let first = *works.first()?;
-    if works.iter().all(|w| Arc::ptr_eq(w, first)) {
+    let work = |v: sys::N_Vector| &unsafe { content(v) }.work;
+    let mut all = reads.iter().chain(writes).map(|&v| work(v));
+    let first = all.next()?;
+    if all.all(|w| Arc::ptr_eq(w, first)) {
+        let other = first.queue().other_chunks(ch);
+        if other {
+            first.flush();
+        }
         return Some(first);
     }
-    for w in works {
-        w.flush();
+    for &v in reads.iter().chain(writes) {
+        work(v).flush();
+    }
+    if let Some(&v) = writes.first().or(reads.first()) {
+        work(v).add_passes((reads.len() + writes.len()) as u64);
     }
     None
 }
@@ -164,26 +170,14 @@ pub(super) unsafe fn defer(
     op: impl Fn(Range<usize>) + Send + Sync + 'static,
 ) {
     // SAFETY: the caller's promise.
-    let Some(work) = (unsafe { one_family(reads, writes) }) else {
-        if let Some(&v) = writes.first().or(reads.first()) {
-            // SAFETY: as above.
-            let work = &unsafe { content(v) }.work;
-            work.add_passes((reads.len() + writes.len()) as u64);
-        }
+    let Some(work) = (unsafe { family(reads, writes, ch) }) else {
         ch.for_each(op);
         return;
     };
     // SAFETY: as above.
     let (r, w) = unsafe { (addresses(reads), addresses(writes)) };
-    let mut q = work.queue();
-    if q.other_chunks(ch) {
-        drop(q);
-        work.flush();
-        q = work.queue();
-    }
-    let op: Op = Box::new(op);
-    if q.push(ch, &r, &w, op) {
-        drop(q);
+    let full = work.queue().push(ch, &r, &w, Box::new(op));
+    if full {
         work.flush();
     }
 }
@@ -201,24 +195,12 @@ pub(super) unsafe fn sweep<T: Send>(
     f: impl Fn(usize, Range<usize>) -> T + Sync + Send,
 ) -> Partials<T> {
     // SAFETY: the caller's promise.
-    let Some(work) = (unsafe { one_family(reads, writes) }) else {
-        if let Some(&v) = writes.first().or(reads.first()) {
-            // SAFETY: as above.
-            let work = &unsafe { content(v) }.work;
-            work.add_passes((reads.len() + writes.len()) as u64);
-        }
+    let Some(work) = (unsafe { family(reads, writes, ch) }) else {
         return ch.partials(f);
     };
-    let mut q = work.queue();
-    if q.other_chunks(ch) {
-        drop(q);
-        work.flush();
-        q = work.queue();
-    }
     // SAFETY: as above.
     let (r, w) = unsafe { (addresses(reads), addresses(writes)) };
-    let taken = q.take(&r, &w);
-    drop(q);
+    let taken = work.queue().take(&r, &w);
     work.add_passes(taken.passes);
     run(ch, &taken.ops, f)
 }
