@@ -109,21 +109,56 @@ impl<T: Real> Transforms<T> {
             fwd,
             inv,
             scratch: vec![vec![zero; scratch]; TASKS],
-            tiles: vec![vec![zero; TILE * n]; TASKS],
+            tiles: vec![vec![zero; TILE * line_stride(n)]; TASKS],
         }
     }
 
-    /// In-place multidimensional FFT (unnormalised), forward (`e^{-i}`) or inverse. Axis 0
-    /// is contiguous: its lines are transformed where they lie. A strided axis (stride
-    /// `st`) is cut into tiles of up to [`TILE`] neighbouring lines (consecutive entries of
-    /// each of its `n` rows), each gathered, transformed and scattered back by one task.
+    /// In-place multidimensional FFT (unnormalised), forward (`e^{-i}`) or inverse: the
+    /// contiguous axis ([`Transforms::rows`]), then the strided ones
+    /// ([`Transforms::strided`]).
     fn transform(&mut self, data: &mut [Complex<T>], forward: bool) {
+        self.rows(data, forward, self.n, |_, _| {});
+        self.strided(data, forward);
+    }
+
+    /// The transforms along axis 0, whose lines are contiguous, `unit` entries (whole
+    /// rows) at a time: each task takes whole units, and before transforming a unit's rows
+    /// calls `fill(index of its first entry, unit)`, which may write it (a pass fused with
+    /// the transform, while the unit is in cache). The values `fill` returned, in order.
+    fn rows<R: Send>(
+        &mut self,
+        data: &mut [Complex<T>],
+        forward: bool,
+        unit: usize,
+        fill: impl Fn(usize, &mut [Complex<T>]) -> R + Sync,
+    ) -> Vec<R> {
         let fft = if forward { &self.fwd } else { &self.inv };
         let n = self.n;
-        let per_task = (self.len / n).div_ceil(TASKS) * n;
-        data.par_chunks_mut(per_task)
+        let per_task = self.len.div_ceil(unit).div_ceil(TASKS) * unit;
+        let per_task_results = data
+            .par_chunks_mut(per_task)
             .zip(self.scratch.par_iter_mut())
-            .for_each(|(b, s)| fft.process_with_scratch(b, s));
+            .enumerate()
+            .map(|(t, (b, s))| {
+                let mut got = Vec::with_capacity(per_task / unit);
+                for (q, block) in b.chunks_mut(unit).enumerate() {
+                    got.push(fill(t * per_task + q * unit, block));
+                    for row in block.chunks_exact_mut(n) {
+                        fft.process_with_scratch(row, s);
+                    }
+                }
+                got
+            })
+            .collect::<Vec<_>>();
+        per_task_results.into_iter().flatten().collect()
+    }
+
+    /// The transforms along the strided axes (1, and 2 in 3D). A strided axis (stride
+    /// `st`) is cut into tiles of up to [`TILE`] neighbouring lines (consecutive entries of
+    /// each of its `n` rows), each gathered, transformed and scattered back by one task.
+    fn strided(&mut self, data: &mut [Complex<T>], forward: bool) {
+        let fft = if forward { &self.fwd } else { &self.inv };
+        let n = self.n;
         for axis in 1..self.dim {
             let st = n.pow(axis as u32);
             // Entry (outer, m, inner) lies at outer (n st) + m st + inner; the line of
@@ -146,21 +181,52 @@ impl<T: Real> Transforms<T> {
                 .zip(self.tiles.par_iter_mut().zip(self.scratch.par_iter_mut()))
                 .for_each(|(group, (buf, scratch))| {
                     for rows in group.iter_mut() {
-                        let width = rows[0].len();
-                        let lines = &mut buf[..width * n];
-                        for (m, row) in rows.iter().enumerate() {
-                            for (c, v) in row.iter().enumerate() {
-                                lines[c * n + m] = *v;
-                            }
+                        gather(rows, buf, n);
+                        let ld = line_stride(n);
+                        for line in buf.chunks_exact_mut(ld).take(rows[0].len()) {
+                            fft.process_with_scratch(&mut line[..n], scratch);
                         }
-                        fft.process_with_scratch(lines, scratch);
-                        for (m, row) in rows.iter_mut().enumerate() {
-                            for (c, v) in row.iter_mut().enumerate() {
-                                *v = lines[c * n + m];
-                            }
-                        }
+                        scatter(rows, buf, n);
                     }
                 });
+        }
+    }
+}
+
+/// The distance between a tile's lines: `n` entries and a cache line or two more, so that
+/// the [`TILE`] lines of a tile do not fall in one cache set (an `n` of a power of two
+/// would put them all there).
+fn line_stride(n: usize) -> usize {
+    n + 16
+}
+
+/// Rows gathered at once by [`gather`] and [`scatter`]: each line of the tile is written
+/// (read) this many entries at a time.
+const GATHER: usize = 8;
+
+/// A tile's `n` rows (`rows[m]`, up to [`TILE`] entries each) into its lines: entry `c` of
+/// row `m` to line `c`, position `m`.
+fn gather<T: Copy>(rows: &[&mut [T]], buf: &mut [T], n: usize) {
+    let ld = line_stride(n);
+    for (g, group) in rows.chunks(GATHER).enumerate() {
+        for c in 0..group[0].len() {
+            let line = &mut buf[c * ld + g * GATHER..c * ld + g * GATHER + group.len()];
+            for (v, row) in line.iter_mut().zip(group) {
+                *v = row[c];
+            }
+        }
+    }
+}
+
+/// The lines of a tile back into its rows: [`gather`] undone.
+fn scatter<T: Copy>(rows: &mut [&mut [T]], buf: &[T], n: usize) {
+    let ld = line_stride(n);
+    for (g, group) in rows.chunks_mut(GATHER).enumerate() {
+        for c in 0..group[0].len() {
+            let line = &buf[c * ld + g * GATHER..c * ld + g * GATHER + group.len()];
+            for (v, row) in line.iter().zip(group.iter_mut()) {
+                row[c] = *v;
+            }
         }
     }
 }
@@ -170,6 +236,9 @@ impl<T: Real> Transforms<T> {
 /// of single-precision solves, which only transform the blocks).
 struct Solver<T: Real> {
     fft: Transforms<T>,
+    /// Whether `r` is packed and summed unit by unit with the rows' transforms (`n`
+    /// divides [`ELEMS`], so that the sums' chunks are whole rows), or in a pass of its own.
+    fused: bool,
     z: Vec<Complex<T>>,
     w: Vec<Complex<T>>,
     inverse: Vec<Matrix2<Complex<T>>>,
@@ -182,6 +251,7 @@ impl<T: Real> Solver<T> {
         let len = fft.len;
         let m = if solves { len } else { 0 };
         Solver {
+            fused: ELEMS.is_multiple_of(n),
             fft,
             z: vec![zero; len],
             w: vec![zero; m],
@@ -189,21 +259,46 @@ impl<T: Real> Solver<T> {
         }
     }
 
-    /// `out = P^-1 r` for the first `2 N` unknowns; `mean`: the exact lattice means of the
-    /// result (then put in place of the computed ones).
-    fn solve(&mut self, r: &[f64], out: &mut [f64], mean: Option<[f64; 2]>) {
+    /// `out = P^-1 r` for the first `2 N` unknowns. `exact0`, for single-precision solves:
+    /// `(I - gamma S(0))^-1`, which gives the exact lattice means of the result from those
+    /// of `r` (they are then put in place of the computed ones).
+    ///
+    /// Passes over memory are fused where the bits allow: `r` is packed, summed and its
+    /// rows transformed unit by unit when [`Solver::fused`], and each row of the solve is transformed back as soon
+    /// as it is formed.
+    fn solve(&mut self, r: &[f64], out: &mut [f64], exact0: Option<&Matrix2<C>>) {
         let len = self.fft.len;
-        self.z
-            .par_chunks_mut(ELEMS)
-            .zip(r[..2 * len].par_chunks(2 * ELEMS))
-            .for_each(|(z, r)| {
-                for (z, r) in z.iter_mut().zip(r.chunks_exact(2)) {
-                    *z = Complex::new(T::of(r[0]), T::of(r[1]));
-                }
-            });
-        let mut z = std::mem::take(&mut self.z);
-        self.fft.transform(&mut z, true);
         let n = self.fft.n;
+        // Packs r's entries from `start` into `z` and sums r's two fields over them.
+        let pack = |start: usize, z: &mut [Complex<T>]| {
+            let r = &r[2 * start..2 * (start + z.len())];
+            let mut sum = [0.0f64; 2];
+            for (z, r) in z.iter_mut().zip(r.chunks_exact(2)) {
+                *z = Complex::new(T::of(r[0]), T::of(r[1]));
+                sum = [sum[0] + r[0], sum[1] + r[1]];
+            }
+            sum
+        };
+        let mut z = std::mem::take(&mut self.z);
+        let sums: Vec<[f64; 2]> = if self.fused {
+            self.fft.rows(&mut z, true, ELEMS, pack)
+        } else {
+            let sums = (z.par_chunks_mut(ELEMS).enumerate())
+                .map(|(c, z)| pack(c * ELEMS, z))
+                .collect();
+            self.fft.rows(&mut z, true, n, |_, _| {});
+            sums
+        };
+        self.fft.strided(&mut z, true);
+        // The exact means of the result: the k = 0 inverse applied to the means of r.
+        let mean = exact0.map(|m0| {
+            let sums = sums.iter().fold([0.0; 2], |[a, b], [c, d]| [a + c, b + d]);
+            let (rx, ru) = (sums[0] / len as f64, sums[1] / len as f64);
+            [
+                m0.m11.re * rx + m0.m12.re * ru,
+                m0.m21.re * rx + m0.m22.re * ru,
+            ]
+        });
         let three = self.fft.dim == 3;
         let inverse = &self.inverse;
         let zr = &z;
@@ -212,14 +307,16 @@ impl<T: Real> Solver<T> {
             Complex::new(T::of(0.0), T::of(1.0)),
             Complex::new(T::of(0.0), T::of(-0.5)),
         );
-        self.w.par_chunks_mut(ELEMS).enumerate().for_each(|(c, w)| {
-            // The wavevector's components, advanced with k (no division per entry).
-            let k0 = c * ELEMS;
-            let (mut kx, mut ky, mut kz) = (k0 % n, (k0 / n) % n, k0 / (n * n));
-            for (q, wk) in w.iter_mut().enumerate() {
-                let k = k0 + q;
-                let mz = if three { (n - kz) % n } else { 0 };
-                let mk = (n - kx) % n + n * ((n - ky) % n + n * mz);
+        let mut w = std::mem::take(&mut self.w);
+        // Row by row: the solve at each wavevector of the row, then the row's inverse
+        // transform along axis 0.
+        self.fft.rows(&mut w, false, n, |k0, row| {
+            let (ky, kz) = ((k0 / n) % n, k0 / (n * n));
+            let mz = if three { (n - kz) % n } else { 0 };
+            let mirror = n * ((n - ky) % n + n * mz);
+            for (kx, wk) in row.iter_mut().enumerate() {
+                let k = k0 + kx;
+                let mk = (n - kx) % n + mirror;
                 let (zk, zm) = (zr[k], zr[mk].conj());
                 // The transforms of the real fields x and U, separated.
                 let xh = (zk + zm) * half;
@@ -228,20 +325,10 @@ impl<T: Real> Solver<T> {
                 let wx = m.m11 * xh + m.m12 * uh;
                 let wu = m.m21 * xh + m.m22 * uh;
                 *wk = wx + i * wu;
-                kx += 1;
-                if kx == n {
-                    kx = 0;
-                    ky += 1;
-                    if ky == n {
-                        ky = 0;
-                        kz += 1;
-                    }
-                }
             }
         });
         self.z = z;
-        let mut w = std::mem::take(&mut self.w);
-        self.fft.transform(&mut w, false);
+        self.fft.strided(&mut w, false);
         let scale = 1.0 / len as f64;
         // The computed means, per chunk in order, then in chunk order.
         let shift = mean.map_or([0.0; 2], |m| {
@@ -275,7 +362,6 @@ impl<T: Real> Solver<T> {
 
 /// `P^-1` for `P = I - gamma J_avg` on an `n^D` periodic lattice.
 pub struct Circulant {
-    len: usize,
     /// `(I - gamma S(0))^-1`, for the exact means of single-precision solves.
     inverse0: Matrix2<C>,
     /// The double-precision transforms (the symbol's, and the solves' in double).
@@ -298,7 +384,6 @@ impl Circulant {
         let single = precision == Precision::Single;
         let double = Solver::new(n, dim, !single);
         Circulant {
-            len: double.fft.len,
             inverse0: Matrix2::identity(),
             double,
             single: single.then(|| Solver::new(n, dim, true)),
@@ -353,24 +438,7 @@ impl Circulant {
             self.double.solve(r, out, None);
             return;
         };
-        // The exact means of the result: the k = 0 inverse applied to the means of r.
-        let len = self.len;
-        let sums = r[..2 * len]
-            .par_chunks(2 * ELEMS)
-            .map(|r| {
-                r.chunks_exact(2)
-                    .fold([0.0; 2], |[a, b], v| [a + v[0], b + v[1]])
-            })
-            .collect::<Vec<[f64; 2]>>()
-            .into_iter()
-            .fold([0.0; 2], |[a, b], [c, d]| [a + c, b + d]);
-        let (rx, ru) = (sums[0] / len as f64, sums[1] / len as f64);
-        let m0 = &self.inverse0;
-        let mean = [
-            m0.m11.re * rx + m0.m12.re * ru,
-            m0.m21.re * rx + m0.m22.re * ru,
-        ];
-        single.solve(r, out, Some(mean));
+        single.solve(r, out, Some(&self.inverse0));
     }
 }
 
@@ -543,6 +611,53 @@ mod tests {
             }
         }
         out
+    }
+
+    /// A solve with `r` packed and summed in the rows' pass has the bits of one with a
+    /// pass of its own, in both precisions, 2D and 3D.
+    #[test]
+    fn fused_passes_give_the_bits_of_separate_ones() {
+        for (n, dim) in [(64usize, 2usize), (16, 3)] {
+            let len = n.pow(dim as u32);
+            let offsets: Vec<Offset> = [[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]]
+                .into_iter()
+                .map(Offset::from)
+                .collect();
+            let blocks = [
+                [-4.0, 0.3, 0.1, -2.0],
+                [1.0, -0.1, 0.05, 0.5],
+                [1.1, -0.2, 0.0, 0.5],
+                [0.9, 0.1, 0.02, 0.4],
+                [1.0, 0.0, -0.03, 0.6],
+            ];
+            let r: Vec<f64> = (0..2 * len)
+                .map(|i| (i as f64 * 0.37).sin() + 0.2)
+                .collect();
+            for precision in [Precision::Double, Precision::Single] {
+                let mut c = Circulant::new(n, dim, precision);
+                c.set_blocks(&offsets, &blocks);
+                c.set_gamma(0.7);
+                let solver = |c: &mut Circulant| match c.single.as_mut() {
+                    Some(s) => s.fused,
+                    None => c.double.fused,
+                };
+                assert!(solver(&mut c), "n {n} divides ELEMS");
+                let mut fused = vec![0.0; 2 * len];
+                c.solve(&r, &mut fused);
+                c.double.fused = false;
+                if let Some(s) = c.single.as_mut() {
+                    s.fused = false;
+                }
+                let mut apart = vec![0.0; 2 * len];
+                c.solve(&r, &mut apart);
+                let same = fused
+                    .iter()
+                    .zip(&apart)
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "n {n}, dim {dim}, {precision:?}");
+                assert!(fused.iter().any(|v| *v != 0.0));
+            }
+        }
     }
 
     /// The tiled transform is the DFT on sides below, at and across the tile width (a
