@@ -27,10 +27,14 @@ const PAIR: u64 = 16;
 /// Bytes of one particle's [`crate::physics::model::Point`] (one cache line).
 const POINT: u64 = 64;
 
-/// Bytes of one particle's cell in the lattice stencil's padded grid
+/// Bytes of one particle's cell in the lattice stencil's padded grid in 3D
 /// ([`crate::physics::stencil`]: its fields and its mass fraction; the ghost layers left
 /// out, a few per cent at the sizes where memory matters).
-const GRID: u64 = 8 * (crate::physics::stencil::FIELDS as u64 + 1);
+const GRID_3D: u64 = 8 * (crate::physics::stencil::FIELDS as u64 + 1);
+
+/// The same in 2D: the mass fraction, and a share of the bands' rings of `2 r + 1` rows of
+/// fields, under 8 bytes a particle from 512^2 particles up.
+const GRID_2D: u64 = 16;
 
 /// Bytes of one particle's point derivatives (`6 x 2` f64) in a preconditioner set-up.
 const DERIVS: u64 = 96;
@@ -181,11 +185,12 @@ impl MemoryEstimate {
         let s = scene.scene();
         let particles = (s.lattice.particles_per_side as u64).pow(s.lattice.dim as u32);
         let pp = PerParticle::of(scene);
+        let grid = if s.lattice.dim == 3 { GRID_3D } else { GRID_2D };
         // y, dy, one stencil cell each (the right-hand side's scratch; the points of a
         // Jacobian or an observation are counted with them), a u32 per neighbour.
-        let model = 2 * PAIR + GRID + pp.graph;
+        let model = 2 * PAIR + grid + pp.graph;
         // The implicit problem's copy of the model: its graph and scratch.
-        let copy = if pp.implicit { pp.graph + GRID } else { 0 };
+        let copy = if pp.implicit { pp.graph + grid } else { 0 };
         let integrator = pp.power + pp.integrator + copy;
         let newton = pp.newton + if pp.averaging { POINT + DERIVS } else { 0 };
         // The driver's scratch, and a snapshot's fields.
@@ -342,17 +347,17 @@ mod tests {
     #[test]
     fn a_serial_rk4_run_counts_model_stages_driver_and_snapshot() {
         let e = MemoryEstimate::of(&scene(RK4_64));
-        // Per particle: y, dy (32), a stencil cell (72), 20 neighbours (80); 5 stage pairs (80);
+        // Per particle: y, dy (32), a 2D stencil cell (16), 20 neighbours (80); 5 stage pairs (80);
         // the driver's scratch (64) and 5 snapshot channels (q > 0: 40). A uniform start:
         // no power iteration.
         let n = 64 * 64;
         assert_eq!(e.particles, n);
         assert_eq!(e.neighbours, 20);
-        assert_eq!(e.model_bytes, 184 * n);
+        assert_eq!(e.model_bytes, 128 * n);
         assert_eq!(e.integrator_bytes, 80 * n);
         assert_eq!(e.output_bytes, 104 * n);
-        assert_eq!(e.total_bytes, 368 * n);
-        assert_eq!(e.on_machine(2), 2 * 368 * n);
+        assert_eq!(e.total_bytes, 312 * n);
+        assert_eq!(e.on_machine(2), 2 * 312 * n);
     }
 
     #[test]
@@ -386,8 +391,8 @@ mod tests {
         let n = 64 * 64;
         let sv = &sc.scene().solver;
         let cvode = (sv.max_order as u64 + 9) * 16;
-        // Three Krylov vectors; the problem's copy of the graph (80) and its scratch (72).
-        assert_eq!(e.integrator_bytes, (cvode + 48 + 80 + 72) * n);
+        // Three Krylov vectors; the problem's copy of the graph (80) and its scratch (16).
+        assert_eq!(e.integrator_bytes, (cvode + 48 + 80 + 16) * n);
         // The transforms (32), the set-up's points (64) and derivatives (96).
         assert_eq!(e.newton_bytes, (32 + 64 + 96) * n);
         // Distributed on 2: the set-up's derivatives on owned and ghost particles.

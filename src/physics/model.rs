@@ -505,9 +505,8 @@ fn stencil_rhs<const ST: bool, const SR: bool>(
         mu_hat_coef: m.mu_hat_coef,
         baths: &m.baths,
     };
-    if !stencil::thermo::<ST, SR>(st, &cx, y, &mut s.grid) {
+    if !stencil::rhs::<ST, SR>(st, &cx, y, &mut s.grid, dy) {
         return Err(m.first_unphysical(y));
     }
-    stencil::fluxes::<ST, SR>(st, &cx, &s.grid, dy);
     Ok(())
 }

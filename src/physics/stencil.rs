@@ -69,6 +69,13 @@ pub struct Stencil {
     x_deltas: Vec<isize>,
     /// Per ghost row: its padded row and the interior padded row it copies.
     ghost_rows: Vec<(usize, usize)>,
+    /// Per neighbour offset: its distance in padded rows and in cells along the row.
+    shifts: Vec<(isize, isize)>,
+    /// Per padded row: the interior padded row whose values it holds (itself if interior).
+    source: Vec<usize>,
+    /// In 2D, the bands of rows that [`rhs`] sums with a ring of `2 r + 1` rows each
+    /// (`None` in 3D, where a ring spans `4 r` layers and the grid is filled whole).
+    bands: Option<usize>,
 }
 
 impl Stencil {
@@ -93,6 +100,10 @@ impl Stencil {
         let deltas = offsets.iter().map(|o| delta(o, block)).collect();
         let x_deltas = offsets.iter().map(|o| delta(o, width as isize)).collect();
         let nz = if three { n } else { 1 };
+        let shifts = (offsets.iter())
+            .map(|o| (o[1] as isize + rows as isize * o[2] as isize, o[0] as isize))
+            .collect();
+        let mut source: Vec<usize> = (0..rows * layers).collect();
         let mut ghost_rows = Vec::new();
         for pz in 0..layers {
             for py in 0..rows {
@@ -102,6 +113,7 @@ impl Stencil {
                     let (sy, sz) = (iy.rem_euclid(n as i64), iz.rem_euclid(nz as i64));
                     let src = (sy as usize + reach) + rows * (sz as usize + reach_z);
                     ghost_rows.push((py + rows * pz, src));
+                    source[py + rows * pz] = src;
                 }
             }
         }
@@ -116,13 +128,30 @@ impl Stencil {
             deltas,
             x_deltas,
             ghost_rows,
+            shifts,
+            source,
+            // Enough bands for every thread (their number does not change the bits), each
+            // at least 16 r rows, so that refilling its ring's first 2 r rows costs little.
+            bands: (!three).then(|| {
+                let most = n / (16 * reach.max(1));
+                (4 * rayon::current_num_threads()).min(most).max(1)
+            }),
         }
     }
 
-    /// Values of the padded grid: [`FIELDS`] per padded cell, then the padded mass
-    /// fractions that `mu_hat` reads.
+    /// Values of the scratch grid: the padded mass fractions that `mu_hat` reads, then
+    /// [`FIELDS`] per padded cell (3D), or per cell of each band's ring (2D).
     pub fn len(&self) -> usize {
-        self.padded_rows * (FIELDS + 1) * self.width
+        let cells = match self.bands {
+            Some(b) => b * self.ring_rows(),
+            None => self.padded_rows,
+        };
+        (self.padded_rows + FIELDS * cells) * self.width
+    }
+
+    /// Rows of a band's ring (2D): the `2 r + 1` that a row's sums read.
+    fn ring_rows(&self) -> usize {
+        2 * self.reach + 1
     }
 
     /// Never true: a lattice has a particle.
@@ -160,66 +189,151 @@ pub struct Context<'a> {
     pub baths: &'a [HeldBath],
 }
 
-/// Fills the grid `grid` ([`Stencil::len`] values) from the interleaved state `y`: each
-/// particle's [`Point`] (by [`ThermoRow`]; under `ST` its `mu_hat` too, by the stencil on
-/// the padded mass fractions; `S T^2` under `SR` only), then the ghosts. False if a
-/// particle is unphysical (the grid is then partly filled).
-pub fn thermo<const ST: bool, const SR: bool>(
+/// `dy/dt` of the state `y` into `dy`, by the stencil, `grid` ([`Stencil::len`] values) its
+/// scratch: exactly the neighbour-list path's bits. False if a particle is unphysical
+/// (`dy` is then partly written).
+///
+/// In 2D each band of rows is summed as its points are made: row `p + r`'s points go into
+/// a ring of the `2 r + 1` rows that row `p`'s sums read, so that they are read from cache,
+/// not memory (a band's first `2 r` rows are made by its neighbour band too). In 3D the
+/// grid of points is filled whole ([`thermo`]), then summed ([`fluxes`]).
+pub fn rhs<const ST: bool, const SR: bool>(
     st: &Stencil,
     cx: &Context,
     y: &[f64],
     grid: &mut [f64],
+    dy: &mut [f64],
 ) -> bool {
     let (n, r, w) = (st.n, st.reach, st.width);
-    let block = FIELDS * w;
-    let (fields, xs) = grid.split_at_mut(st.padded_rows * block);
+    let (xs, fields) = grid.split_at_mut(st.padded_rows * w);
     if ST {
         padded_x(st, y, xs);
     }
-    let (xs, arch) = (&*xs, pulp::Arch::new());
-    let physical = fields.par_chunks_mut(block).enumerate().all(|(p, row)| {
-        let Some(ir) = st.interior(p) else {
-            return true;
-        };
-        let ys = &y[2 * n * ir..2 * n * (ir + 1)];
-        let keep_t = !cx.baths.is_empty();
-        let filled = arch.dispatch(ThermoRow::<SR> {
-            fluid: cx.fluid,
-            tr: cx.transport,
-            y: ys,
-            row: &mut *row,
-            w,
-            r,
-            keep_t,
-        });
-        if !filled {
+    let xs = &*xs;
+    let Some(bands) = st.bands else {
+        if !thermo::<ST, SR>(st, cx, y, xs, fields) {
             return false;
         }
-        if ST {
-            let out = &mut row[MU_HAT_F * w + r..MU_HAT_F * w + r + n];
-            let own = p * w + r;
-            arch.dispatch(MuHatRow {
-                xs,
-                own,
-                deltas: &st.x_deltas,
-                f: cx.graph.f(),
-                coef: cx.mu_hat_coef,
-                out,
-            });
-        }
-        // Ghost columns: the row's own far end, periodically.
-        for f in 0..FIELDS {
-            let s = f * w;
-            row.copy_within(s + n..s + n + r, s);
-            row.copy_within(s + r..s + 2 * r, s + r + n);
-        }
-        true
+        fluxes::<ST, SR>(st, cx, fields, dy);
+        return true;
+    };
+    let block = FIELDS * w;
+    let ring_rows = st.ring_rows();
+    let per_band = n.div_ceil(bands);
+    let arch = pulp::Arch::new();
+    let physical = dy[..2 * n * n]
+        .par_chunks_mut(2 * n * per_band)
+        .zip(fields.par_chunks_mut(ring_rows * block))
+        .enumerate()
+        .all(|(b, (dy, ring))| {
+            let mut fars = vec![0; st.shifts.len()];
+            let slot = |p: usize| (p % ring_rows) * block;
+            let first = st.padded(b * per_band);
+            let mut next = first - r;
+            for (q, out) in dy.chunks_mut(2 * n).enumerate() {
+                let p = st.padded(b * per_band + q);
+                while next <= p + r {
+                    let row = &mut ring[slot(next)..slot(next) + block];
+                    if !fill_row::<ST, SR>(st, cx, y, xs, arch, next, false, row) {
+                        return false;
+                    }
+                    next += 1;
+                }
+                for (f, &(rows, cells)) in fars.iter_mut().zip(&st.shifts) {
+                    *f = (slot(p.wrapping_add_signed(rows)) + r).wrapping_add_signed(cells);
+                }
+                arch.dispatch(RowSums::<ST, SR> {
+                    grid: ring,
+                    own: slot(p) + r,
+                    fars: &fars,
+                    w,
+                    k: cx.graph.k(),
+                    inv_mass: 1.0 / cx.fluid.n_mol(),
+                    out,
+                });
+            }
+            true
+        });
+    if physical {
+        let t_of = |i: usize| cx.fluid.temperature(y[2 * i], y[2 * i + 1]);
+        add_bath_terms(cx.baths, n * n, t_of, dy);
+    }
+    physical
+}
+
+/// Fills the grid of points `fields` (all padded rows, [`FIELDS`] each) from the
+/// interleaved state `y`, `xs` its padded mass fractions under `ST`, by [`fill_row`] (`T`
+/// too when there are baths, which read it), then the ghost rows. False if a particle is
+/// unphysical (the grid is then partly filled).
+fn thermo<const ST: bool, const SR: bool>(
+    st: &Stencil,
+    cx: &Context,
+    y: &[f64],
+    xs: &[f64],
+    fields: &mut [f64],
+) -> bool {
+    let block = FIELDS * st.width;
+    let arch = pulp::Arch::new();
+    let keep_t = !cx.baths.is_empty();
+    let physical = fields.par_chunks_mut(block).enumerate().all(|(p, row)| {
+        st.interior(p).is_none() || fill_row::<ST, SR>(st, cx, y, xs, arch, p, keep_t, row)
     });
     if !physical {
         return false;
     }
     for &(g, src) in &st.ghost_rows {
         fields.copy_within(src * block..(src + 1) * block, g * block);
+    }
+    true
+}
+
+/// Padded row `p`'s points into `row` ([`FIELDS`] fields of a padded row): those of the
+/// interior row whose values it holds ([`ThermoRow`]; under `ST` their `mu_hat` too, by
+/// the stencil on the padded mass fractions `xs`; `T` if `keep_t`), then its ghost columns.
+/// False if a particle is unphysical.
+#[allow(clippy::too_many_arguments)]
+fn fill_row<const ST: bool, const SR: bool>(
+    st: &Stencil,
+    cx: &Context,
+    y: &[f64],
+    xs: &[f64],
+    arch: pulp::Arch,
+    p: usize,
+    keep_t: bool,
+    row: &mut [f64],
+) -> bool {
+    let (n, r, w) = (st.n, st.reach, st.width);
+    let src = st.source[p];
+    let Some(ir) = st.interior(src) else {
+        unreachable!("every padded row holds an interior row's values");
+    };
+    let filled = arch.dispatch(ThermoRow::<SR> {
+        fluid: cx.fluid,
+        tr: cx.transport,
+        y: &y[2 * n * ir..2 * n * (ir + 1)],
+        row: &mut *row,
+        w,
+        r,
+        keep_t,
+    });
+    if !filled {
+        return false;
+    }
+    if ST {
+        arch.dispatch(MuHatRow {
+            xs,
+            own: src * w + r,
+            deltas: &st.x_deltas,
+            f: cx.graph.f(),
+            coef: cx.mu_hat_coef,
+            out: &mut row[MU_HAT_F * w + r..MU_HAT_F * w + r + n],
+        });
+    }
+    // Ghost columns: the row's own far end, periodically.
+    for f in 0..FIELDS {
+        let s = f * w;
+        row.copy_within(s + n..s + n + r, s);
+        row.copy_within(s + r..s + 2 * r, s + r + n);
     }
     true
 }
@@ -385,28 +499,29 @@ fn mu_hat_row(xs: &[f64], own: usize, deltas: &[isize], f: &[f64], coef: f64, ou
 
 /// The pair sums of the grid `grid` (filled by [`thermo`]) into `dy`: `m dx_i/dt` and
 /// `dU_i/dt` of every particle, then the baths' terms, as the list path's `flux_impl`.
-pub fn fluxes<const ST: bool, const SR: bool>(
+fn fluxes<const ST: bool, const SR: bool>(
     st: &Stencil,
     cx: &Context,
     grid: &[f64],
     dy: &mut [f64],
 ) {
     let (n, r, w) = (st.n, st.reach, st.width);
-    let k = cx.graph.k();
-    let inv_mass = 1.0 / cx.fluid.n_mol();
     let arch = pulp::Arch::new();
     dy[..2 * n * st.interior_rows]
         .par_chunks_mut(2 * n)
         .enumerate()
         .for_each(|(ir, out)| {
-            let base = st.padded(ir) * FIELDS * w + r;
+            let own = st.padded(ir) * FIELDS * w + r;
+            let fars: Vec<usize> = (st.deltas.iter())
+                .map(|&d| own.wrapping_add_signed(d))
+                .collect();
             arch.dispatch(RowSums::<ST, SR> {
                 grid,
-                base,
+                own,
+                fars: &fars,
                 w,
-                deltas: &st.deltas,
-                k,
-                inv_mass,
+                k: cx.graph.k(),
+                inv_mass: 1.0 / cx.fluid.n_mol(),
                 out,
             });
         });
@@ -422,9 +537,11 @@ pub fn fluxes<const ST: bool, const SR: bool>(
 /// [`pulp::WithSimd`], like [`MuHatRow`].
 struct RowSums<'a, const ST: bool, const SR: bool> {
     grid: &'a [f64],
-    base: usize,
+    /// Where the row's first particle's fields start.
+    own: usize,
+    /// Per offset, where the first particle's neighbour's fields start.
+    fars: &'a [usize],
     w: usize,
-    deltas: &'a [isize],
     k: &'a [f64],
     inv_mass: f64,
     out: &'a mut [f64],
@@ -437,14 +554,14 @@ impl<const ST: bool, const SR: bool> pulp::WithSimd for RowSums<'_, ST, SR> {
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
         let RowSums {
             grid,
-            base,
+            own,
+            fars,
             w,
-            deltas,
             k,
             inv_mass,
             out,
         } = self;
-        row_sums::<ST, SR>(grid, base, w, deltas, k, inv_mass, out);
+        row_sums::<ST, SR>(grid, own, fars, w, k, inv_mass, out);
     }
 }
 
@@ -509,8 +626,8 @@ fn pair_term<const ST: bool, const SR: bool>(
 fn row_sums<const ST: bool, const SR: bool>(
     grid: &[f64],
     base: usize,
+    fars: &[usize],
     w: usize,
-    deltas: &[isize],
     k: &[f64],
     inv_mass: f64,
     out: &mut [f64],
@@ -523,10 +640,9 @@ fn row_sums<const ST: bool, const SR: bool>(
         let mut se = [0.0f64; BLOCK];
         let own = base + x0;
         let i = Cells::at(grid, own, w, len);
-        let far = |d: isize| (own as isize + d) as usize;
         let (sj, se) = (&mut sj[..len], &mut se[..len]);
-        for (&d, &kk) in deltas.iter().zip(k) {
-            let j = Cells::at(grid, far(d), w, len);
+        for (&far, &kk) in fars.iter().zip(k) {
+            let j = Cells::at(grid, far + x0, w, len);
             for l in 0..len {
                 let (flux, heat) = pair_term::<ST, SR>(&i, &j, l, kk);
                 sj[l] += flux;

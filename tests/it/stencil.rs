@@ -47,7 +47,8 @@ fn every_term_combination_in_2d_gives_the_lists_bits() {
         (&["initial.noise=0.3"][..], 16),
         (&["initial.noise=0.3", "surface_tension=0.7"], 16),
         (&["initial.noise=0.3", "transport.soret=0.05"], 16),
-        // Rows of 70 and 130: blocks of 64 and a remainder; an odd side.
+        // Rows of 70 and 130: blocks of 64 and a remainder, and two and four bands of
+        // the ring path (the last of 130 shorter); an odd side.
         (
             &[
                 "initial.noise=0.3",
