@@ -33,8 +33,10 @@ const POINT: u64 = 64;
 const GRID_3D: u64 = 8 * (crate::physics::stencil::FIELDS as u64 + 1);
 
 /// The same in 2D: the mass fraction, and a share of the bands' rings of `2 r + 1` rows of
-/// fields, under 8 bytes a particle from 512^2 particles up.
-const GRID_2D: u64 = 16;
+/// fields. There are at most `n / (16 r)` bands, so the rings hold at most
+/// `64 (2 r + 1) / (16 r) <= 12` bytes a particle (and the ghost columns' share) from
+/// `16 r` particles a side up, on any number of threads.
+const GRID_2D: u64 = 24;
 
 /// Bytes of one particle's point derivatives (`6 x 2` f64) in a preconditioner set-up.
 const DERIVS: u64 = 96;
@@ -347,17 +349,17 @@ mod tests {
     #[test]
     fn a_serial_rk4_run_counts_model_stages_driver_and_snapshot() {
         let e = MemoryEstimate::of(&scene(RK4_64));
-        // Per particle: y, dy (32), a 2D stencil cell (16), 20 neighbours (80); 5 stage pairs (80);
+        // Per particle: y, dy (32), a 2D stencil cell (24), 20 neighbours (80); 5 stage pairs (80);
         // the driver's scratch (64) and 5 snapshot channels (q > 0: 40). A uniform start:
         // no power iteration.
         let n = 64 * 64;
         assert_eq!(e.particles, n);
         assert_eq!(e.neighbours, 20);
-        assert_eq!(e.model_bytes, 128 * n);
+        assert_eq!(e.model_bytes, 136 * n);
         assert_eq!(e.integrator_bytes, 80 * n);
         assert_eq!(e.output_bytes, 104 * n);
-        assert_eq!(e.total_bytes, 312 * n);
-        assert_eq!(e.on_machine(2), 2 * 312 * n);
+        assert_eq!(e.total_bytes, 320 * n);
+        assert_eq!(e.on_machine(2), 2 * 320 * n);
     }
 
     #[test]
@@ -391,8 +393,8 @@ mod tests {
         let n = 64 * 64;
         let sv = &sc.scene().solver;
         let cvode = (sv.max_order as u64 + 9) * 16;
-        // Three Krylov vectors; the problem's copy of the graph (80) and its scratch (16).
-        assert_eq!(e.integrator_bytes, (cvode + 48 + 80 + 16) * n);
+        // Three Krylov vectors; the problem's copy of the graph (80) and its scratch (24).
+        assert_eq!(e.integrator_bytes, (cvode + 48 + 80 + 24) * n);
         // The transforms (32), the set-up's points (64) and derivatives (96).
         assert_eq!(e.newton_bytes, (32 + 64 + 96) * n);
         // Distributed on 2: the set-up's derivatives on owned and ghost particles.

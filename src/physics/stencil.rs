@@ -69,9 +69,10 @@ pub struct Stencil {
     x_deltas: Vec<isize>,
     /// Per ghost row: its padded row and the interior padded row it copies.
     ghost_rows: Vec<(usize, usize)>,
-    /// Per neighbour offset: its distance in padded rows and in cells along the row.
-    shifts: Vec<(isize, isize)>,
-    /// Per padded row: the interior padded row whose values it holds (itself if interior).
+    /// In 2D, per slot `s` of a band's ring and per neighbour offset: the distance in
+    /// values from a cell of the row in slot `s` to its neighbour's cell (the ring wraps).
+    ring_deltas: Vec<isize>,
+    /// Per padded row: the interior row (`iy + n iz`) whose values it holds.
     source: Vec<usize>,
     /// In 2D, the bands of rows that [`rhs`] sums with a ring of `2 r + 1` rows each
     /// (`None` in 3D, where a ring spans `4 r` layers and the grid is filled whole).
@@ -100,20 +101,28 @@ impl Stencil {
         let deltas = offsets.iter().map(|o| delta(o, block)).collect();
         let x_deltas = offsets.iter().map(|o| delta(o, width as isize)).collect();
         let nz = if three { n } else { 1 };
-        let shifts = (offsets.iter())
-            .map(|o| (o[1] as isize + rows as isize * o[2] as isize, o[0] as isize))
-            .collect();
-        let mut source: Vec<usize> = (0..rows * layers).collect();
+        let ring = 2 * reach + 1;
+        let ring_deltas = if three {
+            Vec::new()
+        } else {
+            let slot = |s: isize| s.rem_euclid(ring as isize) * block;
+            (0..ring as isize)
+                .flat_map(|s| offsets.iter().map(move |o| (s, o)))
+                .map(|(s, o)| slot(s + o[1] as isize) - slot(s) + o[0] as isize)
+                .collect()
+        };
+        let mut source = vec![0; rows * layers];
         let mut ghost_rows = Vec::new();
         for pz in 0..layers {
             for py in 0..rows {
                 let (iy, iz) = (py as i64 - reach as i64, pz as i64 - reach_z as i64);
                 let inside = (0..n as i64).contains(&iy) && (0..nz as i64).contains(&iz);
+                let (sy, sz) = (iy.rem_euclid(n as i64), iz.rem_euclid(nz as i64));
+                source[py + rows * pz] = sy as usize + n * sz as usize;
                 if !inside {
                     let (sy, sz) = (iy.rem_euclid(n as i64), iz.rem_euclid(nz as i64));
                     let src = (sy as usize + reach) + rows * (sz as usize + reach_z);
                     ghost_rows.push((py + rows * pz, src));
-                    source[py + rows * pz] = src;
                 }
             }
         }
@@ -128,7 +137,7 @@ impl Stencil {
             deltas,
             x_deltas,
             ghost_rows,
-            shifts,
+            ring_deltas,
             source,
             // Enough bands for every thread (their number does not change the bits), each
             // at least 16 r rows, so that refilling its ring's first 2 r rows costs little.
@@ -226,7 +235,6 @@ pub fn rhs<const ST: bool, const SR: bool>(
         .zip(fields.par_chunks_mut(ring_rows * block))
         .enumerate()
         .all(|(b, (dy, ring))| {
-            let mut fars = vec![0; st.shifts.len()];
             let slot = |p: usize| (p % ring_rows) * block;
             let first = st.padded(b * per_band);
             let mut next = first - r;
@@ -239,18 +247,9 @@ pub fn rhs<const ST: bool, const SR: bool>(
                     }
                     next += 1;
                 }
-                for (f, &(rows, cells)) in fars.iter_mut().zip(&st.shifts) {
-                    *f = (slot(p.wrapping_add_signed(rows)) + r).wrapping_add_signed(cells);
-                }
-                arch.dispatch(RowSums::<ST, SR> {
-                    grid: ring,
-                    own: slot(p) + r,
-                    fars: &fars,
-                    w,
-                    k: cx.graph.k(),
-                    inv_mass: 1.0 / cx.fluid.n_mol(),
-                    out,
-                });
+                let offsets = st.deltas.len();
+                let deltas = &st.ring_deltas[(p % ring_rows) * offsets..][..offsets];
+                sum_row::<ST, SR>(arch, cx, ring, slot(p) + r, deltas, w, out);
             }
             true
         });
@@ -303,10 +302,7 @@ fn fill_row<const ST: bool, const SR: bool>(
     row: &mut [f64],
 ) -> bool {
     let (n, r, w) = (st.n, st.reach, st.width);
-    let src = st.source[p];
-    let Some(ir) = st.interior(src) else {
-        unreachable!("every padded row holds an interior row's values");
-    };
+    let ir = st.source[p];
     let filled = arch.dispatch(ThermoRow::<SR> {
         fluid: cx.fluid,
         tr: cx.transport,
@@ -322,7 +318,7 @@ fn fill_row<const ST: bool, const SR: bool>(
     if ST {
         arch.dispatch(MuHatRow {
             xs,
-            own: src * w + r,
+            own: st.padded(ir) * w + r,
             deltas: &st.x_deltas,
             f: cx.graph.f(),
             coef: cx.mu_hat_coef,
@@ -512,18 +508,7 @@ fn fluxes<const ST: bool, const SR: bool>(
         .enumerate()
         .for_each(|(ir, out)| {
             let own = st.padded(ir) * FIELDS * w + r;
-            let fars: Vec<usize> = (st.deltas.iter())
-                .map(|&d| own.wrapping_add_signed(d))
-                .collect();
-            arch.dispatch(RowSums::<ST, SR> {
-                grid,
-                own,
-                fars: &fars,
-                w,
-                k: cx.graph.k(),
-                inv_mass: 1.0 / cx.fluid.n_mol(),
-                out,
-            });
+            sum_row::<ST, SR>(arch, cx, grid, own, &st.deltas, w, out);
         });
     let t_of = |i: usize| {
         let (ix, ir) = (i % n, i / n);
@@ -532,16 +517,37 @@ fn fluxes<const ST: bool, const SR: bool>(
     add_bath_terms(cx.baths, n * st.interior_rows, t_of, dy);
 }
 
+/// The sums of the row whose first particle's fields start at `own` in `grid` (padded rows
+/// `w` long), its neighbours at distances `deltas`, into `out` ([`RowSums`]).
+#[allow(clippy::too_many_arguments)]
+fn sum_row<const ST: bool, const SR: bool>(
+    arch: pulp::Arch,
+    cx: &Context,
+    grid: &[f64],
+    own: usize,
+    deltas: &[isize],
+    w: usize,
+    out: &mut [f64],
+) {
+    arch.dispatch(RowSums::<ST, SR> {
+        grid,
+        base: own,
+        w,
+        deltas,
+        k: cx.graph.k(),
+        inv_mass: 1.0 / cx.fluid.n_mol(),
+        out,
+    });
+}
+
 /// One row's sums, [`BLOCK`] particles at a time: for each offset in turn, each
 /// particle's pair, exactly [`crate::physics::pair::pair_flux`]'s operations. A
 /// [`pulp::WithSimd`], like [`MuHatRow`].
 struct RowSums<'a, const ST: bool, const SR: bool> {
     grid: &'a [f64],
-    /// Where the row's first particle's fields start.
-    own: usize,
-    /// Per offset, where the first particle's neighbour's fields start.
-    fars: &'a [usize],
+    base: usize,
     w: usize,
+    deltas: &'a [isize],
     k: &'a [f64],
     inv_mass: f64,
     out: &'a mut [f64],
@@ -554,14 +560,14 @@ impl<const ST: bool, const SR: bool> pulp::WithSimd for RowSums<'_, ST, SR> {
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
         let RowSums {
             grid,
-            own,
-            fars,
+            base,
             w,
+            deltas,
             k,
             inv_mass,
             out,
         } = self;
-        row_sums::<ST, SR>(grid, own, fars, w, k, inv_mass, out);
+        row_sums::<ST, SR>(grid, base, w, deltas, k, inv_mass, out);
     }
 }
 
@@ -626,8 +632,8 @@ fn pair_term<const ST: bool, const SR: bool>(
 fn row_sums<const ST: bool, const SR: bool>(
     grid: &[f64],
     base: usize,
-    fars: &[usize],
     w: usize,
+    deltas: &[isize],
     k: &[f64],
     inv_mass: f64,
     out: &mut [f64],
@@ -640,9 +646,10 @@ fn row_sums<const ST: bool, const SR: bool>(
         let mut se = [0.0f64; BLOCK];
         let own = base + x0;
         let i = Cells::at(grid, own, w, len);
+        let far = |d: isize| (own as isize + d) as usize;
         let (sj, se) = (&mut sj[..len], &mut se[..len]);
-        for (&far, &kk) in fars.iter().zip(k) {
-            let j = Cells::at(grid, far + x0, w, len);
+        for (&d, &kk) in deltas.iter().zip(k) {
+            let j = Cells::at(grid, far(d), w, len);
             for l in 0..len {
                 let (flux, heat) = pair_term::<ST, SR>(&i, &j, l, kk);
                 sj[l] += flux;
