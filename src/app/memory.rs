@@ -38,6 +38,11 @@ const GRID_3D: u64 = 8 * (crate::physics::stencil::FIELDS as u64 + 1);
 /// `16 r` particles a side up, on any number of threads.
 const GRID_2D: u64 = 24;
 
+/// The 2D stencil's kept pair terms per neighbour: two `f64` per offset ahead (fewer than
+/// half the neighbours) for each of a band's `r + 1` rows, at most `n / (16 r)` bands, so
+/// at most `(r + 1) / r (1 + 2 r / n) / 2 <= 9 / 8` bytes a neighbour.
+const KEPT_2D: u64 = 2;
+
 /// Bytes of one particle's point derivatives (`6 x 2` f64) in a preconditioner set-up.
 const DERIVS: u64 = 96;
 
@@ -187,7 +192,10 @@ impl MemoryEstimate {
         let s = scene.scene();
         let particles = (s.lattice.particles_per_side as u64).pow(s.lattice.dim as u32);
         let pp = PerParticle::of(scene);
-        let grid = if s.lattice.dim == 3 { GRID_3D } else { GRID_2D };
+        let grid = match s.lattice.dim {
+            3 => GRID_3D,
+            _ => GRID_2D + KEPT_2D * pp.neighbours,
+        };
         // y, dy, one stencil cell each (the right-hand side's scratch; the points of a
         // Jacobian or an observation are counted with them), a u32 per neighbour.
         let model = 2 * PAIR + grid + pp.graph;
@@ -349,17 +357,18 @@ mod tests {
     #[test]
     fn a_serial_rk4_run_counts_model_stages_driver_and_snapshot() {
         let e = MemoryEstimate::of(&scene(RK4_64));
-        // Per particle: y, dy (32), a 2D stencil cell (24), 20 neighbours (80); 5 stage pairs (80);
+        // Per particle: y, dy (32), a 2D stencil cell (24) and its kept pair terms (40), 20
+        // neighbours (80); 5 stage pairs (80);
         // the driver's scratch (64) and 5 snapshot channels (q > 0: 40). A uniform start:
         // no power iteration.
         let n = 64 * 64;
         assert_eq!(e.particles, n);
         assert_eq!(e.neighbours, 20);
-        assert_eq!(e.model_bytes, 136 * n);
+        assert_eq!(e.model_bytes, 176 * n);
         assert_eq!(e.integrator_bytes, 80 * n);
         assert_eq!(e.output_bytes, 104 * n);
-        assert_eq!(e.total_bytes, 320 * n);
-        assert_eq!(e.on_machine(2), 2 * 320 * n);
+        assert_eq!(e.total_bytes, 360 * n);
+        assert_eq!(e.on_machine(2), 2 * 360 * n);
     }
 
     #[test]
@@ -393,8 +402,8 @@ mod tests {
         let n = 64 * 64;
         let sv = &sc.scene().solver;
         let cvode = (sv.max_order as u64 + 9) * 16;
-        // Three Krylov vectors; the problem's copy of the graph (80) and its scratch (24).
-        assert_eq!(e.integrator_bytes, (cvode + 48 + 80 + 24) * n);
+        // Three Krylov vectors; the problem's copy of the graph (80) and its scratch (64).
+        assert_eq!(e.integrator_bytes, (cvode + 48 + 80 + 64) * n);
         // The transforms (32), the set-up's points (64) and derivatives (96).
         assert_eq!(e.newton_bytes, (32 + 64 + 96) * n);
         // Distributed on 2: the set-up's derivatives on owned and ghost particles.
@@ -405,12 +414,13 @@ mod tests {
     }
 
     #[test]
-    fn a_wider_kernel_costs_its_neighbours_in_the_graph() {
+    fn a_wider_kernel_costs_its_neighbours_in_the_graph_and_the_stencil() {
         let mut sets = RK4_64.to_vec();
         sets.push("lattice.overlap=6");
         let wide = MemoryEstimate::of(&scene(&sets));
         let narrow = MemoryEstimate::of(&scene(RK4_64));
-        let extra = 4 * (wide.neighbours - narrow.neighbours) * 64 * 64;
+        // A u32 in the graph and the stencil's kept terms per neighbour.
+        let extra = (4 + 2) * (wide.neighbours - narrow.neighbours) * 64 * 64;
         assert!(wide.neighbours > 100);
         assert_eq!(wide.total_bytes - narrow.total_bytes, extra);
     }

@@ -15,6 +15,11 @@
 //! multiply-add: Rust does not contract), and its sums run over `m` in the graph's order.
 //! Lanes are particles, never pairs.
 //!
+//! In 2D a pair of particles in different rows is computed once: swapping a pair negates
+//! its flux and its energy term's kept part exactly ([`pair_parts`]), so the lower row's
+//! particle keeps both for the upper row's, which adds them negated in its own place in
+//! its order, the same bits as computing them. Pairs along a row are computed by both.
+//!
 //! Where it applies: the serial model of a whole lattice ([`crate::physics::model::Model`]
 //! built by `with_terms`). A slab's model and the stochastic integrators' drift, which
 //! read each particle's [`Point`] again after the sums, keep the neighbour list, as does
@@ -25,11 +30,12 @@
 //! `*_F` constants, so a thread fills a row's every field in one contiguous piece.
 
 use crate::physics::bath::{add_bath_terms, HeldBath};
-use crate::physics::lattice::{Graph, Lattice};
+use crate::physics::lattice::{Graph, Lattice, Offset};
 use crate::physics::pair::Point;
 use crate::physics::thermo::Fluid;
 use crate::physics::Transport;
 use rayon::prelude::*;
+use std::cmp::Ordering;
 
 /// Fields of a padded row.
 pub const FIELDS: usize = 8;
@@ -44,7 +50,7 @@ const T_F: usize = 7;
 
 /// Particles of a row summed together: their sums live in registers and L1 across the
 /// offsets.
-const BLOCK: usize = 64;
+const BLOCK: usize = 128;
 
 /// The padded grid of one lattice and its neighbour offsets as distances in it.
 #[derive(Clone, Debug)]
@@ -77,6 +83,23 @@ pub struct Stencil {
     /// In 2D, the bands of rows that [`rhs`] sums with a ring of `2 r + 1` rows each
     /// (`None` in 3D, where a ring spans `4 r` layers and the grid is filled whole).
     bands: Option<usize>,
+    /// In 2D, per neighbour offset: how [`rhs`] finds its pair term ([`Half`]).
+    half: Vec<Half>,
+    /// In 2D, the offsets ahead (`dy > 0`), whose pair terms a row keeps.
+    ahead: usize,
+}
+
+/// How the 2D sums find a neighbour offset's pair term: each pair of rows apart is
+/// computed once, by the particle of the lower row, which keeps it for the other.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Half {
+    /// Along the row (`dy = 0`): computed by both particles.
+    Along,
+    /// Ahead (`dy > 0`): computed, and kept as the row's pair `f`.
+    Ahead { f: usize },
+    /// Behind (`dy = -back < 0`): row `p - back`'s kept pair `f` of the particle `dx` along,
+    /// negated.
+    Behind { f: usize, back: usize, dx: isize },
 }
 
 impl Stencil {
@@ -95,7 +118,7 @@ impl Stencil {
         let reach_z = if three { reach } else { 0 };
         let layers = if three { n + 2 * reach } else { 1 };
         let block = (FIELDS * width) as isize;
-        let delta = |o: &crate::physics::lattice::Offset, block: isize| {
+        let delta = |o: &Offset, block: isize| {
             (o[1] as isize + rows as isize * o[2] as isize) * block + o[0] as isize
         };
         let deltas = offsets.iter().map(|o| delta(o, block)).collect();
@@ -111,6 +134,7 @@ impl Stencil {
                 .map(|(s, o)| slot(s + o[1] as isize) - slot(s) + o[0] as isize)
                 .collect()
         };
+        let (half, ahead) = halves(offsets, graph.k(), three);
         let mut source = vec![0; rows * layers];
         let mut ghost_rows = Vec::new();
         for pz in 0..layers {
@@ -141,10 +165,12 @@ impl Stencil {
             source,
             // Enough bands for every thread (their number does not change the bits), each
             // at least 16 r rows, so that refilling its ring's first 2 r rows costs little.
-            bands: (!three).then(|| {
+            bands: (!half.is_empty()).then(|| {
                 let most = n / (16 * reach.max(1));
                 (4 * rayon::current_num_threads()).min(most).max(1)
             }),
+            half,
+            ahead,
         }
     }
 
@@ -152,15 +178,21 @@ impl Stencil {
     /// [`FIELDS`] per padded cell (3D), or per cell of each band's ring (2D).
     pub fn len(&self) -> usize {
         let cells = match self.bands {
-            Some(b) => b * self.ring_rows(),
-            None => self.padded_rows,
+            Some(b) => b * (FIELDS * self.ring_rows() + self.kept()),
+            None => FIELDS * self.padded_rows,
         };
-        (self.padded_rows + FIELDS * cells) * self.width
+        (self.padded_rows + cells) * self.width
     }
 
     /// Rows of a band's ring (2D): the `2 r + 1` that a row's sums read.
     fn ring_rows(&self) -> usize {
         2 * self.reach + 1
+    }
+
+    /// Padded rows of a band's kept pair terms (2D): two per offset ahead (the flux and
+    /// the energy term), for each of the `r + 1` rows that a row's sums read them from.
+    fn kept(&self) -> usize {
+        (self.reach + 1) * 2 * self.ahead
     }
 
     /// Never true: a lattice has a particle.
@@ -232,14 +264,16 @@ pub fn rhs<const ST: bool, const SR: bool>(
     let arch = pulp::Arch::new();
     let physical = dy[..2 * n * n]
         .par_chunks_mut(2 * n * per_band)
-        .zip(fields.par_chunks_mut(ring_rows * block))
+        .zip(fields.par_chunks_mut((FIELDS * ring_rows + st.kept()) * w))
         .enumerate()
-        .all(|(b, (dy, ring))| {
+        .all(|(b, (dy, scratch))| {
+            let (ring, kept) = scratch.split_at_mut(ring_rows * block);
             let slot = |p: usize| (p % ring_rows) * block;
             let first = st.padded(b * per_band);
+            let rows = dy.len() / (2 * n);
             let mut next = first - r;
-            for (q, out) in dy.chunks_mut(2 * n).enumerate() {
-                let p = st.padded(b * per_band + q);
+            // The band's first r rows keep pair terms that the band above also sums.
+            for p in first - r..first + rows {
                 while next <= p + r {
                     let row = &mut ring[slot(next)..slot(next) + block];
                     if !fill_row::<ST, SR>(st, cx, y, xs, arch, next, false, row) {
@@ -249,7 +283,15 @@ pub fn rhs<const ST: bool, const SR: bool>(
                 }
                 let offsets = st.deltas.len();
                 let deltas = &st.ring_deltas[(p % ring_rows) * offsets..][..offsets];
-                sum_row::<ST, SR>(arch, cx, ring, slot(p) + r, deltas, w, out);
+                let out = p
+                    .checked_sub(first)
+                    .map(|q| &mut dy[2 * n * q..2 * n * (q + 1)]);
+                let row = Ring {
+                    grid: ring,
+                    own: slot(p) + r,
+                    deltas,
+                };
+                half_row::<ST, SR>(arch, cx, st, row, kept, p, out);
             }
             true
         });
@@ -258,6 +300,191 @@ pub fn rhs<const ST: bool, const SR: bool>(
         add_bath_terms(cx.baths, n * n, t_of, dy);
     }
     physical
+}
+
+/// The per-offset [`Half`] of the 2D sums and the number of offsets ahead, or nothing (in
+/// 3D, or if an offset behind had no mirror of the same weight ahead: the stencil then
+/// fills its grid whole, as in 3D).
+fn halves(offsets: &[Offset], k: &[f64], three: bool) -> (Vec<Half>, usize) {
+    if three {
+        return (Vec::new(), 0);
+    }
+    let mut kept = vec![0; offsets.len()];
+    let mut ahead = 0;
+    for (m, o) in offsets.iter().enumerate() {
+        if o[1] > 0 {
+            kept[m] = ahead;
+            ahead += 1;
+        }
+    }
+    let mut half = Vec::with_capacity(offsets.len());
+    for (m, o) in offsets.iter().enumerate() {
+        half.push(match o[1].cmp(&0) {
+            Ordering::Equal => Half::Along,
+            Ordering::Greater => Half::Ahead { f: kept[m] },
+            Ordering::Less => match offsets.iter().position(|q| *q == -*o) {
+                Some(q) if k[q].to_bits() == k[m].to_bits() => Half::Behind {
+                    f: kept[q],
+                    back: o[1].unsigned_abs() as usize,
+                    dx: o[0] as isize,
+                },
+                _ => return (Vec::new(), 0),
+            },
+        });
+    }
+    (half, ahead)
+}
+
+/// A row of a band's ring of points: the ring, where the row's first particle's fields
+/// start, and its neighbours' distances.
+struct Ring<'a> {
+    grid: &'a [f64],
+    own: usize,
+    deltas: &'a [isize],
+}
+
+/// Padded row `p`'s sums into `out` (2D), each pair of rows apart computed once: its pair
+/// terms ahead are kept in its slot of `kept` (the band's `r + 1` rows of them, see
+/// [`Stencil::kept`]), those behind read from rows `p - r .. p - 1`'s, negated, and those
+/// along the row computed ([`Half`]); every particle adds its terms in the graph's order,
+/// so the sums are [`sum_row`]'s to the bit. With no `out` only the terms ahead are made
+/// and kept (a band's first rows, whose sums the band above makes).
+fn half_row<const ST: bool, const SR: bool>(
+    arch: pulp::Arch,
+    cx: &Context,
+    st: &Stencil,
+    row: Ring,
+    kept: &mut [f64],
+    p: usize,
+    out: Option<&mut [f64]>,
+) {
+    let (n, r, w) = (st.n, st.reach, st.width);
+    let slots = r + 1;
+    let size = 2 * st.ahead * w;
+    let own = p % slots;
+    let (before, rest) = kept.split_at_mut(own * size);
+    let (mine, after) = rest.split_at_mut(size);
+    arch.dispatch(HalfRow::<ST, SR> {
+        row,
+        half: &st.half,
+        k: cx.graph.k(),
+        inv_mass: 1.0 / cx.fluid.n_mol(),
+        n,
+        r,
+        w,
+        p,
+        before,
+        after,
+        mine: &mut *mine,
+        out,
+    });
+    // Ghost columns: the kept terms of the row's far ends, periodically.
+    for s in (0..2 * st.ahead).map(|v| v * w) {
+        mine.copy_within(s + n..s + n + r, s);
+        mine.copy_within(s + r..s + 2 * r, s + r + n);
+    }
+}
+
+/// [`half_row`]'s sums, [`BLOCK`] particles at a time. A [`pulp::WithSimd`], like
+/// [`MuHatRow`].
+struct HalfRow<'a, const ST: bool, const SR: bool> {
+    row: Ring<'a>,
+    half: &'a [Half],
+    k: &'a [f64],
+    inv_mass: f64,
+    n: usize,
+    r: usize,
+    w: usize,
+    p: usize,
+    /// The kept rows' slots before and after row `p`'s, and its own.
+    before: &'a [f64],
+    after: &'a [f64],
+    mine: &'a mut [f64],
+    out: Option<&'a mut [f64]>,
+}
+
+impl<const ST: bool, const SR: bool> pulp::WithSimd for HalfRow<'_, ST, SR> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        self.sums();
+    }
+}
+
+impl<const ST: bool, const SR: bool> HalfRow<'_, ST, SR> {
+    /// The slot of kept terms of the row `back` rows behind.
+    #[inline(always)]
+    fn behind(&self, back: usize) -> &[f64] {
+        let slots = self.r + 1;
+        let size = self.mine.len();
+        let (own, theirs) = (self.p % slots, (self.p + slots - back) % slots);
+        if theirs < own {
+            &self.before[theirs * size..(theirs + 1) * size]
+        } else {
+            &self.after[(theirs - own - 1) * size..(theirs - own) * size]
+        }
+    }
+
+    #[inline(always)]
+    fn sums(mut self) {
+        let (n, r, w) = (self.n, self.r, self.w);
+        let (grid, k) = (self.row.grid, self.k);
+        let sums = self.out.is_some();
+        let mut x0 = 0;
+        while x0 < n {
+            let len = BLOCK.min(n - x0);
+            let mut sj = [0.0f64; BLOCK];
+            let mut se = [0.0f64; BLOCK];
+            let own = self.row.own + x0;
+            let i = Cells::at(grid, own, w, len);
+            let far = |d: isize| (own as isize + d) as usize;
+            let (sj, se) = (&mut sj[..len], &mut se[..len]);
+            for ((&d, &kk), &half) in self.row.deltas.iter().zip(k).zip(self.half) {
+                match half {
+                    Half::Along if sums => {
+                        let j = Cells::at(grid, far(d), w, len);
+                        for l in 0..len {
+                            let (flux, heat) = pair_term::<ST, SR>(&i, &j, l, kk);
+                            sj[l] += flux;
+                            se[l] += heat;
+                        }
+                    }
+                    Half::Ahead { f } => {
+                        let j = Cells::at(grid, far(d), w, len);
+                        let (fl, kp) = self.mine[2 * f * w..2 * (f + 1) * w].split_at_mut(w);
+                        let (fl, kp) = (&mut fl[r + x0..][..len], &mut kp[r + x0..][..len]);
+                        for l in 0..len {
+                            let (flux, heat, swapped) = pair_kept::<ST, SR>(&i, &j, l, kk);
+                            sj[l] += flux;
+                            se[l] += heat;
+                            fl[l] = flux;
+                            kp[l] = swapped;
+                        }
+                    }
+                    Half::Behind { f, back, dx } if sums => {
+                        let src = self.behind(back);
+                        let at = (r + x0).wrapping_add_signed(dx);
+                        let fl = &src[2 * f * w + at..][..len];
+                        let kp = &src[(2 * f + 1) * w + at..][..len];
+                        for l in 0..len {
+                            sj[l] -= fl[l];
+                            se[l] -= kp[l];
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            if let Some(out) = self.out.as_deref_mut() {
+                let pairs = out[2 * x0..2 * (x0 + len)].chunks_exact_mut(2);
+                for ((o, j), e) in pairs.zip(&*sj).zip(&*se) {
+                    o[0] = j * self.inv_mass;
+                    o[1] = *e;
+                }
+            }
+            x0 += len;
+        }
+    }
 }
 
 /// Fills the grid of points `fields` (all padded rows, [`FIELDS`] each) from the
@@ -608,14 +835,34 @@ fn pair_term<const ST: bool, const SR: bool>(
     l: usize,
     kk: f64,
 ) -> (f64, f64) {
+    let (flux, heat, half_sig, half_dmh) = pair_parts::<ST, SR>(i, j, l, kk);
+    let carried = if ST { half_sig - half_dmh } else { half_sig };
+    (flux, heat + carried * flux)
+}
+
+/// The pair term's parts: `J`, the heat flux, `sigma / 2` and (under `ST`) `(mu_hat_i -
+/// mu_hat_j) / 2`, by [`crate::physics::pair::pair_flux`]'s operations in its order.
+///
+/// Swapping `i` and `j` negates `J` and the heat flux exactly (each is a sum of products of
+/// one difference of the pair's values, which changes sign, and of symmetric sums, which do
+/// not, and IEEE rounding is symmetric about zero) and negates the half difference; the
+/// energy term `heat + carried J` of the swapped pair is then `-(heat + (sigma / 2 + dmh /
+/// 2) J)` of this one, to the bit ([`pair_kept`]).
+#[inline(always)]
+fn pair_parts<const ST: bool, const SR: bool>(
+    i: &Cells,
+    j: &Cells,
+    l: usize,
+    kk: f64,
+) -> (f64, f64, f64, f64) {
     let xq = i.inv_t[l] - j.inv_t[l];
     let sig = i.eps[l] + j.eps[l];
-    let mut xj = -(i.mu_t[l] - j.mu_t[l]) + 0.5 * sig * xq;
-    let mut carried = 0.5 * sig;
+    let half_sig = 0.5 * sig;
+    let mut xj = -(i.mu_t[l] - j.mu_t[l]) + half_sig * xq;
+    let mut half_dmh = 0.0;
     if ST {
-        let dmh = i.mu_hat[l] - j.mu_hat[l];
-        xj -= 0.5 * dmh * (i.inv_t[l] + j.inv_t[l]);
-        carried -= 0.5 * dmh;
+        half_dmh = 0.5 * (i.mu_hat[l] - j.mu_hat[l]);
+        xj -= half_dmh * (i.inv_t[l] + j.inv_t[l]);
     }
     let a = i.a[l] + j.a[l];
     let c = i.c[l] + j.c[l];
@@ -625,7 +872,25 @@ fn pair_term<const ST: bool, const SR: bool>(
     } else {
         (kk * a * xj, kk * c * xq)
     };
-    (flux, heat + carried * flux)
+    (flux, heat, half_sig, half_dmh)
+}
+
+/// `(J, dU, K)` of lane `l`'s pair `(i, j)`: its [`pair_term`], and `K` such that the
+/// swapped pair `(j, i)`'s term is `(-J, -K)` to the bit ([`pair_parts`]).
+#[inline(always)]
+fn pair_kept<const ST: bool, const SR: bool>(
+    i: &Cells,
+    j: &Cells,
+    l: usize,
+    kk: f64,
+) -> (f64, f64, f64) {
+    let (flux, heat, half_sig, half_dmh) = pair_parts::<ST, SR>(i, j, l, kk);
+    let (carried, swapped) = if ST {
+        (half_sig - half_dmh, half_sig + half_dmh)
+    } else {
+        (half_sig, half_sig)
+    };
+    (flux, heat + carried * flux, heat + swapped * flux)
 }
 
 #[inline(always)]

@@ -1,5 +1,6 @@
 //! The lattice stencil's right-hand side is the neighbour list's, to the bit: every term
-//! combination, 2D and 3D, rows shorter and longer than the stencil's block of 64, baths,
+//! combination, 2D and 3D, rows shorter and longer than the stencil's block of 128, the 2D
+//! sums' pairs of rows computed once (at two kernel reaches), baths,
 //! and the unphysical state's error.
 
 use crate::common::scene;
@@ -47,8 +48,9 @@ fn every_term_combination_in_2d_gives_the_lists_bits() {
         (&["initial.noise=0.3"][..], 16),
         (&["initial.noise=0.3", "surface_tension=0.7"], 16),
         (&["initial.noise=0.3", "transport.soret=0.05"], 16),
-        // Rows of 70 and 130: blocks of 64 and a remainder, and two and four bands of
-        // the ring path (the last of 130 shorter); an odd side.
+        // Rows of 70 and 130: one block of 128 and a remainder, and two and four bands of
+        // the ring path (the last of 130 shorter); an odd side; a wider kernel (reach 3,
+        // 36 offsets), whose pairs of rows apart are computed once too.
         (
             &[
                 "initial.noise=0.3",
@@ -59,6 +61,14 @@ fn every_term_combination_in_2d_gives_the_lists_bits() {
         ),
         (&["initial.noise=0.3", "surface_tension=0.3"], 130),
         (&["initial.noise=0.3"], 17),
+        (
+            &[
+                "initial.noise=0.3",
+                "surface_tension=0.5",
+                "lattice.overlap=3.4",
+            ],
+            100,
+        ),
     ] {
         let side = format!("lattice.particles_per_side={n}");
         let bx = format!("lattice.box={}", 90.0 * n as f64 / 16.0);
