@@ -11,8 +11,8 @@
 //! `RUN_DIR/analysis/`:
 //!
 //! - `structure.csv`: `t,k,S,count`, one row per snapshot and shell of
-//!   [`structure_factor`] (`k` the shell centre, 1 / length), the format of the run's own
-//!   `structure.csv`;
+//!   [`structure_factor`](crate::physics::structure::structure_factor) (`k` the shell
+//!   centre, 1 / length), the format of the run's own `structure.csv`;
 //! - `domains.csv`: `t,k1,k2,L1,L2,interface_density,domains` per snapshot, as the
 //!   trace's columns of the same names (see [`crate::physics::domains`]; the interface
 //!   density and domains at the snapshot's mean temperature); a cell is empty where the

@@ -13,7 +13,7 @@
 //! - `ensemble_structure.csv`: `t,k,S_mean,S_stderr,count`;
 //! - `coarsening.png`, `collapse.png` and, for an equilibrated run, `relaxation.png`
 //!   ([`figures`]), from the means;
-//! - `ensemble.md`: the report (see [`report`](crate::app::ensemble_report)).
+//! - `ensemble.md`: the report (see [`crate::app::ensemble_report`]).
 //!
 //! [`batch`]: crate::app::batch
 //! [`figures`]: crate::app::figures

@@ -328,7 +328,7 @@ impl Model {
 /// physics `p` (kernel weights `w`), the x rows divided by the mass: what
 /// [`Model::averaged_blocks`] gives at a uniform state, without a model. They are the
 /// blocks of one particle whose neighbours are all in the same state, so the same code
-/// computes them ([`particle_blocks`] with every neighbour the particle itself).
+/// computes them (`particle_blocks` with every neighbour the particle itself).
 pub fn uniform_blocks(
     p: &Params,
     w: &OffsetWeights,

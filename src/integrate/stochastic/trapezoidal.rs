@@ -94,7 +94,7 @@ impl Trapezoidal {
         self.problem.algebra()
     }
 
-    /// As [`EulerMaruyama::advance_from`].
+    /// As [`EulerMaruyama::advance_from`](super::EulerMaruyama::advance_from).
     pub fn advance_from(
         &mut self,
         y: &mut [f64],

@@ -65,7 +65,7 @@ pub fn write(path: &Path, fields: &Fields) -> Result<(), Error> {
 /// `world`: rank `r`'s `values` are the channels (`width` each, particle-major) of its
 /// particles, the runs of global indices `runs` one after the other (one run for a slab,
 /// one per row for a pencil), the ranks' particles together every particle once.
-/// The file is the one [`write`] writes of the whole `Fields`, byte for byte, and is as
+/// The file is the one [`write()`] writes of the whole `Fields`, byte for byte, and is as
 /// atomic: rank 0 makes it under a temporary name beside `path` (the header, and the full
 /// length), every rank writes its values at their offset and syncs them, and once every
 /// rank has, rank 0 syncs and renames it into place. Collective: every rank returns the

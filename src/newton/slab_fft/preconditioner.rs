@@ -12,7 +12,7 @@ use rustfft::num_complex::Complex64 as C;
 
 /// `P^-1` for `P = I - gamma J_avg` on an `n^D` periodic lattice distributed in slabs over
 /// the ranks of a [`World`]: each rank solves for its own particles
-/// ([`SlabCirculant::particles`]).
+/// ([`SlabCirculant::blocks`]).
 pub struct SlabCirculant<'w> {
     world: &'w World,
     lay: Layout,

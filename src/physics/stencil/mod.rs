@@ -225,7 +225,7 @@ pub struct Context<'a> {
 /// In 2D each band of rows is summed as its points are made: row `p + r`'s points go into
 /// a ring of the `2 r + 1` rows that row `p`'s sums read, so that they are read from cache,
 /// not memory (a band's first `2 r` rows are made by its neighbour band too). In 3D the
-/// grid of points is filled whole ([`thermo`]), then summed ([`fluxes`]).
+/// grid of points is filled whole (`thermo`), then summed (`fluxes`).
 pub fn rhs<const ST: bool, const SR: bool>(
     st: &Stencil,
     cx: &Context,

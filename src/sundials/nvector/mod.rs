@@ -105,12 +105,12 @@ impl VectorWork {
     }
 }
 
-/// A snapshot of a [`VectorWork`]'s counters.
+/// A snapshot of a `VectorWork`'s counters.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct VectorCounts {
     /// Operations.
     pub calls: u64,
-    /// Passes over memory ([`VectorWork::passes`]).
+    /// Passes over memory (`VectorWork::passes`: per sweep, the vectors read and written).
     pub passes: u64,
     /// Wall seconds inside them.
     pub seconds: f64,
@@ -220,9 +220,9 @@ impl Content {
 }
 
 /// A new vector of `len` zeros in `ctx`, `chunk` entries per chunk, one rank's part of
-/// `slab` if given, its operations (and its clones') counted in `work`; null if SUNDIALS could not make its shell or `len` is past any
-/// allocation (a failed allocation of the values aborts, as Rust's allocations do: it
-/// never unwinds).
+/// `slab` if given, its operations (and its clones') counted in `work`; null if SUNDIALS
+/// could not make its shell or `len` is past any allocation (a failed allocation of the
+/// values aborts, as Rust's allocations do: it never unwinds).
 ///
 /// # Safety
 /// `ctx` must be a live SUNDIALS context; the world of `slab` must outlive the vector and
