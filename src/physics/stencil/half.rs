@@ -227,3 +227,56 @@ fn pair_kept<const ST: bool, const SR: bool>(
     };
     (flux, heat + carried * flux, heat + swapped * flux)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{halves, Half};
+    use crate::physics::kernel::Lucy;
+    use crate::physics::lattice::{Graph, Lattice};
+
+    /// The halves of a 2D lattice's offsets at overlap `s`, with the offsets.
+    fn of(s: f64) -> (Vec<Half>, usize, Vec<crate::physics::lattice::Offset>) {
+        let l = Lattice {
+            dim: 2,
+            n: 32,
+            side: 180.0,
+        };
+        let g = Graph::new(&l, &Lucy::new(2, s * l.spacing()));
+        let offsets = g.weights().offsets().to_vec();
+        let (half, ahead) = halves(&offsets, g.k(), false);
+        (half, ahead, offsets)
+    }
+
+    #[test]
+    fn every_offset_behind_reads_its_mirror_ahead() {
+        for (s, per, along) in [(2.5, 20, 4), (3.4, 36, 6)] {
+            let (half, ahead, offsets) = of(s);
+            assert_eq!(half.len(), per);
+            assert_eq!(ahead, (per - along) / 2);
+            let count = |f: fn(&Half) -> bool| half.iter().filter(|h| f(h)).count();
+            assert_eq!(count(|h| matches!(h, Half::Along)), along);
+            assert_eq!(count(|h| matches!(h, Half::Ahead { .. })), ahead);
+            for (m, h) in half.iter().enumerate() {
+                let o = offsets[m];
+                if let Half::Behind { f, back, dx } = *h {
+                    let q = half.iter().position(|h| *h == Half::Ahead { f }).unwrap();
+                    assert_eq!(offsets[q], -o, "offset {m}'s kept pair");
+                    assert_eq!((back as i64, dx as i64), (-o[1], o[0]));
+                } else {
+                    assert!(o[1] >= 0);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn three_d_and_unmatched_weights_keep_no_terms() {
+        let (_, _, offsets) = of(2.5);
+        let k = vec![1.0; offsets.len()];
+        assert!(halves(&offsets, &k, true).0.is_empty());
+        let mut uneven = k.clone();
+        uneven[0] = 2.0;
+        assert_eq!(halves(&offsets, &uneven, false), (Vec::new(), 0));
+        assert!(!halves(&offsets, &k, false).0.is_empty());
+    }
+}
