@@ -32,11 +32,11 @@ const POINT: u64 = 64;
 /// out, a few per cent at the sizes where memory matters).
 const GRID_3D: u64 = 8 * (crate::physics::stencil::FIELDS as u64 + 1);
 
-/// The same in 2D: the mass fraction, and a share of the bands' rings of `2 r + 1` rows of
+/// The same in 2D: the mass fraction, and a share of the bands' rings of `r + 1` rows of
 /// fields. There are at most `n / (16 r)` bands, so the rings hold at most
-/// `64 (2 r + 1) / (16 r) <= 12` bytes a particle (and the ghost columns' share) from
+/// `64 (r + 1) / (16 r) <= 8` bytes a particle (and the ghost columns' share) from
 /// `16 r` particles a side up, on any number of threads.
-const GRID_2D: u64 = 24;
+const GRID_2D: u64 = 20;
 
 /// The 2D stencil's kept pair terms per neighbour: two `f64` per offset ahead (fewer than
 /// half the neighbours) for each of a band's `r + 1` rows, at most `n / (16 r)` bands, so
@@ -357,18 +357,18 @@ mod tests {
     #[test]
     fn a_serial_rk4_run_counts_model_stages_driver_and_snapshot() {
         let e = MemoryEstimate::of(&scene(RK4_64));
-        // Per particle: y, dy (32), a 2D stencil cell (24) and its kept pair terms (40), 20
+        // Per particle: y, dy (32), a 2D stencil cell (20) and its kept pair terms (40), 20
         // neighbours (80); 5 stage pairs (80);
         // the driver's scratch (64) and 5 snapshot channels (q > 0: 40). A uniform start:
         // no power iteration.
         let n = 64 * 64;
         assert_eq!(e.particles, n);
         assert_eq!(e.neighbours, 20);
-        assert_eq!(e.model_bytes, 176 * n);
+        assert_eq!(e.model_bytes, 172 * n);
         assert_eq!(e.integrator_bytes, 80 * n);
         assert_eq!(e.output_bytes, 104 * n);
-        assert_eq!(e.total_bytes, 360 * n);
-        assert_eq!(e.on_machine(2), 2 * 360 * n);
+        assert_eq!(e.total_bytes, 356 * n);
+        assert_eq!(e.on_machine(2), 2 * 356 * n);
     }
 
     #[test]
@@ -402,8 +402,8 @@ mod tests {
         let n = 64 * 64;
         let sv = &sc.scene().solver;
         let cvode = (sv.max_order as u64 + 9) * 16;
-        // Three Krylov vectors; the problem's copy of the graph (80) and its scratch (64).
-        assert_eq!(e.integrator_bytes, (cvode + 48 + 80 + 64) * n);
+        // Three Krylov vectors; the problem's copy of the graph (80) and its scratch (60).
+        assert_eq!(e.integrator_bytes, (cvode + 48 + 80 + 60) * n);
         // The transforms (32), the set-up's points (64) and derivatives (96).
         assert_eq!(e.newton_bytes, (32 + 64 + 96) * n);
         // Distributed on 2: the set-up's derivatives on owned and ghost particles.

@@ -28,9 +28,9 @@
 //! block of [`FIELDS`] arrays of `n + 2r` values each, the fields in the order of the
 //! `*_F` constants, so a thread fills a row's every field in one contiguous piece.
 
-use crate::physics::bath::{add_bath_terms, HeldBath};
 mod half;
 
+use crate::physics::bath::{add_bath_terms, HeldBath};
 use crate::physics::lattice::{Graph, Lattice, Offset};
 use crate::physics::pair::Point;
 use crate::physics::thermo::Fluid;
@@ -76,13 +76,14 @@ pub struct Stencil {
     x_deltas: Vec<isize>,
     /// Per ghost row: its padded row and the interior padded row it copies.
     ghost_rows: Vec<(usize, usize)>,
-    /// In 2D, per slot `s` of a band's ring and per neighbour offset: the distance in
-    /// values from a cell of the row in slot `s` to its neighbour's cell (the ring wraps).
+    /// In 2D, per slot `s` of a band's ring and per neighbour offset along or ahead: the
+    /// distance in values from a cell of the row in slot `s` to its neighbour's cell (the
+    /// ring wraps; an offset behind is read from the kept terms, not the ring).
     ring_deltas: Vec<isize>,
     /// Per padded row: the interior row (`iy + n iz`) whose values it holds.
     source: Vec<usize>,
-    /// In 2D, the bands of rows that [`rhs`] sums with a ring of `2 r + 1` rows each
-    /// (`None` in 3D, where a ring spans `4 r` layers and the grid is filled whole).
+    /// In 2D, the bands of rows that [`rhs`] sums with a ring of `r + 1` rows each
+    /// (`None` in 3D, where the grid is filled whole).
     bands: Option<usize>,
     /// In 2D, per neighbour offset: how [`rhs`] finds its pair term ([`Half`]).
     half: Vec<Half>,
@@ -112,7 +113,7 @@ impl Stencil {
         let deltas = offsets.iter().map(|o| delta(o, block)).collect();
         let x_deltas = offsets.iter().map(|o| delta(o, width as isize)).collect();
         let nz = if three { n } else { 1 };
-        let ring = 2 * reach + 1;
+        let ring = reach + 1;
         let ring_deltas = if three {
             Vec::new()
         } else {
@@ -172,9 +173,10 @@ impl Stencil {
         (self.padded_rows + cells) * self.width
     }
 
-    /// Rows of a band's ring (2D): the `2 r + 1` that a row's sums read.
+    /// Rows of a band's ring (2D): the `r + 1` whose points a row's sums read (the row and
+    /// those ahead of it; the terms behind are kept, [`Stencil::kept`]).
     fn ring_rows(&self) -> usize {
-        2 * self.reach + 1
+        self.reach + 1
     }
 
     /// Padded rows of a band's kept pair terms (2D): two per offset ahead (the flux and
@@ -223,7 +225,7 @@ pub struct Context<'a> {
 /// (`dy` is then partly written).
 ///
 /// In 2D each band of rows is summed as its points are made: row `p + r`'s points go into
-/// a ring of the `2 r + 1` rows that row `p`'s sums read, so that they are read from cache,
+/// a ring of the `r + 1` rows that row `p`'s sums read, so that they are read from cache,
 /// not memory (a band's first `2 r` rows are made by its neighbour band too). In 3D the
 /// grid of points is filled whole (`thermo`), then summed (`fluxes`).
 pub fn rhs<const ST: bool, const SR: bool>(
