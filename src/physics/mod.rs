@@ -21,6 +21,7 @@
 //! | | `S(k)`, its shells and moments, `L1`, `L2` (coarsening) | [`structure`] |
 //! | | interface density, connected A-rich domains (coarsening) | [`domains`] |
 //! | | fixed-order parallel chunks, compensated sums | [`reduce`] |
+//! | | the SIMD loops' instruction set, found at run time | [`simd`] |
 
 pub mod bath;
 pub mod blocks;
@@ -37,6 +38,7 @@ pub mod pair;
 pub mod random;
 pub mod reduce;
 pub mod sampler;
+pub mod simd;
 pub mod stencil;
 pub mod structure;
 pub mod surface;

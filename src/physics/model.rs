@@ -23,6 +23,7 @@ use crate::physics::kernel::Lucy;
 use crate::physics::lattice::{BlockGeometry, Graph, Lattice};
 use crate::physics::pair::pair_flux;
 use crate::physics::reduce::CHUNK;
+use crate::physics::simd::InstructionSet;
 use crate::physics::stencil::{self, Stencil};
 use crate::physics::surface;
 use crate::physics::thermo::Fluid;
@@ -157,6 +158,19 @@ impl Model {
     /// Whether [`Model::rhs`] sums by the lattice stencil.
     pub fn uses_stencil(&self) -> bool {
         self.stencil.is_some()
+    }
+
+    /// The instruction set the stencil's loops run in (`None` without a stencil).
+    pub fn instruction_set(&self) -> Option<InstructionSet> {
+        self.stencil.as_ref().map(Stencil::instruction_set)
+    }
+
+    /// This model with the stencil's loops in `set` instead of the widest the processor
+    /// has (the same bits: the tests' cross-check of every set); `None` if the processor
+    /// lacks `set` or the model has no stencil.
+    pub fn with_instruction_set(mut self, set: InstructionSet) -> Option<Self> {
+        let st = self.stencil.as_mut()?;
+        st.set_instruction_set(set).then_some(self)
     }
 
     /// The model of the particles one rank owns (`geometry`, from

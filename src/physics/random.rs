@@ -283,8 +283,13 @@ impl Counters {
     /// widest instruction set the processor has (found at run time): the same bits as
     /// [`philox4x32`] per site.
     pub fn philox(&mut self, key: [u32; 2]) {
+        self.philox_in(pulp::Arch::new(), key);
+    }
+
+    /// [`Counters::philox`] in the instruction set of `arch`.
+    fn philox_in(&mut self, arch: pulp::Arch, key: [u32; 2]) {
         let [c0, c1, c2, c3] = &mut self.words;
-        pulp::Arch::new().dispatch(PhiloxLanes {
+        arch.dispatch(PhiloxLanes {
             key,
             c: [c0, c1, c2, c3],
         });
@@ -361,6 +366,7 @@ fn gaussians(z: &Ziggurat, [w0, w1]: [u64; 2], key: [u32; 2], site: &Site) -> [f
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::physics::simd::InstructionSet;
 
     /// Random123's known-answer vectors for philox4x32-10 (kat_vectors).
     #[test]
@@ -446,7 +452,7 @@ mod tests {
     }
 
     /// The SIMD lanes give each site's own Philox output and pair, across a partial last
-    /// vector.
+    /// vector, in every instruction set.
     #[test]
     fn simd_lanes_draw_each_sites_own_numbers() {
         let key = key_of(0xfeed_beef_1234);
@@ -458,18 +464,22 @@ mod tests {
                 node: p % 3,
             })
             .collect();
-        let mut c = Counters::new();
-        for s in &sites {
-            c.push(s);
-        }
-        c.philox(key);
-        for (k, s) in sites.iter().enumerate() {
-            let w = &c.words;
-            assert_eq!(
-                [w[0][k], w[1][k], w[2][k], w[3][k]],
-                philox4x32(s.counter(0), key)
-            );
-            assert_eq!(c.normals(k, key, s), normal_pair(key, *s));
+        // Every instruction set the processor has (the widest is what `philox` runs).
+        for set in InstructionSet::available() {
+            let mut c = Counters::new();
+            for s in &sites {
+                c.push(s);
+            }
+            c.philox_in(set.arch().expect("available"), key);
+            for (k, s) in sites.iter().enumerate() {
+                let w = &c.words;
+                assert_eq!(
+                    [w[0][k], w[1][k], w[2][k], w[3][k]],
+                    philox4x32(s.counter(0), key),
+                    "{set:?}"
+                );
+                assert_eq!(c.normals(k, key, s), normal_pair(key, *s));
+            }
         }
     }
 

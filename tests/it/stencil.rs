@@ -1,11 +1,12 @@
-//! The lattice stencil's right-hand side is the neighbour list's, to the bit: every term
-//! combination, 2D and 3D, rows shorter and longer than the stencil's block of 128, the 2D
-//! sums' pairs of rows computed once (at two kernel reaches), baths,
-//! and the unphysical state's error.
+//! The lattice stencil's right-hand side is the neighbour list's, to the bit, in every
+//! instruction set the processor has: every term combination, 2D and 3D, rows shorter and
+//! longer than the stencil's block of 128, the 2D sums' pairs of rows computed once (at two
+//! kernel reaches), baths, and the unphysical state's error.
 
 use crate::common::scene;
 use demix::integrate::rk4::Rk4;
 use demix::physics::model::{Model, Terms};
+use demix::physics::simd::InstructionSet;
 
 /// A state far from uniform: the initial noise, and each `U` moved by a few percent.
 fn rough_state(model: &Model, sc: &demix::scene::ValidScene) -> Vec<f64> {
@@ -23,18 +24,24 @@ fn bits(v: &[f64]) -> Vec<u64> {
     v.iter().map(|x| x.to_bits()).collect()
 }
 
-/// The stencil's and the list's `dy/dt` of `model` at a rough state, bit for bit.
+/// The stencil's and the list's `dy/dt` of `model` at a rough state, bit for bit, in every
+/// instruction set the processor has (scalar, AVX2, AVX-512).
 fn assert_same_bits(model: Model, sc: &demix::scene::ValidScene) {
     assert!(model.uses_stencil(), "the serial model sums by the stencil");
+    assert_eq!(model.instruction_set(), Some(InstructionSet::detect()));
     let list = model.clone().by_neighbour_list();
     assert!(!list.uses_stencil());
     let y = rough_state(&model, sc);
-    let mut a = vec![0.0; y.len()];
     let mut b = vec![0.0; y.len()];
-    model.rhs(&y, &mut a, &mut model.scratch()).unwrap();
     list.rhs(&y, &mut b, &mut list.scratch()).unwrap();
-    assert!(a.iter().any(|v| *v != 0.0), "a nontrivial dy/dt");
-    assert_eq!(bits(&a), bits(&b), "{:?}", model.terms());
+    assert!(b.iter().any(|v| *v != 0.0), "a nontrivial dy/dt");
+    for set in InstructionSet::available() {
+        let m = model.clone().with_instruction_set(set).expect("available");
+        assert_eq!(m.instruction_set(), Some(set));
+        let mut a = vec![0.0; y.len()];
+        m.rhs(&y, &mut a, &mut m.scratch()).unwrap();
+        assert_eq!(bits(&a), bits(&b), "{:?} in {set:?}", model.terms());
+    }
 }
 
 const GENERAL: Terms = Terms {

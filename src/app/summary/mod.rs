@@ -8,6 +8,7 @@ use crate::io::checkpoint::History;
 use crate::physics::lattice::OffsetWeights;
 use crate::physics::model::Terms;
 use crate::physics::observe::Observables;
+use crate::physics::simd::InstructionSet;
 use crate::physics::thermo::Fluid;
 use crate::physics::Params;
 use crate::scene::ValidScene;
@@ -432,6 +433,10 @@ pub struct Summary {
     /// The equilibrium window's numbers (`run.average_from`; absent without one).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub window: Option<WindowReport>,
+    /// The instruction set of the SIMD loops, the widest the processor has (every one
+    /// gives the same bits; absent in summaries written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instruction_set: Option<InstructionSet>,
 }
 
 /// What an equilibrium window measured (the files hold the rest).
@@ -570,6 +575,7 @@ impl Summary {
                 ranks: 1,
                 distributed: None,
                 window: None,
+                instruction_set: Some(InstructionSet::detect()),
             };
         };
         // With baths the energy changes by the heat they put in: the drift is the balance error.
@@ -608,6 +614,7 @@ impl Summary {
             ranks: 1,
             distributed: None,
             window: None,
+            instruction_set: Some(InstructionSet::detect()),
         }
     }
 

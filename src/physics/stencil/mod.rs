@@ -6,7 +6,8 @@
 //! component), neighbour `m` of particle `(ix, iy, iz)` is the grid cell at a fixed
 //! distance `delta_m` in memory: no neighbour list is read, and a row's pairs at offset
 //! `m` are contiguous loads that the compiler turns into SIMD lanes (AVX2 or AVX-512,
-//! chosen at run time by [`pulp`], so one binary serves every node of a cluster).
+//! chosen at run time by [`pulp`], so one binary serves every node of a cluster:
+//! [`crate::physics::simd`]).
 //!
 //! The bits are those of the neighbour-list loop: each particle's quantities come from
 //! the same [`Point::new`], its `mu_hat` from [`crate::physics::surface::mu_hat`]'s sum
@@ -33,6 +34,7 @@ mod half;
 use crate::physics::bath::{add_bath_terms, HeldBath};
 use crate::physics::lattice::{Graph, Lattice, Offset};
 use crate::physics::pair::Point;
+use crate::physics::simd::InstructionSet;
 use crate::physics::thermo::Fluid;
 use crate::physics::Transport;
 use half::{half_row, halves, Half, Ring};
@@ -89,6 +91,9 @@ pub struct Stencil {
     half: Vec<Half>,
     /// In 2D, the offsets ahead (`dy > 0`), whose pair terms a row keeps.
     ahead: usize,
+    /// The instruction set the loops run in ([`InstructionSet`]; every one gives the same
+    /// bits).
+    arch: pulp::Arch,
 }
 
 impl Stencil {
@@ -160,6 +165,24 @@ impl Stencil {
             }),
             half,
             ahead,
+            arch: pulp::Arch::new(),
+        }
+    }
+
+    /// The instruction set the loops run in: the widest the processor has, unless set.
+    pub fn instruction_set(&self) -> InstructionSet {
+        InstructionSet::of(self.arch)
+    }
+
+    /// Runs the loops in `set` (the same bits in every set); false, and nothing changed,
+    /// if the processor does not have it.
+    pub fn set_instruction_set(&mut self, set: InstructionSet) -> bool {
+        match set.arch() {
+            Some(a) => {
+                self.arch = a;
+                true
+            }
+            None => false,
         }
     }
 
@@ -251,7 +274,7 @@ pub fn rhs<const ST: bool, const SR: bool>(
     let block = FIELDS * w;
     let ring_rows = st.ring_rows();
     let per_band = n.div_ceil(bands);
-    let arch = pulp::Arch::new();
+    let arch = st.arch;
     let physical = dy[..2 * n * n]
         .par_chunks_mut(2 * n * per_band)
         .zip(fields.par_chunks_mut((FIELDS * ring_rows + st.kept()) * w))
@@ -304,7 +327,7 @@ fn thermo<const ST: bool, const SR: bool>(
     fields: &mut [f64],
 ) -> bool {
     let block = FIELDS * st.width;
-    let arch = pulp::Arch::new();
+    let arch = st.arch;
     let keep_t = !cx.baths.is_empty();
     let physical = fields.par_chunks_mut(block).enumerate().all(|(p, row)| {
         st.interior(p).is_none() || fill_row::<ST, SR>(st, cx, y, xs, arch, p, keep_t, row)
@@ -534,7 +557,7 @@ fn fluxes<const ST: bool, const SR: bool>(
     dy: &mut [f64],
 ) {
     let (n, r, w) = (st.n, st.reach, st.width);
-    let arch = pulp::Arch::new();
+    let arch = st.arch;
     dy[..2 * n * st.interior_rows]
         .par_chunks_mut(2 * n)
         .enumerate()
