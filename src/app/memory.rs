@@ -27,10 +27,13 @@ const PAIR: u64 = 16;
 /// Bytes of one particle's [`crate::physics::model::Point`] (one cache line).
 const POINT: u64 = 64;
 
-/// Bytes of one particle's cell in the lattice stencil's padded grid in 3D
-/// ([`crate::physics::stencil`]: its fields and its mass fraction; the ghost layers left
-/// out, a few per cent at the sizes where memory matters).
-const GRID_3D: u64 = 8 * (crate::physics::stencil::FIELDS as u64 + 1);
+/// Bytes of one particle's share of the lattice stencil's scratch in 3D
+/// ([`crate::physics::stencil`]): its mass fraction on the padded grid (the ghost layers
+/// left out, a few per cent at the sizes where memory matters), and a share of the bands'
+/// rings of `2 r + 1` layers of fields. There are at most `n / (8 r)` bands, so the rings
+/// hold at most `8 FIELDS (2 r + 1) / (8 r) (1 + 2 r / n)^2 <= 27` bytes a particle from
+/// `16 r` particles a side up, on any number of threads.
+const GRID_3D: u64 = 8 + 28;
 
 /// The same in 2D: the mass fraction, and a share of the bands' rings of `r + 1` rows of
 /// fields. There are at most `n / (16 r)` bands, so the rings hold at most

@@ -87,17 +87,19 @@ fn every_term_combination_in_2d_gives_the_lists_bits() {
     }
 }
 
+/// 3D sums by a ring of layers: one band (9 a side), or two of 17 and 16 layers (33 a
+/// side: bands of at least 8 r = 16 layers), each making its first 2 r layers again.
 #[test]
 fn three_d_lattices_give_the_lists_bits() {
-    for set in [
-        &["initial.noise=0.3"][..],
-        &["initial.noise=0.3", "surface_tension=0.5"],
+    for (set, n) in [
+        (&["initial.noise=0.3"][..], 9),
+        (&["initial.noise=0.3", "surface_tension=0.5"], 9),
+        (&["initial.noise=0.3", "surface_tension=0.5"], 33),
+        (&["initial.noise=0.3", "transport.soret=0.05"], 33),
     ] {
-        let mut all = vec![
-            "lattice.dim=3",
-            "lattice.particles_per_side=9",
-            "lattice.box=50.625",
-        ];
+        let side = format!("lattice.particles_per_side={n}");
+        let bx = format!("lattice.box={}", 5.625 * n as f64);
+        let mut all = vec!["lattice.dim=3", side.as_str(), bx.as_str()];
         all.extend_from_slice(set);
         let sc = scene(&all);
         assert_same_bits(sc.model(), &sc);
@@ -116,6 +118,19 @@ fn baths_read_the_stencils_temperatures() {
     ]);
     let model = sc.model();
     assert_eq!(model.baths().len(), 2);
+    assert_same_bits(model, &sc);
+    // In 3D, where the sums run by layers.
+    let sc = scene(&[
+        "lattice.dim=3",
+        "lattice.particles_per_side=9",
+        "lattice.box=50.625",
+        r#"baths=[{"name": "hot", "shape": {"point": {"position": [0, 0, 0]}}, "temperature": 1.3, "rate": 10}]"#,
+        "initial.noise=0.3",
+        "surface_tension=1",
+    ]);
+    let model = sc.model();
+    assert_eq!(model.baths().len(), 1);
+    assert!(!model.baths()[0].members.is_empty());
     assert_same_bits(model, &sc);
 }
 

@@ -27,7 +27,7 @@ pub(super) enum Half {
 
 /// The per-offset [`Half`] of the 2D sums and the number of offsets ahead, or nothing (in
 /// 3D, or if an offset behind had no mirror of the same weight ahead: the stencil then
-/// fills its grid whole, as in 3D).
+/// sums by layers, as in 3D, its one layer the whole 2D grid).
 pub(super) fn halves(offsets: &[Offset], k: &[f64], three: bool) -> (Vec<Half>, usize) {
     if three {
         return (Vec::new(), 0);

@@ -18,7 +18,9 @@
 //!
 //! In 2D a pair of particles in different rows is computed once (`half.rs`): the lower
 //! row's particle keeps its terms for the upper row's, which subtracts them in its own
-//! place in its order, the same bits as computing them.
+//! place in its order, the same bits as computing them. In 3D each band of layers makes
+//! its points into a ring of the `2 r + 1` layers that a layer's sums read (`layers`),
+//! so the points are made and read while in cache and never go out to memory whole.
 //!
 //! Where it applies: the serial model of a whole lattice ([`crate::physics::model::Model`]
 //! built by `with_terms`). A slab's model and the stochastic integrators' drift, which
@@ -41,7 +43,7 @@ use half::{half_row, halves, Half, Ring};
 use rayon::prelude::*;
 
 /// Fields of a padded row.
-pub const FIELDS: usize = 8;
+pub const FIELDS: usize = 7;
 const INV_T_F: usize = 0;
 const MU_T_F: usize = 1;
 const EPS_F: usize = 2;
@@ -49,7 +51,6 @@ const A_F: usize = 3;
 const B_F: usize = 4;
 const C_F: usize = 5;
 const MU_HAT_F: usize = 6;
-const T_F: usize = 7;
 
 /// Particles of a row summed together: their sums live in registers and L1 across the
 /// offsets.
@@ -85,12 +86,19 @@ pub struct Stencil {
     /// Per padded row: the interior row (`iy + n iz`) whose values it holds.
     source: Vec<usize>,
     /// In 2D, the bands of rows that [`rhs`] sums with a ring of `r + 1` rows each
-    /// (`None` in 3D, where the grid is filled whole).
+    /// (`None` in 3D, summed by bands of layers: [`layers`]).
     bands: Option<usize>,
     /// In 2D, per neighbour offset: how [`rhs`] finds its pair term ([`Half`]).
     half: Vec<Half>,
     /// In 2D, the offsets ahead (`dy > 0`), whose pair terms a row keeps.
     ahead: usize,
+    /// Without kept pair terms (3D), per slot `s` of a band's ring of layers and per
+    /// neighbour offset: the distance in values from a cell of a row of the layer in slot
+    /// `s` to its neighbour's cell (the ring wraps).
+    layer_deltas: Vec<isize>,
+    /// Without kept pair terms, the bands of layers that [`rhs`] sums with a ring of
+    /// [`Stencil::ring_layers`] layers each.
+    layer_bands: usize,
     /// The instruction set the loops run in ([`InstructionSet`]; every one gives the same
     /// bits).
     arch: pulp::Arch,
@@ -129,6 +137,17 @@ impl Stencil {
                 .collect()
         };
         let (half, ahead) = halves(offsets, graph.k(), three);
+        let ring_layers = 2 * reach_z + 1;
+        let layer = rows as isize * block;
+        let layer_slot = |s: isize| s.rem_euclid(ring_layers as isize) * layer;
+        let layer_deltas = (0..ring_layers as isize)
+            .flat_map(|s| offsets.iter().map(move |o| (s, o)))
+            .map(|(s, o)| {
+                layer_slot(s + o[2] as isize) - layer_slot(s)
+                    + o[1] as isize * block
+                    + o[0] as isize
+            })
+            .collect();
         let mut source = vec![0; rows * layers];
         let mut ghost_rows = Vec::new();
         for pz in 0..layers {
@@ -163,6 +182,16 @@ impl Stencil {
                 let most = n / (16 * reach.max(1));
                 (4 * rayon::current_num_threads()).min(most).max(1)
             }),
+            // In 3D, bands of at least 8 r layers, so that making each band's first 2 r
+            // layers twice (its own and its neighbour's) costs at most a quarter more points;
+            // in 2D the one layer is the whole grid.
+            layer_bands: if three {
+                let most = n / (8 * reach.max(1));
+                (2 * rayon::current_num_threads()).min(most).max(1)
+            } else {
+                1
+            },
+            layer_deltas,
             half,
             ahead,
             arch: pulp::Arch::new(),
@@ -187,13 +216,20 @@ impl Stencil {
     }
 
     /// Values of the scratch grid: the padded mass fractions that `mu_hat` reads, then
-    /// [`FIELDS`] per padded cell (3D), or per cell of each band's ring (2D).
+    /// [`FIELDS`] per cell of each band's ring of rows and its kept pair terms (2D), or of
+    /// each band's ring of layers (3D).
     pub fn len(&self) -> usize {
         let cells = match self.bands {
             Some(b) => b * (FIELDS * self.ring_rows() + self.kept()),
-            None => FIELDS * self.padded_rows,
+            None => self.layer_bands * FIELDS * self.ring_layers() * self.rows,
         };
         (self.padded_rows + cells) * self.width
+    }
+
+    /// Layers of a band's ring without kept pair terms: the `2 r + 1` (3D) whose points a
+    /// layer's sums read, or the one layer of a 2D lattice.
+    fn ring_layers(&self) -> usize {
+        2 * self.reach_z + 1
     }
 
     /// Rows of a band's ring (2D): the `r + 1` whose points a row's sums read (the row and
@@ -250,7 +286,9 @@ pub struct Context<'a> {
 /// In 2D each band of rows is summed as its points are made: row `p + r`'s points go into
 /// a ring of the `r + 1` rows that row `p`'s sums read, so that they are read from cache,
 /// not memory (a band's first `2 r` rows are made by its neighbour band too). In 3D the
-/// grid of points is filled whole (`thermo`), then summed (`fluxes`).
+/// same holds for layers (`layers`): layer `p + r`'s points go into a ring of the
+/// `2 r + 1` layers that layer `p`'s rows read, and a lattice's points never go out to
+/// memory whole.
 pub fn rhs<const ST: bool, const SR: bool>(
     st: &Stencil,
     cx: &Context,
@@ -265,11 +303,7 @@ pub fn rhs<const ST: bool, const SR: bool>(
     }
     let xs = &*xs;
     let Some(bands) = st.bands else {
-        if !thermo::<ST, SR>(st, cx, y, xs, fields) {
-            return false;
-        }
-        fluxes::<ST, SR>(st, cx, fields, dy);
-        return true;
+        return layers::<ST, SR>(st, cx, y, xs, fields, dy);
     };
     let block = FIELDS * w;
     let ring_rows = st.ring_rows();
@@ -289,7 +323,7 @@ pub fn rhs<const ST: bool, const SR: bool>(
             for p in first - r..first + rows {
                 while next <= p + r {
                     let row = &mut ring[slot(next)..slot(next) + block];
-                    if !fill_row::<ST, SR>(st, cx, y, xs, arch, next, false, row) {
+                    if !fill_row::<ST, SR>(st, cx, y, xs, arch, next, row) {
                         return false;
                     }
                     next += 1;
@@ -315,35 +349,81 @@ pub fn rhs<const ST: bool, const SR: bool>(
     physical
 }
 
-/// Fills the grid of points `fields` (all padded rows, [`FIELDS`] each) from the
-/// interleaved state `y`, `xs` its padded mass fractions under `ST`, by [`fill_row`] (`T`
-/// too when there are baths, which read it), then the ghost rows. False if a particle is
-/// unphysical (the grid is then partly filled).
-fn thermo<const ST: bool, const SR: bool>(
+/// The sums without kept pair terms (3D, or a 2D kernel whose offsets have no mirrors of
+/// the same weight), band by band of layers: each band makes layer `p + r`'s points (every
+/// padded row: [`fill_row`], the ghost rows copied) into its ring of
+/// [`Stencil::ring_layers`] layers, then sums layer `p`'s rows from the ring, then the
+/// baths' terms. A band's first `2 r` layers are made by the band below it too; the rows
+/// of a layer are made and summed in parallel. False if a particle is unphysical (`dy` is
+/// then partly written).
+fn layers<const ST: bool, const SR: bool>(
     st: &Stencil,
     cx: &Context,
     y: &[f64],
     xs: &[f64],
     fields: &mut [f64],
+    dy: &mut [f64],
 ) -> bool {
-    let block = FIELDS * st.width;
+    let (n, r, w, rz) = (st.n, st.reach, st.width, st.reach_z);
+    let block = FIELDS * w;
+    let layer = st.rows * block;
+    let ring_layers = st.ring_layers();
+    let nz = st.interior_rows / n;
+    let per_band = nz.div_ceil(st.layer_bands);
+    let offsets = st.deltas.len();
     let arch = st.arch;
-    let keep_t = !cx.baths.is_empty();
-    let physical = fields.par_chunks_mut(block).enumerate().all(|(p, row)| {
-        st.interior(p).is_none() || fill_row::<ST, SR>(st, cx, y, xs, arch, p, keep_t, row)
-    });
-    if !physical {
-        return false;
+    let physical = dy[..2 * n * st.interior_rows]
+        .par_chunks_mut(2 * n * n * per_band)
+        .zip(fields.par_chunks_mut(ring_layers * layer))
+        .enumerate()
+        .all(|(b, (dy, ring))| {
+            let slot = |pz: usize| (pz % ring_layers) * layer;
+            let first = b * per_band + rz;
+            let mut next = first - rz;
+            for pz in first..first + dy.len() / (2 * n * n) {
+                while next <= pz + rz {
+                    let at = slot(next);
+                    let made = &mut ring[at..at + layer];
+                    let inside = made[r * block..(r + n) * block]
+                        .par_chunks_mut(block)
+                        .enumerate()
+                        .all(|(iy, row)| {
+                            let p = iy + r + st.rows * next;
+                            fill_row::<ST, SR>(st, cx, y, xs, arch, p, row)
+                        });
+                    if !inside {
+                        return false;
+                    }
+                    // The ghost rows along y: the layer's own rows at the far side.
+                    for py in (0..r).chain(n + r..st.rows) {
+                        let src = if py < r { py + n } else { py - n };
+                        made.copy_within(src * block..(src + 1) * block, py * block);
+                    }
+                    next += 1;
+                }
+                let deltas = &st.layer_deltas[(pz % ring_layers) * offsets..][..offsets];
+                let ring = &*ring;
+                let q = pz - first;
+                dy[2 * n * n * q..2 * n * n * (q + 1)]
+                    .par_chunks_mut(2 * n)
+                    .enumerate()
+                    .for_each(|(iy, out)| {
+                        let own = slot(pz) + (iy + r) * block + r;
+                        sum_row::<ST, SR>(arch, cx, ring, own, deltas, w, out);
+                    });
+            }
+            true
+        });
+    if physical {
+        let t_of = |i: usize| cx.fluid.temperature(y[2 * i], y[2 * i + 1]);
+        add_bath_terms(cx.baths, n * st.interior_rows, t_of, dy);
     }
-    for &(g, src) in &st.ghost_rows {
-        fields.copy_within(src * block..(src + 1) * block, g * block);
-    }
-    true
+    physical
 }
 
 /// Padded row `p`'s points into `row` ([`FIELDS`] fields of a padded row): those of the
 /// interior row whose values it holds ([`ThermoRow`]; under `ST` their `mu_hat` too, by
-/// the stencil on the padded mass fractions `xs`; `T` if `keep_t`), then its ghost columns.
+/// the stencil on the padded mass fractions `xs`), then its ghost columns.
 /// False if a particle is unphysical.
 #[allow(clippy::too_many_arguments)]
 fn fill_row<const ST: bool, const SR: bool>(
@@ -353,7 +433,6 @@ fn fill_row<const ST: bool, const SR: bool>(
     xs: &[f64],
     arch: pulp::Arch,
     p: usize,
-    keep_t: bool,
     row: &mut [f64],
 ) -> bool {
     let (n, r, w) = (st.n, st.reach, st.width);
@@ -365,7 +444,6 @@ fn fill_row<const ST: bool, const SR: bool>(
         row: &mut *row,
         w,
         r,
-        keep_t,
     });
     if !filled {
         return false;
@@ -391,9 +469,9 @@ fn fill_row<const ST: bool, const SR: bool>(
 
 /// One row's [`Point`]s into its fields, [`BLOCK`] particles at a time: the temperatures
 /// and the check of every particle, then the logarithms (scalar, the library's `ln`),
-/// then [`Point::with_log`] in lanes. `S T^2` is written under `SR` only and `T` when
-/// `keep_t` (the baths read it): the fields nobody reads are not written. False if a
-/// particle is unphysical.
+/// then [`Point::with_log`] in lanes. `S T^2` is written under `SR` only: the fields nobody
+/// reads are not written (the baths compute `T` from the state). False if a particle is
+/// unphysical.
 struct ThermoRow<'a, const SR: bool> {
     fluid: &'a Fluid,
     tr: &'a Transport,
@@ -401,7 +479,6 @@ struct ThermoRow<'a, const SR: bool> {
     row: &'a mut [f64],
     w: usize,
     r: usize,
-    keep_t: bool,
 }
 
 impl<const SR: bool> pulp::WithSimd for ThermoRow<'_, SR> {
@@ -416,9 +493,8 @@ impl<const SR: bool> pulp::WithSimd for ThermoRow<'_, SR> {
             row,
             w,
             r,
-            keep_t,
         } = self;
-        thermo_row::<SR>(fluid, tr, y, row, w, r, keep_t)
+        thermo_row::<SR>(fluid, tr, y, row, w, r)
     }
 }
 
@@ -430,11 +506,10 @@ fn thermo_row<const SR: bool>(
     row: &mut [f64],
     w: usize,
     r: usize,
-    keep_t: bool,
 ) -> bool {
     let n = y.len() / 2;
     let mut fields = row.chunks_exact_mut(w);
-    let [inv_t, mu_t, eps, a, b, c, _mu_hat, t_out]: [&mut [f64]; FIELDS] =
+    let [inv_t, mu_t, eps, a, b, c, _mu_hat]: [&mut [f64]; FIELDS] =
         std::array::from_fn(|_| fields.next().unwrap_or_default());
     let mut x0 = 0;
     while x0 < n {
@@ -468,9 +543,6 @@ fn thermo_row<const SR: bool>(
                 b[o + l] = q.b;
             }
             c[o + l] = q.c;
-            if keep_t {
-                t_out[o + l] = q.t;
-            }
         }
         x0 += len;
     }
@@ -546,30 +618,6 @@ fn mu_hat_row(xs: &[f64], own: usize, deltas: &[isize], f: &[f64], coef: f64, ou
         }
         x0 += len;
     }
-}
-
-/// The pair sums of the grid `grid` (filled by [`thermo`]) into `dy`: `m dx_i/dt` and
-/// `dU_i/dt` of every particle, then the baths' terms, as the list path's `flux_impl`.
-fn fluxes<const ST: bool, const SR: bool>(
-    st: &Stencil,
-    cx: &Context,
-    grid: &[f64],
-    dy: &mut [f64],
-) {
-    let (n, r, w) = (st.n, st.reach, st.width);
-    let arch = st.arch;
-    dy[..2 * n * st.interior_rows]
-        .par_chunks_mut(2 * n)
-        .enumerate()
-        .for_each(|(ir, out)| {
-            let own = st.padded(ir) * FIELDS * w + r;
-            sum_row::<ST, SR>(arch, cx, grid, own, &st.deltas, w, out);
-        });
-    let t_of = |i: usize| {
-        let (ix, ir) = (i % n, i / n);
-        grid[st.padded(ir) * FIELDS * w + T_F * w + r + ix]
-    };
-    add_bath_terms(cx.baths, n * st.interior_rows, t_of, dy);
 }
 
 /// The sums of the row whose first particle's fields start at `own` in `grid` (padded rows
