@@ -109,7 +109,7 @@ pub(super) fn half_row<const ST: bool, const SR: bool>(
 }
 
 /// [`half_row`]'s sums, [`BLOCK`] particles at a time. A [`pulp::WithSimd`], like
-/// [`MuHatRow`](super::MuHatRow).
+/// `MuHatRow` of [`super::points`].
 struct HalfRow<'a, const ST: bool, const SR: bool> {
     row: Ring<'a>,
     half: &'a [Half],
