@@ -9,7 +9,8 @@
 
 use serde::{Deserialize, Serialize};
 
-/// An instruction set the SIMD loops can be compiled for.
+/// An instruction set the SIMD loops can be compiled for (`summary.json` writes it in
+/// lower case: `scalar`, `avx2`, `avx512`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum InstructionSet {
@@ -33,15 +34,6 @@ impl InstructionSet {
             .into_iter()
             .filter(|s| s.arch().is_some())
             .collect()
-    }
-
-    /// The set's name, as `summary.json` writes it.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Scalar => "scalar",
-            Self::Avx2 => "avx2",
-            Self::Avx512 => "avx512",
-        }
     }
 
     /// `pulp`'s dispatcher for this set, if the processor has it.

@@ -395,9 +395,10 @@ fn layers<const ST: bool, const SR: bool>(
                     if !inside {
                         return false;
                     }
-                    // The ghost rows along y: the layer's own rows at the far side.
+                    // The ghost rows along y: copies of the interior rows they hold (by the
+                    // same periodic map as every padded row's, for any side).
                     for py in (0..r).chain(n + r..st.rows) {
-                        let src = if py < r { py + n } else { py - n };
+                        let src = st.source[py + st.rows * next] % n + r;
                         made.copy_within(src * block..(src + 1) * block, py * block);
                     }
                     next += 1;
