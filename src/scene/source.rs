@@ -32,10 +32,48 @@ pub fn parse(text: &str, overrides: &[String]) -> Result<Scene, SceneError> {
     for o in overrides {
         apply_override(&mut value, o)?;
     }
+    let given = value.clone();
     serde_path_to_error::deserialize(value).map_err(|e| {
         let key = e.path().to_string();
-        SceneError::new(&key, "(as given)", e.inner().to_string())
+        let shown = value_at(&given, e.path()).map_or_else(|| "(as given)".into(), shown);
+        SceneError::new(&key, shown, allowed(&e.inner().to_string()))
     })
+}
+
+/// The value at `path` in `root`, if there is one.
+fn value_at<'a>(root: &'a Value, path: &serde_path_to_error::Path) -> Option<&'a Value> {
+    use serde_path_to_error::Segment;
+    path.iter().try_fold(root, |node, segment| match segment {
+        Segment::Map { key } => node.get(key),
+        Segment::Seq { index } => node.get(index),
+        Segment::Enum { .. } | Segment::Unknown => None,
+    })
+}
+
+/// A value as JSON, cut short past 60 characters (a whole section or list is long).
+fn shown(v: &Value) -> String {
+    let text = v.to_string();
+    match text.char_indices().nth(60) {
+        Some((cut, _)) => format!("{}...", &text[..cut]),
+        None => text,
+    }
+}
+
+/// What a value of the wrong kind should have been, from serde's message (`invalid type:
+/// string "nan", expected f64`): the expected kind, its Rust type named in words. Other
+/// messages (unknown fields and variants, with the ones allowed) as they are.
+fn allowed(message: &str) -> String {
+    let wrong = message.starts_with("invalid type") || message.starts_with("invalid value");
+    match message.rsplit_once(", expected ") {
+        Some((_, expected)) if wrong => match expected {
+            "f64" | "f32" => "a number (finite, as JSON writes it)".into(),
+            "usize" | "u64" | "u32" | "u16" | "u8" => "a whole number, 0 or more".into(),
+            "i64" | "i32" => "a whole number".into(),
+            other if other.starts_with("struct ") => "a section: a JSON object of its keys".into(),
+            other => other.to_string(),
+        },
+        _ => message.to_string(),
+    }
 }
 
 /// Sets `key.path=value` in a JSON tree. The value is read as JSON, else as a string.

@@ -611,6 +611,49 @@ fn set_out_of_range_value() {
 }
 
 #[test]
+fn set_value_of_the_wrong_kind_names_itself() {
+    let o = demix(&[
+        "check",
+        "quickstart",
+        "--set",
+        "lattice.particles_per_side=-3",
+    ]);
+    assert_exit2(
+        &o,
+        &[
+            "`lattice.particles_per_side` = -3;",
+            "a whole number, 0 or more",
+        ],
+    );
+    // Not a JSON number: read as a string, and refused as one.
+    let o = demix(&["check", "quickstart", "--set", "run.t_end=nan"]);
+    assert_exit2(&o, &["`run.t_end` = \"nan\";", "a number"]);
+    let o = demix(&["check", "quickstart", "--set", "initial.temperature=2e308"]);
+    assert_exit2(&o, &["`initial.temperature` = \"2e308\";", "a number"]);
+    // A whole section in place of a number is shown cut short.
+    let o = demix(&[
+        "check",
+        "quickstart",
+        "--set",
+        "fluid.density={\"a\": [1, 2, 3]}",
+    ]);
+    assert_exit2(&o, &["`fluid.density` = {\"a\":[1,2,3]};", "a number"]);
+    let long = format!("fluid.density=[{}]", vec!["1000"; 40].join(","));
+    let o = demix(&["check", "quickstart", "--set", &long]);
+    assert_exit2(
+        &o,
+        // Cut at 60 characters: the bracket, eleven "1000," and one more "1000".
+        &[&format!(
+            "`fluid.density` = [{}1000...;",
+            "1000,".repeat(11)
+        )],
+    );
+    // A number in place of a section.
+    let o = demix(&["check", "quickstart", "--set", "baths=[1]"]);
+    assert_exit2(&o, &["`baths[0]` = 1;", "a section: a JSON object"]);
+}
+
+#[test]
 fn set_without_equals() {
     let o = demix(&["check", "quickstart", "--set", "bogus"]);
     assert_exit2(&o, &["`--set` = bogus;", "KEY=VALUE"]);
