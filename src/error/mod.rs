@@ -34,9 +34,15 @@ impl SceneError {
 
 impl fmt::Display for SceneError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        // A command-line option (`--seeds`, `--set`) is not part of the scene.
+        let what = if self.key.starts_with("--") {
+            "invalid argument"
+        } else {
+            "invalid scene"
+        };
         write!(
             f,
-            "invalid scene: `{}` = {}; allowed: {}",
+            "{what}: `{}` = {}; allowed: {}",
             self.key, self.value, self.allowed
         )
     }

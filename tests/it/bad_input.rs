@@ -656,7 +656,7 @@ fn set_value_of_the_wrong_kind_names_itself() {
 #[test]
 fn set_without_equals() {
     let o = demix(&["check", "quickstart", "--set", "bogus"]);
-    assert_exit2(&o, &["`--set` = bogus;", "KEY=VALUE"]);
+    assert_exit2(&o, &["invalid argument: `--set` = bogus;", "KEY=VALUE"]);
     let o = demix(&["check", "quickstart", "--set", "fluid..density=0.3"]);
     assert_exit2(&o, &["`--set`", "dotted key"]);
 }
