@@ -32,10 +32,10 @@ pub fn parse(text: &str, overrides: &[String]) -> Result<Scene, SceneError> {
     for o in overrides {
         apply_override(&mut value, o)?;
     }
-    let given = value.clone();
-    serde_path_to_error::deserialize(value).map_err(|e| {
+    // From a borrow of the tree, so that an error can show the value it failed at.
+    serde_path_to_error::deserialize(&value).map_err(|e| {
         let key = e.path().to_string();
-        let shown = value_at(&given, e.path()).map_or_else(|| "(as given)".into(), shown);
+        let shown = value_at(&value, e.path()).map_or_else(|| "(as given)".into(), shown);
         SceneError::new(&key, shown, allowed(&e.inner().to_string()))
     })
 }
