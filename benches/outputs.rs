@@ -15,7 +15,7 @@ fn trace_row(c: &mut Criterion) {
     for before in [100usize, 100_000] {
         let dir = tempfile::TempDir::new().expect("temporary directory");
         let path = dir.path().join("trace.csv");
-        let mut trace = Trace::new(&[]);
+        let mut trace = Trace::new(&[], false);
         let o = Observables::default();
         let k = Counters::default();
         // A row with every coarsening cell filled.

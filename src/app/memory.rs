@@ -163,6 +163,10 @@ impl PerParticle {
                 _ => (9 * PAIR + noise + krylov, 2 * PAIR, true),
             },
             Method::Ida => (cvode, assembled, false),
+            // A colour's block copies (x, U and three logarithms of each particle a block
+            // reads, its neighbourhood twice the reach wide: at most 4 times the block in
+            // 2D, 8 in 3D, 2^D colours) and the list of what each wrote.
+            Method::MetropolisPairs => (if dim == 3 { 5 * 8 + 8 } else { 5 * 8 + 4 }, 0, false),
             Method::Cvode => match sv.linear {
                 // The transform's complex buffer and its work copy.
                 LinearSpec::GmresFft | LinearSpec::Auto => (cvode + krylov, 2 * PAIR, true),
@@ -183,7 +187,10 @@ impl PerParticle {
                 4 * PAIR
             },
             newton,
-            implicit: !matches!(sv.method, Method::Rk4 | Method::EulerMaruyama),
+            implicit: !matches!(
+                sv.method,
+                Method::Rk4 | Method::EulerMaruyama | Method::MetropolisPairs
+            ),
             averaging,
         }
     }

@@ -139,7 +139,7 @@ pub fn sample(scene: ValidScene, opts: &SampleOptions) -> Result<SampleSummary, 
         ..Checkpoint::start(&scene_json, y)
     };
     let logs = SampleLogs {
-        trace: Trace::new(&[]),
+        trace: Trace::new(&[], false),
         structure: StructureLog::default(),
         acceptance: crate::io::append::AppendCsv::new(ACCEPTANCE_HEADER),
         equilibrium: None,
@@ -164,7 +164,7 @@ pub fn resume(
         crate::io::append::AppendCsv::read_lines(&dir.join("acceptance.csv"), ACCEPTANCE_HEADER)?;
     let rows = cp.trace_rows.min(acceptance.len());
     let logs = SampleLogs {
-        trace: Trace::read(&dir.join("trace.csv"), cp.trace_rows, &[])?,
+        trace: Trace::read(&dir.join("trace.csv"), cp.trace_rows, &[], false)?,
         structure: StructureLog::read(&dir.join("structure.csv"), cp.trace_rows)?,
         acceptance: crate::io::append::AppendCsv::resumed(ACCEPTANCE_HEADER, &acceptance[..rows]),
         equilibrium: match &cp.equilibrium {

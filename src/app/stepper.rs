@@ -1,15 +1,15 @@
 //! The integrator of a run: RK4, CVODE or IDA behind one interface.
 
 use crate::app::summary::{
-    rhs_equivalents_per_step, vector_passes_per_step, NewtonReport, Reach, SolverReport,
-    StochasticReport,
+    rhs_equivalents_per_step, vector_passes_per_step, NewtonReport, PairReport, Reach,
+    SolverReport, StochasticReport,
 };
 use crate::error::{Error, Integrator, Refusal, SolverError};
 use crate::integrate::implicit::{Algebra, DaeModel, ModelProblem};
 pub(crate) use crate::integrate::rk4::Interval;
 use crate::integrate::rk4::Rk4;
 use crate::integrate::stochastic::{
-    EulerMaruyama, SerialSystem, StochasticStats, StochasticTiming, Trapezoidal,
+    EulerMaruyama, PairSteps, SerialSystem, StochasticStats, StochasticTiming, Trapezoidal,
 };
 use crate::io::trace::Counters;
 use crate::physics::fluctuations::NoiseScratch;
@@ -29,6 +29,8 @@ pub enum Stepper {
     EulerMaruyama(Box<EmStepper>),
     /// The trapezoidal scheme.
     Trapezoidal(Box<TrapezoidalStepper>),
+    /// Metropolis-adjusted pair steps.
+    Pairs(Box<PairStepper>),
     /// CVODE on the model problem.
     Cvode(Box<Cvode<ModelProblem>>),
     /// IDA on the model with fixed-temperature baths.
@@ -53,7 +55,7 @@ impl Stepper {
             Method::Rk4 => Ok(Stepper::Rk4(Rk4::new(model, dt))),
             Method::Ida => Self::ida(scene, model, t0, y0),
             Method::Cvode => Self::cvode(scene, model, t0, y0),
-            Method::EulerMaruyama | Method::Trapezoidal => {
+            Method::EulerMaruyama | Method::Trapezoidal | Method::MetropolisPairs => {
                 Self::stochastic_at(scene, model, y0, dt, 0)
             }
         }
@@ -98,6 +100,10 @@ impl Stepper {
                     wall_s: 0.0,
                 })))
             }
+            Method::MetropolisPairs => Ok(Stepper::Pairs(Box::new(PairStepper {
+                pairs: PairSteps::new(model, dt, thermal, step),
+                rhs_s: time_one_rhs(model, y0),
+            }))),
             _ => unreachable!("stochastic_at is called for the stochastic methods only"),
         }
     }
@@ -107,6 +113,7 @@ impl Stepper {
         match self {
             Stepper::EulerMaruyama(e) => e.em.progress.next_step(),
             Stepper::Trapezoidal(t) => t.tr.progress.next_step(),
+            Stepper::Pairs(p) => p.pairs.next_step(),
             _ => 0,
         }
     }
@@ -181,7 +188,10 @@ impl Stepper {
             Stepper::Rk4(rk) => rk
                 .advance(model, y, t0, t1)
                 .map_err(|(what, t)| Error::Unphysical { what, t }),
-            Stepper::Ida(_) | Stepper::EulerMaruyama(_) | Stepper::Trapezoidal(_) => {
+            Stepper::Ida(_)
+            | Stepper::EulerMaruyama(_)
+            | Stepper::Trapezoidal(_)
+            | Stepper::Pairs(_) => {
                 let span = Interval { t0, t1, first: 0 };
                 self.advance_pausable(model, y, span, &mut || false)
                     .map(|_| ())
@@ -230,6 +240,10 @@ impl Stepper {
                 t.wall_s += t_wall.elapsed().as_secs_f64();
                 r.map_err(|(what, t)| Error::Unphysical { what, t })
             }
+            Stepper::Pairs(p) => p
+                .pairs
+                .advance_from(model, y, span, pause)
+                .map_err(|(what, t)| Error::Unphysical { what, t }),
         }
     }
 
@@ -264,6 +278,21 @@ impl Stepper {
             }
             Stepper::Trapezoidal(t) => {
                 stochastic_counters(&t.tr.progress.stats, t.tr.progress.dt())
+            }
+            Stepper::Pairs(p) => {
+                let m = &p.pairs.moves;
+                Counters {
+                    steps: p.pairs.steps,
+                    last_step: p.pairs.dt(),
+                    last_order: 2,
+                    moves: [
+                        m.proposed,
+                        m.accepted,
+                        m.refused_mass_edge,
+                        m.refused_heat_edge,
+                    ],
+                    ..Default::default()
+                }
             }
         }
     }
@@ -301,6 +330,7 @@ impl Stepper {
                     Some(newton),
                 ))
             }
+            Stepper::Pairs(p) => SolverReport::MetropolisPairs(pair_report(scene, p)),
             Stepper::Ida(ida) => {
                 let (s, timing) = (ida.stats(), ida.problem().timing());
                 let timing = timing.with_vector_work(ida.vector_work());
@@ -349,6 +379,55 @@ pub struct EmStepper {
     scratch: Scratch,
     noise: NoiseScratch,
     wall_s: f64,
+}
+
+/// The pair scheme and the time of one right-hand side of its lattice.
+pub struct PairStepper {
+    pairs: PairSteps,
+    rhs_s: f64,
+}
+
+/// The least wall time of three deterministic right-hand sides at `y0` (0 when `y0` is
+/// not physical): the unit of the pair scheme's cost.
+fn time_one_rhs(model: &Model, y0: &[f64]) -> f64 {
+    let mut scratch = model.scratch();
+    let mut dy = vec![0.0; y0.len()];
+    let mut best = f64::INFINITY;
+    for _ in 0..3 {
+        let t0 = Instant::now();
+        if model.rhs(y0, &mut dy, &mut scratch).is_err() {
+            return 0.0;
+        }
+        best = best.min(t0.elapsed().as_secs_f64());
+    }
+    best
+}
+
+/// The summary of the pair scheme of `scene`.
+fn pair_report(scene: &ValidScene, p: &PairStepper) -> PairReport {
+    let th = scene.thermal();
+    let ps = &p.pairs;
+    let (blocks_per_axis, colours) = ps.partition();
+    let per = |count: u64| {
+        (count > 0 && p.rhs_s > 0.0)
+            .then(|| ps.wall_s / count as f64 / p.rhs_s)
+            .filter(|v| v.is_finite())
+    };
+    PairReport {
+        dt: ps.dt(),
+        k_b: th.k_b,
+        seed: th.seed,
+        steps: ps.steps,
+        sweeps: ps.moves.sweeps,
+        moves: ps.moves,
+        acceptance: ps.moves.acceptance(),
+        blocks_per_axis,
+        colours,
+        integrator_wall_s: ps.wall_s,
+        rhs_s: p.rhs_s,
+        rhs_equivalents_per_step: per(ps.steps),
+        rhs_equivalents_per_sweep: per(ps.moves.sweeps),
+    }
 }
 
 /// The trapezoidal scheme and its wall time.

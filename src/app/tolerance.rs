@@ -198,6 +198,7 @@ fn steps_of(solver: Option<&SolverReport>) -> Option<u64> {
             Some(statistics.steps)
         }
         SolverReport::EulerMaruyama(r) | SolverReport::Trapezoidal(r) => Some(r.statistics.steps),
+        SolverReport::MetropolisPairs(r) => Some(r.steps),
         SolverReport::Rk4 { .. } => None,
     }
 }

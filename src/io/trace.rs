@@ -52,19 +52,36 @@ pub const TRACE_COLUMNS: &[&str] = &[
 #[derive(Debug)]
 pub struct Trace {
     file: AppendCsv,
+    /// Whether the rows carry [`MOVE_COLUMNS`].
+    moves: bool,
     /// Data rows so far, in the file and pending.
     rows: usize,
 }
 
 impl Default for Trace {
     fn default() -> Self {
-        Trace::new(&[])
+        Trace::new(&[], false)
     }
 }
 
-/// The trace header: [`TRACE_COLUMNS`], then `heat_<name>` for each bath.
-pub fn trace_header(baths: &[String]) -> String {
+/// The columns a run of the Metropolis-adjusted pair scheme adds after
+/// [`TRACE_COLUMNS`]: its pair moves so far, proposed, accepted, and refused at the edge of
+/// the physical domain for mass (an `x` outside `(0, 1)`) and for heat (a `T <= 0`).
+pub const MOVE_COLUMNS: &[&str] = &[
+    "moves_proposed",
+    "moves_accepted",
+    "refused_mass_edge",
+    "refused_heat_edge",
+];
+
+/// The trace header: [`TRACE_COLUMNS`], [`MOVE_COLUMNS`] for a run of pair moves, then
+/// `heat_<name>` for each bath.
+pub fn trace_header(baths: &[String], moves: bool) -> String {
     let mut h = TRACE_COLUMNS.join(",");
+    if moves {
+        h.push(',');
+        h.push_str(&MOVE_COLUMNS.join(","));
+    }
     for b in baths {
         h.push_str(",heat_");
         h.push_str(b);
@@ -101,6 +118,9 @@ pub struct Counters {
     pub cpu_s: f64,
     /// Wall seconds since the run started.
     pub wall_s: f64,
+    /// The pair moves so far ([`MOVE_COLUMNS`]; zeros for the other methods).
+    #[serde(default)]
+    pub moves: [u64; 4],
 }
 
 impl Counters {
@@ -118,6 +138,7 @@ impl Counters {
             lin_iters: base.lin_iters + self.lin_iters,
             cpu_s: base.cpu_s + self.cpu_s,
             wall_s: base.wall_s + self.wall_s,
+            moves: std::array::from_fn(|k| base.moves[k] + self.moves[k]),
             last_step: self.last_step,
             last_order: self.last_order,
         }
@@ -125,10 +146,12 @@ impl Counters {
 }
 
 impl Trace {
-    /// An empty trace with a heat column for each bath.
-    pub fn new(baths: &[String]) -> Self {
+    /// An empty trace with a heat column for each bath, and the pair moves' columns when
+    /// `moves`.
+    pub fn new(baths: &[String], moves: bool) -> Self {
         Trace {
-            file: AppendCsv::new(&trace_header(baths)),
+            file: AppendCsv::new(&trace_header(baths, moves)),
+            moves,
             rows: 0,
         }
     }
@@ -169,6 +192,9 @@ impl Trace {
             Some(n) => row.counts(&[n as u64]),
             None => row.empty(1),
         }
+        if self.moves {
+            row.counts(&c.moves);
+        }
         row.reals(heats);
         let pending = self.file.pending_mut();
         pending.pop(); // the last separator
@@ -183,8 +209,8 @@ impl Trace {
 
     /// The header and the first `rows` data rows of the trace at `path` (rows written after
     /// the checkpoint are dropped, so a resumed trace has no duplicate).
-    pub fn read(path: &Path, rows: usize, baths: &[String]) -> Result<Self, Error> {
-        let header = trace_header(baths);
+    pub fn read(path: &Path, rows: usize, baths: &[String], moves: bool) -> Result<Self, Error> {
+        let header = trace_header(baths, moves);
         let lines = AppendCsv::read_lines(path, &header)?;
         if lines.len() < rows {
             return Err(Error::Refused(Refusal::Resume(ResumeProblem::TraceRows {
@@ -195,6 +221,7 @@ impl Trace {
         }
         Ok(Trace {
             file: AppendCsv::resumed(&header, &lines[..rows]),
+            moves,
             rows,
         })
     }

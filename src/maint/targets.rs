@@ -108,6 +108,11 @@ impl Row {
                 r.statistics.steps,
                 None,
             ),
+            Some(SolverReport::MetropolisPairs(r)) => (
+                format!("Metropolis pair steps, dt {:.3}", r.dt),
+                r.steps,
+                None,
+            ),
             None => ("-".into(), 0, None),
         }
     }
@@ -467,6 +472,7 @@ fn last_step(r: &Row) -> f64 {
             statistics.last_step
         }
         Some(SolverReport::EulerMaruyama(r) | SolverReport::Trapezoidal(r)) => r.dt,
+        Some(SolverReport::MetropolisPairs(r)) => r.dt,
         None => f64::NAN,
     }
 }
@@ -567,6 +573,7 @@ fn integrator_wall(s: &SolverReport) -> Option<f64> {
             integrator_wall_s, ..
         } => *integrator_wall_s,
         SolverReport::EulerMaruyama(r) | SolverReport::Trapezoidal(r) => Some(r.integrator_wall_s),
+        SolverReport::MetropolisPairs(r) => Some(r.integrator_wall_s),
         SolverReport::Rk4 { .. } => None,
     }
 }

@@ -243,6 +243,14 @@ pub fn normal_pair(key: [u32; 2], site: Site) -> [f64; 2] {
     gaussians(ziggurat(), w, key, &site)
 }
 
+/// A uniform in `(0, 1]` of `site` under `key`, from the top 53 bits of its first
+/// counter's first word: the acceptance draw of a Metropolis move, keyed like the
+/// Gaussians (a site used for Gaussians is not also used for a uniform).
+#[inline(always)]
+pub fn uniform(key: [u32; 2], site: Site) -> f64 {
+    open_unit(words_of(philox4x32(site.counter(0), key))[0])
+}
+
 /// The counters of many sites, word by word (structure of arrays), and after
 /// [`Counters::philox`] their Philox outputs in their place.
 #[derive(Clone, Debug, Default)]

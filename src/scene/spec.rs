@@ -267,6 +267,12 @@ pub enum Method {
     /// The drift-implicit trapezoidal scheme (Crank-Nicolson on the drift, the noise
     /// explicit), fixed step: steps past the explicit limit of stiff scenes.
     Trapezoidal,
+    /// Metropolis-adjusted pair steps (MODEL.md section 10): each pair's Euler-Maruyama
+    /// step accepted or refused by Metropolis-Hastings, so the equilibrium is exactly
+    /// `exp(S / k_B)` at any step and no state leaves the physical domain. The default of
+    /// a fluctuating scene that names no method.
+    #[serde(rename = "metropolis_pairs")]
+    MetropolisPairs,
 }
 
 impl Method {
@@ -278,12 +284,16 @@ impl Method {
             Method::Ida => "ida",
             Method::EulerMaruyama => "euler_maruyama",
             Method::Trapezoidal => "trapezoidal",
+            Method::MetropolisPairs => "metropolis_pairs",
         }
     }
 
     /// Whether this is a fixed-step method of the fluctuating equations.
     pub fn is_stochastic(&self) -> bool {
-        matches!(self, Method::EulerMaruyama | Method::Trapezoidal)
+        matches!(
+            self,
+            Method::EulerMaruyama | Method::Trapezoidal | Method::MetropolisPairs
+        )
     }
 
     /// Whether this method takes fixed steps (`solver.dt`).

@@ -44,6 +44,7 @@ impl Scene {
         solver(&s.solver, &s.lattice, has_fixed)?;
         baths(s)?;
         fluctuations(&s.fluctuations, &s.solver, !s.baths.is_empty())?;
+        pair_mobility(s)?;
         let mut scene = self;
         if scene.fluctuations.k_b > 0.0 && scene.fluctuations.seed.is_none() {
             scene.fluctuations.seed = Some(scene.initial.seed);
@@ -548,6 +549,31 @@ fn baths(s: &Scene) -> Result<(), SceneError> {
     Ok(())
 }
 
+/// The pair scheme needs each pair's mobility `L_p` positive definite: a pair's proposal
+/// is a Gaussian of covariance `2 k_B h K P L_p P^T`, and the reverse proposal's density
+/// must exist. `D0 = 0` or `kappa = 0` makes it singular.
+fn pair_mobility(s: &Scene) -> Result<(), SceneError> {
+    if s.solver.method != Method::MetropolisPairs {
+        return Ok(());
+    }
+    let t = &s.transport;
+    for (key, v) in [
+        ("transport.diffusion", t.diffusion),
+        ("transport.conductivity", t.conductivity),
+    ] {
+        if v <= 0.0 {
+            return Err(SceneError::new(
+                key,
+                fmt_f64(v),
+                "> 0 with solver.method = metropolis_pairs (a pair's proposal is a Gaussian \
+                 whose covariance, the pair's mobility, must be positive definite); or use \
+                 solver.method = euler_maruyama",
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// `k_B >= 0`; with fluctuations, a stochastic method and no bath.
 fn fluctuations(f: &FluctuationsSpec, sv: &SolverSpec, has_baths: bool) -> Result<(), SceneError> {
     check(
@@ -564,9 +590,9 @@ fn fluctuations(f: &FluctuationsSpec, sv: &SolverSpec, has_baths: bool) -> Resul
             "solver.method",
             sv.method.name(),
             format!(
-                "euler_maruyama or trapezoidal with fluctuations.k_B = {} > 0 ({} integrates \
-                 ordinary differential equations only; the fluctuating equations are \
-                 stochastic)",
+                "metropolis_pairs (the default with fluctuations), euler_maruyama or \
+                 trapezoidal with fluctuations.k_B = {} > 0 ({} integrates ordinary \
+                 differential equations only; the fluctuating equations are stochastic)",
                 fmt_f64(f.k_b),
                 sv.method.name()
             ),

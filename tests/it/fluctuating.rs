@@ -321,6 +321,14 @@ fn dynamics(
     (s.window.unwrap(), s.solver.unwrap(), blocks)
 }
 
+/// The step of a stochastic run's report.
+fn stochastic_dt(s: &SolverReport) -> f64 {
+    match s {
+        SolverReport::MetropolisPairs(p) => p.dt,
+        other => stochastic(other).dt,
+    }
+}
+
 /// The dynamics' `dt` and its stochastic statistics.
 fn stochastic(s: &SolverReport) -> &demix::app::summary::StochasticReport {
     match s {
@@ -368,22 +376,43 @@ fn the_dynamics_reach_the_sampler_above_tc() {
             "gmres_fft",
             0.01,
         ),
+        // The pair scheme at its default step, every term in 2D, without a step error.
+        (
+            "2D, every term, metropolis_pairs",
+            theory(1.0, 2),
+            "metropolis_pairs",
+            "auto",
+            0.0,
+        ),
+        (
+            "3D, metropolis_pairs",
+            theory(0.0, 3),
+            "metropolis_pairs",
+            "auto",
+            0.0,
+        ),
     ];
     for (name, th, method, linear, bias) in cases {
         let th = Theory { d0: 0.3, ..th };
-        let sc = scene_of(
-            &th,
-            &[
-                "fluctuations.k_B=0.1".into(),
-                format!("solver.method={method}"),
-                format!("solver.linear={linear}"),
-                "solver.rtol=1e-4".into(),
-            ],
-        );
+        let pairs = method == "metropolis_pairs";
+        let mut sets = vec![
+            "fluctuations.k_B=0.1".into(),
+            format!("solver.method={method}"),
+            format!("solver.linear={linear}"),
+            "solver.rtol=1e-4".into(),
+        ];
+        if pairs && th.dim == 2 {
+            sets.extend([
+                "fluid.alpha=0.8".into(),
+                "fluid.delta=0.2".into(),
+                "transport.soret=0.002".into(),
+            ]);
+        }
+        let sc = scene_of(&th, &sets);
         let r = reference(&sc);
         // The explicit limit at the reference's state, from the default step.
         let (_, s, _) = dynamics(&sc, &r, 10.0, &[]);
-        let default = stochastic(&s).dt;
+        let default = stochastic_dt(&s);
         let limit = if method == "euler_maruyama" {
             default / 0.05
         } else {
@@ -392,15 +421,21 @@ fn the_dynamics_reach_the_sampler_above_tc() {
         let dt = if method == "euler_maruyama" {
             0.02 * limit
         } else {
-            limit
+            // The trapezoidal scheme at the limit, the pair scheme at its default step.
+            default
         };
         let tau = -1.0 / th.rates([1, 0, 0]).0;
         let spacing = (0.5 * tau / dt).ceil() * dt;
         let (w, s, blocks) = dynamics(&sc, &r, 200.0 * spacing, &[format!("solver.dt={dt}")]);
-        eprintln!(
-            "{name}: dt {dt:.3}, tau {tau:.0}: {:?}",
-            stochastic(&s).statistics
-        );
+        match &s {
+            SolverReport::MetropolisPairs(p) => {
+                eprintln!("{name}: dt {dt:.3}, tau {tau:.0}: {:?}", p.moves)
+            }
+            other => eprintln!(
+                "{name}: dt {dt:.3}, tau {tau:.0}: {:?}",
+                stochastic(other).statistics
+            ),
+        }
         let (vx, vt) = (w.variance_x.unwrap(), w.variance_t.unwrap());
         within(
             &format!("{name}: Var x"),
@@ -451,7 +486,7 @@ fn the_dynamics_reach_the_sampler_above_tc() {
             ] {
                 let se = a.1.hypot(b.1);
                 eprintln!("{what} {q}: dynamics {a:?} sampler {b:?}");
-                if th.q > 0.0 {
+                if th.q > 0.0 && !pairs {
                     // Measured, not asserted: see the comment above.
                     continue;
                 }
@@ -540,6 +575,9 @@ fn a_fluctuating_run_is_the_same_on_any_number_of_threads() {
         ("euler_maruyama", 3),
         ("trapezoidal", 1),
         ("trapezoidal", 3),
+        ("metropolis_pairs", 1),
+        ("metropolis_pairs", 2),
+        ("metropolis_pairs", 3),
     ] {
         let out = dir.path().join(format!("{method}-{threads}"));
         let o = std::process::Command::new(env!("CARGO_BIN_EXE_demix"))

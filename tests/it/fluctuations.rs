@@ -307,16 +307,16 @@ fn the_noise_has_covariance_two_kb_m_h() {
 /// Two particles of `N0 = 9.49` molecules joined by one pair of weight `K = 1`, at
 /// `x = 1/2`, `T = 1.3` (MODEL.md section 9's check: `q = 0`, `D0 = 2`, `kappa = 0.45`,
 /// `k_B = 0.1`), with the Soret constant `S0`.
-struct TwoParticles {
-    fluid: demix::physics::thermo::Fluid,
-    transport: demix::physics::Transport,
-    k_b: f64,
-    x: f64,
-    u: f64,
+pub(crate) struct TwoParticles {
+    pub(crate) fluid: demix::physics::thermo::Fluid,
+    pub(crate) transport: demix::physics::Transport,
+    pub(crate) k_b: f64,
+    pub(crate) x: f64,
+    pub(crate) u: f64,
 }
 
 impl TwoParticles {
-    fn new(soret: f64) -> Self {
+    pub(crate) fn new(soret: f64) -> Self {
         let fluid = demix::physics::thermo::Fluid::new(2, 0.3, 1.0, 0.0, 9.49, 0.06);
         TwoParticles {
             u: fluid.energy(0.5, 1.3),
@@ -352,6 +352,12 @@ impl TwoParticles {
     /// `U_1 + U_2`, by the midpoint rule on a grid of +-9 standard deviations (from the
     /// Gaussian estimate, refined once) in `(x_1, U_1)`.
     fn quadrature(&self) -> (f64, f64) {
+        let (vx, vt, _) = self.quadrature_with_mean();
+        (vx, vt)
+    }
+
+    /// [`TwoParticles::quadrature`] and `<T_1>`.
+    pub(crate) fn quadrature_with_mean(&self) -> (f64, f64, f64) {
         let (x0, u0) = (self.x, self.u);
         let log_p = |x: f64, u: f64| -> Option<f64> {
             Some((self.entropy(x, u)? + self.entropy(2.0 * x0 - x, 2.0 * u0 - u)?) / self.k_b)
@@ -378,13 +384,18 @@ impl TwoParticles {
                 }
             }
             let (mx, mt, mu_) = (mx / z, mt / z, mu_ / z);
-            (mxx / z - mx * mx, mtt / z - mt * mt, muu / z - mu_ * mu_)
+            (
+                mxx / z - mx * mx,
+                mtt / z - mt * mt,
+                muu / z - mu_ * mu_,
+                mt,
+            )
         };
         let (mut wx, mut wu) = (0.2, 0.3 * self.fluid.n_mol());
-        let mut out = (0.0, 0.0);
+        let mut out = (0.0, 0.0, 0.0);
         for _ in 0..3 {
-            let (vx, vt, vu) = moments(wx, wu);
-            out = (vx, vt);
+            let (vx, vt, vu, mt) = moments(wx, wu);
+            out = (vx, vt, mt);
             wx = (9.0 * vx.sqrt()).min(0.49);
             wu = 9.0 * vu.sqrt();
         }

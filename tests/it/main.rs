@@ -31,6 +31,7 @@ mod mpi_rhs;
 mod mpi_run;
 mod mpi_snapshot;
 mod outputs;
+mod pair_steps;
 mod properties;
 mod reproduce;
 mod resume;

@@ -284,7 +284,7 @@ fn sigkill_loses_at_most_one_checkpoint_interval() {
 /// final state.
 #[test]
 fn a_fluctuating_run_killed_and_resumed_is_the_uninterrupted_run() {
-    for method in ["euler_maruyama", "trapezoidal"] {
+    for method in ["euler_maruyama", "trapezoidal", "metropolis_pairs"] {
         let m = format!("solver.method={method}");
         let args: &[&str] = &[
             "quickstart",

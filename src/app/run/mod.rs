@@ -174,12 +174,18 @@ fn prepare_dir(out: &Path, force: bool) -> Result<(), Error> {
     writable_dir(&out.join("snapshots"))
 }
 
+/// Whether a run of `scene` traces pair moves ([`crate::io::trace::MOVE_COLUMNS`]).
+fn moves_traced(scene: &ValidScene) -> bool {
+    scene.scene().solver.method == Method::MetropolisPairs
+}
+
 /// The fixed step of a run: RK4's and Euler-Maruyama's the scene's `solver.dt`, refused
 /// above the method's stability limit unless `--force`, or a fraction of the limit; the
 /// trapezoidal scheme's (A-stable) the scene's, or a multiple of Euler-Maruyama's limit.
 fn fixed_step(scene: &ValidScene, spectral: &Spectral, opts: &RunOptions) -> Result<f64, Error> {
     use crate::integrate::stochastic::{
-        EULER_DEFAULT_FRACTION, EULER_REAL_STABILITY, TRAPEZOIDAL_DEFAULT_MULTIPLE,
+        EULER_DEFAULT_FRACTION, EULER_REAL_STABILITY, PAIR_DEFAULT_MULTIPLE,
+        TRAPEZOIDAL_DEFAULT_MULTIPLE,
     };
     let euler_max = if spectral.rho > 0.0 {
         EULER_REAL_STABILITY / spectral.rho
@@ -198,6 +204,7 @@ fn fixed_step(scene: &ValidScene, spectral: &Spectral, opts: &RunOptions) -> Res
             "euler_dt_max",
             EULER_DEFAULT_FRACTION * euler_max,
         ),
+        Method::MetropolisPairs => (None, "", PAIR_DEFAULT_MULTIPLE * euler_max),
         _ => (None, "", TRAPEZOIDAL_DEFAULT_MULTIPLE * euler_max),
     };
     let dt = match (scene.scene().solver.dt, limit) {
@@ -379,7 +386,7 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
     )?;
     let start = Checkpoint::start(&scene_json, y);
     let logs = Logs {
-        trace: Trace::new(&bath_names(&p)),
+        trace: Trace::new(&bath_names(&p), moves_traced(&scene)),
         structure: StructureLog::default(),
         equilibrium: None,
     };
@@ -412,6 +419,13 @@ fn distributed(world: &World, scene: &ValidScene) -> Result<bool, Error> {
                     .to_string(),
             )
         }
+        Method::MetropolisPairs => (
+            "metropolis_pairs".to_string(),
+            "one process: the pair moves' blocks run on the threads of one process (the same \
+             bits on any number of threads); run without mpiexec (or with -n 1), or use \
+             solver.method = euler_maruyama on many ranks"
+                .to_string(),
+        ),
         Method::Trapezoidal => (
             "trapezoidal".to_string(),
             "one process: the trapezoidal scheme's Newton iteration runs on one process; run \
@@ -535,7 +549,12 @@ fn read_resume(dir: &Path) -> Result<Resumed, Error> {
         None => None,
     };
     let logs = Logs {
-        trace: Trace::read(&dir.join("trace.csv"), cp.trace_rows, &bath_names(&p))?,
+        trace: Trace::read(
+            &dir.join("trace.csv"),
+            cp.trace_rows,
+            &bath_names(&p),
+            moves_traced(&scene),
+        )?,
         structure: StructureLog::read(&dir.join("structure.csv"), cp.trace_rows)?,
         equilibrium,
     };

@@ -18,7 +18,8 @@ use std::collections::BTreeMap;
 mod solver;
 
 pub use solver::{
-    rhs_equivalents_per_step, vector_passes_per_step, NewtonReport, SolverReport, StochasticReport,
+    rhs_equivalents_per_step, vector_passes_per_step, NewtonReport, PairReport, SolverReport,
+    StochasticReport,
 };
 
 /// How `rk4_dt_max` is obtained by power iteration (reported beside it).

@@ -57,6 +57,9 @@ pub enum SolverReport {
     EulerMaruyama(StochasticReport),
     /// The drift-implicit trapezoidal scheme (fluctuations).
     Trapezoidal(StochasticReport),
+    /// Metropolis-adjusted pair steps (fluctuations, MODEL.md section 10).
+    #[serde(rename = "metropolis_pairs")]
+    MetropolisPairs(PairReport),
     /// IDA (fixed-temperature baths).
     Ida {
         /// The linear solver (always faer).
@@ -111,6 +114,40 @@ pub struct StochasticReport {
     /// The cost of one pass of the noise and Ito drift in RHS evaluations: its mean time
     /// over the mean time of one right-hand side of the same run.
     pub noise_rhs_equivalents: Option<f64>,
+}
+
+/// The Metropolis-adjusted pair scheme's settings, moves and cost.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PairReport {
+    /// The step: a sweep over every pair with pair steps `dt / 2`, then its reverse.
+    pub dt: f64,
+    /// `fluctuations.k_B`.
+    #[serde(rename = "k_B")]
+    pub k_b: f64,
+    /// The random numbers' seed.
+    pub seed: u64,
+    /// Whole steps taken.
+    pub steps: u64,
+    /// One-direction sweeps over every pair (two a step).
+    pub sweeps: u64,
+    /// The pair moves: proposed, accepted, refused at the edge for mass and for heat.
+    pub moves: crate::integrate::stochastic::MoveStats,
+    /// The fraction of proposals accepted.
+    pub acceptance: f64,
+    /// Blocks of the partition along each axis (1: every pair one after another).
+    pub blocks_per_axis: usize,
+    /// Colours of the partition (blocks of one colour move in parallel).
+    pub colours: usize,
+    /// Wall seconds inside the sweeps (not the outputs).
+    pub integrator_wall_s: f64,
+    /// Wall seconds of one deterministic right-hand side of this run's lattice, timed
+    /// once at the start (the least of three): the unit of the costs below.
+    pub rhs_s: f64,
+    /// The wall time of a step in right-hand sides.
+    pub rhs_equivalents_per_step: Option<f64>,
+    /// The wall time of one sweep over every pair, one direction, in right-hand sides.
+    pub rhs_equivalents_per_sweep: Option<f64>,
 }
 
 /// The trapezoidal scheme's Newton systems.
@@ -196,6 +233,7 @@ impl SolverReport {
     pub fn rhs_equivalents_per_step(&self) -> Option<f64> {
         match self {
             SolverReport::Rk4 { .. } => None,
+            SolverReport::MetropolisPairs(r) => r.rhs_equivalents_per_step,
             SolverReport::EulerMaruyama(r) | SolverReport::Trapezoidal(r) => {
                 r.rhs_equivalents_per_step
             }
@@ -231,7 +269,8 @@ impl SolverReport {
         match self {
             SolverReport::Rk4 { .. }
             | SolverReport::EulerMaruyama(_)
-            | SolverReport::Trapezoidal(_) => None,
+            | SolverReport::Trapezoidal(_)
+            | SolverReport::MetropolisPairs(_) => None,
             SolverReport::Cvode { timing, .. } | SolverReport::Ida { timing, .. } => Some(timing),
         }
     }

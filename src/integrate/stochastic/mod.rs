@@ -52,8 +52,10 @@ use crate::physics::model::{Model, Scratch};
 use crate::physics::random::MAX_DEPTH;
 use std::time::Instant;
 
+mod pairs;
 mod trapezoidal;
 
+pub use pairs::{isolated_pair_move, MoveStats, Outcome, PairSteps, PAIR_DEFAULT_MULTIPLE};
 pub use trapezoidal::Trapezoidal;
 
 /// Real-axis extent of Euler-Maruyama's stability region: stable for `lambda h` in `[-2, 0]`.

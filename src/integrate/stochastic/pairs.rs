@@ -1,0 +1,727 @@
+//! Metropolis-adjusted pair steps (MODEL.md section 10): the fluctuating equations of
+//! section 9 split into their pairs, each pair's Euler-Maruyama step proposed and then
+//! accepted or refused by Metropolis-Hastings with the exact ratio.
+//!
+//! # One pair move
+//!
+//! Pair `{i, j}` with every other particle held. Its state is `w = (N_i, U_i)`; the
+//! partner follows from the conserved totals, `N_j' = N_i + N_j - N_i'` and
+//! `U_j' = U_i + U_j - U_i' - dE_st` (the surface energy's change, exact: `E_st` is
+//! quadratic in `x`, so for `x_i += d`, `x_j -= d` it changes by
+//! `m d (mu_hat_i - mu_hat_j) + m mu' d^2`, `mu' = coef (sum_k F_ik + F_ij)`). The proposal
+//! is `w' = w + h f(w) + sqrt(2 k_B h K) P l xi`, with `f = M_w dS/dw + k_B div_w M_w` the
+//! pair's drift (its fluxes `(J, Q + g J)` and Ito term, the same
+//! [`crate::physics::fluctuations::pair_increment`] the Euler-Maruyama scheme sums),
+//! `P = [[1, 0], [g, 1]]`, `g = (sig - dmh) / 2`, and `l l^T = L_p = [[A, B], [B, C]]`. It is
+//! accepted with probability
+//! `min(1, exp(dS / k_B) q(w | w') / q(w' | w))`; a proposal with `x` outside `(0, 1)` or
+//! `T <= 0` for either particle has density 0 and is refused, the pair keeping its state.
+//! Given the rest of the lattice the pair's density in `w` is `exp(S / k_B)` with unit
+//! Jacobian, so every move keeps `exp(S / k_B)` on the surface of fixed A-mass and energy
+//! exactly, at any step, and keeps both totals to round-off, surface tension included.
+//!
+//! # Sweeps
+//!
+//! A step of length `dt` is a sweep over every pair with pair steps of `dt / 2`, then the
+//! same sweep in reverse order (a symmetric splitting: second order as `dt -> 0`). The
+//! pairs are `(i, i + o_m)` for the forward half of the neighbour offsets. The lattice is
+//! cut into `nb^D` blocks, `nb` even, at least `4 r` particles a side (`r` the stencil's
+//! reach), coloured by the parity of their coordinates (`2^D` colours): a block's pairs
+//! write at most `r` beyond it and read at most `2 r` beyond it (the `mu_hat` of their
+//! ends), so two blocks of one colour, a block apart, neither read nor write what the
+//! other writes. The blocks of a colour move in parallel, each its pairs in a fixed order
+//! on a copy of its neighbourhood, and the colours one after the other: the same bits on
+//! any number of threads. A lattice too small for two blocks a side moves its pairs one
+//! after another. The random numbers are counter-based (Philox), keyed on the seed, the
+//! step, the pair and the stage (forward, reverse), so a run resumed from a checkpoint
+//! continues the same chain.
+
+use crate::error::Unphysical;
+use crate::integrate::rk4::{equal_steps, Interval};
+use crate::physics::fluctuations::{pair_increment, StepScale, Thermal, TransportDerivs};
+use crate::physics::model::{by_terms, Model};
+use crate::physics::pair::{pair_flux, Point, PointDerivs};
+use crate::physics::random::{key_of, normal_pair, uniform, Site};
+use crate::physics::thermo::Fluid;
+use crate::physics::Transport;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// The step the pair scheme takes when a scene gives no `solver.dt`, as a multiple of
+/// Euler-Maruyama's stability limit `2 / rho`.
+pub const PAIR_DEFAULT_MULTIPLE: f64 = 2.0;
+
+/// The node field of the Gaussians' counters (plus the stage), apart from the Brownian
+/// bridge's nodes of the fixed-step schemes.
+const NODE_NORMALS: u32 = 0xF00;
+/// The node field of the acceptance draws' counters (plus the stage).
+const NODE_UNIFORM: u32 = 0xF08;
+
+/// Fewest particles a block has along an axis, in units of the stencil's reach.
+const BLOCK_REACHES: usize = 4;
+/// Most blocks along an axis (larger lattices get larger blocks).
+const MOST_BLOCKS: [usize; 2] = [16, 8];
+
+/// What the pair moves did: proposed, accepted, and refused at the edge of the physical
+/// domain, for mass (an `x` outside `(0, 1)`) and for heat (a `T <= 0`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MoveStats {
+    /// Pair moves proposed.
+    pub proposed: u64,
+    /// Pair moves accepted.
+    pub accepted: u64,
+    /// Proposals refused because an `x` left `(0, 1)`.
+    pub refused_mass_edge: u64,
+    /// Proposals refused because a `T` was not positive (and finite).
+    pub refused_heat_edge: u64,
+    /// One-direction sweeps over every pair (two a step).
+    pub sweeps: u64,
+}
+
+impl MoveStats {
+    /// The fraction of proposals accepted (0 before any).
+    pub fn acceptance(&self) -> f64 {
+        self.accepted as f64 / self.proposed.max(1) as f64
+    }
+
+    fn add(&mut self, o: &MoveStats) {
+        self.proposed += o.proposed;
+        self.accepted += o.accepted;
+        self.refused_mass_edge += o.refused_mass_edge;
+        self.refused_heat_edge += o.refused_heat_edge;
+    }
+}
+
+/// The fixed partition of the lattice's pairs into blocks and colours.
+#[derive(Clone, Debug)]
+struct Plan {
+    n: usize,
+    dim: usize,
+    reach: usize,
+    /// Block boundaries along each axis (`nb + 1` values from 0 to `n`); one block when
+    /// the lattice is too small for two.
+    cuts: Vec<usize>,
+    /// The blocks of each colour, by block coordinates.
+    colours: Vec<Vec<[usize; 3]>>,
+    /// The offsets' indices of the forward half, in offset order.
+    forward: Vec<usize>,
+    /// Every offset, as lattice vectors.
+    offsets: Vec<[i64; 3]>,
+}
+
+impl Plan {
+    fn new(model: &Model) -> Self {
+        let lat = model.lattice();
+        let (n, dim) = (lat.n, lat.dim);
+        let offsets: Vec<[i64; 3]> = model
+            .graph()
+            .weights()
+            .offsets()
+            .iter()
+            .map(|o| [o[0], o[1], o[2]])
+            .collect();
+        let reach = offsets
+            .iter()
+            .flat_map(|o| o.iter().map(|c| c.unsigned_abs() as usize))
+            .max()
+            .unwrap_or(0)
+            .max(1);
+        // The offsets run in lexicographic order of (z, y, x) and the set is symmetric,
+        // so the mirror of offset m is per - 1 - m: the second half is the forward one.
+        let per = offsets.len();
+        let forward = (per / 2..per).collect();
+        let most = MOST_BLOCKS[usize::from(dim == 3)];
+        let mut nb = (n / (BLOCK_REACHES * reach)).min(most);
+        nb -= nb % 2;
+        if nb < 2 {
+            nb = 1;
+        }
+        let cuts = (0..=nb).map(|k| k * n / nb).collect();
+        let mut colours = vec![Vec::new(); if nb == 1 { 1 } else { 1 << dim }];
+        let nz = if dim == 3 { nb } else { 1 };
+        for bz in 0..nz {
+            for by in 0..nb {
+                for bx in 0..nb {
+                    let c = if nb == 1 {
+                        0
+                    } else {
+                        (bx % 2) | (by % 2) << 1 | (bz % 2) << 2
+                    };
+                    colours[c].push([bx, by, bz]);
+                }
+            }
+        }
+        Plan {
+            n,
+            dim,
+            reach,
+            cuts,
+            colours,
+            forward,
+            offsets,
+        }
+    }
+
+    fn whole(&self) -> bool {
+        self.cuts.len() == 2
+    }
+}
+
+/// The constants of the moves: the fluid, transport, `k_B`, and per offset the pair
+/// weight `K`, `F` and `mu'`.
+struct Consts<'a> {
+    /// The lattice's graph (none for an isolated pair).
+    graph: Option<&'a crate::physics::lattice::Graph>,
+    fluid: &'a Fluid,
+    tr: &'a Transport,
+    k_b: f64,
+    m: f64,
+    half_dim: f64,
+    coef: f64,
+    k: &'a [f64],
+    f: &'a [f64],
+    mu_prime: Vec<f64>,
+    key: [u32; 2],
+    step: u64,
+    /// Whether the proposal carries the pair's drift (a check leaves it out: the moves
+    /// stay exact, the rejections grow as `h^(1/2)` instead of `h^(3/2)`).
+    drift: bool,
+}
+
+/// Local copies of the particles a block's moves read: `x`, `U` and the logarithms each
+/// move would otherwise recompute (`ln x`, `ln (1 - x)`, `ln T`), with their global
+/// indices.
+#[derive(Default)]
+struct Local {
+    x: Vec<f64>,
+    u: Vec<f64>,
+    lx: Vec<f64>,
+    l1x: Vec<f64>,
+    lt: Vec<f64>,
+    global: Vec<u32>,
+}
+
+impl Local {
+    fn push(&mut self, fluid: &Fluid, y: &[f64], g: usize) {
+        let (x, u) = (y[2 * g], y[2 * g + 1]);
+        self.x.push(x);
+        self.u.push(u);
+        self.lx.push(x.ln());
+        self.l1x.push((1.0 - x).ln());
+        self.lt.push(fluid.temperature(x, u).ln());
+        self.global.push(g as u32);
+    }
+}
+
+/// Where neighbour `m` of local particle `p` is.
+trait Neighbours {
+    fn of(&self, p: usize, m: usize) -> usize;
+}
+
+/// The whole lattice, in place: the graph's neighbours.
+struct Whole<'a>(&'a crate::physics::lattice::Graph);
+
+impl Neighbours for Whole<'_> {
+    #[inline(always)]
+    fn of(&self, p: usize, m: usize) -> usize {
+        self.0.neighbours(p)[m] as usize
+    }
+}
+
+/// A block's box copy: neighbour `m` at a fixed distance in the local array.
+struct Boxed<'a>(&'a [isize]);
+
+impl Neighbours for Boxed<'_> {
+    #[inline(always)]
+    fn of(&self, p: usize, m: usize) -> usize {
+        (p as isize + self.0[m]) as usize
+    }
+}
+
+/// How a proposal ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Outcome {
+    /// Accepted: the pair took the proposed state.
+    Accepted,
+    /// Refused by the Metropolis-Hastings test.
+    Rejected,
+    /// Refused: an `x` left `(0, 1)`.
+    MassEdge,
+    /// Refused: a `T` was not positive (and finite).
+    HeatEdge,
+}
+
+/// A pair's drift, the factor `g` of `J` in the energy equation, and `l` (`l11`, `l21`,
+/// `l22`) at a state.
+struct Eval {
+    drift: [f64; 2],
+    g: f64,
+    l: [f64; 3],
+}
+
+#[inline(always)]
+fn point(c: &Consts, x: f64, t: f64, lx: f64, l1x: f64, mu_hat: f64) -> Point {
+    let mut p = Point::with_log(c.fluid, c.tr, x, t, l1x - lx);
+    p.mu_hat = mu_hat;
+    p
+}
+
+/// The pair's drift `f = M_w dS/dw + k_B div_w M_w` (per unit time, in `(N_i, U_i)`) and
+/// the factors of its mobility at the points `pi`, `pj` (mass fractions `xi`, `xj`).
+#[inline(always)]
+fn evaluate<const ST: bool, const SR: bool>(
+    c: &Consts,
+    pi: &Point,
+    pj: &Point,
+    xi: f64,
+    xj: f64,
+    m: usize,
+) -> Eval {
+    let k = c.k[m];
+    let fl = pair_flux::<ST, SR>(pi, pj, k);
+    let di = TransportDerivs::of(&PointDerivs::new(c.fluid, c.tr, pi, xi));
+    let dj = TransportDerivs::of(&PointDerivs::new(c.fluid, c.tr, pj, xj));
+    // The Ito drift per unit time: the increment of a step of length 1 without noise.
+    let unit = StepScale {
+        kb_h: c.k_b,
+        noise: 0.0,
+        inv_m: 1.0 / c.m,
+    };
+    let mu_prime = if ST { c.mu_prime[m] } else { 0.0 };
+    let ito = pair_increment::<ST, SR>(pi, pj, &di, &dj, k, 0.0, mu_prime, [0.0; 2], &unit);
+    let a = pi.a + pj.a;
+    let cc = pi.c + pj.c;
+    let l = if SR {
+        let b = pi.b + pj.b;
+        let l11 = a.sqrt();
+        [l11, b / l11, (cc - b * b / a).sqrt()]
+    } else {
+        [a.sqrt(), 0.0, cc.sqrt()]
+    };
+    Eval {
+        drift: if c.drift {
+            [fl.j + ito[0], fl.q + fl.carried * fl.j + ito[1]]
+        } else {
+            [0.0; 2]
+        },
+        g: fl.carried,
+        l,
+    }
+}
+
+/// `mu_hat` of local particle `p`: `coef sum_m F_m (x_p - x_nb)`, in offset order.
+#[inline(always)]
+fn mu_hat<N: Neighbours>(c: &Consts, loc: &Local, nb: &N, p: usize) -> f64 {
+    let xp = loc.x[p];
+    let mut acc = 0.0;
+    for (m, &f) in c.f.iter().enumerate() {
+        acc += f * (xp - loc.x[nb.of(p, m)]);
+    }
+    c.coef * acc
+}
+
+/// `x ln x + (1 - x) ln (1 - x)` from the logarithms.
+#[inline(always)]
+fn mixing(x: f64, lx: f64, l1x: f64) -> f64 {
+    x * lx + (1.0 - x) * l1x
+}
+
+/// One move of the pair `(i, j)` (local indices, `j` at offset `m` from `i`, global
+/// `gi`, `gj`) with pair step `h` at stage `stage`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn pair_move<const ST: bool, const SR: bool, N: Neighbours>(
+    c: &Consts,
+    loc: &mut Local,
+    nb: &N,
+    i: usize,
+    j: usize,
+    m: usize,
+    h: f64,
+    stage: u32,
+) -> (Outcome, f64) {
+    let (gi, gj) = (loc.global[i], loc.global[j]);
+    let site = |node| Site {
+        lo: gi.min(gj),
+        hi: gi.max(gj),
+        step: c.step,
+        node,
+    };
+    let xi = normal_pair(c.key, site(NODE_NORMALS + stage));
+    let (x_i, x_j, u_i, u_j) = (loc.x[i], loc.x[j], loc.u[i], loc.u[j]);
+    let (mh_i, mh_j) = if ST {
+        (mu_hat(c, loc, nb, i), mu_hat(c, loc, nb, j))
+    } else {
+        (0.0, 0.0)
+    };
+    let (t_i, t_j) = (c.fluid.temperature(x_i, u_i), c.fluid.temperature(x_j, u_j));
+    let pi = point(c, x_i, t_i, loc.lx[i], loc.l1x[i], mh_i);
+    let pj = point(c, x_j, t_j, loc.lx[j], loc.l1x[j], mh_j);
+    let e0 = evaluate::<ST, SR>(c, &pi, &pj, x_i, x_j, m);
+    let amp = (2.0 * c.k_b * h * c.k[m]).sqrt();
+    let z0 = amp * e0.l[0] * xi[0];
+    let z1 = amp * (e0.l[1] * xi[0] + e0.l[2] * xi[1]);
+    let dn = h * e0.drift[0] + z0;
+    let du = h * e0.drift[1] + e0.g * z0 + z1;
+    // The partner from the conserved totals.
+    let xi2 = x_i + dn / c.m;
+    let xj2 = (x_i + x_j) - xi2;
+    if !(xi2 > 0.0 && xi2 < 1.0 && xj2 > 0.0 && xj2 < 1.0) {
+        return (Outcome::MassEdge, f64::NEG_INFINITY);
+    }
+    let d = xi2 - x_i;
+    let (mu_p, de_st) = if ST {
+        let mp = c.mu_prime[m];
+        (mp, c.m * d * (mh_i - mh_j) + c.m * mp * d * d)
+    } else {
+        (0.0, 0.0)
+    };
+    let ui2 = u_i + du;
+    let uj2 = (u_i + u_j) - ui2 - de_st;
+    let (ti2, tj2) = (c.fluid.temperature(xi2, ui2), c.fluid.temperature(xj2, uj2));
+    if !(ti2 > 0.0 && ti2.is_finite() && tj2 > 0.0 && tj2.is_finite()) {
+        return (Outcome::HeatEdge, f64::NEG_INFINITY);
+    }
+    let (lxi2, l1xi2, lti2) = (xi2.ln(), (1.0 - xi2).ln(), ti2.ln());
+    let (lxj2, l1xj2, ltj2) = (xj2.ln(), (1.0 - xj2).ln(), tj2.ln());
+    let pi2 = point(c, xi2, ti2, lxi2, l1xi2, mh_i + mu_p * d);
+    let pj2 = point(c, xj2, tj2, lxj2, l1xj2, mh_j - mu_p * d);
+    let e1 = evaluate::<ST, SR>(c, &pi2, &pj2, xi2, xj2, m);
+    // The reverse proposal's standard normals.
+    let rn = c.m * (x_i - xi2) - h * e1.drift[0];
+    let ru = (u_i - ui2) - h * e1.drift[1];
+    let y0 = rn / (amp * e1.l[0]);
+    let y1 = ((ru - e1.g * rn) - amp * e1.l[1] * y0) / (amp * e1.l[2]);
+    let det_ratio = (e0.l[0] * e0.l[2]) / (e1.l[0] * e1.l[2]);
+    let ds = c.m
+        * (c.half_dim * ((lti2 - loc.lt[i]) + (ltj2 - loc.lt[j]))
+            - ((mixing(xi2, lxi2, l1xi2) - mixing(x_i, loc.lx[i], loc.l1x[i]))
+                + (mixing(xj2, lxj2, l1xj2) - mixing(x_j, loc.lx[j], loc.l1x[j]))));
+    let log_a = ds / c.k_b - 0.5 * (y0 * y0 + y1 * y1)
+        + 0.5 * (xi[0] * xi[0] + xi[1] * xi[1])
+        + det_ratio.ln();
+    // NaN (a degenerate mobility) refuses.
+    let accept = log_a >= 0.0 || uniform(c.key, site(NODE_UNIFORM + stage)).ln() < log_a;
+    if !accept {
+        return (Outcome::Rejected, log_a);
+    }
+    loc.x[i] = xi2;
+    loc.x[j] = xj2;
+    loc.u[i] = ui2;
+    loc.u[j] = uj2;
+    (loc.lx[i], loc.l1x[i], loc.lt[i]) = (lxi2, l1xi2, lti2);
+    (loc.lx[j], loc.l1x[j], loc.lt[j]) = (lxj2, l1xj2, ltj2);
+    (Outcome::Accepted, log_a)
+}
+
+/// Two particles alone, joined by one pair of weight `k` (without surface tension): one
+/// move of step `h` of the state `s = (x_1, U_1, x_2, U_2)`, its random numbers those of
+/// pair `(2 r, 2 r + 1)` at step `step` under `seed` (stage 0), with or without the drift
+/// in the proposal. MODEL.md section 10's two-particle check: the stationary law of these
+/// moves is `exp((S_1 + S_2) / k_B)` at fixed totals, at any `h`. With the outcome, the
+/// logarithm of the Metropolis-Hastings ratio (`-inf` at the edge; NaN for a degenerate
+/// mobility, which refuses).
+#[allow(clippy::too_many_arguments)]
+pub fn isolated_pair_move(
+    fluid: &Fluid,
+    tr: &Transport,
+    k_b: f64,
+    k: f64,
+    h: f64,
+    (seed, r, step): (u64, u32, u64),
+    drift: bool,
+    s: &mut [f64; 4],
+) -> (Outcome, f64) {
+    let c = Consts {
+        graph: None,
+        fluid,
+        tr,
+        k_b,
+        m: fluid.n_mol(),
+        half_dim: 0.5 * fluid.dim() as f64,
+        coef: 0.0,
+        k: &[k],
+        f: &[0.0],
+        mu_prime: vec![0.0],
+        key: key_of(seed),
+        step,
+        drift,
+    };
+    let mut loc = Local::default();
+    let y = [s[0], s[1], s[2], s[3]];
+    loc.push(fluid, &y, 0);
+    loc.push(fluid, &y, 1);
+    loc.global = vec![2 * r, 2 * r + 1];
+    let o = if tr.soret != 0.0 {
+        pair_move::<false, true, _>(&c, &mut loc, &Boxed(&[1]), 0, 1, 0, h, 0)
+    } else {
+        pair_move::<false, false, _>(&c, &mut loc, &Boxed(&[1]), 0, 1, 0, h, 0)
+    };
+    *s = [loc.x[0], loc.u[0], loc.x[1], loc.u[1]];
+    o
+}
+
+fn tally(s: &mut MoveStats, o: Outcome) {
+    s.proposed += 1;
+    match o {
+        Outcome::Accepted => s.accepted += 1,
+        Outcome::Rejected => {}
+        Outcome::MassEdge => s.refused_mass_edge += 1,
+        Outcome::HeatEdge => s.refused_heat_edge += 1,
+    }
+}
+
+/// The Metropolis-adjusted pair scheme, with its plan and counters.
+#[derive(Clone, Debug)]
+pub struct PairSteps {
+    dt: f64,
+    thermal: Thermal,
+    step: u64,
+    plan: Plan,
+    /// The moves' counters since construction.
+    pub moves: MoveStats,
+    /// Whole steps (a sweep and its reverse) since construction.
+    pub steps: u64,
+    /// Wall seconds in the moves since construction.
+    pub wall_s: f64,
+    /// Whether the proposals carry the pairs' drift (always, but in a check).
+    pub drift: bool,
+}
+
+type SweepFn = fn(&PairSteps, &Consts, &mut [f64], f64, u32) -> MoveStats;
+
+impl PairSteps {
+    /// The scheme on `model` with steps of at most `dt` and noise `thermal`, whose next
+    /// step is global step `step` (0 at a run's start, the checkpoint's on resuming).
+    pub fn new(model: &Model, dt: f64, thermal: Thermal, step: u64) -> Self {
+        PairSteps {
+            dt,
+            thermal,
+            step,
+            plan: Plan::new(model),
+            moves: MoveStats::default(),
+            steps: 0,
+            wall_s: 0.0,
+            drift: true,
+        }
+    }
+
+    /// The largest step.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// The global index of the next step (what its random numbers are keyed on).
+    pub fn next_step(&self) -> u64 {
+        self.step
+    }
+
+    /// Blocks along each axis and colours of the partition (1 and 1: one after another).
+    pub fn partition(&self) -> (usize, usize) {
+        (self.plan.cuts.len() - 1, self.plan.colours.len())
+    }
+
+    /// Advances `y` over `span` in equal steps as
+    /// [`crate::integrate::rk4::Rk4::advance_from`], asking `pause` after each. A move
+    /// never leaves the physical domain, so this fails only on a state that was not
+    /// physical to begin with.
+    pub fn advance_from(
+        &mut self,
+        model: &Model,
+        y: &mut [f64],
+        span: Interval,
+        pause: &mut dyn FnMut() -> bool,
+    ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
+        if let Some(bad) = super::first_unphysical(model.fluid(), y, model.particles()) {
+            return Err((bad, span.t0));
+        }
+        let t_wall = Instant::now();
+        let r = equal_steps(self.dt, span, pause, &mut |h, _t| {
+            self.whole_step(model, y, h);
+            Ok::<(), (Unphysical, f64)>(())
+        });
+        self.wall_s += t_wall.elapsed().as_secs_f64();
+        r
+    }
+
+    /// One step of length `h`: the forward sweep and the reverse, each with pair steps
+    /// `h / 2`.
+    pub fn whole_step(&mut self, model: &Model, y: &mut [f64], h: f64) {
+        let g = model.graph();
+        let coef = model.mu_hat_coefficient();
+        let c = Consts {
+            graph: Some(g),
+            fluid: model.fluid(),
+            tr: model.transport(),
+            k_b: self.thermal.k_b,
+            m: model.fluid().n_mol(),
+            half_dim: 0.5 * model.fluid().dim() as f64,
+            coef,
+            k: g.k(),
+            f: g.f(),
+            mu_prime: g.f().iter().map(|fm| coef * (g.f_sum() + fm)).collect(),
+            key: key_of(self.thermal.seed),
+            step: self.step,
+            drift: self.drift,
+        };
+        let run: SweepFn = by_terms!(model.terms(), sweep_impl);
+        for stage in 0..2 {
+            let s = run(self, &c, y, 0.5 * h, stage);
+            self.moves.add(&s);
+            self.moves.sweeps += 1;
+        }
+        self.steps += 1;
+        self.step += 1;
+    }
+}
+
+fn sweep_impl<const ST: bool, const SR: bool>(
+    ps: &PairSteps,
+    c: &Consts,
+    y: &mut [f64],
+    h: f64,
+    stage: u32,
+) -> MoveStats {
+    let plan = &ps.plan;
+    if plan.whole() {
+        return whole_sweep::<ST, SR>(plan, c, y, h, stage);
+    }
+    let mut stats = MoveStats::default();
+    let order: Vec<usize> = if stage == 0 {
+        (0..plan.colours.len()).collect()
+    } else {
+        (0..plan.colours.len()).rev().collect()
+    };
+    for colour in order {
+        let moved: Vec<(Local, Vec<usize>, MoveStats)> = plan.colours[colour]
+            .par_iter()
+            .map(|b| block_sweep::<ST, SR>(plan, c, y, *b, h, stage))
+            .collect();
+        for (loc, written, s) in moved {
+            for p in written {
+                let g = loc.global[p] as usize;
+                y[2 * g] = loc.x[p];
+                y[2 * g + 1] = loc.u[p];
+            }
+            stats.add(&s);
+        }
+    }
+    stats
+}
+
+/// A lattice too small for blocks: every pair in order, in place.
+fn whole_sweep<const ST: bool, const SR: bool>(
+    plan: &Plan,
+    c: &Consts,
+    y: &mut [f64],
+    h: f64,
+    stage: u32,
+) -> MoveStats {
+    let n = plan.n.pow(plan.dim as u32);
+    let mut loc = Local::default();
+    for g in 0..n {
+        loc.push(c.fluid, y, g);
+    }
+    let nb = Whole(c.graph.expect("a lattice's sweep has its graph"));
+    let mut stats = MoveStats::default();
+    let pairs = n * plan.forward.len();
+    for q in 0..pairs {
+        let q = if stage == 0 { q } else { pairs - 1 - q };
+        let (i, m) = (q / plan.forward.len(), plan.forward[q % plan.forward.len()]);
+        let j = nb.of(i, m);
+        let (o, _) = pair_move::<ST, SR, _>(c, &mut loc, &nb, i, j, m, h, stage);
+        tally(&mut stats, o);
+    }
+    for g in 0..n {
+        y[2 * g] = loc.x[g];
+        y[2 * g + 1] = loc.u[g];
+    }
+    stats
+}
+
+/// One block's sweep on a copy of its neighbourhood: the copy, the local particles it
+/// may have changed, and the counts.
+fn block_sweep<const ST: bool, const SR: bool>(
+    plan: &Plan,
+    c: &Consts,
+    y: &[f64],
+    b: [usize; 3],
+    h: f64,
+    stage: u32,
+) -> (Local, Vec<usize>, MoveStats) {
+    let (n, r) = (plan.n as i64, plan.reach as i64);
+    let pad = 2 * r;
+    let axes = plan.dim;
+    let mut lo = [0i64; 3];
+    let mut size = [1i64; 3];
+    let mut width = [1i64; 3];
+    for a in 0..axes {
+        lo[a] = plan.cuts[b[a]] as i64;
+        size[a] = plan.cuts[b[a] + 1] as i64 - lo[a];
+        width[a] = size[a] + 2 * pad;
+    }
+    let pad_of = |a: usize| if a < axes { pad } else { 0 };
+    let mut loc = Local::default();
+    let cap = (width[0] * width[1] * width[2]) as usize;
+    loc.x.reserve(cap);
+    for cz in 0..width[2] {
+        for cy in 0..width[1] {
+            for cx in 0..width[0] {
+                let gc = [
+                    (lo[0] - pad_of(0) + cx).rem_euclid(n),
+                    (lo[1] - pad_of(1) + cy).rem_euclid(n),
+                    if axes == 3 {
+                        (lo[2] - pad_of(2) + cz).rem_euclid(n)
+                    } else {
+                        0
+                    },
+                ];
+                let g = (gc[0] + n * (gc[1] + n * gc[2])) as usize;
+                loc.push(c.fluid, y, g);
+            }
+        }
+    }
+    let local = |cx: i64, cy: i64, cz: i64| (cx + width[0] * (cy + width[1] * cz)) as usize;
+    let deltas: Vec<isize> = plan
+        .offsets
+        .iter()
+        .map(|o| (o[0] + width[0] * (o[1] + width[1] * o[2])) as isize)
+        .collect();
+    let nb = Boxed(&deltas);
+    let mut anchors = Vec::with_capacity((size[0] * size[1] * size[2]) as usize);
+    for cz in 0..size[2] {
+        for cy in 0..size[1] {
+            for cx in 0..size[0] {
+                anchors.push(local(cx + pad_of(0), cy + pad_of(1), cz + pad_of(2)));
+            }
+        }
+    }
+    let per = plan.forward.len();
+    let pairs = anchors.len() * per;
+    let mut stats = MoveStats::default();
+    for q in 0..pairs {
+        let q = if stage == 0 { q } else { pairs - 1 - q };
+        let (i, m) = (anchors[q / per], plan.forward[q % per]);
+        let j = nb.of(i, m);
+        let (o, _) = pair_move::<ST, SR, _>(c, &mut loc, &nb, i, j, m, h, stage);
+        tally(&mut stats, o);
+    }
+    // What the block's pairs may have written: the block and r beyond it.
+    let mut written = Vec::new();
+    let span = |a: usize| {
+        if a < axes {
+            (pad - r)..(pad + size[a] + r)
+        } else {
+            0..1
+        }
+    };
+    for cz in span(2) {
+        for cy in span(1) {
+            for cx in span(0) {
+                written.push(local(cx, cy, cz));
+            }
+        }
+    }
+    (loc, written, stats)
+}
