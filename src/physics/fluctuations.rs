@@ -416,7 +416,23 @@ pub fn pair_increment<const ST: bool, const SR: bool>(
         (amp * l11 * dw[0], amp * c.sqrt() * dw[1])
     };
     // The drift: k_B K (R_N, R_U) h.
-    let im = s.inv_m;
+    let [r_n, r_u] = ito_rows::<ST, SR>(di, dj, (gi, gj), a, mu_prime, s.inv_m);
+    let kd = s.kb_h * k;
+    [kd * r_n + wj, kd * r_u + gi * wj + wq]
+}
+
+/// The rows `(R_N, R_U)` of the Ito drift `k_B K (R_N, R_U)` of the ordered pair `(i, j)`
+/// (the module's formula): from the ends' transport derivatives `di`, `dj`, the energy
+/// factors `(g_i, g_j)`, `A = a_i + a_j`, `mu'` (surface tension) and `1 / m`.
+#[inline(always)]
+pub fn ito_rows<const ST: bool, const SR: bool>(
+    di: &TransportDerivs,
+    dj: &TransportDerivs,
+    (gi, gj): (f64, f64),
+    a: f64,
+    mu_prime: f64,
+    im: f64,
+) -> [f64; 2] {
     let [ax_i, au_i, bx_i, bu_i, _, cu_i] = di.d;
     let [ax_j, au_j, bx_j, bu_j, _, cu_j] = dj.d;
     let (an_i, an_j) = (ax_i * im, ax_j * im);
@@ -436,8 +452,7 @@ pub fn pair_increment<const ST: bool, const SR: bool>(
         (g * an_i + bn_i + g * g * au_i + 2.0 * g * bu_i + cu_i)
             - (g * an_j + bn_j + g * g * au_j + 2.0 * g * bu_j + cu_j)
     };
-    let kd = s.kb_h * k;
-    [kd * r_n + wj, kd * r_u + gi * wj + wq]
+    [r_n, r_u]
 }
 
 /// The pair's Wiener increments over node `node` of step `step`'s subdivision tree, as

@@ -32,11 +32,7 @@ pub fn parse(text: &str, overrides: &[String]) -> Result<Scene, SceneError> {
     for o in overrides {
         apply_override(&mut value, o)?;
     }
-    let method_set = overrides.iter().any(|o| {
-        let key = o.split_once('=').map_or(o.as_str(), |(k, _)| k).trim();
-        key == "solver" || key == "solver.method"
-    });
-    default_fluctuating_method(&mut value, method_set);
+    default_fluctuating_method(&mut value);
     // From a borrow of the tree, so that an error can show the value it failed at.
     serde_path_to_error::deserialize(&value).map_err(|e| {
         let key = e.path().to_string();
@@ -45,14 +41,13 @@ pub fn parse(text: &str, overrides: &[String]) -> Result<Scene, SceneError> {
     })
 }
 
-/// A fluctuating scene (`fluctuations.k_B > 0`) that names no `solver.method`, or whose
-/// file names the deterministic default `cvode` (the built-in scenes do) while no `--set`
-/// names a method, gets `metropolis_pairs`, the scheme whose equilibrium is exact at any
-/// step: CVODE integrates ordinary differential equations only, so with fluctuations it
-/// could only be refused. A method given by `--set` is kept as given (and `cvode` then
-/// refused, by name). Written into the tree, so the run's `scene.json` records the method
-/// used.
-fn default_fluctuating_method(root: &mut Value, method_set: bool) {
+/// A fluctuating scene (`fluctuations.k_B > 0`) that names no `solver.method` gets
+/// `metropolis_pairs`, the scheme whose equilibrium is exact at any step, in place of the
+/// deterministic default `cvode` (which integrates ordinary differential equations only,
+/// so with fluctuations it could only be refused). A method the scene or a `--set` names
+/// is kept as given. Written into the tree, so the run's `scene.json` records the method
+/// used. (The built-in scenes name no method, so `--set fluctuations.k_B=1` is enough.)
+fn default_fluctuating_method(root: &mut Value) {
     let fluctuating = root
         .get("fluctuations")
         .and_then(|f| f.get("k_B"))
@@ -68,10 +63,8 @@ fn default_fluctuating_method(root: &mut Value, method_set: bool) {
         .entry("solver")
         .or_insert_with(|| Value::Object(Default::default()));
     if let Value::Object(s) = solver {
-        let named_cvode = s.get("method").and_then(Value::as_str) == Some("cvode");
-        if !s.contains_key("method") || (named_cvode && !method_set) {
-            s.insert("method".into(), Value::String("metropolis_pairs".into()));
-        }
+        s.entry("method")
+            .or_insert_with(|| Value::String("metropolis_pairs".into()));
     }
 }
 

@@ -385,9 +385,9 @@ fn the_stress_matrix_runs_to_the_end() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
-/// A fluctuating scene that names no method, or whose file names the deterministic
-/// `cvode` (the built-in scenes), runs the pair scheme; `--set solver.method=cvode` is
-/// kept as given and refused by name; Euler-Maruyama stays selectable.
+/// A fluctuating scene that names no method (the built-in scenes name none) runs the pair
+/// scheme; a method named by `--set` or in the file is kept as given (`cvode` refused by
+/// name); Euler-Maruyama stays selectable.
 #[test]
 fn a_fluctuating_scene_defaults_to_the_pair_scheme() {
     let sc = crate::common::scene(&["fluctuations.k_B=1"]);

@@ -38,7 +38,7 @@
 
 use crate::error::Unphysical;
 use crate::integrate::rk4::{equal_steps, Interval};
-use crate::physics::fluctuations::{pair_increment, StepScale, Thermal, TransportDerivs};
+use crate::physics::fluctuations::{ito_rows, Thermal, TransportDerivs};
 use crate::physics::model::{by_terms, Model};
 use crate::physics::pair::{pair_flux, Point, PointDerivs};
 use crate::physics::random::{key_of, normal_pair, uniform, Site};
@@ -184,14 +184,18 @@ struct Consts<'a> {
     mu_prime: Vec<f64>,
     key: [u32; 2],
     step: u64,
+    /// The pair step.
+    h: f64,
+    /// Per offset the noise's amplitude `sqrt(2 k_B h K)`.
+    amp: Vec<f64>,
     /// Whether the proposal carries the pair's drift (a check leaves it out: the moves
     /// stay exact, the rejections grow as `h^(1/2)` instead of `h^(3/2)`).
     drift: bool,
 }
 
-/// Local copies of the particles a block's moves read: `x`, `U` and the logarithms each
-/// move would otherwise recompute (`ln x`, `ln (1 - x)`, `ln T`), with their global
-/// indices.
+/// Local copies of the particles a block's moves read: `x`, `U`, and what each move would
+/// otherwise recompute at the current state (`ln x`, `ln (1 - x)`, `ln T`, the point
+/// without its `mu_hat` and its transport derivatives), with their global indices.
 #[derive(Default)]
 struct Local {
     x: Vec<f64>,
@@ -199,18 +203,38 @@ struct Local {
     lx: Vec<f64>,
     l1x: Vec<f64>,
     lt: Vec<f64>,
+    pts: Vec<Point>,
+    der: Vec<TransportDerivs>,
     global: Vec<u32>,
 }
 
 impl Local {
-    fn push(&mut self, fluid: &Fluid, y: &[f64], g: usize) {
+    fn push(&mut self, c: &Consts, y: &[f64], g: usize) {
         let (x, u) = (y[2 * g], y[2 * g + 1]);
+        let t = c.fluid.temperature(x, u);
+        let (lx, l1x) = (x.ln(), (1.0 - x).ln());
+        let p = point(c, x, t, lx, l1x, 0.0);
+        self.der.push(derivs(c, &p, x));
+        self.pts.push(p);
         self.x.push(x);
         self.u.push(u);
-        self.lx.push(x.ln());
-        self.l1x.push((1.0 - x).ln());
-        self.lt.push(fluid.temperature(x, u).ln());
+        self.lx.push(lx);
+        self.l1x.push(l1x);
+        self.lt.push(t.ln());
         self.global.push(g as u32);
+    }
+
+    fn with_capacity(n: usize) -> Self {
+        Local {
+            x: Vec::with_capacity(n),
+            u: Vec::with_capacity(n),
+            lx: Vec::with_capacity(n),
+            l1x: Vec::with_capacity(n),
+            lt: Vec::with_capacity(n),
+            pts: Vec::with_capacity(n),
+            der: Vec::with_capacity(n),
+            global: Vec::with_capacity(n),
+        }
     }
 }
 
@@ -267,29 +291,23 @@ fn point(c: &Consts, x: f64, t: f64, lx: f64, l1x: f64, mu_hat: f64) -> Point {
     p
 }
 
+#[inline(always)]
+fn derivs(c: &Consts, p: &Point, x: f64) -> TransportDerivs {
+    TransportDerivs::of(&PointDerivs::new(c.fluid, c.tr, p, x))
+}
+
 /// The pair's drift `f = M_w dS/dw + k_B div_w M_w` (per unit time, in `(N_i, U_i)`) and
-/// the factors of its mobility at the points `pi`, `pj` (mass fractions `xi`, `xj`).
+/// the factors of its mobility at the points `pi`, `pj` (their transport derivatives
+/// `di`, `dj`), the pair at offset `m`.
 #[inline(always)]
 fn evaluate<const ST: bool, const SR: bool>(
     c: &Consts,
-    pi: &Point,
-    pj: &Point,
-    xi: f64,
-    xj: f64,
+    (pi, di): (&Point, &TransportDerivs),
+    (pj, dj): (&Point, &TransportDerivs),
     m: usize,
 ) -> Eval {
     let k = c.k[m];
     let fl = pair_flux::<ST, SR>(pi, pj, k);
-    let di = TransportDerivs::of(&PointDerivs::new(c.fluid, c.tr, pi, xi));
-    let dj = TransportDerivs::of(&PointDerivs::new(c.fluid, c.tr, pj, xj));
-    // The Ito drift per unit time: the increment of a step of length 1 without noise.
-    let unit = StepScale {
-        kb_h: c.k_b,
-        noise: 0.0,
-        inv_m: 1.0 / c.m,
-    };
-    let mu_prime = if ST { c.mu_prime[m] } else { 0.0 };
-    let ito = pair_increment::<ST, SR>(pi, pj, &di, &dj, k, 0.0, mu_prime, [0.0; 2], &unit);
     let a = pi.a + pj.a;
     let cc = pi.c + pj.c;
     let l = if SR {
@@ -299,12 +317,24 @@ fn evaluate<const ST: bool, const SR: bool>(
     } else {
         [a.sqrt(), 0.0, cc.sqrt()]
     };
+    if !c.drift {
+        return Eval {
+            drift: [0.0; 2],
+            g: fl.carried,
+            l,
+        };
+    }
+    // The Ito drift `k_B K (R_N, R_U)`: the fluctuations module's rows.
+    let (gi, gj) = if ST {
+        (fl.carried, fl.carried + (pi.mu_hat - pj.mu_hat))
+    } else {
+        (fl.carried, fl.carried)
+    };
+    let mu_prime = if ST { c.mu_prime[m] } else { 0.0 };
+    let [r_n, r_u] = ito_rows::<ST, SR>(di, dj, (gi, gj), a, mu_prime, 1.0 / c.m);
+    let kk = c.k_b * k;
     Eval {
-        drift: if c.drift {
-            [fl.j + ito[0], fl.q + fl.carried * fl.j + ito[1]]
-        } else {
-            [0.0; 2]
-        },
+        drift: [fl.j + kk * r_n, fl.q + fl.carried * fl.j + kk * r_u],
         g: fl.carried,
         l,
     }
@@ -327,18 +357,16 @@ fn mixing(x: f64, lx: f64, l1x: f64) -> f64 {
     x * lx + (1.0 - x) * l1x
 }
 
-/// One move of the pair `(i, j)` (local indices, `j` at offset `m` from `i`, global
-/// `gi`, `gj`) with pair step `h` at stage `stage`.
-#[allow(clippy::too_many_arguments)]
+/// One move of the pair `(i, j)` (local indices, `j` at offset `m` from `i`) with the
+/// pair step `c.h` at stage `stage`; its outcome and the logarithm of its
+/// Metropolis-Hastings ratio (`-inf` at the edge; NaN, which refuses, for a degenerate
+/// mobility).
 #[inline(always)]
 fn pair_move<const ST: bool, const SR: bool, N: Neighbours>(
     c: &Consts,
     loc: &mut Local,
     nb: &N,
-    i: usize,
-    j: usize,
-    m: usize,
-    h: f64,
+    (i, j, m): (usize, usize, usize),
     stage: u32,
 ) -> (Outcome, f64) {
     let (gi, gj) = (loc.global[i], loc.global[j]);
@@ -348,18 +376,19 @@ fn pair_move<const ST: bool, const SR: bool, N: Neighbours>(
         step: c.step,
         node,
     };
+    let h = c.h;
     let xi = normal_pair(c.key, site(NODE_NORMALS + stage));
     let (x_i, x_j, u_i, u_j) = (loc.x[i], loc.x[j], loc.u[i], loc.u[j]);
+    let (mut pi, mut pj) = (loc.pts[i], loc.pts[j]);
     let (mh_i, mh_j) = if ST {
         (mu_hat(c, loc, nb, i), mu_hat(c, loc, nb, j))
     } else {
         (0.0, 0.0)
     };
-    let (t_i, t_j) = (c.fluid.temperature(x_i, u_i), c.fluid.temperature(x_j, u_j));
-    let pi = point(c, x_i, t_i, loc.lx[i], loc.l1x[i], mh_i);
-    let pj = point(c, x_j, t_j, loc.lx[j], loc.l1x[j], mh_j);
-    let e0 = evaluate::<ST, SR>(c, &pi, &pj, x_i, x_j, m);
-    let amp = (2.0 * c.k_b * h * c.k[m]).sqrt();
+    pi.mu_hat = mh_i;
+    pj.mu_hat = mh_j;
+    let e0 = evaluate::<ST, SR>(c, (&pi, &loc.der[i]), (&pj, &loc.der[j]), m);
+    let amp = c.amp[m];
     let z0 = amp * e0.l[0] * xi[0];
     let z1 = amp * (e0.l[1] * xi[0] + e0.l[2] * xi[1]);
     let dn = h * e0.drift[0] + z0;
@@ -387,7 +416,8 @@ fn pair_move<const ST: bool, const SR: bool, N: Neighbours>(
     let (lxj2, l1xj2, ltj2) = (xj2.ln(), (1.0 - xj2).ln(), tj2.ln());
     let pi2 = point(c, xi2, ti2, lxi2, l1xi2, mh_i + mu_p * d);
     let pj2 = point(c, xj2, tj2, lxj2, l1xj2, mh_j - mu_p * d);
-    let e1 = evaluate::<ST, SR>(c, &pi2, &pj2, xi2, xj2, m);
+    let (di2, dj2) = (derivs(c, &pi2, xi2), derivs(c, &pj2, xj2));
+    let e1 = evaluate::<ST, SR>(c, (&pi2, &di2), (&pj2, &dj2), m);
     // The reverse proposal's standard normals.
     let rn = c.m * (x_i - xi2) - h * e1.drift[0];
     let ru = (u_i - ui2) - h * e1.drift[1];
@@ -412,6 +442,8 @@ fn pair_move<const ST: bool, const SR: bool, N: Neighbours>(
     loc.u[j] = uj2;
     (loc.lx[i], loc.l1x[i], loc.lt[i]) = (lxi2, l1xi2, lti2);
     (loc.lx[j], loc.l1x[j], loc.lt[j]) = (lxj2, l1xj2, ltj2);
+    (loc.pts[i], loc.pts[j]) = (pi2, pj2);
+    (loc.der[i], loc.der[j]) = (di2, dj2);
     (Outcome::Accepted, log_a)
 }
 
@@ -446,17 +478,19 @@ pub fn isolated_pair_move(
         mu_prime: vec![0.0],
         key: key_of(seed),
         step,
+        h,
+        amp: vec![(2.0 * k_b * h * k).sqrt()],
         drift,
     };
-    let mut loc = Local::default();
+    let mut loc = Local::with_capacity(2);
     let y = [s[0], s[1], s[2], s[3]];
-    loc.push(fluid, &y, 0);
-    loc.push(fluid, &y, 1);
+    loc.push(&c, &y, 0);
+    loc.push(&c, &y, 1);
     loc.global = vec![2 * r, 2 * r + 1];
     let o = if tr.soret != 0.0 {
-        pair_move::<false, true, _>(&c, &mut loc, &Boxed(&[1]), 0, 1, 0, h, 0)
+        pair_move::<false, true, _>(&c, &mut loc, &Boxed(&[1]), (0, 1, 0), 0)
     } else {
-        pair_move::<false, false, _>(&c, &mut loc, &Boxed(&[1]), 0, 1, 0, h, 0)
+        pair_move::<false, false, _>(&c, &mut loc, &Boxed(&[1]), (0, 1, 0), 0)
     };
     *s = [loc.x[0], loc.u[0], loc.x[1], loc.u[1]];
     o
@@ -489,7 +523,7 @@ pub struct PairSteps {
     pub drift: bool,
 }
 
-type SweepFn = fn(&PairSteps, &Consts, &mut [f64], f64, u32) -> MoveStats;
+type SweepFn = fn(&PairSteps, &Consts, &mut [f64], u32) -> MoveStats;
 
 impl PairSteps {
     /// The scheme on `model` with steps of at most `dt` and noise `thermal`, whose next
@@ -563,11 +597,17 @@ impl PairSteps {
             mu_prime: g.f().iter().map(|fm| coef * (g.f_sum() + fm)).collect(),
             key: key_of(self.thermal.seed),
             step: self.step,
+            h: 0.5 * h,
+            amp: g
+                .k()
+                .iter()
+                .map(|k| (2.0 * self.thermal.k_b * 0.5 * h * k).sqrt())
+                .collect(),
             drift: self.drift,
         };
         let run: SweepFn = by_terms!(model.terms(), sweep_impl);
         for stage in 0..2 {
-            let s = run(self, &c, y, 0.5 * h, stage);
+            let s = run(self, &c, y, stage);
             self.moves.add(&s);
             self.moves.sweeps += 1;
         }
@@ -580,12 +620,11 @@ fn sweep_impl<const ST: bool, const SR: bool>(
     ps: &PairSteps,
     c: &Consts,
     y: &mut [f64],
-    h: f64,
     stage: u32,
 ) -> MoveStats {
     let plan = &ps.plan;
     if plan.whole() {
-        return whole_sweep::<ST, SR>(plan, c, y, h, stage);
+        return whole_sweep::<ST, SR>(plan, c, y, stage);
     }
     let mut stats = MoveStats::default();
     let order: Vec<usize> = if stage == 0 {
@@ -596,7 +635,7 @@ fn sweep_impl<const ST: bool, const SR: bool>(
     for colour in order {
         let moved: Vec<(Local, Vec<usize>, MoveStats)> = plan.colours[colour]
             .par_iter()
-            .map(|b| block_sweep::<ST, SR>(plan, c, y, *b, h, stage))
+            .map(|b| block_sweep::<ST, SR>(plan, c, y, *b, stage))
             .collect();
         for (loc, written, s) in moved {
             for p in written {
@@ -615,13 +654,12 @@ fn whole_sweep<const ST: bool, const SR: bool>(
     plan: &Plan,
     c: &Consts,
     y: &mut [f64],
-    h: f64,
     stage: u32,
 ) -> MoveStats {
     let n = plan.n.pow(plan.dim as u32);
-    let mut loc = Local::default();
+    let mut loc = Local::with_capacity(n);
     for g in 0..n {
-        loc.push(c.fluid, y, g);
+        loc.push(c, y, g);
     }
     let nb = Whole(c.graph.expect("a lattice's sweep has its graph"));
     let mut stats = MoveStats::default();
@@ -630,7 +668,7 @@ fn whole_sweep<const ST: bool, const SR: bool>(
         let q = if stage == 0 { q } else { pairs - 1 - q };
         let (i, m) = (q / plan.forward.len(), plan.forward[q % plan.forward.len()]);
         let j = nb.of(i, m);
-        let (o, _) = pair_move::<ST, SR, _>(c, &mut loc, &nb, i, j, m, h, stage);
+        let (o, _) = pair_move::<ST, SR, _>(c, &mut loc, &nb, (i, j, m), stage);
         tally(&mut stats, o);
     }
     for g in 0..n {
@@ -647,7 +685,6 @@ fn block_sweep<const ST: bool, const SR: bool>(
     c: &Consts,
     y: &[f64],
     b: [usize; 3],
-    h: f64,
     stage: u32,
 ) -> (Local, Vec<usize>, MoveStats) {
     let (n, r) = (plan.n as i64, plan.reach as i64);
@@ -662,9 +699,7 @@ fn block_sweep<const ST: bool, const SR: bool>(
         width[a] = size[a] + 2 * pad;
     }
     let pad_of = |a: usize| if a < axes { pad } else { 0 };
-    let mut loc = Local::default();
-    let cap = (width[0] * width[1] * width[2]) as usize;
-    loc.x.reserve(cap);
+    let mut loc = Local::with_capacity((width[0] * width[1] * width[2]) as usize);
     for cz in 0..width[2] {
         for cy in 0..width[1] {
             for cx in 0..width[0] {
@@ -678,7 +713,7 @@ fn block_sweep<const ST: bool, const SR: bool>(
                     },
                 ];
                 let g = (gc[0] + n * (gc[1] + n * gc[2])) as usize;
-                loc.push(c.fluid, y, g);
+                loc.push(c, y, g);
             }
         }
     }
@@ -704,7 +739,7 @@ fn block_sweep<const ST: bool, const SR: bool>(
         let q = if stage == 0 { q } else { pairs - 1 - q };
         let (i, m) = (anchors[q / per], plan.forward[q % per]);
         let j = nb.of(i, m);
-        let (o, _) = pair_move::<ST, SR, _>(c, &mut loc, &nb, i, j, m, h, stage);
+        let (o, _) = pair_move::<ST, SR, _>(c, &mut loc, &nb, (i, j, m), stage);
         tally(&mut stats, o);
     }
     // What the block's pairs may have written: the block and r beyond it.
