@@ -7,7 +7,7 @@ STAMP := $(shell date +%Y%m%d-%H%M%S)
 # against a cluster's own MPI.
 export MPICC ?= $(shell command -v mpicc.mpich 2>/dev/null || echo mpicc)
 
-.PHONY: deps build build-profiling run check test lint bench fluctuations-report scaling-report targets-report targets-large-report cluster-report versus-report critical-report agreement-report slowing-report tolerance-report mutants clean
+.PHONY: deps build build-profiling run check test slow-tests lint bench fluctuations-report scaling-report targets-report targets-large-report cluster-report versus-report critical-report agreement-report slowing-report tolerance-report mutants clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font; tests/it/snapshot_formats.rs loads
@@ -45,6 +45,12 @@ lint: check
 
 test: check
 	$(CARGO) test --release
+
+# The tests too long for `make test`'s budget (each names its cost), `#[ignore]`d there:
+# the trapezoidal scheme's block cumulant with surface tension against a long sampler chain
+# (issue 38, about a minute of CPU).
+slow-tests: deps
+	$(CARGO) test --release --test it -- --ignored fluctuating::the_trapezoidal_block_cumulant
 
 # The benches and the reports in the `profiling` profile: the release build with line
 # tables and symbols, for perf and the flame graphs of a report's runs.

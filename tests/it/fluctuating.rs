@@ -457,8 +457,10 @@ fn the_dynamics_reach_the_sampler_above_tc() {
         // agrees within 3 jackknife errors plus the step's bias; the Binder cumulant and the
         // width of P_l within 3 errors without surface tension. With it (q = 1, the
         // trapezoidal scheme at the explicit limit) U_2 measured 0.072 +- 0.023 against the
-        // sampler's -0.004 +- 0.005 (3.3 errors), and -0.003 +- 0.037 at a quarter of the
-        // step: printed, not asserted, until longer runs tell a step error from chance.
+        // sampler's -0.004 +- 0.005 (3.3 errors): chance on both sides, not a step error
+        // (the_trapezoidal_block_cumulant_with_surface_tension_is_the_samplers, below), but
+        // 200 outputs and a 20 000-sweep reference are too short to assert U_l with the
+        // fixed-step schemes here. The pair scheme, exact at any step, asserts it.
         assert_eq!(blocks.len(), r.blocks.len(), "{blocks:?}");
         assert_eq!(
             blocks.is_empty(),
@@ -811,4 +813,86 @@ fn the_library_gaussian_theory_and_symbol_are_the_ones_written_here() {
             }
         }
     }
+}
+
+/// Issue 38 item 5: the trapezoidal scheme's block cumulant `U_2` with surface tension
+/// (`q = 1`, 8x8, `k_B = 0.1`, `D0 = 0.3`, at the explicit limit, its default step) is the
+/// sampler's. The disagreement first printed by `the_dynamics_reach_the_sampler_above_tc`
+/// (0.072 +- 0.023 against -0.004 +- 0.005, 3.3 errors) was chance on both sides, not a
+/// step error. Measured at e755204: two 400 000-sweep chains give 0.0085 and 0.0086
+/// (+- 0.0011 each), while 20 000-sweep chains (that test's reference) scatter by 0.005
+/// about 0.013, seed 1's at -0.004 the lowest of 21; 200-output trapezoidal runs (that
+/// test's) scatter by 0.030 about 0.001 over 20 seeds, so 0.072 is 2.2 of their spreads
+/// high. Five runs of 4000 outputs give 0.0060 +- 0.0028: the step's effect on U_2 is
+/// -0.0026 +- 0.0029, below 0.01. Here one such run (0.0036 +- 0.0062 with seed 1)
+/// against a 400 000-sweep chain, within 3 combined errors, the errors small enough (at
+/// most 0.01) that the 0.07 first printed would fail. About a minute of CPU and two of
+/// wall on this machine, beyond `make test`'s budget: `make slow-tests` runs it.
+#[test]
+#[ignore = "a minute of CPU: make slow-tests"]
+fn the_trapezoidal_block_cumulant_with_surface_tension_is_the_samplers() {
+    let th = Theory {
+        d0: 0.3,
+        ..theory(1.0, 2)
+    };
+    let sc = scene_of(
+        &th,
+        &[
+            "fluctuations.k_B=0.1".into(),
+            "solver.method=trapezoidal".into(),
+            "solver.linear=gmres_fft".into(),
+            "solver.rtol=1e-4".into(),
+        ],
+    );
+    // The sampler's reference, 400 000 sweeps (its state every 4000: snapshot 0100 the last).
+    let text = serde_json::to_string(sc.scene()).unwrap();
+    let sets = [
+        "run.snapshots=1".to_string(),
+        "run.snapshot_format=csv".into(),
+    ];
+    let with_snapshots = scene::parse(&text, &sets).unwrap().validate().unwrap();
+    let dir = tempfile::TempDir::new().unwrap();
+    let out = dir.path().join("sample");
+    let s = sampled(with_snapshots, &out, 400_000, 4000);
+    let r = Reference {
+        snapshot: out.join("snapshots/0100.csv"),
+        var_x: s.variance_x.unwrap(),
+        var_t: s.variance_t.unwrap(),
+        blocks: block_rows(&out),
+        _dir: dir,
+    };
+    // The default step (the explicit limit at the reference's state), then 4000 outputs
+    // half the slowest mode's relaxation time apart (the spacing of the test above).
+    let (_, s, _) = dynamics(&sc, &r, 10.0, &[]);
+    let dt = stochastic(&s).dt;
+    let tau = -1.0 / th.rates([1, 0, 0]).0;
+    let spacing = (0.5 * tau / dt).ceil() * dt;
+    let outputs = 4000;
+    let (_, s, blocks) = dynamics(
+        &sc,
+        &r,
+        outputs as f64 * spacing,
+        &[
+            format!("solver.dt={dt}"),
+            format!("run.outputs={outputs}"),
+            format!("run.checkpoint_outputs={outputs}"),
+        ],
+    );
+    let (d, m) = (&blocks[0], &r.blocks[0]);
+    assert_eq!((d.l, m.l), (2, 2));
+    let se = d.binder.1.hypot(m.binder.1);
+    eprintln!(
+        "U_2: trapezoidal (dt {dt:.3}) {:?} sampler {:?}, difference {:+.4} +- {se:.4}: {:?}",
+        d.binder,
+        m.binder,
+        d.binder.0 - m.binder.0,
+        stochastic(&s).statistics
+    );
+    assert!(se <= 0.01, "U_2's errors too large to pin it: {se}");
+    assert!(
+        (d.binder.0 - m.binder.0).abs() <= 3.0 * se,
+        "U_2: trapezoidal {:?} against the sampler {:?}",
+        d.binder,
+        m.binder
+    );
 }
