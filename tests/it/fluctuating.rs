@@ -700,6 +700,26 @@ fn kb_zero_is_the_deterministic_run_bit_for_bit() {
 /// within 0.007 of the theory at every lag; docs/fluctuations.)
 #[test]
 fn equilibrium_fluctuations_decay_at_the_linear_theory_rate() {
+    decay_at_the_linear_theory_rate("euler_maruyama", |tau, _| tau / 40.0, 10.0, 3200);
+}
+
+/// The same with the pair scheme at its default step (twice the explicit limit, about
+/// `tau / 7`), outputs `tau / 4` apart: its moves follow the dynamics, not only the
+/// equilibrium, at the step it takes by default.
+#[test]
+fn equilibrium_fluctuations_decay_at_the_linear_theory_rate_with_pair_steps() {
+    decay_at_the_linear_theory_rate("metropolis_pairs", |_, default| default, 0.0, 3200);
+}
+
+/// The check of [`equilibrium_fluctuations_decay_at_the_linear_theory_rate`] for
+/// `method` at the step `dt(tau, default step)`, outputs `spacing` steps apart (0: a
+/// quarter of `tau`).
+fn decay_at_the_linear_theory_rate(
+    method: &str,
+    dt: impl Fn(f64, f64) -> f64,
+    spacing: f64,
+    outputs: usize,
+) {
     let th = Theory {
         d0: 0.3,
         ..theory(0.0, 2)
@@ -709,18 +729,23 @@ fn equilibrium_fluctuations_decay_at_the_linear_theory_rate() {
         &th,
         &[
             format!("fluctuations.k_B={k_b}"),
-            "solver.method=euler_maruyama".into(),
+            format!("solver.method={method}"),
         ],
     );
     let r = reference(&sc);
     let (l_slow, l_fast) = th.rates([1, 0, 0]);
     let tau = -1.0 / l_slow;
-    let dt = tau / 40.0;
-    let spacing = 10.0 * dt;
+    let (_, s, _) = dynamics(&sc, &r, 10.0, &[]);
+    let dt = dt(tau, stochastic_dt(&s));
+    let spacing = if spacing > 0.0 {
+        spacing * dt
+    } else {
+        0.25 * tau
+    };
     let text = serde_json::to_string(sc.scene()).unwrap();
     let sets = [
-        format!("run.t_end={}", 3200.0 * spacing),
-        "run.outputs=3200".into(),
+        format!("run.t_end={}", outputs as f64 * spacing),
+        format!("run.outputs={outputs}"),
         "run.spacing=linear".into(),
         "run.average_from=0".into(),
         "run.snapshots=0".into(),
@@ -763,7 +788,7 @@ fn equilibrium_fluctuations_decay_at_the_linear_theory_rate() {
     };
     for &(t, c, se) in &measured[1..=8] {
         let want = predict(t);
-        eprintln!("lag {t:.1}: C = {c:.4} +- {se:.4}, theory {want:.4}");
+        eprintln!("{method}, dt {dt:.2}: lag {t:.1}: C = {c:.4} +- {se:.4}, theory {want:.4}");
         assert!(
             (c - want).abs() <= 4.0 * se + 0.02,
             "lag {t}: {c} +- {se} against {want}"
