@@ -273,7 +273,18 @@ impl MemoryEstimate {
     /// The estimate of a run of `scene` on `ranks` ranks: [`MemoryEstimate::distributed`]
     /// when `distributed`, else [`MemoryEstimate::of`].
     pub fn for_run(scene: &ValidScene, distributed: bool, ranks: usize) -> Self {
-        if distributed {
+        if distributed && scene.scene().solver.method == Method::MetropolisPairs {
+            // Every rank of the pair scheme holds the whole model and state, and its slab
+            // model for the outputs.
+            let (whole, slab) = (Self::of(scene), Self::distributed(scene, ranks));
+            MemoryEstimate {
+                model_bytes: whole.model_bytes + slab.model_bytes,
+                total_bytes: whole.total_bytes + slab.model_bytes,
+                ranks: ranks.max(1),
+                root_bytes: slab.root_bytes,
+                ..whole
+            }
+        } else if distributed {
             Self::distributed(scene, ranks)
         } else {
             Self::of(scene)

@@ -279,21 +279,7 @@ impl Stepper {
             Stepper::Trapezoidal(t) => {
                 stochastic_counters(&t.tr.progress.stats, t.tr.progress.dt())
             }
-            Stepper::Pairs(p) => {
-                let m = &p.pairs.moves;
-                Counters {
-                    steps: p.pairs.steps,
-                    last_step: p.pairs.dt(),
-                    last_order: 2,
-                    moves: [
-                        m.proposed,
-                        m.accepted,
-                        m.refused_mass_edge,
-                        m.refused_heat_edge,
-                    ],
-                    ..Default::default()
-                }
-            }
+            Stepper::Pairs(p) => pair_counters(&p.pairs),
         }
     }
 
@@ -330,7 +316,9 @@ impl Stepper {
                     Some(newton),
                 ))
             }
-            Stepper::Pairs(p) => SolverReport::MetropolisPairs(pair_report(scene, p)),
+            Stepper::Pairs(p) => {
+                SolverReport::MetropolisPairs(pair_report(scene, &p.pairs, p.rhs_s))
+            }
             Stepper::Ida(ida) => {
                 let (s, timing) = (ida.stats(), ida.problem().timing());
                 let timing = timing.with_vector_work(ida.vector_work());
@@ -387,9 +375,26 @@ pub struct PairStepper {
     rhs_s: f64,
 }
 
+/// The pair scheme's counters as the trace's: its steps and moves, the step.
+pub(crate) fn pair_counters(ps: &PairSteps) -> Counters {
+    let m = &ps.moves;
+    Counters {
+        steps: ps.steps,
+        last_step: ps.dt(),
+        last_order: 2,
+        moves: [
+            m.proposed,
+            m.accepted,
+            m.refused_mass_edge,
+            m.refused_heat_edge,
+        ],
+        ..Default::default()
+    }
+}
+
 /// The least wall time of three deterministic right-hand sides at `y0` (0 when `y0` is
 /// not physical): the unit of the pair scheme's cost.
-fn time_one_rhs(model: &Model, y0: &[f64]) -> f64 {
+pub(crate) fn time_one_rhs(model: &Model, y0: &[f64]) -> f64 {
     let mut scratch = model.scratch();
     let mut dy = vec![0.0; y0.len()];
     let mut best = f64::INFINITY;
@@ -403,14 +408,13 @@ fn time_one_rhs(model: &Model, y0: &[f64]) -> f64 {
     best
 }
 
-/// The summary of the pair scheme of `scene`.
-fn pair_report(scene: &ValidScene, p: &PairStepper) -> PairReport {
+/// The summary of the pair scheme `ps` of `scene`, one right-hand side taking `rhs_s`.
+pub(crate) fn pair_report(scene: &ValidScene, ps: &PairSteps, rhs_s: f64) -> PairReport {
     let th = scene.thermal();
-    let ps = &p.pairs;
     let (blocks_per_axis, colours) = ps.partition();
     let per = |count: u64| {
-        (count > 0 && p.rhs_s > 0.0)
-            .then(|| ps.wall_s / count as f64 / p.rhs_s)
+        (count > 0 && rhs_s > 0.0)
+            .then(|| ps.wall_s / count as f64 / rhs_s)
             .filter(|v| v.is_finite())
     };
     PairReport {
@@ -424,7 +428,7 @@ fn pair_report(scene: &ValidScene, p: &PairStepper) -> PairReport {
         blocks_per_axis,
         colours,
         integrator_wall_s: ps.wall_s,
-        rhs_s: p.rhs_s,
+        rhs_s,
         rhs_equivalents_per_step: per(ps.steps),
         rhs_equivalents_per_sweep: per(ps.moves.sweeps),
     }

@@ -29,4 +29,4 @@ pub mod stochastic;
 pub use cvode::{slab_cvode, SlabProblem};
 pub use rk4::SlabRk4;
 pub use slab_model::SlabModel;
-pub use stochastic::SlabEulerMaruyama;
+pub use stochastic::{SlabEulerMaruyama, SlabPairs};

@@ -54,6 +54,29 @@ const FLUCTUATING: &[&str] = &[
     "run.snapshot_format=csv",
 ];
 
+/// 32x32 with surface tension at the physical `k_B = 1`, the default pair scheme (4x4
+/// blocks in 4 colours, shared out among the ranks) at a small step, so that a run is long
+/// enough to be stopped between outputs.
+const PAIRS: &[&str] = &[
+    "quickstart",
+    "--set",
+    "lattice.particles_per_side=32",
+    "--set",
+    "lattice.box=180",
+    "--set",
+    "initial.temperature=1.3",
+    "--set",
+    "fluctuations.k_B=1",
+    "--set",
+    "solver.dt=0.5",
+    "--set",
+    "run.spacing=linear",
+    "--set",
+    "run.snapshots=2",
+    "--set",
+    "run.snapshot_format=csv",
+];
+
 /// 10^3 with surface tension (q = 0.5), 5 steps of RK4 to 5 outputs.
 const THREE_D: &[&str] = &[
     "coarsening_64cube",
@@ -420,6 +443,32 @@ fn euler_maruyama_on_1_2_and_3_ranks_is_the_serial_run() {
         );
         assert_eq!(ranks_of(&out), ranks as u64);
     }
+}
+
+/// The pair scheme on 1, 2 and 3 ranks (each rank the whole state, a colour's blocks
+/// shared out) is the serial run: trace, snapshot, checkpoint and moves.
+#[test]
+fn pair_steps_on_1_2_and_3_ranks_are_the_serial_run() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let mut scene = PAIRS.to_vec();
+    scene.extend(["--set", "run.t_end=100", "--set", "run.outputs=10"]);
+    let serial = dir.path().join("serial");
+    ok(run_cmd(0, &scene, &serial).output().unwrap());
+    let s = json(&serial.join("summary.json"));
+    assert_eq!(s["solver"]["method"], "metropolis_pairs");
+    for ranks in 1..=3 {
+        let out = dir.path().join(format!("ranks-{ranks}"));
+        ok(run_cmd(ranks, &scene, &out).output().unwrap());
+        same_run(&serial, &out, "snapshots/0010.csv");
+        let d = json(&out.join("summary.json"));
+        assert_eq!(d["solver"]["moves"], s["solver"]["moves"], "{ranks} ranks");
+        assert_eq!(ranks_of(&out), ranks as u64);
+    }
+}
+
+#[test]
+fn pair_steps_stopped_on_2_ranks_and_resumed_on_3_are_the_uninterrupted_serial_run() {
+    stopped_and_resumed(PAIRS, 2, 3, "snapshots/0040.csv");
 }
 
 #[test]

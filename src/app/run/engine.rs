@@ -2,7 +2,9 @@
 
 use crate::app::stepper::{Interval, Stepper};
 use crate::app::summary::{Reach, SolverReport};
-use crate::distributed::{slab_cvode, SlabEulerMaruyama, SlabModel, SlabProblem, SlabRk4};
+use crate::distributed::{
+    slab_cvode, SlabEulerMaruyama, SlabModel, SlabPairs, SlabProblem, SlabRk4,
+};
 use crate::error::{Error, Unphysical};
 use crate::io::snapshot::Fields;
 use crate::io::trace::Counters;
@@ -24,6 +26,8 @@ pub(super) enum Engine<'w> {
     SlabCvode(Box<DistributedCvode<'w, SlabProblem<'w>>>, Vec<f64>),
     /// Euler-Maruyama on the slabs, as RK4's.
     SlabEuler(Box<SlabEulerMaruyama<'w>>),
+    /// The pair scheme on the ranks: each holds the whole state, rank 0's is the driver's.
+    SlabPairs(Box<SlabPairs<'w>>),
 }
 
 impl<'w> Engine<'w> {
@@ -46,6 +50,13 @@ impl<'w> Engine<'w> {
                 let th = scene.thermal();
                 let em = SlabEulerMaruyama::new(m, y0, dt, th, noise_step);
                 return Ok(Engine::SlabEuler(Box::new(em)));
+            }
+            if method == Method::MetropolisPairs {
+                let model = scene.model();
+                let rhs_s = crate::app::stepper::time_one_rhs(&model, y0);
+                let at = (dt, scene.thermal(), noise_step);
+                let pairs = SlabPairs::new(m, model, y0, at, rhs_s);
+                return Ok(Engine::SlabPairs(Box::new(pairs)));
             }
             let opts = crate::app::stepper::solver_options_of(scene, &scene.physics(), y0);
             let problem = SlabProblem::new(m);
@@ -72,6 +83,7 @@ impl<'w> Engine<'w> {
         match self {
             Engine::Serial(s) => s.next_noise_step(),
             Engine::SlabEuler(e) => e.scheme().progress.next_step(),
+            Engine::SlabPairs(p) => p.scheme().next_step(),
             Engine::Slabs(_) | Engine::SlabCvode(..) => 0,
         }
     }
@@ -91,6 +103,7 @@ impl<'w> Engine<'w> {
                 &e.scheme().progress.stats,
                 e.scheme().progress.dt(),
             ),
+            Engine::SlabPairs(p) => crate::app::stepper::pair_counters(p.scheme()),
         }
     }
 
@@ -101,12 +114,16 @@ impl<'w> Engine<'w> {
             Engine::Slabs(r) => Some(r.model()),
             Engine::SlabCvode(cv, _) => Some(cv.problem().model()),
             Engine::SlabEuler(e) => Some(e.model()),
+            Engine::SlabPairs(p) => Some(p.model()),
         }
     }
 
     pub(super) fn report(&self, scene: &ValidScene) -> SolverReport {
         match self {
             Engine::Serial(s) => s.report(scene),
+            Engine::SlabPairs(p) => SolverReport::MetropolisPairs(
+                crate::app::stepper::pair_report(scene, p.scheme(), p.rhs_s),
+            ),
             Engine::SlabEuler(e) => {
                 let em = e.scheme();
                 SolverReport::EulerMaruyama(crate::app::stepper::stochastic_report(
@@ -164,6 +181,11 @@ impl<'w> Engine<'w> {
                 let (m, at) = em.at();
                 settle(r, m.gather(at), y)
             }
+            Engine::SlabPairs(p) => {
+                let r = p.advance_from(span, pause);
+                let root = p.model().world().is_root();
+                settle(r, root.then(|| p.whole().to_vec()), y)
+            }
             Engine::SlabCvode(cv, local) => {
                 // Every rank steps alike: CVODE's decisions come from reductions over all
                 // ranks, and the pause is agreed.
@@ -212,6 +234,7 @@ impl<'w> Engine<'w> {
         match self {
             Engine::Slabs(rk) => take(rk.at(), snapshot, parallel),
             Engine::SlabEuler(em) => take(em.at(), snapshot, parallel),
+            Engine::SlabPairs(p) => take(p.at(), snapshot, parallel),
             Engine::SlabCvode(cv, local) => take(cv.problem_mut().at(local), snapshot, parallel),
             Engine::Serial(_) => Ok((None, Snap::None)),
         }

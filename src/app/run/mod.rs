@@ -352,7 +352,7 @@ pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result
         let mut d = Derived::new(&scene, &spectrum);
         if dist {
             // One rank's share (rank 0's whole state counted in `root_bytes`).
-            d.memory_estimate = Some(MemoryEstimate::distributed(&scene, world.size()));
+            d.memory_estimate = Some(MemoryEstimate::for_run(&scene, true, world.size()));
         }
         d
     });
@@ -405,7 +405,7 @@ fn distributed(world: &World, scene: &ValidScene) -> Result<bool, Error> {
     let ranks = world.size();
     let sv = &scene.scene().solver;
     let (method, allowed) = match sv.method {
-        Method::Rk4 | Method::EulerMaruyama => return Ok(true),
+        Method::Rk4 | Method::EulerMaruyama | Method::MetropolisPairs => return Ok(true),
         Method::Cvode if sv.linear == LinearSpec::GmresFft => return Ok(true),
         _ if ranks == 1 => return Ok(false),
         Method::Cvode => {
@@ -419,13 +419,6 @@ fn distributed(world: &World, scene: &ValidScene) -> Result<bool, Error> {
                     .to_string(),
             )
         }
-        Method::MetropolisPairs => (
-            "metropolis_pairs".to_string(),
-            "one process: the pair moves' blocks run on the threads of one process (the same \
-             bits on any number of threads); run without mpiexec (or with -n 1), or use \
-             solver.method = euler_maruyama on many ranks"
-                .to_string(),
-        ),
         Method::Trapezoidal => (
             "trapezoidal".to_string(),
             "one process: the trapezoidal scheme's Newton iteration runs on one process; run \

@@ -38,6 +38,7 @@
 
 use crate::error::Unphysical;
 use crate::integrate::rk4::{equal_steps, Interval};
+use crate::parallel::comm::World;
 use crate::physics::fluctuations::{ito_rows, Thermal, TransportDerivs};
 use crate::physics::model::{by_terms, Model};
 use crate::physics::pair::{pair_flux, Point, PointDerivs};
@@ -326,7 +327,8 @@ fn evaluate<const ST: bool, const SR: bool>(
     }
     // The Ito drift `k_B K (R_N, R_U)`: the fluctuations module's rows.
     let (gi, gj) = if ST {
-        (fl.carried, fl.carried + (pi.mu_hat - pj.mu_hat))
+        let (sig, dmh) = (pi.eps + pj.eps, pi.mu_hat - pj.mu_hat);
+        (0.5 * (sig - dmh), 0.5 * (sig + dmh))
     } else {
         (fl.carried, fl.carried)
     };
@@ -523,7 +525,7 @@ pub struct PairSteps {
     pub drift: bool,
 }
 
-type SweepFn = fn(&PairSteps, &Consts, &mut [f64], u32) -> MoveStats;
+type SweepFn = fn(&PairSteps, &Consts, &mut [f64], u32, Option<&World>) -> MoveStats;
 
 impl PairSteps {
     /// The scheme on `model` with steps of at most `dt` and noise `thermal`, whose next
@@ -567,12 +569,25 @@ impl PairSteps {
         span: Interval,
         pause: &mut dyn FnMut() -> bool,
     ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
+        self.advance_from_on(None, model, y, span, pause)
+    }
+
+    /// [`PairSteps::advance_from`] on the ranks of `world`, each holding the whole state
+    /// ([`PairSteps::whole_step_on`]; `pause` agreed by the ranks). Collective.
+    pub fn advance_from_on(
+        &mut self,
+        world: Option<&World>,
+        model: &Model,
+        y: &mut [f64],
+        span: Interval,
+        pause: &mut dyn FnMut() -> bool,
+    ) -> Result<Option<(f64, u64)>, (Unphysical, f64)> {
         if let Some(bad) = super::first_unphysical(model.fluid(), y, model.particles()) {
             return Err((bad, span.t0));
         }
         let t_wall = Instant::now();
         let r = equal_steps(self.dt, span, pause, &mut |h, _t| {
-            self.whole_step(model, y, h);
+            self.whole_step_on(world, model, y, h);
             Ok::<(), (Unphysical, f64)>(())
         });
         self.wall_s += t_wall.elapsed().as_secs_f64();
@@ -582,6 +597,14 @@ impl PairSteps {
     /// One step of length `h`: the forward sweep and the reverse, each with pair steps
     /// `h / 2`.
     pub fn whole_step(&mut self, model: &Model, y: &mut [f64], h: f64) {
+        self.whole_step_on(None, model, y, h);
+    }
+
+    /// [`PairSteps::whole_step`] on the ranks of `world` (each holding the whole state
+    /// `y`): each colour's blocks shared out among the ranks, every rank's results then
+    /// applied on every rank in the blocks' order, so that each rank's state is the serial
+    /// run's, bit for bit. Collective.
+    pub fn whole_step_on(&mut self, world: Option<&World>, model: &Model, y: &mut [f64], h: f64) {
         let g = model.graph();
         let coef = model.mu_hat_coefficient();
         let c = Consts {
@@ -607,7 +630,7 @@ impl PairSteps {
         };
         let run: SweepFn = by_terms!(model.terms(), sweep_impl);
         for stage in 0..2 {
-            let s = run(self, &c, y, stage);
+            let s = run(self, &c, y, stage, world);
             self.moves.add(&s);
             self.moves.sweeps += 1;
         }
@@ -621,11 +644,14 @@ fn sweep_impl<const ST: bool, const SR: bool>(
     c: &Consts,
     y: &mut [f64],
     stage: u32,
+    world: Option<&World>,
 ) -> MoveStats {
     let plan = &ps.plan;
     if plan.whole() {
+        // Every rank alike (the same numbers from the same state).
         return whole_sweep::<ST, SR>(plan, c, y, stage);
     }
+    let (rank, ranks) = world.map_or((0, 1), |w| (w.rank(), w.size()));
     let mut stats = MoveStats::default();
     let order: Vec<usize> = if stage == 0 {
         (0..plan.colours.len()).collect()
@@ -633,20 +659,66 @@ fn sweep_impl<const ST: bool, const SR: bool>(
         (0..plan.colours.len()).rev().collect()
     };
     for colour in order {
-        let moved: Vec<(Local, Vec<usize>, MoveStats)> = plan.colours[colour]
+        let blocks = &plan.colours[colour];
+        // This rank's blocks of the colour: every `ranks`-th.
+        let moved: Vec<(Vec<f64>, MoveStats)> = blocks
             .par_iter()
-            .map(|b| block_sweep::<ST, SR>(plan, c, y, *b, stage))
+            .enumerate()
+            .filter(|(k, _)| k % ranks == rank)
+            .map(|(_, b)| block_sweep::<ST, SR>(plan, c, y, *b, stage))
             .collect();
-        for (loc, written, s) in moved {
-            for p in written {
-                let g = loc.global[p] as usize;
-                y[2 * g] = loc.x[p];
-                y[2 * g + 1] = loc.u[p];
+        if ranks == 1 {
+            for (b, (values, s)) in blocks.iter().zip(moved) {
+                write_back(y, &Region::of(plan, *b).written(), &values);
+                stats.add(&s);
             }
-            stats.add(&s);
+            continue;
+        }
+        // Every rank's blocks' values and counts on every rank, then applied in the
+        // colour's block order: each rank's state the same.
+        let mut mine = Vec::new();
+        for (values, s) in &moved {
+            mine.extend_from_slice(values);
+            mine.extend(counts_of(s));
+        }
+        let all = world.expect("ranks > 1").all_gather_varcount(&mine);
+        let mut at = vec![0; ranks];
+        for (k, b) in blocks.iter().enumerate() {
+            let owner = k % ranks;
+            let written = Region::of(plan, *b).written();
+            let from = &all[owner][at[owner]..];
+            let (values, counts) = from[..2 * written.len() + 4].split_at(2 * written.len());
+            write_back(y, &written, values);
+            stats.add(&MoveStats {
+                proposed: counts[0] as u64,
+                accepted: counts[1] as u64,
+                refused_mass_edge: counts[2] as u64,
+                refused_heat_edge: counts[3] as u64,
+                sweeps: 0,
+            });
+            at[owner] += 2 * written.len() + 4;
         }
     }
     stats
+}
+
+/// A block's counts as reals (exact below 2^53) for the gather.
+fn counts_of(s: &MoveStats) -> [f64; 4] {
+    [
+        s.proposed as f64,
+        s.accepted as f64,
+        s.refused_mass_edge as f64,
+        s.refused_heat_edge as f64,
+    ]
+}
+
+/// Writes `values` (`x, U` interleaved) to the particles `written` of `y`.
+fn write_back(y: &mut [f64], written: &[u32], values: &[f64]) {
+    for (g, v) in written.iter().zip(values.chunks_exact(2)) {
+        let g = *g as usize;
+        y[2 * g] = v[0];
+        y[2 * g + 1] = v[1];
+    }
 }
 
 /// A lattice too small for blocks: every pair in order, in place.
@@ -678,57 +750,115 @@ fn whole_sweep<const ST: bool, const SR: bool>(
     stats
 }
 
-/// One block's sweep on a copy of its neighbourhood: the copy, the local particles it
-/// may have changed, and the counts.
+/// A block's copy of its neighbourhood: the block and `2 r` around it, in a box of its
+/// own (no wrap: a block is at least `4 r` a side and at most half the lattice).
+struct Region {
+    n: i64,
+    r: i64,
+    axes: usize,
+    lo: [i64; 3],
+    size: [i64; 3],
+    width: [i64; 3],
+}
+
+impl Region {
+    fn of(plan: &Plan, b: [usize; 3]) -> Self {
+        let r = plan.reach as i64;
+        let mut lo = [0i64; 3];
+        let mut size = [1i64; 3];
+        let mut width = [1i64; 3];
+        for a in 0..plan.dim {
+            lo[a] = plan.cuts[b[a]] as i64;
+            size[a] = plan.cuts[b[a] + 1] as i64 - lo[a];
+            width[a] = size[a] + 4 * r;
+        }
+        Region {
+            n: plan.n as i64,
+            r,
+            axes: plan.dim,
+            lo,
+            size,
+            width,
+        }
+    }
+
+    /// The padding before the block along axis `a`.
+    fn pad(&self, a: usize) -> i64 {
+        if a < self.axes {
+            2 * self.r
+        } else {
+            0
+        }
+    }
+
+    /// The global index of the box's point `c`.
+    fn global(&self, c: [i64; 3]) -> u32 {
+        let n = self.n;
+        let g = |a: usize| (self.lo[a] - self.pad(a) + c[a]).rem_euclid(n);
+        let z = if self.axes == 3 { g(2) } else { 0 };
+        (g(0) + n * (g(1) + n * z)) as u32
+    }
+
+    /// The local index of the box's point `c`.
+    fn local(&self, c: [i64; 3]) -> usize {
+        (c[0] + self.width[0] * (c[1] + self.width[1] * c[2])) as usize
+    }
+
+    /// The box's points in local order.
+    fn points(&self) -> impl Iterator<Item = [i64; 3]> + '_ {
+        let w = self.width;
+        (0..w[2]).flat_map(move |z| (0..w[1]).flat_map(move |y| (0..w[0]).map(move |x| [x, y, z])))
+    }
+
+    /// What the block's pairs may write: the block and `r` beyond it, as global indices
+    /// in the box's order.
+    fn written(&self) -> Vec<u32> {
+        let span = |a: usize| {
+            if a < self.axes {
+                (self.pad(a) - self.r)..(self.pad(a) + self.size[a] + self.r)
+            } else {
+                0..1
+            }
+        };
+        let mut v = Vec::new();
+        for z in span(2) {
+            for y in span(1) {
+                for x in span(0) {
+                    v.push(self.global([x, y, z]));
+                }
+            }
+        }
+        v
+    }
+}
+
+/// One block's sweep on a copy of its neighbourhood: the new `x, U` of what it may have
+/// written ([`Region::written`]'s order), and the counts.
 fn block_sweep<const ST: bool, const SR: bool>(
     plan: &Plan,
     c: &Consts,
     y: &[f64],
     b: [usize; 3],
     stage: u32,
-) -> (Local, Vec<usize>, MoveStats) {
-    let (n, r) = (plan.n as i64, plan.reach as i64);
-    let pad = 2 * r;
-    let axes = plan.dim;
-    let mut lo = [0i64; 3];
-    let mut size = [1i64; 3];
-    let mut width = [1i64; 3];
-    for a in 0..axes {
-        lo[a] = plan.cuts[b[a]] as i64;
-        size[a] = plan.cuts[b[a] + 1] as i64 - lo[a];
-        width[a] = size[a] + 2 * pad;
+) -> (Vec<f64>, MoveStats) {
+    let reg = Region::of(plan, b);
+    let w = reg.width;
+    let mut loc = Local::with_capacity((w[0] * w[1] * w[2]) as usize);
+    for p in reg.points() {
+        loc.push(c, y, reg.global(p) as usize);
     }
-    let pad_of = |a: usize| if a < axes { pad } else { 0 };
-    let mut loc = Local::with_capacity((width[0] * width[1] * width[2]) as usize);
-    for cz in 0..width[2] {
-        for cy in 0..width[1] {
-            for cx in 0..width[0] {
-                let gc = [
-                    (lo[0] - pad_of(0) + cx).rem_euclid(n),
-                    (lo[1] - pad_of(1) + cy).rem_euclid(n),
-                    if axes == 3 {
-                        (lo[2] - pad_of(2) + cz).rem_euclid(n)
-                    } else {
-                        0
-                    },
-                ];
-                let g = (gc[0] + n * (gc[1] + n * gc[2])) as usize;
-                loc.push(c, y, g);
-            }
-        }
-    }
-    let local = |cx: i64, cy: i64, cz: i64| (cx + width[0] * (cy + width[1] * cz)) as usize;
     let deltas: Vec<isize> = plan
         .offsets
         .iter()
-        .map(|o| (o[0] + width[0] * (o[1] + width[1] * o[2])) as isize)
+        .map(|o| (o[0] + w[0] * (o[1] + w[1] * o[2])) as isize)
         .collect();
     let nb = Boxed(&deltas);
+    let size = reg.size;
     let mut anchors = Vec::with_capacity((size[0] * size[1] * size[2]) as usize);
     for cz in 0..size[2] {
         for cy in 0..size[1] {
             for cx in 0..size[0] {
-                anchors.push(local(cx + pad_of(0), cy + pad_of(1), cz + pad_of(2)));
+                anchors.push(reg.local([cx + reg.pad(0), cy + reg.pad(1), cz + reg.pad(2)]));
             }
         }
     }
@@ -742,21 +872,21 @@ fn block_sweep<const ST: bool, const SR: bool>(
         let (o, _) = pair_move::<ST, SR, _>(c, &mut loc, &nb, (i, j, m), stage);
         tally(&mut stats, o);
     }
-    // What the block's pairs may have written: the block and r beyond it.
-    let mut written = Vec::new();
     let span = |a: usize| {
-        if a < axes {
-            (pad - r)..(pad + size[a] + r)
+        if a < reg.axes {
+            (reg.pad(a) - reg.r)..(reg.pad(a) + size[a] + reg.r)
         } else {
             0..1
         }
     };
-    for cz in span(2) {
-        for cy in span(1) {
-            for cx in span(0) {
-                written.push(local(cx, cy, cz));
+    let mut values = Vec::new();
+    for z in span(2) {
+        for yy in span(1) {
+            for x in span(0) {
+                let p = reg.local([x, yy, z]);
+                values.extend([loc.x[p], loc.u[p]]);
             }
         }
     }
-    (loc, written, stats)
+    (values, stats)
 }
