@@ -3,7 +3,7 @@
 
 use demix::app::run::{run, scene_spectrum, RunOptions};
 use demix::app::sample::{sample, SampleOptions, SampleSettings, SampleSummary};
-use demix::app::summary::{SolverReport, StochasticReport, WindowReport};
+use demix::app::summary::{PairReport, SolverReport, StochasticReport, WindowReport};
 use demix::error::Error;
 use demix::integrate::stability::mode_symbol;
 use demix::physics::gaussian::Gaussian;
@@ -124,14 +124,58 @@ pub fn reference(case: &Case, dir: &Path, sweeps: u64, every: u64) -> Result<Ref
     })
 }
 
+/// A stochastic scheme's report: a fixed-step scheme's or the pair scheme's.
+pub enum Scheme {
+    /// Euler-Maruyama or the trapezoidal scheme.
+    Fixed(StochasticReport),
+    /// The Metropolis-adjusted pair steps.
+    Pairs(PairReport),
+}
+
 /// What one dynamics run measured.
 pub struct Dynamics {
     /// The equilibrium window.
     pub window: WindowReport,
     /// The scheme's report.
-    pub solver: StochasticReport,
+    pub solver: Scheme,
     /// Its directory.
     pub dir: PathBuf,
+    /// The physical time it ran.
+    pub time: f64,
+}
+
+impl Dynamics {
+    /// The fixed-step scheme's report (none for the pair scheme).
+    pub fn fixed(&self) -> Option<&StochasticReport> {
+        match &self.solver {
+            Scheme::Fixed(r) => Some(r),
+            Scheme::Pairs(_) => None,
+        }
+    }
+
+    /// The pair scheme's report (none for a fixed-step scheme).
+    pub fn pairs(&self) -> Option<&PairReport> {
+        match &self.solver {
+            Scheme::Pairs(r) => Some(r),
+            Scheme::Fixed(_) => None,
+        }
+    }
+
+    /// Wall seconds inside the integrator's steps.
+    pub fn wall_s(&self) -> f64 {
+        match &self.solver {
+            Scheme::Fixed(r) => r.integrator_wall_s,
+            Scheme::Pairs(r) => r.integrator_wall_s,
+        }
+    }
+
+    /// The run's cost of a step in right-hand sides.
+    pub fn rhs_equivalents_per_step(&self) -> Option<f64> {
+        match &self.solver {
+            Scheme::Fixed(r) => r.rhs_equivalents_per_step,
+            Scheme::Pairs(r) => r.rhs_equivalents_per_step,
+        }
+    }
 }
 
 /// The dynamics of `case` with `sets` (method, step) from `r`'s last state into `dir`:
@@ -162,12 +206,16 @@ pub fn dynamics(
     };
     let s = run(sc, &opts)?;
     let solver = match s.solver {
-        Some(SolverReport::EulerMaruyama(r)) | Some(SolverReport::Trapezoidal(r)) => r,
+        Some(SolverReport::EulerMaruyama(r)) | Some(SolverReport::Trapezoidal(r)) => {
+            Scheme::Fixed(r)
+        }
+        Some(SolverReport::MetropolisPairs(r)) => Scheme::Pairs(r),
         other => panic!("a stochastic run reported {other:?}"),
     };
     Ok(Dynamics {
         window: s.window.expect("an averaged run"),
         solver,
         dir: dir.to_path_buf(),
+        time: outputs as f64 * spacing,
     })
 }

@@ -2,6 +2,7 @@
 //! library's pair fluxes and pair increments, against quadrature of `exp(S / k_B)` at
 //! fixed `x_1 + x_2` and `U_1 + U_2`.
 
+use demix::integrate::stochastic::{isolated_pair_move, Outcome};
 use demix::physics::fluctuations::{pair_increment, StepScale, TransportDerivs};
 use demix::physics::pair::{pair_flux, Point, PointDerivs};
 use demix::physics::random::{key_of, normal_pair, Site};
@@ -38,9 +39,9 @@ impl Pair {
         }
     }
 
-    /// `(Var x_1, Var T_1)` by the midpoint rule over +-9 standard deviations of the
-    /// Gaussian estimate in `(x_1, U_1)`, refined twice.
-    pub fn quadrature(&self) -> (f64, f64) {
+    /// `(Var x_1, Var T_1, <T_1>)` by the midpoint rule over +-9 standard deviations of
+    /// the Gaussian estimate in `(x_1, U_1)`, refined twice.
+    pub fn quadrature(&self) -> (f64, f64, f64) {
         let f = &self.fluid;
         let (x0, u0) = (self.x, self.u);
         let log_p = |x: f64, u: f64| -> Option<f64> {
@@ -50,7 +51,7 @@ impl Pair {
         };
         let base = log_p(x0, u0).expect("the mean state is physical");
         let (mut wx, mut wu) = (0.2, 0.3 * f.n_mol());
-        let mut out = (0.0, 0.0);
+        let mut out = (0.0, 0.0, 0.0);
         for _ in 0..3 {
             let k = 600;
             let mut m = [0.0; 7];
@@ -67,7 +68,7 @@ impl Pair {
                 }
             }
             let var = |i: usize| m[i + 1] / m[0] - (m[i] / m[0]).powi(2);
-            out = (var(1), var(3));
+            out = (var(1), var(3), m[3] / m[0]);
             wx = (9.0 * out.0.sqrt()).min(0.49);
             wu = 9.0 * var(5).sqrt();
         }
@@ -133,5 +134,78 @@ impl Pair {
             (m2, ((m4 - m2 * m2) / n).sqrt())
         };
         [var(&|p| p.0), var(&|p| p.1)]
+    }
+}
+
+/// What the pair moves' chains measured: `Var x_1`, `<T_1>` and `Var T_1` with their
+/// standard errors, and the fraction of moves accepted.
+pub struct Chains {
+    /// `Var x_1`, `<T_1>`, `Var T_1` and their standard errors.
+    pub moments: [Estimate; 3],
+    /// Moves accepted over moves made.
+    pub acceptance: f64,
+}
+
+impl Pair {
+    /// MODEL.md section 10's moves of step `h` (the library's
+    /// [`isolated_pair_move`], with the drift) on `replicas` independent chains, each from
+    /// an equilibrium state (500 moves of step 2 from the mean state: 1000 time units),
+    /// then `burn` moves and `samples` samples `every` moves apart. The errors are over
+    /// the chains (independent), whatever the correlation within one.
+    pub fn pair_moves(
+        &self,
+        h: f64,
+        replicas: u32,
+        (burn, every, samples): (u64, u64, u64),
+    ) -> Chains {
+        let (f, tr, k_b) = (&self.fluid, &self.transport, self.k_b);
+        let per: Vec<([f64; 4], u64)> = (0..replicas)
+            .into_par_iter()
+            .map(|r| {
+                let mut s = [self.x, self.u, self.x, self.u];
+                for step in 0..500 {
+                    isolated_pair_move(f, tr, k_b, 1.0, 2.0, (2027, r, step), true, &mut s);
+                }
+                let mut sums = [0.0; 4];
+                let mut accepted = 0;
+                for step in 0..burn + every * samples {
+                    let key = (2028, r, step);
+                    let (o, _) = isolated_pair_move(f, tr, k_b, 1.0, h, key, true, &mut s);
+                    accepted += u64::from(o == Outcome::Accepted);
+                    if step >= burn && (step + 1 - burn).is_multiple_of(every) {
+                        let t = f.temperature(s[0], s[1]);
+                        for (a, v) in sums.iter_mut().zip([s[0], s[0] * s[0], t, t * t]) {
+                            *a += v;
+                        }
+                    }
+                }
+                (sums, accepted)
+            })
+            .collect();
+        let n = samples as f64;
+        let all = n * per.len() as f64;
+        // About the means over every chain (a chain's own mean would bias its variance
+        // low by its correlation time over its length).
+        let mx = per.iter().map(|p| p.0[0]).sum::<f64>() / all;
+        let mt = per.iter().map(|p| p.0[2]).sum::<f64>() / all;
+        let each: Vec<[f64; 3]> = per
+            .iter()
+            .map(|(s, _)| {
+                let vx = s[1] / n - 2.0 * mx * s[0] / n + mx * mx;
+                let vt = s[3] / n - 2.0 * mt * s[2] / n + mt * mt;
+                [vx, s[2] / n, vt]
+            })
+            .collect();
+        let r = each.len() as f64;
+        let moments = std::array::from_fn(|k| {
+            let m = each.iter().map(|p| p[k]).sum::<f64>() / r;
+            let v = each.iter().map(|p| (p[k] - m).powi(2)).sum::<f64>() / (r - 1.0);
+            (m, (v / r).sqrt())
+        });
+        let moves = (burn + every * samples) as f64 * r;
+        Chains {
+            moments,
+            acceptance: per.iter().map(|p| p.1).sum::<u64>() as f64 / moves,
+        }
     }
 }

@@ -4,6 +4,7 @@ use super::lattice::{dynamics, reference, Case, Dynamics, Reference};
 use super::pair::Pair;
 use super::{deviation, num, text, Table};
 use demix::error::Error;
+use demix::integrate::stochastic::PAIR_DEFAULT_MULTIPLE;
 use demix::io::plot::{plot, Axis, Frame, Series};
 use std::path::Path;
 
@@ -22,15 +23,18 @@ pub struct Section {
 /// Every section, in order.
 pub fn all(work: &Path, out: &Path, quick: bool) -> Result<Vec<Section>, Error> {
     let scale = if quick { 0.1 } else { 1.0 };
+    let (lattice_section, per_time) = lattices(work, scale)?;
     Ok(vec![
         two_particles(scale),
+        two_particles_pairs(scale),
         gaussian(work, out, scale)?,
-        lattices(work, scale)?,
+        lattice_section,
         timestep(work, out, scale)?,
         energy(work, scale)?,
         fdt(work, out, scale)?,
         boundary(work, scale)?,
         cost(work, quick)?,
+        cost_per_time(per_time),
     ])
 }
 
@@ -57,7 +61,7 @@ fn two_particles(scale: f64) -> Section {
     let mut without = 0.0;
     for (soret, drift) in [(0.0, true), (0.0, false), (0.5, true), (0.5, false)] {
         let p = Pair::new(soret, 0.1);
-        let (qx, qt) = p.quadrature();
+        let (qx, qt, _) = p.quadrature();
         for h in [0.04, 0.02] {
             let [x, tt] = p.dynamics(h, drift, replicas, 200);
             if soret == 0.0 && !drift && h == 0.02 {
@@ -88,6 +92,89 @@ fn two_particles(scale: f64) -> Section {
              without it `Var x_1` stays high ({without:+.2} % at `h = 0.02`, Soret off), as \
              MODEL.md section 9 says (`tests/it/fluctuations.rs` fails without the drift)."
         ),
+        tables: vec![t],
+        pictures: vec![],
+    }
+}
+
+/// The accurate Euler-Maruyama step of the two-particle check (the table above).
+const EM_STEP: f64 = 0.02;
+
+/// The pair moves of MODEL.md section 10 on the same two particles, at 1 to 1000 times
+/// [`EM_STEP`], against the same quadrature.
+fn two_particles_pairs(scale: f64) -> Section {
+    let mut t = Table::new(
+        "two_particles_pairs",
+        &[
+            "S0",
+            "h / 0.02",
+            "h",
+            "acceptance",
+            "Var x_1",
+            "deviation",
+            "<T_1>",
+            "quadrature <T_1>",
+            "deviation <T>",
+            "Var T_1",
+            "deviation T",
+        ],
+    );
+    let multiples = [1.0, 10.0, 100.0, 1000.0];
+    let chains = (400.0 * scale).max(40.0) as u32;
+    let many = (2000.0 * scale).max(40.0) as u32;
+    let mut worst: f64 = 0.0;
+    let mut last_acceptance = f64::NAN;
+    for soret in [0.0, 0.5] {
+        let p = Pair::new(soret, 0.1);
+        let (qx, qt, qm) = p.quadrature();
+        for multiple in multiples {
+            let h = multiple * EM_STEP;
+            // Samples 10 time units and at least 10 moves apart, after 60 time units and
+            // at least 200 moves; fewer samples at the smallest step (500 moves each),
+            // more chains at the largest (they mix slowly but cost little).
+            let every = ((10.0 / h).round() as u64).max(10);
+            let samples = if multiple == 1.0 { 40 } else { 200 };
+            let burn = ((60.0 / h).round() as u64).max(200);
+            let reps = if multiple == 1000.0 { many } else { chains };
+            let c = p.pair_moves(h, reps, (burn, every, samples));
+            let [x, m, tt] = c.moments;
+            for (v, want) in [(x, qx), (m, qm), (tt, qt)] {
+                worst = worst.max((v.0 - want).abs() / v.1);
+            }
+            last_acceptance = c.acceptance;
+            t.row(vec![
+                num(soret, 2),
+                num(multiple, 1),
+                num(h, 2),
+                num(c.acceptance, 3),
+                (demix::number::fmt_f64(x.0), pm(x)),
+                deviation(x.0, x.1, qx),
+                (
+                    demix::number::fmt_f64(m.0),
+                    format!("{:.6} ± {:.1e}", m.0, m.1),
+                ),
+                num(qm, 7),
+                deviation(m.0, m.1, qm),
+                (demix::number::fmt_f64(tt.0), pm(tt)),
+                deviation(tt.0, tt.1, qt),
+            ]);
+        }
+    }
+    let text = format!(
+        "The Metropolis-adjusted pair moves (MODEL.md section 10; `solver.method = \
+         \"metropolis_pairs\"`, the library's `isolated_pair_move` with the drift) on the \
+         same two particles, at move steps `h` of 1 to 1000 times the accurate \
+         Euler-Maruyama step 0.02, against the same quadrature: independent chains, each \
+         from an equilibrium state, sampled every 10 time units (and at least 10 moves \
+         apart) after 60 (and at least 200 moves); {chains} chains ({many} at the largest \
+         step) of 200 samples (40 at the smallest), the errors over the chains. The equilibrium \
+         is exact at any step: the largest deviation is {worst:.1} standard errors, with no \
+         step error to allow for, while the acceptance falls to {last_acceptance:.3} at \
+         `h = 20`."
+    );
+    Section {
+        title: "Two particles: the pair moves against quadrature",
+        text,
         tables: vec![t],
         pictures: vec![],
     }
@@ -196,12 +283,11 @@ fn on(
     let tau = case.tau()?;
     let spacing = (0.5 * tau / dt).ceil() * dt;
     let outputs = ((400.0 * scale) as usize).max(20);
-    let sets = [
-        format!("solver.method={method}"),
-        format!("solver.linear={linear}"),
-        "solver.rtol=1e-4".into(),
-        format!("solver.dt={dt}"),
-    ];
+    let mut sets = vec![format!("solver.method={method}"), format!("solver.dt={dt}")];
+    if method != "metropolis_pairs" {
+        sets.push(format!("solver.linear={linear}"));
+        sets.push("solver.rtol=1e-4".into());
+    }
     dynamics(
         case,
         r,
@@ -212,7 +298,25 @@ fn on(
     )
 }
 
-fn lattices(work: &Path, scale: f64) -> Result<Section, Error> {
+/// One scheme's run on a 2D lattice of the lattices section, for the cost per unit time.
+struct PerTime {
+    label: String,
+    method: &'static str,
+    dt: f64,
+    rhs_per_step: Option<f64>,
+    wall_per_time: f64,
+    /// `Var x`'s deviation from the sampler and its error, relative.
+    dev_x: (f64, f64),
+    /// The same, in per cent (the table's cell).
+    cell_x: (String, String),
+}
+
+/// The lattice scale's default step of the pair scheme, as the run takes it.
+fn pair_default(limit: f64) -> f64 {
+    PAIR_DEFAULT_MULTIPLE * limit
+}
+
+fn lattices(work: &Path, scale: f64) -> Result<(Section, Vec<PerTime>), Error> {
     let mut t = Table::new(
         "lattices",
         &[
@@ -227,8 +331,10 @@ fn lattices(work: &Path, scale: f64) -> Result<Section, Error> {
             "deviation T",
             "splits",
             "reflections",
+            "acceptance",
         ],
     );
+    let mut per_time = Vec::new();
     for (case, linear) in [
         (Case::new(2, 0.0, 0.1, 0.3), "faer"),
         (Case::new(2, 1.0, 0.1, 0.3), "gmres_fft"),
@@ -237,7 +343,11 @@ fn lattices(work: &Path, scale: f64) -> Result<Section, Error> {
         let limit = case.euler_limit()?;
         let tag = format!("lattice-{}d-q{}", case.dim, case.q);
         let r = reference(&case, &work.join(format!("{tag}-sample")), 20_000, 200)?;
-        for (method, dt) in [("euler_maruyama", 0.02 * limit), ("trapezoidal", limit)] {
+        for (method, dt) in [
+            ("euler_maruyama", 0.02 * limit),
+            ("trapezoidal", limit),
+            ("metropolis_pairs", pair_default(limit)),
+        ] {
             let d = on(&case, &r, work, &tag, method, linear, dt, scale)?;
             let (vx, vt) = (
                 d.window.variance_x.expect("blocks"),
@@ -247,34 +357,61 @@ fn lattices(work: &Path, scale: f64) -> Result<Section, Error> {
                 r.summary.variance_x.expect("blocks"),
                 r.summary.variance_t.expect("blocks"),
             );
+            let cell_x = deviation(vx.0, vx.1.hypot(sx.1), sx.0);
+            let (splits, reflections, acceptance) = match (d.fixed(), d.pairs()) {
+                (Some(f), _) => (
+                    num(f.statistics.splits as f64, 1),
+                    num(f.statistics.reflections as f64, 1),
+                    text("-"),
+                ),
+                (None, Some(p)) => (text("-"), text("-"), num(p.acceptance, 3)),
+                (None, None) => (text("-"), text("-"), text("-")),
+            };
+            if case.dim == 2 {
+                per_time.push(PerTime {
+                    label: case.label(),
+                    method,
+                    dt,
+                    rhs_per_step: d.rhs_equivalents_per_step(),
+                    wall_per_time: d.wall_s() / d.time,
+                    dev_x: (vx.0 / sx.0 - 1.0, vx.1.hypot(sx.1) / sx.0),
+                    cell_x: cell_x.clone(),
+                });
+            }
             t.row(vec![
                 text(case.label()),
                 text(method),
                 num(dt, 3),
                 (demix::number::fmt_f64(vx.0), pm(vx)),
                 (demix::number::fmt_f64(sx.0), pm(sx)),
-                deviation(vx.0, vx.1.hypot(sx.1), sx.0),
+                cell_x,
                 (demix::number::fmt_f64(vt.0), pm(vt)),
                 (demix::number::fmt_f64(st.0), pm(st)),
                 deviation(vt.0, vt.1.hypot(st.1), st.0),
-                num(d.solver.statistics.splits as f64, 1),
-                num(d.solver.statistics.reflections as f64, 1),
+                splits,
+                reflections,
+                acceptance,
             ]);
         }
     }
-    Ok(Section {
+    let section = Section {
         title: "The dynamics against the sampler",
         text: "Above `T_c` at `k_B = 0.1` (`D0 = 0.3`, so the slowest mode relaxes in a few \
                hundred time units): the sampler (20 000 sweeps), then each scheme from the \
                sampler's last state, averaged over outputs half the slowest relaxation time \
                apart. Euler-Maruyama at 0.02 of its stability limit, the trapezoidal scheme at \
                the limit (GMRES with the FFT preconditioner on its Newton systems with surface \
-               tension and in 3D, faer's LU otherwise). `tests/it/fluctuating.rs` asserts the \
-               same comparison on shorter runs."
+               tension and in 3D, faer's LU otherwise), and the Metropolis-adjusted pair steps \
+               (`metropolis_pairs`) at their default step, twice that limit (splits and \
+               reflections are the fixed-step schemes'; the pair scheme never leaves the \
+               domain, and its acceptance is the fraction of pair moves accepted). \
+               `tests/it/fluctuating.rs` and `tests/it/pair_steps.rs` assert the same \
+               comparison on shorter runs."
             .into(),
         tables: vec![t],
         pictures: vec![],
-    })
+    };
+    Ok((section, per_time))
 }
 
 /// The least-squares slope of `ln |d|` against `ln dt` over the points whose deviation
@@ -314,6 +451,7 @@ fn timestep(work: &Path, out: &Path, scale: f64) -> Result<Section, Error> {
             "dt",
             "Var x deviation",
             "Var T deviation",
+            "acceptance",
         ],
     );
     let mut orders = Vec::new();
@@ -321,6 +459,7 @@ fn timestep(work: &Path, out: &Path, scale: f64) -> Result<Section, Error> {
     for (method, fractions) in [
         ("euler_maruyama", vec![0.16, 0.08, 0.04, 0.02]),
         ("trapezoidal", vec![4.0, 2.0, 1.0, 0.5]),
+        ("metropolis_pairs", vec![8.0, 4.0, 2.0, 1.0, 0.5]),
     ] {
         let mut px = Vec::new();
         let mut pt = Vec::new();
@@ -349,6 +488,7 @@ fn timestep(work: &Path, out: &Path, scale: f64) -> Result<Section, Error> {
                 num(f * limit, 3),
                 deviation(vx.0, ex, sx.0),
                 deviation(vt.0, et, st.0),
+                d.pairs().map_or(text("-"), |p| num(p.acceptance, 3)),
             ]);
         }
         orders.push((method, order(&px), order(&pt)));
@@ -377,7 +517,9 @@ fn timestep(work: &Path, out: &Path, scale: f64) -> Result<Section, Error> {
          `D0 = 0.3`), from the sampler's equilibrium (40 000 sweeps), each run over outputs \
          half the slowest relaxation time apart. The explicit limit `2 / rho` is {limit:.3}. \
          The order is the slope of `ln |deviation|` against `ln dt` over the steps whose \
-         deviation exceeds twice its error:"
+         deviation exceeds twice its error (the pair scheme, `metropolis_pairs`, has an \
+         exact equilibrium at any step: its deviations are statistical, and its acceptance \
+         is given):"
     );
     for (m, ox, ot) in orders {
         text += &format!("\n- {m}: Var x {}, Var T {}", fmt(ox), fmt(ot));
@@ -405,12 +547,14 @@ fn energy(work: &Path, scale: f64) -> Result<Section, Error> {
             "steps",
             "mean |dE| per step / E",
             "largest |dE| / E",
-            "energy drift (corrected)",
+            "energy drift",
         ],
     );
+    let mut pair_drift: f64 = 0.0;
     for (method, linear, fractions) in [
         ("euler_maruyama", "faer", vec![0.08, 0.04, 0.02]),
         ("trapezoidal", "gmres_fft", vec![4.0, 2.0, 1.0]),
+        ("metropolis_pairs", "", vec![8.0, PAIR_DEFAULT_MULTIPLE]),
     ] {
         for f in fractions {
             let d = on(
@@ -423,31 +567,48 @@ fn energy(work: &Path, scale: f64) -> Result<Section, Error> {
                 f * limit,
                 0.25 * scale,
             )?;
-            let s = &d.solver.statistics;
             let e0 = first_energy(&d.dir)?;
-            let steps = s.steps.max(1) as f64;
             let drift = last_energy(&d.dir)? / e0 - 1.0;
-            t.row(vec![
-                text(method),
-                num(f * limit, 3),
-                num(steps, 1),
-                num(s.energy_corrected / steps / e0, 3),
-                num(s.largest_energy_correction / e0, 3),
-                num(drift, 2),
-            ]);
+            let row = match (d.fixed(), d.pairs()) {
+                (Some(r), _) => {
+                    let s = &r.statistics;
+                    let steps = s.steps.max(1) as f64;
+                    vec![
+                        num(steps, 1),
+                        num(s.energy_corrected / steps / e0, 3),
+                        num(s.largest_energy_correction / e0, 3),
+                    ]
+                }
+                (None, Some(p)) => {
+                    pair_drift = pair_drift.max(drift.abs());
+                    vec![num(p.steps as f64, 1), text("none"), text("none")]
+                }
+                (None, None) => vec![text("-"), text("-"), text("-")],
+            };
+            let mut cells = vec![text(method), num(f * limit, 3)];
+            cells.extend(row);
+            cells.push(num(drift, 2));
+            t.row(cells);
         }
     }
     Ok(Section {
         title: "Energy with surface tension",
-        text: "Without surface tension both schemes keep `sum U` to round-off (pair by pair: \
+        text: format!(
+            "Without surface tension both schemes keep `sum U` to round-off (pair by pair: \
                `tests/it/fluctuating.rs`). With it, a finite step does not keep `E = sum U + \
                E_st`: the change has zero mean to first order (the Ito drift cancels the \
                noise's second-order term), not to second: uncorrected, the errors add up to a \
                drift that heats the lattice in proportion to the step. Each step's error is \
                removed by an equal shift of every `U`; the table gives the error a step made \
                (`energy_corrected / steps` of `summary.json`, relative to `E`) against the \
-               step, first order in it, and the drift left, round-off."
-            .into(),
+               step, first order in it, and the drift left, round-off. The pair scheme \
+               (`metropolis_pairs`, at {f8} and {fd} times the explicit limit) makes no \
+               error to correct: each pair move takes its partner's `U` from the conserved \
+               `E`, `E_st` included, so the energy's drift over the run, uncorrected, is \
+               round-off (at most {pair_drift:.1e} relative).",
+            f8 = 8.0,
+            fd = PAIR_DEFAULT_MULTIPLE,
+        ),
         tables: vec![t],
         pictures: vec![],
     })
@@ -489,6 +650,16 @@ fn fdt(work: &Path, out: &Path, scale: f64) -> Result<Section, Error> {
         format!("solver.dt={dt}"),
     ];
     let d = dynamics(&case, &r, &work.join("fdt-run"), outputs, 4.0 * dt, &sets)?;
+    // The pair scheme over the same outputs, at the largest step not above its default
+    // that divides their spacing.
+    let spacing = 4.0 * dt;
+    let pair_dt = spacing / (spacing / pair_default(case.euler_limit()?)).ceil();
+    let sets = [
+        "solver.method=metropolis_pairs".into(),
+        format!("solver.dt={pair_dt}"),
+    ];
+    let dp = dynamics(&case, &r, &work.join("fdt-pairs"), outputs, spacing, &sets)?;
+    let pair_acceptance = dp.pairs().map_or(f64::NAN, |p| p.acceptance);
     let sc = case.scene(&[])?;
     let p = sc.physics();
     let t_mean = d.window.mean_t;
@@ -513,22 +684,49 @@ fn fdt(work: &Path, out: &Path, scale: f64) -> Result<Section, Error> {
         }
         (e[0][0] * c0[0][0] + e[0][1] * c0[1][0]) / c0[0][0]
     };
-    let text_of = std::fs::read_to_string(d.dir.join("autocorrelation.csv"))
-        .map_err(|e| Error::io("reading autocorrelation.csv", e))?;
+    let rows_of = |dir: &Path| -> Result<Vec<Vec<f64>>, Error> {
+        let text_of = std::fs::read_to_string(dir.join("autocorrelation.csv"))
+            .map_err(|e| Error::io("reading autocorrelation.csv", e))?;
+        Ok(text_of
+            .lines()
+            .skip(1)
+            .take(13)
+            .map(|line| {
+                line.split(',')
+                    .map(|v| v.parse().unwrap_or(f64::NAN))
+                    .collect()
+            })
+            .collect())
+    };
     let mut t = Table::new(
         "autocorrelation",
-        &["lag", "C (measured)", "C_err", "C (linear theory)"],
+        &[
+            "lag",
+            "C (measured)",
+            "C_err",
+            "C (linear theory)",
+            "C (pair scheme)",
+            "C_err (pair scheme)",
+        ],
     );
-    let (mut meas, mut theory) = (Vec::new(), Vec::new());
-    for line in text_of.lines().skip(1).take(13) {
-        let f: Vec<f64> = line
-            .split(',')
-            .map(|v| v.parse().unwrap_or(f64::NAN))
-            .collect();
+    let (mut meas, mut theory, mut pairs) = (Vec::new(), Vec::new(), Vec::new());
+    let mut worst: f64 = 0.0;
+    for (f, g) in rows_of(&d.dir)?.iter().zip(rows_of(&dp.dir)?) {
         let want = predict(f[1]);
-        t.row(vec![num(f[1], 4), num(f[2], 4), num(f[3], 2), num(want, 4)]);
+        t.row(vec![
+            num(f[1], 4),
+            num(f[2], 4),
+            num(f[3], 2),
+            num(want, 4),
+            num(g[2], 4),
+            num(g[3], 2),
+        ]);
+        if f[1] > 0.0 {
+            worst = worst.max((g[2] - want).abs() / g[3]);
+        }
         meas.push((f[1], f[2]));
         theory.push((f[1], want));
+        pairs.push((g[1], g[2]));
     }
     let frame = Frame::new(
         "The slowest modes' x autocorrelation (8x8, k_B = 0.01)",
@@ -539,7 +737,8 @@ fn fdt(work: &Path, out: &Path, scale: f64) -> Result<Section, Error> {
         &out.join("autocorrelation.png"),
         &frame,
         &[
-            Series::markers("measured", meas),
+            Series::markers("measured (trapezoidal)", meas),
+            Series::markers("measured (pair scheme)", pairs),
             Series::line("exp(t L) C0, linear theory", theory),
         ],
     )?;
@@ -552,12 +751,17 @@ fn fdt(work: &Path, out: &Path, scale: f64) -> Result<Section, Error> {
              (no fit). 8x8 at `k_B = 0.01`, `D0 = 0.3`: the trapezoidal scheme at a sixteenth \
              of the slowest relaxation time ({tau:.1}), over {outputs} outputs a quarter of it \
              apart. Errors are over time origins taken as independent (they are not: a lower \
-             bound, most so at the longest lags)."
+             bound, most so at the longest lags). The pair scheme (`metropolis_pairs`) over the \
+             same outputs at `dt = {pair_dt:.2}` ({pair_multiple:.2} times the explicit limit, \
+             the largest step not above its default that divides the outputs' spacing; \
+             acceptance {pair_acceptance:.3}): its largest deviation from the linear theory \
+             at a lag above 0 is {worst:.1} of its errors.",
+            pair_multiple = pair_dt / case.euler_limit()?,
         ),
         tables: vec![t],
         pictures: vec![(
             "autocorrelation.png".into(),
-            "C(t) / C(0) of the slowest modes: measured (points) and the linear theory (line)"
+            "C(t) / C(0) of the slowest modes: measured (points; the trapezoidal scheme and the pair scheme) and the linear theory (line)"
                 .into(),
         )],
     })
@@ -587,7 +791,7 @@ fn boundary(work: &Path, scale: f64) -> Result<Section, Error> {
             format!("solver.dt={}", 0.05 * limit),
         ],
     )?;
-    let s = &d.solver.statistics;
+    let s = &d.fixed().expect("Euler-Maruyama's report").statistics;
     let time = d.window.samples as f64 * tau;
     let per = s.reflections as f64 / (case.n * case.n) as f64 / time;
     // The first bin's density and its Poisson error (outputs taken as independent).
@@ -657,11 +861,17 @@ fn cost(work: &Path, quick: bool) -> Result<Section, Error> {
             "noise and drift in RHS-equivalents",
             "wall per step (s)",
             "time per wall second",
+            "RHS-equivalents per sweep",
+            "acceptance",
         ],
     );
+    let mut pair_speed = (f64::NAN, f64::NAN);
+    // Physical time per wall second: Euler-Maruyama's and the pair scheme's.
+    let (mut em_rate, mut pair_rate) = (f64::NAN, f64::NAN);
     for (method, dt, steps) in [
         ("euler_maruyama", 0.05 * limit, 40.0),
         ("trapezoidal", limit, 10.0),
+        ("metropolis_pairs", pair_default(limit), 10.0),
     ] {
         let sets = [
             format!("solver.method={method}"),
@@ -678,35 +888,137 @@ fn cost(work: &Path, quick: bool) -> Result<Section, Error> {
             ..Default::default()
         };
         let s = demix::app::run::run(sc, &opts)?;
-        let Some(
-            demix::app::summary::SolverReport::EulerMaruyama(r)
-            | demix::app::summary::SolverReport::Trapezoidal(r),
-        ) = s.solver
-        else {
-            continue;
-        };
-        let wall = r.integrator_wall_s / r.statistics.steps.max(1) as f64;
-        t.row(vec![
-            text(method),
-            text(case.label()),
-            num(dt, 3),
-            num(r.statistics.steps as f64, 1),
-            num(r.rhs_equivalents_per_step.unwrap_or(f64::NAN), 3),
-            num(r.noise_rhs_equivalents.unwrap_or(f64::NAN), 3),
-            num(wall, 3),
-            num(dt / wall, 3),
-        ]);
+        use demix::app::summary::SolverReport;
+        match s.solver {
+            Some(SolverReport::EulerMaruyama(r) | SolverReport::Trapezoidal(r)) => {
+                let wall = r.integrator_wall_s / r.statistics.steps.max(1) as f64;
+                if method == "euler_maruyama" {
+                    em_rate = dt / wall;
+                }
+                t.row(vec![
+                    text(method),
+                    text(case.label()),
+                    num(dt, 3),
+                    num(r.statistics.steps as f64, 1),
+                    num(r.rhs_equivalents_per_step.unwrap_or(f64::NAN), 3),
+                    num(r.noise_rhs_equivalents.unwrap_or(f64::NAN), 3),
+                    num(wall, 3),
+                    num(dt / wall, 3),
+                    text("-"),
+                    text("-"),
+                ]);
+            }
+            Some(SolverReport::MetropolisPairs(r)) => {
+                let wall = r.integrator_wall_s / r.steps.max(1) as f64;
+                let per_sweep = r.rhs_equivalents_per_sweep.unwrap_or(f64::NAN);
+                pair_speed = (per_sweep, r.acceptance);
+                pair_rate = dt / wall;
+                t.row(vec![
+                    text(method),
+                    text(case.label()),
+                    num(dt, 3),
+                    num(r.steps as f64, 1),
+                    num(r.rhs_equivalents_per_step.unwrap_or(f64::NAN), 3),
+                    text("-"),
+                    num(wall, 3),
+                    num(dt / wall, 3),
+                    num(per_sweep, 3),
+                    num(r.acceptance, 3),
+                ]);
+            }
+            _ => {}
+        }
     }
     Ok(Section {
         title: "Cost",
-        text: "One run of each scheme on a 256x256 lattice with surface tension at `k_B = 0.1` \
+        text: format!(
+            "One run of each scheme on a 256x256 lattice with surface tension at `k_B = 0.1` \
                (`summary.json`'s `rhs_equivalents_per_step` and `noise_rhs_equivalents`: the \
                mean time of one pass of the noise and Ito drift over that of one right-hand \
                side of the same run). The issue's target for the noise and drift is 1 \
                RHS-equivalent; the measured cost is above it (each ordered pair draws its \
-               Gaussians and takes two square roots; issue 27 vectorises the rest)."
-            .into(),
+               Gaussians and takes two square roots; issue 27 vectorises the rest). The pair \
+               scheme (`metropolis_pairs`) at its default step, twice the explicit limit: a \
+               step is a sweep over every pair and its reverse, each sweep {:.2} \
+               RHS-equivalents (`rhs_equivalents_per_sweep`; issue 38's target is at most 3 \
+               with surface tension), acceptance {:.3}. Per wall second it advances {:.1} \
+               times the physical time Euler-Maruyama does at its default step, on this \
+               lattice and machine.",
+            pair_speed.0,
+            pair_speed.1,
+            pair_rate / em_rate
+        ),
         tables: vec![t],
         pictures: vec![],
     })
+}
+
+/// Each scheme's wall time per unit of physical time at its step, from the 2D runs of the
+/// lattices section, with its `Var x` deviation from the sampler.
+fn cost_per_time(rows: Vec<PerTime>) -> Section {
+    let mut t = Table::new(
+        "cost_per_time",
+        &[
+            "lattice",
+            "scheme",
+            "dt",
+            "RHS-equivalents per step",
+            "RHS-equivalents per unit time",
+            "wall s per unit time",
+            "wall against euler_maruyama",
+            "Var x deviation",
+        ],
+    );
+    let mut sentences = Vec::new();
+    for r in &rows {
+        let em = rows
+            .iter()
+            .find(|e| e.label == r.label && e.method == "euler_maruyama")
+            .map_or(f64::NAN, |e| e.wall_per_time);
+        let per_step = r.rhs_per_step.unwrap_or(f64::NAN);
+        t.row(vec![
+            text(r.label.clone()),
+            text(r.method),
+            num(r.dt, 3),
+            num(per_step, 3),
+            num(per_step / r.dt, 3),
+            num(r.wall_per_time, 3),
+            num(r.wall_per_time / em, 3),
+            r.cell_x.clone(),
+        ]);
+        if r.method == "metropolis_pairs" {
+            sentences.push(format!(
+                "on {} the pair scheme takes {:.3} of Euler-Maruyama's wall time per unit \
+                 of physical time ({:.1} times less), its `Var x` {:+.2} ± {:.2} % from the \
+                 sampler",
+                r.label,
+                r.wall_per_time / em,
+                em / r.wall_per_time,
+                100.0 * r.dev_x.0,
+                100.0 * r.dev_x.1
+            ));
+        }
+    }
+    Section {
+        title: "Cost per unit time",
+        text: format!(
+            "Each scheme's wall seconds per unit of physical time at the step of the lattices \
+             section (the integrator's wall time, `integrator_wall_s` of `summary.json`, over \
+             the time run), on the same runs: 8x8 above `T_c` at `k_B = 0.1`, `D0 = 0.3`, \
+             Euler-Maruyama at 0.02 of its limit (its accurate step: the time step section \
+             gives its deviations at larger ones), the trapezoidal scheme at the limit, the \
+             pair scheme at its default step, twice the limit; with each run's `Var x` \
+             deviation from the sampler. The RHS-equivalents are each run's own \
+             (`rhs_equivalents_per_step`, timed on this small lattice). In short: {}. This \
+             is not yet issue 38's measurement, which is on 128^2 at `k_B = 1` just above \
+             `T_c`, with the slowest mode's relaxation time within 2 % and `Var x` within 1 % \
+             of the sampler as the test of equal accuracy: here the lattice is 8x8, well \
+             above `T_c`, only `Var x` is compared, and its errors are {:.1} to {:.1} %.",
+            sentences.join("; "),
+            100.0 * rows.iter().map(|r| r.dev_x.1).fold(f64::INFINITY, f64::min),
+            100.0 * rows.iter().map(|r| r.dev_x.1).fold(0.0, f64::max),
+        ),
+        tables: vec![t],
+        pictures: vec![],
+    }
 }
