@@ -638,6 +638,51 @@ fn last_energy(dir: &Path) -> Result<f64, Error> {
     Ok(*trace_energy(dir)?.last().unwrap_or(&f64::NAN))
 }
 
+/// The linear theory's `C(t) / C(0)` of the slowest modes of `case` about its uniform
+/// state at `t_mean`: `[exp(t L) C0]_xx / C0_xx`, `L` the deterministic symbol and `C0`
+/// the Gaussian theory's covariance of the mode.
+fn linear_decay(case: &Case, t_mean: f64) -> Result<impl Fn(f64) -> f64, Error> {
+    let sc = case.scene(&[])?;
+    let p = sc.physics();
+    let u = p.fluid.energy(0.5, t_mean);
+    let l = demix::integrate::stability::mode_symbol(&p, 0.5, u, [1, 0, 0])
+        .map_err(|what| Error::Unphysical { what, t: 0.0 })?;
+    let c0 = case.gaussian(t_mean)?.covariance([1, 0, 0]);
+    let tr = l[0][0] + l[1][1];
+    let disc = (tr * tr / 4.0 - (l[0][0] * l[1][1] - l[0][1] * l[1][0]))
+        .max(0.0)
+        .sqrt();
+    let (a, b) = (tr / 2.0 + disc, tr / 2.0 - disc);
+    Ok(move |t: f64| {
+        let mut e = [[0.0; 2]; 2];
+        for (x, y) in [(a, b), (b, a)] {
+            let w = (x * t).exp() / (x - y);
+            for r in 0..2 {
+                for c in 0..2 {
+                    e[r][c] += w * (l[r][c] - if r == c { y } else { 0.0 });
+                }
+            }
+        }
+        (e[0][0] * c0[0][0] + e[0][1] * c0[1][0]) / c0[0][0]
+    })
+}
+
+/// The first 13 rows of a run's `autocorrelation.csv`, as numbers.
+fn autocorrelation_rows(dir: &Path) -> Result<Vec<Vec<f64>>, Error> {
+    let text = std::fs::read_to_string(dir.join("autocorrelation.csv"))
+        .map_err(|e| Error::io("reading autocorrelation.csv", e))?;
+    Ok(text
+        .lines()
+        .skip(1)
+        .take(13)
+        .map(|line| {
+            line.split(',')
+                .map(|v| v.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect())
+}
+
 fn fdt(work: &Path, out: &Path, scale: f64) -> Result<Section, Error> {
     let case = Case::new(2, 0.0, 0.01, 0.3);
     let tau = case.tau()?;
@@ -660,44 +705,7 @@ fn fdt(work: &Path, out: &Path, scale: f64) -> Result<Section, Error> {
     ];
     let dp = dynamics(&case, &r, &work.join("fdt-pairs"), outputs, spacing, &sets)?;
     let pair_acceptance = dp.pairs().map_or(f64::NAN, |p| p.acceptance);
-    let sc = case.scene(&[])?;
-    let p = sc.physics();
-    let t_mean = d.window.mean_t;
-    let u = p.fluid.energy(0.5, t_mean);
-    let l = demix::integrate::stability::mode_symbol(&p, 0.5, u, [1, 0, 0])
-        .map_err(|what| Error::Unphysical { what, t: 0.0 })?;
-    let c0 = case.gaussian(t_mean)?.covariance([1, 0, 0]);
-    let tr = l[0][0] + l[1][1];
-    let disc = (tr * tr / 4.0 - (l[0][0] * l[1][1] - l[0][1] * l[1][0]))
-        .max(0.0)
-        .sqrt();
-    let (a, b) = (tr / 2.0 + disc, tr / 2.0 - disc);
-    let predict = |t: f64| {
-        let mut e = [[0.0; 2]; 2];
-        for (x, y) in [(a, b), (b, a)] {
-            let w = (x * t).exp() / (x - y);
-            for r in 0..2 {
-                for c in 0..2 {
-                    e[r][c] += w * (l[r][c] - if r == c { y } else { 0.0 });
-                }
-            }
-        }
-        (e[0][0] * c0[0][0] + e[0][1] * c0[1][0]) / c0[0][0]
-    };
-    let rows_of = |dir: &Path| -> Result<Vec<Vec<f64>>, Error> {
-        let text_of = std::fs::read_to_string(dir.join("autocorrelation.csv"))
-            .map_err(|e| Error::io("reading autocorrelation.csv", e))?;
-        Ok(text_of
-            .lines()
-            .skip(1)
-            .take(13)
-            .map(|line| {
-                line.split(',')
-                    .map(|v| v.parse().unwrap_or(f64::NAN))
-                    .collect()
-            })
-            .collect())
-    };
+    let predict = linear_decay(&case, d.window.mean_t)?;
     let mut t = Table::new(
         "autocorrelation",
         &[
@@ -711,7 +719,10 @@ fn fdt(work: &Path, out: &Path, scale: f64) -> Result<Section, Error> {
     );
     let (mut meas, mut theory, mut pairs) = (Vec::new(), Vec::new(), Vec::new());
     let mut worst: f64 = 0.0;
-    for (f, g) in rows_of(&d.dir)?.iter().zip(rows_of(&dp.dir)?) {
+    for (f, g) in autocorrelation_rows(&d.dir)?
+        .iter()
+        .zip(autocorrelation_rows(&dp.dir)?)
+    {
         let want = predict(f[1]);
         t.row(vec![
             num(f[1], 4),
