@@ -195,15 +195,14 @@ struct Consts<'a> {
 }
 
 /// Local copies of the particles a block's moves read: `x`, `U`, and what each move would
-/// otherwise recompute at the current state (`ln x`, `ln (1 - x)`, `ln T`, the point
-/// without its `mu_hat` and its transport derivatives), with their global indices.
+/// otherwise recompute at the current state (`ln x`, `ln (1 - x)`, the point without its
+/// `mu_hat` and its transport derivatives), with their global indices.
 #[derive(Default)]
 struct Local {
     x: Vec<f64>,
     u: Vec<f64>,
     lx: Vec<f64>,
     l1x: Vec<f64>,
-    lt: Vec<f64>,
     pts: Vec<Point>,
     der: Vec<TransportDerivs>,
     global: Vec<u32>,
@@ -221,7 +220,6 @@ impl Local {
         self.u.push(u);
         self.lx.push(lx);
         self.l1x.push(l1x);
-        self.lt.push(t.ln());
         self.global.push(g as u32);
     }
 
@@ -231,7 +229,6 @@ impl Local {
             u: Vec::with_capacity(n),
             lx: Vec::with_capacity(n),
             l1x: Vec::with_capacity(n),
-            lt: Vec::with_capacity(n),
             pts: Vec::with_capacity(n),
             der: Vec::with_capacity(n),
             global: Vec::with_capacity(n),
@@ -342,15 +339,18 @@ fn evaluate<const ST: bool, const SR: bool>(
     }
 }
 
-/// `mu_hat` of local particle `p`: `coef sum_m F_m (x_p - x_nb)`, in offset order.
+/// `mu_hat` of local particles `i` and `j`: `coef sum_m F_m (x_p - x_nb)`, each in offset
+/// order.
 #[inline(always)]
-fn mu_hat<N: Neighbours>(c: &Consts, loc: &Local, nb: &N, p: usize) -> f64 {
-    let xp = loc.x[p];
-    let mut acc = 0.0;
+fn mu_hats<N: Neighbours>(c: &Consts, loc: &Local, nb: &N, i: usize, j: usize) -> (f64, f64) {
+    let (xi, xj) = (loc.x[i], loc.x[j]);
+    let (mut ai, mut aj) = (0.0, 0.0);
+    // Both ends in one pass: each sum in offset order, as apart.
     for (m, &f) in c.f.iter().enumerate() {
-        acc += f * (xp - loc.x[nb.of(p, m)]);
+        ai += f * (xi - loc.x[nb.of(i, m)]);
+        aj += f * (xj - loc.x[nb.of(j, m)]);
     }
-    c.coef * acc
+    (c.coef * ai, c.coef * aj)
 }
 
 /// `x ln x + (1 - x) ln (1 - x)` from the logarithms.
@@ -383,7 +383,7 @@ fn pair_move<const ST: bool, const SR: bool, N: Neighbours>(
     let (x_i, x_j, u_i, u_j) = (loc.x[i], loc.x[j], loc.u[i], loc.u[j]);
     let (mut pi, mut pj) = (loc.pts[i], loc.pts[j]);
     let (mh_i, mh_j) = if ST {
-        (mu_hat(c, loc, nb, i), mu_hat(c, loc, nb, j))
+        mu_hats(c, loc, nb, i, j)
     } else {
         (0.0, 0.0)
     };
@@ -414,8 +414,8 @@ fn pair_move<const ST: bool, const SR: bool, N: Neighbours>(
     if !(ti2 > 0.0 && ti2.is_finite() && tj2 > 0.0 && tj2.is_finite()) {
         return (Outcome::HeatEdge, f64::NEG_INFINITY);
     }
-    let (lxi2, l1xi2, lti2) = (xi2.ln(), (1.0 - xi2).ln(), ti2.ln());
-    let (lxj2, l1xj2, ltj2) = (xj2.ln(), (1.0 - xj2).ln(), tj2.ln());
+    let (lxi2, l1xi2) = (xi2.ln(), (1.0 - xi2).ln());
+    let (lxj2, l1xj2) = (xj2.ln(), (1.0 - xj2).ln());
     let pi2 = point(c, xi2, ti2, lxi2, l1xi2, mh_i + mu_p * d);
     let pj2 = point(c, xj2, tj2, lxj2, l1xj2, mh_j - mu_p * d);
     let (di2, dj2) = (derivs(c, &pi2, xi2), derivs(c, &pj2, xj2));
@@ -426,8 +426,10 @@ fn pair_move<const ST: bool, const SR: bool, N: Neighbours>(
     let y0 = rn / (amp * e1.l[0]);
     let y1 = ((ru - e1.g * rn) - amp * e1.l[1] * y0) / (amp * e1.l[2]);
     let det_ratio = (e0.l[0] * e0.l[2]) / (e1.l[0] * e1.l[2]);
+    // The temperatures' part of dS in one logarithm: (D/2) ln(T_i' T_j' / (T_i T_j)).
+    let lt = ((ti2 * tj2) / (pi.t * pj.t)).ln();
     let ds = c.m
-        * (c.half_dim * ((lti2 - loc.lt[i]) + (ltj2 - loc.lt[j]))
+        * (c.half_dim * lt
             - ((mixing(xi2, lxi2, l1xi2) - mixing(x_i, loc.lx[i], loc.l1x[i]))
                 + (mixing(xj2, lxj2, l1xj2) - mixing(x_j, loc.lx[j], loc.l1x[j]))));
     let log_a = ds / c.k_b - 0.5 * (y0 * y0 + y1 * y1)
@@ -442,8 +444,8 @@ fn pair_move<const ST: bool, const SR: bool, N: Neighbours>(
     loc.x[j] = xj2;
     loc.u[i] = ui2;
     loc.u[j] = uj2;
-    (loc.lx[i], loc.l1x[i], loc.lt[i]) = (lxi2, l1xi2, lti2);
-    (loc.lx[j], loc.l1x[j], loc.lt[j]) = (lxj2, l1xj2, ltj2);
+    (loc.lx[i], loc.l1x[i]) = (lxi2, l1xi2);
+    (loc.lx[j], loc.l1x[j]) = (lxj2, l1xj2);
     (loc.pts[i], loc.pts[j]) = (pi2, pj2);
     (loc.der[i], loc.der[j]) = (di2, dj2);
     (Outcome::Accepted, log_a)
