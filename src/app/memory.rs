@@ -165,8 +165,18 @@ impl PerParticle {
             Method::Ida => (cvode, assembled, false),
             // A colour's block copies (x, U and three logarithms of each particle a block
             // reads, its neighbourhood twice the reach wide: at most 4 times the block in
-            // 2D, 8 in 3D, 2^D colours) and the list of what each wrote.
-            Method::MetropolisPairs => (if dim == 3 { 5 * 8 + 8 } else { 5 * 8 + 4 }, 0, false),
+            // 2D, 8 in 3D, 2^D colours), the list of what each wrote, and the partition's
+            // fixed lists of what each block may write (u32, at most 3 a particle in 2D,
+            // 4 in 3D).
+            Method::MetropolisPairs => (
+                if dim == 3 {
+                    5 * 8 + 8 + 16
+                } else {
+                    5 * 8 + 4 + 12
+                },
+                0,
+                false,
+            ),
             Method::Cvode => match sv.linear {
                 // The transform's complex buffer and its work copy.
                 LinearSpec::GmresFft | LinearSpec::Auto => (cvode + krylov, 2 * PAIR, true),
