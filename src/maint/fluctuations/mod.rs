@@ -2,6 +2,8 @@
 //! against independent references, into `docs/fluctuations/` (`fluctuations.md`, a CSV per
 //! table, three pictures). Every number of the markdown is one of its CSVs'.
 
+mod cost;
+mod fdt;
 mod lattice;
 mod pair;
 mod sections;
