@@ -241,6 +241,21 @@ fn every_term_keeps_mass_and_energy_to_round_off() {
     }
 }
 
+/// The columns and the rows (as numbers, an empty cell NaN) of `dir`'s `trace.csv`.
+fn trace(dir: &std::path::Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    let mut lines = text.lines();
+    let head = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| {
+            l.split(',')
+                .map(|c| c.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    (head, rows)
+}
+
 /// The runs that stopped the fixed-step schemes (Euler-Maruyama's temperature below zero
 /// at `t = 10026`, the trapezoidal scheme's non-finite state at `t = 13.8`; 32x32
 /// quickstart at `k_B = 3` from `T = 0.3` and `0.45`, at `k_B = 1` from `0.62`) run past
@@ -274,18 +289,8 @@ fn the_runs_that_died_run_on() {
             serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
                 .unwrap();
         assert_eq!(s["solver"]["method"], "metropolis_pairs");
-        let text = std::fs::read_to_string(out.join("trace.csv")).unwrap();
-        let head: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-        let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
-        let rows: Vec<Vec<f64>> = text
-            .lines()
-            .skip(1)
-            .map(|l| {
-                l.split(',')
-                    .map(|c| c.parse().unwrap_or(f64::NAN))
-                    .collect()
-            })
-            .collect();
+        let (head, rows) = trace(&out);
+        let col = |name: &str| head.iter().position(|h| h == name).unwrap();
         let (first, last) = (&rows[0], rows.last().unwrap());
         assert_eq!(last[col("t")], 15000.0);
         for r in &rows {
@@ -367,16 +372,11 @@ fn the_stress_matrix_runs_to_the_end() {
             if !o.status.success() {
                 return Some(format!("{what}: {}", String::from_utf8_lossy(&o.stderr)));
             }
-            let text = std::fs::read_to_string(out.join("trace.csv")).unwrap();
-            let head: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-            let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
-            for l in text.lines().skip(1) {
-                let v: Vec<f64> = l
-                    .split(',')
-                    .map(|c| c.parse().unwrap_or(f64::NAN))
-                    .collect();
+            let (head, rows) = trace(&out);
+            let col = |name: &str| head.iter().position(|h| h == name).unwrap();
+            for v in rows {
                 if !(v[col("x_min")] > 0.0 && v[col("x_max")] < 1.0 && v[col("T_min")] > 0.0) {
-                    return Some(format!("{what}: unphysical row {l}"));
+                    return Some(format!("{what}: unphysical row {v:?}"));
                 }
             }
             None
