@@ -14,6 +14,7 @@ pub mod relaxation;
 pub mod reproduce;
 pub mod run;
 pub mod sample;
+pub mod semigrand;
 pub mod slowing;
 pub mod stepper;
 pub mod study;

@@ -78,9 +78,44 @@ pub(crate) struct SampleArgs {
     /// hundredth of --sweeps).
     #[arg(long, value_name = "N")]
     pub(crate) every: Option<u64>,
+    /// The ensemble: `isolated` (fixed A-mass and energy, pair exchanges) or `semigrand`
+    /// (each particle's N_i and U_i free at a bath temperature and field, MODEL.md section
+    /// 11; every sweep after the burn-in a line of series.csv).
+    #[arg(long, value_enum, default_value_t = EnsembleArg::Isolated)]
+    pub(crate) ensemble: EnsembleArg,
+    /// The semigrand bath temperature (default: the scene's initial temperature).
+    #[arg(long)]
+    pub(crate) temperature: Option<f64>,
+    /// The semigrand field dmu (per unit A-mass); 0 is coexistence for delta = 0.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub(crate) field: f64,
+    /// The semigrand cluster moves: auto (where exact: delta = 0, no field, surface
+    /// tension), on, off.
+    #[arg(long, value_enum, default_value_t = ClustersArg::Auto)]
+    pub(crate) clusters: ClustersArg,
     /// No progress bar.
     #[arg(long)]
     pub(crate) quiet: bool,
+}
+
+/// `demix sample --ensemble`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum EnsembleArg {
+    /// Fixed total A-mass and energy.
+    Isolated,
+    /// A bath temperature and a field.
+    Semigrand,
+}
+
+/// `demix sample --clusters`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum ClustersArg {
+    /// Where they are exact.
+    Auto,
+    /// Always (refused where not exact).
+    On,
+    /// Never.
+    Off,
 }
 
 /// `demix study`.

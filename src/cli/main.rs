@@ -6,16 +6,17 @@
 mod args;
 
 use args::{
-    AnalyzeArgs, Cli, Command, CriticalArgs, EnsembleArgs, MethodArg, RelaxationArgs,
-    ReproduceArgs, RunArgs, SampleArgs, SceneArgs, StudyArgs, StudyDirArgs, ThermoArgs,
-    ToleranceArgs,
+    AnalyzeArgs, Cli, ClustersArg, Command, CriticalArgs, EnsembleArg, EnsembleArgs, MethodArg,
+    RelaxationArgs, ReproduceArgs, RunArgs, SampleArgs, SceneArgs, StudyArgs, StudyDirArgs,
+    ThermoArgs, ToleranceArgs,
 };
 use clap::Parser;
 use demix::app::batch::BatchOptions;
 use demix::app::memory::MemoryEstimate;
 use demix::app::summary::Derived;
 use demix::app::{
-    analyze, critical, ensemble, relaxation, reproduce, run, sample, slowing, study, tolerance,
+    analyze, critical, ensemble, relaxation, reproduce, run, sample, semigrand, slowing, study,
+    tolerance,
 };
 use demix::error::{DistributedProblem, Error, OutputOf, Refusal, SceneError};
 use demix::io::atomic::{writable_dir, write_atomic};
@@ -166,7 +167,20 @@ fn sample_command(mut a: SampleArgs) -> Result<(), Error> {
     let out = a
         .output
         .out
+        .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-sample", sc.scene().name)));
+    if a.ensemble == EnsembleArg::Semigrand {
+        return semigrand_command(sc, &a, settings, out);
+    }
+    for (flag, given) in [
+        ("--temperature", a.temperature.is_some()),
+        ("--field", a.field != 0.0),
+        ("--clusters", a.clusters != ClustersArg::Auto),
+    ] {
+        if given {
+            return Err(SceneError::new(flag, "given", "only with --ensemble semigrand").into());
+        }
+    }
     let opts = sample::SampleOptions {
         out: out.clone(),
         force: a.output.force,
@@ -191,7 +205,50 @@ fn sample_command(mut a: SampleArgs) -> Result<(), Error> {
     Ok(())
 }
 
+fn semigrand_command(
+    sc: demix::scene::ValidScene,
+    a: &SampleArgs,
+    settings: sample::SampleSettings,
+    out: PathBuf,
+) -> Result<(), Error> {
+    let opts = semigrand::SemigrandOptions {
+        out: out.clone(),
+        force: a.output.force,
+        quiet: a.quiet,
+        settings,
+        temperature: a.temperature,
+        field: a.field,
+        clusters: match a.clusters {
+            ClustersArg::Auto => semigrand::Clusters::Auto,
+            ClustersArg::On => semigrand::Clusters::On,
+            ClustersArg::Off => semigrand::Clusters::Off,
+        },
+        interrupt: Some(interrupt_flag()?),
+    };
+    let s = semigrand::sample(sc, &opts)?;
+    if !a.quiet {
+        eprintln!(
+            "demix: done: {} (U_L {} +- {}, xi/L {} +- {}, tau(m^2) {} sweeps, {:.3e} updates/s)",
+            out.display(),
+            fmt_f64(s.binder.value),
+            fmt_f64(s.binder.error),
+            fmt_f64(s.xi_over_l.value),
+            fmt_f64(s.xi_over_l.error),
+            s.tau_m2.map_or("-".into(), |t| format!("{:.2}", t.0)),
+            s.updates_per_second
+        );
+    }
+    Ok(())
+}
+
 fn resume_command(dir: &Path, quiet: bool) -> Result<(), Error> {
+    if semigrand::is_semigrand_dir(dir) {
+        semigrand::resume_dir(dir, quiet, Some(interrupt_flag()?))?;
+        if !quiet {
+            eprintln!("demix: done: {}", dir.display());
+        }
+        return Ok(());
+    }
     if sample::is_sampler_dir(dir) {
         sample::resume_dir(dir, quiet, Some(interrupt_flag()?))?;
         if !quiet {

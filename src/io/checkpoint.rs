@@ -115,6 +115,9 @@ pub struct Checkpoint {
     /// A `demix sample` chain's settings and state (left out for a run).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sampler: Option<crate::physics::sampler::SamplerState>,
+    /// A semigrand sampler's settings and chain (left out otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub semigrand: Option<crate::physics::semigrand::SemigrandState>,
     /// Checksum of the fields above.
     pub checksum: String,
 }
@@ -151,6 +154,7 @@ impl Checkpoint {
             noise_step: 0,
             equilibrium: None,
             sampler: None,
+            semigrand: None,
             checksum: String::new(),
         }
     }
@@ -384,6 +388,7 @@ mod tests {
             noise_step: 9,
             equilibrium: None,
             sampler: None,
+            semigrand: None,
             checksum: "stale".into(),
         }
     }

@@ -38,6 +38,7 @@ pub mod pair;
 pub mod random;
 pub mod reduce;
 pub mod sampler;
+pub mod semigrand;
 pub mod simd;
 pub mod stencil;
 pub mod structure;

@@ -37,6 +37,7 @@ mod reproduce;
 mod resume;
 mod scaling;
 mod scenes;
+mod semigrand;
 mod slowing;
 mod snapshot_formats;
 mod spectrum;
