@@ -7,6 +7,7 @@
 //!
 //! - [`number`]: numbers as text, in shortest round-trip form;
 //! - [`stats`]: means, standard errors and straight-line fits of the study commands;
+//! - [`reweight`]: single- and multiple-histogram reweighting in temperature, with jackknife errors;
 //! - [`parallel`]: the communicator of a run (one process, or MPI's world) and the split
 //!   of the lattice into slabs;
 //! - [`sundials`]: the safe wrapper of CVODE and IDA, the only module with `unsafe`;
@@ -106,6 +107,7 @@ pub mod newton;
 pub mod number;
 pub mod parallel;
 pub mod physics;
+pub mod reweight;
 pub mod scene;
 pub mod stats;
 #[allow(unsafe_code)]
