@@ -9,6 +9,7 @@ pub mod curves;
 pub mod ensemble;
 pub mod ensemble_report;
 pub mod figures;
+pub mod fss;
 pub mod memory;
 pub mod relaxation;
 pub mod reproduce;

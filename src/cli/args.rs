@@ -302,6 +302,30 @@ pub(crate) struct CriticalArgs {
     pub(crate) dir: StudyDirArgs,
 }
 
+/// `demix fss`.
+#[derive(Args)]
+pub(crate) struct FssArgs {
+    #[command(flatten)]
+    pub(crate) scene: SceneArgs,
+    /// Particles a side, comma-separated, at least two (the scene's spacing kept).
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub(crate) sizes: Vec<usize>,
+    /// Bath temperatures, comma-separated, at least two; every size at each.
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub(crate) temperatures: Vec<f64>,
+    /// Sweeps per child, the burn-in included.
+    #[arg(long, default_value_t = 20_000)]
+    pub(crate) sweeps: u64,
+    /// Burn-in sweeps per child (default: a tenth of --sweeps).
+    #[arg(long = "burn-in", value_name = "N")]
+    pub(crate) burn_in: Option<u64>,
+    /// Children at a time; each gets RAYON_NUM_THREADS = cores / J (at least 1).
+    #[arg(long, value_name = "J", default_value_t = 1)]
+    pub(crate) jobs: usize,
+    #[command(flatten)]
+    pub(crate) dir: StudyDirArgs,
+}
+
 /// `demix tolerance`.
 #[derive(Args)]
 pub(crate) struct ToleranceArgs {
@@ -382,6 +406,11 @@ pub(crate) enum Command {
     /// U_l), critical.md (T_c from the cumulant crossings, beta fitted, beta_eff) and
     /// pictures; resumable.
     Critical(CriticalArgs),
+    /// Finite-size scaling (MODEL.md section 11): a semigrand sampler per size and bath
+    /// temperature, each a child in DIR/L<L>-T-<T>; fss.csv (per size U_L, xi/L, chi,
+    /// <|m|>, dU/dT against T by multiple-histogram reweighting), fss.md (per pair of sizes
+    /// the crossings, U*, xi/L*, gamma/nu, beta/nu, 1/nu; T_c) and pictures; resumable.
+    Fss(FssArgs),
     /// List the built-in scenes.
     Scenes,
     /// Coexistence and spinodal curves as CSV on stdout.

@@ -6,17 +6,17 @@
 mod args;
 
 use args::{
-    AnalyzeArgs, Cli, ClustersArg, Command, CriticalArgs, EnsembleArg, EnsembleArgs, MethodArg,
-    RelaxationArgs, ReproduceArgs, RunArgs, SampleArgs, SceneArgs, StudyArgs, StudyDirArgs,
-    ThermoArgs, ToleranceArgs,
+    AnalyzeArgs, Cli, ClustersArg, Command, CriticalArgs, EnsembleArg, EnsembleArgs, FssArgs,
+    MethodArg, RelaxationArgs, ReproduceArgs, RunArgs, SampleArgs, SceneArgs, StudyArgs,
+    StudyDirArgs, ThermoArgs, ToleranceArgs,
 };
 use clap::Parser;
 use demix::app::batch::BatchOptions;
 use demix::app::memory::MemoryEstimate;
 use demix::app::summary::Derived;
 use demix::app::{
-    analyze, critical, ensemble, relaxation, reproduce, run, sample, semigrand, slowing, study,
-    tolerance,
+    analyze, critical, ensemble, fss, relaxation, reproduce, run, sample, semigrand, slowing,
+    study, tolerance,
 };
 use demix::error::{DistributedProblem, Error, OutputOf, Refusal, SceneError};
 use demix::io::atomic::{writable_dir, write_atomic};
@@ -101,6 +101,7 @@ fn execute(cmd: Command) -> Result<(), Error> {
         Command::Reproduce(a) => reproduce_command(a),
         Command::Analyze(a) => analyze_command(&a),
         Command::Critical(a) => critical_command(a),
+        Command::Fss(a) => fss_command(a),
         Command::Ensemble(a) => ensemble_command(a),
         Command::Relaxation(a) => relaxation_command(a),
         Command::Tolerance(a) => tolerance_command(a),
@@ -468,6 +469,34 @@ fn critical_command(a: CriticalArgs) -> Result<(), Error> {
     eprintln!(
         "demix: block analysis of {} temperatures in {}: {tc}; {}",
         study.rows.len(),
+        a.dir.out.display(),
+        study.files.join(", ")
+    );
+    Ok(())
+}
+
+fn fss_command(a: FssArgs) -> Result<(), Error> {
+    let sc = a.scene.load()?;
+    let settings = demix::physics::sampler::SampleSettings::new(a.sweeps, a.burn_in, None)?;
+    if a.jobs == 0 {
+        return Err(SceneError::new("--jobs", "0", ">= 1").into());
+    }
+    let opts = fss::FssOptions {
+        batch: batch_options(&a.dir, a.jobs)?,
+        sizes: a.sizes,
+        temperatures: a.temperatures,
+        sample_flags: vec![
+            format!("--sweeps={}", settings.sweeps),
+            format!("--burn-in={}", settings.burn_in),
+        ],
+    };
+    let study = fss::study(&sc, &opts)?;
+    let tc = study.tc.map_or("no T_c extrapolation".into(), |t| {
+        format!("T_c = {} ± {}", fmt_f64(t.value), fmt_f64(t.error))
+    });
+    eprintln!(
+        "demix: finite-size scaling of {} sizes in {}: {tc}; {}",
+        study.sizes.len(),
         a.dir.out.display(),
         study.files.join(", ")
     );

@@ -467,9 +467,8 @@ impl<'a> Semigrand<'a> {
                 if !(pp > 0.0) {
                     continue;
                 }
-                let keep = (-beta2 * self.w[m] * pp).exp();
                 let u = ((stream.next_u64() >> 11) + 1) as f64 / (1u64 << 53) as f64;
-                if u > keep {
+                if bond(u, beta2 * self.w[m] * pp) {
                     stamp[j] = k;
                     members.push(j);
                 }
@@ -560,6 +559,23 @@ impl<'a> Semigrand<'a> {
             s_kmin,
         }
     }
+}
+
+/// Whether a bond of strength `x >= 0` is set by the uniform `u`: `u > exp(-x)`, decided
+/// by the bounds `1 - x + x^2/2 - x^3/6 <= exp(-x) <= 1 - x + x^2/2` where they suffice
+/// (all but about `x^3 / 6` of the draws), the exponential itself otherwise: the same
+/// decision but where `u` lies within rounding of a bound.
+#[inline(always)]
+fn bond(u: f64, x: f64) -> bool {
+    let upper = 1.0 - x + 0.5 * x * x;
+    let lower = upper - x * x * x / 6.0;
+    if u > upper {
+        return true;
+    }
+    if u <= lower {
+        return false;
+    }
+    u > (-x).exp()
 }
 
 /// A standard Gamma draw of shape `d + 1/3` (`cc = 1 / sqrt(9 d)`) by Marsaglia and Tsang,
