@@ -7,7 +7,7 @@ STAMP := $(shell date +%Y%m%d-%H%M%S)
 # against a cluster's own MPI.
 export MPICC ?= $(shell command -v mpicc.mpich 2>/dev/null || echo mpicc)
 
-.PHONY: deps build build-profiling run check test slow-tests lint bench fluctuations-report scaling-report targets-report targets-large-report cluster-report versus-report critical-report agreement-report slowing-report tolerance-report mutants clean
+.PHONY: deps build build-profiling run check test slow-tests lint bench fss-report fluctuations-report scaling-report targets-report targets-large-report cluster-report versus-report critical-report agreement-report slowing-report tolerance-report mutants clean
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font; tests/it/snapshot_formats.rs loads
@@ -100,6 +100,16 @@ versus-report: build-profiling
 tolerance-report: build-profiling
 	./target/profiling/demix tolerance coarsening_ensemble --rtols 1e-4,1e-5,1e-6,1e-7 \
 		--set run.snapshots=0 --out docs/tolerance-256 --quiet
+
+# docs/fss-2d/ (fss.md, fss.csv and pictures): finite-size scaling of the quickstart fluid
+# (surface tension 1) at k_B = 1 in the semigrand ensemble, sizes 16 to 256 at five bath
+# temperatures near T_c, each a `demix sample --ensemble semigrand` child of 8000 sweeps
+# (about 45 minutes in all on 2 cores). The report states its children's cost; the runs stay
+# in docs/fss-2d/L*-T-*, not committed.
+FSS_2D := quickstart --set fluctuations.k_B=1 --set run.snapshots=0
+fss-report: build-profiling
+	./target/profiling/demix fss $(FSS_2D) --sizes 16,32,64,128,256 \
+		--temperatures 0.666,0.668,0.67,0.672,0.674 --sweeps 8000 --jobs 1 --out docs/fss-2d --force --quiet
 
 # docs/critical-2d/ (kb-1/ and kb-0.1/: critical.md, critical.csv and pictures): the block
 # analysis of the fluctuating model on 32x32 with surface tension at k_B = 1 and 0.1, each

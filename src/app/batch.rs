@@ -269,7 +269,13 @@ impl Batch<'_> {
         if scene_json.exists() {
             let expected = job.scene(self.scene)?;
             let mut theirs = read_value(&scene_json);
-            let expected = scene_value(&expected);
+            let mut expected = scene_value(&expected);
+            // A sampler integrates nothing: `demix sample` names a stochastic method of its
+            // own so that the scene's fluctuations validate.
+            if self.child != ChildKind::Run {
+                expected = without(expected, &["solver.method"]);
+                theirs = theirs.map(|t| without(t, &["solver.method"]));
+            }
             // RK4 runs record the step they chose.
             if let Some(t) = theirs.as_mut() {
                 if expected.pointer("/solver/dt").is_none_or(Value::is_null) {

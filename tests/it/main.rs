@@ -22,6 +22,7 @@ mod ensemble;
 mod equilibrium;
 mod fluctuating;
 mod fluctuations;
+mod fss;
 mod jacobian;
 mod linear_theory;
 mod lock;

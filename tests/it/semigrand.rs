@@ -304,3 +304,175 @@ fn a_semigrand_chain_killed_and_resumed_is_the_uninterrupted_chain() {
     assert_eq!(read(&a).lines().count(), 1 + 3000 - 300);
     assert_eq!(read(&a), read(&b));
 }
+
+/// A chain of `sweeps` sweeps after a burn-in of `burn` on the model of `sc` in `e`: per
+/// sample `(m^2, m^4, H, mean (x_i - 1/2)^2, S(k_min))`.
+fn chain_of(
+    sc: &demix::scene::ValidScene,
+    e: Ensemble,
+    seed: u64,
+    (burn, sweeps): (usize, usize),
+) -> Vec<[f64; 5]> {
+    let model = sc.model();
+    let s = Semigrand::of(&model);
+    let mut chain = SemigrandChain::new(e, seed, s.clusters_exact(&e));
+    let mut field = s.field(&e, &sc.initial_state());
+    for _ in 0..burn {
+        s.sweep(&mut chain, &mut field);
+        chain.tune(s.len());
+    }
+    (0..sweeps)
+        .map(|_| {
+            s.sweep(&mut chain, &mut field);
+            let o = s.observe(&e, &field);
+            let x = field.x();
+            let var = x.iter().map(|v| (v - 0.5).powi(2)).sum::<f64>() / x.len() as f64;
+            [o.m * o.m, o.m.powi(4), o.h, var, o.s_kmin]
+        })
+        .collect()
+}
+
+/// The mean of column `c` and its standard error over 20 batches.
+fn batch_mean(rows: &[[f64; 5]], c: usize) -> (f64, f64) {
+    let b = 20;
+    let per = rows.len() / b;
+    let means: Vec<f64> = (0..b)
+        .map(|k| {
+            rows[k * per..(k + 1) * per]
+                .iter()
+                .map(|r| r[c])
+                .sum::<f64>()
+                / per as f64
+        })
+        .collect();
+    let m = means.iter().sum::<f64>() / b as f64;
+    let v = means.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (b - 1) as f64;
+    (m, (v / b as f64).sqrt())
+}
+
+#[test]
+fn at_small_k_b_above_t_c_var_x_and_s_k_are_the_gaussian_theorys() {
+    // k_B = 1e-3, T = 1.3 (above mean field's T_c = 1), q = 1 on 16x16: the x field is
+    // Gaussian about 1/2 with Hessian per Fourier mode
+    // Hs(k) = (4 m / k_B)(1 - 1/T) + (1 / (k_B T)) sum_m W_m (1 - cos(k . o_m)),
+    // W_m = m coef F_m (MODEL.md sections 4 and 11): S(k) = 1 / Hs(k), Var x the mean of
+    // 1 / Hs over every k (k = 0 too: in the semigrand ensemble m fluctuates).
+    let (k_b, t) = (1e-3, 1.3);
+    let sc = crate::common::scene(&[
+        "surface_tension=1",
+        &format!("fluctuations.k_B={k_b}"),
+        "solver.method=euler_maruyama",
+        "initial.mass_fraction=0.5",
+    ]);
+    let model = sc.model();
+    let (n, m) = (model.lattice().n, model.fluid().n_mol());
+    let coef = model.mu_hat_coefficient();
+    let g = model.graph();
+    let offsets = g.weights().offsets();
+    let hs = |kx: usize, ky: usize| {
+        let mut s = 4.0 * m / k_b * (1.0 - 1.0 / t);
+        for (o, f) in offsets.iter().zip(g.f()) {
+            let ph = std::f64::consts::TAU * (kx as f64 * o[0] as f64 + ky as f64 * o[1] as f64)
+                / n as f64;
+            s += m * coef * f * (1.0 - ph.cos()) / (k_b * t);
+        }
+        s
+    };
+    let var_theory = (0..n)
+        .flat_map(|a| (0..n).map(move |b| (a, b)))
+        .map(|(a, b)| 1.0 / hs(a, b))
+        .sum::<f64>()
+        / (n * n) as f64;
+    let s_theory = 0.5 * (1.0 / hs(1, 0) + 1.0 / hs(0, 1));
+    let e = Ensemble {
+        temperature: t,
+        field: 0.0,
+        k_b,
+    };
+    let rows = chain_of(&sc, e, 5, (2000, 40000));
+    let (var, var_err) = batch_mean(&rows, 3);
+    let (s, s_err) = batch_mean(&rows, 4);
+    assert!(
+        (var - var_theory).abs() < 3.0 * var_err,
+        "Var x {var} +- {var_err} vs Gaussian {var_theory}"
+    );
+    assert!(
+        (s - s_theory).abs() < 3.0 * s_err,
+        "S(k_min) {s} +- {s_err} vs Gaussian {s_theory}"
+    );
+    // The surface tension is seen: S(k_min) is many errors below the local
+    // (k-independent) value, which a sampler without E_st would give.
+    assert!(
+        1.0 / hs(0, 0) - s > 5.0 * s_err,
+        "{s} vs {}",
+        1.0 / hs(0, 0)
+    );
+    assert!(
+        var_err < 0.01 * var && s_err < 0.03 * s,
+        "{var_err} {s_err}"
+    );
+}
+
+#[test]
+fn a_chain_reweighted_to_another_temperature_is_the_direct_chain_there() {
+    // 8x8 near T_c (0.67 at k_B = 1): <m^2> and U_L from the chain at T1 = 0.68
+    // reweighted to T2 = 0.675 (on H, the x field's energy), against a direct chain at
+    // T2; the errors of the two independent estimates added.
+    let sc = crate::common::scene(&[
+        "lattice.particles_per_side=8",
+        "lattice.box=45",
+        "surface_tension=1",
+        "fluctuations.k_B=1",
+        "solver.method=euler_maruyama",
+    ]);
+    let at = |t: f64, seed: u64| {
+        let e = Ensemble {
+            temperature: t,
+            field: 0.0,
+            k_b: 1.0,
+        };
+        chain_of(&sc, e, seed, (1000, 60000))
+    };
+    let (t1, t2) = (0.68, 0.675);
+    let one = at(t1, 3);
+    let two = at(t2, 4);
+    let rw = demix::reweight::Reweighting::new(
+        vec![demix::reweight::Chain {
+            temperature: t1,
+            energy: one.iter().map(|r| r[2]).collect(),
+            observables: vec![
+                one.iter().map(|r| r[0]).collect(),
+                one.iter().map(|r| r[1]).collect(),
+            ],
+        }],
+        1.0,
+        20,
+    )
+    .unwrap();
+    let binder = |mm: &[f64]| 1.0 - mm[1] / (3.0 * mm[0] * mm[0]);
+    let rw_m2 = rw.estimate(t2, &|mm| mm[0]);
+    let rw_u = rw.estimate(t2, &binder);
+    let (d_m2, d_m2_err) = batch_mean(&two, 0);
+    let d_m4 = batch_mean(&two, 1);
+    let d_u = 1.0 - d_m4.0 / (3.0 * d_m2 * d_m2);
+    // The direct U's error by propagation from the batch errors (conservative: as if
+    // independent).
+    let d_u_err =
+        (1.0 - d_u) * ((d_m4.1 / d_m4.0).powi(2) + (2.0 * d_m2_err / d_m2).powi(2)).sqrt();
+    let z_m2 = (rw_m2.value - d_m2) / rw_m2.error.hypot(d_m2_err);
+    let z_u = (rw_u.value - d_u) / rw_u.error.hypot(d_u_err);
+    assert!(
+        z_m2.abs() < 3.0,
+        "<m^2>: reweighted {rw_m2:?}, direct {d_m2} +- {d_m2_err}"
+    );
+    assert!(
+        z_u.abs() < 3.0,
+        "U: reweighted {rw_u:?}, direct {d_u} +- {d_u_err}"
+    );
+    // The reweighting moved it: T1's own value is many errors away.
+    let own = rw.estimate(t1, &|mm| mm[0]);
+    assert!(
+        (own.value - d_m2).abs() > 3.0 * own.error.hypot(d_m2_err),
+        "{own:?} vs {d_m2}"
+    );
+}
