@@ -604,3 +604,42 @@ fn gamma(key: [u32; 2], i: u32, sweep: u64, d: f64, cc: f64) -> Option<f64> {
     }
     None
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_bond_decided_by_the_bounds_is_the_exponentials_decision() {
+        // Over a scan of strengths and uniforms, dense near each bound.
+        let mut differ = 0;
+        let mut by_exp = 0;
+        for i in 0..=400 {
+            let x = 4.0 * (i as f64 / 400.0).powi(2);
+            for j in 1..=2000 {
+                let u = j as f64 / 2000.0;
+                let near = [(1.0 - x + 0.5 * x * x), (-x).exp()];
+                for u in [u, near[0] * (1.0 + 1e-9), near[1] * (1.0 - 1e-9)] {
+                    if u > 0.0 && u <= 1.0 {
+                        differ += usize::from(bond(u, x) != (u > (-x).exp()));
+                    }
+                }
+                let upper = 1.0 - x + 0.5 * x * x;
+                if x <= 0.5 {
+                    by_exp += usize::from(u <= upper && u > upper - x * x * x / 6.0);
+                }
+            }
+        }
+        assert_eq!(differ, 0);
+        // Up to x = 0.5 (the far neighbours' bonds) the bounds decide all but a percent.
+        let scanned = 3
+            * 2000
+            * (0..=400)
+                .filter(|i| 4.0 * (*i as f64 / 400.0).powi(2) <= 0.5)
+                .count();
+        assert!(
+            (by_exp as f64) < 0.01 * scanned as f64,
+            "{by_exp} of {scanned}"
+        );
+    }
+}
