@@ -311,7 +311,8 @@ impl<'a> Chain<'a> {
         let n = sampler.len();
         while st.chain.sweeps < settings.sweeps {
             let t0 = Instant::now();
-            sampler.sweep(&mut st.chain, &mut field);
+            let burn_in = st.chain.sweeps < settings.burn_in;
+            sampler.sweep(&mut st.chain, &mut field, burn_in);
             if st.chain.sweeps <= settings.burn_in {
                 st.chain.tune(n);
             } else {

@@ -32,9 +32,10 @@
 //!   embedding (Brower & Tamayo, PRL 62, 1087 (1989)) is exact: from a random particle, add
 //!   each like-signed neighbour across each offset with probability
 //!   `1 - exp(-2 W_m |phi_i| |phi_j| / (k_B T))`, then flip the cluster. A fixed number
-//!   of clusters per sweep (tuned in the burn-in to flip about one lattice a sweep, then
-//!   fixed: a number that followed the clusters' sizes would be a stopping rule, not a
-//!   stationary kernel).
+//!   of clusters per sweep: in the burn-in, clusters until they have flipped one lattice
+//!   (a stopping rule, fine while nothing is sampled), then the number their mean size
+//!   gives, fixed (a number that followed the clusters' sizes would be a stopping rule,
+//!   not a stationary kernel).
 //!
 //! # Parallel sweeps
 //!
@@ -336,9 +337,12 @@ impl<'a> Semigrand<'a> {
         }
     }
 
-    /// One sweep: every particle's local move (the slabs' colours in turn), the chain's
-    /// clusters, the heat bath of every `T_i`.
-    pub fn sweep(&self, chain: &mut SemigrandChain, field: &mut Field) {
+    /// One sweep: every particle's local move (the slabs' colours in turn), the clusters,
+    /// the heat bath of every `T_i`. A `burn_in` sweep builds clusters until they have
+    /// flipped as many particles as the lattice holds (a stopping rule: fine while nothing
+    /// is sampled, and what [`SemigrandChain::tune`] measures); a sampling sweep builds the
+    /// chain's fixed number.
+    pub fn sweep(&self, chain: &mut SemigrandChain, field: &mut Field, burn_in: bool) {
         let key = key_of(chain.seed);
         let c = *chain;
         let mut moves = [0u64; 2];
@@ -371,10 +375,15 @@ impl<'a> Semigrand<'a> {
         if chain.clusters > 0 {
             let mut stamp = vec![u32::MAX; self.len()];
             let mut members = Vec::new();
-            for k in 0..chain.clusters {
+            let (mut k, mut flipped) = (0, 0);
+            while (burn_in && flipped < self.len() && k < MOST_CLUSTERS)
+                || (!burn_in && k < chain.clusters)
+            {
                 let size = self.cluster(&c, key, field, k, (&mut stamp, &mut members));
                 chain.flips[0] += 1;
                 chain.flips[1] += size as u64;
+                flipped += size;
+                k += 1;
             }
         }
         self.heat_bath(&c, key, field);

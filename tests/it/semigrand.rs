@@ -109,14 +109,14 @@ fn sampled_histogram(
     let mut chain = SemigrandChain::new(e, 11, clusters);
     let mut field = s.field(&e, y0);
     for _ in 0..2000 {
-        s.sweep(&mut chain, &mut field);
+        s.sweep(&mut chain, &mut field, true);
         chain.tune(s.len());
     }
     let mut per_batch = vec![vec![0.0; BINS]; batches];
     let mut t_sums = [0.0; 2];
     for h in per_batch.iter_mut() {
         for _ in 0..per {
-            s.sweep(&mut chain, &mut field);
+            s.sweep(&mut chain, &mut field, false);
             let o = s.observe(&e, &field);
             for (h, w) in h.iter_mut().zip(hats(o.m)) {
                 *h += w / per as f64;
@@ -318,12 +318,12 @@ fn chain_of(
     let mut chain = SemigrandChain::new(e, seed, s.clusters_exact(&e));
     let mut field = s.field(&e, &sc.initial_state());
     for _ in 0..burn {
-        s.sweep(&mut chain, &mut field);
+        s.sweep(&mut chain, &mut field, true);
         chain.tune(s.len());
     }
     (0..sweeps)
         .map(|_| {
-            s.sweep(&mut chain, &mut field);
+            s.sweep(&mut chain, &mut field, false);
             let o = s.observe(&e, &field);
             let x = field.x();
             let var = x.iter().map(|v| (v - 0.5).powi(2)).sum::<f64>() / x.len() as f64;
