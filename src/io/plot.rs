@@ -149,6 +149,14 @@ fn ranges(frame: &Frame, series: &[Series]) -> ((f64, f64), (f64, f64)) {
         y0 = y0.min(p.1);
         y1 = y1.max(p.1);
     }
+    // Nothing drawable: a unit range rather than an infinite one (which the axes' ticks
+    // would never finish dividing).
+    if !(x0.is_finite() && x1.is_finite()) {
+        (x0, x1) = (0.0, 1.0);
+    }
+    if !(y0.is_finite() && y1.is_finite()) {
+        (y0, y1) = (0.0, 1.0);
+    }
     if !(x1 > x0) {
         x1 = x0 + 1.0;
     }
@@ -279,4 +287,19 @@ fn chart(area: &Area, frame: &Frame, series: &[Series]) -> Result<(), Box<dyn st
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_frame_with_nothing_drawable_gets_a_finite_range() {
+        let frame = Frame::new("t", Axis::linear("x"), Axis::linear("y"));
+        let nan = vec![Series::markers("nan", vec![(f64::NAN, 1.0), (2.0, f64::NAN)])];
+        let ((x0, x1), (y0, y1)) = ranges(&frame, &nan);
+        assert!([x0, x1, y0, y1].iter().all(|v| v.is_finite()) && x1 > x0 && y1 > y0);
+        let ((x0, x1), _) = ranges(&frame, &[Series::line("one", vec![(3.0, 4.0)])]);
+        assert_eq!((x0, x1), (3.0, 4.0));
+    }
 }
