@@ -296,7 +296,10 @@ mod tests {
     #[test]
     fn a_frame_with_nothing_drawable_gets_a_finite_range() {
         let frame = Frame::new("t", Axis::linear("x"), Axis::linear("y"));
-        let nan = vec![Series::markers("nan", vec![(f64::NAN, 1.0), (2.0, f64::NAN)])];
+        let nan = vec![Series::markers(
+            "nan",
+            vec![(f64::NAN, 1.0), (2.0, f64::NAN)],
+        )];
         let ((x0, x1), (y0, y1)) = ranges(&frame, &nan);
         assert!([x0, x1, y0, y1].iter().all(|v| v.is_finite()) && x1 > x0 && y1 > y0);
         let ((x0, x1), _) = ranges(&frame, &[Series::line("one", vec![(3.0, 4.0)])]);
