@@ -104,12 +104,15 @@ tolerance-report: build-profiling
 # docs/fss-2d/ (fss.md, fss.csv and pictures): finite-size scaling of the quickstart fluid
 # (surface tension 1) at k_B = 1 in the semigrand ensemble, sizes 16 to 256 at five bath
 # temperatures near T_c, each a `demix sample --ensemble semigrand` child of 6000 sweeps
-# (about 45 minutes in all on 2 cores). The report states its children's cost; the runs stay
-# in docs/fss-2d/L*-T-*, not committed.
+# (about 25 minutes in all on 2 cores); docs/fss-2d/crossover/ the same at k_B = 0.1, sizes
+# 16 to 64 (about 2 minutes). Each report states its children's cost; the runs stay in
+# docs/fss-2d/L*-T-* and docs/fss-2d/crossover/L*-T-*, not committed.
 FSS_2D := quickstart --set fluctuations.k_B=1 --set run.snapshots=0
 fss-report: build-profiling
 	./target/profiling/demix fss $(FSS_2D) --sizes 16,32,64,128,256 \
 		--temperatures 0.666,0.668,0.67,0.672,0.674 --sweeps 6000 --jobs 1 --out docs/fss-2d --force --quiet
+	./target/profiling/demix fss quickstart --set fluctuations.k_B=0.1 --set run.snapshots=0 --sizes 16,32,64 \
+		--temperatures 0.944,0.948,0.952,0.956,0.96 --sweeps 6000 --jobs 1 --out docs/fss-2d/crossover --force --quiet
 
 # docs/critical-2d/ (kb-1/ and kb-0.1/: critical.md, critical.csv and pictures): the block
 # analysis of the fluctuating model on 32x32 with surface tension at k_B = 1 and 0.1, each
