@@ -2,8 +2,7 @@
 //! scheme's wall time per unit of physical time on the lattices section's runs.
 
 use super::lattice::Case;
-use super::sections::{pair_default, Section};
-use super::{num, text, Table};
+use super::{num, pair_default, text, Section, Table};
 use demix::error::Error;
 use std::path::Path;
 

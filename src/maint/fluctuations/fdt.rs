@@ -3,8 +3,7 @@
 //! theory.
 
 use super::lattice::{dynamics, reference, Case};
-use super::sections::{pair_default, Section};
-use super::{num, Table};
+use super::{num, pair_default, Section, Table};
 use demix::error::Error;
 use demix::io::plot::{plot, Axis, Frame, Series};
 use std::path::Path;

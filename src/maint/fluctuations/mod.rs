@@ -9,8 +9,26 @@ mod pair;
 mod sections;
 
 use demix::error::Error;
+use demix::integrate::stochastic::PAIR_DEFAULT_MULTIPLE;
 use demix::io::atomic::{writable_dir, write_atomic};
 use std::path::Path;
+
+/// One section of the report.
+pub struct Section {
+    /// Its heading.
+    pub title: &'static str,
+    /// Its sentences (numbers from its tables).
+    pub text: String,
+    /// Its tables.
+    pub tables: Vec<Table>,
+    /// Its pictures: file and caption.
+    pub pictures: Vec<(String, String)>,
+}
+
+/// The lattice scale's default step of the pair scheme, as the run takes it.
+fn pair_default(limit: f64) -> f64 {
+    PAIR_DEFAULT_MULTIPLE * limit
+}
 
 /// A table: written as CSV (unrounded) and as markdown (rounded for reading).
 pub struct Table {

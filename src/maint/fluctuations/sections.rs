@@ -4,23 +4,11 @@ use super::cost::{cost, cost_per_time, PerTime};
 use super::fdt::fdt;
 use super::lattice::{dynamics, reference, Case, Dynamics, Reference};
 use super::pair::Pair;
-use super::{deviation, num, text, Table};
+use super::{deviation, num, pair_default, text, Section, Table};
 use demix::error::Error;
 use demix::integrate::stochastic::PAIR_DEFAULT_MULTIPLE;
 use demix::io::plot::{plot, Axis, Frame, Series};
 use std::path::Path;
-
-/// One section of the report.
-pub struct Section {
-    /// Its heading.
-    pub title: &'static str,
-    /// Its sentences (numbers from its tables).
-    pub text: String,
-    /// Its tables.
-    pub tables: Vec<Table>,
-    /// Its pictures: file and caption.
-    pub pictures: Vec<(String, String)>,
-}
 
 /// Every section, in order.
 pub fn all(work: &Path, out: &Path, quick: bool) -> Result<Vec<Section>, Error> {
@@ -298,11 +286,6 @@ fn on(
         spacing,
         &sets,
     )
-}
-
-/// The lattice scale's default step of the pair scheme, as the run takes it.
-pub(super) fn pair_default(limit: f64) -> f64 {
-    PAIR_DEFAULT_MULTIPLE * limit
 }
 
 fn lattices(work: &Path, scale: f64) -> Result<(Section, Vec<PerTime>), Error> {
