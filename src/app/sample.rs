@@ -194,15 +194,7 @@ pub fn resume_dir(
     quiet: bool,
     interrupt: Option<Arc<AtomicBool>>,
 ) -> Result<SampleSummary, Error> {
-    let text = std::fs::read_to_string(dir.join("scene.json")).map_err(|error| {
-        Refusal::Resume(crate::error::ResumeProblem::NoScene {
-            dir: dir.to_path_buf(),
-            error,
-        })
-    })?;
-    let scene = crate::scene::parse(&text, &[])?.validate()?;
-    let lock = DirLock::acquire(dir)?;
-    let cp = Checkpoint::read(dir, &text, &scene.physics())?;
+    let (scene, lock, cp) = open_to_resume(dir)?;
     let rows = cp.sampler.map_or(0, |s| s.settings.rows() as usize);
     if cp.next_output > rows {
         return Err(
@@ -212,6 +204,21 @@ pub fn resume_dir(
     let summary = resume(dir, &scene, cp, quiet, interrupt);
     drop(lock);
     summary
+}
+
+/// A sampler's directory opened to resume: its scene (read and validated as a run's), its
+/// lock, and its checkpoint (checked against the scene).
+pub(crate) fn open_to_resume(dir: &Path) -> Result<(ValidScene, DirLock, Checkpoint), Error> {
+    let text = std::fs::read_to_string(dir.join("scene.json")).map_err(|error| {
+        Refusal::Resume(crate::error::ResumeProblem::NoScene {
+            dir: dir.to_path_buf(),
+            error,
+        })
+    })?;
+    let scene = crate::scene::parse(&text, &[])?.validate()?;
+    let lock = DirLock::acquire(dir)?;
+    let cp = Checkpoint::read(dir, &text, &scene.physics())?;
+    Ok((scene, lock, cp))
 }
 
 /// Refuses a non-empty `out` unless `force`, which removes demix's own files there; then

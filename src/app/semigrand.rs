@@ -214,15 +214,7 @@ pub fn resume_dir(
     quiet: bool,
     interrupt: Option<Arc<AtomicBool>>,
 ) -> Result<SemigrandSummary, Error> {
-    let text = std::fs::read_to_string(dir.join("scene.json")).map_err(|error| {
-        Refusal::Resume(crate::error::ResumeProblem::NoScene {
-            dir: dir.to_path_buf(),
-            error,
-        })
-    })?;
-    let scene = crate::scene::parse(&text, &[])?.validate()?;
-    let lock = DirLock::acquire(dir)?;
-    let cp = Checkpoint::read(dir, &text, &scene.physics())?;
+    let (scene, lock, cp) = crate::app::sample::open_to_resume(dir)?;
     let state = cp.semigrand.expect("a semigrand checkpoint");
     if state.chain.sweeps >= state.settings.sweeps && dir.join("summary.json").exists() {
         return Err(

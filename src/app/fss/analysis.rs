@@ -26,22 +26,25 @@ pub struct Size {
 }
 
 impl Size {
-    /// `[U_L, xi / L, chi, <|m|>, dU/dT]` at `t`, from replicate `rep` (`None`: all data).
+    /// `[U_L, xi / L, chi, <|m|>]` at `t`, from replicate `rep` (`None`: all data): one
+    /// reweighting.
+    pub fn values(&self, t: f64, rep: Option<usize>) -> [f64; 4] {
+        let mm = self.rw.means(t, rep);
+        let n = self.particles as f64;
+        [
+            1.0 - mm[2] / (3.0 * mm[1] * mm[1]),
+            crate::app::semigrand::xi_over_l(n * mm[1], mm[3], self.side),
+            n * mm[1] / (self.k_b * t),
+            mm[0],
+        ]
+    }
+
+    /// [`Size::values`] and `dU/dT` (by central differences of the reweighted curve, smooth
+    /// in `T`: two more reweightings).
     pub fn at(&self, t: f64, rep: Option<usize>) -> [f64; 5] {
-        let of = |t: f64| {
-            let mm = self.rw.means(t, rep);
-            let n = self.particles as f64;
-            [
-                1.0 - mm[2] / (3.0 * mm[1] * mm[1]),
-                crate::app::semigrand::xi_over_l(n * mm[1], mm[3], self.side),
-                n * mm[1] / (self.k_b * t),
-                mm[0],
-            ]
-        };
-        let v = of(t);
-        // The derivative by central differences of the reweighted curve (smooth in T).
+        let v = self.values(t, rep);
         let h = 1e-4 * t;
-        let du = (of(t + h)[0] - of(t - h)[0]) / (2.0 * h);
+        let du = (self.values(t + h, rep)[0] - self.values(t - h, rep)[0]) / (2.0 * h);
         [v[0], v[1], v[2], v[3], du]
     }
 
@@ -80,7 +83,7 @@ pub struct Pair {
 /// Points of the scan for a crossing (then bisection).
 const SCAN: usize = 48;
 
-/// The temperature in `(lo, hi)` where quantity `q` of `a` and `b` cross (the first sign
+/// The temperature in `(lo, hi)` where quantity `q` ([`Size::values`]) of `a` and `b` cross (the first sign
 /// change of `b - a` on a scan, then bisection), from replicates `ra`, `rb`.
 fn crossing(
     (a, ra): (&Size, Option<usize>),
@@ -88,7 +91,8 @@ fn crossing(
     q: usize,
     (lo, hi): (f64, f64),
 ) -> Option<f64> {
-    let d = |t: f64| b.at(t, rb)[q] - a.at(t, ra)[q];
+    // U_L and xi / L need no derivative: one reweighting a size.
+    let d = |t: f64| b.values(t, rb)[q] - a.values(t, ra)[q];
     let ts: Vec<f64> = (0..=SCAN)
         .map(|k| lo + (hi - lo) * k as f64 / SCAN as f64)
         .collect();
@@ -123,7 +127,7 @@ fn pair_values(
     let mut v = [f64::NAN; 7];
     if let Some(t) = crossing((a, ra), (b, rb), 0, range) {
         v[0] = t;
-        v[1] = 0.5 * (a.at(t, ra)[0] + b.at(t, rb)[0]);
+        v[1] = 0.5 * (a.values(t, ra)[0] + b.values(t, rb)[0]);
     }
     if let Some(t) = crossing((a, ra), (b, rb), 1, range) {
         let (qa, qb) = (a.at(t, ra), b.at(t, rb));
