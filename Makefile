@@ -101,18 +101,28 @@ tolerance-report: build-profiling
 	./target/profiling/demix tolerance coarsening_ensemble --rtols 1e-4,1e-5,1e-6,1e-7 \
 		--set run.snapshots=0 --out docs/tolerance-256 --quiet
 
-# docs/fss-2d/ (fss.md, fss.csv and pictures): finite-size scaling of the quickstart fluid
-# (surface tension 1) at k_B = 1 in the semigrand ensemble, sizes 16 to 256 at five bath
-# temperatures near T_c, each a `demix sample --ensemble semigrand` child of 6000 sweeps
-# (about 25 minutes in all on 2 cores); docs/fss-2d/crossover/ the same at k_B = 0.1, sizes
-# 16 to 64 (about 2 minutes). Each report states its children's cost; the runs stay in
-# docs/fss-2d/L*-T-* and docs/fss-2d/crossover/L*-T-*, not committed.
+# docs/fss-2d/ (fss.md, fss.json, fss.csv and pictures): finite-size scaling of the
+# quickstart fluid (surface tension 1) at k_B = 1 in the semigrand ensemble, sizes 16 to 256
+# at five bath temperatures near T_c, each a `demix sample --ensemble semigrand` child of
+# 6000 sweeps (about 25 minutes in all on 2 cores); docs/fss-2d/crossover/kb-0.1 and kb-0.01
+# the same at k_B = 0.1 and 0.01, sizes 16 to 64 (about 2 and 10 minutes), and
+# docs/fss-2d/crossover/ their pairs against L / xi_G; docs/fss-3d/ coarsening_64cube's
+# fluid (q = 0.5) at k_B = 1, sizes 8 to 32 (about 40 minutes). Each report states its
+# children's cost; the runs stay in docs/fss-*/**/L*-T-*, not committed.
 FSS_2D := quickstart --set fluctuations.k_B=1 --set run.snapshots=0
+FSS_SMALL_KB := quickstart --set run.snapshots=0 --sizes 16,32,64 --jobs 1 --force --quiet
 fss-report: build-profiling
 	./target/profiling/demix fss $(FSS_2D) --sizes 16,32,64,128,256 \
 		--temperatures 0.666,0.668,0.67,0.672,0.674 --sweeps 6000 --jobs 1 --out docs/fss-2d --force --quiet
-	./target/profiling/demix fss quickstart --set fluctuations.k_B=0.1 --set run.snapshots=0 --sizes 16,32,64 \
-		--temperatures 0.944,0.948,0.952,0.956,0.96 --sweeps 6000 --jobs 1 --out docs/fss-2d/crossover --force --quiet
+	./target/profiling/demix fss $(FSS_SMALL_KB) --set fluctuations.k_B=0.1 \
+		--temperatures 0.944,0.948,0.952,0.956,0.96 --sweeps 6000 --out docs/fss-2d/crossover/kb-0.1
+	./target/profiling/demix fss $(FSS_SMALL_KB) --set fluctuations.k_B=0.01 \
+		--temperatures 0.993,0.994,0.995,0.996,0.997 --sweeps 12000 --out docs/fss-2d/crossover/kb-0.01
+	./target/profiling/demix-maint crossover-report --out docs/fss-2d/crossover \
+		docs/fss-2d docs/fss-2d/crossover/kb-0.1 docs/fss-2d/crossover/kb-0.01
+	./target/profiling/demix fss coarsening_64cube --set fluctuations.k_B=1 --set run.snapshots=0 \
+		--sizes 8,16,32 --temperatures 0.912,0.914,0.916,0.918,0.92 --sweeps 4000 --jobs 1 \
+		--out docs/fss-3d --force --quiet
 
 # docs/critical-2d/ (kb-1/ and kb-0.1/: critical.md, critical.csv and pictures): the block
 # analysis of the fluctuating model on 32x32 with surface tension at k_B = 1 and 0.1, each

@@ -48,6 +48,9 @@ pub struct CriticalOptions {
     /// The window of `T_c - T` where `beta` is fitted (default: every temperature below
     /// `T_c`).
     pub fit: Option<[f64; 2]>,
+    /// `T_c` for the fit of `beta` and `beta_eff`, measured elsewhere (`--tc`, e.g. by
+    /// `demix fss`), in the particles' temperature; `None`: the crossings' mean.
+    pub tc: Option<f64>,
 }
 
 /// One temperature's block analysis.
@@ -82,6 +85,8 @@ pub struct Study {
     pub crossings: Vec<(usize, usize, f64)>,
     /// `T_c(k_B)`: the crossings' mean, with its error.
     pub tc: Option<WithError>,
+    /// The `T_c` of the fits (`--tc`), when it is not the crossings' mean.
+    pub given_tc: Option<f64>,
     /// `beta` fitted over `window`, with its error.
     pub beta: Option<WithError>,
     /// The fit window of `T_c - T`.
@@ -97,6 +102,13 @@ pub struct Study {
     pub ranks: usize,
     /// The files written.
     pub files: Vec<String>,
+}
+
+impl Study {
+    /// The `T_c` of the fits: the one given (`--tc`), else the crossings' mean.
+    pub fn fit_tc(&self) -> Option<f64> {
+        self.given_tc.or(self.tc.map(|t| t.value))
+    }
 }
 
 /// Refuses what the study cannot do, by name.
@@ -194,7 +206,7 @@ pub fn study(scene: &ValidScene, opts: &CriticalOptions) -> Result<Study, Error>
         })?;
         sums.push(s);
     }
-    let mut study = analyse(scene, &temperatures, &jobs, &sums, opts.fit);
+    let mut study = analyse(scene, &temperatures, &jobs, &sums, (opts.fit, opts.tc));
     study.done = done;
     study.wall_s = children_wall_s(&opts.batch.out, &jobs);
     study.ranks = batch.ranks_used(&jobs);
@@ -275,7 +287,7 @@ fn analyse(
     t: &[f64],
     jobs: &[Job],
     sums: &[BlockSums],
-    fit: Option<[f64; 2]>,
+    (fit, given_tc): (Option<[f64; 2]>, Option<f64>),
 ) -> Study {
     let sizes: Vec<usize> = sums
         .first()
@@ -319,22 +331,23 @@ fn analyse(
         critical_temperature(&tm, &table, &sizes, out).1
     });
     let tc = tc.value.is_finite().then_some(tc);
-    let window = tc.map(|tc| {
+    // The fits' T_c: the one given, or the crossings' (with the same group left out).
+    let fit_tc = |out: Option<usize>| {
+        given_tc.unwrap_or_else(|| critical_temperature(&tm, &table, &sizes, out).1)
+    };
+    let centre = given_tc.or(tc.map(|t| t.value));
+    let window = centre.map(|tc| {
         fit.unwrap_or_else(|| {
-            let below: Vec<f64> = tm
-                .iter()
-                .map(|&t| tc.value - t)
-                .filter(|&d| d > 0.0)
-                .collect();
+            let below: Vec<f64> = tm.iter().map(|&t| tc - t).filter(|&d| d > 0.0).collect();
             [
                 below.iter().copied().fold(f64::INFINITY, f64::min),
                 below.iter().copied().fold(0.0, f64::max),
             ]
         })
     });
-    let beta = tc.zip(window).map(|(_, w)| {
+    let beta = window.map(|w| {
         jackknife(&groups, &|out| {
-            let tc = critical_temperature(&tm, &table, &sizes, out).1;
+            let tc = fit_tc(out);
             let widths: Vec<f64> = per_temperature(&table, big, out)
                 .iter()
                 .map(|e| e.map_or(f64::NAN, |e| e.width()))
@@ -343,17 +356,20 @@ fn analyse(
         })
     });
     let ends: Vec<f64> = crossings.iter().map(|c| c.2).collect();
-    let beta_at_spread = window.filter(|_| ends.len() >= 2).map(|w| {
-        let widths: Vec<f64> = rows.iter().map(|r| r.width.value).collect();
-        let lo = ends.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = ends.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        (fit_beta(&tm, &widths, lo, w), fit_beta(&tm, &widths, hi, w))
-    });
+    let beta_at_spread = window
+        .filter(|_| ends.len() >= 2 && given_tc.is_none())
+        .map(|w| {
+            let widths: Vec<f64> = rows.iter().map(|r| r.width.value).collect();
+            let lo = ends.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = ends.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            (fit_beta(&tm, &widths, lo, w), fit_beta(&tm, &widths, hi, w))
+        });
     Study {
         sizes,
         rows,
         crossings,
         tc,
+        given_tc,
         beta: beta.filter(|b| b.value.is_finite()),
         window,
         beta_at_spread,
@@ -432,9 +448,9 @@ fn markdown(scene: &ValidScene, study: &Study, opts: &CriticalOptions) -> String
     .unwrap();
     findings(&mut md, scene, study);
     table(&mut md, study);
-    if let Some(tc) = study.tc {
+    if let Some(tc) = study.fit_tc() {
         md.push_str("\n## Effective exponent\n\nbeta_eff = d ln(width) / d ln(T_c - T) by centred differences over the temperatures below T_c:\n\n| T_c - T | beta_eff |\n|---|---|\n");
-        for (a, b) in beta_eff(study, tc.value) {
+        for (a, b) in beta_eff(study, tc) {
             writeln!(md, "| {a:.4} | {b:.3} |").unwrap();
         }
     }
@@ -495,10 +511,14 @@ fn findings(md: &mut String, scene: &ValidScene, study: &Study) {
         writeln!(
             md,
             "**beta = {}**, fitted to ln(width) against ln(T_c - T) for T_c - T in [{:.4}, \
-             {:.4}] (mean field: 1/2; 2D Ising: 1/8; 3D Ising: 0.326).\n",
+             {:.4}]{} (mean field: 1/2; 2D Ising: 1/8; 3D Ising: 0.326).\n",
             pm(b),
             w[0],
-            w[1]
+            w[1],
+            study.given_tc.map_or(String::new(), |t| format!(
+                " with T_c = {} given by --tc, not the crossings (its error is not in beta's)",
+                fmt_f64(t)
+            ))
         )
         .unwrap();
         if let Some((lo, hi)) = study.beta_at_spread {
@@ -635,7 +655,7 @@ fn draw(
     }
     out.push(("cumulants.png", true));
     let path = dir.join("beta_eff.png");
-    let pts = study.tc.map_or(Vec::new(), |tc| beta_eff(study, tc.value));
+    let pts = study.fit_tc().map_or(Vec::new(), |tc| beta_eff(study, tc));
     if pts.len() >= 2 && (wrote || !path.exists()) {
         let t = format!("{title}: effective exponent");
         let series = [

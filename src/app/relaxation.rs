@@ -30,6 +30,17 @@ pub struct RelaxationOptions {
     pub fraction: f64,
     /// The study directory and how its runs are run.
     pub batch: BatchOptions,
+    /// `T_c` measured elsewhere (`--tc`, e.g. by `demix fss` for a fluctuating scene), in
+    /// the particles' temperature; `None`: the fluid's mean-field critical temperature.
+    pub tc: Option<f64>,
+}
+
+impl RelaxationOptions {
+    /// The `T_c` of the study: the one given, else the scene's fluid's.
+    pub fn tc(&self, scene: &ValidScene) -> f64 {
+        self.tc
+            .unwrap_or_else(|| scene.fluid().critical_temperature())
+    }
 }
 
 /// One temperature's run and its relaxation.
@@ -49,8 +60,10 @@ pub struct Point {
 
 /// What [`study`] found.
 pub struct Study {
-    /// The critical temperature of the scene's fluid.
+    /// The critical temperature: the scene's fluid's, or the one given (`--tc`).
     pub tc: f64,
+    /// Whether `tc` was given (`--tc`) rather than the fluid's.
+    pub tc_given: bool,
     /// One point per temperature, in the order given.
     pub points: Vec<Point>,
     /// How each run was brought to completion.
@@ -64,7 +77,7 @@ pub struct Study {
 /// Checks the temperatures (each finite, in `(0, T_c)`, none repeated), the fraction and
 /// the number of jobs.
 pub fn check_options(scene: &ValidScene, opts: &RelaxationOptions) -> Result<(), SceneError> {
-    let tc = scene.fluid().critical_temperature();
+    let tc = opts.tc(scene);
     if opts.temperatures.is_empty() {
         return Err(SceneError::new(
             "--temperatures",
@@ -79,9 +92,13 @@ pub fn check_options(scene: &ValidScene, opts: &RelaxationOptions) -> Result<(),
                 &key,
                 fmt_f64(t),
                 format!(
-                    "in (0, T_c) with T_c = {}, the critical temperature of the scene's fluid \
-                     (above it the mixture does not demix)",
-                    fmt_f64(tc)
+                    "in (0, T_c) with T_c = {}, {} (above it the mixture does not demix)",
+                    fmt_f64(tc),
+                    if opts.tc.is_some() {
+                        "given by --tc"
+                    } else {
+                        "the critical temperature of the scene's fluid"
+                    }
                 ),
             ));
         }
@@ -172,8 +189,13 @@ pub fn markdown(scene: &ValidScene, study: &Study, rule: &RelaxationRule, comman
     );
     let _ = writeln!(
         out,
-        "- T_c = {} (the fluid's critical temperature).",
-        sig(study.tc, 6)
+        "- T_c = {} ({}).",
+        sig(study.tc, 6),
+        if study.tc_given {
+            "given by --tc"
+        } else {
+            "the fluid's critical temperature"
+        }
     );
     let _ = writeln!(
         out,
@@ -306,7 +328,7 @@ fn draw(path: &Path, title: &str, study: &Study) -> Result<bool, Error> {
 /// Runs (or completes) the study, measures each run's relaxation and writes the outputs.
 pub fn study(scene: &ValidScene, opts: &RelaxationOptions) -> Result<Study, Error> {
     check_options(scene, opts)?;
-    let tc = scene.fluid().critical_temperature();
+    let tc = opts.tc(scene);
     let batch = Batch::of(
         &opts.batch,
         "relaxation",
@@ -343,6 +365,7 @@ pub fn study(scene: &ValidScene, opts: &RelaxationOptions) -> Result<Study, Erro
     }
     let mut study = Study {
         tc,
+        tc_given: opts.tc.is_some(),
         power_law: power_law(&points),
         points,
         done,

@@ -256,6 +256,11 @@ pub(crate) struct RelaxationArgs {
     /// t_F is the first time the entropy deficit falls below this fraction of its change.
     #[arg(long, value_name = "F", default_value_t = demix::stats::DEFAULT_FRACTION)]
     pub(crate) fraction: f64,
+    /// The critical temperature (particles' temperature): a number, or a `demix fss`
+    /// directory whose fss.json gives the isolated system's T_c for the same k_B, dimension
+    /// and N0 (default: the fluid's mean-field T_c).
+    #[arg(long, value_name = "T|DIR", allow_hyphen_values = true)]
+    pub(crate) tc: Option<String>,
     /// Runs at a time; each gets RAYON_NUM_THREADS = cores / J (at least 1).
     #[arg(long, value_name = "J", default_value_t = 1)]
     pub(crate) jobs: usize,
@@ -295,6 +300,11 @@ pub(crate) struct CriticalArgs {
     /// Fit beta over T_c - T in [LO, HI] (default: every temperature below T_c).
     #[arg(long, value_name = "LO,HI", value_delimiter = ',')]
     pub(crate) fit: Option<Vec<f64>>,
+    /// The critical temperature (particles' temperature): a number, or a `demix fss`
+    /// directory whose fss.json gives the isolated system's T_c for the same k_B, dimension
+    /// and N0 for the fit of beta (default: the block cumulants' crossings).
+    #[arg(long, value_name = "T|DIR", allow_hyphen_values = true)]
+    pub(crate) tc: Option<String>,
     /// Runs at a time; each gets RAYON_NUM_THREADS = cores / J (at least 1).
     #[arg(long, value_name = "J", default_value_t = 1)]
     pub(crate) jobs: usize,

@@ -460,6 +460,11 @@ fn critical_command(a: CriticalArgs) -> Result<(), Error> {
             format!("--every={}", settings.every),
         ],
         fit,
+        tc: a
+            .tc
+            .as_deref()
+            .map(|t| fss::measured_tc(t, &sc))
+            .transpose()?,
     };
     let study = critical::study(&sc, &opts)?;
     say_raw!("{}", critical::csv_text(&study));
@@ -551,6 +556,11 @@ fn relaxation_command(a: RelaxationArgs) -> Result<(), Error> {
         batch: batch_options(&a.dir, a.jobs)?,
         temperatures: a.temperatures,
         fraction: a.fraction,
+        tc: a
+            .tc
+            .as_deref()
+            .map(|t| fss::measured_tc(t, &sc))
+            .transpose()?,
     };
     let study = relaxation::study(&sc, &opts)?;
     say_raw!("{}", relaxation::csv_text(&study.points));
@@ -565,6 +575,15 @@ fn relaxation_command(a: RelaxationArgs) -> Result<(), Error> {
 
 /// `demix relaxation --sizes`: critical slowing down with fluctuations.
 fn slowing_command(a: RelaxationArgs, sc: &demix::scene::ValidScene) -> Result<(), Error> {
+    if let Some(tc) = &a.tc {
+        return Err(SceneError::new(
+            "--tc",
+            tc,
+            "not with --sizes: the slowing study runs every size at its one --temperatures \
+             (--tc sets the T_c of the relaxation against T_c - T)",
+        )
+        .into());
+    }
     if a.temperatures.len() != 1 {
         let list: Vec<String> = a.temperatures.iter().map(|t| fmt_f64(*t)).collect();
         return Err(SceneError::new(

@@ -11,6 +11,7 @@
 mod agreement;
 mod child;
 mod cluster;
+mod crossover;
 mod fluctuations;
 mod projection;
 mod scaling;
@@ -53,6 +54,16 @@ enum Command {
         /// Fewer samples and shorter runs (a smoke run: its numbers are not the report's).
         #[arg(long)]
         quick: bool,
+    },
+    /// The crossover report (crossover.md, .csv, .png): the pair estimates of `demix fss`
+    /// studies of one 2D fluid at several k_B against L / xi_G ~ L k_B^(1/2).
+    CrossoverReport {
+        /// Output directory.
+        #[arg(long, default_value = "docs/fss-2d/crossover")]
+        out: PathBuf,
+        /// The `demix fss` directories (each with its fss.json).
+        #[arg(required = true, num_args = 2..)]
+        studies: Vec<PathBuf>,
     },
     /// The kernel-scaling report (scaling.md, scaling.csv, scaling.png) from the estimates
     /// `cargo bench --bench kernels` left; memory per particle from child runs.
@@ -178,6 +189,10 @@ fn execute(cli: Cli) -> Result<(), Error> {
     let demix = cli.demix;
     match cli.command {
         Command::FluctuationsReport { out, quick } => fluctuations::report(&out, quick),
+        Command::CrossoverReport { out, studies } => {
+            println!("{}", crossover::report(&studies, &out)?);
+            Ok(())
+        }
         Command::ScalingReport(a) => {
             let opts = scaling::ReportOptions {
                 criterion_dir: a.criterion_dir,

@@ -179,3 +179,65 @@ fn fss_refuses_what_it_cannot_do_by_name() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("fluctuations.k_B"));
 }
+
+#[test]
+fn relaxation_takes_t_c_from_an_fss_directory_of_the_same_fluid_only() {
+    // An fss.json as `demix fss` writes it for the quickstart fluid at k_B = 1 (N0 =
+    // 0.3 * 5.625^2 molecules a particle, 2D), with an isolated T_c of 0.7: a relaxation
+    // from 0.8 (below the mean-field T_c = 1) is then above T_c and refused by name.
+    let dir = tempfile::tempdir().unwrap();
+    let fss = dir.path().join("fss");
+    std::fs::create_dir(&fss).unwrap();
+    let json = |k_b: f64, tc: &str| {
+        format!(
+            r#"{{"k_b": {k_b}, "dim": 2, "n_mol": {}, "tc": {{"value": 0.63, "error": 0.001}},
+                "tc_particles": {tc}}}"#,
+            0.3 * 5.625 * 5.625
+        )
+    };
+    let out = dir.path().join("relax");
+    let args = |extra: &[&str]| -> Vec<String> {
+        [
+            "relaxation",
+            "quickstart",
+            "--set",
+            "fluctuations.k_B=1",
+            "--temperatures",
+            "0.8",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .iter()
+        .chain(extra)
+        .map(|s| s.to_string())
+        .collect()
+    };
+    let f = fss.to_str().unwrap();
+    std::fs::write(
+        fss.join("fss.json"),
+        json(1.0, r#"{"value": 0.7, "error": 0.001}"#),
+    )
+    .unwrap();
+    let a = args(&["--tc", f]);
+    let a: Vec<&str> = a.iter().map(String::as_str).collect();
+    cli::refused(&a, &["--temperatures[0]", "0.8", "T_c = 0.7", "--tc"]);
+    // Another k_B's T_c is refused, naming both.
+    std::fs::write(
+        fss.join("fss.json"),
+        json(0.1, r#"{"value": 0.7, "error": 0.001}"#),
+    )
+    .unwrap();
+    cli::refused(&a, &["--tc", "k_b = 1", "k_b = 0.1"]);
+    // A study without T_c (fewer than two pairs), and a number out of range.
+    std::fs::write(fss.join("fss.json"), json(1.0, "null")).unwrap();
+    cli::refused(&a, &["--tc", "has none"]);
+    let a = args(&["--tc", "-1"]);
+    let a: Vec<&str> = a.iter().map(String::as_str).collect();
+    cli::refused(&a, &["--tc", "-1", "> 0"]);
+    // As a number, 0.9 admits 0.8: the check is against the T_c given (the temperatures
+    // are checked before the fraction, which is then refused).
+    let a = args(&["--tc", "0.9", "--fraction", "2"]);
+    let a: Vec<&str> = a.iter().map(String::as_str).collect();
+    let o = cli::refused(&a, &["--fraction"]);
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("--temperatures"));
+}

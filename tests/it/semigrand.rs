@@ -476,3 +476,91 @@ fn a_chain_reweighted_to_another_temperature_is_the_direct_chain_there() {
         "{own:?} vs {d_m2}"
     );
 }
+
+/// `S(k)` of `x` at the two smallest wavevectors, averaged, and the within-box variance
+/// `mean (x_i - xbar)^2`, computed here from the field alone (no sampler's observable).
+fn conditional_statistics(x: &[f64], n: usize) -> [f64; 2] {
+    let xbar = x.iter().sum::<f64>() / x.len() as f64;
+    let s = |kx: f64, ky: f64| {
+        let (mut re, mut im) = (0.0, 0.0);
+        for (j, v) in x.iter().enumerate() {
+            let ph = std::f64::consts::TAU * (kx * (j % n) as f64 + ky * (j / n) as f64) / n as f64;
+            re += (v - xbar) * ph.cos();
+            im += (v - xbar) * ph.sin();
+        }
+        (re * re + im * im) / x.len() as f64
+    };
+    let within = x.iter().map(|v| (v - xbar).powi(2)).sum::<f64>() / x.len() as f64;
+    [0.5 * (s(1.0, 0.0) + s(0.0, 1.0)), within]
+}
+
+#[test]
+fn at_fixed_composition_its_statistics_are_the_isolated_samplers() {
+    // The isolated sampler (`demix sample`'s pair exchanges) holds the box's composition
+    // and energy fixed; the semigrand ensemble lets them fluctuate. What is conditional on
+    // the composition -- S(k) at k != 0 and the within-box variance, which leave the k = 0
+    // mode out -- is the same in both at Gaussian order (k_B = 1e-3, T = 1.3 above T_c,
+    // x = 1/2 and delta = 0, where x and T decouple), up to O(1/n). The bath temperature is
+    // the one whose particles' mean temperature is the isolated chain's:
+    // T_bath = <T> / (1 + 2 k_B / (N0 D)).
+    let (k_b, t) = (1e-3, 1.3);
+    let sc = crate::common::scene(&[
+        "surface_tension=1",
+        &format!("fluctuations.k_B={k_b}"),
+        &format!("initial.temperature={t}"),
+        "solver.method=euler_maruyama",
+        "initial.mass_fraction=0.5",
+    ]);
+    let model = sc.model();
+    let (n, fluid) = (model.lattice().n, model.fluid());
+    let (burn, sweeps) = (1000, 20000);
+    let mut y = sc.initial_state();
+    let mut chain = demix::physics::sampler::Chain::new(fluid, k_b, 3, 0.5, t);
+    let coef = model.mu_hat_coefficient();
+    let mut iso = Vec::new();
+    let mut t_sum = 0.0;
+    for s in 0..burn + sweeps {
+        demix::physics::sampler::sweep(fluid, model.graph(), coef, &mut chain, &mut y);
+        if s < burn {
+            chain.tune();
+            continue;
+        }
+        let x: Vec<f64> = y.chunks(2).map(|p| p[0]).collect();
+        let ts = y.chunks(2).map(|p| fluid.temperature(p[0], p[1]));
+        t_sum += ts.sum::<f64>() / x.len() as f64;
+        let [sk, within] = conditional_statistics(&x, n);
+        iso.push([0.0, 0.0, 0.0, within, sk]);
+    }
+    let t_mean = t_sum / sweeps as f64;
+    let e = Ensemble {
+        temperature: t_mean / (1.0 + 2.0 * k_b / (fluid.n_mol() * 2.0)),
+        field: 0.0,
+        k_b,
+    };
+    let s = Semigrand::of(&model);
+    let mut sg = SemigrandChain::new(e, 5, s.clusters_exact(&e));
+    let mut field = s.field(&e, &sc.initial_state());
+    let mut semi = Vec::new();
+    for k in 0..burn + sweeps {
+        s.sweep(&mut sg, &mut field, k < burn);
+        if k < burn {
+            sg.tune(s.len());
+            continue;
+        }
+        let [sk, within] = conditional_statistics(&field.x(), n);
+        semi.push([0.0, 0.0, 0.0, within, sk]);
+    }
+    for (c, what) in [(3, "within-box variance"), (4, "S(k_min)")] {
+        let (a, ea) = batch_mean(&iso, c);
+        let (b, eb) = batch_mean(&semi, c);
+        let err = ea.hypot(eb);
+        assert!(
+            (a - b).abs() < 3.0 * err,
+            "{what}: isolated {a} +- {ea}, semigrand {b} +- {eb}"
+        );
+        assert!(
+            err < 0.03 * a,
+            "{what}: errors {ea} {eb} too wide to test {a}"
+        );
+    }
+}

@@ -5,7 +5,9 @@
 //! chains are reweighted together in `T` ([`crate::reweight`], on the `x` field's energy
 //! `H`), and each pair of sizes `(L, 2L)` gives its crossings and quotients
 //! ([`analysis`]). Written: `fss.csv` (the curves), `fss.md` (the pairs, `T_c`, the
-//! universal values), `fss_binder.png`, `fss_xi.png`, `fss_collapse.png`.
+//! universal values), `fss.json` (the same for programs: `demix relaxation` and
+//! `demix critical` read its `T_c` with `--tc DIR`), `fss_binder.png`, `fss_xi.png`,
+//! `fss_collapse.png`.
 
 pub mod analysis;
 
@@ -175,6 +177,7 @@ pub fn study(scene: &ValidScene, opts: &FssOptions) -> Result<Fss, Error> {
     let texts = [
         ("fss.csv", csv_text(&fss, range)),
         ("fss.md", markdown(scene, &fss, opts, range)),
+        ("fss.json", json_text(scene, &fss, &temps)),
     ];
     let wrote = write_texts(&opts.batch.out, &texts, opts.batch.force)?;
     fss.files = texts.iter().map(|t| t.0.to_string()).collect();
@@ -184,6 +187,94 @@ pub fn study(scene: &ValidScene, opts: &FssOptions) -> Result<Fss, Error> {
             .extend(["fss_binder.png", "fss_xi.png", "fss_collapse.png"].map(String::from));
     }
     Ok(fss)
+}
+
+/// The isolated system's mean particle temperature at the bath's `T_c`, with its error:
+/// `T_c (1 + 2 k_B / (N0 D))`, the mean of each `T_i`'s Gamma law (MODEL.md section 11).
+fn particle_tc(scene: &ValidScene, tc: Estimate) -> Estimate {
+    let f = scene.fluid();
+    let factor = 1.0 + 2.0 * scene.thermal().k_b / (f.n_mol() * f.dim() as f64);
+    Estimate {
+        value: tc.value * factor,
+        error: tc.error * factor,
+    }
+}
+
+/// `fss.json`: the scene's parameters that fix `T_c`, the pairs and `T_c` (bath, and the
+/// isolated system's mean particle temperature there).
+fn json_text(scene: &ValidScene, fss: &Fss, temps: &[f64]) -> String {
+    let f = scene.fluid();
+    let v = serde_json::json!({
+        "scene": scene.scene().name,
+        "dim": scene.lattice().dim,
+        "k_b": scene.thermal().k_b,
+        "n_mol": f.n_mol(),
+        "surface_tension": scene.scene().surface_tension,
+        "sizes": fss.sizes.iter().map(|s| s.side).collect::<Vec<_>>(),
+        "temperatures": temps,
+        "pairs": fss.pairs,
+        "tc": fss.tc,
+        "tc_particles": fss.tc.map(|t| particle_tc(scene, t)),
+        "wall_s": fss.wall_s,
+    });
+    serde_json::to_string_pretty(&v).expect("plain values") + "\n"
+}
+
+/// The critical temperature `--tc` names, in the particles' temperature (that of
+/// `initial.temperature` and of an isolated run): a number, or an `fss` directory (or its
+/// `fss.json`), whose `T_c` is taken as the isolated system's mean particle temperature
+/// there. Refused, naming `--tc`, when the file is missing, has no `T_c`, or was measured
+/// for another `k_B`, dimension or `N0` than `scene`'s.
+pub fn measured_tc(arg: &str, scene: &ValidScene) -> Result<f64, Error> {
+    if let Ok(t) = arg.parse::<f64>() {
+        if t > 0.0 && t.is_finite() {
+            return Ok(t);
+        }
+        return Err(SceneError::new("--tc", arg, "> 0 and finite, or an fss directory").into());
+    }
+    let path = Path::new(arg);
+    let file = if path.is_dir() {
+        path.join("fss.json")
+    } else {
+        path.to_path_buf()
+    };
+    let refuse = |why: String| -> Error { SceneError::new("--tc", arg, why).into() };
+    let text = std::fs::read_to_string(&file).map_err(|e| {
+        refuse(format!(
+            "a number or an fss directory ({}: {e})",
+            file.display()
+        ))
+    })?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
+        refuse(format!(
+            "the fss.json of demix fss ({}: {e})",
+            file.display()
+        ))
+    })?;
+    let f = scene.fluid();
+    let same = |key: &str, want: f64| {
+        let got = v[key].as_f64().unwrap_or(f64::NAN);
+        if (got - want).abs() <= 1e-12 * want.abs().max(1.0) {
+            Ok(())
+        } else {
+            Err(refuse(format!(
+                "T_c measured with the scene's {key} = {} ({} has {key} = {})",
+                fmt_f64(want),
+                file.display(),
+                fmt_f64(got)
+            )))
+        }
+    };
+    same("k_b", scene.thermal().k_b)?;
+    same("dim", scene.lattice().dim as f64)?;
+    same("n_mol", f.n_mol())?;
+    match v["tc_particles"]["value"].as_f64() {
+        Some(t) if t > 0.0 => Ok(t),
+        _ => Err(refuse(format!(
+            "an fss study with a T_c ({} has none)",
+            file.display()
+        ))),
+    }
 }
 
 /// The temperatures of the curves.
@@ -320,8 +411,11 @@ fn markdown(scene: &ValidScene, fss: &Fss, opts: &FssOptions, range: (f64, f64))
         Some(t) => writeln!(
             md,
             "T_c = {} (bath temperature): the weighted straight line of the pairs' xi/L \
-             crossings against 1/L, extrapolated to 1/L = 0.",
-            pm(&t)
+             crossings against 1/L, extrapolated to 1/L = 0. An isolated run is at T_c when \
+             its particles' mean temperature is T_c (1 + 2 k_B / (N0 D)) = {} \
+             (`demix relaxation` and `demix critical` take it with `--tc` and this directory).",
+            pm(&t),
+            pm(&particle_tc(scene, t))
         )
         .unwrap(),
         None => md.push_str("No extrapolation: fewer than two pairs with an xi/L crossing.\n"),
