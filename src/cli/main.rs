@@ -424,6 +424,11 @@ fn command_line() -> String {
 
 /// The options every study of child runs shares, from its flags and `jobs` runs at a time.
 fn batch_options(dir: &StudyDirArgs, jobs: usize) -> Result<BatchOptions, Error> {
+    // Every study's --jobs (critical, ensemble, fss, relaxation) is refused at 0 here, as
+    // --seeds 0 and --threads 0 are: no study runs without a run at a time.
+    if jobs == 0 {
+        return Err(SceneError::new("--jobs", "0", "a whole number >= 1 (runs at a time)").into());
+    }
     Ok(BatchOptions {
         demix: std::env::current_exe().map_err(|e| Error::io("finding demix itself", e))?,
         out: dir.out.clone(),
@@ -483,9 +488,6 @@ fn critical_command(a: CriticalArgs) -> Result<(), Error> {
 fn fss_command(a: FssArgs) -> Result<(), Error> {
     let sc = a.scene.load()?;
     let settings = demix::physics::sampler::SampleSettings::new(a.sweeps, a.burn_in, None)?;
-    if a.jobs == 0 {
-        return Err(SceneError::new("--jobs", "0", ">= 1").into());
-    }
     let opts = fss::FssOptions {
         batch: batch_options(&a.dir, a.jobs)?,
         sizes: a.sizes,

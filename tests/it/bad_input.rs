@@ -1446,3 +1446,41 @@ fn bad_sample_flags_are_refused_by_name() {
         "a refused sampler wrote outputs"
     );
 }
+
+#[test]
+fn zero_jobs_are_refused_by_every_study() {
+    // `--jobs 0` used to start demix critical (issue 41); every study with --jobs refuses
+    // it by name before anything runs.
+    let dir = tempfile::TempDir::new().unwrap();
+    let o = dir.path().join("never");
+    let o = o.to_str().unwrap();
+    let kb = ["--set", "fluctuations.k_B=1"];
+    for args in [
+        &[
+            "critical",
+            "quickstart",
+            kb[0],
+            kb[1],
+            "--temperatures",
+            "0.7,0.8",
+        ][..],
+        &["relaxation", "quickstart", "--temperatures", "0.8"][..],
+        &["ensemble", "quickstart", "--seeds", "2"][..],
+        &[
+            "fss",
+            "quickstart",
+            kb[0],
+            kb[1],
+            "--sizes",
+            "8,16",
+            "--temperatures",
+            "0.6,0.7",
+        ][..],
+    ] {
+        let mut a: Vec<&str> = args.to_vec();
+        a.extend(["--jobs", "0", "--out", o]);
+        let out = demix(&a);
+        assert_exit2(&out, &["`--jobs` = 0", ">= 1"]);
+        assert!(!Path::new(o).exists(), "{args:?} made {o}");
+    }
+}
