@@ -61,6 +61,11 @@ impl AppendCsv {
         self.pending.push('\n');
     }
 
+    /// The pending text: the whole file before its first write, then the lines since.
+    pub fn pending(&self) -> &str {
+        &self.pending
+    }
+
     /// The pending text, to append to directly (each line ending in a newline).
     pub fn pending_mut(&mut self) -> &mut String {
         &mut self.pending

@@ -202,6 +202,12 @@ impl Trace {
         self.rows += 1;
     }
 
+    /// The text not yet in the file: for a trace never written, the whole file (its
+    /// header and rows).
+    pub fn text(&self) -> &str {
+        self.file.pending()
+    }
+
     /// Data rows so far.
     pub fn rows(&self) -> usize {
         self.rows

@@ -36,7 +36,7 @@ pub(super) struct Logs {
 }
 
 /// Where the output loop of a pass ended.
-enum Pass {
+pub(super) enum Pass {
     /// At an output; go on to the next.
     Output,
     /// Paused between outputs for a timed checkpoint; go on integrating.
@@ -47,18 +47,18 @@ enum Pass {
 /// `t_end`, writing the trace, snapshots and checkpoints.
 pub(super) struct Driver<'a> {
     world: &'a World,
-    scene: &'a ValidScene,
+    pub(super) scene: ValidScene,
     /// The serial model (`None` for a distributed run: each rank holds its slab's).
-    model: Option<&'a Model>,
+    pub(super) model: Option<Model>,
     /// The scene's physics.
-    p: Params,
-    opts: &'a RunOptions,
+    pub(super) p: Params,
+    pub(super) opts: RunOptions,
     engine: Engine<'a>,
     /// Where the run is; its `work` is that of the earlier segments of a resumed run.
-    at: Checkpoint,
-    logs: Logs,
+    pub(super) at: Checkpoint,
+    pub(super) logs: Logs,
     scratch: Option<crate::physics::model::Scratch>,
-    times: Vec<f64>,
+    pub(super) times: Vec<f64>,
     cpu0: cpu_time::ProcessTime,
     wall0: Instant,
     last_checkpoint: Instant,
@@ -68,28 +68,28 @@ pub(super) struct Driver<'a> {
 impl<'a> Driver<'a> {
     pub(super) fn new(
         world: &'a World,
-        scene: &'a ValidScene,
-        model: Option<&'a Model>,
+        scene: ValidScene,
+        model: Option<Model>,
         engine: Engine<'a>,
         at: Checkpoint,
         logs: Logs,
-        opts: &'a RunOptions,
+        opts: RunOptions,
     ) -> Self {
         Driver {
             world,
+            p: scene.physics(),
+            scratch: model.as_ref().map(Model::scratch),
+            times: scene.output_times().to_vec(),
+            bar: progress_bar(opts.quiet || !world.is_root()),
             scene,
             model,
-            p: scene.physics(),
             opts,
             engine,
             at,
             logs,
-            scratch: model.map(Model::scratch),
-            times: scene.output_times().to_vec(),
             cpu0: cpu_time::ProcessTime::now(),
             wall0: Instant::now(),
             last_checkpoint: Instant::now(),
-            bar: progress_bar(opts.quiet || !world.is_root()),
         }
     }
 
@@ -98,14 +98,28 @@ impl<'a> Driver<'a> {
     pub(super) fn run(mut self, info: Option<Derived>) -> Result<Summary, Error> {
         let failure = self.outputs()?;
         self.bar.finish_and_clear();
+        let summary = self.summarize(info, failure.as_ref())?;
+        match failure {
+            Some(e) => Err(e),
+            None => Ok(summary),
+        }
+    }
+
+    /// The summary of the run where it is, stopped by `failure` if any, written to
+    /// `summary.json` (not when interrupted: the run is to be resumed). Collective.
+    pub(super) fn summarize(
+        &mut self,
+        info: Option<Derived>,
+        failure: Option<&Error>,
+    ) -> Result<Summary, Error> {
         let mut summary = Summary::new(
             info,
             &self.p,
             &self.at.y,
             &self.at.history,
-            self.engine.report(self.scene),
+            self.engine.report(&self.scene),
             self.at.t,
-            failure.as_ref(),
+            failure,
         );
         summary.ranks = self.world.size();
         summary.window = (self.at.equilibrium.as_ref())
@@ -134,42 +148,55 @@ impl<'a> Driver<'a> {
         if self.world.is_root() && !matches!(failure, Some(Error::Interrupted { .. })) {
             write_json(&self.opts.out.join("summary.json"), &summary)?;
         }
-        match failure {
-            Some(e) => Err(e),
-            None => Ok(summary),
-        }
+        Ok(summary)
     }
 
     /// The outputs from the checkpoint's next one to the last. `Ok(Some(e))`: the run
     /// stopped with `e` and its summary is still to be written; `Err`: it could not be.
     fn outputs(&mut self) -> Result<Option<Error>, Error> {
         while self.at.next_output <= self.times.len() {
-            if self.at.next_output > 0 {
-                match self.advance() {
-                    Err(e) => return Ok(Some(e)),
-                    Ok(Pass::Paused) => {
-                        let saved = if self.world.is_root() {
-                            self.save(&self.counters())
-                        } else {
-                            Ok(())
-                        };
-                        agree(self.world, saved)?;
-                        if self.interrupted() {
-                            return Ok(Some(self.interruption()));
-                        }
-                        continue;
-                    }
-                    Ok(Pass::Output) => {}
-                }
-            }
-            if let Err(what) = self.output()? {
-                return Ok(Some(Error::Unphysical { what, t: self.at.t }));
-            }
-            if self.interrupted() && self.at.next_output <= self.times.len() {
-                return Ok(Some(self.interruption()));
+            if let Err(e) = self.pass()? {
+                return Ok(Some(e));
             }
         }
         Ok(None)
+    }
+
+    /// One pass of the output loop: to the next output (written), or to a pause between
+    /// outputs (checkpointed). `Ok(Err(e))`: the run stopped with `e` (an interrupt, an
+    /// unphysical state, a solver failure) and its summary is still to be written;
+    /// `Err`: it could not be. Call it while [`Driver::done`] is false.
+    pub(super) fn pass(&mut self) -> Result<Result<Pass, Error>, Error> {
+        if self.at.next_output > 0 {
+            match self.advance() {
+                Err(e) => return Ok(Err(e)),
+                Ok(Pass::Paused) => {
+                    let saved = if self.world.is_root() {
+                        self.save(&self.counters())
+                    } else {
+                        Ok(())
+                    };
+                    agree(self.world, saved)?;
+                    if self.interrupted() {
+                        return Ok(Err(self.interruption()));
+                    }
+                    return Ok(Ok(Pass::Paused));
+                }
+                Ok(Pass::Output) => {}
+            }
+        }
+        if let Err(what) = self.output()? {
+            return Ok(Err(Error::Unphysical { what, t: self.at.t }));
+        }
+        if self.interrupted() && !self.done() {
+            return Ok(Err(self.interruption()));
+        }
+        Ok(Ok(Pass::Output))
+    }
+
+    /// Whether every output is written.
+    pub(super) fn done(&self) -> bool {
+        self.at.next_output > self.times.len()
     }
 
     /// Integrates to the next output time, pausing for an interrupt or a timed checkpoint.
@@ -186,7 +213,8 @@ impl<'a> Driver<'a> {
         // Rank 0 times the checkpoints (it writes them).
         let timed = || world.is_root() && since.elapsed().as_secs_f64() > every_s;
         let mut pause = || world.any(is_set(&flag) || timed());
-        let paused = (self.engine).advance(self.model, &mut self.at.y, span, &mut pause)?;
+        let paused =
+            (self.engine).advance(self.model.as_ref(), &mut self.at.y, span, &mut pause)?;
         self.at.noise_step = self.engine.next_noise_step();
         Ok(match paused {
             Some((t, step)) => {
@@ -212,7 +240,7 @@ impl<'a> Driver<'a> {
         // fields gathered on rank 0 (no rank holds the whole model).
         // An npy snapshot of a distributed run is written by every rank at its offset.
         let snapshot = self.scene.snapshot_indices().contains(&k);
-        let parallel = snapshot_format(self.scene) == Format::Npy;
+        let parallel = snapshot_format(&self.scene) == Format::Npy;
         let observed = self.engine.observe(snapshot, parallel);
         let (obs, snap) = match observed {
             Ok(of) => of,
@@ -264,7 +292,7 @@ impl<'a> Driver<'a> {
         let obs = match obs {
             Some(o) => o,
             None => {
-                let model = self.model.expect("a serial run holds its model");
+                let model = self.model.as_ref().expect("a serial run holds its model");
                 let scratch = self.scratch.as_mut().expect("with its scratch");
                 match model.observe(&self.at.y, scratch) {
                     Ok(o) => o,
@@ -304,7 +332,7 @@ impl<'a> Driver<'a> {
         if self.scene.snapshot_indices().contains(&k) {
             let lat = &self.p.lattice;
             match fields {
-                Some(Taken::Fields(f)) => write_snapshot(&self.opts.out, k, self.scene, &f, &obs)?,
+                Some(Taken::Fields(f)) => write_snapshot(&self.opts.out, k, &self.scene, &f, &obs)?,
                 Some(Taken::Written { x, t, width }) => {
                     let snaps = self.opts.out.join("snapshots");
                     let layout = snapshot::Layout::of_lattice(lat, width);
@@ -312,8 +340,8 @@ impl<'a> Driver<'a> {
                     write_pictures(&self.opts.out, k, lat, &x, &t, &obs)?;
                 }
                 None => {
-                    let f = Fields::of(self.model.expect("a serial model"), &self.at.y)?;
-                    write_snapshot(&self.opts.out, k, self.scene, &f, &obs)?;
+                    let f = Fields::of(self.model.as_ref().expect("a serial model"), &self.at.y)?;
+                    write_snapshot(&self.opts.out, k, &self.scene, &f, &obs)?;
                 }
             }
         }
@@ -340,7 +368,7 @@ impl<'a> Driver<'a> {
     }
 
     /// The cumulative counters now (the earlier segments' work added).
-    fn counters(&self) -> Counters {
+    pub(super) fn counters(&self) -> Counters {
         Counters {
             cpu_s: self.cpu0.elapsed().as_secs_f64(),
             wall_s: self.wall0.elapsed().as_secs_f64(),
@@ -350,7 +378,7 @@ impl<'a> Driver<'a> {
     }
 
     /// Writes the checkpoint of the current state, with counters `c`.
-    fn save(&mut self, c: &Counters) -> Result<(), Error> {
+    pub(super) fn save(&mut self, c: &Counters) -> Result<(), Error> {
         Checkpoint {
             work: *c,
             trace_rows: self.logs.trace.rows(),

@@ -25,10 +25,11 @@ use std::sync::Arc;
 
 mod driver;
 mod engine;
+mod session;
 
+use driver::Logs;
 pub(crate) use driver::{progress_bar, write_pictures};
-use driver::{Driver, Logs};
-use engine::Engine;
+pub use session::{Passed, Session};
 
 // Where the tests and benches have found them.
 pub use crate::app::stepper::{absolute_tolerances, Stepper};
@@ -309,90 +310,8 @@ pub fn run(scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
 /// them (bit for bit the serial run), other methods are refused on more than one rank.
 /// Every rank reads the same scene; rank 0 writes every output from the state gathered at
 /// output times. Collective.
-pub fn run_on(world: &World, mut scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
-    let dist = distributed(world, &scene)?;
-    let root = world.is_root();
-    // One writer: an existing directory is locked before anything looks at its files (so
-    // `--force` cannot remove a live run's); a new one once it is made.
-    let mut lock = agree(
-        world,
-        match root && opts.out.is_dir() {
-            true => DirLock::acquire(&opts.out).map(Some),
-            false => Ok(None),
-        },
-    )?;
-    agree(
-        world,
-        if root {
-            // Before the work, without creating it: an `--out` that cannot be written.
-            refuse_existing(&opts.out, opts.force).and_then(|_| refuse_unwritable(&opts.out))
-        } else {
-            Ok(())
-        },
-    )?;
-    agree(
-        world,
-        MemoryEstimate::for_run(&scene, dist, world.size())
-            .refuse_if_too_big_for(world.ranks_here()),
-    )?;
-    let p = scene.physics();
-    let (model, mut slab) = held(world, dist, &scene, &p)?;
-    let y = agree(world, start_state_of(&scene, &p, opts.init.as_deref()))?;
-    // The step from rank 0's estimate (power iteration where needed: on the slabs when
-    // distributed).
-    let found = start_step(&scene, model.as_ref(), slab.as_mut(), &y, opts, root);
-    let found = agree(world, found)?;
-    let mut dt = [found.as_ref().map_or(0.0, |f| f.1)];
-    world.broadcast(&mut dt, 0);
-    let dt = dt[0];
-    if scene.scene().solver.method.is_fixed_step() {
-        scene = scene.with_dt(dt)?;
-    }
-    let info = found.map(|(spectrum, _)| {
-        let mut d = Derived::new(&scene, &spectrum);
-        if dist {
-            // One rank's share (rank 0's whole state counted in `root_bytes`).
-            d.memory_estimate = Some(MemoryEstimate::for_run(&scene, true, world.size()));
-        }
-        d
-    });
-    // Set up the integrator before touching the directory: a failure leaves it as it was.
-    let engine = agree(
-        world,
-        Engine::new(slab, &scene, model.as_ref(), (0.0, 0), &y, dt),
-    )?;
-    // Rank 0 alone keeps the whole state (it writes the outputs).
-    let y = if dist && !root { Vec::new() } else { y };
-    let scene_json = serde_json::to_string_pretty(scene.scene()).expect("scene serialises") + "\n";
-    agree(
-        world,
-        match &info {
-            Some(info) => prepare_dir(&opts.out, opts.force)
-                .and_then(|_| {
-                    if lock.is_none() {
-                        lock = Some(DirLock::acquire(&opts.out)?);
-                    }
-                    Ok(())
-                })
-                .and_then(|_| {
-                    crate::io::atomic::write_atomic(
-                        &opts.out.join("scene.json"),
-                        scene_json.as_bytes(),
-                    )
-                })
-                .and_then(|_| write_json(&opts.out.join("derived.json"), info)),
-            None => Ok(()),
-        },
-    )?;
-    let start = Checkpoint::start(&scene_json, y);
-    let logs = Logs {
-        trace: Trace::new(&bath_names(&p), moves_traced(&scene)),
-        structure: StructureLog::default(),
-        equilibrium: None,
-    };
-    let summary = Driver::new(world, &scene, model.as_ref(), engine, start, logs, opts).run(info);
-    drop(lock);
-    summary
+pub fn run_on(world: &World, scene: ValidScene, opts: &RunOptions) -> Result<Summary, Error> {
+    Session::start(world, scene, opts)?.run()
 }
 
 /// Whether a run on `world` is distributed: an RK4 run, or a CVODE run with `gmres_fft`,
@@ -476,48 +395,7 @@ pub fn resume_on(
     quiet: bool,
     interrupt: Option<Arc<AtomicBool>>,
 ) -> Result<Summary, Error> {
-    // One writer: rank 0 holds a run directory's lock for the whole resumed run (a
-    // directory without a scene is refused below, and not locked).
-    let lock = agree(
-        world,
-        match world.is_root() && dir.join("scene.json").is_file() {
-            true => DirLock::acquire(dir).map(Some),
-            false => Ok(None),
-        },
-    )?;
-    let read = read_resume(dir);
-    let (scene, mut cp, logs, info) = agree(world, read)?;
-    let dist = distributed(world, &scene)?;
-    let estimate = MemoryEstimate::for_run(&scene, dist, world.size());
-    agree(world, estimate.refuse_if_too_big_for(world.ranks_here()))?;
-    let p = scene.physics();
-    let (model, slab) = held(world, dist, &scene, &p)?;
-    // Everything is checked: from here on the directory may change.
-    let dt = scene.scene().solver.dt.unwrap_or(0.0);
-    let engine = agree(
-        world,
-        Engine::new(
-            slab,
-            &scene,
-            model.as_ref(),
-            (cp.t, cp.noise_step),
-            &cp.y,
-            dt,
-        ),
-    )?;
-    if dist && !world.is_root() {
-        cp.y = Vec::new();
-    }
-    let opts = RunOptions {
-        out: dir.to_path_buf(),
-        force: true,
-        init: None,
-        quiet,
-        interrupt,
-    };
-    let summary = Driver::new(world, &scene, model.as_ref(), engine, cp, logs, &opts).run(info);
-    drop(lock);
-    summary
+    Session::resume(world, dir, quiet, interrupt)?.run()
 }
 
 type Resumed = (ValidScene, Checkpoint, Logs, Option<Derived>);
