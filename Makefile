@@ -7,7 +7,7 @@ STAMP := $(shell date +%Y%m%d-%H%M%S)
 # against a cluster's own MPI.
 export MPICC ?= $(shell command -v mpicc.mpich 2>/dev/null || echo mpicc)
 
-.PHONY: deps build build-profiling run check test slow-tests lint bench fss-report fluctuations-report scaling-report targets-report targets-large-report cluster-report versus-report critical-report agreement-report slowing-report tolerance-report mutants clean
+.PHONY: deps build build-profiling run check test slow-tests lint bench fss-report fluctuations-report scaling-report targets-report targets-large-report cluster-report versus-report critical-report agreement-report slowing-report tolerance-report mutants clean python python-test python-docs
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font; tests/it/snapshot_formats.rs loads
@@ -42,9 +42,11 @@ check: deps
 # it before a change that touches MPI code, CI does not.
 lint: check
 	$(CARGO) clippy --release --lib --no-default-features -- -D warnings
+	$(CARGO) clippy --release -p demix-python --all-targets -- -D warnings
 
 test: check
 	$(CARGO) test --release
+	$(MAKE) python-test
 
 # The tests too long for `make test`'s budget (each names its cost), `#[ignore]`d there:
 # the trapezoidal scheme's block cumulant with surface tension against a long sampler chain
@@ -181,6 +183,30 @@ MUTANT_TESTS := --lib --test it -- physics:: newton:: linear_theory:: properties
 mutants: deps
 	command -v cargo-mutants >/dev/null || $(CARGO) install cargo-mutants --locked
 	$(CARGO) mutants --profile mutants $(addprefix -f ,$(MUTANT_FILES)) $(MUTANTS_ARGS) -- $(MUTANT_TESTS)
+
+# The Python package (python/, issue 40): a venv in python/.venv with maturin, NumPy, pandas,
+# pytest and matplotlib from PyPI, the native module built into it (the workspace's target
+# directory: only the demix crate without MPI and pyo3 compile again), and the `demix`
+# command line linked into its bin/ (the sampler and the studies run it, as their children
+# are). PYTHON picks the interpreter (3.10 or later).
+PYTHON ?= python3
+VENV := python/.venv
+python: deps
+	$(CARGO) build --release --bin demix
+	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install -q --disable-pip-version-check maturin numpy pandas pytest matplotlib
+	cd python && VIRTUAL_ENV=$(CURDIR)/$(VENV) PATH=$(CURDIR)/$(VENV)/bin:$$PATH maturin develop --release -q
+	ln -sf $(CURDIR)/target/release/demix $(VENV)/bin/demix
+	@echo "demix for Python is in $(VENV): . $(VENV)/bin/activate && python -c 'import demix'"
+	@echo "for Jupyter: $(VENV)/bin/pip install ipykernel && $(VENV)/bin/python -m ipykernel install --user --name demix"
+
+# The Python package's tests (part of `make test`).
+python-test: python
+	cd python && .venv/bin/python -m pytest -q
+
+# docs/python.md and its figure, from the worked example python/examples/notebook.py.
+python-docs: python
+	$(VENV)/bin/python python/examples/notebook.py --out docs
 
 clean:
 	$(CARGO) clean
