@@ -127,3 +127,54 @@ fn the_auto_switch_point_is_the_codes_and_the_measured_one() {
         );
     }
 }
+
+/// The number after `marker` in `text` (digits and the point).
+fn number_after(text: &str, marker: &str) -> f64 {
+    let at = text
+        .find(marker)
+        .unwrap_or_else(|| panic!("no `{marker}` in {text}"));
+    let rest = &text[at + marker.len()..];
+    let end = rest
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(rest.len());
+    rest[..end]
+        .trim_end_matches('.')
+        .parse()
+        .unwrap_or_else(|e| panic!("`{marker}` in {text}: {e}"))
+}
+
+#[test]
+fn the_critical_scenes_name_the_t_c_their_reports_measured() {
+    // critical_2d and critical_3d quote T_c (the isolated system's particle temperature)
+    // and the bath's T_c for the semigrand sampler: each must round the fss.json of the
+    // report it names.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for (scene, report) in [
+        ("critical_2d", "docs/fss-2d"),
+        ("critical_3d", "docs/fss-3d"),
+    ] {
+        let text = std::fs::read_to_string(root.join(format!("data/scenes/{scene}.json"))).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let d = v["description"].as_str().unwrap();
+        assert!(d.contains(&format!("({report})")), "{scene}: {d}");
+        let fss: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(root.join(report).join("fss.json")).unwrap(),
+        )
+        .unwrap();
+        let tc = fss["tc_particles"]["value"].as_f64().unwrap();
+        let bath = fss["tc"]["value"].as_f64().unwrap();
+        assert!(
+            (number_after(d, "T_c = ") - tc).abs() < 5e-4,
+            "{scene}: {tc}"
+        );
+        assert!(
+            (number_after(d, "--temperature ") - bath).abs() < 5e-4,
+            "{scene}: {bath}"
+        );
+        assert_eq!(
+            v["fluctuations"]["k_B"].as_f64(),
+            fss["k_b"].as_f64(),
+            "{scene}"
+        );
+    }
+}
