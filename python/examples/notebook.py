@@ -19,14 +19,17 @@ CELLS = [
     (
         "A scene is a built-in one (or a file, or a dict) with the command line's `--set` "
         "overrides as keyword arguments. It is validated at once; `check()` gives `demix "
-        "check`'s derived parameters. Here the quickstart fluid, quenched to T = 0.6 with "
-        "surface tension, on its 64 x 64 particles.",
+        "check`'s derived parameters. Here the quickstart scene itself (its lattice, its quench "
+        "below T_c, its surface tension) with more outputs.",
         """
 import demix
 scene = demix.Scene.builtin("quickstart").with_(**{
     "run.t_end": 100000, "run.outputs": 30, "run.snapshots": 2,
 })
 info = scene.check()
+d = scene.to_dict()
+print("lattice", d["lattice"]["particles_per_side"], "per side, quenched to T =", d["initial"]["temperature"],
+      ", surface tension", d["surface_tension"])
 print(info["particles"], "particles, spacing", info["spacing"], ", T_c =", info["critical_temperature"])
 print("memory estimate:", round(info["memory_estimate"]["total_bytes"] / 2**20, 1), "MiB")
 """,
@@ -130,8 +133,6 @@ def main():
     args = ap.parse_args()
     figure = os.path.join(args.out, "python_coarsening.png")
     ns = {"FIGURE": figure, "time": time, "os": os}
-    work = os.path.join(args.out, ".python-example")
-    os.makedirs(work, exist_ok=True)
     parts = [HEAD]
     for prose, code in CELLS:
         code = textwrap.dedent(code).strip()
