@@ -112,7 +112,7 @@ pub fn sample(scene: ValidScene, opts: &SampleOptions) -> Result<SampleSummary, 
         )
         .into());
     }
-    crate::app::memory::MemoryEstimate::of(&scene).refuse_if_too_big()?;
+    crate::app::memory::MemoryEstimate::sampler(&scene, false).admit(1, opts.quiet)?;
     // One writer, as for a run: an existing directory locked before its files are looked
     // at, a new one once made.
     let mut lock = match opts.out.is_dir() {
@@ -195,6 +195,7 @@ pub fn resume_dir(
     interrupt: Option<Arc<AtomicBool>>,
 ) -> Result<SampleSummary, Error> {
     let (scene, lock, cp) = open_to_resume(dir)?;
+    crate::app::memory::MemoryEstimate::sampler(&scene, false).admit(1, quiet)?;
     let rows = cp.sampler.map_or(0, |s| s.settings.rows() as usize);
     if cp.next_output > rows {
         return Err(
@@ -377,7 +378,8 @@ impl<'a> Sampler<'a> {
                 .collect();
             snapshot::write_fields(&out.join("snapshots"), k, format, &fields, &times)?;
             let t: Vec<f64> = fields.channel(2).collect();
-            crate::app::run::write_pictures(&out, k, &lat, &x, &t, &obs)?;
+            let when = format!("sweep {sweep_now}");
+            crate::app::run::write_pictures(&out, (k, &when), &lat, (&x, &t), &obs)?;
         }
         if let Some(log) = self.logs.equilibrium.as_mut() {
             log.output(sweep_now, &lat, &self.at.y[..n2]);

@@ -130,9 +130,42 @@ fn run_writes_scene_trace_snapshots_and_summary() {
         assert_eq!(r.len(), 256);
         let png = std::fs::read(out.join("snapshots").join(format!("{k}.png"))).unwrap();
         assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
-        // IHDR width and height: 16 particles enlarged 16 times.
-        assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 256);
-        assert_eq!(u32::from_be_bytes(png[20..24].try_into().unwrap()), 256);
+        // IHDR width and height: 16 particles enlarged 16 times, the colour scale's 84
+        // pixels right of them and the caption's 30 above.
+        assert_eq!(
+            u32::from_be_bytes(png[16..20].try_into().unwrap()),
+            256 + 84
+        );
+        assert_eq!(
+            u32::from_be_bytes(png[20..24].try_into().unwrap()),
+            256 + 30
+        );
+        // The picture read alone says what it shows: the caption strip holds text, the
+        // bar runs from white (x = 1) at the top to black (x = 0) at the bottom, and the
+        // field's pixels are the snapshot's x in grey.
+        let dec = png::Decoder::new(std::io::Cursor::new(png));
+        let mut reader = dec.read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        assert_eq!(info.color_type, png::ColorType::Rgb);
+        let w = info.width as usize;
+        let grey = |row: usize, col: usize| buf[3 * (row * w + col)];
+        assert!(
+            (0..30).any(|row| (0..w).any(|c| grey(row, c) < 100)),
+            "{k}: no caption"
+        );
+        assert_eq!(
+            (grey(30, 256 + 8), grey(30 + 255, 256 + 8)),
+            (255, 0),
+            "{k}: bar"
+        );
+        // Particle (0, 15), top left (y points up): its x from the CSV.
+        let x = r.iter().find(|row| row[0] == 240.0).unwrap()[3];
+        assert_eq!(
+            grey(30, 0),
+            (x.clamp(0.0, 1.0) * 255.0).round() as u8,
+            "{k}"
+        );
     }
 
     // The snapshot reads back bit-identical to the state, which RK4 reproduces exactly.

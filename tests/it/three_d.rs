@@ -99,7 +99,8 @@ fn a_3d_run_writes_snapshots_and_mid_plane_pictures_and_restarts_from_them() {
     ));
     let reader = dec.read_info().unwrap();
     let info = reader.info();
-    assert_eq!((info.width, info.height), (260, 260));
+    // With its caption above and its colour scale right of it.
+    assert_eq!((info.width, info.height), (260 + 84, 260 + 30));
     // The snapshot reads back on the same lattice (what `--init` does) and restarts a run.
     let y = read_snapshot(&last, model.lattice(), model.fluid()).unwrap();
     assert_eq!(y.len(), 2000);

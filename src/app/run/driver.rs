@@ -9,7 +9,7 @@ use crate::error::{DistributedProblem, Error, Refusal};
 use crate::io::atomic::write_json;
 use crate::io::checkpoint::Checkpoint;
 use crate::io::equilibrium::EquilibriumLog;
-use crate::io::picture::write_field_png;
+use crate::io::picture::{short, write_field_picture};
 use crate::io::snapshot::{self, npy, Fields, Format};
 use crate::io::structure::StructureLog;
 use crate::io::trace::{Counters, Trace};
@@ -332,16 +332,19 @@ impl<'a> Driver<'a> {
         if self.scene.snapshot_indices().contains(&k) {
             let lat = &self.p.lattice;
             match fields {
-                Some(Taken::Fields(f)) => write_snapshot(&self.opts.out, k, &self.scene, &f, &obs)?,
+                Some(Taken::Fields(f)) => {
+                    write_snapshot(&self.opts.out, k, &self.scene, &f, &obs, self.at.t)?
+                }
                 Some(Taken::Written { x, t, width }) => {
                     let snaps = self.opts.out.join("snapshots");
                     let layout = snapshot::Layout::of_lattice(lat, width);
                     write_json(&snaps.join(npy::FIELDS_FILE), &layout)?;
-                    write_pictures(&self.opts.out, k, lat, &x, &t, &obs)?;
+                    let when = format!("t = {}", short(self.at.t));
+                    write_pictures(&self.opts.out, (k, &when), lat, (&x, &t), &obs)?;
                 }
                 None => {
                     let f = Fields::of(self.model.as_ref().expect("a serial model"), &self.at.y)?;
-                    write_snapshot(&self.opts.out, k, &self.scene, &f, &obs)?;
+                    write_snapshot(&self.opts.out, k, &self.scene, &f, &obs, self.at.t)?;
                 }
             }
         }
@@ -456,30 +459,40 @@ fn write_snapshot(
     scene: &ValidScene,
     fields: &Fields,
     obs: &Observables,
+    time: f64,
 ) -> Result<(), Error> {
     let snaps = dir.join("snapshots");
     let format = snapshot_format(scene);
     snapshot::write_fields(&snaps, k, format, fields, scene.output_times())?;
     let x: Vec<f64> = fields.channel(0).collect();
     let t: Vec<f64> = fields.channel(2).collect();
-    write_pictures(dir, k, &fields.lattice, &x, &t, obs)
+    let when = format!("t = {}", short(time));
+    write_pictures(dir, (k, &when), &fields.lattice, (&x, &t), obs)
 }
 
-/// The pictures of snapshot `k`: `x`, and `T` when it is not uniform to the eye.
+/// The pictures of snapshot `k` taken `when` (`t = ...`, `sweep ...`): `x` on its full
+/// range, and `T` between its extremes when it is not uniform to the eye, each captioned
+/// with what it shows and when, with its colour scale (the mid-plane `z` in 3D).
 pub(crate) fn write_pictures(
     dir: &Path,
-    k: usize,
+    (k, when): (usize, &str),
     lat: &Lattice,
-    x: &[f64],
-    t: &[f64],
+    (x, t): (&[f64], &[f64]),
     obs: &Observables,
 ) -> Result<(), Error> {
     let snaps = dir.join("snapshots");
     let base = snaps.join(format!("{k:04}"));
-    write_field_png(&base.with_extension("png"), lat, x, 0.0, 1.0)?;
+    let slice = if lat.dim == 3 {
+        format!(", slice z = {}", lat.n / 2)
+    } else {
+        String::new()
+    };
+    let caption = format!("mass fraction x at {when}{slice}");
+    write_field_picture(&base.with_extension("png"), lat, x, (0.0, 1.0), &caption)?;
     if obs.t_max - obs.t_min > 1e-3 * obs.t_mean {
         let path = snaps.join(format!("{k:04}_T.png"));
-        write_field_png(&path, lat, t, obs.t_min, obs.t_max)?;
+        let caption = format!("temperature T at {when}{slice}");
+        write_field_picture(&path, lat, t, (obs.t_min, obs.t_max), &caption)?;
     }
     Ok(())
 }
