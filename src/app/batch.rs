@@ -375,6 +375,35 @@ impl Batch<'_> {
         }
     }
 
+    /// Refuses the batch when its largest pending child, `jobs` of them side by side (each
+    /// on its ranks), would need more memory than this machine has: each child checks its
+    /// own estimate too, but not what its siblings will take.
+    fn refuse_if_too_big(&self, jobs: &[Job], pending: &[usize]) -> Result<(), Error> {
+        let mut largest: Option<crate::app::memory::MemoryEstimate> = None;
+        for &k in pending {
+            let sc = jobs[k].scene(self.scene)?;
+            let e = match &self.child {
+                ChildKind::Run => {
+                    crate::app::memory::MemoryEstimate::for_run(&sc, self.ranks > 1, self.ranks)
+                }
+                ChildKind::Sample(flags) => crate::app::memory::MemoryEstimate::sampler(
+                    &sc,
+                    flags.iter().any(|f| f.contains("semigrand")),
+                ),
+            };
+            if largest
+                .as_ref()
+                .is_none_or(|l| e.on_machine(self.ranks) > l.on_machine(self.ranks))
+            {
+                largest = Some(e);
+            }
+        }
+        match largest {
+            Some(e) => e.refuse_if_too_big_at_once(self.ranks, self.jobs.min(pending.len())),
+            None => Ok(()),
+        }
+    }
+
     /// Brings every job to completion, `jobs` at a time; how each was done, in order.
     pub fn run(&self, jobs: &[Job]) -> Result<Vec<Done>, Error> {
         let todo: Vec<Option<bool>> = jobs
@@ -389,6 +418,7 @@ impl Batch<'_> {
         let failure: Mutex<Option<Error>> = Mutex::new(None);
         let next = AtomicUsize::new(0);
         let pending: Vec<usize> = (0..jobs.len()).filter(|&k| todo[k].is_some()).collect();
+        self.refuse_if_too_big(jobs, &pending)?;
         let total = jobs.len();
         let worker = || loop {
             let i = next.fetch_add(1, Ordering::Relaxed);

@@ -157,7 +157,7 @@ pub fn sample(scene: ValidScene, opts: &SemigrandOptions) -> Result<SemigrandSum
     if !opts.field.is_finite() {
         return Err(SceneError::new("--field", fmt_f64(opts.field), "finite").into());
     }
-    crate::app::memory::MemoryEstimate::of(&scene).refuse_if_too_big()?;
+    crate::app::memory::MemoryEstimate::sampler(&scene, true).admit(1, opts.quiet)?;
     let model = scene.model();
     let ensemble = Ensemble {
         temperature: t,
@@ -215,6 +215,7 @@ pub fn resume_dir(
     interrupt: Option<Arc<AtomicBool>>,
 ) -> Result<SemigrandSummary, Error> {
     let (scene, lock, cp) = crate::app::sample::open_to_resume(dir)?;
+    crate::app::memory::MemoryEstimate::sampler(&scene, true).admit(1, quiet)?;
     let state = cp.semigrand.expect("a semigrand checkpoint");
     if state.chain.sweeps >= state.settings.sweeps && dir.join("summary.json").exists() {
         return Err(

@@ -148,7 +148,7 @@ pub enum OutputOf {
 /// A request refused for a reason the user can change (exit status 2).
 #[derive(Debug)]
 pub enum Refusal {
-    /// Even a lower bound of the memory the scene needs exceeds what the machine has.
+    /// The memory the scene needs (an upper bound) exceeds what the machine has.
     TooBig {
         /// The estimate, in bytes.
         needs: u64,
@@ -160,6 +160,8 @@ pub enum Refusal {
         neighbours: u64,
         /// Ranks of the run on this machine, each holding its slab (1 serially).
         ranks_here: usize,
+        /// Runs at once (a study's children running side by side; 1 otherwise).
+        runs: usize,
     },
     /// The output directory (`--out`) cannot be created or written, or is not a directory.
     OutputDir {
@@ -214,6 +216,7 @@ impl fmt::Display for Refusal {
                 particles,
                 neighbours,
                 ranks_here,
+                runs,
             } => {
                 let ranks = if *ranks_here > 1 {
                     format!(
@@ -223,11 +226,16 @@ impl fmt::Display for Refusal {
                 } else {
                     String::new()
                 };
+                let runs = if *runs > 1 {
+                    format!(", {runs} runs at once (--jobs)")
+                } else {
+                    String::new()
+                };
                 write!(
                     f,
-                    "the scene needs at least {:.1} GB of memory{ranks} ({particles} particles \
-                     with {neighbours} neighbours each; `demix check` itemises it) and this \
-                     machine has {:.1} GB available; allowed: a scene that fits (fewer \
+                    "the scene needs {:.2} GB of memory{ranks}{runs} (an upper bound; {particles} \
+                     particles with {neighbours} neighbours each; `demix check` itemises it) and \
+                     this machine has {:.2} GB available; allowed: a scene that fits (fewer \
                      particles, a smaller lattice.overlap, or solver.linear = gmres_fft)",
                     *needs as f64 / 1e9,
                     *available as f64 / 1e9

@@ -65,7 +65,7 @@ impl<'w> Session<'w> {
         agree(
             world,
             MemoryEstimate::for_run(&scene, dist, world.size())
-                .refuse_if_too_big_for(world.ranks_here()),
+                .admit(world.ranks_here(), opts.quiet || !root),
         )?;
         let p = scene.physics();
         let (model, mut slab) = held(world, dist, &scene, &p)?;
@@ -148,7 +148,10 @@ impl<'w> Session<'w> {
         let (scene, mut cp, logs, info) = agree(world, read)?;
         let dist = distributed(world, &scene)?;
         let estimate = MemoryEstimate::for_run(&scene, dist, world.size());
-        agree(world, estimate.refuse_if_too_big_for(world.ranks_here()))?;
+        agree(
+            world,
+            estimate.admit(world.ranks_here(), quiet || !world.is_root()),
+        )?;
         let p = scene.physics();
         let (model, slab) = held(world, dist, &scene, &p)?;
         // Everything is checked: from here on the directory may change.

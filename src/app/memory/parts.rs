@@ -1,0 +1,209 @@
+//! The allocation classes of a run, per particle, read off the code that allocates them;
+//! [`super::MemoryEstimate`] adds them up.
+
+use crate::scene::{LinearSpec, Method, ValidScene};
+
+/// Bytes of one unknown pair `(x_i, U_i)` in one vector.
+pub(super) const PAIR: u64 = 16;
+
+/// Bytes of one particle's [`crate::physics::model::Point`] (one cache line).
+pub(super) const POINT: u64 = 64;
+
+/// Bytes of one particle's share of the lattice stencil's scratch in 3D
+/// ([`crate::physics::stencil`]): its mass fraction on the padded grid (the ghost layers
+/// left out, a few per cent at the sizes where memory matters), and a share of the bands'
+/// rings of `2 r + 1` layers of fields. There are at most `n / (8 r)` bands, so the rings
+/// hold at most `8 FIELDS (2 r + 1) / (8 r) (1 + 2 r / n)^2 <= 27` bytes a particle from
+/// `16 r` particles a side up, on any number of threads.
+pub(super) const GRID_3D: u64 = 8 + 28;
+
+/// The same in 2D: the mass fraction, and a share of the bands' rings of `r + 1` rows of
+/// fields. There are at most `n / (16 r)` bands, so the rings hold at most
+/// `64 (r + 1) / (16 r) <= 8` bytes a particle (and the ghost columns' share) from
+/// `16 r` particles a side up, on any number of threads.
+pub(super) const GRID_2D: u64 = 20;
+
+/// The 2D stencil's kept pair terms per neighbour: two `f64` per offset ahead (fewer than
+/// half the neighbours) for each of a band's `r + 1` rows, at most `n / (16 r)` bands, so
+/// at most `(r + 1) / r (1 + 2 r / n) / 2 <= 9 / 8` bytes a neighbour.
+pub(super) const KEPT_2D: u64 = 2;
+
+/// Bytes of one particle's point derivatives (`6 x 2` f64) in a preconditioner set-up.
+pub(super) const DERIVS: u64 = 96;
+
+/// Bytes of the transport derivatives of one point (six `f64`), in the noise's scratch.
+const TRANSPORT_DERIVS: u64 = 48;
+
+/// The observables' transforms at every output ([`crate::physics::structure`]): the
+/// complex field (16 bytes) and its power spectrum (8), and the shells' wavenumbers and
+/// indices (8).
+pub(super) const OBSERVABLES: u64 = 32;
+
+/// The copies of the state a run holds besides its integrator's: the start state the
+/// checkpoint keeps, its serialised bytes when written, and the driver's output copy.
+pub(super) const STATE_COPIES: u64 = 3 * PAIR;
+
+/// What a process pays before any array: the binary's and the shared libraries' resident
+/// pages (SUNDIALS, faer, rustfft, the C runtime), the allocator's arenas and the thread
+/// pool's stacks as touched. An 8x8 run on 2 threads peaks at 13.2 MB (`VmHWM`); counted
+/// with margin.
+pub(super) const FIXED_SERIAL: u64 = 16 << 20;
+
+/// The same for a rank of a distributed run: MPICH's libraries, its shared-memory
+/// segments and its buffers besides. A 16x16 run on 2 ranks peaks at 24.6 MB a rank.
+pub(super) const FIXED_RANK: u64 = 28 << 20;
+
+/// Per thread of the pool beyond the first two: its stack as touched and its kernels'
+/// thread-local scratch (the stencil's bands are per particle, counted there).
+pub(super) const PER_THREAD: u64 = 1 << 20;
+
+/// Lattice offsets `o != 0` with `|o| < r` (in spacings), counted on a lattice of side `n`
+/// in `dim` dimensions, at most `n^dim - 1` (small periodic lattices alias).
+pub(super) fn offsets_within(dim: usize, n: u64, r: f64) -> u64 {
+    let reach = r.ceil() as i64;
+    let zr = if dim == 3 { reach } else { 0 };
+    let mut count = 0u64;
+    for a in -reach..=reach {
+        for b in -reach..=reach {
+            for c in -zr..=zr {
+                if (a, b, c) != (0, 0, 0) && (((a * a + b * b + c * c) as f64).sqrt()) < r {
+                    count += 1;
+                }
+            }
+        }
+    }
+    count.min(n.pow(dim as u32).saturating_sub(1))
+}
+
+/// Bytes per particle of faer's sparse LU of a Newton matrix whose pattern reaches `reach`
+/// spacings, on a periodic lattice of side `n` in `dim` dimensions: the factors' values
+/// and row indices after COLAMD's ordering and partial pivoting, the numeric
+/// factorisation's scratch (its dense fronts) and its growth slack.
+///
+/// The fill is not known before the symbolic analysis, so this is a law measured on the
+/// lattices (`tests/it/memory.rs` holds it against runs), with its margin: in 2D the
+/// fronts are the separators, about `reach n` wide, so the factors hold a multiple of
+/// `reach^0.9 n` entries a particle (measured 31, 52, 65, 77 kB a particle at `n` = 32, 48,
+/// 64, 96 for reach 2.5; 52, 93, 128, 177, 201 kB at 32 to 128 for reach 5); in 3D the
+/// periodic lattices the LU can afford are a few reaches wide, so the fronts are nearly
+/// the whole lattice's cross-sections: `reach n^2` (73, 116, 179 kB at `n` = 10, 13, 16
+/// for reach 2.5; 130, 178, 280 kB for reach 5). Never more than a dense LU with its
+/// indices and scratch (`2 N` unknowns, 24 bytes an entry).
+pub(super) fn lu_fill(dim: usize, n: u64, reach: f64) -> u64 {
+    let particles = n.pow(dim as u32);
+    let dense = 4 * particles * 24;
+    let law = if dim == 3 {
+        280.0 * reach.ceil() * (n * n) as f64
+    } else {
+        1150.0 * (reach / 2.5).powf(0.9) * n as f64
+    };
+    (law.ceil() as u64).min(dense)
+}
+
+/// Per-particle bytes of a run's parts, from the scene.
+pub(super) struct PerParticle {
+    /// Neighbours within `h`.
+    pub neighbours: u64,
+    /// The neighbour graph (a `u32` per neighbour).
+    pub graph: u64,
+    /// Snapshot channels (`x, U, T, mu`, and `mu_hat` with surface tension).
+    pub channels: u64,
+    /// The integrator's vectors on the particle's unknowns.
+    pub integrator: u64,
+    /// The power iteration's four vectors (0 from a uniform start: the symbol is used).
+    pub power: u64,
+    /// The Newton systems' storage per particle, the set-up's point derivatives aside.
+    pub newton: u64,
+    /// Whether the solver is implicit (a problem holding its own copy of the model).
+    pub implicit: bool,
+    /// Whether the preconditioner's set-up holds points and their derivatives per
+    /// particle (`gmres_fft`).
+    pub averaging: bool,
+}
+
+impl PerParticle {
+    /// The parts of `scene`'s run with its solver settings.
+    pub fn of(scene: &ValidScene) -> Self {
+        let s = scene.scene();
+        let (dim, n) = (s.lattice.dim, s.lattice.particles_per_side as u64);
+        let particles = n.pow(dim as u32);
+        let h = s.lattice.overlap;
+        let neighbours = offsets_within(dim, n, h);
+        let sv = &s.solver;
+        // CVODE's Nordsieck history (q_max + 1), its weights, correction, temporary and
+        // three work vectors, CVLS's ytemp and x: 8 more.
+        let cvode = (sv.max_order as u64 + 1 + 8) * PAIR;
+        // Every Krylov vector SPGMR (or the trapezoidal scheme's GMRES) allocates, the
+        // basis of `krylov_dim + 1` and its two work vectors (xcor, vtemp), whether GMRES
+        // iterates that far or not.
+        let krylov = (sv.krylov_dim as u64 + 1 + 2) * PAIR;
+        let reach = if s.surface_tension > 0.0 { 2.0 * h } else { h };
+        let slots = 1 + if s.surface_tension > 0.0 {
+            offsets_within(dim, n, reach)
+        } else {
+            neighbours
+        };
+        // A 2x2 block per slot: 4 values (f64) and 4 row indices (u32), held twice (the
+        // Jacobian's values and the Newton matrix I - gamma J built from them), and the LU.
+        let assembled = 2 * 4 * slots * 12 + lu_fill(dim, n, reach);
+        // gmres: the Jacobian for its analytic products, and the LU of its within-h part.
+        let within_h = 2 * 4 * slots * 12 + lu_fill(dim, n, h);
+        // The stochastic schemes' noise scratch, and Euler-Maruyama's copy of the points.
+        let noise = TRANSPORT_DERIVS;
+        let (integrator, newton, averaging) = match sv.method {
+            Method::Rk4 => (5 * PAIR, 0, false),
+            // f, the increment, the trial state, the noise's two draws; the system's own
+            // scratch points.
+            Method::EulerMaruyama => (5 * PAIR + noise + POINT, 0, false),
+            // The Newton test's weights, f(y), the increment, r, z, f(z), the residual,
+            // the Newton step, the trial state; GMRES's basis and its difference
+            // quotients' two vectors, or the direct solver's values on the pattern.
+            Method::Trapezoidal => match sv.linear {
+                LinearSpec::Faer => (9 * PAIR + noise, assembled, false),
+                _ => (11 * PAIR + noise + krylov, 2 * PAIR, true),
+            },
+            // IDA's history (as CVODE's), its residual's and IDALS's vectors.
+            Method::Ida => (cvode + 3 * PAIR, assembled, false),
+            // A colour's block copies (x, U and three logarithms of each particle a block
+            // reads, its neighbourhood twice the reach wide: at most 4 times the block in
+            // 2D, 8 in 3D, 2^D colours), the list of what each wrote, and the partition's
+            // fixed lists of what each block may write (u32, at most 3 a particle in 2D,
+            // 4 in 3D).
+            Method::MetropolisPairs => (
+                if dim == 3 {
+                    5 * 8 + 8 + 16
+                } else {
+                    5 * 8 + 4 + 12
+                },
+                0,
+                false,
+            ),
+            Method::Cvode => match sv.linear {
+                // The transform's complex buffer and its work copy.
+                LinearSpec::GmresFft | LinearSpec::Auto => (cvode + krylov, 2 * PAIR, true),
+                LinearSpec::Gmres => (cvode + krylov, within_h, false),
+                LinearSpec::Faer => (cvode, assembled, false),
+                // The dense Newton matrix, (2N)^2 reals (per particle 4 N f64), and
+                // CVLS's saved Jacobian as large again; the pivots.
+                LinearSpec::Dense => (cvode, 2 * 4 * particles * 8 + 8, false),
+            },
+        };
+        PerParticle {
+            neighbours,
+            graph: 4 * neighbours,
+            channels: if s.surface_tension > 0.0 { 5 } else { 4 },
+            integrator,
+            power: if scene.uniform_start().is_some() {
+                0
+            } else {
+                4 * PAIR
+            },
+            newton,
+            implicit: !matches!(
+                sv.method,
+                Method::Rk4 | Method::EulerMaruyama | Method::MetropolisPairs
+            ),
+            averaging,
+        }
+    }
+}

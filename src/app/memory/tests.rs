@@ -1,0 +1,98 @@
+use super::parts::offsets_within;
+use super::*;
+
+#[test]
+fn neighbour_counts_are_the_lattice_stencils() {
+    // s = 2.5: 20 neighbours in 2D, 80 in 3D (MODEL.md section 2).
+    assert_eq!(offsets_within(2, 64, 2.5), 20);
+    assert_eq!(offsets_within(3, 64, 2.5), 80);
+    // A lattice smaller than the stencil aliases: at most N - 1.
+    assert_eq!(offsets_within(2, 3, 2.5), 8);
+}
+
+fn scene(sets: &[&str]) -> ValidScene {
+    let text = crate::scene::load_text("quickstart").unwrap();
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    crate::scene::parse(&text, &sets)
+        .unwrap()
+        .validate()
+        .unwrap()
+}
+
+const RK4_64: &[&str] = &[
+    "lattice.particles_per_side=64",
+    "lattice.box=360",
+    "solver.method=rk4",
+    "solver.dt=10",
+];
+
+#[test]
+fn a_serial_rk4_run_counts_model_stages_driver_and_snapshot() {
+    let e = MemoryEstimate::of(&scene(RK4_64));
+    // Per particle: y, dy (32), a 2D stencil cell (20) and its kept pair terms (40), 20
+    // neighbours (80); 5 stage pairs (80);
+    // the driver's scratch (64) and 5 snapshot channels (q > 0: 40). A uniform start:
+    // no power iteration.
+    let n = 64 * 64;
+    assert_eq!(e.particles, n);
+    assert_eq!(e.neighbours, 20);
+    assert_eq!(e.model_bytes, 172 * n);
+    assert_eq!(e.integrator_bytes, 80 * n);
+    assert_eq!(e.output_bytes, 104 * n);
+    assert_eq!(e.total_bytes, 356 * n);
+    assert_eq!(e.on_machine(2), 2 * 356 * n);
+}
+
+#[test]
+fn a_distributed_rank_holds_its_slab_and_ghosts_and_rank_0_the_whole_state() {
+    let sc = scene(RK4_64);
+    let n = 64 * 64;
+    // h = 2.5 spacings: 2 ghost layers each side; 3 ranks: slabs of at most 22 rows.
+    let e = MemoryEstimate::distributed(&sc, 3);
+    let (owned, ext) = (22 * 64, 26 * 64);
+    assert_eq!(e.model_bytes, (32 + 80) * owned + (16 + 64) * ext);
+    assert_eq!(e.integrator_bytes, 80 * owned);
+    assert_eq!(e.newton_bytes, 0);
+    assert_eq!(e.total_bytes, e.model_bytes + e.integrator_bytes);
+    // Rank 0's whole state and a snapshot's 5 channels.
+    assert_eq!(e.root_bytes, (16 + 40) * n);
+    // Every rank here: three slabs and rank 0's state; one of three: its slab alone.
+    assert_eq!(e.on_machine(3), 3 * e.total_bytes + e.root_bytes);
+    assert_eq!(e.on_machine(1), e.total_bytes);
+    // A rank's share is well below the serial run's, and shrinks with the ranks.
+    let serial = MemoryEstimate::of(&sc).total_bytes;
+    assert!(3 * e.total_bytes < serial);
+    assert!(MemoryEstimate::distributed(&sc, 4).total_bytes < e.total_bytes);
+}
+
+#[test]
+fn cvode_gmres_fft_counts_its_history_its_problem_and_its_set_up() {
+    let mut sets = RK4_64[..2].to_vec();
+    sets.extend(["solver.method=cvode", "solver.linear=gmres_fft"]);
+    let sc = scene(&sets);
+    let e = MemoryEstimate::of(&sc);
+    let n = 64 * 64;
+    let sv = &sc.scene().solver;
+    let cvode = (sv.max_order as u64 + 9) * 16;
+    // Three Krylov vectors; the problem's copy of the graph (80) and its scratch (60).
+    assert_eq!(e.integrator_bytes, (cvode + 48 + 80 + 60) * n);
+    // The transforms (32), the set-up's points (64) and derivatives (96).
+    assert_eq!(e.newton_bytes, (32 + 64 + 96) * n);
+    // Distributed on 2: the set-up's derivatives on owned and ghost particles.
+    let d = MemoryEstimate::distributed(&sc, 2);
+    let (owned, ext) = (32 * 64, 36 * 64);
+    assert_eq!(d.newton_bytes, 32 * owned + 96 * ext);
+    assert_eq!(d.integrator_bytes, (cvode + 48 + 32) * owned);
+}
+
+#[test]
+fn a_wider_kernel_costs_its_neighbours_in_the_graph_and_the_stencil() {
+    let mut sets = RK4_64.to_vec();
+    sets.push("lattice.overlap=6");
+    let wide = MemoryEstimate::of(&scene(&sets));
+    let narrow = MemoryEstimate::of(&scene(RK4_64));
+    // A u32 in the graph and the stencil's kept terms per neighbour.
+    let extra = (4 + 2) * (wide.neighbours - narrow.neighbours) * 64 * 64;
+    assert!(wide.neighbours > 100);
+    assert_eq!(wide.total_bytes - narrow.total_bytes, extra);
+}
