@@ -139,7 +139,7 @@ pub fn sample(scene: ValidScene, opts: &SampleOptions) -> Result<SampleSummary, 
         ..Checkpoint::start(&scene_json, y)
     };
     let logs = SampleLogs {
-        trace: Trace::new(&[], false),
+        trace: Trace::sampler(),
         structure: StructureLog::default(),
         acceptance: crate::io::append::AppendCsv::new(ACCEPTANCE_HEADER),
         equilibrium: None,
@@ -164,7 +164,7 @@ pub fn resume(
         crate::io::append::AppendCsv::read_lines(&dir.join("acceptance.csv"), ACCEPTANCE_HEADER)?;
     let rows = cp.trace_rows.min(acceptance.len());
     let logs = SampleLogs {
-        trace: Trace::read(&dir.join("trace.csv"), cp.trace_rows, &[], false)?,
+        trace: Trace::read_sampler(&dir.join("trace.csv"), cp.trace_rows)?,
         structure: StructureLog::read(&dir.join("structure.csv"), cp.trace_rows)?,
         acceptance: crate::io::append::AppendCsv::resumed(ACCEPTANCE_HEADER, &acceptance[..rows]),
         equilibrium: match &cp.equilibrium {
@@ -352,7 +352,7 @@ impl<'a> Sampler<'a> {
             steps: st.chain.sweeps,
             ..self.at.work
         };
-        self.logs.trace.push(sweep_now, &obs, &co, &counters, &[]);
+        (self.logs.trace).push_sweep(st.chain.sweeps, &obs, &co, &counters);
         self.logs.trace.write(&out.join("trace.csv"))?;
         let [am, ae] = st.chain.acceptance();
         self.logs.acceptance.line(&format!(

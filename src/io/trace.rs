@@ -48,12 +48,42 @@ pub const TRACE_COLUMNS: &[&str] = &[
     "domains",
 ];
 
+/// Columns of a sampler's `trace.csv` (`demix sample`), in order: the observables of
+/// [`TRACE_COLUMNS`] at a sweep, without an integrator's counters or the deterministic
+/// entropy production, which mean nothing for a Markov chain.
+pub const SAMPLER_COLUMNS: &[&str] = &[
+    "sweep",
+    "entropy",
+    "energy",
+    "mass_a",
+    "T_mean",
+    "T_min",
+    "T_max",
+    "x_min",
+    "x_max",
+    "mu_min",
+    "mu_max",
+    "surface_energy",
+    "mu_total_min",
+    "mu_total_max",
+    "cpu_s",
+    "wall_s",
+    "k1",
+    "k2",
+    "L1",
+    "L2",
+    "interface_density",
+    "domains",
+];
+
 /// The trace, an [`AppendCsv`]: written whole the first time, then appended to.
 #[derive(Debug)]
 pub struct Trace {
     file: AppendCsv,
     /// Whether the rows carry [`MOVE_COLUMNS`].
     moves: bool,
+    /// A sampler's trace ([`SAMPLER_COLUMNS`]).
+    sampler: bool,
     /// Data rows so far, in the file and pending.
     rows: usize,
 }
@@ -152,8 +182,40 @@ impl Trace {
         Trace {
             file: AppendCsv::new(&trace_header(baths, moves)),
             moves,
+            sampler: false,
             rows: 0,
         }
+    }
+
+    /// An empty sampler's trace ([`SAMPLER_COLUMNS`]; rows by [`Trace::push_sweep`]).
+    pub fn sampler() -> Self {
+        Trace {
+            file: AppendCsv::new(&SAMPLER_COLUMNS.join(",")),
+            moves: false,
+            sampler: true,
+            rows: 0,
+        }
+    }
+
+    /// Appends a sampler's row after sweep `sweep` (`c`: its CPU and wall seconds).
+    pub fn push_sweep(&mut self, sweep: u64, o: &Observables, co: &Coarsening, c: &Counters) {
+        debug_assert!(self.sampler, "a sampler's row in a run's trace");
+        let mut row = Row(self.file.pending_mut());
+        row.counts(&[sweep]);
+        row.reals(&[o.entropy, o.energy, o.mass_a, o.t_mean, o.t_min, o.t_max]);
+        row.reals(&[o.x_min, o.x_max, o.mu_min, o.mu_max]);
+        row.reals(&[o.surface_energy, o.mu_total_min, o.mu_total_max]);
+        row.reals(&[c.cpu_s, c.wall_s]);
+        row.coarsening(co);
+        self.end_row();
+    }
+
+    /// Ends the pending row.
+    fn end_row(&mut self) {
+        let pending = self.file.pending_mut();
+        pending.pop(); // the last separator
+        pending.push('\n');
+        self.rows += 1;
     }
 
     /// Appends the row of time `t`; `co` its coarsening observables (empty cells where
@@ -180,26 +242,12 @@ impl Trace {
         row.counts(&[c.err_test_fails, c.lin_iters]);
         row.reals(&[c.last_step]);
         row.counts(&[c.last_order]);
-        match co.moments() {
-            Some(m) => row.reals(&[m.k1, m.k2, m.l1(), m.l2()]),
-            None => row.empty(4),
-        }
-        match co.interface_density {
-            Some(v) => row.reals(&[v]),
-            None => row.empty(1),
-        }
-        match co.domains {
-            Some(n) => row.counts(&[n as u64]),
-            None => row.empty(1),
-        }
+        row.coarsening(co);
         if self.moves {
             row.counts(&c.moves);
         }
         row.reals(heats);
-        let pending = self.file.pending_mut();
-        pending.pop(); // the last separator
-        pending.push('\n');
-        self.rows += 1;
+        self.end_row();
     }
 
     /// The text not yet in the file: for a trace never written, the whole file (its
@@ -228,6 +276,26 @@ impl Trace {
         Ok(Trace {
             file: AppendCsv::resumed(&header, &lines[..rows]),
             moves,
+            sampler: false,
+            rows,
+        })
+    }
+
+    /// [`Trace::read`] of a sampler's trace ([`SAMPLER_COLUMNS`]).
+    pub fn read_sampler(path: &Path, rows: usize) -> Result<Self, Error> {
+        let header = SAMPLER_COLUMNS.join(",");
+        let lines = AppendCsv::read_lines(path, &header)?;
+        if lines.len() < rows {
+            return Err(Error::Refused(Refusal::Resume(ResumeProblem::TraceRows {
+                path: path.to_path_buf(),
+                found: lines.len(),
+                expected: rows,
+            })));
+        }
+        Ok(Trace {
+            file: AppendCsv::resumed(&header, &lines[..rows]),
+            moves: false,
+            sampler: true,
             rows,
         })
     }
@@ -252,6 +320,23 @@ impl Row<'_> {
     fn empty(&mut self, cells: usize) {
         for _ in 0..cells {
             self.0.push(',');
+        }
+    }
+
+    /// The coarsening observables: `k1, k2, L1, L2` (empty for a uniform field),
+    /// `interface_density`, `domains` (empty at or above `T_c`).
+    fn coarsening(&mut self, co: &Coarsening) {
+        match co.moments() {
+            Some(m) => self.reals(&[m.k1, m.k2, m.l1(), m.l2()]),
+            None => self.empty(4),
+        }
+        match co.interface_density {
+            Some(v) => self.reals(&[v]),
+            None => self.empty(1),
+        }
+        match co.domains {
+            Some(n) => self.counts(&[n as u64]),
+            None => self.empty(1),
         }
     }
 

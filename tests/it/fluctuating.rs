@@ -149,7 +149,15 @@ fn sampled(
         settings: SampleSettings::new(sweeps, None, Some(every)).unwrap(),
         interrupt: None,
     };
-    sample(sc, &opts).unwrap()
+    let summary = sample(sc, &opts).unwrap();
+    // Its trace carries a sampler's columns only (no integrator counters), by sweep.
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    let mut lines = trace.lines();
+    let head = lines.next().unwrap();
+    assert_eq!(head, demix::io::trace::SAMPLER_COLUMNS.join(","));
+    let last = lines.last().unwrap().split(',').next().unwrap();
+    assert_eq!(last, sweeps.to_string(), "the last row's sweep");
+    summary
 }
 
 /// `structure_mean.csv` of `dir`: `(k, S, S_err)` by row.
