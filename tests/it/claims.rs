@@ -11,7 +11,13 @@ use demix::scene::{AUTO_DIRECT_MAX_PARTICLES, AUTO_DIRECT_MAX_PARTICLES_2H};
 use std::path::{Path, PathBuf};
 
 /// The documents that quote reports.
-const DOCS: [&str; 3] = ["README.md", "docs/performance.md", "docs/guide.md"];
+const DOCS: [&str; 5] = [
+    "README.md",
+    "docs/performance.md",
+    "docs/guide.md",
+    "docs/results.md",
+    "docs/reference.md",
+];
 
 /// One quote: the report it names and its lines.
 struct Quote {

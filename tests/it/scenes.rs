@@ -73,7 +73,7 @@ fn every_builtin_scene_validates_and_steps_physically() {
 
 #[test]
 fn every_builtin_scene_starts_with_cvode() {
-    // The first 1 % of each run (every scene runs fully with CVODE; see the README table).
+    // The first 1 % of each run (every scene runs fully with CVODE; see the scene table in docs/reference.md).
     // The fluctuating scenes (critical_2d, critical_3d) as their mean-field model: CVODE
     // integrates the deterministic equations only.
     for (name, text) in BUILTIN_SCENES {
