@@ -1108,14 +1108,15 @@ fn a_scene_too_big_for_the_machine_is_refused_with_its_estimate() {
     assert_exit2(
         &o,
         &[
-            "the scene needs at least ",
-            "GB of memory (16777216 particles with 484 neighbours each",
+            "the scene needs ",
+            "GB of memory (an upper bound; 16777216 particles with 484 neighbours each",
+            "GB available",
             "allowed: a scene that fits",
         ],
     );
     let out = dir.path().join("out");
     let o = run_into(&p, &out);
-    assert_exit2(&o, &["the scene needs at least "]);
+    assert_exit2(&o, &["the scene needs ", "GB available"]);
     assert!(!out.exists(), "the refused run created its output dir");
 }
 
@@ -1129,7 +1130,7 @@ fn check_prints_the_memory_estimate() {
     assert_eq!((m.particles, m.neighbours), (64, 20));
     assert_eq!(
         m.total_bytes,
-        m.model_bytes + m.integrator_bytes + m.newton_bytes + m.output_bytes
+        m.model_bytes + m.integrator_bytes + m.newton_bytes + m.output_bytes + m.fixed_bytes
     );
     assert!(m.total_bytes >= 64 * 176, "{m:?}");
 }

@@ -26,6 +26,7 @@ mod fss;
 mod jacobian;
 mod linear_theory;
 mod lock;
+mod memory;
 mod mpi_comm;
 mod mpi_cvode_run;
 mod mpi_rhs;

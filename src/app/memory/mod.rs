@@ -33,7 +33,7 @@ mod tests;
 use crate::error::{Error, Refusal};
 use crate::parallel::blocks::Blocks;
 use crate::physics::lattice::{BlockGeometry, OffsetWeights};
-use crate::scene::{Method, ValidScene};
+use crate::scene::{LinearSpec, Method, ValidScene};
 use parts::*;
 
 /// What a scene needs, by part.
@@ -113,7 +113,8 @@ impl MemoryEstimate {
         // their encoding.
         let output = POINT + OBSERVABLES + 16 * pp.channels;
         let per = model + integrator + newton + output;
-        let fixed = fixed(FIXED_SERIAL);
+        let dense = s.solver.linear == LinearSpec::Dense && s.solver.method == Method::Cvode;
+        let fixed = fixed(FIXED_SERIAL) + if dense { DENSE_FIXED } else { 0 };
         MemoryEstimate {
             particles,
             neighbours: pp.neighbours,
@@ -129,27 +130,31 @@ impl MemoryEstimate {
     }
 
     /// The estimate of `demix sample` on `scene` (`semigrand`: `--ensemble semigrand`),
-    /// whatever the scene's solver: the model's graph and state; the isolated sampler's
-    /// proposals (the pair list, the model's scratch it evaluates the entropy with, the
-    /// block analysis and the equilibrium's sums of S(k), modes and histograms), or the
-    /// semigrand sampler's fields (`phi`, `T`, `x` a particle), its slabs' colours and
-    /// clusters' stamps; the state's copies, the observables' transforms and a
-    /// snapshot's fields and encoding.
+    /// whatever the scene's solver: the model's graph, the state and the checkpoint's copy;
+    /// the isolated sampler's proposals (the model's scratch it evaluates the entropy
+    /// with, the pair list and the proposals, the block analysis and the equilibrium's sums
+    /// of S(k), modes and histograms) and a snapshot's fields and encoding, or the
+    /// semigrand sampler's fields (`x` and `phi(x)` as bits, `T`) and its clusters' stamps
+    /// and colours; the observables' transforms.
     pub fn sampler(scene: &ValidScene, semigrand: bool) -> Self {
         let s = scene.scene();
         let particles = (s.lattice.particles_per_side as u64).pow(s.lattice.dim as u32);
         let pp = PerParticle::of(scene);
         let grid = grid(s.lattice.dim, pp.neighbours);
-        let model = 2 * PAIR + pp.graph + STATE_COPIES;
-        // Isolated: the model's scratch, the pair list and proposals (u32 and two f64),
-        // the blocks' index (u32) and the equilibrium's S(k) sums (mean and square) and
-        // modes (16). Semigrand: three fields, a cluster stamp and a colour (u32).
-        let integrator = if semigrand {
-            3 * 8 + 4 + 4
+        let (model, integrator, snapshot) = if semigrand {
+            // The sampler holds no dy/dt and no driver's copy; its snapshots are x and T.
+            (pp.graph + 2 * PAIR, 3 * 8 + 4 + 4, 0)
         } else {
-            grid + 4 + 16 + 4 + 16 + 16
+            // The model's scratch, the pair list and proposals (u32 and two f64), the
+            // blocks' index (u32) and the equilibrium's S(k) sums (mean and square) and
+            // modes (16).
+            (
+                2 * PAIR + pp.graph + STATE_COPIES,
+                grid + 4 + 16 + 4 + 16 + 16,
+                16 * pp.channels,
+            )
         };
-        let output = OBSERVABLES + 16 * pp.channels;
+        let output = OBSERVABLES + snapshot;
         let per = model + integrator + output;
         let fixed = fixed(FIXED_SERIAL);
         MemoryEstimate {

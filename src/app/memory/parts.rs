@@ -53,6 +53,11 @@ pub(super) const FIXED_SERIAL: u64 = 16 << 20;
 /// segments and its buffers besides. A 16x16 run on 2 ranks peaks at 24.6 MB a rank.
 pub(super) const FIXED_RANK: u64 = 28 << 20;
 
+/// What SUNDIALS' dense solver holds besides its two matrices and pivots, whatever the
+/// size: 3.5 to 4.2 MB more than the matrices at 24^2 and 32^2 particles (not traced to
+/// an allocation; counted as measured, with margin).
+pub(super) const DENSE_FIXED: u64 = 5 << 20;
+
 /// Per thread of the pool beyond the first two: its stack as touched and its kernels'
 /// thread-local scratch (the stencil's bands are per particle, counted there).
 pub(super) const PER_THREAD: u64 = 1 << 20;
@@ -184,8 +189,9 @@ impl PerParticle {
                 LinearSpec::Gmres => (cvode + krylov, within_h, false),
                 LinearSpec::Faer => (cvode, assembled, false),
                 // The dense Newton matrix, (2N)^2 reals (per particle 4 N f64), and
-                // CVLS's saved Jacobian as large again; the pivots.
-                LinearSpec::Dense => (cvode, 2 * 4 * particles * 8 + 8, false),
+                // CVLS's saved Jacobian as large again; the pivots; the sparse Jacobian
+                // they are filled from.
+                LinearSpec::Dense => (cvode, 2 * 4 * particles * 8 + 16 + 48 * slots, false),
             },
         };
         PerParticle {

@@ -27,20 +27,21 @@ const RK4_64: &[&str] = &[
 ];
 
 #[test]
-fn a_serial_rk4_run_counts_model_stages_driver_and_snapshot() {
+fn a_serial_rk4_run_counts_model_copies_stages_outputs_and_the_process() {
     let e = MemoryEstimate::of(&scene(RK4_64));
     // Per particle: y, dy (32), a 2D stencil cell (20) and its kept pair terms (40), 20
-    // neighbours (80); 5 stage pairs (80);
-    // the driver's scratch (64) and 5 snapshot channels (q > 0: 40). A uniform start:
-    // no power iteration.
+    // neighbours (80), three copies of the state (48); 5 stage pairs (80); the driver's
+    // scratch (64), the observables' transforms (32) and 5 snapshot channels and their
+    // encoding (q > 0: 80). A uniform start: no power iteration.
     let n = 64 * 64;
     assert_eq!(e.particles, n);
     assert_eq!(e.neighbours, 20);
-    assert_eq!(e.model_bytes, 172 * n);
+    assert_eq!(e.model_bytes, 220 * n);
     assert_eq!(e.integrator_bytes, 80 * n);
-    assert_eq!(e.output_bytes, 104 * n);
-    assert_eq!(e.total_bytes, 356 * n);
-    assert_eq!(e.on_machine(2), 2 * 356 * n);
+    assert_eq!(e.output_bytes, 176 * n);
+    assert!(e.fixed_bytes >= 16 << 20);
+    assert_eq!(e.total_bytes, 476 * n + e.fixed_bytes);
+    assert_eq!(e.on_machine(2), 2 * e.total_bytes);
 }
 
 #[test]
@@ -50,23 +51,30 @@ fn a_distributed_rank_holds_its_slab_and_ghosts_and_rank_0_the_whole_state() {
     // h = 2.5 spacings: 2 ghost layers each side; 3 ranks: slabs of at most 22 rows.
     let e = MemoryEstimate::distributed(&sc, 3);
     let (owned, ext) = (22 * 64, 26 * 64);
-    assert_eq!(e.model_bytes, (32 + 80) * owned + (16 + 64) * ext);
+    // Own: y, dy, graph, the observables' transforms; extended: the state, the points
+    // and the halo's buffers.
+    assert_eq!(e.model_bytes, (32 + 80 + 32) * owned + (16 + 64 + 32) * ext);
     assert_eq!(e.integrator_bytes, 80 * owned);
     assert_eq!(e.newton_bytes, 0);
-    assert_eq!(e.total_bytes, e.model_bytes + e.integrator_bytes);
-    // Rank 0's whole state and a snapshot's 5 channels.
-    assert_eq!(e.root_bytes, (16 + 40) * n);
+    assert!(e.fixed_bytes >= 28 << 20);
+    assert_eq!(
+        e.total_bytes,
+        e.model_bytes + e.integrator_bytes + e.fixed_bytes
+    );
+    // Rank 0's whole state with its copies and a snapshot's 5 channels.
+    assert_eq!(e.root_bytes, (48 + 40) * n);
     // Every rank here: three slabs and rank 0's state; one of three: its slab alone.
     assert_eq!(e.on_machine(3), 3 * e.total_bytes + e.root_bytes);
     assert_eq!(e.on_machine(1), e.total_bytes);
-    // A rank's share is well below the serial run's, and shrinks with the ranks.
-    let serial = MemoryEstimate::of(&sc).total_bytes;
-    assert!(3 * e.total_bytes < serial);
-    assert!(MemoryEstimate::distributed(&sc, 4).total_bytes < e.total_bytes);
+    // A rank's arrays shrink with the ranks.
+    let arrays = |e: &MemoryEstimate| e.total_bytes - e.fixed_bytes;
+    let serial = MemoryEstimate::of(&sc);
+    assert!(3 * arrays(&e) < arrays(&serial));
+    assert!(arrays(&MemoryEstimate::distributed(&sc, 4)) < arrays(&e));
 }
 
 #[test]
-fn cvode_gmres_fft_counts_its_history_its_problem_and_its_set_up() {
+fn cvode_gmres_fft_counts_its_history_every_krylov_vector_its_problem_and_its_set_up() {
     let mut sets = RK4_64[..2].to_vec();
     sets.extend(["solver.method=cvode", "solver.linear=gmres_fft"]);
     let sc = scene(&sets);
@@ -74,15 +82,45 @@ fn cvode_gmres_fft_counts_its_history_its_problem_and_its_set_up() {
     let n = 64 * 64;
     let sv = &sc.scene().solver;
     let cvode = (sv.max_order as u64 + 9) * 16;
-    // Three Krylov vectors; the problem's copy of the graph (80) and its scratch (60).
-    assert_eq!(e.integrator_bytes, (cvode + 48 + 80 + 60) * n);
-    // The transforms (32), the set-up's points (64) and derivatives (96).
+    let krylov = (sv.krylov_dim as u64 + 3) * 16;
+    // Every Krylov vector and SPGMR's two; the problem's copy of the graph (80) and its
+    // scratch (60).
+    assert_eq!(e.integrator_bytes, (cvode + krylov + 80 + 60) * n);
+    // The inverse symbols and transforms (32), the set-up's points (64) and derivatives (96).
     assert_eq!(e.newton_bytes, (32 + 64 + 96) * n);
-    // Distributed on 2: the set-up's derivatives on owned and ghost particles.
+    // Distributed on 2: the set-up's derivatives on owned and ghost particles, the
+    // transposes' buffers (64).
     let d = MemoryEstimate::distributed(&sc, 2);
     let (owned, ext) = (32 * 64, 36 * 64);
     assert_eq!(d.newton_bytes, 32 * owned + 96 * ext);
-    assert_eq!(d.integrator_bytes, (cvode + 48 + 32) * owned);
+    assert_eq!(d.integrator_bytes, (cvode + krylov + 32 + 64) * owned);
+}
+
+#[test]
+fn the_lu_fill_grows_with_the_side_and_the_reach_and_never_passes_a_dense_lu() {
+    // 2D: about reach n entries a particle; 3D: reach n^2.
+    assert!(lu_fill(2, 64, 5.0) > lu_fill(2, 64, 2.5));
+    assert!(lu_fill(2, 128, 2.5) > lu_fill(2, 64, 2.5));
+    assert_eq!(lu_fill(2, 64, 2.5), 1150 * 64);
+    assert_eq!(lu_fill(3, 16, 2.5), 280 * 3 * 256);
+    // A lattice smaller than the stencil: the dense LU's 2N x 2N entries, 24 bytes each.
+    assert_eq!(lu_fill(3, 4, 5.0), 4 * 64 * 24);
+}
+
+#[test]
+fn the_samplers_count_neither_an_integrator_nor_newton_systems() {
+    let mut sets = RK4_64[..2].to_vec();
+    sets.push("fluctuations.k_B=1");
+    let sc = scene(&sets);
+    let (iso, semi) = (
+        MemoryEstimate::sampler(&sc, false),
+        MemoryEstimate::sampler(&sc, true),
+    );
+    assert_eq!((iso.newton_bytes, semi.newton_bytes), (0, 0));
+    // The semigrand sampler holds the graph and its fields, no dy/dt or stencil.
+    let n = 64 * 64;
+    assert_eq!(semi.total_bytes - semi.fixed_bytes, (80 + 32 + 32 + 32) * n);
+    assert!(semi.total_bytes < iso.total_bytes);
 }
 
 #[test]
