@@ -94,7 +94,7 @@ pub struct BathInfo {
 pub struct Derived {
     /// Scene name.
     pub name: String,
-    /// A lower bound of the run's peak memory, by part, for its solver settings: of one
+    /// An upper bound of the run's peak memory, by part, for its solver settings: of one
     /// rank in a distributed run (its `ranks` says how many).
     #[serde(default)]
     pub memory_estimate: Option<MemoryEstimate>,
