@@ -161,11 +161,12 @@ impl PerParticle {
             // scratch points.
             Method::EulerMaruyama => (5 * PAIR + noise + POINT, 0, false),
             // The Newton test's weights, f(y), the increment, r, z, f(z), the residual,
-            // the Newton step, the trial state; GMRES's basis and its difference
-            // quotients' two vectors, or the direct solver's values on the pattern.
+            // the Newton step, the trial state; GMRES's basis, its residual, work and
+            // preconditioned vectors and the difference quotients' three
+            // (`newton::gmres`), or the direct solver's values on the pattern.
             Method::Trapezoidal => match sv.linear {
                 LinearSpec::Faer => (9 * PAIR + noise, assembled, false),
-                _ => (11 * PAIR + noise + krylov, 2 * PAIR, true),
+                _ => (15 * PAIR + noise + krylov, 2 * PAIR, true),
             },
             // IDA's history (as CVODE's), its residual's and IDALS's vectors.
             Method::Ida => (cvode + 3 * PAIR, assembled, false),
