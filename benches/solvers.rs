@@ -8,7 +8,7 @@
 //! under docs/solvers). A benchmark, not a test: the numbers are this machine's, measured in
 //! one run.
 
-use demix::app::study::{rk4_dt_max, solve, state_error, Setting};
+use demix::app::studies::study::{rk4_dt_max, solve, state_error, Setting};
 use demix::newton::circulant::Precision;
 use demix::newton::slab_fft::transpose_volume;
 use demix::parallel::blocks::Blocks;

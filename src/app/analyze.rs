@@ -21,8 +21,8 @@
 //! - `domains.png`: `L1(t)` and `L2(t)` log-log, with a `t^(1/3)` guide through the last
 //!   point (drawn only when some snapshot at `t > 0` has a domain size).
 
-use crate::app::curves::{self, Curves};
-use crate::app::figures;
+use crate::app::report::curves::{self, Curves};
+use crate::app::report::figures;
 use crate::error::{AnalysisProblem, Error, Refusal};
 use crate::io::atomic::write_atomic;
 use crate::io::plot::{plot, Axis, Frame, Series, Style};

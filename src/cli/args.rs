@@ -230,8 +230,8 @@ pub(crate) struct WindowArgs {
 
 impl WindowArgs {
     /// The window the flags ask for (refused by name when malformed).
-    pub(crate) fn window(&self) -> Result<demix::app::ensemble_report::Window, Error> {
-        Ok(demix::app::ensemble_report::Window::from_flags(
+    pub(crate) fn window(&self) -> Result<demix::app::studies::ensemble_report::Window, Error> {
+        Ok(demix::app::studies::ensemble_report::Window::from_flags(
             self.window_l.as_deref(),
             self.window_t.as_deref(),
         )?)

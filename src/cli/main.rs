@@ -11,13 +11,11 @@ use args::{
     StudyDirArgs, ThermoArgs, ToleranceArgs,
 };
 use clap::Parser;
-use demix::app::batch::BatchOptions;
 use demix::app::memory::MemoryEstimate;
+use demix::app::studies::batch::BatchOptions;
+use demix::app::studies::{critical, ensemble, fss, relaxation, slowing, study, tolerance};
 use demix::app::summary::Derived;
-use demix::app::{
-    analyze, critical, ensemble, fss, relaxation, reproduce, run, sample, semigrand, slowing,
-    study, tolerance,
-};
+use demix::app::{analyze, reproduce, run, sample, semigrand};
 use demix::error::{DistributedProblem, Error, OutputOf, Refusal, SceneError};
 use demix::io::atomic::{writable_dir, write_atomic};
 use demix::number::fmt_f64;

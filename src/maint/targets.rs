@@ -372,7 +372,7 @@ fn crossover_markdown(rows: &[Crossover]) -> String {
 /// `(t, wall_s)` of the first and last rows of the trace in `dir`.
 fn trace_ends(dir: &Path) -> Result<(TraceRow, TraceRow), Error> {
     let path = dir.join("trace.csv");
-    let cols = demix::app::curves::trace_numbers(&path, &["t", "wall_s"])?;
+    let cols = demix::app::report::curves::trace_numbers(&path, &["t", "wall_s"])?;
     let (t, w) = (&cols[0], &cols[1]);
     if t.len() < 2 {
         return Err(Error::ReadBack {

@@ -5,7 +5,7 @@
 //! (0, 1) at t = 2158. Never a silent wrong result.
 
 use demix::app::run::{run, RunOptions};
-use demix::app::study::rk4_dt_max;
+use demix::app::studies::study::rk4_dt_max;
 use demix::app::summary::{Status, Summary};
 use demix::scene::{self, BUILTIN_SCENES};
 use std::path::Path;

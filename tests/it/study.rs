@@ -1,7 +1,7 @@
 //! `demix study`: the reference check, the sweep and its three outputs.
 
 use crate::common::scene;
-use demix::app::study::{read_csv, study, StudyOptions};
+use demix::app::studies::study::{read_csv, study, StudyOptions};
 use std::process::Command;
 
 #[test]

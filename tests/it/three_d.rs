@@ -28,7 +28,7 @@ fn cvode_with_the_fft_preconditioner_agrees_with_rk4_in_3d() {
     let mut y_cv = y0.clone();
     let mut st = Stepper::new(&sc, &model, &y_cv, 0.0).unwrap();
     st.advance(&model, &mut y_cv, 0.0, 3000.0).unwrap();
-    let dt = 0.5 * demix::app::study::rk4_dt_max(&sc).unwrap();
+    let dt = 0.5 * demix::app::studies::study::rk4_dt_max(&sc).unwrap();
     let mut y_rk = y0.clone();
     let obs = integrate(&model, &mut y_rk, dt, &linspace(3000.0, 10));
     let dx = y_cv

@@ -3,7 +3,7 @@
 
 use crate::common::scene;
 use demix::app::run::Stepper;
-use demix::app::study::state_error;
+use demix::app::studies::study::state_error;
 use demix::scene::ValidScene;
 
 /// A 16x16 quench with surface tension to t = 2000 (the case the rule was measured on).

@@ -9,7 +9,7 @@
 //! - `relaxation.png`: the entropy deficit `S_eq - S(t)` against `t` (log y) with the
 //!   fitted exponential and `tau` in its legend.
 
-use crate::app::curves::{Curves, Estimate};
+use crate::app::report::curves::{Curves, Estimate};
 use crate::error::Error;
 use crate::io::plot::{plot, plot_panels, Axis, Frame, Series, Style};
 use crate::stats::{effective_exponents, LineFit, Relaxation, RelaxationRule};
@@ -239,7 +239,7 @@ pub fn collapse(
     span: Option<(f64, f64)>,
 ) -> Result<bool, Error> {
     let (t0, t1) = span.unwrap_or((0.0, f64::INFINITY));
-    let usable: Vec<(f64, f64, &crate::app::curves::Spectrum)> = curves
+    let usable: Vec<(f64, f64, &crate::app::report::curves::Spectrum)> = curves
         .structure
         .iter()
         .filter(|s| s.t > 0.0 && s.t >= t0 && s.t <= t1)

@@ -11,8 +11,10 @@
 
 pub mod analysis;
 
-use crate::app::batch::{children_wall_s, write_texts, Batch, BatchOptions, ChildKind, Job};
 use crate::app::semigrand::{read_series, GROUPS};
+use crate::app::studies::batch::{
+    children_wall_s, write_texts, Batch, BatchOptions, ChildKind, Job,
+};
 use crate::error::{Error, SceneError};
 use crate::io::plot::{plot, Axis, Frame, Series};
 use crate::number::fmt_f64;

@@ -13,16 +13,16 @@
 //! - `ensemble_structure.csv`: `t,k,S_mean,S_stderr,count`;
 //! - `coarsening.png`, `collapse.png` and, for an equilibrated run, `relaxation.png`
 //!   ([`figures`]), from the means;
-//! - `ensemble.md`: the report (see [`crate::app::ensemble_report`]).
+//! - `ensemble.md`: the report (see [`crate::app::studies::ensemble_report`]).
 //!
-//! [`batch`]: crate::app::batch
-//! [`figures`]: crate::app::figures
+//! [`batch`]: crate::app::studies::batch
+//! [`figures`]: crate::app::report::figures
 
 use crate::app::analyze;
-use crate::app::batch::{cell, write_texts, Batch, BatchOptions, Done, Job};
-use crate::app::curves::{Curves, Estimate, ShellPoint, Spectrum};
-use crate::app::ensemble_report::{self as report, Fit, NoFit, Window};
-use crate::app::figures;
+use crate::app::report::curves::{Curves, Estimate, ShellPoint, Spectrum};
+use crate::app::report::figures;
+use crate::app::studies::batch::{cell, write_texts, Batch, BatchOptions, Done, Job};
+use crate::app::studies::ensemble_report::{self as report, Fit, NoFit, Window};
 use crate::error::{Error, Refusal, SceneError, StudyProblem};
 use crate::number::fmt_f64;
 use crate::scene::ValidScene;

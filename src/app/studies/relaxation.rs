@@ -1,6 +1,6 @@
 //! `demix relaxation`: critical slowing down. The scene is run at each of several initial
 //! temperatures below the fluid's critical temperature `T_c`, each a child run
-//! `DIR/T-<T>/` ([`batch`](crate::app::batch)), and each run's relaxation is measured on
+//! `DIR/T-<T>/` ([`batch`](crate::app::studies::batch)), and each run's relaxation is measured on
 //! its entropy ([`crate::stats::relaxation`]): the deficit `S_eq - S(t)`, `S_eq` the final
 //! entropy; whether the run reached equilibrium; `tau` from an exponential fit of the
 //! deficit's late part; `t_F`, the first time the deficit is below a fraction `F` of the
@@ -11,9 +11,9 @@
 //!   times the power law `tau ~ (T_c - T)^(-z nu)` fitted in log-log;
 //! - `relaxation.png`: `tau` against `T_c - T`, log-log, with the fitted power law.
 
-use crate::app::batch::{cell, write_texts, Batch, BatchOptions, Done, Job};
-use crate::app::curves;
-use crate::app::figures::{log_ticks, sig};
+use crate::app::report::curves;
+use crate::app::report::figures::{log_ticks, sig};
+use crate::app::studies::batch::{cell, write_texts, Batch, BatchOptions, Done, Job};
 use crate::error::{Error, SceneError};
 use crate::io::plot::{plot, Axis, Frame, Series, Style};
 use crate::number::fmt_f64;

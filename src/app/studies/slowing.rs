@@ -1,7 +1,7 @@
 //! `demix relaxation --sizes`: critical slowing down with fluctuations. The fluctuating
 //! scene is run at one temperature (near `T_c(k_B)`, from `demix critical`) on boxes of
 //! several sides `n` at the scene's spacing, each a child run `DIR/n-<n>/`
-//! ([`batch`](crate::app::batch)); each run's times (`run.t_end`, `run.average_from`) are
+//! ([`batch`](crate::app::studies::batch)); each run's times (`run.t_end`, `run.average_from`) are
 //! the scene's scaled by `(n / n_scene)^4`, the mean-field `z`, so every size spans about
 //! as many relaxation times in as many outputs. From each run's equilibrium window
 //! (`modes.csv`: the slowest lattice modes' composition amplitudes) the integrated
@@ -16,8 +16,10 @@
 //!   references (model B in 2D: `z = 4 - eta = 3.75`; mean field: 4);
 //! - `slowing.png`: `tau` against `L`, log-log, measured and mean-field.
 
-use crate::app::batch::{children_wall_s, ranks_text, write_texts, Batch, BatchOptions, Done, Job};
-use crate::app::figures::{log_ticks, sig};
+use crate::app::report::figures::{log_ticks, sig};
+use crate::app::studies::batch::{
+    children_wall_s, ranks_text, write_texts, Batch, BatchOptions, Done, Job,
+};
 use crate::error::{Error, SceneError};
 use crate::integrate::stability::mode_symbol;
 use crate::io::equilibrium::{BLOCKS_FILE, MODES_HEADER};

@@ -3,7 +3,7 @@
 //! coarsening run, whose domains sit wherever its noise put them; what a study measures is
 //! the domain size `L1(t)` and the exponent fitted to it. So the scene is run at each of
 //! several relative tolerances, one child run at a time (`DIR/rtol-<rtol>/`,
-//! [`batch`](crate::app::batch)), and each run is held against the tightest one, the
+//! [`batch`](crate::app::studies::batch)), and each run is held against the tightest one, the
 //! reference: its steps, wall and CPU time, energy drift, the largest relative deviation of
 //! its `L1` from the reference's, and its exponent `L1 ~ t^a` fitted over the reference's
 //! window, with the shift from the reference's exponent in units of that fit's regression
@@ -14,10 +14,10 @@
 //! `DIR`: `tolerance.csv` (one row per tolerance, see [`csv_text`]) and `tolerance.md`.
 
 use crate::app::analyze;
-use crate::app::batch::{cell, write_texts, Batch, BatchOptions, Done, Job};
-use crate::app::curves::Curves;
-use crate::app::ensemble_report::{self as report, check_window, Fit, Window};
-use crate::app::figures::sig;
+use crate::app::report::curves::Curves;
+use crate::app::report::figures::sig;
+use crate::app::studies::batch::{cell, write_texts, Batch, BatchOptions, Done, Job};
+use crate::app::studies::ensemble_report::{self as report, check_window, Fit, Window};
 use crate::app::summary::{SolverReport, Summary};
 use crate::error::{Error, SceneError, SnapshotProblem, StudyProblem};
 use crate::number::fmt_f64;
@@ -181,7 +181,7 @@ fn jobs(scene: &ValidScene, rtols: &[f64]) -> Result<Vec<Job>, SceneError> {
 /// The wall and CPU seconds in the last row of a run's `trace.csv`.
 fn last_times(dir: &Path) -> Result<(f64, f64), Error> {
     let path = dir.join("trace.csv");
-    let cols = crate::app::curves::trace_numbers(&path, &["wall_s", "cpu_s"])?;
+    let cols = crate::app::report::curves::trace_numbers(&path, &["wall_s", "cpu_s"])?;
     match (cols[0].last(), cols[1].last()) {
         (Some(&w), Some(&c)) => Ok((w, c)),
         _ => Err(Error::ReadBack {

@@ -12,7 +12,7 @@
 //! over the groups of consecutive time blocks ([`GROUPS`] to twice as many), the same group
 //! dropped at every temperature, so the errors of `T_c` reach `beta`.
 
-use crate::app::batch::{
+use crate::app::studies::batch::{
     cell, children_wall_s, ranks_text, write_texts, Batch, BatchOptions, ChildKind, Done, Job,
 };
 use crate::error::{Error, SceneError};
@@ -457,7 +457,7 @@ fn markdown(scene: &ValidScene, study: &Study, opts: &CriticalOptions) -> String
     writeln!(
         md,
         "\nCost: the children took {} s of wall time in all, on this study's machine. {}",
-        crate::app::figures::sig(study.wall_s, 3),
+        crate::app::report::figures::sig(study.wall_s, 3),
         ranks_text(study.ranks)
     )
     .unwrap();

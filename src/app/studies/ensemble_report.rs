@@ -14,8 +14,8 @@
 //!
 //! It must hold at least [`MIN_WINDOW_OUTPUTS`] outputs.
 
-use crate::app::curves::{Curves, Source};
-use crate::app::figures::{sig, PowerLaw};
+use crate::app::report::curves::{Curves, Source};
+use crate::app::report::figures::{sig, PowerLaw};
 use crate::error::SceneError;
 use crate::number::fmt_f64;
 use crate::scene::{Outputs, ValidScene};
@@ -281,7 +281,7 @@ pub fn fit(
         )));
     }
     let t: Vec<f64> = indices.iter().map(|&i| mean.t[i]).collect();
-    let fit_of = |l: &[Option<crate::app::curves::Estimate>]| -> Option<LineFit> {
+    let fit_of = |l: &[Option<crate::app::report::curves::Estimate>]| -> Option<LineFit> {
         let v: Option<Vec<f64>> = indices.iter().map(|&i| l[i].map(|e| e.value)).collect();
         fit_power_law(&t, &v?)
     };
@@ -560,7 +560,7 @@ pub fn markdown(r: &Report) -> String {
     let _ = writeln!(
         out,
         "- `collapse.png`: k1^D S(k, t) against k / k1 at up to {} outputs of the fit window.",
-        crate::app::figures::COLLAPSE_TIMES
+        crate::app::report::figures::COLLAPSE_TIMES
     );
     out
 }
@@ -568,7 +568,7 @@ pub fn markdown(r: &Report) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::app::curves::{Estimate, Source};
+    use crate::app::report::curves::{Estimate, Source};
 
     /// The quickstart scene on a 256 x 256 lattice in a box of 1440: h = 14.0625, so the
     /// default window is L1 in [42.1875, 144].
