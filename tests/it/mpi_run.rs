@@ -250,13 +250,16 @@ fn rk4_on_1_to_4_ranks_is_the_serial_run_in_2d_and_3d_on_slabs_and_pencils() {
             let grid = json(&out.join("summary.json"))["distributed"]["grid"].clone();
             let want = if ranks == 4 { [2, 2] } else { [1, ranks] };
             assert_eq!(grid, serde_json::json!(want), "{name} on {ranks}");
-            // The memory estimate is one rank's: smaller than the serial run's from 2 on.
+            // The memory estimate is one rank's: its arrays (the process's fixed part aside)
+            // smaller than the serial run's from 2 on.
             let est =
                 |d: &Path| json(&d.join("summary.json"))["derived"]["memory_estimate"].clone();
             let (one, mine) = (est(&serial), est(&out));
             assert_eq!(mine["ranks"], ranks as u64);
             if ranks > 1 {
-                let total = |e: &serde_json::Value| e["total_bytes"].as_u64().unwrap();
+                let total = |e: &serde_json::Value| {
+                    e["total_bytes"].as_u64().unwrap() - e["fixed_bytes"].as_u64().unwrap()
+                };
                 assert!(total(&mine) < total(&one), "{mine} against {one}");
             }
             if last.ends_with(".npy") {
