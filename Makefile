@@ -7,7 +7,7 @@ STAMP := $(shell date +%Y%m%d-%H%M%S)
 # against a cluster's own MPI.
 export MPICC ?= $(shell command -v mpicc.mpich 2>/dev/null || echo mpicc)
 
-.PHONY: deps build build-profiling run check test slow-tests lint bench fss-report fluctuations-report scaling-report targets-report targets-large-report cluster-report versus-report critical-report agreement-report slowing-report tolerance-report mutants clean python python-test python-docs
+.PHONY: deps build build-profiling run check test slow-tests lint bench fss-report fluctuations-report scaling-report targets-report targets-large-report cluster-report versus-report critical-report agreement-report slowing-report tolerance-report mutants clean python python-env python-test python-docs
 
 # sundials-sys builds SUNDIALS with CMake and generates its bindings with libclang;
 # plotters draws text with fontconfig and a TrueType font; tests/it/snapshot_formats.rs loads
@@ -193,6 +193,12 @@ PYTHON ?= python3
 VENV := python/.venv
 python: deps
 	$(CARGO) build --release --bin demix
+	$(MAKE) python-env
+
+# The venv and the native module, linking whatever target/release/demix there is (`make
+# test` has just built it: a `cargo build` after `cargo test` would compile the crate again,
+# the dev-dependencies' features being unified into the test build only).
+python-env:
 	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install -q --disable-pip-version-check maturin numpy pandas pytest matplotlib
 	cd python && VIRTUAL_ENV=$(CURDIR)/$(VENV) PATH=$(CURDIR)/$(VENV)/bin:$$PATH maturin develop --release -q
@@ -200,8 +206,8 @@ python: deps
 	@echo "demix for Python is in $(VENV): . $(VENV)/bin/activate && python -c 'import demix'"
 	@echo "for Jupyter: $(VENV)/bin/pip install ipykernel && $(VENV)/bin/python -m ipykernel install --user --name demix"
 
-# The Python package's tests (part of `make test`).
-python-test: python
+# The Python package's tests (part of `make test`, after the Rust tests built the CLI).
+python-test: python-env
 	cd python && .venv/bin/python -m pytest -q
 
 # docs/python.md and its figure, from the worked example python/examples/notebook.py.
