@@ -63,3 +63,20 @@ def test_run_into_a_directory(tmp_path):
     assert o.kind == "run" and len(o.trace) == 11
     with pytest.raises(demix.DemixError):
         demix.run(tiny(), tmp_path / "r")
+
+
+def test_a_semigrand_chain_and_an_fss_study(tmp_path):
+    # The semigrand sampler's directory and a finite-size-scaling study through the API,
+    # read back by demix.load: the chain's series for reweighting, the study's curves.
+    scene = tiny(**{"fluctuations.k_B": 1, "run.snapshots": 0})
+    o = demix.sample(scene, tmp_path / "sg", sweeps=300, ensemble="semigrand", temperature=0.668)
+    assert o.kind == "semigrand"
+    assert list(o.series.columns) == ["sweep", "m", "abs_m", "m2", "m4", "E", "H", "S_kmin"]
+    assert len(o.series) == 300 - 30 and (o.series["m2"] >= 0).all()
+    assert o.summary["kind"] == "semigrand"
+    f = demix.fss(scene, tmp_path / "fss", sizes=[8, 16], temperatures=[0.64, 0.70], sweeps=300)
+    assert f.kind == "study"
+    assert len(f.fss) == 2 * 41
+    # The cumulant between a disordered 0 and the ordered 2/3, within noise.
+    assert f.fss["U"].between(-0.3, 2 / 3 + 0.05).all()
+    assert f.json("fss.json")["k_b"] == 1
