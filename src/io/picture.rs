@@ -76,8 +76,7 @@ pub fn write_field_picture(
         (short(mid), CAPTION + side / 2),
         (short(lo), CAPTION + side - 12),
     ];
-    let draw = |rgb: &mut [u8]| -> Result<(), Box<dyn std::error::Error>> {
-        let root = BitMapBackend::with_buffer(rgb, (w as u32, h as u32)).into_drawing_area();
+    draw_rgb(path, (w as u32, h as u32), rgb, |root| {
         let font = ("sans-serif", 15).into_font().color(&BLACK);
         root.draw(&Text::new(caption.to_string(), (6, 7), font.clone()))?;
         let small = ("sans-serif", 12).into_font().color(&BLACK);
@@ -85,15 +84,37 @@ pub fn write_field_picture(
             let at = ((side + BAR + 12) as i32, *y as i32);
             root.draw(&Text::new(text.clone(), at, small.clone()))?;
         }
+        Ok(())
+    })
+}
+
+/// The drawing area of an RGB buffer.
+pub type Canvas<'a> =
+    plotters::drawing::DrawingArea<plotters::backend::BitMapBackend<'a>, plotters::coord::Shift>;
+
+/// Draws with `draw` on the RGB buffer `rgb` of `size` pixels (its content kept as the
+/// background) and writes it as a PNG at `path`, atomically: the pictures' and the charts'
+/// one way from plotters to a file.
+pub fn draw_rgb(
+    path: &Path,
+    size: (u32, u32),
+    mut rgb: Vec<u8>,
+    draw: impl FnOnce(&Canvas) -> Result<(), Box<dyn std::error::Error>>,
+) -> Result<(), Error> {
+    use plotters::prelude::IntoDrawingArea;
+    let drawn = (|| -> Result<(), Box<dyn std::error::Error>> {
+        let root =
+            plotters::prelude::BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        draw(&root)?;
         root.present()?;
         Ok(())
-    };
-    draw(&mut rgb).map_err(|e| Error::Picture {
+    })();
+    drawn.map_err(|e| Error::Picture {
         path: path.to_path_buf(),
         message: e.to_string(),
         encoding: false,
     })?;
-    write_png(path, (w as u32, h as u32), png::ColorType::Rgb, &rgb)
+    write_png(path, size, png::ColorType::Rgb, &rgb)
 }
 
 /// Writes the 8-bit `pixels` (rows from the top, `color`'s channels per pixel) of an image

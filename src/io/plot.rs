@@ -183,28 +183,19 @@ pub fn plot_panels(
     panels: &[(&Frame, &[Series])],
 ) -> Result<(), Error> {
     use plotters::prelude::*;
-    let mut rgb = vec![0u8; 3 * size.0 as usize * size.1 as usize];
-    let draw = |rgb: &mut [u8]| -> Result<(), Box<dyn std::error::Error>> {
-        let root = BitMapBackend::with_buffer(rgb, size).into_drawing_area();
+    let rgb = vec![0u8; 3 * size.0 as usize * size.1 as usize];
+    crate::io::picture::draw_rgb(path, size, rgb, |root| {
         root.fill(&WHITE)?;
         let areas = root.split_evenly((panels.len().max(1), 1));
         for (area, (frame, series)) in areas.iter().zip(panels) {
             chart(area, frame, series)?;
         }
-        root.present()?;
         Ok(())
-    };
-    draw(&mut rgb).map_err(|e| Error::Picture {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-        encoding: false,
-    })?;
-    crate::io::picture::write_png(path, size, png::ColorType::Rgb, &rgb)
+    })
 }
 
 /// The bitmap area a chart is drawn on.
-type Area<'a> =
-    plotters::drawing::DrawingArea<plotters::backend::BitMapBackend<'a>, plotters::coord::Shift>;
+type Area<'a> = crate::io::picture::Canvas<'a>;
 
 /// Draws one chart, `series` in `frame`, on `area`.
 fn chart(area: &Area, frame: &Frame, series: &[Series]) -> Result<(), Box<dyn std::error::Error>> {

@@ -264,27 +264,24 @@ impl Trace {
     /// The header and the first `rows` data rows of the trace at `path` (rows written after
     /// the checkpoint are dropped, so a resumed trace has no duplicate).
     pub fn read(path: &Path, rows: usize, baths: &[String], moves: bool) -> Result<Self, Error> {
-        let header = trace_header(baths, moves);
-        let lines = AppendCsv::read_lines(path, &header)?;
-        if lines.len() < rows {
-            return Err(Error::Refused(Refusal::Resume(ResumeProblem::TraceRows {
-                path: path.to_path_buf(),
-                found: lines.len(),
-                expected: rows,
-            })));
-        }
-        Ok(Trace {
-            file: AppendCsv::resumed(&header, &lines[..rows]),
-            moves,
-            sampler: false,
-            rows,
-        })
+        Self::resumed(path, rows, &trace_header(baths, moves), moves, false)
     }
 
     /// [`Trace::read`] of a sampler's trace ([`SAMPLER_COLUMNS`]).
     pub fn read_sampler(path: &Path, rows: usize) -> Result<Self, Error> {
-        let header = SAMPLER_COLUMNS.join(",");
-        let lines = AppendCsv::read_lines(path, &header)?;
+        Self::resumed(path, rows, &SAMPLER_COLUMNS.join(","), false, true)
+    }
+
+    /// The first `rows` data rows under `header` of the trace at `path`, refused when it
+    /// holds fewer.
+    fn resumed(
+        path: &Path,
+        rows: usize,
+        header: &str,
+        moves: bool,
+        sampler: bool,
+    ) -> Result<Self, Error> {
+        let lines = AppendCsv::read_lines(path, header)?;
         if lines.len() < rows {
             return Err(Error::Refused(Refusal::Resume(ResumeProblem::TraceRows {
                 path: path.to_path_buf(),
@@ -293,9 +290,9 @@ impl Trace {
             })));
         }
         Ok(Trace {
-            file: AppendCsv::resumed(&header, &lines[..rows]),
-            moves: false,
-            sampler: true,
+            file: AppendCsv::resumed(header, &lines[..rows]),
+            moves,
+            sampler,
             rows,
         })
     }

@@ -8,9 +8,11 @@
 //! `crossover.md`, `crossover.csv`, `crossover.png` (`U*`), `crossover_exponents.png`
 //! (`gamma/nu`, `beta/nu`).
 
+use demix::app::studies::fss::pm;
 use demix::error::Error;
 use demix::io::atomic::write_atomic;
 use demix::io::plot::{plot, Axis, Frame, Series};
+use demix::reweight::Estimate;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -124,7 +126,7 @@ pub fn report(dirs: &[PathBuf], out: &Path) -> Result<String, Error> {
         )
         .unwrap();
         for (v, e) in p.values {
-            write!(md, " {} |", pm(v, e)).unwrap();
+            write!(md, " {} |", pm(&Estimate { value: v, error: e })).unwrap();
         }
         md.push('\n');
     }
@@ -140,18 +142,6 @@ pub fn report(dirs: &[PathBuf], out: &Path) -> Result<String, Error> {
         dirs.len(),
         out.display()
     ))
-}
-
-/// `value ± error` to the error's two significant digits.
-fn pm(v: f64, e: f64) -> String {
-    if !v.is_finite() {
-        return "-".into();
-    }
-    if !(e > 0.0) {
-        return format!("{v:.4}");
-    }
-    let digits = (1 - e.log10().floor() as i32).max(0) as usize;
-    format!("{v:.digits$} ± {e:.digits$}")
 }
 
 /// The two pictures: per `k_B` a series of markers, and the universal values as lines.

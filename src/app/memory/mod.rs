@@ -112,12 +112,26 @@ impl MemoryEstimate {
         // The driver's scratch, the observables' transforms, a snapshot's fields and
         // their encoding.
         let output = POINT + OBSERVABLES + 16 * pp.channels;
-        let per = model + integrator + newton + output;
         let dense = s.solver.linear == LinearSpec::Dense && s.solver.method == Method::Cvode;
         let fixed = fixed(FIXED_SERIAL) + if dense { DENSE_FIXED } else { 0 };
+        Self::one_process(
+            (particles, pp.neighbours),
+            [model, integrator, newton, output],
+            fixed,
+        )
+    }
+
+    /// One process's estimate from its bytes a particle by part (`[model, integrator,
+    /// newton, output]`) and its fixed bytes.
+    fn one_process(
+        (particles, neighbours): (u64, u64),
+        [model, integrator, newton, output]: [u64; 4],
+        fixed: u64,
+    ) -> Self {
+        let per = model + integrator + newton + output;
         MemoryEstimate {
             particles,
-            neighbours: pp.neighbours,
+            neighbours,
             model_bytes: model * particles,
             integrator_bytes: integrator * particles,
             newton_bytes: newton * particles,
@@ -155,20 +169,11 @@ impl MemoryEstimate {
             )
         };
         let output = OBSERVABLES + snapshot;
-        let per = model + integrator + output;
-        let fixed = fixed(FIXED_SERIAL);
-        MemoryEstimate {
-            particles,
-            neighbours: pp.neighbours,
-            model_bytes: model * particles,
-            integrator_bytes: integrator * particles,
-            newton_bytes: 0,
-            output_bytes: output * particles,
-            fixed_bytes: fixed,
-            total_bytes: per.saturating_mul(particles).saturating_add(fixed),
-            ranks: 1,
-            root_bytes: 0,
-        }
+        Self::one_process(
+            (particles, pp.neighbours),
+            [model, integrator, 0, output],
+            fixed(FIXED_SERIAL),
+        )
     }
 
     /// The estimate of one rank of `scene` distributed over `ranks` ranks (RK4 or CVODE

@@ -305,8 +305,9 @@ pub fn csv_text(fss: &Fss, range: (f64, f64)) -> String {
     s
 }
 
-/// `value ± error` to the error's two significant digits.
-fn pm(e: &Estimate) -> String {
+/// `value ± error` to the error's two significant digits (`-` for no value): the tables of
+/// `fss.md` and of the crossover report.
+pub fn pm(e: &Estimate) -> String {
     if !e.value.is_finite() {
         return "-".into();
     }
