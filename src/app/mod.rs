@@ -1,6 +1,6 @@
-//! What the command line runs, by what a user runs: one run ([`run`], its integrators in
-//! [`stepper`], its memory in [`memory`], its typed summary in [`summary`], its analysis in
-//! [`analyze`]); the samplers ([`sample`], [`semigrand`]); the studies of many runs
+//! What the command line runs, by what a user runs: one run ([`run`], with its integrators;
+//! its memory in [`memory`], its typed summary in [`summary`], its analysis in
+//! [`analyze`]); the samplers ([`sample`], the semigrand one with it); the studies of many runs
 //! ([`studies`]); the paper's reproduction ([`reproduce`]); and the charts and curves they
 //! draw and read ([`report`]).
 
@@ -10,7 +10,5 @@ pub mod report;
 pub mod reproduce;
 pub mod run;
 pub mod sample;
-pub mod semigrand;
-pub mod stepper;
 pub mod studies;
 pub mod summary;

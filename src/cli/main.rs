@@ -12,10 +12,11 @@ use args::{
 };
 use clap::Parser;
 use demix::app::memory::MemoryEstimate;
+use demix::app::sample::{self, semigrand};
 use demix::app::studies::batch::BatchOptions;
 use demix::app::studies::{critical, ensemble, fss, relaxation, slowing, study, tolerance};
 use demix::app::summary::Derived;
-use demix::app::{analyze, reproduce, run, sample, semigrand};
+use demix::app::{analyze, reproduce, run};
 use demix::error::{DistributedProblem, Error, OutputOf, Refusal, SceneError};
 use demix::io::atomic::{writable_dir, write_atomic};
 use demix::number::fmt_f64;

@@ -4,7 +4,7 @@
 
 use crate::common::mpi::{asked_ranks, on_ranks};
 use crate::common::scene;
-use demix::app::stepper::absolute_tolerances;
+use demix::app::run::stepper::absolute_tolerances;
 use demix::distributed::{slab_cvode, SlabModel, SlabProblem};
 use demix::integrate::implicit::{Algebra, ModelProblem};
 use demix::parallel::comm::World;

@@ -3,7 +3,7 @@
 
 use super::engine::{Engine, Snap};
 use super::{agree, RunOptions};
-use crate::app::stepper::Interval;
+use crate::app::run::stepper::Interval;
 use crate::app::summary::{Derived, DistributedReport, RankReport, Summary};
 use crate::error::{DistributedProblem, Error, Refusal};
 use crate::io::atomic::write_json;

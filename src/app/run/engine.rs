@@ -1,6 +1,6 @@
 //! The integrator of a run, serial or on the slabs of MPI ranks, behind one face.
 
-use crate::app::stepper::{Interval, Stepper};
+use crate::app::run::stepper::{Interval, Stepper};
 use crate::app::summary::{Reach, SolverReport};
 use crate::distributed::{
     slab_cvode, SlabEulerMaruyama, SlabModel, SlabPairs, SlabProblem, SlabRk4,
@@ -53,12 +53,12 @@ impl<'w> Engine<'w> {
             }
             if method == Method::MetropolisPairs {
                 let model = scene.model();
-                let rhs_s = crate::app::stepper::time_one_rhs(&model, y0);
+                let rhs_s = crate::app::run::stepper::time_one_rhs(&model, y0);
                 let at = (dt, scene.thermal(), noise_step);
                 let pairs = SlabPairs::new(m, model, y0, at, rhs_s);
                 return Ok(Engine::SlabPairs(Box::new(pairs)));
             }
-            let opts = crate::app::stepper::solver_options_of(scene, &scene.physics(), y0);
+            let opts = crate::app::run::stepper::solver_options_of(scene, &scene.physics(), y0);
             let problem = SlabProblem::new(m);
             let cv = slab_cvode(problem, t0, y0, scene.scene().solver.krylov_dim, &opts).map_err(
                 |e| crate::error::SolverError::Setup {
@@ -98,12 +98,12 @@ impl<'w> Engine<'w> {
                 last_order: 4,
                 ..Default::default()
             },
-            Engine::SlabCvode(cv, _) => crate::app::stepper::cvode_counters(&cv.stats()),
-            Engine::SlabEuler(e) => crate::app::stepper::stochastic_counters(
+            Engine::SlabCvode(cv, _) => crate::app::run::stepper::cvode_counters(&cv.stats()),
+            Engine::SlabEuler(e) => crate::app::run::stepper::stochastic_counters(
                 &e.scheme().progress.stats,
                 e.scheme().progress.dt(),
             ),
-            Engine::SlabPairs(p) => crate::app::stepper::pair_counters(p.scheme()),
+            Engine::SlabPairs(p) => crate::app::run::stepper::pair_counters(p.scheme()),
         }
     }
 
@@ -122,11 +122,11 @@ impl<'w> Engine<'w> {
         match self {
             Engine::Serial(s) => s.report(scene),
             Engine::SlabPairs(p) => SolverReport::MetropolisPairs(
-                crate::app::stepper::pair_report(scene, p.scheme(), p.rhs_s),
+                crate::app::run::stepper::pair_report(scene, p.scheme(), p.rhs_s),
             ),
             Engine::SlabEuler(e) => {
                 let em = e.scheme();
-                SolverReport::EulerMaruyama(crate::app::stepper::stochastic_report(
+                SolverReport::EulerMaruyama(crate::app::run::stepper::stochastic_report(
                     scene,
                     em.progress.dt(),
                     &em.progress.stats,
@@ -216,7 +216,7 @@ impl<'w> Engine<'w> {
                     *y = all;
                 }
                 if let Some(f) = failed {
-                    return Err(crate::app::stepper::stopped(f));
+                    return Err(crate::app::run::stepper::stopped(f));
                 }
                 Ok(paused)
             }

@@ -26,13 +26,13 @@ use std::sync::Arc;
 mod driver;
 mod engine;
 mod session;
+pub mod stepper;
 
 use driver::Logs;
 pub(crate) use driver::{progress_bar, write_pictures};
 pub use session::{Passed, Session};
 
-// Where the tests and benches have found them.
-pub use crate::app::stepper::{absolute_tolerances, Stepper};
+pub use stepper::{absolute_tolerances, Stepper};
 
 /// Power iterations allowed for the RK4 stability estimate.
 pub const POWER_ITERATIONS: usize = 2000;

@@ -33,7 +33,7 @@ impl Size {
         let n = self.particles as f64;
         [
             1.0 - mm[2] / (3.0 * mm[1] * mm[1]),
-            crate::app::semigrand::xi_over_l(n * mm[1], mm[3], self.side),
+            crate::app::sample::semigrand::xi_over_l(n * mm[1], mm[3], self.side),
             n * mm[1] / (self.k_b * t),
             mm[0],
         ]

@@ -11,7 +11,7 @@
 
 pub mod analysis;
 
-use crate::app::semigrand::{read_series, GROUPS};
+use crate::app::sample::semigrand::{read_series, GROUPS};
 use crate::app::studies::batch::{
     children_wall_s, write_texts, Batch, BatchOptions, ChildKind, Job,
 };

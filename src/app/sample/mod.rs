@@ -3,7 +3,9 @@
 //! `snapshots/` at every `every` sweeps (the sweep in the `t` column), the acceptance
 //! rates in `acceptance.csv`, the equilibrium window's files after the burn-in
 //! ([`crate::io::equilibrium`]), checkpoints, and `summary.json`. `demix resume` continues
-//! it.
+//! it. The semigrand ensemble's sampler (`--ensemble semigrand`) is [`semigrand`].
+
+pub mod semigrand;
 
 use crate::error::{Error, OutputOf, Refusal, SceneError};
 use crate::io::atomic::{refuse_non_directory, write_atomic, write_json};
