@@ -313,6 +313,11 @@ impl<'a> Sampler<'a> {
                     self.at.work.steps = st.chain.sweeps;
                     self.at.sampler = Some(st);
                     if is_set(&self.opts.interrupt) {
+                        // The window's sums to this sweep, as the chain's state is: the
+                        // checkpoint a row wrote held them to that row, and a chain resumed
+                        // with those would lose the samples of the sweeps since.
+                        let window = self.logs.equilibrium.as_ref();
+                        self.at.equilibrium = window.map(|l| l.acc.clone());
                         self.save()?;
                         return Err(Error::Interrupted {
                             t: st.chain.sweeps as f64,
