@@ -1,11 +1,13 @@
 """The command line's commands from Python, each into a directory, each returning
 ``demix.load`` of it.
 
-``demix.run`` runs in process (the library's ``run``, as ``demix run``). The sampler and the
-studies run the ``demix`` command line itself as a child process, with the flags the
-keyword arguments name (``temperatures=[0.6, 0.7]`` is ``--temperatures 0.6,0.7``, ``True``
-a bare flag): the same code by construction, the studies' own children included (they are
-``demix`` processes in any case). ``cli_path()`` says which ``demix`` that is.
+``demix.run``, ``demix.sample`` and ``demix.resume`` run in process (the library's ``run``,
+samplers and continuations, as ``demix run``, ``demix sample`` and ``demix resume``), with
+the GIL released; Ctrl-C checkpoints them and raises ``KeyboardInterrupt``. The studies run
+the ``demix`` command line itself as a child process, with the flags the keyword arguments
+name (``temperatures=[0.6, 0.7]`` is ``--temperatures 0.6,0.7``, ``True`` a bare flag): the
+same code by construction, the studies' own children included (they are ``demix``
+processes in any case). ``cli_path()`` says which ``demix`` that is.
 """
 
 import os
@@ -59,6 +61,25 @@ def _flag(key, value):
     return [name, str(value)]
 
 
+def _error_text(stderr):
+    """The command line's error message on ``stderr``: its last ``demix: error:`` line, or
+    else its argument parser's ``error:`` paragraph (the lines to the first blank one),
+    each without the prefix."""
+    lines = stderr.strip().splitlines()
+    ours = [m for m in lines if m.startswith("demix: error: ")]
+    if ours:
+        return ours[-1].removeprefix("demix: error: ")
+    for k, line in enumerate(lines):
+        if line.startswith("error: "):
+            para = [line.removeprefix("error: ")]
+            for more in lines[k + 1 :]:
+                if not more.strip():
+                    break
+                para.append(more)
+            return "\n".join(para)
+    return lines[-1] if lines else ""
+
+
 def command(name, scene, out, **flags):
     """Runs ``demix NAME SCENE --set ... --out OUT --quiet --flag value ...`` and returns
     ``demix.load(out)``. Invalid input raises ``SceneError`` with the command line's message
@@ -77,9 +98,7 @@ def command(name, scene, out, **flags):
             child.communicate()
             raise
     if child.returncode != 0:
-        message = stderr.strip().splitlines()
-        message = [m for m in message if m.startswith("demix: error:")] or message
-        text = message[-1].removeprefix("demix: error: ") if message else f"exit {child.returncode}"
+        text = _error_text(stderr) or f"exit {child.returncode}"
         if child.returncode == 130:
             raise KeyboardInterrupt(text)
         cls = SceneError if child.returncode == 2 else DemixError
@@ -91,10 +110,49 @@ def command(name, scene, out, **flags):
     return result
 
 
+def _pairs(key, value):
+    """A keyword argument as the command line's flags: ``(name, value)`` pairs, the value
+    ``None`` for a bare flag (``True``), none at all for ``False`` or ``None``, a list
+    joined by commas (``set``'s each a ``--set`` of its own)."""
+    name = key.replace("_", "-")
+    if value is True:
+        return [(name, None)]
+    if value is False or value is None:
+        return []
+    if name == "set":
+        return [(name, str(v)) for v in ([value] if isinstance(value, str) else value)]
+    if isinstance(value, (list, tuple)):
+        value = ",".join(str(v) for v in value)
+    return [(name, str(value))]
+
+
 def sample(scene, out, sweeps=None, **flags):
-    """``demix sample``: ``sweeps``, ``burn_in``, ``every``, ``ensemble="semigrand"``,
-    ``temperature``, ``field``, ``clusters``, ``force``."""
-    return command("sample", scene, out, sweeps=sweeps, **flags)
+    """``demix sample SCENE --out OUT``, in process; returns ``demix.load(out)``.
+
+    The keyword arguments are ``demix sample``'s flags, with the same names (``_`` for
+    ``-``) and meanings: ``sweeps``, ``burn_in``, ``every``, ``ensemble="semigrand"``,
+    ``temperature``, ``field``, ``clusters``, ``force``, ``set`` (more overrides, a string
+    or a list) and ``quiet`` (a no-op here). A flag the command line refuses raises
+    ``demix.SceneError`` with its words. The directory is the command line's bit for bit
+    (timings aside). Ctrl-C checkpoints the chain (``demix.resume`` or ``demix resume``
+    continue it) and raises ``KeyboardInterrupt``.
+    """
+    pairs = []
+    for k, v in dict(flags, sweeps=sweeps).items():
+        pairs += _pairs(k, v)
+    _demix.sample(scene._text, scene._sets, os.fspath(out), pairs)
+    result = load(out)
+    result.stdout = ""
+    return result
+
+
+def resume(dir):
+    """``demix resume DIR``, in process: continues the run or the sampler in ``dir`` from
+    its checkpoint to its end; returns ``demix.load(dir)``. Ctrl-C checkpoints it again
+    and raises ``KeyboardInterrupt``. (``demix.Simulation.resume`` holds a run in process
+    instead, output by output.)"""
+    _demix.resume(os.fspath(dir))
+    return load(dir)
 
 
 def study(scene, out, **flags):
