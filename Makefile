@@ -187,8 +187,8 @@ mutants: deps
 # The Python package (python/, issue 40): a venv in python/.venv with maturin, NumPy, pandas,
 # pytest and matplotlib from PyPI, the native module built into it (the workspace's target
 # directory: only the demix crate without MPI and pyo3 compile again), and the `demix`
-# command line linked into its bin/ (the sampler and the studies run it, as their children
-# are). PYTHON picks the interpreter (3.10 or later).
+# command line linked into its bin/ (the studies run it, as their children are). PYTHON
+# picks the interpreter (3.10 or later).
 PYTHON ?= python3
 VENV := python/.venv
 python: deps

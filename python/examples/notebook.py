@@ -120,7 +120,8 @@ as shown, and every number is their output.*
   `KeyboardInterrupt`; it can go on or be saved.
 - `demix.run`, `demix.sample`, `demix.study`, `demix.ensemble`, `demix.critical`,
   `demix.relaxation`, `demix.tolerance`, `demix.fss`: the commands into a directory, each
-  returning `demix.load` of it.
+  returning `demix.load` of it (`run` and `sample` in process: Ctrl-C checkpoints them
+  with `KeyboardInterrupt`, and `demix.resume(dir)` continues, as `demix resume` does).
 - `demix.load(dir)`: `.trace`, `.summary`, `.snapshots` (lazy, from npy, csv or vti),
   `.structure`, and each CSV of a study by its name.
 
