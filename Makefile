@@ -30,9 +30,10 @@ build: deps
 run: build
 	./target/release/demix run quickstart --out runs/quickstart-$(STAMP)
 
-# fmt, and clippy on every target with the default features: what `make test` (and so CI)
-# checks before the tests. Clippy runs in the release profile, as the tests build, so the
-# two share the build scripts' work (SUNDIALS' CMake build among them).
+# fmt, and clippy on every target with the default features: the checks `make test` (and so
+# CI) makes while it builds the tests, for a developer who wants them alone. Clippy runs in
+# the release profile, as the tests build, so the two share the build scripts' work
+# (SUNDIALS' CMake build among them).
 check: deps
 	$(CARGO) fmt --check
 	$(CARGO) clippy --release --all-targets -- -D warnings
@@ -44,8 +45,17 @@ lint: check
 	$(CARGO) clippy --release --lib --no-default-features -- -D warnings
 	$(CARGO) clippy --release -p demix-python --all-targets -- -D warnings
 
-test: check
-	$(CARGO) test --release
+# `make test` lints as it builds: clippy-driver wraps rustc for this workspace's own crates
+# (RUSTC_WORKSPACE_WRAPPER) while they compile for the tests, with `-D warnings` in
+# CLIPPY_ARGS as `cargo clippy` hands it over. The lints are `check`'s, every target (benches
+# too, built and not run), without checking the crate and its ~140 dependencies a second
+# time: two minutes of a fresh clone's make test. Both cargo commands carry the wrapper, so
+# the second compiles nothing again.
+LINTED := RUSTC_WORKSPACE_WRAPPER=clippy-driver CLIPPY_ARGS=-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__
+test: deps
+	$(CARGO) fmt --check
+	$(LINTED) $(CARGO) test --release --all-targets --no-run
+	$(LINTED) $(CARGO) test --release
 	$(MAKE) python-test
 
 # The tests too long for `make test`'s budget (each names its cost), `#[ignore]`d there:
