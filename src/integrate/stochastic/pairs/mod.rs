@@ -319,6 +319,7 @@ fn sweep_impl<const ST: bool, const SR: bool>(
         return whole_sweep::<ST, SR>(plan, c, y, stage);
     }
     let (rank, ranks) = world.map_or((0, 1), |w| (w.rank(), w.size()));
+    let copies = plan.copies();
     let mut stats = MoveStats::default();
     let order: Vec<usize> = if stage == 0 {
         (0..plan.colours.len()).collect()
@@ -326,31 +327,33 @@ fn sweep_impl<const ST: bool, const SR: bool>(
         (0..plan.colours.len()).rev().collect()
     };
     for colour in order {
-        let blocks = &plan.colours[colour];
-        // This rank's blocks of the colour: every `ranks`-th.
-        let moved: Vec<(Vec<f64>, MoveStats)> = blocks
-            .par_iter()
-            .enumerate()
-            .filter(|(k, _)| k % ranks == rank)
-            .map(|(_, b)| block_sweep::<ST, SR>(plan, c, y, *b, stage))
-            .collect();
-        if ranks == 1 {
-            for (written, (values, s)) in plan.written[colour].iter().zip(moved) {
-                write_back(y, written, &values);
-                stats.add(&s);
-            }
-            continue;
+        let (blocks, written) = (&plan.colours[colour], &plan.written[colour]);
+        // This rank's blocks of the colour (every `ranks`-th), each with its place in
+        // `mine` for the new values of what it may have written and its four counts.
+        let ks: Vec<usize> = (rank..blocks.len()).step_by(ranks).collect();
+        let mut mine = vec![0.0; ks.iter().map(|&k| 2 * written[k].len() + 4).sum()];
+        let mut places = Vec::with_capacity(ks.len());
+        let mut rest = &mut mine[..];
+        for &k in &ks {
+            let (place, after) = rest.split_at_mut(2 * written[k].len() + 4);
+            places.push((k, place));
+            rest = after;
         }
+        places.into_par_iter().for_each(|(k, place)| {
+            let slot = rayon::current_thread_index().unwrap_or(0) % copies.len();
+            let mut copy = copies[slot].lock().expect("a worker's block copy");
+            let (values, counts) = place.split_at_mut(2 * written[k].len());
+            let s = block_sweep::<ST, SR>(plan, c, y, (blocks[k], stage), &mut copy, values);
+            counts.copy_from_slice(&counts_of(&s));
+        });
         // Every rank's blocks' values and counts on every rank, then applied in the
         // colour's block order: each rank's state the same.
-        let mut mine = Vec::new();
-        for (values, s) in &moved {
-            mine.extend_from_slice(values);
-            mine.extend(counts_of(s));
-        }
-        let all = world.expect("ranks > 1").all_gather_varcount(&mine);
+        let all = match world {
+            Some(w) if ranks > 1 => w.all_gather_varcount(&mine),
+            _ => vec![mine],
+        };
         let mut at = vec![0; ranks];
-        for (k, written) in plan.written[colour].iter().enumerate() {
+        for (k, written) in written.iter().enumerate() {
             let owner = k % ranks;
             let from = &all[owner][at[owner]..];
             let (values, counts) = from[..2 * written.len() + 4].split_at(2 * written.len());
@@ -494,35 +497,84 @@ impl Region {
         })
     }
 
-    /// [`Region::written_points`] as global indices.
+    /// [`Region::written_points`] as global indices (held for the run: no room to spare).
     fn written(&self) -> Vec<u32> {
-        self.written_points().map(|p| self.global(p)).collect()
+        let along = |a: usize| {
+            if a < self.axes {
+                self.size[a] + 2 * self.r
+            } else {
+                1
+            }
+        };
+        let mut v = Vec::with_capacity((along(0) * along(1) * along(2)) as usize);
+        v.extend(self.written_points().map(|p| self.global(p)));
+        v
     }
 }
 
-/// One block's sweep on a copy of its neighbourhood: the new `x, U` of what it may have
-/// written ([`Region::written_points`]' order), and the counts.
+/// A worker's copy of a block's neighbourhood, its offsets in the box and the block's
+/// anchors, reused block after block: a sweep allocates one per worker thread (at most
+/// one per block of a colour), on its own thread, before the workers start, so no
+/// worker's allocator arena keeps the copies of the blocks it moved.
+struct BlockCopy {
+    loc: Local,
+    deltas: Vec<isize>,
+    anchors: Vec<usize>,
+}
+
+impl Plan {
+    /// The largest block's side along each axis the lattice has (1 along the others).
+    fn block_size(&self) -> [usize; 3] {
+        let side = (self.cuts.windows(2).map(|w| w[1] - w[0]).max()).unwrap_or(self.n);
+        std::array::from_fn(|a| if a < self.dim { side } else { 1 })
+    }
+
+    /// One block copy for each worker thread that can move a block at once (at most
+    /// the blocks of a colour), each with room for the largest block's neighbourhood.
+    fn copies(&self) -> Vec<std::sync::Mutex<BlockCopy>> {
+        let size = self.block_size();
+        let (block, boxed) = (0..self.dim).fold((1, 1), |(b, x), a| {
+            (b * size[a], x * (size[a] + 4 * self.reach))
+        });
+        let most = self.colours.iter().map(Vec::len).max().unwrap_or(1);
+        (0..rayon::current_num_threads().clamp(1, most.max(1)))
+            .map(|_| {
+                std::sync::Mutex::new(BlockCopy {
+                    loc: Local::with_capacity(boxed),
+                    deltas: Vec::with_capacity(self.offsets.len()),
+                    anchors: Vec::with_capacity(block),
+                })
+            })
+            .collect()
+    }
+}
+
+/// One block's sweep on a copy of its neighbourhood (in `copy`): the new `x, U` of what
+/// it may have written ([`Region::written_points`]' order) into `values`, and the counts.
 fn block_sweep<const ST: bool, const SR: bool>(
     plan: &Plan,
     c: &Consts,
     y: &[f64],
-    b: [usize; 3],
-    stage: u32,
-) -> (Vec<f64>, MoveStats) {
+    (b, stage): ([usize; 3], u32),
+    copy: &mut BlockCopy,
+    values: &mut [f64],
+) -> MoveStats {
     let reg = Region::of(plan, b);
     let w = reg.width;
-    let mut loc = Local::with_capacity((w[0] * w[1] * w[2]) as usize);
+    let BlockCopy {
+        loc,
+        deltas,
+        anchors,
+    } = copy;
+    loc.clear();
     for p in reg.points() {
         loc.push(c, y, reg.global(p) as usize);
     }
-    let deltas: Vec<isize> = plan
-        .offsets
-        .iter()
-        .map(|o| (o[0] + w[0] * (o[1] + w[1] * o[2])) as isize)
-        .collect();
-    let nb = Boxed(&deltas);
+    deltas.clear();
+    deltas.extend((plan.offsets.iter()).map(|o| (o[0] + w[0] * (o[1] + w[1] * o[2])) as isize));
+    let nb = Boxed(deltas);
     let size = reg.size;
-    let mut anchors = Vec::with_capacity((size[0] * size[1] * size[2]) as usize);
+    anchors.clear();
     for cz in 0..size[2] {
         for cy in 0..size[1] {
             for cx in 0..size[0] {
@@ -537,14 +589,12 @@ fn block_sweep<const ST: bool, const SR: bool>(
         let q = if stage == 0 { q } else { pairs - 1 - q };
         let (i, m) = (anchors[q / per], plan.forward[q % per]);
         let j = nb.of(i, m);
-        let (o, _) = pair_move::<ST, SR, _>(c, &mut loc, &nb, (i, j, m), stage);
+        let (o, _) = pair_move::<ST, SR, _>(c, loc, &nb, (i, j, m), stage);
         tally(&mut stats, o);
     }
-    let values = (reg.written_points())
-        .flat_map(|p| {
-            let p = reg.local(p);
-            [loc.x[p], loc.u[p]]
-        })
-        .collect();
-    (values, stats)
+    for (v, p) in values.chunks_exact_mut(2).zip(reg.written_points()) {
+        let p = reg.local(p);
+        (v[0], v[1]) = (loc.x[p], loc.u[p]);
+    }
+    stats
 }

@@ -69,6 +69,17 @@ impl Local {
         self.global.push(g as u32);
     }
 
+    /// Empties the copies, keeping their room.
+    pub(super) fn clear(&mut self) {
+        self.x.clear();
+        self.u.clear();
+        self.lx.clear();
+        self.l1x.clear();
+        self.pts.clear();
+        self.der.clear();
+        self.global.clear();
+    }
+
     pub(super) fn with_capacity(n: usize) -> Self {
         Local {
             x: Vec::with_capacity(n),
