@@ -41,13 +41,17 @@ pub struct BlockLayout {
 impl BlockLayout {
     /// The blocks of `lattice`.
     pub fn of(lattice: &Lattice) -> Self {
-        let n = lattice.n;
-        let sizes: Vec<usize> = (1..)
+        Self::with_sizes(lattice, &Self::sizes_of(lattice.n))
+    }
+
+    /// The block sizes of a lattice of side `n` ([`BlockLayout::sizes`]), without laying
+    /// its particles out.
+    pub fn sizes_of(n: usize) -> Vec<usize> {
+        (1..)
             .map(|k| 1usize << k)
             .take_while(|&l| 4 * l <= n)
             .filter(|&l| n.is_multiple_of(l))
-            .collect();
-        Self::with_sizes(lattice, &sizes)
+            .collect()
     }
 
     /// The blocks of `lattice` of the sizes `sizes` (each dividing the side).

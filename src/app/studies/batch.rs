@@ -193,12 +193,17 @@ impl Batch<'_> {
         self.dir.join(format!("{}-scene.json", self.kind))
     }
 
-    /// Makes the study directory, or checks that it is this study's: an existing one
-    /// must hold this scene (up to the varied keys) or be empty. The study's lock (one
-    /// study writes a directory at a time; each child run locks its own) is held until
-    /// the returned guard drops.
-    pub fn prepare(&self) -> Result<DirLock, Error> {
+    /// Makes the study directory of `jobs`, or checks that it is this study's: an
+    /// existing one must hold this scene (up to the varied keys) or be empty. A new study
+    /// whose children would not fit this machine `jobs` at a time is refused first, so
+    /// that it writes nothing (an existing one is refused by [`Batch::run`], for the
+    /// children it has left). The study's lock (one study writes a directory at a time;
+    /// each child run locks its own) is held until the returned guard drops.
+    pub fn prepare(&self, jobs: &[Job]) -> Result<DirLock, Error> {
         self.check_ranks()?;
+        if !self.scene_file().exists() {
+            self.refuse_if_too_big(jobs, &(0..jobs.len()).collect::<Vec<_>>())?;
+        }
         let lock = match self.dir.is_dir() {
             true => Some(DirLock::acquire(self.dir)?),
             false => None,

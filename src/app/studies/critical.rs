@@ -166,7 +166,8 @@ pub fn check_options(scene: &ValidScene, opts: &CriticalOptions) -> Result<(), S
             ));
         }
     }
-    let sizes = crate::physics::blocks::BlockLayout::of(&scene.lattice()).sizes;
+    // The sizes alone: a lattice too big for the machine is refused later, unallocated.
+    let sizes = crate::physics::blocks::BlockLayout::sizes_of(scene.lattice().n);
     if sizes.len() < 2 {
         return Err(SceneError::new(
             "lattice.particles_per_side",
@@ -187,13 +188,13 @@ pub fn study(scene: &ValidScene, opts: &CriticalOptions) -> Result<Study, Error>
     if opts.method == CriticalMethod::Sample {
         batch.child = ChildKind::Sample(opts.sample_flags.clone());
     }
-    let _lock = batch.prepare()?;
     let mut temperatures = opts.temperatures.clone();
     temperatures.sort_by(f64::total_cmp);
     let jobs: Vec<Job> = temperatures
         .iter()
         .map(|&t| Job::at_temperature(t))
         .collect();
+    let _lock = batch.prepare(&jobs)?;
     let done = batch.run(&jobs)?;
     let mut sums = Vec::new();
     for job in &jobs {

@@ -251,8 +251,8 @@ pub fn structure_csv(mean: &Curves) -> String {
 pub fn ensemble(scene: &ValidScene, opts: &EnsembleOptions) -> Result<Ensemble, Error> {
     check_options(scene, opts)?;
     let batch = Batch::of(&opts.batch, "ensemble", scene, &["initial.seed"]);
-    let _lock = batch.prepare()?;
     let jobs = jobs(opts);
+    let _lock = batch.prepare(&jobs)?;
     let done = batch.run(&jobs)?;
     let names: Vec<String> = jobs
         .iter()

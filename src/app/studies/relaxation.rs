@@ -335,12 +335,12 @@ pub fn study(scene: &ValidScene, opts: &RelaxationOptions) -> Result<Study, Erro
         scene,
         &["initial.temperature", "initial.energy_per_molecule"],
     );
-    let _lock = batch.prepare()?;
     let jobs: Vec<Job> = opts
         .temperatures
         .iter()
         .map(|&t| Job::at_temperature(t))
         .collect();
+    let _lock = batch.prepare(&jobs)?;
     let done = batch.run(&jobs)?;
     let rule = RelaxationRule {
         fraction: opts.fraction,

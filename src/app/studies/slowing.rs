@@ -479,7 +479,6 @@ pub fn study(scene: &ValidScene, opts: &SlowingOptions) -> Result<Study, Error> 
         "initial.energy_per_molecule",
     ];
     let batch = Batch::of(&opts.batch, "slowing", scene, &varied);
-    let _lock = batch.prepare()?;
     let mut sizes = opts.sizes.clone();
     sizes.sort_unstable();
     let jobs: Vec<Job> = sizes
@@ -491,6 +490,7 @@ pub fn study(scene: &ValidScene, opts: &SlowingOptions) -> Result<Study, Error> 
         .iter()
         .map(|j| j.scene(scene))
         .collect::<Result<Vec<_>, _>>()?;
+    let _lock = batch.prepare(&jobs)?;
     let done = batch.run(&jobs)?;
     let mut points = Vec::new();
     for ((job, &n), child) in jobs.iter().zip(&sizes).zip(&children) {

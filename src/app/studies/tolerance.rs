@@ -219,8 +219,8 @@ pub fn study(scene: &ValidScene, opts: &ToleranceOptions) -> Result<Study, Error
         scene,
         &["solver.rtol", "solver.atol"],
     );
-    let _lock = batch.prepare()?;
     let jobs = jobs(scene, &opts.rtols)?;
+    let _lock = batch.prepare(&jobs)?;
     let done = batch.run(&jobs)?;
     let dirs: Vec<PathBuf> = jobs.iter().map(|j| batch.run_dir(j)).collect();
     let curves: Vec<Curves> = (dirs.iter())

@@ -123,7 +123,6 @@ pub fn study(scene: &ValidScene, opts: &FssOptions) -> Result<Fss, Error> {
     let mut flags = vec!["--ensemble=semigrand".to_string()];
     flags.extend(opts.sample_flags.iter().cloned());
     batch.child = ChildKind::Sample(flags);
-    let _lock = batch.prepare()?;
     let mut sizes = opts.sizes.clone();
     sizes.sort_unstable();
     sizes.dedup();
@@ -134,6 +133,7 @@ pub fn study(scene: &ValidScene, opts: &FssOptions) -> Result<Fss, Error> {
         .flat_map(|&l| temps.iter().map(move |&t| (l, t)))
         .map(|(l, t)| job(scene, l, t))
         .collect();
+    let _lock = batch.prepare(&jobs)?;
     batch.run(&jobs)?;
     let k_b = scene.thermal().k_b;
     let dim = scene.lattice().dim;
