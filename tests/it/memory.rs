@@ -1,8 +1,10 @@
 //! The memory estimate (`demix::app::memory`) against the peak resident set (`VmHWM` of
 //! `/proc/<pid>/status`, read every few milliseconds while the child runs) of child `demix`
 //! processes: it must be an upper bound, and not a loose one, between 1.0 and 1.3 times
-//! the peak, for 2D and 3D, each linear solver, IDA with a bath, RK4, a fluctuating run,
-//! both samplers and a rank of a run on 2 MPI ranks.
+//! the peak, for 2D and 3D, each linear solver, IDA with a bath, RK4, the fluctuating
+//! schemes (Euler-Maruyama, the pair scheme), both samplers and a rank of a run on 2 MPI
+//! ranks. A sampler or a study too big for the machine is refused before it allocates or
+//! writes anything.
 //!
 //! The lattices are the smallest whose arrays dominate the process's fixed part (13 MB
 //! serially, 25 MB a rank), and the runs short (the peak is reached in the first steps;
@@ -284,4 +286,189 @@ fn a_run_on_two_mpi_ranks_per_rank() {
     let (rank, root) = run_estimate(&out);
     within("rank 0 of 2, gmres_fft 512^2", rank + root, peaks[0]);
     within("rank 1 of 2, gmres_fft 512^2", rank, peaks[1]);
+}
+
+#[test]
+fn the_pair_scheme_2d_and_3d() {
+    let pairs = ["fluctuations.k_B=1", "solver.method=metropolis_pairs"];
+    run_case(
+        "metropolis_pairs k_B = 1 384^2",
+        "quickstart",
+        384,
+        10,
+        &pairs,
+    );
+    run_case(
+        "metropolis_pairs k_B = 1 32^3",
+        "coarsening_64cube",
+        32,
+        10,
+        &pairs,
+    );
+}
+
+/// A fluctuating lattice no machine holds: 4096^2 particles at overlap 1000, whose
+/// neighbour graph alone (a `u32` per neighbour) is hundreds of terabytes.
+const NO_MACHINE: [&str; 4] = [
+    "lattice.particles_per_side=4096",
+    "lattice.box=23040",
+    "lattice.overlap=1000",
+    "fluctuations.k_B=1",
+];
+
+/// Lattice offsets of a 2D lattice shorter than `h` spacings (the origin aside), counted
+/// here.
+fn offsets_2d_within(h: i64) -> u64 {
+    let mut count = 0;
+    for a in -h..=h {
+        for b in -h..=h {
+            count += u64::from((a, b) != (0, 0) && a * a + b * b < h * h);
+        }
+    }
+    count
+}
+
+/// `MemAvailable` of `/proc/meminfo`, GB.
+fn available_gb() -> f64 {
+    let text = std::fs::read_to_string("/proc/meminfo").expect("/proc/meminfo");
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("MemAvailable:"))
+        .unwrap();
+    line.split_whitespace()
+        .nth(1)
+        .unwrap()
+        .parse::<f64>()
+        .unwrap()
+        * 1024.0
+        / 1e9
+}
+
+/// The number after `before` in `text`, up to the next space.
+fn number_after(text: &str, before: &str) -> f64 {
+    let at = text
+        .find(before)
+        .unwrap_or_else(|| panic!("{before:?} in {text}"))
+        + before.len();
+    text[at..]
+        .split_whitespace()
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap()
+}
+
+/// `demix args` on [`NO_MACHINE`] into `out`, under an address-space limit of 1 GiB where
+/// prlimit can set one (a process that allocated anything big would fail there, not
+/// refuse); it must exit 2 before writing anything, naming an estimate of at least the
+/// neighbour graph (`runs` times one child's `estimate`, bytes) and the memory this
+/// machine has available.
+fn refused(args: &[&str], out: &Path, estimate: u64, runs: u64) {
+    let limit = 1u64 << 30;
+    let capped = Command::new("prlimit")
+        .arg(format!("--as={limit}"))
+        .arg("true")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    let mut cmd = if capped {
+        let mut c = Command::new("prlimit");
+        c.arg(format!("--as={limit}"))
+            .arg(env!("CARGO_BIN_EXE_demix"));
+        c
+    } else {
+        eprintln!("prlimit cannot limit memory here: the refusals run unlimited");
+        Command::new(env!("CARGO_BIN_EXE_demix"))
+    };
+    let sets = NO_MACHINE.iter().flat_map(|s| ["--set", s]);
+    cmd.args(args).args(sets).arg("--out").arg(out);
+    let before = available_gb();
+    let o = cmd
+        .env("RAYON_NUM_THREADS", "2")
+        .output()
+        .expect("demix starts");
+    let after = available_gb();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    let neighbours = offsets_2d_within(1000);
+    let particles = 4096u64 * 4096;
+    assert!(
+        err.contains(&format!(
+            "{particles} particles with {neighbours} neighbours each"
+        )),
+        "{err}"
+    );
+    let needs = number_after(&err, "the scene needs ");
+    let available = number_after(&err, "this machine has ");
+    assert!(
+        err.contains(&format!("{available:.2} GB available")),
+        "{err}"
+    );
+    // At least the graph, a u32 per neighbour, of every run at once; the estimate's own
+    // figure to the message's precision.
+    assert!(
+        needs >= (runs * 4 * neighbours * particles) as f64 / 1e9,
+        "{err}"
+    );
+    let want = (runs * estimate) as f64 / 1e9;
+    assert!(
+        (needs - want).abs() <= 0.005 + 1e-6 * want,
+        "{needs} GB for {want}: {err}"
+    );
+    // What this machine had available while the command ran, and less than it needs.
+    assert!(
+        available >= 0.8 * before.min(after) && available <= 1.2 * before.max(after),
+        "{available} GB available against {before} and {after} here: {err}"
+    );
+    assert!(needs > available, "{err}");
+    if runs > 1 {
+        assert!(
+            err.contains(&format!("{runs} runs at once (--jobs)")),
+            "{err}"
+        );
+    }
+    assert!(!out.exists(), "{args:?} wrote {}", out.display());
+}
+
+/// The scene of [`NO_MACHINE`] as a child of a study or a sampler sees it.
+fn no_machine_scene() -> demix::scene::ValidScene {
+    let text = demix::scene::load_text("quickstart").unwrap();
+    let sets: Vec<String> = NO_MACHINE.iter().map(|s| s.to_string()).collect();
+    demix::scene::parse(&text, &sets)
+        .unwrap()
+        .validate()
+        .unwrap()
+}
+
+/// Both samplers, and a study whose children would not fit side by side (`--jobs 2`),
+/// are refused up front on a lattice no machine holds: exit 2, the estimate and the
+/// available memory named, nothing written.
+#[test]
+fn a_sampler_and_a_study_too_big_for_the_machine_are_refused_up_front() {
+    use demix::app::memory::MemoryEstimate;
+    let dir = TempDir::new().unwrap();
+    let sc = no_machine_scene();
+    let pairs = MemoryEstimate::sampler(&sc, false).on_machine(1);
+    let semigrand = MemoryEstimate::sampler(&sc, true).on_machine(1);
+    let sample = ["sample", "quickstart", "--sweeps", "2"];
+    refused(&sample, &dir.path().join("pairs"), pairs, 1);
+    let semi = [
+        &sample[..],
+        &["--ensemble", "semigrand", "--temperature", "0.67"],
+    ]
+    .concat();
+    refused(&semi, &dir.path().join("semigrand"), semigrand, 1);
+    let critical = [
+        "critical",
+        "quickstart",
+        "--sweeps",
+        "2",
+        "--temperatures",
+        "0.6,0.7",
+        "--jobs",
+        "2",
+    ];
+    refused(&critical, &dir.path().join("critical"), pairs, 2);
+    let ensemble = MemoryEstimate::for_run(&sc, false, 1).on_machine(1);
+    let seeds = ["ensemble", "quickstart", "--seeds", "2", "--jobs", "2"];
+    refused(&seeds, &dir.path().join("ensemble"), ensemble, 2);
 }

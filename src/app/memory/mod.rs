@@ -9,12 +9,13 @@
 //! the state (checkpoint, output), the observables' transforms and a snapshot's fields and
 //! encoding, the integrator's vectors (RK4 stages; CVODE or IDA history; every Krylov
 //! vector SPGMR allocates and CVLS's work vectors; the stochastic schemes' increments and
-//! noise scratch; the implicit problem's own copy of the model), and the Newton systems'
-//! storage (the Jacobian, the Newton matrix and faer's LU with its fill, the dense matrix
-//! and CVLS's saved copy, or the FFT preconditioner's inverse symbols and transforms); and
-//! once per process the binary, its libraries and the thread pool's stacks
-//! ([`MemoryEstimate::fixed_bytes`]). The LU's fill is the one class not known before its
-//! symbolic analysis: it is a law measured on the lattices, with its margin
+//! noise scratch; the pair scheme's partition, a colour's moved values and a block copy
+//! per worker, without a `dy/dt`; the implicit problem's own copy of the model), and the
+//! Newton systems' storage (the Jacobian, the Newton matrix and faer's LU with its fill,
+//! the dense matrix and CVLS's saved copy, or the FFT preconditioner's inverse symbols and
+//! transforms); and once per process the binary, its libraries and the thread pool's
+//! stacks ([`MemoryEstimate::fixed_bytes`]). The LU's fill is the one class not known
+//! before its symbolic analysis: it is a law measured on the lattices, with its margin
 //! ([`parts::lu_fill`]). `tests/it/memory.rs` holds the total to between 1.0 and 1.3
 //! times the measured peak (`VmHWM`) of child runs of every solver, the samplers and a
 //! distributed run.
@@ -101,10 +102,10 @@ impl MemoryEstimate {
         let particles = (s.lattice.particles_per_side as u64).pow(s.lattice.dim as u32);
         let pp = PerParticle::of(scene);
         let grid = grid(s.lattice.dim, pp.neighbours);
-        // y, dy, one stencil cell each (the right-hand side's scratch; the points of a
-        // Jacobian or an observation are counted with them), a u32 per neighbour; the
-        // state's copies.
-        let model = 2 * PAIR + grid + pp.graph + STATE_COPIES;
+        // y, dy (none for the pair scheme), one stencil cell each (the right-hand side's
+        // scratch; the points of a Jacobian or an observation are counted with them), a
+        // u32 per neighbour; the state's copies.
+        let model = (1 + u64::from(pp.rates)) * PAIR + grid + pp.graph + STATE_COPIES;
         // The implicit problem's copy of the model: its graph and scratch.
         let copy = if pp.implicit { pp.graph + grid } else { 0 };
         let integrator = pp.power + pp.integrator + copy;
@@ -222,27 +223,37 @@ impl MemoryEstimate {
             root_bytes: (STATE_COPIES + 8 * pp.channels) * particles,
         }
     }
+    /// The estimate of one rank of the pair scheme on `ranks` ranks: its slab model for
+    /// the outputs (as [`MemoryEstimate::distributed`]'s), the whole state and the serial
+    /// model's graph (no driver's copies or outputs: rank 0 writes from the slabs and
+    /// holds its whole state in `root_bytes`), the serial right-hand side that times the
+    /// moves (its `dy/dt` and scratch), the power iteration's vectors from a non-uniform
+    /// start, and the scheme's partition, a colour's moved values and every rank's
+    /// gathered (a flat buffer and its split) and its workers' block copies.
+    fn distributed_pairs(scene: &ValidScene, ranks: usize) -> Self {
+        let slab = Self::distributed(scene, ranks);
+        let pp = PerParticle::of(scene);
+        let grid = grid(scene.scene().lattice.dim, pp.neighbours);
+        let whole = (2 * PAIR + grid + pp.graph) * slab.particles;
+        let scheme = PairScheme::of_scene(scene);
+        let integrator =
+            pp.power * slab.particles + scheme.lists + 3 * scheme.colour + scheme.copies;
+        MemoryEstimate {
+            model_bytes: slab.model_bytes + whole,
+            integrator_bytes: integrator,
+            newton_bytes: 0,
+            total_bytes: slab.model_bytes + whole + integrator + slab.fixed_bytes,
+            ..slab
+        }
+    }
+
     /// The estimate of a run of `scene` on `ranks` ranks: [`MemoryEstimate::distributed`]
-    /// when `distributed`, else [`MemoryEstimate::of`].
+    /// when `distributed` (the pair scheme's ranks hold more), else [`MemoryEstimate::of`].
     pub fn for_run(scene: &ValidScene, distributed: bool, ranks: usize) -> Self {
-        if distributed && scene.scene().solver.method == Method::MetropolisPairs {
-            // Every rank of the pair scheme holds the whole model and state, and its slab
-            // model for the outputs.
-            let (whole, slab) = (Self::of(scene), Self::distributed(scene, ranks));
-            MemoryEstimate {
-                model_bytes: whole.model_bytes + slab.model_bytes,
-                fixed_bytes: slab.fixed_bytes,
-                total_bytes: whole.total_bytes - whole.fixed_bytes
-                    + slab.fixed_bytes
-                    + slab.model_bytes,
-                ranks: ranks.max(1),
-                root_bytes: slab.root_bytes,
-                ..whole
-            }
-        } else if distributed {
-            Self::distributed(scene, ranks)
-        } else {
-            Self::of(scene)
+        match (distributed, scene.scene().solver.method) {
+            (true, Method::MetropolisPairs) => Self::distributed_pairs(scene, ranks),
+            (true, _) => Self::distributed(scene, ranks),
+            _ => Self::of(scene),
         }
     }
 

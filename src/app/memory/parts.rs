@@ -105,6 +105,80 @@ pub(super) fn lu_fill(dim: usize, n: u64, reach: f64) -> u64 {
     (law.ceil() as u64).min(dense)
 }
 
+/// Bytes of a pair-scheme block's copy of one particle it reads
+/// ([`crate::integrate::stochastic::PairSteps`]' `Local`): `x`, `U`, `ln x`, `ln (1 - x)`,
+/// its point, its transport derivatives and its global index (`u32`).
+const PAIR_COPY: u64 = 4 * 8 + POINT + TRANSPORT_DERIVS + 4;
+
+/// What the pair scheme holds, in bytes, on `threads` worker threads: its partition's
+/// lists, a colour's moved values and its workers' block copies.
+pub(super) struct PairScheme {
+    /// The partition's fixed lists of what each block may write (a `u32` each: the block
+    /// and `r` beyond it), held for the run.
+    pub lists: u64,
+    /// A colour's new values of what its blocks wrote and their counts (two and four
+    /// `f64`), held from the colour's moves to their write-back (a rank gathers every
+    /// rank's besides, twice: the flat buffer and its split).
+    pub colour: u64,
+    /// One copy of a block's neighbourhood (the block and `2 r` around it), its offsets
+    /// and anchors per worker that can move a block at once (at most the blocks of a
+    /// colour), held for a sweep; a lattice too small for two blocks a side sweeps one
+    /// copy of the whole lattice.
+    pub copies: u64,
+}
+
+impl PairScheme {
+    /// The scheme's partition of a periodic lattice of side `n` in `dim` dimensions whose
+    /// `neighbours` offsets lie within `h` spacings, as `PairSteps` cuts it (blocks at
+    /// least `4 r` a side, `r` the offsets' largest component, at most 16 along an axis in
+    /// 2D and 8 in 3D, an even number of them, `2^D` colours by parity), on `threads`
+    /// worker threads.
+    pub fn of(dim: usize, n: u64, (h, neighbours): (f64, u64), threads: u64) -> Self {
+        // The largest component of an offset shorter than h: the largest integer below it.
+        let reach = ((h.ceil() as u64).saturating_sub(1)).max(1);
+        let mut nb = (n / (4 * reach)).min(if dim == 3 { 8 } else { 16 });
+        nb -= nb % 2;
+        let d = dim as u32;
+        if nb < 2 {
+            return PairScheme {
+                lists: 0,
+                colour: 0,
+                copies: PAIR_COPY * n.pow(d),
+            };
+        }
+        // The cuts `k n / nb`: sides of the floor or the ceiling of `n / nb`.
+        let sides: Vec<u64> = (0..nb).map(|k| (k + 1) * n / nb - k * n / nb).collect();
+        let side = *sides.iter().max().expect("two blocks a side");
+        // Along an axis, the written spans of every block, and of a colour's (one parity).
+        let span = |from: usize, step: usize| -> u64 {
+            (sides.iter().skip(from).step_by(step))
+                .map(|s| s + 2 * reach)
+                .sum()
+        };
+        let per_colour = (nb / 2).pow(d);
+        let copy = PAIR_COPY * (side + 4 * reach).pow(d) + 8 * (neighbours + side.pow(d));
+        PairScheme {
+            lists: 4 * span(0, 1).pow(d),
+            colour: 16 * span(0, 2).max(span(1, 2)).pow(d) + 32 * per_colour,
+            copies: threads.clamp(1, per_colour) * copy,
+        }
+    }
+
+    /// The scheme of `scene`'s run on this process's worker threads.
+    pub fn of_scene(scene: &ValidScene) -> Self {
+        let l = &scene.scene().lattice;
+        let n = l.particles_per_side as u64;
+        let neighbours = offsets_within(l.dim, n, l.overlap);
+        let threads = rayon::current_num_threads() as u64;
+        Self::of(l.dim, n, (l.overlap, neighbours), threads)
+    }
+
+    /// The sum, as bytes a particle of `particles` (rounded up).
+    pub fn per_particle(&self, particles: u64) -> u64 {
+        (self.lists + self.colour + self.copies).div_ceil(particles.max(1))
+    }
+}
+
 /// Per-particle bytes of a run's parts, from the scene.
 pub(super) struct PerParticle {
     /// Neighbours within `h`.
@@ -119,6 +193,9 @@ pub(super) struct PerParticle {
     pub power: u64,
     /// The Newton systems' storage per particle, the set-up's point derivatives aside.
     pub newton: u64,
+    /// Whether the run holds `dy/dt` (every integrator but the pair scheme, whose moves
+    /// evaluate no right-hand side).
+    pub rates: bool,
     /// Whether the solver is implicit (a problem holding its own copy of the model).
     pub implicit: bool,
     /// Whether the preconditioner's set-up holds points and their derivatives per
@@ -170,17 +247,11 @@ impl PerParticle {
             },
             // IDA's history (as CVODE's), its residual's and IDALS's vectors.
             Method::Ida => (cvode + 3 * PAIR, assembled, false),
-            // A colour's block copies (x, U and three logarithms of each particle a block
-            // reads, its neighbourhood twice the reach wide: at most 4 times the block in
-            // 2D, 8 in 3D, 2^D colours), the list of what each wrote, and the partition's
-            // fixed lists of what each block may write (u32, at most 3 a particle in 2D,
-            // 4 in 3D).
+            // The partition's lists, a colour's moved values and the workers' block
+            // copies ([`PairScheme`]).
             Method::MetropolisPairs => (
-                if dim == 3 {
-                    5 * 8 + 8 + 16
-                } else {
-                    5 * 8 + 4 + 12
-                },
+                PairScheme::of(dim, n, (h, neighbours), rayon::current_num_threads() as u64)
+                    .per_particle(particles),
                 0,
                 false,
             ),
@@ -206,6 +277,7 @@ impl PerParticle {
                 4 * PAIR
             },
             newton,
+            rates: sv.method != Method::MetropolisPairs,
             implicit: !matches!(
                 sv.method,
                 Method::Rk4 | Method::EulerMaruyama | Method::MetropolisPairs

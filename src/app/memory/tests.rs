@@ -1,4 +1,4 @@
-use super::parts::offsets_within;
+use super::parts::{offsets_within, PairScheme};
 use super::*;
 
 #[test]
@@ -133,4 +133,34 @@ fn a_wider_kernel_costs_its_neighbours_in_the_graph_and_the_stencil() {
     let extra = (4 + 2) * (wide.neighbours - narrow.neighbours) * 64 * 64;
     assert!(wide.neighbours > 100);
     assert_eq!(wide.total_bytes - narrow.total_bytes, extra);
+}
+
+#[test]
+fn the_pair_scheme_counts_its_partition_a_colour_and_a_copy_per_worker_and_no_rates() {
+    // 64^2 at h = 2.5: the offsets reach 2 spacings, so blocks of 8 (at least 4 r) a side,
+    // 8 along an axis, in 4 colours of 16, as the scheme cuts them.
+    let mut sets = RK4_64[..2].to_vec();
+    sets.extend(["fluctuations.k_B=1", "solver.method=metropolis_pairs"]);
+    let sc = scene(&sets);
+    let steps = crate::integrate::stochastic::PairSteps::new(&sc.model(), 1.0, sc.thermal(), 0);
+    assert_eq!(steps.partition(), (8, 4));
+    let p = PairScheme::of(2, 64, (2.5, 20), 3);
+    // Each of the 64 blocks may write itself and 2 beyond: 12^2 u32.
+    assert_eq!(p.lists, 64 * 144 * 4);
+    // A colour's 16 blocks' moved values (2 f64 a particle written) and 4 counts each.
+    assert_eq!(p.colour, 16 * (144 * 16 + 4 * 8));
+    // Three workers, a copy each: the block and 4 around it (16^2 particles of 148
+    // bytes), the 20 offsets and 64 anchors (8 bytes each).
+    assert_eq!(p.copies, 3 * (256 * 148 + 8 * (20 + 64)));
+    // More workers than a colour's blocks: a copy per block.
+    let many = PairScheme::of(2, 64, (2.5, 20), 64);
+    assert_eq!(many.copies, 16 * (256 * 148 + 8 * 84));
+    // Too small for two blocks a side: one copy of the whole lattice, in place.
+    let whole = PairScheme::of(2, 12, (2.5, 20), 4);
+    assert_eq!((whole.lists, whole.colour, whole.copies), (0, 0, 144 * 148));
+    // The scheme holds no dy/dt: the model one state less than Euler-Maruyama's.
+    let mut em = sets[..3].to_vec();
+    em.push("solver.method=euler_maruyama");
+    let (pairs, em) = (MemoryEstimate::of(&sc), MemoryEstimate::of(&scene(&em)));
+    assert_eq!(pairs.model_bytes + 16 * 64 * 64, em.model_bytes);
 }
