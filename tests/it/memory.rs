@@ -212,6 +212,14 @@ fn cvode_faer_gmres_and_dense() {
         10,
         &["solver.linear=faer", "surface_tension=0"],
     );
+    // Past some 30 reaches a side, the LU's fill grows as the logarithm of the side.
+    run_case(
+        "cvode faer 80^2",
+        "quickstart",
+        80,
+        10,
+        &["solver.linear=faer", "surface_tension=0"],
+    );
     run_case(
         "cvode gmres 48^2",
         "quickstart",

@@ -86,21 +86,37 @@ pub(super) fn offsets_within(dim: usize, n: u64, r: f64) -> u64 {
 /// factorisation's scratch (its dense fronts) and its growth slack.
 ///
 /// The fill is not known before the symbolic analysis, so this is a law measured on the
-/// lattices (`tests/it/memory.rs` holds it against runs), with its margin: in 2D the
-/// fronts are the separators, about `reach n` wide, so the factors hold a multiple of
-/// `reach^0.9 n` entries a particle (measured 31, 52, 65, 77 kB a particle at `n` = 32, 48,
-/// 64, 96 for reach 2.5; 52, 93, 128, 177, 201 kB at 32 to 128 for reach 5); in 3D the
-/// periodic lattices the LU can afford are a few reaches wide, so the fronts are nearly
-/// the whole lattice's cross-sections: `reach n^2` (73, 116, 179 kB at `n` = 10, 13, 16
-/// for reach 2.5; 130, 178, 280 kB for reach 5). Never more than a dense LU with its
-/// indices and scratch (`2 N` unknowns, 24 bytes an entry).
+/// lattices (`tests/it/memory.rs` holds it against runs), with its margin. In 2D the
+/// fill a particle first grows with the side as `reach^0.9 n` (measured 31, 52, 65 kB a
+/// particle at `n` = 32, 48, 64 for reach 2.5; 52, 93, 128 kB for reach 5), then, once the
+/// lattice is some 30 reaches wide, as the logarithm of the side, as nested separators
+/// would have it (77, 80, 85, 89, 96 kB at 96, 128, 192, 256, 384 for reach 2.5; 177,
+/// 200, 219 kB at 96, 128, 192 for reach 5): the smaller of the two laws, the
+/// logarithm's level at `n` = 128 and its slope powers of `reach / 2.5` through the two
+/// reaches', with 8 % margin (5 % at 384), and past 384 a power 1/4 of the side. In 3D the periodic lattices the LU can afford are a few reaches wide, so the
+/// fronts are nearly the whole lattice's cross-sections: `reach n^2` (73, 116, 179, 280 kB
+/// at `n` = 10, 13, 16, 20 for reach 2.5; 130, 178, 280, 439 kB for reach 5). Never more
+/// than a dense LU with its indices and scratch (`2 N` unknowns, 24 bytes an entry).
 pub(super) fn lu_fill(dim: usize, n: u64, reach: f64) -> u64 {
     let particles = n.pow(dim as u32);
     let dense = 4 * particles * 24;
     let law = if dim == 3 {
         280.0 * reach.ceil() * (n * n) as f64
     } else {
-        1150.0 * (reach / 2.5).powf(0.9) * n as f64
+        let rho = reach / 2.5;
+        let linear = 1150.0 * rho.powf(0.9) * n as f64;
+        let (level, slope) = (86_600.0 * rho.powf(1.32), 13_700.0 * rho.powf(1.86));
+        let log = |n: f64| level + slope * (n / 128.0).ln();
+        // Past the largest side measured, the fill a particle grows faster than the
+        // logarithm (its local power of the side rose from 0.15 to 0.19 up to 384):
+        // a power 1/4 of the side from there.
+        let n = n as f64;
+        let separators = if n <= 384.0 {
+            log(n)
+        } else {
+            log(384.0) * (n / 384.0).powf(0.25)
+        };
+        linear.min(separators)
     };
     (law.ceil() as u64).min(dense)
 }

@@ -103,6 +103,20 @@ fn the_lu_fill_grows_with_the_side_and_the_reach_and_never_passes_a_dense_lu() {
     assert!(lu_fill(2, 128, 2.5) > lu_fill(2, 64, 2.5));
     assert_eq!(lu_fill(2, 64, 2.5), 1150 * 64);
     assert_eq!(lu_fill(3, 16, 2.5), 280 * 3 * 256);
+    // Some 30 reaches wide and on, the logarithm of the side: between 1.0 and 1.1 times
+    // the fills measured (bytes a particle, the runs' peaks less their other arrays) at
+    // 256^2 and 384^2 for reach 2.5 and 192^2 for reach 5, far below the first law's 294,
+    // 442 and 412 kB; and growing on past the sides measured.
+    assert!(lu_fill(2, 1024, 2.5) > lu_fill(2, 384, 2.5) * 5 / 4);
+    let measured = [
+        (256, 2.5, 89_000.0),
+        (384, 2.5, 96_300.0),
+        (192, 5.0, 218_700.0),
+    ];
+    for (n, reach, measured) in measured {
+        let r = lu_fill(2, n, reach) as f64 / measured;
+        assert!((1.0..1.1).contains(&r), "{n}^2, reach {reach}: {r}");
+    }
     // A lattice smaller than the stencil: the dense LU's 2N x 2N entries, 24 bytes each.
     assert_eq!(lu_fill(3, 4, 5.0), 4 * 64 * 24);
 }
